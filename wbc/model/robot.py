@@ -1,0 +1,398 @@
+"""The robot model: one Pinocchio pass per control step, everything else reads its cache.
+
+``RobotModel.update(q, v)`` runs ``pinocchio.computeAllTerms`` once. That single pass gives the mass
+matrix M (seed 000 §3, upper triangle, symmetrised here), the nonlinear effects nle = b + g, the joint
+Jacobians, the centre of mass and its Jacobian, the centroidal momentum matrix A_g and momentum h_g,
+and the spatial accelerations of every joint at zero generalized acceleration (the "drift" that
+frame accelerations J-dot*v read). Three further quantities are derived without another pass:
+
+* gravity: g(q) = -sum_i J_{S_i}^T m_i g_0 = -m J_com^T g_0 (seed 000 §3 projected Newton-Euler,
+  001 §4 g_i = dU/dq_i), so b = nle - g;
+* centroidal momentum drift (floating base): rows 0..5 of b are the wrench transmitted to the root
+  by a zero-acceleration, gravity-free RNEA, i.e. the rate of change of the system's spatial momentum
+  expressed in the base frame; shifting it to the CoM (world-aligned) gives A_g-dot*v;
+* CoM drift: c-ddot drift = (A_g-dot*v)_linear / m.
+
+Conventions (Pinocchio's): q = [p_base (3), quat_base xyzw (4), q_joints] for a floating base,
+v = [v_base in the BASE frame (3), omega_base in the base frame (3), qdot_joints]. The seed's
+u = [I v_B, B omega, qdot_j] (000 §4) differs in that its base linear velocity is world-frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .._validate import vector
+from ..errors import InputError, ModelError, UnknownFrameError
+from ..profiles import RobotProfile
+
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+LOCAL = pin.ReferenceFrame.LOCAL
+WORLD = pin.ReferenceFrame.WORLD
+
+
+@dataclass
+class _FrameCache:
+    stamp: int = -1
+    placement: pin.SE3 | None = None
+    jac_lwa: np.ndarray | None = None
+    jac_local: np.ndarray | None = None
+    stamp_jl: int = -1
+    drift_lwa: np.ndarray | None = None
+    stamp_dl: int = -1
+    drift_local: np.ndarray | None = None
+    stamp_dlo: int = -1
+    vel_lwa: np.ndarray | None = None
+    stamp_v: int = -1
+
+
+class RobotModel:
+    """A Pinocchio model with its data, limits from the profile, and a per-step cache.
+
+    Build one with :func:`wbc.load_robot`. Call :meth:`update` once per control step; the
+    properties (``M``, ``nle``, ``g``, ``b``, ``com``, ...) and the frame queries then read the
+    cache without another Pinocchio pass.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        *,
+        name: str,
+        floating_base: bool,
+        visual_model: pin.GeometryModel | None = None,
+        collision_model: pin.GeometryModel | None = None,
+        profile: RobotProfile | None = None,
+        q0: np.ndarray | None = None,
+    ):
+        self.model = model
+        self.data = model.createData()
+        self.name = name
+        self.floating_base = floating_base
+        self.visual_model = visual_model
+        self.collision_model = collision_model
+        self.profile = profile
+        self.nq, self.nv = model.nq, model.nv
+        self.nb = 6 if floating_base else 0  # unactuated base velocity coordinates
+        self.na = self.nv - self.nb
+        first = 2 if floating_base else 1
+        self.joint_names: list[str] = [model.names[j] for j in range(first, model.njoints)]
+        self.frame_names: list[str] = [f.name for f in model.frames]
+        self._frame_ids = {}
+        for i, f in enumerate(model.frames):
+            self._frame_ids.setdefault(f.name, i)
+        self.mass = float(sum(model.inertias[j].mass for j in range(model.njoints)))
+        self.gravity = model.gravity.linear.copy()
+
+        # Limits: URDF first, the profile overrides (solo12's URDF says 1000 N m).
+        nb_q = 7 if floating_base else 0
+        self.q_lower = model.lowerPositionLimit[nb_q:].copy()
+        self.q_upper = model.upperPositionLimit[nb_q:].copy()
+        self.v_limit = model.velocityLimit[self.nb:].copy()
+        self.tau_limit = model.effortLimit[self.nb:].copy()
+        if profile is not None:
+            if profile.torque_limit is not None:
+                self.tau_limit = np.broadcast_to(profile.torque_limit, (self.na,)).astype(float).copy()
+            if profile.velocity_limit is not None:
+                self.v_limit = np.broadcast_to(profile.velocity_limit, (self.na,)).astype(float).copy()
+
+        # Actuation selection S (na x nv): S v = joint velocities.
+        self.S = np.zeros((self.na, self.nv))
+        self.S[:, self.nb:] = np.eye(self.na)
+
+        self.q0 = self._neutral_posture(q0)
+
+        # Per-step buffers (preallocated; the properties return views of these).
+        self._M = np.zeros((self.nv, self.nv))
+        self._iu = np.triu_indices(self.nv, 1)
+        self._g = np.zeros(self.nv)
+        self._b = np.zeros(self.nv)
+        self._nle = np.zeros(self.nv)
+        self._com = np.zeros(3)
+        self._com_drift = np.zeros(3)
+        self._hg_drift = np.zeros(6)
+        self._q = np.zeros(self.nq)
+        self._v = np.zeros(self.nv)
+        self._stamp = 0
+        self._drift_stamp = -1
+        self._frames: dict[int, _FrameCache] = {}
+        self._updated = False
+
+    # ------------------------------------------------------------------ set-up helpers
+    def _neutral_posture(self, q0: np.ndarray | None) -> np.ndarray:
+        q = pin.neutral(self.model) if q0 is None else np.asarray(q0, dtype=float).copy()
+        if self.profile is not None and self.profile.nominal_joints is not None:
+            nj = np.asarray(self.profile.nominal_joints, dtype=float)
+            if nj.shape != (self.nq - (7 if self.floating_base else 0),):
+                raise ModelError(
+                    f"profile {self.profile.name!r}: posture.joints has {nj.size} values, robot has "
+                    f"{self.nq - (7 if self.floating_base else 0)} joint coordinates"
+                )
+            q[(7 if self.floating_base else 0):] = nj
+        return q
+
+    def frame_id(self, name: str | int) -> int:
+        """Index of frame ``name``; raises :class:`UnknownFrameError` naming the frame."""
+        if isinstance(name, (int, np.integer)):
+            if not 0 <= int(name) < len(self.frame_names):
+                raise ModelError(f"frame index {name} out of range for robot {self.name!r}")
+            return int(name)
+        try:
+            return self._frame_ids[name]
+        except KeyError:
+            raise UnknownFrameError(name, self.name, self.frame_names) from None
+
+    def joint_index(self, name: str) -> int:
+        """Index of actuated joint ``name`` in the joint vector (0..na-1)."""
+        try:
+            return self.joint_names.index(name)
+        except ValueError:
+            raise ModelError(f"robot {self.name!r} has no joint {name!r}; joints: {self.joint_names}") from None
+
+    # ------------------------------------------------------------------ the one pass
+    def check_state(self, q, v) -> tuple[np.ndarray, np.ndarray]:
+        """Validate sizes, finiteness and the base quaternion norm; return float arrays."""
+        q = vector(q, self.nq, "q")
+        v = vector(v, self.nv, "v")
+        if self.floating_base:
+            n = float(np.linalg.norm(q[3:7]))
+            if abs(n - 1.0) > 1e-6:
+                raise InputError(f"base quaternion q[3:7] = {q[3:7]} has norm {n:.6g}, expected 1 (xyzw)")
+        return q, v
+
+    def update(self, q, v, *, check: bool = True) -> None:
+        """Run the one Pinocchio pass of this control step at state (q, v)."""
+        if check:
+            q, v = self.check_state(q, v)
+        self._q[:] = q
+        self._v[:] = v
+        m, d = self.model, self.data
+        pin.computeAllTerms(m, d, self._q, self._v)
+        M = self._M
+        M[:] = d.M
+        iu = self._iu
+        M[iu[1], iu[0]] = M[iu]
+        self._nle[:] = d.nle
+        # g = -m Jcom^T g0  (seed 000 §3: g = -sum J_S^T F_g), b = nle - g
+        np.dot(d.Jcom.T, -self.mass * self.gravity, out=self._g)
+        np.subtract(self._nle, self._g, out=self._b)
+        self._com[:] = d.com[0]
+        self._stamp += 1
+        self._updated = True
+
+    def _require(self) -> None:
+        if not self._updated:
+            raise ModelError(f"robot {self.name!r}: call update(q, v) before reading model quantities")
+
+    # ------------------------------------------------------------------ cached quantities
+    @property
+    def q(self) -> np.ndarray:
+        return self._q
+
+    @property
+    def v(self) -> np.ndarray:
+        return self._v
+
+    @property
+    def M(self) -> np.ndarray:
+        """Joint-space inertia matrix (full, symmetric), seed 000 §3."""
+        self._require()
+        return self._M
+
+    @property
+    def nle(self) -> np.ndarray:
+        """Nonlinear effects b + g."""
+        self._require()
+        return self._nle
+
+    @property
+    def g(self) -> np.ndarray:
+        """Generalized gravity g(q)."""
+        self._require()
+        return self._g
+
+    @property
+    def b(self) -> np.ndarray:
+        """Coriolis and centrifugal terms b(q, v)."""
+        self._require()
+        return self._b
+
+    @property
+    def com(self) -> np.ndarray:
+        self._require()
+        return self._com
+
+    @property
+    def com_jacobian(self) -> np.ndarray:
+        """J_com (3 x nv): c-dot = J_com v."""
+        self._require()
+        return self.data.Jcom
+
+    @property
+    def com_velocity(self) -> np.ndarray:
+        self._require()
+        return self.data.vcom[0]
+
+    @property
+    def centroidal_matrix(self) -> np.ndarray:
+        """Centroidal momentum matrix A_g (6 x nv): h_g = A_g v, [linear; angular] at the CoM."""
+        self._require()
+        return self.data.Ag
+
+    @property
+    def centroidal_momentum(self) -> np.ndarray:
+        self._require()
+        return self.data.hg.vector
+
+    def _update_drifts(self) -> None:
+        if self._drift_stamp == self._stamp:
+            return
+        if self.floating_base:
+            # Rate of change of spatial momentum at zero acceleration, in base frame, = b[:6]
+            oMb = self.data.oMi[1]
+            R = oMb.rotation
+            f_lin = R @ self._b[:3]
+            n_b = R @ self._b[3:6]
+            r = oMb.translation - self._com
+            self._hg_drift[:3] = f_lin
+            self._hg_drift[3:] = n_b + np.cross(r, f_lin)
+        else:
+            pin.computeCentroidalMomentumTimeVariation(
+                self.model, self.data, self._q, self._v, np.zeros(self.nv)
+            )
+            self._hg_drift[:] = self.data.dhg.vector
+        self._com_drift[:] = self._hg_drift[:3] / self.mass
+        self._drift_stamp = self._stamp
+
+    @property
+    def com_drift(self) -> np.ndarray:
+        """J_com-dot v: CoM acceleration at zero generalized acceleration."""
+        self._require()
+        self._update_drifts()
+        return self._com_drift
+
+    @property
+    def centroidal_drift(self) -> np.ndarray:
+        """A_g-dot v: rate of change of h_g at zero generalized acceleration."""
+        self._require()
+        self._update_drifts()
+        return self._hg_drift
+
+    # ------------------------------------------------------------------ frames
+    def _frame(self, fid: int) -> _FrameCache:
+        c = self._frames.get(fid)
+        if c is None:
+            c = self._frames[fid] = _FrameCache()
+        if c.stamp != self._stamp:
+            c.placement = pin.updateFramePlacement(self.model, self.data, fid)
+            c.jac_lwa = pin.getFrameJacobian(self.model, self.data, fid, LWA)
+            c.stamp = self._stamp
+        return c
+
+    def frame_placement(self, frame: str | int) -> pin.SE3:
+        """World placement oMf of a frame."""
+        self._require()
+        return self._frame(self.frame_id(frame)).placement
+
+    def frame_position(self, frame: str | int) -> np.ndarray:
+        return self.frame_placement(frame).translation
+
+    def frame_jacobian(self, frame: str | int, reference: pin.ReferenceFrame = LWA) -> np.ndarray:
+        """6 x nv frame Jacobian [linear; angular], LOCAL_WORLD_ALIGNED by default (or LOCAL)."""
+        self._require()
+        c = self._frame(self.frame_id(frame))
+        if reference == LWA:
+            return c.jac_lwa
+        if reference == LOCAL:
+            if c.stamp_jl != self._stamp:
+                c.jac_local = pin.getFrameJacobian(self.model, self.data, self.frame_id(frame), LOCAL)
+                c.stamp_jl = self._stamp
+            return c.jac_local
+        raise ModelError("frame_jacobian supports LOCAL_WORLD_ALIGNED and LOCAL")
+
+    def frame_velocity(self, frame: str | int) -> np.ndarray:
+        """Spatial velocity [v; w] of the frame origin, LOCAL_WORLD_ALIGNED."""
+        self._require()
+        fid = self.frame_id(frame)
+        c = self._frame(fid)
+        if c.stamp_v != self._stamp:
+            c.vel_lwa = c.jac_lwa @ self._v
+            c.stamp_v = self._stamp
+        return c.vel_lwa
+
+    def frame_drift(self, frame: str | int, reference: pin.ReferenceFrame = LWA) -> np.ndarray:
+        """J-dot v of the frame (classical acceleration at zero generalized acceleration).
+
+        For point contacts the linear part is the classical acceleration of the contact point
+        (seed 000 §4: J_c u-dot + J-dot_c u = 0), not the spatial one.
+        """
+        self._require()
+        fid = self.frame_id(frame)
+        c = self._frame(fid)
+        if reference == LWA:
+            if c.stamp_dl != self._stamp:
+                c.drift_lwa = pin.getFrameClassicalAcceleration(self.model, self.data, fid, LWA).vector
+                c.stamp_dl = self._stamp
+            return c.drift_lwa
+        if reference == LOCAL:
+            if c.stamp_dlo != self._stamp:
+                c.drift_local = pin.getFrameClassicalAcceleration(self.model, self.data, fid, LOCAL).vector
+                c.stamp_dlo = self._stamp
+            return c.drift_local
+        raise ModelError("frame_drift supports LOCAL_WORLD_ALIGNED and LOCAL")
+
+    # ------------------------------------------------------------------ configuration helpers
+    def integrate(self, q: np.ndarray, dv: np.ndarray) -> np.ndarray:
+        """q (+) dv on the configuration manifold."""
+        return pin.integrate(self.model, q, dv)
+
+    def difference(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+        """q1 (-) q0 as a tangent vector of size nv."""
+        return pin.difference(self.model, q0, q1)
+
+    def joint_positions(self, q: np.ndarray) -> np.ndarray:
+        return np.asarray(q)[(7 if self.floating_base else 0):]
+
+    def standing_configuration(self) -> np.ndarray:
+        """Nominal posture with the base raised so the lowest foot sphere touches z = 0."""
+        q = self.q0.copy()
+        if not self.floating_base or self.profile is None or not self.profile.feet:
+            return q
+        d = self.model.createData()
+        pin.framesForwardKinematics(self.model, d, q)
+        zmin = min(d.oMf[self.frame_id(f)].translation[2] for f in self.profile.feet)
+        q[2] += self.profile.foot_radius - zmin
+        return q
+
+    def random_configuration(self, rng: np.random.Generator, scale: float = 1.0) -> np.ndarray:
+        """A random configuration: joints uniform inside (finite) limits, random base pose."""
+        q = self.q0.copy()
+        lo = np.where(np.isfinite(self.q_lower), self.q_lower, -np.pi)
+        hi = np.where(np.isfinite(self.q_upper), self.q_upper, np.pi)
+        lo, hi = np.maximum(lo, -np.pi), np.minimum(hi, np.pi)
+        mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo) * scale
+        q[(7 if self.floating_base else 0):] = mid + half * rng.uniform(-1, 1, self.na)
+        if self.floating_base:
+            q[:3] = rng.uniform(-1, 1, 3)
+            quat = rng.standard_normal(4)
+            q[3:7] = quat / np.linalg.norm(quat)
+        return q
+
+    def summary(self) -> str:
+        lines = [
+            f"robot {self.name}: {'floating' if self.floating_base else 'fixed'} base, "
+            f"nq={self.nq} nv={self.nv} na={self.na}, mass {self.mass:.3f} kg",
+            f"  joints: {', '.join(self.joint_names)}",
+            f"  torque limits [N m]: {np.array2string(self.tau_limit, precision=2)}",
+        ]
+        if self.profile is not None and self.profile.feet:
+            lines.append(f"  feet: {', '.join(self.profile.feet)} (radius {self.profile.foot_radius} m)")
+        if self.profile is not None and self.profile.end_effector:
+            lines.append(f"  end effector: {self.profile.end_effector}")
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        return f"RobotModel({self.name!r}, nq={self.nq}, nv={self.nv}, floating_base={self.floating_base})"
