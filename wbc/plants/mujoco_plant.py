@@ -1,0 +1,376 @@
+"""A MuJoCo plant built from the Pinocchio model, so the simulator and the controller share one robot.
+
+The MuJoCo model is generated from ``robot.model`` with ``mujoco.MjSpec`` (no MJCF file, no meshes):
+
+* one MuJoCo body per Pinocchio joint, placed at ``model.jointPlacements[j]`` in its parent's body,
+  with the joint at the body origin. The body frame after the joint motion is then Pinocchio's
+  joint frame, so ``model.inertias[j]`` (mass, lever, rotational inertia about the CoM in the joint
+  frame) maps directly to ``mass``, ``ipos`` and ``fullinertia``. MuJoCo's dof order equals
+  Pinocchio's ``v`` order; joint armature comes from ``model.armature``; no damping, no friction loss.
+* joint kinds: free flyer (root only), revolute X/Y/Z and unaligned, prismatic X/Y/Z and unaligned,
+  unbounded revolute (cos/sin in Pinocchio's q, an angle in MuJoCo's qpos). Ranges come from the
+  model limits and are set only where both bounds are finite.
+* one torque motor per actuated joint: gear 1, ``ctrlrange = forcerange = +-tau_limit``.
+  :meth:`MujocoPlant.step` clips (and counts) before MuJoCo sees the torque, so MuJoCo's own clamp
+  never silently changes a command.
+* contacts: a sphere of the profile's foot radius at each foot frame (in the body of the frame's
+  parent joint, at the frame placement) and a floor plane at z = 0. Only foot-floor pairs collide
+  (feet: contype 1 conaffinity 0; floor: contype 0 conaffinity 1), so there is no self-collision.
+  condim 3, friction ``mu`` on both geoms (MuJoCo takes the max).
+
+Options (see ``DEFAULT_SOLREF``/``DEFAULT_SOLIMP``):
+
+* ``timestep = dt`` (1 ms default), gravity from ``model.gravity``.
+* integrator ``implicitfast``: for this model (no joint damping, torque motors) it is the
+  semi-implicit Euler step at the same cost, and it stays stable if damping or velocity-dependent
+  actuators are added later.
+* cone ``elliptic`` (true Coulomb cone, Newton solver): the controllers use an inner friction
+  pyramid, so the plant is never more restrictive than the controller's model of friction.
+* solref ``(max(0.005, 4 dt), 1)``: time constant 5 ms (>= 2 dt, MuJoCo's stability bound),
+  critically damped; solimp ``(0.95, 0.99, 0.001)``. The steady penetration under weight is about
+  ``(1-d)/d * g * (d tc)^2`` ~ 2.5e-6 m, far below the 1-2 mm budget, without a bouncy contact.
+
+Conventions: Pinocchio's q = [p, quat xyzw, joints], v = [v_base in the base frame, omega_base in the
+base frame, qdot]; MuJoCo's free joint qpos = [p, quat wxyz], qvel = [v_base in the WORLD frame,
+omega_base in the body frame]. :meth:`MujocoPlant.pin_to_mj` and :meth:`MujocoPlant.mj_to_pin`
+convert. Because the linear velocities differ by the base rotation R, MuJoCo's mass matrix is
+``T^T M_pin T`` with ``T = blockdiag(R^T, I, I)`` (v_pin = T qvel), and its qacc's linear part is
+``R (a_lin + omega x v_lin)`` of Pinocchio's.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+from .._validate import vector
+from ..errors import InputError, ModelError
+from ..model.robot import RobotModel
+
+DEFAULT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
+DEFAULT_TIMECONST = 0.005
+
+_AXES = {"X": np.array([1.0, 0.0, 0.0]), "Y": np.array([0.0, 1.0, 0.0]), "Z": np.array([0.0, 0.0, 1.0])}
+
+
+def _quat_wxyz(R: np.ndarray) -> np.ndarray:
+    c = pin.Quaternion(R).coeffs()  # x y z w
+    return np.array([c[3], c[0], c[1], c[2]])
+
+
+def _joint_kind(jm) -> tuple[str, np.ndarray | None]:
+    """('free' | 'hinge' | 'slide' | 'hinge_unbounded', axis)."""
+    s = jm.shortname()
+    if s == "JointModelFreeFlyer":
+        return "free", None
+    for pre, kind in (("JointModelR", "hinge"), ("JointModelP", "slide")):
+        if s in (pre + "X", pre + "Y", pre + "Z"):
+            return kind, _AXES[s[-1]]
+    if s in ("JointModelRUBX", "JointModelRUBY", "JointModelRUBZ"):
+        return "hinge_unbounded", _AXES[s[-1]]
+    if s == "JointModelRevoluteUnaligned":
+        return "hinge", np.asarray(jm.extract().axis, dtype=float).copy()
+    if s == "JointModelPrismaticUnaligned":
+        return "slide", np.asarray(jm.extract().axis, dtype=float).copy()
+    if s == "JointModelRevoluteUnboundedUnaligned":
+        return "hinge_unbounded", np.asarray(jm.extract().axis, dtype=float).copy()
+    raise ModelError(f"MujocoPlant: Pinocchio joint type {s} is not supported")
+
+
+class MujocoPlant:
+    """MuJoCo simulation of a :class:`RobotModel`, with states in Pinocchio's convention.
+
+    ``motor``: optional actuator model applied to the commanded torques before clipping; either a
+    callable ``motor(tau_cmd, qdot, dt) -> tau`` or an object with ``torque(tau_cmd, qdot, dt)``.
+    ``torque_clips`` counts the (step, joint) entries that were clipped to ``tau_limit``.
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        *,
+        dt: float = 1e-3,
+        floor_friction: float | None = None,
+        foot_radius: float | None = None,
+        visual_meshes: bool = False,
+        motor=None,
+        solref: tuple[float, float] | None = None,
+        solimp: tuple[float, ...] | None = None,
+        cone: str = "elliptic",
+    ):
+        if not (np.isfinite(dt) and dt > 0):
+            raise InputError(f"dt must be a positive number, got {dt}")
+        if visual_meshes:
+            raise ModelError("MujocoPlant: visual meshes are not built (the meshcat viewer draws the robot)")
+        self.robot = robot
+        self.dt = float(dt)
+        prof = robot.profile
+        self.mu = float(floor_friction if floor_friction is not None else (prof.friction if prof else 0.8))
+        self.foot_radius = float(foot_radius if foot_radius is not None else (prof.foot_radius if prof else 0.02))
+        self.feet: list[str] = list(prof.feet) if prof is not None else []
+        self.solref = tuple(solref) if solref is not None else (max(DEFAULT_TIMECONST, 4 * self.dt), 1.0)
+        self.solimp = tuple(solimp) if solimp is not None else DEFAULT_SOLIMP
+        if cone not in ("elliptic", "pyramidal"):
+            raise InputError(f"cone must be 'elliptic' or 'pyramidal', got {cone!r}")
+        self.cone = cone
+        self.tau_limit = np.asarray(robot.tau_limit, dtype=float).copy()
+        if motor is not None and not callable(motor) and not hasattr(motor, "torque"):
+            raise InputError("motor must be callable motor(tau_cmd, qdot, dt) or have .torque(tau_cmd, qdot, dt)")
+        self._motor = motor
+        self.torque_clips = 0
+        self.last_clipped = np.zeros(robot.na, dtype=bool)
+
+        self._build()
+        self._model = self.spec.compile()
+        self._data = mujoco.MjData(self._model)
+        self._foot_geom_ids = [self._model.geom(f"foot_{f}").id for f in self.feet]
+        self._geom_to_foot = {g: f for g, f in zip(self._foot_geom_ids, self.feet)}
+        self._floor_id = self._model.geom("floor").id
+        self._Mbuf = np.zeros((self._model.nv, self._model.nv))
+        self._cf = np.zeros(6)
+        self.reset(robot.standing_configuration() if robot.floating_base else robot.q0)
+
+    # ------------------------------------------------------------------ model building
+    def _build(self) -> None:
+        robot, pm = self.robot, self.robot.model
+        spec = mujoco.MjSpec()
+        spec.modelname = f"wbc_{robot.name}"
+        spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+        spec.compiler.autolimits = False
+        spec.compiler.degree = False  # ranges in radians (MjSpec defaults to degrees)
+        opt = spec.option
+        opt.timestep = self.dt
+        opt.gravity = np.asarray(pm.gravity.linear, dtype=float)
+        opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+        opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC if self.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL
+        opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
+
+        spec.worldbody.add_geom(
+            name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1], pos=[0, 0, 0],
+            contype=0, conaffinity=1, condim=3, friction=[self.mu, 0.005, 0.0001],
+            solref=list(self.solref), solimp=list(self.solimp),
+        )
+
+        bodies = {0: spec.worldbody}
+        # per-joint conversion info: (kind, idx_q, idx_v, qposadr filled after compile)
+        self._joints: list[tuple[str, int, int]] = []
+        first_actuated = 2 if robot.floating_base else 1
+        for j in range(1, pm.njoints):
+            jm = pm.joints[j]
+            kind, axis = _joint_kind(jm)
+            if kind == "free" and (j != 1 or pm.parents[j] != 0):
+                raise ModelError("MujocoPlant: a free flyer is only supported as the root joint")
+            M = pm.jointPlacements[j]
+            body = bodies[pm.parents[j]].add_body(
+                name=pm.names[j], pos=M.translation.copy(), quat=_quat_wxyz(M.rotation),
+            )
+            Y = pm.inertias[j]
+            I = Y.inertia
+            body.mass = float(Y.mass)
+            body.ipos = np.asarray(Y.lever, dtype=float).copy()
+            body.fullinertia = [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
+            body.explicitinertial = True
+            bodies[j] = body
+            iq, iv = jm.idx_q, jm.idx_v
+            if kind == "free":
+                body.add_freejoint(name=pm.names[j])
+            else:
+                jt = body.add_joint(
+                    name=pm.names[j],
+                    type=mujoco.mjtJoint.mjJNT_SLIDE if kind == "slide" else mujoco.mjtJoint.mjJNT_HINGE,
+                    axis=axis / np.linalg.norm(axis),
+                )
+                lo, hi = pm.lowerPositionLimit[iq], pm.upperPositionLimit[iq]
+                if kind != "hinge_unbounded" and np.isfinite(lo) and np.isfinite(hi) and lo < hi:
+                    jt.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+                    jt.range = [lo, hi]
+                else:
+                    jt.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+                jt.armature = float(pm.armature[iv])
+                jt.damping = [0.0, 0.0, 0.0]
+                jt.frictionloss = 0.0
+            self._joints.append((kind, iq, iv))
+            if j >= first_actuated:
+                lim = float(self.tau_limit[iv - robot.nb])
+                act = spec.add_actuator(
+                    name=f"motor_{pm.names[j]}", target=pm.names[j],
+                    trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                )
+                act.gear = [1, 0, 0, 0, 0, 0]
+                act.gainprm = [1] + [0] * 9
+                act.biasprm = [0] * 10
+                act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+                act.ctrlrange = [-lim, lim]
+                act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+                act.forcerange = [-lim, lim]
+
+        for f in self.feet:
+            fr = pm.frames[robot.frame_id(f)]
+            jid = fr.parentJoint
+            if jid == 0:
+                raise ModelError(f"MujocoPlant: foot frame {f!r} is attached to the universe")
+            P = fr.placement
+            bodies[jid].add_geom(
+                name=f"foot_{f}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[self.foot_radius, 0, 0],
+                pos=P.translation.copy(), quat=_quat_wxyz(P.rotation),
+                contype=1, conaffinity=0, condim=3, friction=[self.mu, 0.005, 0.0001],
+                solref=list(self.solref), solimp=list(self.solimp), mass=0.0,
+            )
+        self.spec = spec
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def model(self) -> mujoco.MjModel:
+        return self._model
+
+    @property
+    def data(self) -> mujoco.MjData:
+        return self._data
+
+    @property
+    def time(self) -> float:
+        return float(self._data.time)
+
+    # ------------------------------------------------------------------ conversions
+    def pin_to_mj(self, q, v) -> tuple[np.ndarray, np.ndarray]:
+        """Pinocchio (q, v) -> MuJoCo (qpos, qvel)."""
+        q, v = self.robot.check_state(q, v)
+        qpos = np.empty(self._model.nq)
+        qvel = v.copy()
+        pm = self.robot.model
+        for j, (kind, iq, iv) in enumerate(self._joints, start=1):
+            a = self._model.jnt_qposadr[j - 1]
+            if kind == "free":
+                M = pm.jointPlacements[1] * pin.XYZQUATToSE3(q[iq:iq + 7])
+                R = M.rotation
+                qpos[a:a + 3] = M.translation
+                qpos[a + 3:a + 7] = _quat_wxyz(R)
+                qvel[iv:iv + 3] = R @ v[iv:iv + 3]
+            elif kind == "hinge_unbounded":
+                qpos[a] = np.arctan2(q[iq + 1], q[iq])
+            else:
+                qpos[a] = q[iq]
+        return qpos, qvel
+
+    def mj_to_pin(self, qpos, qvel) -> tuple[np.ndarray, np.ndarray]:
+        """MuJoCo (qpos, qvel) -> Pinocchio (q, v)."""
+        qpos = vector(qpos, self._model.nq, "qpos")
+        qvel = vector(qvel, self._model.nv, "qvel")
+        q = np.empty(self.robot.nq)
+        v = qvel.copy()
+        pm = self.robot.model
+        for j, (kind, iq, iv) in enumerate(self._joints, start=1):
+            a = self._model.jnt_qposadr[j - 1]
+            if kind == "free":
+                w = qpos[a + 3:a + 7]
+                w = w / np.linalg.norm(w)
+                Mw = pin.SE3(pin.Quaternion(w[0], w[1], w[2], w[3]).toRotationMatrix(), qpos[a:a + 3].copy())
+                M = pm.jointPlacements[1].inverse() * Mw
+                q[iq:iq + 7] = pin.SE3ToXYZQUAT(M)
+                v[iv:iv + 3] = Mw.rotation.T @ qvel[iv:iv + 3]
+            elif kind == "hinge_unbounded":
+                q[iq], q[iq + 1] = np.cos(qpos[a]), np.sin(qpos[a])
+            else:
+                q[iq] = qpos[a]
+        return q, v
+
+    def velocity_transform(self, q) -> np.ndarray:
+        """T (nv x nv) with v_pin = T qvel at configuration q (identity for a fixed base)."""
+        T = np.eye(self.robot.nv)
+        if self.robot.floating_base:
+            R = (self.robot.model.jointPlacements[1] * pin.XYZQUATToSE3(np.asarray(q)[:7])).rotation
+            T[:3, :3] = R.T
+        return T
+
+    # ------------------------------------------------------------------ simulation
+    def reset(self, q, v=None) -> None:
+        """Set the state (Pinocchio convention), time 0, clear counters; runs mj_forward."""
+        v = np.zeros(self.robot.nv) if v is None else v
+        qpos, qvel = self.pin_to_mj(q, v)
+        d = self._data
+        mujoco.mj_resetData(self._model, d)
+        d.qpos[:] = qpos
+        d.qvel[:] = qvel
+        d.ctrl[:] = 0.0
+        self.torque_clips = 0
+        self.last_clipped[:] = False
+        mujoco.mj_forward(self._model, d)
+
+    def step(self, tau, n: int = 1) -> None:
+        """Apply joint torques ``tau`` (na) for ``n`` steps of ``dt``.
+
+        Raises :class:`InputError` for a wrong size or a NaN/inf entry. The motor hook (if any)
+        runs first; then torques beyond ``tau_limit`` are clipped and counted in ``torque_clips``.
+        """
+        tau = vector(tau, self.robot.na, "tau")
+        d, m = self._data, self._model
+        nb = self.robot.nb
+        for _ in range(int(n)):
+            t = tau
+            if self._motor is not None:
+                qdot = d.qvel[nb:]
+                f = self._motor.torque if hasattr(self._motor, "torque") else self._motor
+                t = np.asarray(f(tau, qdot.copy(), self.dt), dtype=float)
+                if t.shape != tau.shape or not np.all(np.isfinite(t)):
+                    raise InputError(f"motor model returned a bad torque {t!r}")
+            clipped = np.abs(t) > self.tau_limit
+            self.last_clipped[:] = clipped
+            if clipped.any():
+                self.torque_clips += int(clipped.sum())
+                t = np.clip(t, -self.tau_limit, self.tau_limit)
+            d.ctrl[:] = t
+            mujoco.mj_step(m, d)
+            if not np.all(np.isfinite(d.qacc)):
+                raise ModelError(f"MuJoCo simulation diverged at t = {d.time:.4f} s")
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Current (q, v) in Pinocchio's convention."""
+        return self.mj_to_pin(self._data.qpos, self._data.qvel)
+
+    def apply_base_impulse(self, dv_world) -> None:
+        """Add a world-frame velocity change to the base linear velocity (push tests)."""
+        if not self.robot.floating_base:
+            raise ModelError("apply_base_impulse needs a floating base robot")
+        dv = vector(dv_world, 3, "dv_world")
+        self._data.qvel[0:3] += dv  # MuJoCo's free-joint linear velocity is world-frame
+        mujoco.mj_forward(self._model, self._data)
+
+    # ------------------------------------------------------------------ contacts
+    def contact_forces(self) -> dict[str, np.ndarray]:
+        """World-frame force the ground applies on each foot (sum over its contacts; 0 if none)."""
+        out = {f: np.zeros(3) for f in self.feet}
+        d, m = self._data, self._model
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if g2 in self._geom_to_foot:
+                foot, sign = self._geom_to_foot[g2], 1.0
+            elif g1 in self._geom_to_foot:
+                foot, sign = self._geom_to_foot[g1], -1.0
+            else:
+                continue
+            mujoco.mj_contactForce(m, d, i, self._cf)
+            # contact.frame rows are the normal and tangents in world; force is on geom2
+            R = c.frame.reshape(3, 3)
+            out[foot] += sign * (R.T @ self._cf[:3])
+        return out
+
+    def foot_in_contact(self) -> dict[str, bool]:
+        """Whether each foot sphere has an active contact with the floor."""
+        out = {f: False for f in self.feet}
+        d = self._data
+        for i in range(d.ncon):
+            c = d.contact[i]
+            for g in (int(c.geom1), int(c.geom2)):
+                f = self._geom_to_foot.get(g)
+                if f is not None:
+                    out[f] = True
+        return out
+
+    def mass_matrix(self) -> np.ndarray:
+        """MuJoCo's dense mass matrix (in MuJoCo's qvel coordinates) at the current state."""
+        mujoco.mj_fullM(self._model, self._data, self._Mbuf)
+        return self._Mbuf.copy()
