@@ -1,0 +1,55 @@
+"""Closed-form solvers for equality-only stacks (seed 000 §2.5-§2.6, 001 §2.3).
+
+These are the textbook formulas, written plainly; the hierarchical QP reproduces them (tested).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def pinv(J: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
+    """Moore-Penrose pseudo-inverse J^+ = V Sigma^+ U^T (SVD; = J^T (J J^T)^-1 at full row rank)."""
+    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    keep = s > rtol * (s[0] if s.size else 1.0)
+    inv = np.zeros_like(s)
+    inv[keep] = 1.0 / s[keep]
+    return (Vt.T * inv) @ U.T
+
+
+def damped_pinv(J: np.ndarray, damping: float) -> np.ndarray:
+    """Damped least squares J^T (J J^T + lambda^2 I)^-1 (seed 000 §2.5, 001 §2.3), via the SVD:
+    sigma_i -> sigma_i / (sigma_i^2 + lambda^2). Minimizes ||w - J qdot||^2 + lambda^2 ||qdot||^2."""
+    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    return (Vt.T * (s / (s * s + damping**2))) @ U.T
+
+
+def weighted_pinv(J: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """Weighted least squares (J^T W J)^+ J^T W (seed 000 §2.6): minimizes ||W^1/2 (w - J qdot)||^2,
+    the minimum-norm solution among the minimizers."""
+    sw = np.sqrt(np.asarray(W, float))
+    return pinv(sw[:, None] * J) * sw[None, :]
+
+
+def nullspace_projector(J: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
+    """N = I - J^+ J (seed 000 §2.5)."""
+    return np.eye(J.shape[1]) - pinv(J, rtol) @ J
+
+
+def prioritized(tasks: list[tuple[np.ndarray, np.ndarray]], rtol: float = 1e-10) -> np.ndarray:
+    """Recursive nullspace prioritization (seed 000 §2.6 "Task Prioritization", §5):
+
+        qdot_i = (J_i Nbar_i)^+ (w_i - J_i sum_{k<i} Nbar_k qdot_k),  qdot = sum_i Nbar_i qdot_i
+
+    with Nbar_i the projector onto the nullspace of the stacked [J_1; ...; J_{i-1}].
+    """
+    n = tasks[0][0].shape[1]
+    qdot = np.zeros(n)
+    N = np.eye(n)
+    stacked = np.zeros((0, n))
+    for J, w in tasks:
+        JN = J @ N
+        qdot = qdot + N @ (pinv(JN, rtol) @ (w - J @ qdot))
+        stacked = np.vstack([stacked, J])
+        N = nullspace_projector(stacked, rtol)
+    return qdot

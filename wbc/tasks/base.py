@@ -1,0 +1,143 @@
+"""The abstract task: an error, a Jacobian and a drift, read from the cached robot model.
+
+A task with error e (target minus current, size m), Jacobian J (m x nv) and drift J-dot*v yields
+linear rows for whichever level it is put on:
+
+* velocity level (inverse differential kinematics, seed 000 §2.5-§2.8)::
+
+      J qdot = v_ref + K e                                   (K: ``gain``, 1/s)
+
+* acceleration level (OSC / inverse dynamics, seed 000 §5)::
+
+      J udot = a_ref + Kp e + Kd (v_ref - J v) - J-dot v     (Kp, Kd: ``kp``, ``kd``)
+
+The formulation (IDK, OSC, inverse dynamics) decides what the variables are; the same task object
+serves all of them. ``mask`` selects rows (axes), ``weight`` weights them inside a level.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from .._validate import vector
+from ..errors import InputError
+from ..model.robot import RobotModel
+
+
+def _per_axis(x, dim: int, name: str) -> np.ndarray:
+    a = np.asarray(x, dtype=float)
+    if a.ndim == 0:
+        a = np.full(dim, float(a))
+    if a.shape != (dim,):
+        raise InputError(f"{name} must be a scalar or a vector of size {dim}, got shape {a.shape}")
+    if not np.all(np.isfinite(a)) or np.any(a < 0):
+        raise InputError(f"{name} must be finite and non-negative, got {a}")
+    return a
+
+
+class Task(ABC):
+    """Base class of equality tasks (objectives). Subclasses implement the three ``compute_*``."""
+
+    #: which variable block the rows act on: "motion" (qdot / udot) or "force" (contact forces)
+    space: str = "motion"
+
+    def __init__(
+        self,
+        name: str,
+        dim: int,
+        *,
+        gain: float | np.ndarray = 1.0,
+        kp: float | np.ndarray = 100.0,
+        kd: float | np.ndarray | None = None,
+        weight: float | np.ndarray = 1.0,
+        mask: np.ndarray | list[bool] | None = None,
+    ):
+        self.name = name
+        self.full_dim = dim
+        self.gain = _per_axis(gain, dim, f"task {name!r} gain")
+        self.kp = _per_axis(kp, dim, f"task {name!r} kp")
+        self.kd = 2.0 * np.sqrt(self.kp) if kd is None else _per_axis(kd, dim, f"task {name!r} kd")
+        self.weight = _per_axis(weight, dim, f"task {name!r} weight")
+        self.set_mask(mask)
+        self.v_ref = np.zeros(dim)
+        self.a_ref = np.zeros(dim)
+
+    # --------------------------------------------------------------- to implement
+    @abstractmethod
+    def compute_error(self, robot: RobotModel) -> np.ndarray:
+        """e = target (-) current, size ``full_dim``."""
+
+    @abstractmethod
+    def compute_jacobian(self, robot: RobotModel) -> np.ndarray:
+        """J (full_dim x nv) with e-dot = -J v + (reference rate)."""
+
+    @abstractmethod
+    def compute_drift(self, robot: RobotModel) -> np.ndarray:
+        """J-dot v (full_dim)."""
+
+    # --------------------------------------------------------------- common
+    def set_mask(self, mask) -> None:
+        if mask is None:
+            self.mask = np.ones(self.full_dim, dtype=bool)
+        else:
+            m = np.asarray(mask, dtype=bool)
+            if m.shape != (self.full_dim,):
+                raise InputError(f"task {self.name!r}: mask must have {self.full_dim} entries, got {m.shape}")
+            self.mask = m
+        self._rows = np.flatnonzero(self.mask)
+        self.dim = int(self._rows.size)
+
+    def set_reference_derivatives(self, velocity=None, acceleration=None) -> None:
+        """Feed-forward velocity and acceleration of the reference (full_dim each)."""
+        if velocity is not None:
+            self.v_ref[:] = vector(velocity, self.full_dim, f"task {self.name!r} reference velocity")
+        if acceleration is not None:
+            self.a_ref[:] = vector(acceleration, self.full_dim, f"task {self.name!r} reference acceleration")
+
+    def task_velocity(self, robot: RobotModel) -> np.ndarray:
+        return self.compute_jacobian(robot) @ robot.v
+
+    def velocity_rows(self, robot: RobotModel, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """(J, v_ref + K e), masked."""
+        J = self.compute_jacobian(robot)
+        e = self.compute_error(robot)
+        b = self.v_ref + self.gain * e
+        r = self._rows
+        return J[r], b[r]
+
+    def acceleration_rows(self, robot: RobotModel, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """(J, a_ref + Kp e + Kd (v_ref - J v) - J-dot v), masked."""
+        J = self.compute_jacobian(robot)
+        e = self.compute_error(robot)
+        de = self.v_ref - J @ robot.v
+        b = self.a_ref + self.kp * e + self.kd * de - self.compute_drift(robot)
+        r = self._rows
+        return J[r], b[r]
+
+    def row_weights(self) -> np.ndarray:
+        return self.weight[self._rows]
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.name!r}, dim={self.dim})"
+
+
+class Constraint(ABC):
+    """Base class of inequality rows l <= C x <= u on the motion block (limits)."""
+
+    space: str = "motion"
+
+    def __init__(self, name: str):
+        self.name = name
+
+    @abstractmethod
+    def velocity_bounds(self, robot: RobotModel, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(C, l, u) on qdot."""
+
+    @abstractmethod
+    def acceleration_bounds(self, robot: RobotModel, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(C, l, u) on udot."""
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.name!r})"

@@ -1,0 +1,39 @@
+"""Centre-of-mass task: e = c* - c, J = J_com, drift = J_com-dot v (from the centroidal drift)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from .._validate import vector
+from ..model.robot import RobotModel
+from .base import Task
+
+
+class ComTask(Task):
+    def __init__(self, robot: RobotModel, *, name: str = "com", target=None, **kw):
+        super().__init__(name, 3, **kw)
+        self.target = np.zeros(3)
+        self._e = np.zeros(3)
+        if target is None:
+            d = robot.model.createData()
+            self.target[:] = pin.centerOfMass(robot.model, d, robot.q0)
+        else:
+            self.set_target(target)
+
+    def set_target(self, position, velocity=None, acceleration=None) -> None:
+        self.target[:] = vector(position, 3, f"task {self.name!r} target")
+        self.set_reference_derivatives(velocity, acceleration)
+
+    def set_target_from_robot(self, robot: RobotModel) -> None:
+        self.target[:] = robot.com
+
+    def compute_error(self, robot: RobotModel) -> np.ndarray:
+        np.subtract(self.target, robot.com, out=self._e)
+        return self._e
+
+    def compute_jacobian(self, robot: RobotModel) -> np.ndarray:
+        return robot.com_jacobian
+
+    def compute_drift(self, robot: RobotModel) -> np.ndarray:
+        return robot.com_drift

@@ -1,0 +1,179 @@
+"""Frame tasks: pose, position, orientation, and a frame relative to another.
+
+Errors follow seed 000 §2.7-§2.8: position error Delta r = r* - r in the world frame; orientation
+error Delta phi = log(C* C^T), the rotation vector of the "rotation difference" expressed in the
+world frame. Jacobians are LOCAL_WORLD_ALIGNED ([linear; angular], world axes at the frame
+origin), so e-dot = v_ref - J v and the rows of the base class apply unchanged.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from .._validate import matrix, vector
+from ..errors import InputError
+from ..model.robot import RobotModel
+from .base import Task
+
+
+def _as_se3(target) -> pin.SE3:
+    if isinstance(target, pin.SE3):
+        T = target
+    else:
+        a = np.asarray(target, dtype=float)
+        if a.shape != (4, 4):
+            raise InputError(f"pose target must be a pinocchio.SE3 or a 4x4 matrix, got shape {a.shape}")
+        T = pin.SE3(a[:3, :3], a[:3, 3])
+    if not (np.all(np.isfinite(T.rotation)) and np.all(np.isfinite(T.translation))):
+        raise InputError("pose target contains NaN or inf")
+    R = T.rotation
+    if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+        raise InputError("pose target rotation is not a rotation matrix")
+    return T
+
+
+class FramePoseTask(Task):
+    """6D pose of a frame: e = [r* - r; log(C* C^T)] (seed 000 §2.7), J = J_LWA (6 x nv)."""
+
+    def __init__(self, frame: str, robot: RobotModel, *, name: str | None = None, target=None, **kw):
+        super().__init__(name or f"pose:{frame}", 6, **kw)
+        self.frame = frame
+        self.frame_id = robot.frame_id(frame)
+        self.target = pin.SE3.Identity()
+        self._e = np.zeros(6)
+        if target is not None:
+            self.set_target(target)
+        else:
+            self._init_from(robot)
+
+    def _init_from(self, robot: RobotModel) -> None:
+        d = robot.model.createData()
+        pin.framesForwardKinematics(robot.model, d, robot.q0)
+        self.target = d.oMf[self.frame_id].copy()
+
+    def set_target(self, target, velocity=None, acceleration=None) -> None:
+        self.target = _as_se3(target).copy()
+        self.set_reference_derivatives(velocity, acceleration)
+
+    def set_target_from_robot(self, robot: RobotModel) -> None:
+        """Hold the frame where it is now (robot must be updated)."""
+        self.target = robot.frame_placement(self.frame_id).copy()
+
+    def compute_error(self, robot: RobotModel) -> np.ndarray:
+        T = robot.frame_placement(self.frame_id)
+        self._e[:3] = self.target.translation - T.translation
+        self._e[3:] = pin.log3(self.target.rotation @ T.rotation.T)
+        return self._e
+
+    def compute_jacobian(self, robot: RobotModel) -> np.ndarray:
+        return robot.frame_jacobian(self.frame_id)
+
+    def compute_drift(self, robot: RobotModel) -> np.ndarray:
+        return robot.frame_drift(self.frame_id)
+
+
+class FramePositionTask(Task):
+    """3D position of a frame origin: e = r* - r, J = J_P (seed 000 §2.8)."""
+
+    def __init__(self, frame: str, robot: RobotModel, *, name: str | None = None, target=None, **kw):
+        super().__init__(name or f"position:{frame}", 3, **kw)
+        self.frame = frame
+        self.frame_id = robot.frame_id(frame)
+        self.target = np.zeros(3)
+        self._e = np.zeros(3)
+        if target is None:
+            d = robot.model.createData()
+            pin.framesForwardKinematics(robot.model, d, robot.q0)
+            self.target[:] = d.oMf[self.frame_id].translation
+        else:
+            self.set_target(target)
+
+    def set_target(self, position, velocity=None, acceleration=None) -> None:
+        self.target[:] = vector(position, 3, f"task {self.name!r} target position")
+        self.set_reference_derivatives(velocity, acceleration)
+
+    def set_target_from_robot(self, robot: RobotModel) -> None:
+        self.target[:] = robot.frame_position(self.frame_id)
+
+    def compute_error(self, robot: RobotModel) -> np.ndarray:
+        np.subtract(self.target, robot.frame_position(self.frame_id), out=self._e)
+        return self._e
+
+    def compute_jacobian(self, robot: RobotModel) -> np.ndarray:
+        return robot.frame_jacobian(self.frame_id)[:3]
+
+    def compute_drift(self, robot: RobotModel) -> np.ndarray:
+        return robot.frame_drift(self.frame_id)[:3]
+
+
+class FrameOrientationTask(Task):
+    """Orientation of a frame: e = log(C* C^T) (world), J = J_R (seed 000 §2.7)."""
+
+    def __init__(self, frame: str, robot: RobotModel, *, name: str | None = None, target=None, **kw):
+        super().__init__(name or f"orientation:{frame}", 3, **kw)
+        self.frame = frame
+        self.frame_id = robot.frame_id(frame)
+        self.target = np.eye(3)
+        if target is None:
+            d = robot.model.createData()
+            pin.framesForwardKinematics(robot.model, d, robot.q0)
+            self.target = d.oMf[self.frame_id].rotation.copy()
+        else:
+            self.set_target(target)
+
+    def set_target(self, rotation, velocity=None, acceleration=None) -> None:
+        R = matrix(rotation, (3, 3), f"task {self.name!r} target rotation")
+        if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+            raise InputError(f"task {self.name!r}: target is not a rotation matrix")
+        self.target = R.copy()
+        self.set_reference_derivatives(velocity, acceleration)
+
+    def set_target_from_robot(self, robot: RobotModel) -> None:
+        self.target = robot.frame_placement(self.frame_id).rotation.copy()
+
+    def compute_error(self, robot: RobotModel) -> np.ndarray:
+        return pin.log3(self.target @ robot.frame_placement(self.frame_id).rotation.T)
+
+    def compute_jacobian(self, robot: RobotModel) -> np.ndarray:
+        return robot.frame_jacobian(self.frame_id)[3:]
+
+    def compute_drift(self, robot: RobotModel) -> np.ndarray:
+        return robot.frame_drift(self.frame_id)[3:]
+
+
+class RelativeFrameTask(Task):
+    """Pose of frame B relative to frame A, in world-aligned axes.
+
+    e = [r*_AB - (r_B - r_A); log(C*_AB C_A ... )]: the position target is the world-aligned
+    offset r_B - r_A; the orientation target is C_A^T C_B (relative rotation), with error
+    log((C_A C*_AB) C_B^T). J = J_B - J_A (both LOCAL_WORLD_ALIGNED at their own origins: the
+    linear rows are exact for d/dt (r_B - r_A); the angular rows are exact for omega_B - omega_A).
+    """
+
+    def __init__(self, frame_a: str, frame_b: str, robot: RobotModel, *, name: str | None = None, **kw):
+        super().__init__(name or f"relative:{frame_a}->{frame_b}", 6, **kw)
+        self.ida, self.idb = robot.frame_id(frame_a), robot.frame_id(frame_b)
+        d = robot.model.createData()
+        pin.framesForwardKinematics(robot.model, d, robot.q0)
+        Ta, Tb = d.oMf[self.ida], d.oMf[self.idb]
+        self.offset = Tb.translation - Ta.translation
+        self.rotation = Ta.rotation.T @ Tb.rotation
+        self._e = np.zeros(6)
+
+    def set_target(self, offset, rotation=None) -> None:
+        self.offset = vector(offset, 3, f"task {self.name!r} offset").copy()
+        if rotation is not None:
+            self.rotation = matrix(rotation, (3, 3), f"task {self.name!r} rotation").copy()
+
+    def compute_error(self, robot: RobotModel) -> np.ndarray:
+        Ta, Tb = robot.frame_placement(self.ida), robot.frame_placement(self.idb)
+        self._e[:3] = self.offset - (Tb.translation - Ta.translation)
+        self._e[3:] = pin.log3(Ta.rotation @ self.rotation @ Tb.rotation.T)
+        return self._e
+
+    def compute_jacobian(self, robot: RobotModel) -> np.ndarray:
+        return robot.frame_jacobian(self.idb) - robot.frame_jacobian(self.ida)
+
+    def compute_drift(self, robot: RobotModel) -> np.ndarray:
+        return robot.frame_drift(self.idb) - robot.frame_drift(self.ida)

@@ -1,0 +1,45 @@
+"""Centroidal momentum task: h_g = A_g v (linear and angular momentum at the CoM).
+
+Momentum is a velocity-level quantity: at the velocity level the rows are A_g qdot = h*; at the
+acceleration level A_g udot = h-dot* + Kd (h* - h) - A_g-dot v. ``mask`` picks linear [0:3] and/or
+angular [3:6] rows. Kp has no role (there is no momentum "position").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validate import vector
+from ..model.robot import RobotModel
+from .base import Task
+
+
+class MomentumTask(Task):
+    def __init__(self, robot: RobotModel, *, name: str = "momentum", kd: float | np.ndarray = 10.0, **kw):
+        kw.setdefault("kp", 0.0)
+        super().__init__(name, 6, kd=kd, **kw)
+        self.target = np.zeros(6)
+        self.target_rate = np.zeros(6)
+        self._zero = np.zeros(6)
+
+    def set_target(self, momentum, rate=None) -> None:
+        self.target[:] = vector(momentum, 6, f"task {self.name!r} target momentum")
+        if rate is not None:
+            self.target_rate[:] = vector(rate, 6, f"task {self.name!r} target rate")
+
+    def compute_error(self, robot: RobotModel) -> np.ndarray:
+        return self._zero
+
+    def compute_jacobian(self, robot: RobotModel) -> np.ndarray:
+        return robot.centroidal_matrix
+
+    def compute_drift(self, robot: RobotModel) -> np.ndarray:
+        return robot.centroidal_drift
+
+    def velocity_rows(self, robot: RobotModel, dt: float):
+        return robot.centroidal_matrix[self._rows], self.target[self._rows]
+
+    def acceleration_rows(self, robot: RobotModel, dt: float):
+        A = robot.centroidal_matrix
+        b = self.target_rate + self.kd * (self.target - robot.centroidal_momentum) - robot.centroidal_drift
+        return A[self._rows], b[self._rows]
