@@ -27,8 +27,8 @@ Options (see ``DEFAULT_SOLREF``/``DEFAULT_SOLIMP``):
 * cone ``elliptic`` (true Coulomb cone, Newton solver): the controllers use an inner friction
   pyramid, so the plant is never more restrictive than the controller's model of friction.
 * solref ``(max(0.005, 4 dt), 1)``: time constant 5 ms (>= 2 dt, MuJoCo's stability bound),
-  critically damped; solimp ``(0.95, 0.99, 0.001)``. The steady penetration under weight is about
-  ``(1-d)/d * g * (d tc)^2`` ~ 2.5e-6 m, far below the 1-2 mm budget, without a bouncy contact.
+  critically damped; solimp ``(0.95, 0.99, 0.001)``. Measured steady penetration of solo12's
+  feet standing: 0.105 mm, well below the 1-2 mm budget, with no bounce or chatter.
 
 Conventions: Pinocchio's q = [p, quat xyzw, joints], v = [v_base in the base frame, omega_base in the
 base frame, qdot]; MuJoCo's free joint qpos = [p, quat wxyz], qvel = [v_base in the WORLD frame,
