@@ -71,14 +71,8 @@ def test_mass_matrix_and_gravity_agree(setup):
     assert eg < TOL, f"{robot.name}: max |g_mj - g_pin| = {eg:.3e}"
 
 
-def test_gravity_agrees_with_robot_g(setup, request):
+def test_gravity_agrees_with_robot_g(setup):
     robot, plant = setup
-    if not robot.floating_base and robot.model.inertias[0].mass > 0:
-        request.applymarker(pytest.mark.xfail(
-            reason="RobotModel.mass counts the universe inertia (ur5 base, 4 kg) while data.Jcom is "
-                   "normalised without it, so RobotModel.g is too large by mass/computeTotalMass",
-            strict=False,
-        ))
     eg = 0.0
     for q, _, _ in _states(robot, seed=1):
         _forward(plant, q, np.zeros(robot.nv))

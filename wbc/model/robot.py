@@ -84,7 +84,8 @@ class RobotModel:
         self._frame_ids = {}
         for i, f in enumerate(model.frames):
             self._frame_ids.setdefault(f.name, i)
-        self.mass = float(sum(model.inertias[j].mass for j in range(model.njoints)))
+        # the universe body (joint 0) is fixed: it carries no generalized coordinate and is not in Jcom
+        self.mass = float(sum(model.inertias[j].mass for j in range(1, model.njoints)))
         self.gravity = model.gravity.linear.copy()
 
         # Limits: URDF first, the profile overrides (solo12's URDF says 1000 N m).
