@@ -1,0 +1,94 @@
+import numpy as np
+import pytest
+
+from wbc.systems.fixed_wing import (Aircraft, GimbalLockError, TrimError, TurnAutopilot, air_data, dynamics,
+                                    fit_circle, forces_and_moments, min_speed, simulate, trim_level, trim_turn,
+                                    turn_radius, turn_rate)
+
+AC = Aircraft()
+
+
+def test_trim_level_residuals_zero():
+    tr = trim_level(25.0, AC)
+    assert np.abs(tr.residual).max() < 1e-9
+    xd = dynamics(tr.state, tr.controls, ac=AC)
+    assert np.abs(xd[:9]).max() < 1e-9            # no accelerations, constant attitude
+    assert np.allclose(xd[9:], [25.0, 0, 0])      # flies north at V, level
+    assert tr.theta == pytest.approx(tr.alpha)     # gamma = 0 -> theta = alpha (seed §7)
+    assert 0 < tr.controls[3] < 1 and tr.alpha < AC.alpha_stall
+
+
+@pytest.mark.parametrize("phi_deg", [20.0, 30.0, 45.0])
+def test_trim_turn_residuals_and_lift(phi_deg):
+    phi = np.radians(phi_deg)
+    V = 25.0
+    tr = trim_turn(V, phi, AC)
+    assert np.abs(tr.residual).max() < 1e-9
+    assert abs(tr.side_force) < 1e-6 and abs(tr.beta) < 1e-9        # coordinated: Y = 0
+    W = AC.mass * AC.g
+    # exact vertical balance with the thrust component, and the seed's L = mg/cos(phi)
+    assert tr.lift + tr.thrust * np.sin(tr.alpha - AC.eps) == pytest.approx(W / np.cos(phi), rel=1e-9)
+    assert tr.lift == pytest.approx(W / np.cos(phi), rel=0.02)
+    assert tr.turn_rate == pytest.approx(turn_rate(V, phi))
+    xd = dynamics(tr.state, tr.controls, ac=AC)
+    assert np.abs(xd[:8]).max() < 1e-9
+    assert xd[8] == pytest.approx(AC.g * np.tan(phi) / V, rel=1e-9)   # psi_dot
+    assert np.linalg.norm(xd[9:11]) == pytest.approx(V, rel=1e-9)     # horizontal speed V
+    assert abs(xd[11]) < 1e-9                                          # level
+
+
+def test_min_speed_grows_with_bank():
+    V0 = min_speed(0.0, AC)
+    assert V0 == pytest.approx(np.sqrt(2 * AC.mass * AC.g / (AC.rho * AC.S * AC.CL_max)))
+    for phi in np.radians([15, 30, 45, 60]):
+        assert min_speed(phi, AC) == pytest.approx(V0 * np.sqrt(1 / np.cos(phi)))
+    # trimming well below V_min(phi) is refused
+    with pytest.raises(TrimError):
+        trim_turn(0.8 * min_speed(np.radians(45), AC), np.radians(45), AC)
+
+
+def test_forces_match_seed_translation_equations():
+    rng = np.random.default_rng(3)
+    x = np.r_[24.0, 1.0, 2.0, rng.normal(scale=0.1, size=3), 0.2, 0.1, 0.3, 0, 0, 0]
+    c = (0.02, -0.05, 0.01, 0.5)
+    fm = forces_and_moments(x, c, ac=AC)
+    a = fm["alpha"]
+    F = fm["F"]
+    assert F[0] == pytest.approx(fm["T"] * np.cos(AC.eps) - fm["D"] * np.cos(a) + fm["L"] * np.sin(a))
+    assert F[2] == pytest.approx(fm["T"] * np.sin(AC.eps) - fm["D"] * np.sin(a) - fm["L"] * np.cos(a))
+    assert F[1] == pytest.approx(fm["Y"])
+    # wind: a uniform wind changes ground speed but not the air data
+    wind = np.array([3.0, -2.0, 0.5])
+    from wbc.systems.multirotor import rot_zyx
+    x2 = x.copy()
+    x2[:3] += rot_zyx(*x[6:9]).T @ wind
+    assert np.allclose(air_data(x2, wind)[:3], air_data(x)[:3])
+
+
+def test_gimbal_lock_raises():
+    x = np.r_[25.0, 0, 0, 0, 0.1, 0, 0.0, np.pi / 2, 0, 0, 0, 0]
+    with pytest.raises(GimbalLockError, match="gimbal lock"):
+        dynamics(x, (0, 0, 0, 0.5), ac=AC)
+
+
+@pytest.mark.parametrize("phi_deg", [30.0])
+def test_simulated_coordinated_turn_matches_closed_form(phi_deg):
+    phi = np.radians(phi_deg)
+    V = 25.0
+    ap = TurnAutopilot(AC, V_c=V, bank_c=0.0, h_c=0.0)
+    x0 = trim_level(V, AC).state
+    ap.set_turn(V, phi, h_c=0.0)                 # roll in from straight and level
+    t, X, _ = simulate(x0, ap, 60.0, 0.01, ac=AC)
+    k = t > 30.0
+    _, R = fit_circle(X[k][:, 9:11])
+    rate = np.polyfit(t[k], np.unwrap(X[k][:, 8]), 1)[0]
+    Vs = np.array([air_data(x)[0] for x in X[k]])
+    betas = np.array([air_data(x)[2] for x in X[k]])
+    assert R == pytest.approx(turn_radius(V, phi), rel=0.02)
+    assert R == pytest.approx(V**2 / (AC.g * np.tan(phi)), rel=0.02)
+    assert rate == pytest.approx(AC.g * np.tan(phi) / V, rel=0.02)
+    assert np.abs(Vs - V).max() < 0.25
+    assert np.abs(X[k][:, 11]).max() < 1.0        # altitude held within 1 m
+    assert np.abs(betas).max() < np.radians(0.5)  # coordinated
+    # and the transient from wings level was stable
+    assert np.all(np.abs(X[:, 6]) < np.radians(45))
