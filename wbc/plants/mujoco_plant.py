@@ -17,6 +17,13 @@ The MuJoCo model is generated from ``robot.model`` with ``mujoco.MjSpec`` (no MJ
   parent joint, at the frame placement) and a floor plane at z = 0. Only foot-floor pairs collide
   (feet: contype 1 conaffinity 0; floor: contype 0 conaffinity 1), so there is no self-collision.
   condim 3, friction ``mu`` on both geoms (MuJoCo takes the max).
+* optional (for arms in contact): ``obstacles`` = boxes fixed in the world (``{"name", "size"
+  (half extents), "pos", "friction"}`` dicts or ``(name, size, pos, friction)`` tuples, optional
+  ``"quat"`` wxyz), and ``ee_spheres = {frame: radius}``: a massless sphere at each frame (in the
+  body of its parent joint). Spheres collide with the floor and the obstacles only (spheres like
+  feet: contype 1 conaffinity 0; obstacles like the floor: contype 0 conaffinity 1). A sphere's
+  sliding friction is 0, so MuJoCo's max rule takes the obstacle's (or floor's) friction.
+  :meth:`MujocoPlant.frame_contact_force` reads the world-frame force on a sphere.
 
 Options (see ``DEFAULT_SOLREF``/``DEFAULT_SOLIMP``):
 
@@ -100,6 +107,8 @@ class MujocoPlant:
         solref: tuple[float, float] | None = None,
         solimp: tuple[float, ...] | None = None,
         cone: str = "elliptic",
+        obstacles: list | None = None,
+        ee_spheres: dict[str, float] | None = None,
     ):
         if not (np.isfinite(dt) and dt > 0):
             raise InputError(f"dt must be a positive number, got {dt}")
@@ -122,12 +131,22 @@ class MujocoPlant:
         self._motor = motor
         self.torque_clips = 0
         self.last_clipped = np.zeros(robot.na, dtype=bool)
+        self.obstacles = [self._obstacle(o) for o in (obstacles or [])]
+        self.ee_spheres: dict[str, float] = {}
+        for f, rad in (ee_spheres or {}).items():
+            robot.frame_id(f)  # raises UnknownFrameError
+            if not (np.isfinite(rad) and rad > 0):
+                raise InputError(f"ee_spheres[{f!r}]: radius must be positive, got {rad}")
+            self.ee_spheres[f] = float(rad)
 
         self._build()
         self._model = self.spec.compile()
         self._data = mujoco.MjData(self._model)
         self._foot_geom_ids = [self._model.geom(f"foot_{f}").id for f in self.feet]
         self._geom_to_foot = {g: f for g, f in zip(self._foot_geom_ids, self.feet)}
+        self._frame_geom = {f: self._model.geom(f"ee_{f}").id for f in self.ee_spheres}
+        for f in self.feet:
+            self._frame_geom.setdefault(f, self._model.geom(f"foot_{f}").id)
         self._floor_id = self._model.geom("floor").id
         self._Mbuf = np.zeros((self._model.nv, self._model.nv))
         self._cf = np.zeros(6)
@@ -219,7 +238,48 @@ class MujocoPlant:
                 contype=1, conaffinity=0, condim=3, friction=[self.mu, 0.005, 0.0001],
                 solref=list(self.solref), solimp=list(self.solimp), mass=0.0,
             )
+        for f, rad in self.ee_spheres.items():
+            fr = pm.frames[robot.frame_id(f)]
+            jid = fr.parentJoint
+            if jid == 0:
+                raise ModelError(f"MujocoPlant: end-effector frame {f!r} is attached to the universe")
+            P = fr.placement
+            bodies[jid].add_geom(
+                name=f"ee_{f}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[rad, 0, 0],
+                pos=P.translation.copy(), quat=_quat_wxyz(P.rotation),
+                contype=1, conaffinity=0, condim=3, friction=[0.0, 0.005, 0.0001],
+                solref=list(self.solref), solimp=list(self.solimp), mass=0.0,
+            )
+        for ob in self.obstacles:
+            spec.worldbody.add_geom(
+                name=ob["name"], type=mujoco.mjtGeom.mjGEOM_BOX, size=ob["size"], pos=ob["pos"],
+                quat=ob["quat"], contype=0, conaffinity=1, condim=3,
+                friction=[ob["friction"], 0.005, 0.0001],
+                solref=list(self.solref), solimp=list(self.solimp),
+            )
         self.spec = spec
+
+    def _obstacle(self, o) -> dict:
+        if isinstance(o, dict):
+            d = dict(o)
+        else:
+            try:
+                name, size, pos, *rest = o
+            except (TypeError, ValueError):
+                raise InputError(f"obstacle {o!r}: expected a dict or (name, size, pos, friction)") from None
+            d = {"name": name, "size": size, "pos": pos, "friction": rest[0] if rest else None}
+        if "name" not in d or "size" not in d or "pos" not in d:
+            raise InputError(f"obstacle {o!r}: needs name, size (half extents) and pos")
+        size = vector(d["size"], 3, f"obstacle {d['name']!r} size")
+        if np.any(size <= 0):
+            raise InputError(f"obstacle {d['name']!r}: half extents must be positive, got {size}")
+        fr = d.get("friction")
+        fr = self.mu if fr is None else float(fr)
+        if not (np.isfinite(fr) and fr >= 0):
+            raise InputError(f"obstacle {d['name']!r}: friction must be >= 0, got {fr}")
+        quat = vector(d.get("quat", (1.0, 0.0, 0.0, 0.0)), 4, f"obstacle {d['name']!r} quat")
+        return {"name": str(d["name"]), "size": size.copy(), "pos": vector(d["pos"], 3, "pos").copy(),
+                "friction": fr, "quat": quat / np.linalg.norm(quat)}
 
     # ------------------------------------------------------------------ properties
     @property
@@ -356,6 +416,27 @@ class MujocoPlant:
             # contact.frame rows are the normal and tangents in world; force is on geom2
             R = c.frame.reshape(3, 3)
             out[foot] += sign * (R.T @ self._cf[:3])
+        return out
+
+    def frame_contact_force(self, frame: str) -> np.ndarray:
+        """World-frame force the environment applies on the sphere of ``frame`` (an ``ee_spheres``
+        frame or a foot), summed over its contacts; zeros when it touches nothing."""
+        gid = self._frame_geom.get(frame)
+        if gid is None:
+            raise InputError(f"frame {frame!r} has no contact sphere; spheres: {sorted(self._frame_geom)}")
+        out = np.zeros(3)
+        d, m = self._data, self._model
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if g2 == gid:
+                sign = 1.0
+            elif g1 == gid:
+                sign = -1.0
+            else:
+                continue
+            mujoco.mj_contactForce(m, d, i, self._cf)
+            out += sign * (c.frame.reshape(3, 3).T @ self._cf[:3])
         return out
 
     def foot_in_contact(self) -> dict[str, bool]:

@@ -74,12 +74,13 @@ class LevelReport:
 class HQPResult:
     x: np.ndarray
     levels: list[LevelReport]
-    status: str  # "solved" | "infeasible" (hard level not met) | "failed" (a solver failed)
+    status: str  # "solved" | "degraded" (a soft level's QP failed) | "infeasible" (hard level not met)
+    #              | "failed" (the hard level's QP failed)
     time_us: float = 0.0
 
     @property
     def ok(self) -> bool:
-        return self.status == "solved"
+        return self.status in ("solved", "degraded")
 
     def culprit(self) -> str:
         for rep in self.levels:
@@ -109,7 +110,8 @@ class HierarchicalQP:
     """
 
     def __init__(self, backend: str = "proxsuite", *, damping: float = 0.0, closed_form: bool = True,
-                 eps_abs: float = 1e-9, rank_tol: float = 1e-9, feas_tol: float = 1e-6, max_iter: int = 1000):
+                 eps_abs: float = 1e-9, rank_tol: float = 1e-9, feas_tol: float = 1e-6, max_iter: int = 1000,
+                 eps_prox: float = 0.0, qp_reg: float = 1e-10):
         if not (backend in ("proxsuite", "daqp") or backend.startswith("qpsolvers:")):
             raise InputError(f"unknown QP back end {backend!r}: use 'proxsuite', 'daqp' or 'qpsolvers:<name>'")
         if backend.startswith("qpsolvers:"):
@@ -125,6 +127,8 @@ class HierarchicalQP:
         self.rank_tol = rank_tol
         self.feas_tol = feas_tol
         self.max_iter = max_iter
+        self.eps_prox = eps_prox
+        self.qp_reg = qp_reg
         self._qps: dict[int, tuple[tuple[int, int], object]] = {}
         self._x_prev: np.ndarray | None = None
 
@@ -138,7 +142,8 @@ class HierarchicalQP:
             lo_c = np.maximum(lo, -_INF)
             hi_c = np.minimum(hi, _INF)
             sense = np.zeros(C.shape[0], dtype=np.int32)
-            y, _, flag, info = daqp.solve(H, g, C, hi_c, lo_c, sense, primal_start=y0, iter_limit=self.max_iter)
+            y, _, flag, info = daqp.solve(H, g, C, hi_c, lo_c, sense, primal_start=y0, iter_limit=self.max_iter,
+                                          eps_prox=self.eps_prox)
             return np.asarray(y), int(info.get("iterations", 0)), flag >= 1
         import qpsolvers
 
@@ -245,7 +250,7 @@ class HierarchicalQP:
                         rep.method = "lstsq"
                 if z is None:
                     rep.method = self.backend
-                    reg = lam2 + 1e-10
+                    reg = lam2 + (min(self.qp_reg, 1e-10) if L.hard else self.qp_reg)
                     H = np.zeros((r + p, r + p))
                     H[:r, :r] = AZ.T @ AZ
                     H[np.arange(r), np.arange(r)] += reg
@@ -271,8 +276,13 @@ class HierarchicalQP:
                     y0[:r] = (x_prev - x) if Z is None else Z.T @ (x_prev - x)
                     y, rep.iterations, ok = self._solve_qp(k, H, g, Cq, lo, hi, y0)
                     if not ok or not np.all(np.isfinite(y)):
+                        # keep the higher levels' solution (z = 0): the hard level failing is a
+                        # failure, a soft level failing degrades the result
                         rep.status = "failed"
-                        status = "failed"
+                        if L.hard:
+                            status = "failed"
+                        elif status == "solved":
+                            status = "degraded"
                         y = np.zeros(r + p)
                     z = y[:r]
                 x = x + (z if Z is None else Z @ z)

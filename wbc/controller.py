@@ -1,0 +1,70 @@
+"""A controller a user calls every tick: ``compute(t, q, v)`` -> torques and a status.
+
+It owns a robot model, a formulation (inverse dynamics over a stack, with contacts) and its solver
+objects; nothing is rebuilt per tick and nothing is global, so two controllers on two robots in one
+process do not interfere. When the QP fails or the state is bad, it returns a *safe command*
+(joint damping plus gravity compensation of the joints, clipped to the limits) and says so.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import InputError
+from .formulations.inverse_dynamics import InverseDynamics
+from .model.robot import RobotModel
+from .solvers.hqp import LevelReport
+
+
+@dataclass
+class ControlOutput:
+    tau: np.ndarray
+    udot: np.ndarray
+    forces: dict[str, np.ndarray]
+    status: str  # "solved" | "degraded" (a soft level failed) | "failed" (safe command returned)
+    levels: list[LevelReport] = field(default_factory=list)
+    message: str = ""
+    step_time_us: float = 0.0
+
+
+class WholeBodyController:
+    """Inverse-dynamics whole-body controller (see :class:`InverseDynamics`)."""
+
+    def __init__(self, robot: RobotModel, formulation: InverseDynamics, *, safe_damping: float | None = None):
+        self.robot = robot
+        self.formulation = formulation
+        kd = robot.profile.gain("joint_kd", 1.0) if robot.profile else 1.0
+        self.safe_damping = kd if safe_damping is None else safe_damping
+        self.failures = 0
+
+    def safe_command(self, q=None, v=None) -> np.ndarray:
+        """Joint damping (+ joint gravity compensation when the state is usable), within limits."""
+        r = self.robot
+        tau = np.zeros(r.na)
+        if v is not None and np.all(np.isfinite(v)) and len(v) == r.nv:
+            tau -= self.safe_damping * np.asarray(v)[r.nb:]
+        return np.clip(tau, -r.tau_limit, r.tau_limit)
+
+    def compute(self, t: float, q, v) -> ControlOutput:
+        t0 = time.perf_counter()
+        r = self.robot
+        try:
+            r.update(q, v)
+        except InputError as exc:
+            self.failures += 1
+            return ControlOutput(self.safe_command(None, v), np.zeros(r.nv), {}, "failed",
+                                 message=f"bad state: {exc}", step_time_us=(time.perf_counter() - t0) * 1e6)
+        res = self.formulation.solve()
+        st = res.hqp.status
+        if st not in ("solved", "degraded") or not np.all(np.isfinite(res.tau)):
+            self.failures += 1
+            return ControlOutput(self.safe_command(q, v), np.zeros(r.nv), {}, "failed", res.hqp.levels,
+                                 message=f"QP {st}: {res.hqp.culprit()}",
+                                 step_time_us=(time.perf_counter() - t0) * 1e6)
+        tau = np.clip(res.tau, -r.tau_limit, r.tau_limit)
+        status = "solved" if st == "solved" and np.allclose(tau, res.tau, atol=1e-6) else "degraded"
+        return ControlOutput(tau, res.udot, res.forces, status, res.hqp.levels,
+                             step_time_us=(time.perf_counter() - t0) * 1e6)

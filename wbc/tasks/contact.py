@@ -1,0 +1,176 @@
+"""Contacts: point (3D) and 6D (a rectangular sole), friction pyramids, force bounds and ramps.
+
+A contact contributes (seed 000 §4 "Contact kinematics"):
+
+* motion rows (hard):  J_c u-dot + J-dot_c u = -Kd J_c u - Kp (r_c - r_c0)
+  (the plain J_c u-dot + J-dot_c u = 0 with a small Baumgarte stabilisation, Kp = Kd = 0 by default)
+* force variables F_c whose generalized force is J_f^T F_c: for a point contact F_c is the 3D force
+  at the point (J_f = J_c, linear rows); for a 6D contact F_c are 4 corner forces of the sole
+  (J_f = stacked corner Jacobians), which makes the centre-of-pressure and yaw-torque limits
+  follow from the corner friction pyramids;
+* inequalities on F_c: each point force inside a friction pyramid with ``n_faces`` faces inscribed in
+  the Coulomb cone of coefficient mu, and f_min <= n . f <= w f_max with the ramp weight w in [0, 1]
+  (w ramps to 0 before lift-off and back up after touchdown so forces never jump).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validate import vector
+from ..errors import InputError
+from ..model.robot import RobotModel
+
+
+def friction_pyramid(mu: float, n_faces: int, normal: np.ndarray) -> np.ndarray:
+    """Rows G (n_faces x 3) with G f <= 0 <=> f inside the pyramid inscribed in the cone |f_t| <= mu f_n.
+
+    Face k: (cos a_k t1 + sin a_k t2) . f - mu cos(pi / n_faces) n . f <= 0, a_k = 2 pi k / n_faces
+    (the inscribed pyramid's faces are at distance mu cos(pi/n) from the axis).
+    """
+    if n_faces < 3:
+        raise InputError(f"a friction pyramid needs at least 3 faces, got {n_faces}")
+    if not mu > 0:
+        raise InputError(f"friction coefficient must be positive, got {mu}")
+    n = normal / np.linalg.norm(normal)
+    t1 = np.cross(n, [1.0, 0, 0]) if abs(n[0]) < 0.9 else np.cross(n, [0, 1.0, 0])
+    t1 /= np.linalg.norm(t1)
+    t2 = np.cross(n, t1)
+    a = 2 * np.pi * np.arange(n_faces) / n_faces
+    if n_faces == 4:
+        a = a + np.pi / 4  # faces aligned with +-t1, +-t2 (the usual 4-sided pyramid |f_x|,|f_y| <= mu' f_z)
+    mu_in = mu * np.cos(np.pi / n_faces)
+    return np.cos(a)[:, None] * t1 + np.sin(a)[:, None] * t2 - mu_in * n[None, :]
+
+
+class PointContact:
+    """A point (3D) contact at a frame origin (a foot sphere centre)."""
+
+    kind = "point"
+
+    def __init__(self, frame: str, robot: RobotModel, *, name: str | None = None, mu: float = 0.7,
+                 n_faces: int = 4, normal=(0.0, 0.0, 1.0), f_min: float = 0.0, f_max: float = 1e3,
+                 kp: float = 0.0, kd: float = 0.0, reg_weight: float = 1e-5):
+        self.name = name or f"contact:{frame}"
+        self.frame = frame
+        self.frame_id = robot.frame_id(frame)
+        self.nf = 3
+        self.mu, self.n_faces = float(mu), int(n_faces)
+        self.normal = np.asarray(normal, float) / np.linalg.norm(normal)
+        self.f_min, self.f_max = float(f_min), float(f_max)
+        if self.f_min > self.f_max:
+            raise InputError(f"contact {self.name!r}: f_min {f_min} > f_max {f_max}")
+        self.kp, self.kd = kp, kd
+        self.reg_weight = reg_weight
+        self.weight = 1.0  # force ramp factor in [0, 1]
+        self.anchor = np.zeros(3)
+        self.f_ref = np.zeros(3)
+        self._G = friction_pyramid(self.mu, self.n_faces, self.normal)
+
+    def set_anchor_from_robot(self, robot: RobotModel) -> None:
+        self.anchor[:] = robot.frame_position(self.frame_id)
+
+    def set_force_reference(self, f) -> None:
+        self.f_ref[:] = vector(f, 3, f"contact {self.name!r} force reference")
+
+    def motion_rows(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
+        J = robot.frame_jacobian(self.frame_id)[:3]
+        b = -robot.frame_drift(self.frame_id)[:3]
+        if self.kd:
+            b = b - self.kd * (J @ robot.v)
+        if self.kp:
+            b = b - self.kp * (robot.frame_position(self.frame_id) - self.anchor)
+        return J, b
+
+    def force_jacobian(self, robot: RobotModel) -> np.ndarray:
+        """J_f (nf x nv): generalized force J_f^T F."""
+        return robot.frame_jacobian(self.frame_id)[:3]
+
+    def force_inequalities(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(C, lo, hi) on F: pyramid rows <= 0 and f_min <= n.f <= w f_max."""
+        C = np.vstack([self._G, self.normal[None, :]])
+        hi = np.zeros(self.n_faces + 1)
+        lo = np.full(self.n_faces + 1, -np.inf)
+        fmax = self.weight * self.f_max
+        lo[-1] = min(self.f_min, fmax)
+        hi[-1] = fmax
+        return C, lo, hi
+
+    def __repr__(self) -> str:
+        return f"PointContact({self.frame!r}, mu={self.mu})"
+
+
+class Contact6D:
+    """A flat rectangular contact (a humanoid sole) with 4 corner forces.
+
+    Corners at (+lxp | -lxn, +lyp | -lyn) in the contact frame (z = normal). The motion rows keep the
+    whole frame (6D) still; each corner force lies in its own friction pyramid.
+    """
+
+    kind = "6d"
+
+    def __init__(self, frame: str, robot: RobotModel, *, name: str | None = None, mu: float = 0.3,
+                 lxp: float = 0.1, lxn: float = 0.11, lyp: float = 0.069, lyn: float = 0.069,
+                 n_faces: int = 4, f_min: float = 0.0, f_max: float = 1e4, kp: float = 0.0, kd: float = 0.0,
+                 reg_weight: float = 1e-5):
+        self.name = name or f"contact6d:{frame}"
+        self.frame = frame
+        self.frame_id = robot.frame_id(frame)
+        self.nf = 12
+        self.mu, self.n_faces = float(mu), int(n_faces)
+        self.f_min, self.f_max = float(f_min), float(f_max)
+        self.kp, self.kd = kp, kd
+        self.reg_weight = reg_weight
+        self.weight = 1.0
+        self.corners = np.array([[lxp, lyp, 0.0], [lxp, -lyn, 0.0], [-lxn, -lyn, 0.0], [-lxn, lyp, 0.0]])
+        self.anchor = None
+        self.f_ref = np.zeros(12)
+        self.normal = np.array([0.0, 0.0, 1.0])
+
+    def set_anchor_from_robot(self, robot: RobotModel) -> None:
+        self.anchor = robot.frame_placement(self.frame_id).copy()
+
+    def motion_rows(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
+        J = robot.frame_jacobian(self.frame_id)
+        b = -robot.frame_drift(self.frame_id)
+        if self.kd:
+            b = b - self.kd * (J @ robot.v)
+        return J, b
+
+    def force_jacobian(self, robot: RobotModel) -> np.ndarray:
+        """Corner point Jacobians: J_corner = J_lin - [R c]_x J_ang (LOCAL_WORLD_ALIGNED)."""
+        J = robot.frame_jacobian(self.frame_id)
+        R = robot.frame_placement(self.frame_id).rotation
+        out = np.empty((12, J.shape[1]))
+        for i, c in enumerate(self.corners):
+            r = R @ c
+            # v_corner = v + w x r = v - [r]x w
+            out[3 * i:3 * i + 3] = J[:3] - np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]]) @ J[3:]
+        self._R = R
+        return out
+
+    def force_inequalities(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        R = getattr(self, "_R", np.eye(3))
+        n = R[:, 2]
+        G = friction_pyramid(self.mu, self.n_faces, n)
+        m = self.n_faces + 1
+        C = np.zeros((4 * m, 12))
+        lo = np.full(4 * m, -np.inf)
+        hi = np.zeros(4 * m)
+        fmax = self.weight * self.f_max / 4
+        for i in range(4):
+            C[i * m:i * m + self.n_faces, 3 * i:3 * i + 3] = G
+            C[i * m + self.n_faces, 3 * i:3 * i + 3] = n
+            lo[i * m + self.n_faces] = min(self.f_min / 4, fmax)
+            hi[i * m + self.n_faces] = fmax
+        return C, lo, hi
+
+    def wrench(self, F: np.ndarray, robot: RobotModel) -> np.ndarray:
+        """Net [force; torque] at the frame origin (world axes) from the 4 corner forces."""
+        R = robot.frame_placement(self.frame_id).rotation
+        f = F.reshape(4, 3)
+        tau = sum(np.cross(R @ c, fi) for c, fi in zip(self.corners, f))
+        return np.concatenate([f.sum(0), tau])
+
+    def __repr__(self) -> str:
+        return f"Contact6D({self.frame!r}, mu={self.mu})"
