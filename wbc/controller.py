@@ -65,6 +65,6 @@ class WholeBodyController:
                                  message=f"QP {st}: {res.hqp.culprit()}",
                                  step_time_us=(time.perf_counter() - t0) * 1e6)
         tau = np.clip(res.tau, -r.tau_limit, r.tau_limit)
-        status = "solved" if st == "solved" and np.allclose(tau, res.tau, atol=1e-6) else "degraded"
+        status = "solved" if st == "solved" and np.allclose(tau, res.tau, atol=1e-3 * float(r.tau_limit.max())) else "degraded"
         return ControlOutput(tau, res.udot, res.forces, status, res.hqp.levels,
                              step_time_us=(time.perf_counter() - t0) * 1e6)

@@ -54,7 +54,8 @@ class LocomotionController:
                  duty: float | None = None, swing_height: float | None = None, mode: str = "priority",
                  dt: float = 1e-3, ramp: float = 0.02, gains: LocomotionGains | None = None,
                  backend: str = "daqp", max_acc: tuple[float, float] = (1.0, 1.0),
-                 late_touchdown: float = 0.0, n_faces: int = 4):
+                 late_touchdown: float | None = None, n_faces: int = 4,
+                 touchdown_depth: float = 0.005):
         prof = robot.profile
         if prof is None or len(prof.feet) != 4 or not robot.floating_base:
             raise ConfigError(f"robot {robot.name!r} is not a quadruped profile with 4 feet")
@@ -76,7 +77,11 @@ class LocomotionController:
         sched = make_gait(gait)
         if period is None and sched.name != "stand":
             period = sched.period * math.sqrt(max(self.base_height, 0.1) / 0.3)
-        self.scheduler = GaitScheduler(make_gait(gait, period, duty), n_feet=4, max_extension=late_touchdown)
+        sch = make_gait(gait, period, duty)
+        if late_touchdown is None:  # keep descending up to a third of the swing time past schedule
+            late_touchdown = 0.0 if sch.duty >= 1.0 else min(0.33 * sch.swing_duration, 0.5 * sch.stance_duration)
+        self.scheduler = GaitScheduler(sch, n_feet=4, max_extension=late_touchdown)
+        self.touchdown_depth = touchdown_depth
         self.swing_height = swing_height if swing_height is not None else 0.25 * self.base_height
         Tb = robot.frame_placement(self.base_frame)
         self.hip_offsets = []
@@ -151,7 +156,8 @@ class LocomotionController:
         p, _ = raibert_target(self._hip_world(i, q), v_world, self.reference.velocity, self.reference.yaw_rate,
                               st.stance_duration, self.base_height, time_to_touchdown=time_to_td,
                               base_position_world=q[:3], max_step=0.5 * self.leg_length, out=self._target)
-        p[2] = self.robot.profile.foot_radius
+        # aim slightly below the ground so that touchdown happens (late touchdown keeps descending)
+        p[2] = self.robot.profile.foot_radius - self.touchdown_depth
         return p
 
     def compute(self, t: float, q, v, contact=None) -> ControlOutput:

@@ -4,7 +4,7 @@ Equations of motion (seed 000 §4)::
 
     M u-dot + b + g = S^T tau + J_f^T F_c
 
-Level 0 ("hard") holds the physics (seed 000 §5 "OSC as quadratic program"):
+Levels 0 and 1 ("physics", "limits", both hard) hold the physics (seed 000 §5 "OSC as quadratic program"):
 
 * full form, x = (u-dot, F_c, tau): the nv rows  [M  -J_f^T  -S^T] x = -(b + g);
 * reduced form (default), x = (u-dot, F_c): the nb unactuated rows
@@ -175,12 +175,16 @@ class InverseDynamics:
         e = np.zeros(0)
         A0 = np.vstack(eq_A) if eq_A else z
         b0 = np.concatenate(eq_b) if eq_b else e
-        hard = LevelRows(
-            "hard", A0, b0, np.ones(b0.size), np.vstack(in_C) if in_C else z.copy(),
-            np.concatenate(in_lo) if in_lo else e.copy(), np.concatenate(in_hi) if in_hi else e.copy(),
-            eq_names, in_names, hard=True,
-        )
-        out = [hard]
+        # The hard rows are split in two hard levels: the physics equalities first (consistent by
+        # construction, solved exactly in closed form), then the inequalities (friction, torque and
+        # joint limits) with slacks in the equalities' nullspace. Mixing both in one least-squares
+        # objective is badly scaled (M ~ m, J ~ 1) and made both QP back ends stall on go2.
+        physics = LevelRows("physics", A0, b0, np.ones(b0.size), z.copy(), e.copy(), e.copy(),
+                            eq_names, [], hard=True)
+        limits = LevelRows("limits", z.copy(), e.copy(), e.copy(), np.vstack(in_C) if in_C else z.copy(),
+                           np.concatenate(in_lo) if in_lo else e.copy(),
+                           np.concatenate(in_hi) if in_hi else e.copy(), [], in_names, hard=True)
+        out = [physics, limits]
         user = self.stack.levels
         reg_level = len(user) - 1 if self.force_reg_level is None else self.force_reg_level
         for k, lv in enumerate(user):

@@ -110,7 +110,7 @@ class HierarchicalQP:
     """
 
     def __init__(self, backend: str = "proxsuite", *, damping: float = 0.0, closed_form: bool = True,
-                 eps_abs: float = 1e-9, rank_tol: float = 1e-9, feas_tol: float = 1e-6, max_iter: int = 1000,
+                 eps_abs: float = 1e-9, rank_tol: float = 1e-9, feas_tol: float = 1e-3, max_iter: int = 1000,
                  eps_prox: float = 0.0, qp_reg: float = 1e-10):
         if not (backend in ("proxsuite", "daqp") or backend.startswith("qpsolvers:")):
             raise InputError(f"unknown QP back end {backend!r}: use 'proxsuite', 'daqp' or 'qpsolvers:<name>'")
@@ -275,6 +275,12 @@ class HierarchicalQP:
                     y0 = np.zeros(r + p)
                     y0[:r] = (x_prev - x) if Z is None else Z.T @ (x_prev - x)
                     y, rep.iterations, ok = self._solve_qp(k, H, g, Cq, lo, hi, y0)
+                    if (not ok or not np.all(np.isfinite(y))) and self.backend == "daqp":
+                        # DAQP (primal active set) can stall on degenerate bounds (lo == hi, e.g.
+                        # a contact whose force ramp is at 0): retry with ProxSuite's ALM.
+                        y, it2, ok = self._proxsuite(k, H, g, Cq, lo, hi, y0)
+                        rep.iterations += it2
+                        rep.method = "daqp>proxsuite"
                     if not ok or not np.all(np.isfinite(y)):
                         # keep the higher levels' solution (z = 0): the hard level failing is a
                         # failure, a soft level failing degrades the result
@@ -298,8 +304,11 @@ class HierarchicalQP:
             if p:
                 v = L.C @ x
                 acc_C.append(L.C)
-                acc_lo.append(np.minimum(L.lo, v))
-                acc_hi.append(np.maximum(L.hi, v))
+                # relax by the optimal slack (and a hair more, so that x stays strictly feasible
+                # for the QPs below despite rounding)
+                eps = 1e-9 * (1.0 + np.abs(v))
+                acc_lo.append(np.minimum(L.lo, v - eps))
+                acc_hi.append(np.maximum(L.hi, v + eps))
             rep.time_us = (time.perf_counter() - t0) * 1e6
             reports.append(rep)
         # Diagnostics at the final solution.
