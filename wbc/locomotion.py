@@ -55,7 +55,7 @@ class LocomotionController:
                  dt: float = 1e-3, ramp: float = 0.02, gains: LocomotionGains | None = None,
                  backend: str = "daqp", max_acc: tuple[float, float] = (1.0, 1.0),
                  late_touchdown: float | None = None, n_faces: int = 4,
-                 touchdown_depth: float = 0.005):
+                 touchdown_depth: float = 0.005, priority_levels: int = 2):
         prof = robot.profile
         if prof is None or len(prof.feet) != 4 or not robot.floating_base:
             raise ConfigError(f"robot {robot.name!r} is not a quadruped profile with 4 feet")
@@ -102,7 +102,15 @@ class LocomotionController:
                       for f in self.feet]
         self.posture = PostureTask(robot, kp=g.posture_kp, weight=g.posture_weight)
         self.stack = Stack()
-        self._lv_base, self._lv_swing, self._lv_post = (0, 1, 2) if mode == "priority" else (0, 0, 0)
+        if priority_levels not in (2, 3):
+            raise ConfigError(f"priority_levels must be 2 or 3, got {priority_levels}")
+        self.priority_levels = priority_levels
+        if mode == "equal":
+            self._lv_base, self._lv_swing, self._lv_post = 0, 0, 0
+        elif priority_levels == 3:
+            self._lv_base, self._lv_swing, self._lv_post = 0, 1, 2
+        else:
+            self._lv_base, self._lv_swing, self._lv_post = 0, 0, 1
         self.stack.add(self.base, self._lv_base)
         self.stack._level(self._lv_post)
         self.stack.add(self.posture, self._lv_post)
