@@ -19,11 +19,15 @@ The MuJoCo model is generated from ``robot.model`` with ``mujoco.MjSpec`` (no MJ
   condim 3, friction ``mu`` on both geoms (MuJoCo takes the max).
 * optional (for arms in contact): ``obstacles`` = boxes fixed in the world (``{"name", "size"
   (half extents), "pos", "friction"}`` dicts or ``(name, size, pos, friction)`` tuples, optional
-  ``"quat"`` wxyz), and ``ee_spheres = {frame: radius}``: a massless sphere at each frame (in the
-  body of its parent joint). Spheres collide with the floor and the obstacles only (spheres like
-  feet: contype 1 conaffinity 0; obstacles like the floor: contype 0 conaffinity 1). A sphere's
-  sliding friction is 0, so MuJoCo's max rule takes the obstacle's (or floor's) friction.
-  :meth:`MujocoPlant.frame_contact_force` reads the world-frame force on a sphere.
+  ``"quat"`` wxyz, ``"solref"``, ``"solimp"``), and ``ee_spheres = {frame: radius}``: a massless
+  sphere at each frame (in the body of its parent joint). Spheres collide with the floor and the
+  obstacles only (spheres like feet: contype 1 conaffinity 0; obstacles like the floor: contype 0
+  conaffinity 1). Obstacles have geom priority 1, so a sphere-obstacle contact takes the
+  obstacle's friction, solref and solimp. :meth:`MujocoPlant.frame_contact_force` reads the
+  world-frame force on a sphere. Sliding a sphere across a rigid (default solimp) box chatters:
+  MuJoCo's soft contact trades normal against friction residual and the sphere hops (measured:
+  a 10 N push sliding at 4 cm/s with mu 0.3 gives 0-65 N); a compliant surface layer
+  ``solimp=(0.0, 0.95, 0.002)`` (impedance rising from 0 over 2 mm of penetration) removes it.
 
 Options (see ``DEFAULT_SOLREF``/``DEFAULT_SOLIMP``):
 
@@ -247,15 +251,15 @@ class MujocoPlant:
             bodies[jid].add_geom(
                 name=f"ee_{f}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[rad, 0, 0],
                 pos=P.translation.copy(), quat=_quat_wxyz(P.rotation),
-                contype=1, conaffinity=0, condim=3, friction=[0.0, 0.005, 0.0001],
+                contype=1, conaffinity=0, condim=3, friction=[self.mu, 0.005, 0.0001],
                 solref=list(self.solref), solimp=list(self.solimp), mass=0.0,
             )
         for ob in self.obstacles:
             spec.worldbody.add_geom(
                 name=ob["name"], type=mujoco.mjtGeom.mjGEOM_BOX, size=ob["size"], pos=ob["pos"],
-                quat=ob["quat"], contype=0, conaffinity=1, condim=3,
+                quat=ob["quat"], contype=0, conaffinity=1, condim=3, priority=1,
                 friction=[ob["friction"], 0.005, 0.0001],
-                solref=list(self.solref), solimp=list(self.solimp),
+                solref=ob["solref"], solimp=ob["solimp"],
             )
         self.spec = spec
 
@@ -278,8 +282,13 @@ class MujocoPlant:
         if not (np.isfinite(fr) and fr >= 0):
             raise InputError(f"obstacle {d['name']!r}: friction must be >= 0, got {fr}")
         quat = vector(d.get("quat", (1.0, 0.0, 0.0, 0.0)), 4, f"obstacle {d['name']!r} quat")
+        solref = [float(x) for x in d.get("solref") or self.solref]
+        solimp = [float(x) for x in d.get("solimp") or self.solimp]
+        if len(solref) != 2 or not 3 <= len(solimp) <= 5:
+            raise InputError(f"obstacle {d['name']!r}: solref needs 2 numbers, solimp 3 to 5")
+        solimp = (solimp + list(DEFAULT_SOLIMP[len(solimp):]))[:5]
         return {"name": str(d["name"]), "size": size.copy(), "pos": vector(d["pos"], 3, "pos").copy(),
-                "friction": fr, "quat": quat / np.linalg.norm(quat)}
+                "friction": fr, "quat": quat / np.linalg.norm(quat), "solref": solref, "solimp": solimp}
 
     # ------------------------------------------------------------------ properties
     @property
