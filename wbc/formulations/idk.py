@@ -69,7 +69,7 @@ class IKSolver:
     ``damping``: damped least squares lambda per level (seed 000 §2.5), robust at singularities.
     """
 
-    def __init__(self, robot: RobotModel, stack: Stack, *, backend: str = "proxsuite",
+    def __init__(self, robot: RobotModel, stack: Stack, *, backend: str = "daqp",
                  damping: float = 1e-3, limits: bool = True, closed_form: bool = True):
         self.robot = robot
         self.stack = stack
@@ -92,7 +92,7 @@ class IKSolver:
         return IKResult(res.x, res)
 
 
-def solve_ik(robot: RobotModel, stack: Stack, dt: float, *, backend: str = "proxsuite",
+def solve_ik(robot: RobotModel, stack: Stack, dt: float, *, backend: str = "daqp",
              damping: float = 1e-3, limits: bool = True, solver: IKSolver | None = None) -> np.ndarray:
     """One IDK step: qdot for the updated ``robot`` (call ``robot.update(q, v)`` first).
 

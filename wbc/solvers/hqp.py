@@ -109,9 +109,9 @@ class HierarchicalQP:
     closed_form: use the SVD least-squares path for levels with no inequality in play.
     """
 
-    def __init__(self, backend: str = "proxsuite", *, damping: float = 0.0, closed_form: bool = True,
+    def __init__(self, backend: str = "daqp", *, damping: float = 0.0, closed_form: bool = True,
                  eps_abs: float = 1e-9, rank_tol: float = 1e-9, feas_tol: float = 1e-3, max_iter: int = 1000,
-                 eps_prox: float = 0.0, qp_reg: float = 1e-10):
+                 eps_prox: float | None = None, qp_reg: float = 1e-10):
         if not (backend in ("proxsuite", "daqp") or backend.startswith("qpsolvers:")):
             raise InputError(f"unknown QP back end {backend!r}: use 'proxsuite', 'daqp' or 'qpsolvers:<name>'")
         if backend.startswith("qpsolvers:"):
@@ -142,8 +142,8 @@ class HierarchicalQP:
             lo_c = np.maximum(lo, -_INF)
             hi_c = np.minimum(hi, _INF)
             sense = np.zeros(C.shape[0], dtype=np.int32)
-            y, _, flag, info = daqp.solve(H, g, C, hi_c, lo_c, sense, primal_start=y0, iter_limit=self.max_iter,
-                                          eps_prox=self.eps_prox)
+            kw = {"eps_prox": self.eps_prox} if self.eps_prox is not None else {}
+            y, _, flag, info = daqp.solve(H, g, C, hi_c, lo_c, sense, primal_start=y0, iter_limit=self.max_iter, **kw)
             return np.asarray(y), int(info.get("iterations", 0)), flag >= 1
         import qpsolvers
 
@@ -166,7 +166,9 @@ class HierarchicalQP:
             qp = proxsuite.proxqp.dense.QP(dims[0], 0, dims[1])
             qp.settings.eps_abs = self.eps_abs
             qp.settings.eps_rel = 0.0
-            qp.settings.max_iter = self.max_iter
+            qp.settings.max_iter = max(self.max_iter, 10000)
+            qp.settings.eps_dual_inf = 1e-3  # the reduced QPs are bounded (slacks, regularisation)
+            qp.settings.eps_primal_inf = 1e-6
             qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START
             qp.settings.verbose = False
             qp.init(H, g, None, None, C, lo_c, hi_c)
@@ -198,10 +200,14 @@ class HierarchicalQP:
         for k, L in enumerate(levels):
             t0 = time.perf_counter()
             rep = LevelReport(L.name, n_eq=L.A.shape[0], n_in=L.C.shape[0])
-            for arr, nm in ((L.A, "A"), (L.b, "b"), (L.C, "C")):
+            for arr, nm in ((L.A, "A"), (L.b, "b"), (L.C, "C"), (L.w, "w")):
                 if not np.all(np.isfinite(arr)):
                     raise InputError(f"level {L.name!r}: NaN or inf in the rows ({nm}) of "
                                      f"{[s for s, _ in (L.eq_names if nm != 'C' else L.in_names)]}")
+            if np.any(np.isnan(L.lo)) or np.any(np.isnan(L.hi)):
+                raise InputError(f"level {L.name!r}: NaN in the inequality bounds of {[s for s, _ in L.in_names]}")
+            if np.any(L.w < 0):
+                raise InputError(f"level {L.name!r}: negative row weights in {[s for s, _ in L.eq_names]}")
             r = n if Z is None else Z.shape[1]
             sw = np.sqrt(L.w)
             Aw = L.A * sw[:, None]
@@ -251,6 +257,10 @@ class HierarchicalQP:
                 if z is None:
                     rep.method = self.backend
                     reg = lam2 + (min(self.qp_reg, 1e-10) if L.hard else self.qp_reg)
+                    if self.backend == "proxsuite":
+                        # ProxSuite's ALM stalls (or reports dual infeasibility) on the nearly
+                        # singular reduced Hessians of levels with fewer rows than free variables
+                        reg = max(reg, 1e-8)
                     H = np.zeros((r + p, r + p))
                     H[:r, :r] = AZ.T @ AZ
                     H[np.arange(r), np.arange(r)] += reg
@@ -275,12 +285,20 @@ class HierarchicalQP:
                     y0 = np.zeros(r + p)
                     y0[:r] = (x_prev - x) if Z is None else Z.T @ (x_prev - x)
                     y, rep.iterations, ok = self._solve_qp(k, H, g, Cq, lo, hi, y0)
-                    if (not ok or not np.all(np.isfinite(y))) and self.backend == "daqp":
-                        # DAQP (primal active set) can stall on degenerate bounds (lo == hi, e.g.
-                        # a contact whose force ramp is at 0): retry with ProxSuite's ALM.
-                        y, it2, ok = self._proxsuite(k, H, g, Cq, lo, hi, y0)
+                    if (not ok or not np.all(np.isfinite(y))) and self.backend in ("daqp", "proxsuite"):
+                        # Each back end has failure modes the other does not: DAQP (primal active
+                        # set) can stall on degenerate bounds (lo == hi, a contact whose force ramp
+                        # is at 0); ProxSuite's ALM stalls or reports dual infeasibility on nearly
+                        # singular reduced Hessians. Retry once with the other; the report says so.
+                        other = "proxsuite" if self.backend == "daqp" else "daqp"
+                        saved = self.backend
+                        self.backend = other
+                        try:
+                            y, it2, ok = self._solve_qp(k, H, g, Cq, lo, hi, y0)
+                        finally:
+                            self.backend = saved
                         rep.iterations += it2
-                        rep.method = "daqp>proxsuite"
+                        rep.method = f"{saved}>{other}"
                     if not ok or not np.all(np.isfinite(y)):
                         # keep the higher levels' solution (z = 0): the hard level failing is a
                         # failure, a soft level failing degrades the result
@@ -321,7 +339,7 @@ class HierarchicalQP:
                 Cx = L.C @ x
                 viol = np.maximum(L.lo - Cx, 0.0) + np.maximum(Cx - L.hi, 0.0)
                 rep.violation = float(viol.max())
-                rep.active = int(np.sum((np.abs(Cx - L.lo) < 1e-7) | (np.abs(Cx - L.hi) < 1e-7)))
+                rep.active = int(np.sum((np.abs(Cx - L.lo) < 1e-6) | (np.abs(Cx - L.hi) < 1e-6)))
             if rep.violation > 0 or rep.residual > 0:
                 worst_eq = _group_worst(e, L.eq_names)
                 worst_in = _group_worst(viol, L.in_names)

@@ -17,19 +17,19 @@ from ..model.robot import RobotModel
 from .base import Task
 
 
-def _as_se3(target) -> pin.SE3:
+def _as_se3(target, who: str = "pose target") -> pin.SE3:
     if isinstance(target, pin.SE3):
         T = target
     else:
         a = np.asarray(target, dtype=float)
         if a.shape != (4, 4):
-            raise InputError(f"pose target must be a pinocchio.SE3 or a 4x4 matrix, got shape {a.shape}")
+            raise InputError(f"{who} must be a pinocchio.SE3 or a 4x4 matrix, got shape {a.shape}")
         T = pin.SE3(a[:3, :3], a[:3, 3])
     if not (np.all(np.isfinite(T.rotation)) and np.all(np.isfinite(T.translation))):
-        raise InputError("pose target contains NaN or inf")
+        raise InputError(f"{who} contains NaN or inf")
     R = T.rotation
     if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
-        raise InputError("pose target rotation is not a rotation matrix")
+        raise InputError(f"{who}: rotation is not a rotation matrix")
     return T
 
 
@@ -53,7 +53,7 @@ class FramePoseTask(Task):
         self.target = d.oMf[self.frame_id].copy()
 
     def set_target(self, target, velocity=None, acceleration=None) -> None:
-        self.target = _as_se3(target).copy()
+        self.target = _as_se3(target, f"task {self.name!r} target").copy()
         self.set_reference_derivatives(velocity, acceleration)
 
     def set_target_from_robot(self, robot: RobotModel) -> None:
