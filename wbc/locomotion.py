@@ -76,13 +76,16 @@ class LocomotionController:
         # gait timing scaled to the robot size (equal Froude number to a 0.43 m leg at the preset period)
         sched = make_gait(gait)
         if period is None and sched.name != "stand":
-            period = sched.period * math.sqrt(max(self.base_height, 0.1) / 0.3)
+            # capped at 1.1x the preset: on heavy, torque-limited robots (anymal_c) a longer two-leg
+            # stance saturated the knees and the robot fell; the preset period trots there
+            period = sched.period * min(math.sqrt(max(self.base_height, 0.1) / 0.3), 1.1)
         sch = make_gait(gait, period, duty)
         if late_touchdown is None:  # keep descending up to a third of the swing time past schedule
             late_touchdown = 0.0 if sch.duty >= 1.0 else min(0.33 * sch.swing_duration, 0.5 * sch.stance_duration)
         self.scheduler = GaitScheduler(sch, n_feet=4, max_extension=late_touchdown)
         self.touchdown_depth = touchdown_depth
-        self.swing_height = swing_height if swing_height is not None else 0.25 * self.base_height
+        # a quarter of the base height, at most 8 cm (higher swings of heavy legs saturate the stance legs)
+        self.swing_height = swing_height if swing_height is not None else min(0.25 * self.base_height, 0.08)
         Tb = robot.frame_placement(self.base_frame)
         self.hip_offsets = []
         for f in self.feet:
