@@ -143,6 +143,7 @@ class HierarchicalQP:
             hi_c = np.minimum(hi, _INF)
             sense = np.zeros(C.shape[0], dtype=np.int32)
             kw = {"eps_prox": self.eps_prox} if self.eps_prox is not None else {}
+            kw["primal_tol"] = self.eps_abs
             y, _, flag, info = daqp.solve(H, g, C, hi_c, lo_c, sense, primal_start=y0, iter_limit=self.max_iter, **kw)
             return np.asarray(y), int(info.get("iterations", 0)), flag >= 1
         import qpsolvers
