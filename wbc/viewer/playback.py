@@ -9,9 +9,15 @@ JavaScript, into ONE html file that renders offline (``file://``).
 starts meshcat's zmq/websocket server on localhost and prints its URL.
 
 Conventions: ``q`` follows pinocchio (free-flyer ``q[:7] = xyz + quaternion
-xyzw``). The camera orbit target is the node ``/Cameras/default``; moving that
-node (and animating it) moves the whole camera rig, which is how the camera
-follows the robot base.
+xyzw``).
+
+Camera following: meshcat 0.3.2's orbit controls always aim at the WORLD
+origin (moving ``/Cameras/default`` translates the camera but it keeps looking
+at (0, 0, 0)). So instead of moving the camera we move the scene: everything
+we draw lives under ``/meshcat`` (robot, floor grid, world axes) and that node
+is animated by ``-p(t)``, where ``p(t)`` is the followed point (base xy at its
+initial height). Visually this is a camera that tracks the base with a fixed
+orientation, and the user can still orbit/zoom around the robot.
 """
 
 from __future__ import annotations
@@ -31,10 +37,12 @@ __all__ = ["write_playback", "LiveViewer", "ROBOT_NODE"]
 
 #: meshcat node under which the robot geometry is loaded (``/meshcat/<ROBOT_NODE>``)
 ROBOT_NODE = "robot"
-_CAMERA_NODE = "/Cameras/default"
 _CAMERA_OBJECT = "/Cameras/default/rotated/<object>"
 _DEFAULT_GRID = "/Grid"
+_DEFAULT_AXES = "/Axes"
 _FLOOR_NODE = "floor_grid"
+_WORLD_AXES_NODE = "world_axes"
+_BLOB_PREFIX = "__wbc_blob__:"
 
 
 # --------------------------------------------------------------------------- #
@@ -53,6 +61,23 @@ class _RecordingWindow:
         from meshcat.servers.tree import SceneTree
 
         self.tree = SceneTree()
+        # binary mesh files, stored once per content (solo12: 4 identical feet...)
+        self.blobs: dict[str, bytes] = {}
+
+    def _dedup_meshes(self, data):
+        import hashlib
+
+        import umsgpack
+
+        obj = data.get("object")
+        if not isinstance(obj, dict):
+            return
+        for g in obj.get("geometries", []):
+            blob = g.get("data")
+            if isinstance(blob, umsgpack.Ext) and g.get("type", "").startswith("_meshfile"):
+                key = hashlib.sha1(blob.data).hexdigest()[:20]
+                self.blobs.setdefault(key, bytes(blob.data))
+                g["data"] = _BLOB_PREFIX + key
 
     # same bookkeeping as meshcat.servers.zmqserver.ZMQWebSocketBridge.handle_zmq
     def send(self, command):
@@ -61,6 +86,8 @@ class _RecordingWindow:
 
         data = command.lower()
         cmd = data["type"]
+        if cmd == "set_object":
+            self._dedup_meshes(data)
         path = [p for p in data.get("path", "").split("/") if p]
         packed = umsgpack.packb(data)
         if cmd == "set_animation":
@@ -103,7 +130,7 @@ class _RecordingWindow:
         return out
 
     def get_scene(self, title="wbc playback"):
-        return _static_html(self.commands(), title=title)
+        return _static_html(self.commands(), self.blobs, title=title)
 
     def request_web_url(self):
         return self.web_url
@@ -121,8 +148,13 @@ def _viewer_js() -> str:
     return text.replace("</script", "<\\/script")
 
 
-def _static_html(commands, title) -> str:
-    cmds = ",\n".join('"%s"' % base64.b64encode(c).decode("ascii") for c in commands)
+def _b64(b: bytes) -> str:
+    return base64.b64encode(b).decode("ascii")
+
+
+def _static_html(commands, blobs, title) -> str:
+    cmds = ",\n".join('"%s"' % _b64(c) for c in commands)
+    blob_js = ",\n".join('"%s": "%s"' % (k, _b64(v)) for k, v in blobs.items())
     # Commands are decoded and applied synchronously, in order (meshcat's own
     # static_html uses one async fetch() of a data: URL per command).
     return f"""<!DOCTYPE html>
@@ -146,6 +178,9 @@ def _static_html(commands, title) -> str:
 <script>
 var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
 (function () {{
+  var blobs = {{
+{blob_js}
+  }};
   var cmds = [
 {cmds}
   ];
@@ -154,6 +189,21 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
     for (var i = 0; i < b.length; i++) u[i] = b.charCodeAt(i);
     return u;
   }}
+  // mesh files are stored once (see blobs) and referenced by set_object
+  var decoded = {{}}, PREFIX = "{_BLOB_PREFIX}";
+  var handle = viewer.handle_command.bind(viewer);
+  viewer.handle_command = function (cmd) {{
+    if (cmd.type === "set_object" && cmd.object && cmd.object.geometries) {{
+      cmd.object.geometries.forEach(function (g) {{
+        if (typeof g.data === "string" && g.data.indexOf(PREFIX) === 0) {{
+          var k = g.data.slice(PREFIX.length);
+          if (!(k in decoded)) decoded[k] = b64(blobs[k]);
+          g.data = decoded[k];
+        }}
+      }});
+    }}
+    return handle(cmd);
+  }};
   for (var i = 0; i < cmds.length; i++) {{
     try {{ viewer.handle_command_bytearray(b64(cmds[i])); }}
     catch (e) {{ console.error("wbc playback: command " + i + " failed", e); }}
@@ -232,14 +282,14 @@ def _robot_extent(model, data, q):
 
 def _default_camera_offset(extent):
     """World-frame offset camera-from-target: front-right, above, looking at it."""
-    d = float(np.clip(3.0 * extent, 1.0, 6.0))
+    d = float(np.clip(2.2 * extent, 0.8, 6.0))
     return np.array([0.75, -0.95, 0.55]) * d
 
 
 def _set_camera_offset(vis, offset_world):
-    """Camera position relative to its orbit target (the ``/Cameras/default``
-    origin). The camera lives in meshcat's Y-up ``rotated`` frame: world
-    (x, y, z) -> rotated (x, z, -y)."""
+    """Camera position relative to its orbit target (the world origin, where
+    the followed point is shifted to). The camera lives in meshcat's Y-up
+    ``rotated`` frame: world (x, y, z) -> rotated (x, z, -y)."""
     x, y, z = (float(v) for v in offset_world)
     vis[_CAMERA_OBJECT].set_property("position", [x, z, -y])
 
@@ -323,6 +373,7 @@ def write_playback(
     viewer bundle, the meshes and the animation are inlined.
     """
     import meshcat
+    import meshcat.geometry as mg
     from meshcat.animation import Animation
 
     qs = _check_qs(model, qs)
@@ -373,6 +424,8 @@ def write_playback(
             bases.append(data.oMi[1].translation[None, :].copy())
     bases = np.concatenate(bases, axis=0)
     vis[_DEFAULT_GRID].set_property("visible", False)
+    vis[_DEFAULT_AXES].set_property("visible", False)
+    vis[_WORLD_AXES_NODE].set_object(mg.triad(0.3))
     vis[_FLOOR_NODE].set_object(
         _floor_grid(
             bases[:, 0].min() - pad,
@@ -392,7 +445,7 @@ def write_playback(
         else np.asarray(camera_offset, dtype=float)
     )
     _set_camera_offset(vis, offset)
-    vis[_CAMERA_NODE].set_transform(_translation(targets[0]))
+    vis.set_transform(_translation(-targets[0]))  # node /meshcat: the scene
 
     anim = Animation(default_framerate=fps)
     for k, i in enumerate(idx):
@@ -400,7 +453,7 @@ def write_playback(
             for name, T in _geometry_transforms(viz, qs[i]).items():
                 frame[name].set_transform(np.round(T, 5))
             if fid is not None:
-                frame[_CAMERA_NODE].set_transform(_translation(np.round(targets[k], 5)))
+                frame.set_transform(_translation(-np.round(targets[k], 5)))
     vis.set_animation(anim, play=play, repetitions=repetitions)
 
     path.write_text(window.get_scene(title=title), encoding="utf-8")
@@ -438,6 +491,14 @@ class LiveViewer:
             self.vis = meshcat.Visualizer(zmq_url=zmq_url)
         self.model = model
         self.viz = _load_robot(self.vis, model, visual_model)
+        import meshcat.geometry as mg
+
+        # meshcat's own grid/axes are fixed in the world frame while our scene
+        # shifts (see module doc): replace them by ones that live in /meshcat
+        self.vis[_DEFAULT_GRID].set_property("visible", False)
+        self.vis[_DEFAULT_AXES].set_property("visible", False)
+        self.vis[_FLOOR_NODE].set_object(_floor_grid(-15.0, 15.0, -15.0, 15.0, 0.5))
+        self.vis[_WORLD_AXES_NODE].set_object(mg.triad(0.3))
         self._fid = _resolve_follow(model, follow_frame)
         self._data = model.createData()
         self._target_z = None
@@ -469,7 +530,7 @@ class LiveViewer:
                 )
                 _set_camera_offset(self.vis, offset)
             p[2] = self._target_z
-            self.vis[_CAMERA_NODE].set_transform(_translation(p))
+            self.vis.set_transform(_translation(-p))  # shift the scene, see module doc
 
     def play(self, qs, dt, *, speed=1.0):
         """Replay a trajectory in (scaled) real time."""
