@@ -8,14 +8,18 @@ Per tick (``compute(t, q, v, contact)``):
 3. stance feet are point contacts whose maximum normal force follows the scheduler's smooth contact
    weight (ramped to zero before lift-off, up from zero after touchdown); swing feet are position
    tasks tracking a swing trajectory whose touchdown point is re-planned from the Raibert heuristic;
-4. the inverse-dynamics QP (strict priorities by default: base pose, then swing feet, then
-   posture and force regularisation; ``mode="equal"`` puts them on one weighted level) gives tau.
+4. the inverse-dynamics QP gives tau. ``mode="priority"`` (default) is a strict hierarchy of two
+   levels: level 0 base pose + swing feet (weighted), level 1 posture + force regularisation
+   (``priority_levels=3`` splits level 0 into base pose, then swing feet: there the base level
+   used the swing legs' inertia to correct the base, a swing foot did not lift and go2 fell in
+   roll after ~2.6 s at 0.5 m/s); ``mode="equal"`` puts all tasks on one weighted level (base
+   weight 10 by default).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
@@ -43,7 +47,9 @@ class LocomotionGains:
     posture_kp: float = 20.0
     posture_weight: float = 1e-2
     swing_weight: float = 1.0
-    base_weight: float = 1.0
+    #: None: 1 in mode="priority" (base and swing feet share level 0), 10 in mode="equal" (one level
+    #: with the posture: with 1 the swing and posture rows pulled the base, solo12 sank and fell)
+    base_weight: float | None = None
     force_reg: float = 1e-4
 
 
@@ -65,7 +71,7 @@ class LocomotionController:
         self.dt = dt
         self.ramp = ramp
         self.mode = mode
-        self.g = gains or LocomotionGains()
+        self.g = replace(gains) if gains is not None else LocomotionGains()  # a copy: defaults resolved below
         self.feet = list(prof.feet)
         q_stand = robot.standing_configuration()
         robot.update(q_stand, np.zeros(robot.nv))
@@ -97,6 +103,8 @@ class LocomotionController:
         self.contacts = [PointContact(f, robot, mu=mu, n_faces=n_faces, f_max=fmax,
                                       reg_weight=self.g.force_reg) for f in self.feet]
         g = self.g
+        if g.base_weight is None:
+            g.base_weight = 1.0 if mode == "priority" else 10.0
         self.base = FramePoseTask(self.base_frame, robot, name="base",
                                   kp=[g.base_kp, g.base_kp, g.base_kp_z, g.ori_kp, g.ori_kp, g.ori_kp],
                                   weight=g.base_weight)
