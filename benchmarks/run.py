@@ -152,8 +152,8 @@ def main(argv=None):
               "samples pooled over rounds. Times in us per control step (wbc: robot.update + solve).\n")
     md.append("Problem definitions: benchmarks/peers/README.md; wbc side: benchmarks/wbc_problems.py "
               "(equal = one weighted level like TSID; priority = [CoM, swing] > [orientation] > "
-              "[posture + force reg]). wbc contacts use mu_wbc = mu / cos(pi/4) so that wbc's inscribed "
-              "4-face pyramid equals TSID's circumscribed one.\n")
+              "[posture + force reg]). wbc contacts use mu_wbc = mu / cos(pi/4), meant to make wbc's inscribed "
+              "4-face pyramid equal TSID's circumscribed one (it does not quite: see the friction note at the end).\n")
     out_lines = []
     for prob in problems:
         rows = [(lab, samples[(p, lab)]) for (p, lab) in samples if p == prob]
@@ -199,12 +199,12 @@ def main(argv=None):
         ag = ["## Agreement TSID vs wbc, solo12_balance, equal mode (daqp), step 0\n",
               f"* max |udot diff| = {du:.3g}, max |F diff| = {dF:.3g} N, max |tau diff| = {dtau:.3g} Nm",
               f"* FL_FOOT force: TSID {np.round(fl_t, 4).tolist()}, wbc {np.round(fl_w, 4).tolist()}",
-              "* wbc contacts built with mu_wbc = mu / cos(pi/4) (inscribed -> TSID's circumscribed pyramid).\n"]
+              "* wbc contacts built with mu_wbc = mu / cos(pi/4) (intended to match TSID's pyramid; friction is inactive at this state, max |f_t|/f_n 0.14 < 0.7).\n"]
         print("\n".join(ag))
         md += ag
 
     if a.scaling:
-        sc = ["## Scaling: solo12_balance, number of user levels (daqp, median / p90 us)\n",
+        sc = ["## Scaling: solo12_balance, number of user levels (median / p90 us per step)\n",
               "| user levels | daqp median | daqp p90 | proxsuite median | proxsuite p90 |",
               "| ---: | ---: | ---: | ---: | ---: |"]
         for n in range(1, 6):

@@ -20,8 +20,11 @@ contact motion rows; ``limits``: friction, normal-force and torque bounds).
 
 Friction: wbc's 4-face pyramid is *inscribed* in the cone (faces at
 mu cos(pi/4)); TSID's is the circumscribing |f_x|, |f_y| <= mu f_z.  The
-contacts are built with ``mu_wbc = mu / cos(pi/4)`` so that both pyramids are
-the same set.
+contacts are built with ``mu_wbc = mu / cos(pi/4)``, meant to make both pyramids
+the same set.  Caveat found here: wbc's ``friction_pyramid(mu, 4, n)`` puts the face
+normals on the diagonals (``|f_x| + |f_y| <= mu_wbc cos(pi/4) f_n``), so the result is
+TSID's box rotated by 45 deg; the checks below use TSID's box and flag the
+difference when friction saturates (talos_balance, priority mode).
 
 Differences that remain (documented, not hidden):
 
