@@ -37,8 +37,7 @@ def friction_pyramid(mu: float, n_faces: int, normal: np.ndarray) -> np.ndarray:
     t1 /= np.linalg.norm(t1)
     t2 = np.cross(n, t1)
     a = 2 * np.pi * np.arange(n_faces) / n_faces
-    if n_faces == 4:
-        a = a + np.pi / 4  # faces aligned with +-t1, +-t2 (the usual 4-sided pyramid |f_x|,|f_y| <= mu' f_z)
+    # a_0 = 0: with 4 faces the normals are +-t1, +-t2, i.e. |f_t1|, |f_t2| <= mu cos(pi/4) f_n
     mu_in = mu * np.cos(np.pi / n_faces)
     return np.cos(a)[:, None] * t1 + np.sin(a)[:, None] * t2 - mu_in * n[None, :]
 
