@@ -29,6 +29,13 @@ The MuJoCo model is generated from ``robot.model`` with ``mujoco.MjSpec`` (no MJ
   a 10 N push sliding at 4 cm/s with mu 0.3 gives 0-65 N); a compliant surface layer
   ``solimp=(0.0, 0.95, 0.002)`` (impedance rising from 0 over 2 mm of penetration) removes it.
 
+* optional (for multirotors and aerial manipulators): ``thrusters`` = a
+  :class:`wbc.formulations.actuated.Thrusters` (rotor joints, hub positions, axes, spin, b, d, w_max).
+  Each rotor is a site (z along its axis) in the body of its joint with a site actuator of gear
+  ``[0, 0, b, 0, 0, -spin d]``: ``step(tau, thrust=w2)`` sets the control to w^2, giving thrust
+  ``b w^2`` along the axis at the hub and drag torque ``-spin d w^2`` about it (MuJoCo's own actuator
+  transmission, not xfrc_applied, so the wrench is integrated like any other actuator force).
+
 Options (see ``DEFAULT_SOLREF``/``DEFAULT_SOLIMP``):
 
 * ``timestep = dt`` (1 ms default), gravity from ``model.gravity``.
@@ -113,6 +120,7 @@ class MujocoPlant:
         cone: str = "elliptic",
         obstacles: list | None = None,
         ee_spheres: dict[str, float] | None = None,
+        thrusters=None,
     ):
         if not (np.isfinite(dt) and dt > 0):
             raise InputError(f"dt must be a positive number, got {dt}")
@@ -143,6 +151,12 @@ class MujocoPlant:
                 raise InputError(f"ee_spheres[{f!r}]: radius must be positive, got {rad}")
             self.ee_spheres[f] = float(rad)
 
+        self.thrusters = thrusters
+        self.thrust_clips = 0
+        if thrusters is not None:
+            for attr in ("joints", "positions", "axes", "spin", "b", "d", "w_max"):
+                if not hasattr(thrusters, attr):
+                    raise InputError(f"thrusters must be a wbc.formulations.actuated.Thrusters (missing {attr!r})")
         self._build()
         self._model = self.spec.compile()
         self._data = mujoco.MjData(self._model)
@@ -261,7 +275,40 @@ class MujocoPlant:
                 friction=[ob["friction"], 0.005, 0.0001],
                 solref=ob["solref"], solimp=ob["solimp"],
             )
+        if self.thrusters is not None:
+            self._add_thrusters(spec, bodies)
         self.spec = spec
+
+    def _add_thrusters(self, spec, bodies) -> None:
+        """Optional rotors: one site per rotor (z along the rotor axis) in the body of its joint and one
+        site actuator with ``gear = [0, 0, b, 0, 0, -spin d]``: control = w^2 (rad^2/s^2) in
+        ``[0, w_max^2]``, force ``b w^2`` along the axis at the hub and drag torque ``-spin d w^2``
+        about it (the convention of :mod:`wbc.formulations.actuated`). Rotor inertia and gyroscopic
+        effects are neglected (as in seed 000 §6's virtual-input model)."""
+        th = self.thrusters
+        for i in range(len(th.positions)):
+            j = int(th.joints[i])
+            if j not in bodies or j == 0:
+                raise ModelError(f"MujocoPlant: thruster {i} is on joint {j}, which has no body")
+            a = np.asarray(th.axes[i], dtype=float)
+            a = a / np.linalg.norm(a)
+            # rotation taking z to a
+            z = np.array([0.0, 0.0, 1.0])
+            c = float(z @ a)
+            if c > 1 - 1e-12:
+                R = np.eye(3)
+            elif c < -1 + 1e-12:
+                R = np.diag([1.0, -1.0, -1.0])
+            else:
+                R = pin.exp3(np.cross(z, a) / np.linalg.norm(np.cross(z, a)) * np.arccos(c))
+            bodies[j].add_site(name=f"rotor_{i}", pos=np.asarray(th.positions[i], float).copy(),
+                               quat=_quat_wxyz(R))
+            act = spec.add_actuator(name=f"thrust_{i}", target=f"rotor_{i}", trntype=mujoco.mjtTrn.mjTRN_SITE)
+            act.gear = [0, 0, float(th.b), 0, 0, -float(th.spin[i]) * float(th.d)]
+            act.gainprm = [1] + [0] * 9
+            act.biasprm = [0] * 10
+            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            act.ctrlrange = [0.0, float(th.w_max) ** 2]
 
     def _obstacle(self, o) -> dict:
         if isinstance(o, dict):
@@ -365,16 +412,32 @@ class MujocoPlant:
         d.qvel[:] = qvel
         d.ctrl[:] = 0.0
         self.torque_clips = 0
+        self.thrust_clips = 0
         self.last_clipped[:] = False
         mujoco.mj_forward(self._model, d)
 
-    def step(self, tau, n: int = 1) -> None:
+    def step(self, tau, n: int = 1, thrust=None) -> None:
         """Apply joint torques ``tau`` (na) for ``n`` steps of ``dt``.
+
+        With ``thrusters``: ``thrust`` = rotor squared speeds w^2 (one per rotor, required), clipped
+        to ``[0, w_max^2]`` and counted in ``thrust_clips``.
 
         Raises :class:`InputError` for a wrong size or a NaN/inf entry. The motor hook (if any)
         runs first; then torques beyond ``tau_limit`` are clipped and counted in ``torque_clips``.
         """
         tau = vector(tau, self.robot.na, "tau")
+        w2 = None
+        if self.thrusters is not None:
+            if thrust is None:
+                raise InputError("this plant has thrusters: pass thrust = rotor w^2 (one per rotor)")
+            w2 = vector(thrust, len(self.thrusters.positions), "thrust")
+            hi = float(self.thrusters.w_max) ** 2
+            bad = (w2 < 0) | (w2 > hi * (1 + 1e-9))
+            if bad.any():
+                self.thrust_clips += int(bad.sum())
+                w2 = np.clip(w2, 0.0, hi)
+        elif thrust is not None:
+            raise InputError("thrust given, but the plant was built without thrusters")
         d, m = self._data, self._model
         nb = self.robot.nb
         for _ in range(int(n)):
@@ -390,7 +453,11 @@ class MujocoPlant:
             if clipped.any():
                 self.torque_clips += int(clipped.sum())
                 t = np.clip(t, -self.tau_limit, self.tau_limit)
-            d.ctrl[:] = t
+            if w2 is None:
+                d.ctrl[:] = t
+            else:
+                d.ctrl[:t.size] = t
+                d.ctrl[t.size:] = w2
             mujoco.mj_step(m, d)
             if not np.all(np.isfinite(d.qacc)):
                 raise ModelError(f"MuJoCo simulation diverged at t = {d.time:.4f} s")
