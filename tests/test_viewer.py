@@ -90,10 +90,18 @@ def _screenshot(html: Path, png: Path, workdir: Path) -> np.ndarray:
         f"--screenshot={png}",
         html.resolve().as_uri(),
     ]
-    try:
-        res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    except subprocess.TimeoutExpired as e:  # pragma: no cover - environment problem
-        pytest.fail(f"chromium timed out after {e.timeout}s: {' '.join(cmd)}")
+    # Headless Chromium's virtual clock occasionally stalls (seen once in a loaded CI run): give
+    # each attempt 90 s and retry with a fresh profile; fail only if every attempt hangs.
+    res = None
+    for attempt in range(3):
+        cmd[10] = f"--user-data-dir={profile}-{attempt}"
+        try:
+            res = subprocess.run(cmd, capture_output=True, text=True, timeout=90)
+            break
+        except subprocess.TimeoutExpired:  # pragma: no cover - environment problem
+            continue
+    if res is None:
+        pytest.fail(f"chromium timed out 3 times (90 s each): {' '.join(cmd)}")
     if res.returncode != 0 or not png.exists():
         tail = "\n".join((res.stderr or "").splitlines()[-20:])
         pytest.fail(f"chromium failed (rc={res.returncode}):\n{tail}")
