@@ -14,6 +14,13 @@ Per tick (``compute(t, q, v, contact)``):
    used the swing legs' inertia to correct the base, a swing foot did not lift and go2 fell in
    roll after ~2.6 s at 0.5 m/s); ``mode="equal"`` puts all tasks on one weighted level (base
    weight 10 by default).
+
+Standing manoeuvres (gait ``stand``): :meth:`LocomotionController.shift_base` moves the base (and
+with it the CoM) along a minimum-jerk ramp, :meth:`com_shift_for_support` gives the shift that puts
+the CoM over the support triangle of the other three feet, :meth:`lift_foot` ramps one foot's
+contact force to zero and lifts it (a swing task holds it ``height`` up), :meth:`place_foot` puts it
+back and ramps its force up again. :meth:`set_base_offset` adds a per-tick base pose offset with
+its velocity / acceleration feed-forward (position sway, roll / pitch attitude).
 """
 
 from __future__ import annotations
@@ -29,7 +36,7 @@ from .errors import ConfigError
 from .formulations.inverse_dynamics import InverseDynamics
 from .gaits.command import BaseReference, VelocityCommand
 from .gaits.footstep import raibert_target
-from .gaits.scheduler import GaitScheduler, make_gait
+from .gaits.scheduler import GaitScheduler, make_gait, smoothstep5
 from .gaits.swing import SwingTrajectory
 from .model.robot import RobotModel
 from .stack import Stack
@@ -51,6 +58,44 @@ class LocomotionGains:
     #: with the posture: with 1 the swing and posture rows pulled the base, solo12 sank and fell)
     base_weight: float | None = None
     force_reg: float = 1e-4
+
+
+class _MinJerk:
+    """Minimum-jerk segment from p0 (at t0) to p1 (at t0 + T): (p, v, a), held at p1 after."""
+
+    def __init__(self, p0, p1, t0: float, T: float):
+        self.p0 = np.array(p0, dtype=float)
+        self.d = np.asarray(p1, dtype=float) - self.p0
+        self.t0, self.T = float(t0), max(float(T), 1e-6)
+
+    @property
+    def end(self) -> np.ndarray:
+        return self.p0 + self.d
+
+    def done(self, t: float) -> bool:
+        return t >= self.t0 + self.T
+
+    def evaluate(self, t: float):
+        u = min(max((t - self.t0) / self.T, 0.0), 1.0)
+        s = u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+        ds = 30.0 * u * u * (1.0 - u) ** 2 / self.T
+        dds = (60.0 * u - 180.0 * u * u + 120.0 * u ** 3) / self.T ** 2
+        return self.p0 + s * self.d, ds * self.d, dds * self.d
+
+
+@dataclass
+class _FootOverride:
+    """A foot taken out of the scheduler's hands (lift_foot / place_foot)."""
+
+    phase: str            # "unload" | "lift" | "place" | "load"
+    t0: float
+    ramp: float
+    height: float = 0.05
+    rise: float = 0.5
+    ground: np.ndarray | None = None     # where the foot stood (touchdown point for place_foot)
+    seg: _MinJerk | None = None
+    place_time: float = 0.5
+    f0: float | None = None              # normal force when the unload ramp started
 
 
 class LocomotionController:
@@ -136,6 +181,14 @@ class LocomotionController:
         self.contact_switches = 0
         self._yaw0 = 0.0
         self._target = np.zeros(3)
+        # standing manoeuvres: per-foot overrides, base shift ramp, per-tick base pose offset
+        self.overrides: list[_FootOverride | None] = [None] * 4
+        self._last_forces: dict = {}
+        self._shift = _MinJerk(np.zeros(3), np.zeros(3), 0.0, 1e-6)
+        self._off_p, self._off_v, self._off_a = np.zeros(3), np.zeros(3), np.zeros(3)
+        self._rp = np.zeros(2)       # roll, pitch of the base target
+        self._rp_d = np.zeros(2)
+        self._rp_dd = np.zeros(2)
 
     @staticmethod
     def _leg_length(robot: RobotModel, q) -> float:
@@ -158,6 +211,174 @@ class LocomotionController:
 
     def set_gait(self, name: str, t: float) -> None:
         self.scheduler.set_gait(name, t)
+
+    # ------------------------------------------------------------------ standing manoeuvres
+    def foot_index(self, foot) -> int:
+        """Index of ``foot``: 0..3, a foot frame name, or a leg label FL / FR / HL / HR."""
+        if isinstance(foot, (int, np.integer)) and not isinstance(foot, bool):
+            if 0 <= int(foot) < 4:
+                return int(foot)
+        elif isinstance(foot, str):
+            if foot in self.feet:
+                return self.feet.index(foot)
+            labels = ["FL", "FR", "HL", "HR"]
+            alias = {"RL": "HL", "RR": "HR", "LF": "FL", "RF": "FR", "LH": "HL", "RH": "HR"}
+            lab = alias.get(foot.upper(), foot.upper())
+            if lab in labels:
+                return labels.index(lab)
+        raise ConfigError(f"unknown foot {foot!r}: use 0..3, FL/FR/HL/HR or one of {self.feet}")
+
+    def set_base_offset(self, position=None, velocity=None, acceleration=None, rpy=None, rpy_rate=None,
+                        rpy_acc=None) -> None:
+        """Offset of the base target from the integrated reference, with feed-forward.
+
+        ``position`` / ``velocity`` / ``acceleration`` (3,) in world are added to the base reference;
+        ``rpy`` (roll, pitch[, ignored yaw]) with its rates sets the base attitude target. Arguments
+        left out keep their previous value (all start at zero).
+        """
+        for val, dst in ((position, self._off_p), (velocity, self._off_v), (acceleration, self._off_a)):
+            if val is not None:
+                a = np.asarray(val, dtype=float).reshape(-1)
+                if a.size != 3 or not np.all(np.isfinite(a)):
+                    raise ConfigError(f"base offset must be 3 finite numbers, got {val!r}")
+                dst[:] = a
+        for val, dst in ((rpy, self._rp), (rpy_rate, self._rp_d), (rpy_acc, self._rp_dd)):
+            if val is not None:
+                a = np.asarray(val, dtype=float).reshape(-1)
+                if a.size not in (2, 3) or not np.all(np.isfinite(a)):
+                    raise ConfigError(f"base attitude must be (roll, pitch) finite numbers, got {val!r}")
+                dst[:] = a[:2]
+
+    @property
+    def base_shift(self) -> np.ndarray:
+        """The final value of the current base shift ramp (world xyz)."""
+        return self._shift.end
+
+    def shift_base(self, t: float, offset, duration: float = 1.0) -> None:
+        """Move the base target by ``offset`` (xy or xyz, world, from the unshifted reference) along
+        a minimum-jerk ramp from its current shift, starting at ``t``, over ``duration`` s."""
+        off = np.zeros(3)
+        o = np.asarray(offset, dtype=float).reshape(-1)
+        if o.size not in (2, 3) or not np.all(np.isfinite(o)):
+            raise ConfigError(f"base shift must be 2 or 3 finite numbers, got {offset!r}")
+        if not duration > 0:
+            raise ConfigError(f"shift duration must be > 0, got {duration}")
+        off[:o.size] = o
+        p, _, _ = self._shift.evaluate(t)
+        self._shift = _MinJerk(p, off, t, duration)
+
+    def com_shift_for_support(self, foot, q=None, fraction: float = 1.0) -> np.ndarray:
+        """Base xy shift that puts the CoM over the centroid of the other three feet.
+
+        ``fraction`` scales the move (1: all the way to the centroid). Uses the robot's current
+        update (or ``q`` if given, with zero velocity).
+        """
+        i = self.foot_index(foot)
+        r = self.robot
+        if q is not None:
+            r.update(q, np.zeros(r.nv))
+        pts = np.array([r.frame_position(f)[:2] for j, f in enumerate(self.feet) if j != i])
+        target = pts.mean(axis=0)
+        com = np.asarray(r.com)[:2]
+        cur = self._shift.end[:2]
+        return cur + fraction * (target - com)
+
+    def lift_foot(self, foot, t: float, height: float = 0.05, ramp: float = 0.3, rise: float = 0.5) -> None:
+        """Take ``foot`` out of the support: ramp its maximum normal force from full to zero over
+        ``ramp`` s starting at ``t``, then lift it ``height`` m straight up over ``rise`` s and
+        hold it there (a swing position task) until :meth:`place_foot`. Only with gait ``stand``."""
+        i = self.foot_index(foot)
+        if self.scheduler.schedule.duty < 1.0:
+            raise ConfigError(f"lift_foot needs the 'stand' gait (all feet scheduled down), the gait is "
+                              f"{self.scheduler.schedule.name!r}")
+        if self.overrides[i] is not None:
+            raise ConfigError(f"foot {self.feet[i]} is already lifted or being placed")
+        if not (0.0 < height < self.leg_length) or not ramp > 0 or not rise > 0:
+            raise ConfigError(f"lift_foot: need 0 < height < leg length and ramp, rise > 0; got "
+                              f"height {height}, ramp {ramp}, rise {rise}")
+        lifted = sum(o is not None for o in self.overrides)
+        if lifted >= 1:
+            raise ConfigError("lift_foot: only one foot can be off the ground while standing")
+        self.overrides[i] = _FootOverride("unload", float(t), float(ramp), float(height), float(rise))
+
+    def place_foot(self, foot, t: float, duration: float = 0.5, ramp: float | None = None) -> None:
+        """Put a lifted ``foot`` back where it stood: down over ``duration`` s from ``t`` (until the
+        plant reports contact), then ramp its force back up over ``ramp`` s (default: the lift's)."""
+        i = self.foot_index(foot)
+        o = self.overrides[i]
+        if o is None or o.phase not in ("unload", "lift"):
+            raise ConfigError(f"place_foot: foot {self.feet[i]} is not lifted")
+        if not duration > 0:
+            raise ConfigError(f"place_foot: duration must be > 0, got {duration}")
+        if ramp is not None:
+            o.ramp = float(ramp)
+        o.place_time = float(duration)
+        if o.phase == "unload":  # not lifted yet: ramp the force back up from where it is
+            w = (1.0 - smoothstep5((t - o.t0) / o.ramp)) * (o.f0 or 0.0)
+            w /= min(self.robot.mass * 9.81, self.contacts[i].f_max)
+            o.phase, o.t0 = "load", float(t) - o.ramp * self._inv_smooth(min(w, 1.0))
+            return
+        ground = o.ground.copy()
+        ground[2] = self.robot.profile.foot_radius - self.touchdown_depth
+        o.seg = _MinJerk(o.seg.evaluate(t)[0], ground, t, duration)
+        o.phase, o.t0 = "place", float(t)
+
+    @staticmethod
+    def _inv_smooth(w: float) -> float:
+        lo, hi = 0.0, 1.0
+        for _ in range(30):
+            mid = 0.5 * (lo + hi)
+            if smoothstep5(mid) < w:
+                lo = mid
+            else:
+                hi = mid
+        return 0.5 * (lo + hi)
+
+    def foot_lifted(self, foot) -> bool:
+        """Whether ``foot`` is out of the support (lifted, held or being placed)."""
+        o = self.overrides[self.foot_index(foot)]
+        return o is not None and o.phase in ("lift", "place")
+
+    def _override_tick(self, i: int, t: float, contact) -> bool:
+        """Advance foot i's override; True if the foot is a contact this tick (weight set)."""
+        o = self.overrides[i]
+        f = self.feet[i]
+        c = self.contacts[i]
+        r = self.robot
+        if o.phase == "unload":
+            if o.f0 is None:  # ramp from the force the foot carries now (the last solution's)
+                f = self._last_forces.get(c.name) if self._last_forces else None
+                fn = float(np.dot(f, c.normal)) if f is not None else self.robot.mass * 9.81 / 4
+                o.f0 = min(max(fn, 1e-3), c.f_max)
+            w = 1.0 - smoothstep5((t - o.t0) / o.ramp)
+            if w > 0.0 and t < o.t0 + o.ramp:
+                c.weight = w * o.f0 / c.f_max
+                return True
+            o.phase = "lift"
+            p0 = r.frame_position(f).copy()
+            o.ground = p0.copy()
+            o.seg = _MinJerk(p0, p0 + np.array([0.0, 0.0, o.height]), t, o.rise)
+            self.stack.add(self.swing[i], self._lv_swing)
+            self.in_swing[i] = True
+            self.contact_switches += 1
+        if o.phase == "place":
+            touched = contact is not None and bool(contact[i]) and t - o.t0 > 0.5 * o.place_time
+            if touched or t > o.t0 + 2.0 * o.place_time:
+                self.stack.remove(self.swing[i].name)
+                self.in_swing[i] = False
+                self.contact_switches += 1
+                o.phase, o.t0 = "load", t
+        if o.phase == "load":  # up to the robot's weight along the ramp, then the full bound
+            w = smoothstep5((t - o.t0) / o.ramp) * min(self.robot.mass * 9.81 / c.f_max, 1.0)
+            if t >= o.t0 + o.ramp:
+                self.overrides[i] = None
+                w = 1.0
+            c.weight = w
+            return True
+        # lift / hold / place: swing task on the segment
+        p, vel, acc = o.seg.evaluate(t)
+        self.swing[i].set_target(p, vel, acc)
+        return False
 
     # ------------------------------------------------------------------ per tick
     def _base_yaw_rot(self) -> np.ndarray:
@@ -186,11 +407,24 @@ class LocomotionController:
         st = self.scheduler.update(t, contact)
         self.reference.step(dt)
         ref = self.reference
-        # base target
-        R = self._base_yaw_rot()
-        self.base.set_target(pin.SE3(R, ref.position.copy()),
-                             velocity=np.concatenate([ref.velocity, [0.0, 0.0, ref.yaw_rate]]),
-                             acceleration=np.concatenate([ref.acceleration, [0.0, 0.0, ref.yaw_acc]]))
+        # base target: integrated reference + shift ramp + per-tick offset (+ roll / pitch)
+        sp, sv, sa = self._shift.evaluate(t)
+        pos = ref.position + sp + self._off_p
+        lin_v = ref.velocity + sv + self._off_v
+        lin_a = ref.acceleration + sa + self._off_a
+        if self._rp.any() or self._rp_d.any() or self._rp_dd.any():
+            rpy = np.array([self._rp[0], self._rp[1], ref.yaw])
+            rpy_d = np.array([self._rp_d[0], self._rp_d[1], ref.yaw_rate])
+            rpy_dd = np.array([self._rp_dd[0], self._rp_dd[1], ref.yaw_acc])
+            R = pin.rpy.rpyToMatrix(rpy)
+            J = pin.rpy.computeRpyJacobian(rpy, pin.WORLD)
+            Jd = pin.rpy.computeRpyJacobianTimeDerivative(rpy, rpy_d, pin.WORLD)
+            ang_v, ang_a = J @ rpy_d, J @ rpy_dd + Jd @ rpy_d
+        else:
+            R = self._base_yaw_rot()
+            ang_v, ang_a = np.array([0.0, 0.0, ref.yaw_rate]), np.array([0.0, 0.0, ref.yaw_acc])
+        self.base.set_target(pin.SE3(R, pos), velocity=np.concatenate([lin_v, ang_v]),
+                             acceleration=np.concatenate([lin_a, ang_a]))
         Rb = pin.Quaternion(np.asarray(q[3:7])).toRotationMatrix()
         v_world = Rb @ np.asarray(v[:3])
         # feet: contacts and swing tasks
@@ -198,6 +432,10 @@ class LocomotionController:
         active = []
         for i, f in enumerate(self.feet):
             c = self.contacts[i]
+            if self.overrides[i] is not None:
+                if self._override_tick(i, t, contact):
+                    active.append(c)
+                continue
             if st.stance[i]:
                 if self.in_swing[i]:
                     self.stack.remove(self.swing[i].name)
@@ -221,4 +459,6 @@ class LocomotionController:
                 p, vel, acc = self.trajs[i].evaluate(tin)
                 self.swing[i].set_target(p, vel, acc)
         self.formulation.set_contacts(active)
-        return self.controller.compute(t, q, v)
+        out = self.controller.compute(t, q, v)
+        self._last_forces = out.forces
+        return out

@@ -21,7 +21,16 @@ else:  # pragma: no cover
 
 _KEYS = {"name", "description", "robot", "duration", "mode", "gait", "command", "push", "motion", "gains"}
 _GAIT_KEYS = {"name", "period", "duty", "swing_height"}
-_MOTION_KEYS = {"kind", "axis", "amplitude", "frequency"}
+_MOTION_KINDS = ("sway", "attitude", "three_legs")
+#: sway / attitude: axis, amplitude, frequency; three_legs: foot, height, start, shift_time, hold,
+#: ramp, fraction (of the way to the support triangle's centroid)
+_MOTION_KEYS = {"kind", "axis", "amplitude", "frequency", "foot", "height", "start", "shift_time", "hold",
+                "ramp", "fraction"}
+_MOTION_KEYS_BY_KIND = {
+    "sway": {"kind", "axis", "amplitude", "frequency"},
+    "attitude": {"kind", "axis", "amplitude", "frequency"},
+    "three_legs": {"kind", "foot", "height", "start", "shift_time", "hold", "ramp", "fraction"},
+}
 _PUSH_KEYS = {"start", "every", "velocity"}
 
 
@@ -46,20 +55,51 @@ class Scenario:
         return self.command_per_robot.get(robot, self.command)
 
 
+def _is_ik_stack(p: Path) -> bool:
+    """``kind = "ik"`` files in tasks/ are task stacks for :mod:`wbc.config`, not scenarios."""
+    try:
+        return tomllib.loads(p.read_text()).get("kind") == "ik"
+    except (OSError, tomllib.TOMLDecodeError):
+        return False
+
+
 def list_scenarios() -> list[str]:
-    return sorted(p.stem for p in data_dir("tasks").glob("*.toml"))
+    """The shipped locomotion scenarios (``tasks/*.toml`` without ``kind = "ik"``)."""
+    return sorted(p.stem for p in data_dir("tasks").glob("*.toml") if not _is_ik_stack(p))
+
+
+def list_ik_stacks() -> list[str]:
+    """The shipped IK task stacks (``tasks/*.toml`` with ``kind = "ik"``, run by ``wbc run`` too)."""
+    return sorted(p.stem for p in data_dir("tasks").glob("*.toml") if _is_ik_stack(p))
+
+
+def scenario_path(name_or_path: str) -> Path:
+    """The file of a scenario or task stack given by name or path (ConfigError if none)."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" and p.is_file():
+        return p
+    q = data_dir("tasks") / f"{name_or_path}.toml"
+    if q.is_file():
+        return q
+    known = list_scenarios() + list_ik_stacks()
+    hint = f"; {p} does not exist" if p.suffix == ".toml" else ""
+    raise ConfigError(f"unknown stack {name_or_path!r}{hint}; known stacks: {', '.join(sorted(known))} "
+                      "(`wbc stacks` describes them)")
+
+
+def is_ik_stack(name_or_path: str) -> bool:
+    return _is_ik_stack(scenario_path(name_or_path))
 
 
 def load_scenario(name_or_path: str) -> Scenario:
-    p = Path(name_or_path)
-    if not (p.suffix == ".toml" and p.is_file()):
-        p = data_dir("tasks") / f"{name_or_path}.toml"
-        if not p.is_file():
-            raise ConfigError(f"unknown stack {name_or_path!r}; known stacks: {', '.join(list_scenarios())}")
+    p = scenario_path(name_or_path)
     try:
         d = tomllib.loads(p.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: invalid TOML: {exc}") from exc
+    if d.get("kind") == "ik":
+        raise ConfigError(f"{p.name} is an IK task stack (kind = \"ik\"), not a locomotion scenario: "
+                          "load it with wbc.config.load_stack / run_ik_stack")
     bad = set(d) - _KEYS
     if bad:
         raise ConfigError(f"{p.name}: unknown keys {sorted(bad)}; allowed: {sorted(_KEYS)}")
@@ -78,11 +118,20 @@ def load_scenario(name_or_path: str) -> Scenario:
         raise ConfigError(f"{p.name}: [command] has unknown keys {sorted(bad)}; allowed: vx, vy, wz, robots")
     motion = d.get("motion")
     if motion is not None:
-        bad = set(motion) - _MOTION_KEYS
+        kind = motion.get("kind")
+        if kind not in _MOTION_KINDS:
+            raise ConfigError(f"{p.name}: motion.kind must be one of {', '.join(map(repr, _MOTION_KINDS))}, "
+                              f"got {kind!r}")
+        allowed = _MOTION_KEYS_BY_KIND[kind]
+        bad = set(motion) - allowed
         if bad:
-            raise ConfigError(f"{p.name}: [motion] has unknown keys {sorted(bad)}; allowed: {sorted(_MOTION_KEYS)}")
-        if motion.get("kind") not in ("sway", "attitude"):
-            raise ConfigError(f"{p.name}: motion.kind must be 'sway' or 'attitude', got {motion.get('kind')!r}")
+            raise ConfigError(f"{p.name}: [motion] kind {kind!r} has unknown keys {sorted(bad)}; "
+                              f"allowed: {sorted(allowed)}")
+        for k, val in motion.items():
+            if k not in ("kind", "axis", "foot") and not isinstance(val, (int, float)):
+                raise ConfigError(f"{p.name}: motion.{k} must be a number, got {val!r}")
+        if kind == "three_legs" and g.get("name", "trot") != "stand":
+            raise ConfigError(f"{p.name}: motion.kind 'three_legs' needs [gait] name = 'stand'")
     pushes = d.get("push", [])
     for pu in pushes:
         bad = set(pu) - _PUSH_KEYS
