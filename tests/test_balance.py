@@ -1,0 +1,295 @@
+"""Closed-loop balance in MuJoCo at 1 kHz: InverseDynamics + WholeBodyController on solo12 and go2.
+
+Stack: level 0 = CoM (kp 200) + base orientation (kp 200), level 1 = posture (kp 10) + the contact
+force regularisation; 4 point contacts with mu = robot.profile.friction and a 4-face pyramid.
+Scenarios: (a) lateral CoM sway +-3 cm at 0.5 Hz, (b) base roll / pitch +-0.2 rad sinusoids, (c) lift
+one foot (CoM over the support triangle, contact weight ramped to 0, contact removed, foot raised
+5 cm, 3 s on three legs), (d) lateral push (base velocity +0.5 m/s), (e) bad input.
+Throughout: no fall, no solver failure, no NaN, |tau| <= limits, and the plant's contact forces inside
+the Coulomb cone of coefficient mu. Measured numbers are in the assertion messages.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import wbc
+from wbc.controller import WholeBodyController
+from wbc.errors import UnknownFrameError
+from wbc.formulations.inverse_dynamics import InverseDynamics
+from wbc.plants import MujocoPlant
+from wbc.stack import Stack
+from wbc.tasks import ComTask, FrameOrientationTask, FramePositionTask, PostureTask
+from wbc.tasks.contact import PointContact
+
+DT = 1e-3
+ROBOTS = ["solo12", "go2"]
+
+
+class Rig:
+    """Robot, plant, tasks, contacts, formulation and controller for a standing quadruped."""
+
+    def __init__(self, name: str, kp_com: float = 200.0, kp_ori: float = 200.0, kp_posture: float = 10.0):
+        self.robot = r = wbc.load_robot(name)
+        self.plant = MujocoPlant(r, dt=DT)
+        self.q0 = r.standing_configuration()
+        self.plant.reset(self.q0)
+        r.update(self.q0, np.zeros(r.nv))
+        self.mu = r.profile.friction
+        self.feet = list(r.profile.feet)
+        self.contacts = [PointContact(f, r, mu=self.mu, n_faces=4, f_max=2.5 * r.mass * 9.81) for f in self.feet]
+        self.com = ComTask(r, kp=kp_com)
+        self.com.set_target_from_robot(r)
+        self.com0 = self.com.target.copy()
+        self.ori = FrameOrientationTask(r.profile.base_frame, r, name="base_orientation", kp=kp_ori)
+        self.ori.set_target_from_robot(r)
+        self.R0 = self.ori.target.copy()
+        self.posture = PostureTask(r, kp=kp_posture)
+        self.stack = Stack([[self.com, self.ori], [self.posture]])
+        self.id = InverseDynamics(r, self.stack, list(self.contacts), backend="daqp", dt=DT)
+        self.ctl = WholeBodyController(r, self.id)
+        self.h0 = float(self.q0[2])
+        self.t = 0.0
+        self.log = dict(status={"solved": 0, "degraded": 0, "failed": 0}, tau_ratio=0.0, cone=0.0,
+                        cone_ratio=0.0, nan=False, fell=None, messages=[])
+
+    def step(self, hook=None):
+        """One control tick: read the plant, compute, check, step. Returns (q, v, out)."""
+        r, p, lg = self.robot, self.plant, self.log
+        q, v = p.state()
+        out = self.ctl.compute(self.t, q, v)
+        lg["status"][out.status] += 1
+        if out.status == "failed" and len(lg["messages"]) < 3:
+            lg["messages"].append(f"t={self.t:.3f}: {out.message}")
+        if not (np.all(np.isfinite(out.tau)) and np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+            lg["nan"] = True
+        lg["tau_ratio"] = max(lg["tau_ratio"], float(np.max(np.abs(out.tau) / r.tau_limit)))
+        for f in p.contact_forces().values():
+            fn, ft = f[2], math.hypot(f[0], f[1])
+            lg["cone"] = max(lg["cone"], ft - self.mu * fn, -fn)
+            if fn > 1e-3:
+                lg["cone_ratio"] = max(lg["cone_ratio"], ft / fn)
+        if hook is not None:
+            hook(q, v, out)
+        p.step(out.tau)
+        self.t += DT
+        rpy = pin.rpy.matrixToRpy(pin.Quaternion(np.asarray(q[3:7])).toRotationMatrix())
+        if lg["fell"] is None and (q[2] < 0.6 * self.h0 or abs(rpy[0]) > 0.8 or abs(rpy[1]) > 0.8):
+            lg["fell"] = self.t
+        return q, v, out
+
+    def summary(self) -> str:
+        lg = self.log
+        return (f"{self.robot.name}: status {lg['status']}, max |tau|/limit {lg['tau_ratio']:.3f}, "
+                f"max cone excess {lg['cone']:.2e} N (max |f_t|/f_n {lg['cone_ratio']:.3f}, mu {self.mu}), "
+                f"fell at {lg['fell']}, NaN {lg['nan']}, failures {lg['messages']}")
+
+    def check_invariants(self, msg: str) -> None:
+        lg = self.log
+        assert lg["fell"] is None, msg
+        assert not lg["nan"], msg
+        assert lg["status"]["failed"] == 0, msg
+        assert lg["tau_ratio"] <= 1.0 + 1e-12, msg
+        assert lg["cone"] <= 1e-6, msg
+
+
+def _rms(x) -> float:
+    x = np.asarray(x)
+    return float(np.sqrt(np.mean(x * x)))
+
+
+# ------------------------------------------------------------------------------------------- (a)
+@pytest.mark.parametrize("name", ROBOTS)
+def test_com_lateral_sway(name):
+    rig = Rig(name)
+    A, f, T = 0.03, 0.5, 4.0
+    w = 2 * math.pi * f
+    err = []
+
+    for k in range(int(T / DT)):
+        t = k * DT
+        c = rig.com0 + [0.0, A * math.sin(w * t), 0.0]
+        rig.com.set_target(c, velocity=[0.0, A * w * math.cos(w * t), 0.0],
+                           acceleration=[0.0, -A * w * w * math.sin(w * t), 0.0])
+        rig.step()
+        if t >= 1.0:
+            err.append(rig.robot.com - c)  # robot.com is the CoM of the state just read
+    e = np.asarray(err)
+    rms = _rms(np.linalg.norm(e, axis=1))
+    rms_y = _rms(e[:, 1])
+    msg = (f"{rig.summary()}; CoM sway +-{A * 100:.0f} cm at {f} Hz: RMS error {rms * 1e3:.3f} mm "
+           f"(lateral {rms_y * 1e3:.3f} mm, max {np.abs(e).max() * 1e3:.3f} mm) after 1 s")
+    rig.check_invariants(msg)
+    assert rms < 5e-3, msg
+
+
+# ------------------------------------------------------------------------------------------- (b)
+@pytest.mark.parametrize("name", ROBOTS)
+@pytest.mark.parametrize("axis", ["roll", "pitch"])
+def test_base_roll_pitch(name, axis):
+    rig = Rig(name)
+    A, f, T = 0.2, 0.5, 4.0
+    w = 2 * math.pi * f
+    e_axis = np.array([1.0, 0.0, 0.0]) if axis == "roll" else np.array([0.0, 1.0, 0.0])
+    err, err_axis = [], []
+    for k in range(int(T / DT)):
+        t = k * DT
+        ang = A * math.sin(w * t)
+        Rd = rig.R0 @ pin.exp3(ang * e_axis)
+        ax_w = rig.R0 @ e_axis  # world axis of the rotation: omega = R0 e ang-dot, alpha = R0 e ang-ddot
+        rig.ori.set_target(Rd, velocity=ax_w * A * w * math.cos(w * t),
+                           acceleration=-ax_w * A * w * w * math.sin(w * t))
+        q, _, _ = rig.step()
+        if t >= 1.0:
+            Rb = rig.robot.frame_placement(rig.robot.profile.base_frame).rotation
+            e = pin.log3(Rd @ Rb.T)
+            err.append(np.linalg.norm(e))
+            err_axis.append(float(e @ ax_w))
+    rms, rms_ax = _rms(err), _rms(err_axis)
+    msg = (f"{rig.summary()}; base {axis} +-{A} rad at {f} Hz: RMS orientation error {rms:.4f} rad "
+           f"(about the {axis} axis {rms_ax:.4f} rad, max {max(err):.4f} rad) after 1 s")
+    rig.check_invariants(msg)
+    assert rms < 0.03, msg
+
+
+# ------------------------------------------------------------------------------------------- (c)
+def _blend(t, t0, T):
+    """Cosine blend s(t) in [0, 1] over [t0, t0 + T] with its first and second derivatives."""
+    if t <= t0:
+        return 0.0, 0.0, 0.0
+    if t >= t0 + T:
+        return 1.0, 0.0, 0.0
+    x = (t - t0) / T
+    return (0.5 - 0.5 * math.cos(math.pi * x), 0.5 * math.pi / T * math.sin(math.pi * x),
+            0.5 * (math.pi / T) ** 2 * math.cos(math.pi * x))
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_lift_one_foot(name):
+    rig = Rig(name)
+    r = rig.robot
+    lifted = 0  # front left
+    stance = [f for i, f in enumerate(rig.feet) if i != lifted]
+    tri = np.array([r.frame_position(f)[:2] for f in stance])
+    centroid = tri.mean(axis=0)
+    c_start = rig.com0.copy()
+    c_goal = c_start.copy()
+    c_goal[:2] = centroid
+    t_shift, t_ramp0, t_ramp, t_lift, T_lift, t_hold = 1.0, 1.0, 0.3, 1.3, 0.5, 3.0
+    T = t_lift + T_lift + t_hold
+    contact = rig.contacts[lifted]
+    swing = FramePositionTask(rig.feet[lifted], r, name="swing", kp=400.0)
+    p_foot0 = None
+    hmin, hmax, foot_z, lifted_contact = np.inf, -np.inf, [], []
+    removed = False
+    for k in range(int(round(T / DT))):
+        t = k * DT
+        s, sd, sdd = _blend(t, 0.0, t_shift)
+        d = c_goal - c_start
+        rig.com.set_target(c_start + s * d, velocity=sd * d, acceleration=sdd * d)
+        if t_ramp0 <= t < t_ramp0 + t_ramp:
+            contact.weight = max(0.0, 1.0 - (t - t_ramp0) / t_ramp)
+        if t >= t_lift and not removed:
+            contact.weight = 0.0
+            rig.id.remove_contact(contact.name)
+            r.update(*rig.plant.state())
+            p_foot0 = r.frame_position(rig.feet[lifted]).copy()
+            swing.set_target(p_foot0)
+            rig.stack.add(swing, level=0)
+            removed = True
+        if removed:
+            s2, sd2, sdd2 = _blend(t, t_lift, T_lift)
+            dz = np.array([0.0, 0.0, 0.05])
+            swing.set_target(p_foot0 + s2 * dz, velocity=sd2 * dz, acceleration=sdd2 * dz)
+        q, _, _ = rig.step()
+        hmin, hmax = min(hmin, q[2]), max(hmax, q[2])
+        if removed:
+            foot_z.append(r.frame_position(rig.feet[lifted])[2] - p_foot0[2])
+            lifted_contact.append(rig.plant.foot_in_contact()[rig.feet[lifted]])
+    fz = np.asarray(foot_z)
+    hold = fz[int(T_lift / DT):]
+    com_xy_err = float(np.linalg.norm(r.com[:2] - centroid))
+    msg = (f"{rig.summary()}; three-leg balance: base height in [{hmin:.4f}, {hmax:.4f}] m (start "
+           f"{rig.h0:.4f}, band {(hmax - hmin) * 100:.2f} cm), lifted foot +{hold.min() * 100:.2f}..."
+           f"+{hold.max() * 100:.2f} cm during the {t_hold} s hold, lifted foot touching the floor in "
+           f"{int(np.sum(lifted_contact[int(T_lift / DT):]))} ticks, final CoM-centroid distance "
+           f"{com_xy_err * 1e3:.2f} mm")
+    rig.check_invariants(msg)
+    assert max(rig.h0 - hmin, hmax - rig.h0) < 0.02, msg
+    assert np.all(np.abs(hold - 0.05) < 0.01), msg
+    assert not any(lifted_contact[int(T_lift / DT):]), msg
+
+
+# ------------------------------------------------------------------------------------------- (d)
+@pytest.mark.parametrize("name", ROBOTS)
+def test_lateral_push_recovery(name):
+    rig = Rig(name)
+    t_push, T_after = 0.5, 2.0
+    peak = 0.0
+    for k in range(int(round((t_push + T_after) / DT))):
+        t = k * DT
+        if k == int(round(t_push / DT)):
+            rig.plant.apply_base_impulse([0.0, 0.5, 0.0])
+        rig.step()
+        if t >= t_push:
+            peak = max(peak, float(np.linalg.norm(rig.robot.com - rig.com.target)))
+    q, v = rig.plant.state()
+    rig.robot.update(q, v)
+    err = float(np.linalg.norm(rig.robot.com - rig.com.target))
+    msg = (f"{rig.summary()}; push +0.5 m/s lateral: peak CoM deviation {peak * 100:.2f} cm, "
+           f"{T_after} s after the push {err * 1e3:.2f} mm, base at {np.round(q[:3], 4)}")
+    rig.check_invariants(msg)
+    assert peak > 1e-3, msg  # the push did move the robot
+    assert err < 0.02, msg
+
+
+# ------------------------------------------------------------------------------------------- (e)
+def test_unknown_contact_frame():
+    r = wbc.load_robot("solo12")
+    with pytest.raises(UnknownFrameError, match="NO_SUCH_FOOT"):
+        PointContact("NO_SUCH_FOOT", r)
+    with pytest.raises(UnknownFrameError):
+        FramePositionTask("FL_FOT", r)
+
+
+@pytest.mark.parametrize("which", ["q", "v"])
+def test_nan_state_gives_safe_command(which):
+    rig = Rig("solo12")
+    q, v = rig.plant.state()
+    q, v = q.copy(), v.copy()
+    (q if which == "q" else v)[8] = np.nan
+    out = rig.ctl.compute(0.0, q, v)
+    msg = f"status {out.status!r}, message {out.message!r}, tau {out.tau}"
+    assert out.status == "failed", msg
+    assert np.all(np.isfinite(out.tau)) and np.all(np.abs(out.tau) <= rig.robot.tau_limit), msg
+    # the controller recovers on the next good state
+    q, v = rig.plant.state()
+    assert rig.ctl.compute(0.001, q, v).status == "solved"
+
+
+def test_infeasible_hard_limits_give_safe_command():
+    """Torque limits of 1e-6 N m fix tau ~ 0, which with 4 hard point contacts determines u-dot and
+    F uniquely (constrained forward dynamics: F ~ m g / 4); a normal-force lower bound of 100 N per
+    foot then cannot be met: the hard 'limits' level is infeasible."""
+    rig = Rig("solo12")
+    r = rig.robot
+    r.tau_limit[:] = 1e-6
+    for c in rig.contacts:
+        c.f_min = 100.0
+    q, v = rig.plant.state()
+    r.update(q, v)
+    res = rig.id.solve()
+    out = rig.ctl.compute(0.0, q, v)
+    msg = (f"HQP status {res.hqp.status!r} ({res.hqp.culprit()}); controller status {out.status!r}, "
+           f"message {out.message!r}, tau {out.tau}")
+    assert res.hqp.status in ("infeasible", "failed"), msg
+    assert out.status == "failed", msg
+    assert np.all(np.isfinite(out.tau)) and np.all(np.abs(out.tau) <= 1e-6), msg
+    # keep running the loop for 50 ticks: every tick reports failure with a finite, limited command
+    for _ in range(50):
+        q, v, o = rig.step()
+        assert o.status == "failed" and np.all(np.isfinite(o.tau)), o.message
