@@ -1,0 +1,146 @@
+"""The ``wbc`` command line: bad input gives one clear error line and exit status 2 (no traceback),
+and a short real ``wbc run trot`` writes playback.html (the robot renders in headless Chromium),
+plots.png and a complete summary.json.
+
+The screenshot check needs Debian's ``chromium`` (``apt-get install -y chromium``); without it the
+test FAILS on purpose, as tests/test_viewer.py does.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from wbc.cli import main
+
+W, H = 1280, 720
+RUN_S = 1.0
+# below the 1 s animation: headless Chromium's virtual clock stalls once the animation is over
+VIRTUAL_TIME_MS = 500
+
+SUMMARY_KEYS = {
+    "robot", "stack", "duration_s", "control_dt", "sim_dt", "fell", "distance_m", "mean_speed",
+    "commanded_speed", "base_height", "max_friction_cone_violation_N", "max_tau_over_limit",
+    "solver_failures", "contact_switches", "step_time_us",
+}
+
+
+def _run_cli(capsys, *argv):
+    rc = main(list(argv))
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["run", "trot", "--robot", "nosuch"], "unknown robot 'nosuch'"),
+    (["run", "nosuch_stack"], "unknown stack 'nosuch_stack'"),
+    (["run", "trot", "--command", "5,0,0"], "at most"),                  # the gait cannot follow it
+    (["run", "trot", "--command", "0.3,0"], "3 numbers"),
+    (["run", "trot", "--command", "fast"], "vx,vy,wz"),
+    (["run", "trot", "--command", "nan,0,0"], "finite"),
+    (["run", "trot", "--out", "{tmp}/missing/parent/x"], "does not exist"),
+    (["run", "trot", "--out", "{tmp}/a_file"], "not a folder"),
+    (["run", "trot", "--robot", "ur5"], "quadruped"),
+    (["run", "trot", "--duration", "-1"], "positive"),
+    (["run", "trot", "--duration", "0"], "positive"),
+    (["run", "trot", "--duration", "1e-5"], "shorter than one control step"),
+    (["run", "stand", "--command", "0.2,0,0"], "never lifts a foot"),
+    (["run"], "stack"),
+    (["fly"], "invalid choice"),
+])
+def test_bad_input_is_a_clear_error(capsys, tmp_path, argv, needle):
+    (tmp_path / "a_file").write_text("x")
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    rc, out, err = _run_cli(capsys, *argv, "--quiet") if argv[0] == "run" and len(argv) > 1 else \
+        _run_cli(capsys, *argv)
+    assert rc == 2, (rc, out, err)
+    assert "Traceback" not in err + out, err
+    assert "error:" in err and needle in err, err
+    assert not (tmp_path / "missing").exists()
+
+
+def test_listing_and_help(capsys):
+    rc, out, _ = _run_cli(capsys, "stacks")
+    assert rc == 0
+    for name in ("trot", "three_legs", "attitude", "sway", "stand"):
+        assert name in out
+    rc, out, _ = _run_cli(capsys, "robots")
+    assert rc == 0 and "solo12" in out
+    rc, out, _ = _run_cli(capsys, "run", "--help")
+    assert rc == 0 and "--live" in out and "URL" in out and "does not wait" in out
+
+
+# --------------------------------------------------------------------------- a real short run
+@pytest.fixture(scope="module")
+def trot_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cli") / "x"
+    rc = main(["run", "trot", "--duration", str(RUN_S), "--out", str(out), "--quiet"])
+    return rc, out
+
+
+def test_short_trot_run_writes_outputs(trot_run):
+    rc, out = trot_run
+    assert rc == 0
+    for f in ("playback.html", "plots.png", "summary.json"):
+        assert (out / f).is_file() and (out / f).stat().st_size > 200, f
+    s = json.loads((out / "summary.json").read_text())
+    assert SUMMARY_KEYS <= set(s), SUMMARY_KEYS - set(s)
+    assert set(s["mean_speed"]) == {"vx", "vy", "wz"} and set(s["commanded_speed"]) == {"vx", "vy", "wz"}
+    assert {"min", "max"} <= set(s["base_height"]) and {"median", "p90", "max"} <= set(s["step_time_us"])
+    assert s["robot"] == "solo12" and s["stack"] == "trot" and s["control_dt"] == s["sim_dt"] == 0.001
+    assert s["duration_s"] == pytest.approx(RUN_S) and not s["fell"] and s["solver_failures"] == 0
+    assert s["commanded_speed"]["vx"] == 0.3 and s["distance_m"] > 0.15, s["distance_m"]
+    assert s["max_tau_over_limit"] <= 1.0 + 1e-9 and s["max_friction_cone_violation_N"] < 1e-3
+    assert s["contact_switches"] > 4
+
+
+def _screenshot(html, png, workdir):
+    from PIL import Image
+
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    if exe is None:
+        pytest.fail("headless Chromium is required for the playback screenshot check (not on PATH): "
+                    "`apt-get update && apt-get install -y chromium`")
+    res = None
+    for attempt in range(3):  # the virtual clock can stall on a loaded machine: retry
+        cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
+               "--enable-unsafe-swiftshader", "--disable-background-networking", "--disable-component-update",
+               "--no-first-run", "--hide-scrollbars", f"--user-data-dir={workdir}/chromium-{attempt}",
+               f"--window-size={W},{H}", f"--virtual-time-budget={VIRTUAL_TIME_MS}", f"--screenshot={png}",
+               html.resolve().as_uri()]
+        try:
+            res = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+            break
+        except subprocess.TimeoutExpired:  # pragma: no cover - environment problem
+            continue
+    assert res is not None, "chromium timed out 3 times"
+    assert res.returncode == 0 and png.exists(), res.stderr[-2000:]
+    return np.asarray(Image.open(png).convert("RGB")).astype(int)
+
+
+def _solid_pixels(img, k=7, thresh=60):
+    """Solid (k x k) regions that differ from each row's median colour (the background)."""
+    bg = np.median(img, axis=1, keepdims=True)
+    mask = (np.abs(img - bg).sum(axis=2) > thresh).astype(np.int32)
+    c = np.pad(mask, ((1, 0), (1, 0))).cumsum(0).cumsum(1)
+    win = c[k:, k:] - c[:-k, k:] - c[k:, :-k] + c[:-k, :-k]
+    out = np.zeros_like(mask, dtype=bool)
+    out[k // 2:k // 2 + win.shape[0], k // 2:k // 2 + win.shape[1]] = win == k * k
+    return out
+
+
+def test_short_trot_run_playback_shows_the_robot(trot_run, tmp_path):
+    _, out = trot_run
+    img = _screenshot(out / "playback.html", tmp_path / "shot.png", tmp_path)
+    assert img.shape == (H, W, 3)
+    assert img.std() > 20, "blank page"
+    top = np.median(img[H // 20:H // 10, W // 3:2 * W // 3].reshape(-1, 3), axis=0)
+    assert np.abs(top - np.array([135, 206, 250])).max() < 40, f"no meshcat sky at the top: {top}"
+    blob = _solid_pixels(img)
+    centre = blob[H // 5:4 * H // 5, W // 4:3 * W // 4]
+    assert centre.sum() > 0.01 * centre.size, f"robot not visible: {int(centre.sum())} solid pixels near the centre"
+    assert np.median(img[blob].min(axis=1)) > 90  # light grey bodies, not sky
