@@ -174,14 +174,19 @@ class WholeBodyFlightController:
         # accelerate sideways without tilting): the QP's base rows are height + attitude (4 rows,
         # matching 4 rotors), plus the arm posture on the same level for an aerial manipulator
         # (otherwise the arm's reaction torques would be spent on the base's horizontal rows).
+        # Yaw has the least control authority (drag torques): like the seed's saturated mixing
+        # ("yaw is given up first") it is a strictly lower level than height and tilt.
         self.task = FramePoseTask(base, robot, name="base_pose", kp=kp, kd=kd,
-                                  mask=[False, False, True, True, True, True])
+                                  mask=[False, False, True, True, True, False])
+        self.yaw_task = FramePoseTask(base, robot, name="base_yaw", kp=kp, kd=kd,
+                                      mask=[False, False, False, False, False, True])
         self.stack = Stack()
         self.stack.add(self.task, 0)
         self.posture = None
         if posture and robot.na:
             self.posture = PostureTask(robot, kp=g.posture_kp, weight=1.0)
             self.stack.add(self.posture, 0)
+        self.stack.add(self.yaw_task, 1)
         na, n = robot.na, self.th.n
         tl = np.asarray(robot.tau_limit, float)
         lo = np.concatenate([np.zeros(n), -tl])
@@ -202,7 +207,10 @@ class WholeBodyFlightController:
         g = self.gains
         a_des = g.kp * (np.asarray(p_des, float) - T.translation) + g.kd * (np.asarray(v_des, float) - vel[:3])
         R_des, _ = desired_attitude(a_des, float(yaw_des), float(-r.gravity[2]), self.max_tilt)
-        self.task.set_target(pin.SE3(R_des, np.asarray(p_des, float)), velocity=np.concatenate([v_des, np.zeros(3)]))
+        target = pin.SE3(R_des, np.asarray(p_des, float))
+        vel_ref = np.concatenate([np.asarray(v_des, float), np.zeros(3)])
+        self.task.set_target(target, velocity=vel_ref)
+        self.yaw_task.set_target(target, velocity=vel_ref)
         res = self.id.solve(dt)
         self.last = res
         n = self.th.n
