@@ -8,6 +8,7 @@ Each task contributes J qdot = v_ref + K e; joint limits are hard inequalities o
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,37 +20,77 @@ from ..stack import Stack
 from ..tasks.limits import JointLimits, JointVelocityLimits
 
 
-def assemble_level(name: str, tasks, constraints, robot: RobotModel, dt: float, level: str,
-                   n: int, hard: bool = False) -> LevelRows:
-    """Stack the rows of ``tasks`` and ``constraints`` at the velocity or acceleration level."""
-    As, bs, ws, eq_names = [], [], [], []
-    i = 0
+def _task_rows(tasks, robot: RobotModel, dt: float, level: str):
+    """[(J, b, w)] of ``tasks`` at the velocity or acceleration level and the total row count."""
+    rows = []
+    m = 0
+    vel = level == "velocity"
     for t in tasks:
-        J, b = t.velocity_rows(robot, dt) if level == "velocity" else t.acceleration_rows(robot, dt)
+        J, b = t.velocity_rows(robot, dt) if vel else t.acceleration_rows(robot, dt)
+        rows.append((J, b, t.row_weights()))
+        m += b.shape[0]
+    return rows, m
+
+
+def _check_targets(tasks, rows) -> None:
+    for t, (_, b, _) in zip(tasks, rows):
         if not np.all(np.isfinite(b)):
             raise InputError(f"task {t.name!r} produced a non-finite target (NaN reference?)")
-        As.append(J)
-        bs.append(b)
-        ws.append(t.row_weights())
-        eq_names.append((t.name, slice(i, i + b.size)))
-        i += b.size
-    Cs, los, his, in_names = [], [], [], []
-    j = 0
-    for c in constraints:
-        C, lo, hi = c.velocity_bounds(robot, dt) if level == "velocity" else c.acceleration_bounds(robot, dt)
-        Cs.append(C)
-        los.append(lo)
-        his.append(hi)
-        in_names.append((c.name, slice(j, j + lo.size)))
-        j += lo.size
-    z = np.zeros((0, n))
-    e = np.zeros(0)
-    return LevelRows(
-        name,
-        np.vstack(As) if As else z, np.concatenate(bs) if bs else e, np.concatenate(ws) if ws else e,
-        np.vstack(Cs) if Cs else z.copy(), np.concatenate(los) if los else e.copy(),
-        np.concatenate(his) if his else e.copy(), eq_names, in_names, hard,
-    )
+
+
+def assemble_level(name: str, tasks, constraints, robot: RobotModel, dt: float, level: str,
+                   n: int, hard: bool = False, *, extra=None) -> LevelRows:
+    """Stack the rows of ``tasks`` and ``constraints`` at the velocity or acceleration level.
+
+    The task rows fill the first ``J.shape[1]`` (nv) columns of the level's ``n`` columns (the
+    rest, e.g. contact forces, stay zero). ``extra``: optional ``(name, A, b, w)`` rows over all ``n``
+    columns appended after the tasks (the inverse dynamics' force regularisation).
+    """
+    rows, m = _task_rows(tasks, robot, dt, level)
+    m_all = m + (extra[2].shape[0] if extra is not None else 0)
+    A = np.zeros((m_all, n))
+    b = np.empty(m_all)
+    w = np.empty(m_all)
+    eq_names = []
+    i = 0
+    for t, (J, bt, wt) in zip(tasks, rows):
+        d = bt.shape[0]
+        A[i:i + d, :J.shape[1]] = J
+        b[i:i + d] = bt
+        w[i:i + d] = wt
+        eq_names.append((t.name, slice(i, i + d)))
+        i += d
+    if m and not math.isfinite(float(b[:m].sum())):
+        _check_targets(tasks, rows)
+    if extra is not None:
+        ename, EA, eb, ew = extra
+        A[m:] = EA
+        b[m:] = eb
+        w[m:] = ew
+        eq_names.append((ename, slice(m, m_all)))
+    if constraints:
+        cs = []
+        p = 0
+        vel = level == "velocity"
+        for c in constraints:
+            C, lo, hi = c.velocity_bounds(robot, dt) if vel else c.acceleration_bounds(robot, dt)
+            cs.append((C, lo, hi))
+            p += lo.shape[0]
+        Cm = np.zeros((p, n))
+        lo_all = np.empty(p)
+        hi_all = np.empty(p)
+        in_names = []
+        j = 0
+        for c, (C, lo, hi) in zip(constraints, cs):
+            d = lo.shape[0]
+            Cm[j:j + d, :C.shape[1]] = C
+            lo_all[j:j + d] = lo
+            hi_all[j:j + d] = hi
+            in_names.append((c.name, slice(j, j + d)))
+            j += d
+    else:
+        Cm, lo_all, hi_all, in_names = np.zeros((0, n)), np.zeros(0), np.zeros(0), []
+    return LevelRows(name, A, b, w, Cm, lo_all, hi_all, eq_names, in_names, hard)
 
 
 @dataclass

@@ -94,107 +94,117 @@ class InverseDynamics:
     def levels(self) -> list[LevelRows]:
         r = self.robot
         nv, nb, na = r.nv, r.nb, r.na
-        nF = self.nF
-        n = self.n_variables()
+        contacts = self.contacts
+        nF = 0
+        for c in contacts:
+            nF += c.nf
+        n = nv + nF + (0 if self.eliminate_tau else na)
         M, h = r.M, r.nle
-        Jf = np.zeros((nF, nv))
-        eq_A, eq_b, eq_names = [], [], []
-        in_C, in_lo, in_hi, in_names = [], [], [], []
+        Jf = np.empty((nF, nv))
+        mot = []
+        m_mot = 0
         i = 0
-        for c in self.contacts:
+        for c in contacts:
             Jf[i:i + c.nf] = c.force_jacobian(r)
             i += c.nf
-        row = 0
-        # dynamics
-        if self.eliminate_tau:
-            if nb:
-                A = np.zeros((nb, n))
-                A[:, :nv] = M[:nb]
-                A[:, nv:nv + nF] = -Jf[:, :nb].T
-                eq_A.append(A)
-                eq_b.append(-h[:nb])
-                eq_names.append(("dynamics", slice(row, row + nb)))
-                row += nb
-        else:
-            A = np.zeros((nv, n))
-            A[:, :nv] = M
-            A[:, nv:nv + nF] = -Jf.T
-            A[:, nv + nF:] = -r.S.T
-            eq_A.append(A)
-            eq_b.append(-h)
-            eq_names.append(("dynamics", slice(row, row + nv)))
-            row += nv
-        # contact motion and force constraints
+            Jc, bc = c.motion_rows(r)
+            mot.append((Jc, bc))
+            m_mot += bc.shape[0]
+        self._Jf = Jf  # this step's force Jacobian (solve() recovers tau with it)
+        # physics: dynamics then contact motion rows
+        nd = (nb if self.eliminate_tau else nv)
+        A0 = np.zeros((nd + m_mot, n))
+        b0 = np.empty(nd + m_mot)
+        eq_names = []
+        if nd:
+            if self.eliminate_tau:
+                A0[:nb, :nv] = M[:nb]
+                A0[:nb, nv:nv + nF] = Jf[:, :nb].T
+                np.negative(A0[:nb, nv:nv + nF], out=A0[:nb, nv:nv + nF])
+                np.negative(h[:nb], out=b0[:nb])
+            else:
+                A0[:, :nv] = M
+                A0[:nv, nv:nv + nF] = Jf.T
+                np.negative(A0[:nv, nv:nv + nF], out=A0[:nv, nv:nv + nF])
+                A0[:nv, nv + nF:] = r.S.T
+                np.negative(A0[:nv, nv + nF:], out=A0[:nv, nv + nF:])
+                np.negative(h, out=b0[:nv])
+            eq_names.append(("dynamics", slice(0, nd)))
+        row = nd
+        for c, (Jc, bc) in zip(contacts, mot):
+            d = bc.shape[0]
+            A0[row:row + d, :nv] = Jc
+            b0[row:row + d] = bc
+            eq_names.append((c.name, slice(row, row + d)))
+            row += d
+        # inequalities: friction / normal force, torque limits, joint limits
+        ineq = []
+        p = 0
+        for c in contacts:
+            C, lo, hi = c.force_inequalities()
+            ineq.append((C, lo, hi))
+            p += lo.shape[0]
+        if self.torque_limits:
+            p += na
+        jl = None
+        if self.joint_limits is not None:
+            jl = self.joint_limits.acceleration_bounds(r, self.dt)
+            p += jl[1].shape[0]
+        C1 = np.zeros((p, n))
+        lo1 = np.empty(p)
+        hi1 = np.empty(p)
+        in_names = []
         j = 0
         i = 0
-        for c in self.contacts:
-            Jc, bc = c.motion_rows(r)
-            A = np.zeros((Jc.shape[0], n))
-            A[:, :nv] = Jc
-            eq_A.append(A)
-            eq_b.append(bc)
-            eq_names.append((c.name, slice(row, row + bc.size)))
-            row += bc.size
-            C, lo, hi = c.force_inequalities()
-            Cx = np.zeros((C.shape[0], n))
-            Cx[:, nv + i:nv + i + c.nf] = C
-            in_C.append(Cx)
-            in_lo.append(lo)
-            in_hi.append(hi)
-            in_names.append((f"friction:{c.name}", slice(j, j + lo.size)))
-            j += lo.size
+        for c, (C, lo, hi) in zip(contacts, ineq):
+            d = lo.shape[0]
+            C1[j:j + d, nv + i:nv + i + c.nf] = C
+            lo1[j:j + d] = lo
+            hi1[j:j + d] = hi
+            in_names.append((f"friction:{c.name}", slice(j, j + d)))
+            j += d
             i += c.nf
-        # torque limits
         if self.torque_limits:
             tmax = r.tau_limit
             if self.eliminate_tau:
-                C = np.zeros((na, n))
-                C[:, :nv] = M[nb:]
-                C[:, nv:nv + nF] = -Jf[:, nb:].T
-                in_C.append(C)
-                in_lo.append(-tmax - h[nb:])
-                in_hi.append(tmax - h[nb:])
+                C1[j:j + na, :nv] = M[nb:]
+                C1[j:j + na, nv:nv + nF] = Jf[:, nb:].T
+                np.negative(C1[j:j + na, nv:nv + nF], out=C1[j:j + na, nv:nv + nF])
+                hnb = h[nb:]
+                np.subtract(-tmax, hnb, out=lo1[j:j + na])
+                np.subtract(tmax, hnb, out=hi1[j:j + na])
             else:
-                C = np.zeros((na, n))
-                C[:, nv + nF:] = np.eye(na)
-                in_C.append(C)
-                in_lo.append(-tmax)
-                in_hi.append(tmax.copy())
+                C1[j:j + na, nv + nF:] = np.eye(na)
+                np.negative(tmax, out=lo1[j:j + na])
+                hi1[j:j + na] = tmax
             in_names.append(("torque_limits", slice(j, j + na)))
             j += na
-        if self.joint_limits is not None:
-            C, lo, hi = self.joint_limits.acceleration_bounds(r, self.dt)
-            Cx = np.zeros((C.shape[0], n))
-            Cx[:, :nv] = C
-            in_C.append(Cx)
-            in_lo.append(lo)
-            in_hi.append(hi)
-            in_names.append(("joint_limits", slice(j, j + lo.size)))
-            j += lo.size
+        if jl is not None:
+            C, lo, hi = jl
+            d = lo.shape[0]
+            C1[j:j + d, :nv] = C
+            lo1[j:j + d] = lo
+            hi1[j:j + d] = hi
+            in_names.append(("joint_limits", slice(j, j + d)))
+            j += d
         z = np.zeros((0, n))
         e = np.zeros(0)
-        A0 = np.vstack(eq_A) if eq_A else z
-        b0 = np.concatenate(eq_b) if eq_b else e
         # The hard rows are split in two hard levels: the physics equalities first (consistent by
         # construction, solved exactly in closed form), then the inequalities (friction, torque and
         # joint limits) with slacks in the equalities' nullspace. Mixing both in one least-squares
         # objective is badly scaled (M ~ m, J ~ 1) and made both QP back ends stall on go2.
-        physics = LevelRows("physics", A0, b0, np.ones(b0.size), z.copy(), e.copy(), e.copy(),
-                            eq_names, [], hard=True)
-        limits = LevelRows("limits", z.copy(), e.copy(), e.copy(), np.vstack(in_C) if in_C else z.copy(),
-                           np.concatenate(in_lo) if in_lo else e.copy(),
-                           np.concatenate(in_hi) if in_hi else e.copy(), [], in_names, hard=True)
+        physics = LevelRows("physics", A0, b0, np.ones(b0.shape[0]), z, e, e, eq_names, [], hard=True)
+        limits = LevelRows("limits", z, e, e, C1, lo1, hi1, [], in_names, hard=True)
         out = [physics, limits]
         user = self.stack.levels
         reg_level = len(user) - 1 if self.force_reg_level is None else self.force_reg_level
         for k, lv in enumerate(user):
-            L = assemble_level(lv.name, lv.tasks, lv.constraints, r, self.dt, "acceleration", nv)
-            L = _pad(L, n)
-            if k == reg_level and nF:
-                L = _append_force_reg(L, self.contacts, nv, n)
-            out.append(L)
+            extra = _force_reg_rows(contacts, nv, n) if (k == reg_level and nF) else None
+            out.append(assemble_level(lv.name, lv.tasks, lv.constraints, r, self.dt, "acceleration", n,
+                                      extra=extra))
         if not user and nF:
-            out.append(_append_force_reg(LevelRows.empty("force_reg", n), self.contacts, nv, n))
+            out.append(assemble_level("force_reg", [], [], r, self.dt, "acceleration", n,
+                                      extra=_force_reg_rows(contacts, nv, n)))
         return out
 
     def solve(self) -> IDResult:
@@ -206,7 +216,7 @@ class InverseDynamics:
         udot = x[:nv]
         F = x[nv:nv + nF]
         if self.eliminate_tau:
-            Jf = np.vstack([c.force_jacobian(r) for c in self.contacts]) if self.contacts else np.zeros((0, nv))
+            Jf = self._Jf
             tau = r.M[nb:] @ udot + r.nle[nb:] - Jf[:, nb:].T @ F
         else:
             tau = x[nv + nF:]
@@ -216,6 +226,23 @@ class InverseDynamics:
             forces[c.name] = F[i:i + c.nf].copy()
             i += c.nf
         return IDResult(udot.copy(), tau, forces, res, x)
+
+
+def _force_reg_rows(contacts, nv: int, n: int):
+    """("force_regularization", A, b, w): ||F_c - F_ref||^2 with each contact's weight."""
+    nF = 0
+    for c in contacts:
+        nF += c.nf
+    A = np.zeros((nF, n))
+    A[:, nv:nv + nF] = np.eye(nF)
+    b = np.empty(nF)
+    w = np.empty(nF)
+    i = 0
+    for c in contacts:
+        b[i:i + c.nf] = c.f_ref
+        w[i:i + c.nf] = c.reg_weight
+        i += c.nf
+    return "force_regularization", A, b, w
 
 
 def _pad(L: LevelRows, n: int) -> LevelRows:

@@ -20,6 +20,7 @@ u = [I v_B, B omega, qdot_j] (000 §4) differs in that its base linear velocity 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -109,6 +110,7 @@ class RobotModel:
         # Per-step buffers (preallocated; the properties return views of these).
         self._M = np.zeros((self.nv, self.nv))
         self._iu = np.triu_indices(self.nv, 1)
+        self._lower = np.tril(np.ones((self.nv, self.nv), dtype=bool), -1)
         self._g = np.zeros(self.nv)
         self._b = np.zeros(self.nv)
         self._nle = np.zeros(self.nv)
@@ -156,10 +158,15 @@ class RobotModel:
     # ------------------------------------------------------------------ the one pass
     def check_state(self, q, v) -> tuple[np.ndarray, np.ndarray]:
         """Validate sizes, finiteness and the base quaternion norm; return float arrays."""
-        q = vector(q, self.nq, "q")
-        v = vector(v, self.nv, "v")
+        q = np.asarray(q, dtype=float)
+        v = np.asarray(v, dtype=float)
+        if q.shape != (self.nq,) or v.shape != (self.nv,) or not math.isfinite(float(q.sum()) + float(v.sum())):
+            # the detailed checks (they raise naming the problem; a sum that merely overflowed passes)
+            q = vector(q, self.nq, "q")
+            v = vector(v, self.nv, "v")
         if self.floating_base:
-            n = float(np.linalg.norm(q[3:7]))
+            quat = q[3:7]
+            n = math.sqrt(float(quat @ quat))
             if abs(n - 1.0) > 1e-6:
                 raise InputError(f"base quaternion q[3:7] = {q[3:7]} has norm {n:.6g}, expected 1 (xyzw)")
         return q, v
@@ -174,8 +181,7 @@ class RobotModel:
         pin.computeAllTerms(m, d, self._q, self._v)
         M = self._M
         M[:] = d.M
-        iu = self._iu
-        M[iu[1], iu[0]] = M[iu]
+        np.copyto(M, M.T, where=self._lower)  # symmetrise from the upper triangle
         self._nle[:] = d.nle
         # g = -m Jcom^T g0  (seed 000 §3: g = -sum J_S^T F_g), b = nle - g
         np.dot(d.Jcom.T, -self.mass * self.gravity, out=self._g)
@@ -259,7 +265,13 @@ class RobotModel:
             n_b = R @ self._b[3:6]
             r = oMb.translation - self._com
             self._hg_drift[:3] = f_lin
-            self._hg_drift[3:] = n_b + np.cross(r, f_lin)
+            # n_b + r x f_lin (np.cross costs ~10 us on 3-vectors)
+            r0, r1, r2 = r.tolist()
+            f0, f1, f2 = f_lin.tolist()
+            n_b[0] += r1 * f2 - r2 * f1
+            n_b[1] += r2 * f0 - r0 * f2
+            n_b[2] += r0 * f1 - r1 * f0
+            self._hg_drift[3:] = n_b
         else:
             pin.computeCentroidalMomentumTimeVariation(
                 self.model, self.data, self._q, self._v, np.zeros(self.nv)

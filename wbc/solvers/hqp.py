@@ -22,6 +22,7 @@ levels below it, and nothing below can change A_k x or the slack of level k.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -54,20 +55,52 @@ class LevelRows:
         return LevelRows(name, z, e, e, z.copy(), e.copy(), e.copy(), hard=hard)
 
 
-@dataclass
 class LevelReport:
-    name: str
-    residual: float = 0.0  # || W^1/2 (A x - b) || at the solution
-    violation: float = 0.0  # max inequality violation of this level's rows at the solution
-    n_eq: int = 0
-    n_in: int = 0
-    active: int = 0  # inequalities at a bound (within 1e-7)
-    iterations: int = 0
-    time_us: float = 0.0
-    method: str = ""  # "lstsq" | backend name | "skipped" (no freedom left)
-    status: str = "ok"  # "ok" | "failed" | "infeasible"
-    worst: str = ""  # name of the task/constraint with the largest residual / violation
-    rank: int = 0
+    """Per-level diagnostics (a plain slotted class: one is built per level and step).
+
+    ``worst`` (the name of the task / constraint with the largest residual or violation) is
+    computed on first access from the residual vectors kept at the solution.
+    """
+
+    __slots__ = ("name", "residual", "violation", "n_eq", "n_in", "active", "iterations", "time_us",
+                 "method", "status", "rank", "_worst", "_worst_src")
+
+    def __init__(self, name: str, residual: float = 0.0, violation: float = 0.0, n_eq: int = 0,
+                 n_in: int = 0, active: int = 0, iterations: int = 0, time_us: float = 0.0,
+                 method: str = "", status: str = "ok", worst: str = "", rank: int = 0):
+        self.name = name
+        self.residual = residual  # || W^1/2 (A x - b) || at the solution
+        self.violation = violation  # max inequality violation of this level's rows at the solution
+        self.n_eq = n_eq
+        self.n_in = n_in
+        self.active = active  # inequalities at a bound (within 1e-6)
+        self.iterations = iterations
+        self.time_us = time_us
+        self.method = method  # "lstsq" | backend name | "skipped" (no freedom left)
+        self.status = status  # "ok" | "failed" | "infeasible"
+        self.rank = rank
+        self._worst = worst
+        self._worst_src = None  # (e, eq_names, viol, in_names) until ``worst`` is read
+
+    @property
+    def worst(self) -> str:
+        if self._worst_src is not None:
+            e, eq_names, viol, in_names = self._worst_src
+            self._worst_src = None
+            worst_eq = _group_worst(e, eq_names)
+            worst_in = _group_worst(viol, in_names)
+            self._worst = worst_in if self.violation > np.abs(e).max(initial=0.0) else worst_eq
+        return self._worst
+
+    @worst.setter
+    def worst(self, value: str) -> None:
+        self._worst_src = None
+        self._worst = value
+
+    def __repr__(self) -> str:
+        return (f"LevelReport({self.name!r}, residual={self.residual:.3g}, violation={self.violation:.3g}, "
+                f"n_eq={self.n_eq}, n_in={self.n_in}, active={self.active}, method={self.method!r}, "
+                f"status={self.status!r}, rank={self.rank})")
 
 
 @dataclass
@@ -183,6 +216,68 @@ class HierarchicalQP:
         return qp.results.x.copy(), int(info.iter), ok
 
     # ------------------------------------------------------------------ the hierarchy
+    def _check_rows(self, L: LevelRows) -> None:
+        """NaN / inf / negative-weight checks. One reduction per array on the fast path; the
+        detailed (naming) checks run only when a sum is not finite (or a bound is NaN)."""
+        A, b, C, w = L.A, L.b, L.C, L.w
+        add = np.add.reduce
+        s = float(add(A, axis=None)) + float(add(b)) + float(add(w)) if b.size else 0.0
+        if C.size:
+            s += float(add(C, axis=None))
+        if not math.isfinite(s):
+            for arr, nm in ((A, "A"), (b, "b"), (C, "C"), (w, "w")):
+                if not np.all(np.isfinite(arr)):
+                    raise InputError(f"level {L.name!r}: NaN or inf in the rows ({nm}) of "
+                                     f"{[s for s, _ in (L.eq_names if nm != 'C' else L.in_names)]}")
+        if L.lo.size and math.isnan(float(add(L.lo)) + float(add(L.hi))) \
+                and (np.any(np.isnan(L.lo)) or np.any(np.isnan(L.hi))):
+            raise InputError(f"level {L.name!r}: NaN in the inequality bounds of {[s for s, _ in L.in_names]}")
+        if w.size and float(np.minimum.reduce(w)) < 0:
+            raise InputError(f"level {L.name!r}: negative row weights in {[s for s, _ in L.eq_names]}")
+
+    def _ls_qr(self, AZ: np.ndarray, res: np.ndarray, need_null: bool):
+        """Undamped least squares by one Householder QR when AZ has full rank with a margin.
+
+        Returns (z, N, rank) with z the (minimum-norm) least-squares solution of AZ z = res and N an
+        orthonormal basis of null(AZ) (None when not needed), or None when the (estimated)
+        condition is too close to the rank threshold: then the caller takes the SVD path, so the
+        rank decisions are the SVD's. The test: sigma_min >~ rcond ||R||_F / m (LAPACK's 1-norm
+        condition estimate of R) must exceed 1e3 rank_tol max(1, sigma_max), sigma_max <= ||R||_F.
+        """
+        m, r = AZ.shape
+        lp = _lapack()
+        if lp is None:
+            return None
+        fro = math.sqrt(float(np.einsum("ij,ij->", AZ, AZ)))
+        if not fro > 0.0:
+            return None
+        if m <= r:
+            F = np.zeros((r, r), order="F")
+            F[:, :m] = AZ.T  # trailing zero columns: their reflectors are the identity, Q comes out r x r
+            qr, tau, _, info = lp.dgeqrf(F, overwrite_a=1)
+            k = m
+        else:
+            qr, tau, _, info = lp.dgeqrf(AZ)
+            k = r
+        if info != 0:
+            return None
+        R = qr[:k, :k]
+        rc, info = lp.dtrcon(R, norm="1", uplo="U", diag="N")
+        if info != 0 or not rc * fro / max(m, r) > 1e3 * self.rank_tol * max(1.0, fro):
+            return None
+        if m <= r:
+            y, info = lp.dtrtrs(R, res, lower=0, trans=1)  # R^T y = res
+            if info != 0:
+                return None
+            Q, _, info = lp.dorgqr(qr, tau, overwrite_a=1)
+            z = Q[:, :m] @ y
+            return z, (Q[:, m:] if need_null else None), m
+        Q, _, info = lp.dorgqr(qr, tau, overwrite_a=0)
+        y, info = lp.dtrtrs(R, Q.T @ res, lower=0, trans=0)
+        if info != 0:
+            return None
+        return y, (np.zeros((r, 0)) if need_null else None), r
+
     def solve(self, levels: list[LevelRows], n: int | None = None) -> HQPResult:
         t_start = time.perf_counter()
         if not levels:
@@ -191,71 +286,77 @@ class HierarchicalQP:
         x = np.zeros(n)
         x_prev = self._x_prev if self._x_prev is not None and self._x_prev.shape == (n,) else x
         Z: np.ndarray | None = None  # None = identity
-        acc_C: list[np.ndarray] = []
-        acc_lo: list[np.ndarray] = []
-        acc_hi: list[np.ndarray] = []
+        # the inequalities of the levels above, stacked as they come (relaxed by their slack)
+        acc_C: np.ndarray | None = None
+        acc_lo: np.ndarray | None = None
+        acc_hi: np.ndarray | None = None
         reports: list[LevelReport] = []
+        weighted: list[tuple[np.ndarray, np.ndarray]] = []
         status = "solved"
         lam2 = self.damping**2
         last = len(levels) - 1
+        tol = 1e-9
+        perf = time.perf_counter
         for k, L in enumerate(levels):
-            t0 = time.perf_counter()
-            rep = LevelReport(L.name, n_eq=L.A.shape[0], n_in=L.C.shape[0])
-            for arr, nm in ((L.A, "A"), (L.b, "b"), (L.C, "C"), (L.w, "w")):
-                if not np.all(np.isfinite(arr)):
-                    raise InputError(f"level {L.name!r}: NaN or inf in the rows ({nm}) of "
-                                     f"{[s for s, _ in (L.eq_names if nm != 'C' else L.in_names)]}")
-            if np.any(np.isnan(L.lo)) or np.any(np.isnan(L.hi)):
-                raise InputError(f"level {L.name!r}: NaN in the inequality bounds of {[s for s, _ in L.in_names]}")
-            if np.any(L.w < 0):
-                raise InputError(f"level {L.name!r}: negative row weights in {[s for s, _ in L.eq_names]}")
+            t0 = perf()
+            m, p = L.A.shape[0], L.C.shape[0]
+            rep = LevelReport(L.name, n_eq=m, n_in=p)
+            self._check_rows(L)
             r = n if Z is None else Z.shape[1]
-            sw = np.sqrt(L.w)
-            Aw = L.A * sw[:, None]
-            bw = L.b * sw
-            p = L.C.shape[0]
-            n_acc = sum(c.shape[0] for c in acc_C)
+            if m:
+                sw = np.sqrt(L.w)
+                Aw = L.A * sw[:, None]
+                bw = L.b * sw
+            else:
+                Aw, bw = L.A, L.b
+            weighted.append((Aw, bw))
+            n_acc = 0 if acc_C is None else acc_C.shape[0]
             if r == 0:
                 rep.method = "skipped"
             else:
                 AZ = Aw if Z is None else Aw @ Z
-                res = bw - Aw @ x
+                res = bw - Aw @ x if m else bw
                 svd = None
+                fast = None
                 z = None
                 if self.closed_form:
                     # Closed-form (damped) least squares; it is the level's optimum whenever it
                     # also satisfies every inequality in play (then no slack is needed).
-                    if AZ.shape[0]:
-                        U, s, Vt = np.linalg.svd(AZ, full_matrices=True)
-                        svd = (s, Vt)
+                    if m:
                         if lam2 == 0.0:
-                            keep = s > self.rank_tol * max(1.0, s[0]) if s.size else s > 0
-                            inv = np.zeros_like(s)
-                            inv[keep] = 1.0 / s[keep]
+                            fast = self._ls_qr(AZ, res, k < last)
+                        if fast is not None:
+                            z_ls = fast[0]
                         else:
-                            inv = s / (s * s + lam2)
-                        z_ls = Vt[: s.size].T @ (inv * (U[:, : s.size].T @ res))
+                            U, s, Vt = np.linalg.svd(AZ, full_matrices=True)
+                            svd = (s, Vt)
+                            if lam2 == 0.0:
+                                keep = s > self.rank_tol * max(1.0, s[0]) if s.size else s > 0
+                                inv = np.zeros_like(s)
+                                inv[keep] = 1.0 / s[keep]
+                            else:
+                                inv = s / (s * s + lam2)
+                            z_ls = Vt[: s.size].T @ (inv * (U[:, : s.size].T @ res))
                     else:
-                        z_ls = np.zeros(r)
+                        z_ls = None  # zero step
                     if p == 0 and n_acc == 0:
                         z = z_ls
-                    else:
-                        x_try = x + (z_ls if Z is None else Z @ z_ls)
                         ok = True
-                        tol = 1e-9
-                        for Ca, la, ha in zip(acc_C, acc_lo, acc_hi):
-                            cx = Ca @ x_try
-                            if np.any(cx < la - tol) or np.any(cx > ha + tol):
-                                ok = False
-                                break
+                    else:
+                        x_try = x if z_ls is None else x + (z_ls if Z is None else Z @ z_ls)
+                        ok = True
+                        if n_acc:
+                            cx = acc_C @ x_try
+                            ok = not (np.any(cx < acc_lo - tol) or np.any(cx > acc_hi + tol))
                         if ok and p:
                             cx = L.C @ x_try
                             ok = not (np.any(cx < L.lo - tol) or np.any(cx > L.hi + tol))
                         if ok:
                             z = z_ls
-                    if z is not None:
+                    if ok:
                         rep.method = "lstsq"
-                if z is None:
+                if rep.method != "lstsq":
+                    fast = None
                     rep.method = self.backend
                     reg = lam2 + (min(self.qp_reg, 1e-10) if L.hard else self.qp_reg)
                     if self.backend == "proxsuite":
@@ -272,11 +373,10 @@ class HierarchicalQP:
                     lo = np.empty(n_acc + p)
                     hi = np.empty(n_acc + p)
                     if n_acc:
-                        Ca = np.vstack(acc_C)
-                        Cx = Ca @ x
-                        Cq[:n_acc, :r] = Ca if Z is None else Ca @ Z
-                        lo[:n_acc] = np.concatenate(acc_lo) - Cx
-                        hi[:n_acc] = np.concatenate(acc_hi) - Cx
+                        Cx = acc_C @ x
+                        Cq[:n_acc, :r] = acc_C if Z is None else acc_C @ Z
+                        lo[:n_acc] = acc_lo - Cx
+                        hi[:n_acc] = acc_hi - Cx
                     if p:
                         Ckx = L.C @ x
                         Cq[n_acc:, :r] = L.C if Z is None else L.C @ Z
@@ -310,45 +410,78 @@ class HierarchicalQP:
                             status = "degraded"
                         y = np.zeros(r + p)
                     z = y[:r]
-                x = x + (z if Z is None else Z @ z)
-                if k < last and AZ.shape[0]:
-                    if svd is None:
-                        _, s, Vt = np.linalg.svd(AZ, full_matrices=True)
+                if z is not None:
+                    x = x + (z if Z is None else Z @ z)
+                if k < last and m:
+                    if fast is not None:
+                        rep.rank = fast[2]
+                        N = fast[1]
                     else:
-                        s, Vt = svd
-                    rank = int(np.sum(s > self.rank_tol * max(1.0, s[0]))) if s.size else 0
-                    rep.rank = rank
-                    N = Vt[rank:].T
+                        if svd is None:
+                            # (the QP path or damping) the nullspace from the SVD
+                            fast = self._ls_qr(AZ, np.zeros(m), True) if lam2 == 0.0 else None
+                            if fast is not None:
+                                rep.rank, N = fast[2], fast[1]
+                            else:
+                                _, s, Vt = np.linalg.svd(AZ, full_matrices=True)
+                                svd = (s, Vt)
+                        if svd is not None:
+                            s, Vt = svd
+                            rank = int(np.sum(s > self.rank_tol * max(1.0, s[0]))) if s.size else 0
+                            rep.rank = rank
+                            N = Vt[rank:].T
                     Z = N if Z is None else Z @ N
             if p:
                 v = L.C @ x
-                acc_C.append(L.C)
                 # relax by the optimal slack (and a hair more, so that x stays strictly feasible
                 # for the QPs below despite rounding)
                 eps = 1e-9 * (1.0 + np.abs(v))
-                acc_lo.append(np.minimum(L.lo, v - eps))
-                acc_hi.append(np.maximum(L.hi, v + eps))
-            rep.time_us = (time.perf_counter() - t0) * 1e6
+                lo_k = np.minimum(L.lo, v - eps)
+                hi_k = np.maximum(L.hi, v + eps)
+                if acc_C is None:
+                    acc_C, acc_lo, acc_hi = L.C, lo_k, hi_k
+                else:
+                    acc_C = np.vstack((acc_C, L.C))
+                    acc_lo = np.concatenate((acc_lo, lo_k))
+                    acc_hi = np.concatenate((acc_hi, hi_k))
+            rep.time_us = (perf() - t0) * 1e6
             reports.append(rep)
         # Diagnostics at the final solution.
-        for L, rep in zip(levels, reports):
-            sw = np.sqrt(L.w)
-            e = sw * (L.A @ x - L.b)
-            rep.residual = float(np.linalg.norm(e))
-            viol = np.zeros(0)
+        for L, rep, (Aw, bw) in zip(levels, reports, weighted):
+            if bw.size:
+                e = Aw @ x - bw
+                rep.residual = math.sqrt(float(e @ e))
+            else:
+                e = bw
+            viol = None
             if L.C.shape[0]:
                 Cx = L.C @ x
-                viol = np.maximum(L.lo - Cx, 0.0) + np.maximum(Cx - L.hi, 0.0)
+                dlo = Cx - L.lo
+                dhi = L.hi - Cx
+                viol = np.maximum(np.maximum(-dlo, -dhi), 0.0)
                 rep.violation = float(viol.max())
-                rep.active = int(np.sum((np.abs(Cx - L.lo) < 1e-6) | (np.abs(Cx - L.hi) < 1e-6)))
+                rep.active = int(np.count_nonzero((np.abs(dlo) < 1e-6) | (np.abs(dhi) < 1e-6)))
             if rep.violation > 0 or rep.residual > 0:
-                worst_eq = _group_worst(e, L.eq_names)
-                worst_in = _group_worst(viol, L.in_names)
-                rep.worst = worst_in if rep.violation > np.abs(e).max(initial=0.0) else worst_eq
-            if L.hard and (rep.residual > self.feas_tol * max(1.0, np.linalg.norm(L.b))
+                rep._worst_src = (e, L.eq_names, np.zeros(0) if viol is None else viol, L.in_names)
+            if L.hard and (rep.residual > self.feas_tol * max(1.0, math.sqrt(float(L.b @ L.b)))
                            or rep.violation > self.feas_tol) and rep.status == "ok":
                 rep.status = "infeasible"
                 if status == "solved":
                     status = "infeasible"
         self._x_prev = x.copy()
-        return HQPResult(x, reports, status, (time.perf_counter() - t_start) * 1e6)
+        return HQPResult(x, reports, status, (perf() - t_start) * 1e6)
+
+
+_LAPACK = False
+
+
+def _lapack():
+    """scipy.linalg.lapack (scipy comes with qpsolvers), or None (then the SVD path is used)."""
+    global _LAPACK
+    if _LAPACK is False:
+        try:
+            from scipy.linalg import lapack
+        except ImportError:  # pragma: no cover
+            lapack = None
+        _LAPACK = lapack
+    return _LAPACK

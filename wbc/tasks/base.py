@@ -42,6 +42,7 @@ class Task(ABC):
 
     #: which variable block the rows act on: "motion" (qdot / udot) or "force" (contact forces)
     space: str = "motion"
+    _full: bool = False  # set by set_mask: every row selected (no fancy-index copies)
 
     def __init__(
         self,
@@ -88,6 +89,7 @@ class Task(ABC):
             self.mask = m
         self._rows = np.flatnonzero(self.mask)
         self.dim = int(self._rows.size)
+        self._full = self.dim == self.full_dim  # fast path: no row selection (no copies)
 
     def set_reference_derivatives(self, velocity=None, acceleration=None) -> None:
         """Feed-forward velocity and acceleration of the reference (full_dim each)."""
@@ -100,24 +102,34 @@ class Task(ABC):
         return self.compute_jacobian(robot) @ robot.v
 
     def velocity_rows(self, robot: RobotModel, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """(J, v_ref + K e), masked."""
+        """(J, v_ref + K e), masked. With the full mask J is the model's cached array (read only)."""
         J = self.compute_jacobian(robot)
         e = self.compute_error(robot)
-        b = self.v_ref + self.gain * e
+        b = self.gain * e
+        b += self.v_ref
+        if self._full:
+            return J, b
         r = self._rows
         return J[r], b[r]
 
     def acceleration_rows(self, robot: RobotModel, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """(J, a_ref + Kp e + Kd (v_ref - J v) - J-dot v), masked."""
+        """(J, a_ref + Kp e + Kd (v_ref - J v) - J-dot v), masked. With the full mask J is the model's
+        cached array (read only)."""
         J = self.compute_jacobian(robot)
         e = self.compute_error(robot)
         de = self.v_ref - J @ robot.v
-        b = self.a_ref + self.kp * e + self.kd * de - self.compute_drift(robot)
+        de *= self.kd
+        b = self.kp * e
+        b += self.a_ref
+        b += de
+        b -= self.compute_drift(robot)
+        if self._full:
+            return J, b
         r = self._rows
         return J[r], b[r]
 
     def row_weights(self) -> np.ndarray:
-        return self.weight[self._rows]
+        return self.weight if self._full else self.weight[self._rows]
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r}, dim={self.dim})"

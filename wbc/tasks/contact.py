@@ -73,12 +73,19 @@ class PointContact:
         self.f_ref[:] = vector(f, 3, f"contact {self.name!r} force reference")
 
     def motion_rows(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
-        J = robot.frame_jacobian(self.frame_id)[:3]
-        b = -robot.frame_drift(self.frame_id)[:3]
+        fid = self.frame_id
+        J = robot.frame_jacobian(fid)[:3]
         if self.kd:
-            b = b - self.kd * (J @ robot.v)
+            b = J @ robot.v
+            b *= self.kd
+            b += robot.frame_drift(fid)[:3]
+        else:
+            b = robot.frame_drift(fid)[:3].copy()
         if self.kp:
-            b = b - self.kp * (robot.frame_position(self.frame_id) - self.anchor)
+            e = robot.frame_position(fid) - self.anchor
+            e *= self.kp
+            b += e
+        np.negative(b, out=b)
         return J, b
 
     def force_jacobian(self, robot: RobotModel) -> np.ndarray:
@@ -87,9 +94,13 @@ class PointContact:
 
     def force_inequalities(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(C, lo, hi) on F: pyramid rows <= 0 and f_min <= n.f <= w f_max."""
-        C = np.vstack([self._G, self.normal[None, :]])
-        hi = np.zeros(self.n_faces + 1)
-        lo = np.full(self.n_faces + 1, -np.inf)
+        G = self._G
+        k = G.shape[0] + 1
+        C = np.empty((k, 3))
+        C[:-1] = G
+        C[-1] = self.normal
+        hi = np.zeros(k)
+        lo = np.full(k, -np.inf)
         fmax = self.weight * self.f_max
         lo[-1] = min(self.f_min, fmax)
         hi[-1] = fmax

@@ -37,9 +37,13 @@ class MomentumTask(Task):
         return robot.centroidal_drift
 
     def velocity_rows(self, robot: RobotModel, dt: float):
+        if self._full:
+            return robot.centroidal_matrix, self.target.copy()
         return robot.centroidal_matrix[self._rows], self.target[self._rows]
 
     def acceleration_rows(self, robot: RobotModel, dt: float):
         A = robot.centroidal_matrix
         b = self.target_rate + self.kd * (self.target - robot.centroidal_momentum) - robot.centroidal_drift
+        if self._full:
+            return A, b
         return A[self._rows], b[self._rows]
