@@ -126,3 +126,59 @@ def test_trot_equal_mode():
 def test_trot_three_level_priority_in_place():
     # the 3-level hierarchy (base, then swing feet, then posture) trots in place
     _check(_run("solo12", "trot", vx=0.0, duration=3.0, priority_levels=3))
+
+
+# ------------------------------------------------------------------ standing manoeuvres (issue 5)
+def _scenario(name, robot=None, **motion):
+    from wbc.run import simulate
+    from wbc.scenario import load_scenario
+
+    sc = load_scenario(name)
+    sc.motion = {**sc.motion, **motion}
+    return simulate(sc, robot_name=robot, progress=False, write_files=False)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot, foot", [("solo12", "HR"), ("go2", "FL")])
+def test_three_legs_lift_hold_and_place(robot, foot):
+    s = _scenario("three_legs", robot, foot=foot)
+    m = s["motion"]
+    msg = f"{robot}: {m}, base height {s['base_height']}, failures {s['solver_failures']}"
+    assert not s["fell"] and s["solver_failures"] == 0, msg
+    assert m["completed"] and m["held_s"] >= 2.9, msg
+    # held ~5 cm up the whole hold, carrying no force in the plant
+    assert 0.045 <= m["clearance_min_m"] and m["clearance_max_m"] <= 0.055, msg
+    assert m["lifted_force_max_N"] < 1e-6, msg
+    assert s["contact_switches"] == 2, msg  # one lift-off, one touchdown
+    assert s["base_height"]["max"] - s["base_height"]["min"] < 0.01, msg
+    assert s["distance_m"] < 0.02 and s["max_tau_over_limit"] <= 1.0 + 1e-9, msg
+
+
+def test_three_legs_api_errors():
+    robot = wbc.load_robot("solo12")
+    ctl = LocomotionController(robot, gait="trot")
+    with pytest.raises(ConfigError):
+        ctl.lift_foot("FL", 0.0)  # only while standing
+    ctl = LocomotionController(robot, gait="stand")
+    with pytest.raises(ConfigError):
+        ctl.foot_index("XX")
+    with pytest.raises(ConfigError):
+        ctl.place_foot("FL", 0.0)  # not lifted
+    ctl.lift_foot("FL", 0.0)
+    with pytest.raises(ConfigError):
+        ctl.lift_foot("HR", 0.0)  # one foot at a time
+    assert ctl.foot_index("FL_FOOT") == 0 and ctl.foot_index(3) == 3
+    sh = ctl.com_shift_for_support("FL", q=robot.standing_configuration())
+    assert sh[0] < 0 and sh[1] < 0  # away from the lifted front-left foot
+
+
+@pytest.mark.slow
+def test_attitude_and_sway_track_with_feed_forward():
+    s = _scenario("attitude")
+    m = s["motion"]
+    assert not s["fell"] and s["solver_failures"] == 0, m
+    assert m["max_roll"] == pytest.approx(0.2, abs=0.01) and m["max_pitch"] == pytest.approx(0.2, abs=0.01), m
+    assert m["rms_error_rad"] < 0.005, m
+    s = _scenario("sway")
+    m = s["motion"]
+    assert not s["fell"] and m["max_offset_m"] == pytest.approx(0.03, abs=0.003) and m["rms_error_m"] < 0.002, m

@@ -66,6 +66,7 @@ class _Motion:
         self.kind = m["kind"]
         self.w = 2 * math.pi * float(m.get("frequency", 0.5))
         self.info: dict = {"kind": self.kind}
+        self.ref: list = []  # sway / attitude: the reference offset of each tick
         if self.kind == "sway":
             self.a = float(m.get("amplitude", 0.03))
             axis = m.get("axis", "y")
@@ -123,6 +124,9 @@ class _Motion:
                     x, xd, xdd, y, yd, ydd = 0.0, 0.0, 0.0, x, xd, xdd
                 a = self.a
                 ctl.set_base_offset(rpy=(a * x, a * y), rpy_rate=(a * xd, a * yd), rpy_acc=(a * xdd, a * ydd))
+                self.ref.append((a * x, a * y))
+            if self.kind == "sway":
+                self.ref.append(p[self.ax])
             return
         # three_legs: a timeline of events
         if self.step == 0 and t >= self.t_shift:
@@ -140,7 +144,7 @@ class _Motion:
         if self.step == 2 and t >= self.t_lift + self.ramp + self.rise:
             self.clear.append(ctl.robot.frame_position(ctl.feet[self.foot])[2] - ctl.robot.profile.foot_radius)
 
-    def summary(self, T=None, forces=None) -> dict:
+    def summary(self, T=None, forces=None, rpy=None, Q=None) -> dict:
         if self.kind == "three_legs":
             cl = np.asarray(self.clear) if self.clear else np.zeros(1)
             fmax = 0.0
@@ -153,6 +157,16 @@ class _Motion:
                              completed=self.step >= 4)
         else:
             self.info.update(amplitude=self.a, frequency=self.w / (2 * math.pi))
+            ref = np.asarray(self.ref, dtype=float)
+            n = min(len(ref), len(rpy) if rpy is not None else 0)
+            if self.kind == "attitude" and n:
+                meas = rpy[:n, :2]
+                self.info.update(max_roll=float(np.abs(meas[:, 0]).max()), max_pitch=float(np.abs(meas[:, 1]).max()),
+                                 rms_error_rad=float(np.sqrt(np.mean(np.sum((meas - ref[:n]) ** 2, axis=1)))))
+            elif self.kind == "sway" and n and Q is not None:
+                meas = Q[:n, self.ax] - Q[0, self.ax]
+                self.info.update(max_offset_m=float(np.abs(meas).max()),
+                                 rms_error_m=float(np.sqrt(np.mean((meas - ref[:n]) ** 2))))
         return self.info
 
 
@@ -288,7 +302,7 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
         "wall_time_s": wall, "realtime_factor": dur / wall if wall > 0 else float("inf"),
     }
     if motion is not None:
-        summary["motion"] = motion.summary(T, forces)
+        summary["motion"] = motion.summary(T, forces, rpy, Q)
     if write_files and out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         from .viewer.playback import write_playback
