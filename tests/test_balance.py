@@ -6,7 +6,8 @@ Scenarios: (a) lateral CoM sway +-3 cm at 0.5 Hz, (b) base roll / pitch +-0.2 ra
 one foot (CoM over the support triangle, contact weight ramped to 0, contact removed, foot raised
 5 cm, 3 s on three legs), (d) lateral push (base velocity +0.5 m/s), (e) bad input.
 Throughout: no fall, no solver failure, no NaN, |tau| <= limits, and the plant's contact forces inside
-the Coulomb cone of coefficient mu. Measured numbers are in the assertion messages.
+the Coulomb cone of coefficient mu; the stance feet's sliding (the ground point of each foot sphere,
+not its centre, which moves when the sphere rolls) is reported, and bounded (5 mm) except after the push. Measured numbers are in the assertion messages.
 """
 
 from __future__ import annotations
@@ -55,7 +56,10 @@ class Rig:
         self.h0 = float(self.q0[2])
         self.t = 0.0
         self.log = dict(status={"solved": 0, "degraded": 0, "failed": 0}, tau_ratio=0.0, cone=0.0,
-                        cone_ratio=0.0, nan=False, fell=None, messages=[])
+                        cone_ratio=0.0, nan=False, fell=None, messages=[], slip=0.0)
+        self.slip = {f: 0.0 for f in self.feet}  # accumulated sliding of the sphere's ground point
+        self.stance = set(self.feet)
+        self.radius = self.plant.foot_radius
 
     def step(self, hook=None):
         """One control tick: read the plant, compute, check, step. Returns (q, v, out)."""
@@ -73,6 +77,14 @@ class Rig:
             lg["cone"] = max(lg["cone"], ft - self.mu * fn, -fn)
             if fn > 1e-3:
                 lg["cone_ratio"] = max(lg["cone_ratio"], ft / fn)
+        if out.status != "failed":  # robot.update(q, v) ran in compute
+            for f in self.stance:
+                # sliding velocity of the ground point of the foot sphere: v_c + omega x (-r e_z)
+                # (the sphere centre, the ID's contact point, also moves when the sphere rolls)
+                tw = r.frame_velocity(f)
+                vs = tw[:3] + np.cross(tw[3:], [0.0, 0.0, -self.radius])
+                self.slip[f] += float(np.linalg.norm(vs[:2])) * DT
+            lg["slip"] = max(self.slip.values())
         if hook is not None:
             hook(q, v, out)
         p.step(out.tau)
@@ -86,7 +98,7 @@ class Rig:
         lg = self.log
         return (f"{self.robot.name}: status {lg['status']}, max |tau|/limit {lg['tau_ratio']:.3f}, "
                 f"max cone excess {lg['cone']:.2e} N (max |f_t|/f_n {lg['cone_ratio']:.3f}, mu {self.mu}), "
-                f"fell at {lg['fell']}, NaN {lg['nan']}, failures {lg['messages']}")
+                f"max stance-foot sliding {lg['slip'] * 1e3:.2f} mm, fell at {lg['fell']}, NaN {lg['nan']}, failures {lg['messages']}")
 
     def check_invariants(self, msg: str) -> None:
         lg = self.log
@@ -125,6 +137,7 @@ def test_com_lateral_sway(name):
            f"(lateral {rms_y * 1e3:.3f} mm, max {np.abs(e).max() * 1e3:.3f} mm) after 1 s")
     rig.check_invariants(msg)
     assert rms < 5e-3, msg
+    assert rig.log["slip"] < 5e-3, msg
 
 
 # ------------------------------------------------------------------------------------------- (b)
@@ -154,6 +167,7 @@ def test_base_roll_pitch(name, axis):
            f"(about the {axis} axis {rms_ax:.4f} rad, max {max(err):.4f} rad) after 1 s")
     rig.check_invariants(msg)
     assert rms < 0.03, msg
+    assert rig.log["slip"] < 5e-3, msg
 
 
 # ------------------------------------------------------------------------------------------- (c)
@@ -195,6 +209,8 @@ def test_lift_one_foot(name):
             contact.weight = max(0.0, 1.0 - (t - t_ramp0) / t_ramp)
         if t >= t_lift and not removed:
             contact.weight = 0.0
+            f_lift = rig.plant.contact_forces()[rig.feet[lifted]].copy()  # after the ramp, before removal
+            rig.stance.discard(rig.feet[lifted])
             rig.id.remove_contact(contact.name)
             r.update(*rig.plant.state())
             p_foot0 = r.frame_position(rig.feet[lifted]).copy()
@@ -217,9 +233,12 @@ def test_lift_one_foot(name):
            f"{rig.h0:.4f}, band {(hmax - hmin) * 100:.2f} cm), lifted foot +{hold.min() * 100:.2f}..."
            f"+{hold.max() * 100:.2f} cm during the {t_hold} s hold, lifted foot touching the floor in "
            f"{int(np.sum(lifted_contact[int(T_lift / DT):]))} ticks, final CoM-centroid distance "
-           f"{com_xy_err * 1e3:.2f} mm")
+           f"{com_xy_err * 1e3:.2f} mm, plant force on the foot at the end of the weight ramp "
+           f"{np.round(f_lift, 3)} N (f_max {2.5 * r.mass * 9.81:.1f} N, robot weight {r.mass * 9.81:.1f} N)")
     rig.check_invariants(msg)
+    assert f_lift[2] < 0.05 * r.mass * 9.81, msg  # the ramp unloaded the foot before the contact went
     assert max(rig.h0 - hmin, hmax - rig.h0) < 0.02, msg
+    assert rig.log["slip"] < 5e-3, msg
     assert np.all(np.abs(hold - 0.05) < 0.01), msg
     assert not any(lifted_contact[int(T_lift / DT):]), msg
 
