@@ -208,9 +208,8 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
     feet = list(robot.profile.feet)
     T = np.zeros(n)
     Q = np.zeros((n, robot.nq))
-    base_vel = np.zeros((n, 3))
+    V = np.zeros((n, 6))  # base velocity (local frame, as pinocchio's v[:6])
     base_vel_cmd = np.zeros((n, 3))
-    rpy = np.zeros((n, 3))
     forces = np.zeros((n, 4, 3))
     sched_log = np.zeros((n, 4), dtype=bool)
     taus = np.zeros((n, robot.na))
@@ -241,15 +240,10 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
             if out.status == "failed":
                 failures += 1
             plant.step(out.tau)
-            R = pin.Quaternion(q[3:7]).toRotationMatrix()
             T[k] = t
             Q[k] = q
-            vw = R @ v[:3]
-            yaw = math.atan2(R[1, 0], R[0, 0])
-            c, s = math.cos(yaw), math.sin(yaw)
-            base_vel[k] = (c * vw[0] + s * vw[1], -s * vw[0] + c * vw[1], (R @ v[3:6])[2])
+            V[k] = v[:6]
             base_vel_cmd[k] = ctl.command.value
-            rpy[k] = pin.rpy.matrixToRpy(R)
             fdict = plant.contact_forces()
             for i, f in enumerate(feet):
                 F = fdict[f]
@@ -262,7 +256,10 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
             if viewer is not None and k % 33 == 0:
                 viewer.display(q)
             bar(k)
-            if q[2] < 0.5 * ctl.base_height or abs(rpy[k, 0]) > 1.2 or abs(rpy[k, 1]) > 1.2:
+            qx, qy, qz, qw = q[3], q[4], q[5], q[6]
+            roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+            pitch = math.asin(max(-1.0, min(1.0, 2.0 * (qw * qy - qz * qx))))
+            if q[2] < 0.5 * ctl.base_height or abs(roll) > 1.2 or abs(pitch) > 1.2:
                 fell = True
                 k_end = k + 1
                 break
@@ -272,7 +269,14 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
             print("[wbc] live viewer closed (the run ended); playback.html replays it", flush=True)
     wall = time.perf_counter() - wall0
     sl = slice(0, k_end)
-    T, Q, base_vel, base_vel_cmd, rpy = T[sl], Q[sl], base_vel[sl], base_vel_cmd[sl], rpy[sl]
+    T, Q, V, base_vel_cmd = T[sl], Q[sl], V[sl], base_vel_cmd[sl]
+    # logged quantities, vectorised after the run: base rotations, roll/pitch/yaw, heading-frame velocity
+    Rs = np.array([pin.Quaternion(qk[3:7]).toRotationMatrix() for qk in Q])
+    rpy = np.array([pin.rpy.matrixToRpy(R) for R in Rs])
+    vw = np.einsum("kij,kj->ki", Rs, V[:, :3])
+    ww = np.einsum("kij,kj->ki", Rs, V[:, 3:6])
+    cy, sy = np.cos(rpy[:, 2]), np.sin(rpy[:, 2])
+    base_vel = np.stack([cy * vw[:, 0] + sy * vw[:, 1], -sy * vw[:, 0] + cy * vw[:, 1], ww[:, 2]], axis=1)
     forces, sched_log, taus, solve_us = forces[sl], sched_log[sl], taus[sl], solve_us[sl]
     dur = float(T[-1] + dt)
     dist = float(np.linalg.norm(Q[-1, :2] - Q[0, :2]))
