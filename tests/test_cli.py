@@ -144,3 +144,18 @@ def test_short_trot_run_playback_shows_the_robot(trot_run, tmp_path):
     centre = blob[H // 5:4 * H // 5, W // 4:3 * W // 4]
     assert centre.sum() > 0.01 * centre.size, f"robot not visible: {int(centre.sum())} solid pixels near the centre"
     assert np.median(img[blob].min(axis=1)) > 90  # light grey bodies, not sky
+
+
+def test_system_stack_dispatches_to_the_multirotor_runner(tmp_path, capsys):
+    """`wbc run hover` runs the multirotor whole-body QP and writes the same three files."""
+    from wbc.cli import main
+
+    out = tmp_path / "hover"
+    rc = main(["run", "hover", "--duration", "1.5", "--quiet", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    for f in ("playback.html", "plots.png", "summary.json"):
+        assert (out / f).is_file(), f
+    s = json.loads((out / "summary.json").read_text())
+    assert s["robot"] == "hector" and not s.get("fell", False), s
+    assert s["final_position_error_m"] < 0.02, s["final_position_error_m"]

@@ -134,6 +134,44 @@ def _run_ik(args) -> int:
     return 0 if s["converged"] else 1
 
 
+def _run_system(args, sc, robot: str) -> int:
+    """Multirotors and mobile manipulators (wbc.systems.runner), same outputs as legged runs."""
+    import sys as _sys
+
+    from .scenario import scenario_path
+    from .systems.runner import simulate_system
+
+    if args.command is not None:
+        return _fail(f"--command applies to legged stacks; {robot!r} runs the {sc.name!r} system scenario")
+    if args.duration is not None and not args.duration >= 1e-3:
+        return _fail(f"--duration {args.duration:g} s is shorter than one control step (0.001 s)")
+    out = args.out if args.out is not None else Path("runs") / f"{sc.name}-{Path(robot).stem}"
+    msg = _check_out(out, default=args.out is None)
+    if msg:
+        return _fail(msg)
+    if _sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+    raw = tomllib.loads(scenario_path(args.stack).read_text())
+    if not args.quiet:
+        print(f"wbc run {sc.name}: system {robot} -> {out}/", flush=True)
+    s = simulate_system(raw, robot, args.duration, out, progress=not args.quiet)
+    for st in s.get("steps", []):
+        print(f"  step {st['axis']}: {st['from']:g} -> {st['to']:g}, overshoot {100 * st['overshoot']:.1f}%, "
+              f"settling {st['settling_time_s']:.2f} s, final error {st['final_error'] * 1e3:.1f} mm")
+    if "final_position_error_m" in s:
+        print(f"  final position error {s['final_position_error_m'] * 1e3:.1f} mm, "
+              f"max tilt {s.get('max_tilt_deg', float('nan')):.1f} deg, thrust clips {s.get('thrust_clips', 0)}")
+    st = s.get("step_time_us", {})
+    if st:
+        print(f"  control step median {st['median']:.0f} us, p90 {st['p90']:.0f} us")
+    print(f"  wrote {out}/playback.html, plots.png, summary.json")
+    if args.json:
+        print(json.dumps(s, default=float))
+    return 1 if s.get("fell") else 0
+
+
 def _run(args) -> int:
     from .scenario import is_ik_stack, load_scenario
 
@@ -141,6 +179,10 @@ def _run(args) -> int:
         return _run_ik(args)
     sc = load_scenario(args.stack)
     robot = args.robot or sc.robot
+    from .systems.runner import is_system_robot
+
+    if is_system_robot(robot):
+        return _run_system(args, sc, robot)
     msg = _check_robot_for_scenario(robot, sc.name)
     if msg:
         return _fail(msg)
