@@ -32,11 +32,11 @@ _KNOWN = {
     "test_lower_levels_never_change_higher_residuals[0.7-solo12]":
         "a random 5-level solo12 stack where both QP back ends fail on one level (degraded)",
     "test_equality_stacks_agree_across_paths[ur5]":
-        "HQP vs closed_form.prioritized disagree on ill-conditioned real-task stacks: rank thresholds differ",
+        "on ill-conditioned real-task stacks the QP paths (closed_form=False) differ from closed_form.prioritized: the Hessian regularisation biases near-singular directions (the lstsq path agrees to ~1e-13)",
     "test_equality_stacks_agree_across_paths[panda]":
-        "HQP vs closed_form.prioritized disagree on ill-conditioned real-task stacks: rank thresholds differ",
+        "on ill-conditioned real-task stacks the QP paths (closed_form=False) differ from closed_form.prioritized: the Hessian regularisation biases near-singular directions (the lstsq path agrees to ~1e-13)",
     "test_equality_stacks_agree_across_paths[solo12]":
-        "HQP vs closed_form.prioritized disagree on ill-conditioned real-task stacks: rank thresholds differ",
+        "on ill-conditioned real-task stacks the QP paths (closed_form=False) differ from closed_form.prioritized: the Hessian regularisation biases near-singular directions (the lstsq path agrees to ~1e-13)",
     "test_inequalities_hold[proxsuite]": "ProxSuite accuracy (~1e-7) on the reduced QPs",
     "test_each_level_is_optimal_against_direct_qp[proxsuite-solo12]": "ProxSuite accuracy (~1e-7) on the reduced QPs",
     "test_changing_sizes_reinit_proxsuite": "ProxSuite accuracy (~1e-7) on the reduced QPs",

@@ -119,15 +119,12 @@ class InverseDynamics:
         if nd:
             if self.eliminate_tau:
                 A0[:nb, :nv] = M[:nb]
-                A0[:nb, nv:nv + nF] = Jf[:, :nb].T
-                np.negative(A0[:nb, nv:nv + nF], out=A0[:nb, nv:nv + nF])
+                np.negative(Jf[:, :nb].T, out=A0[:nb, nv:nv + nF])
                 np.negative(h[:nb], out=b0[:nb])
             else:
                 A0[:, :nv] = M
-                A0[:nv, nv:nv + nF] = Jf.T
-                np.negative(A0[:nv, nv:nv + nF], out=A0[:nv, nv:nv + nF])
-                A0[:nv, nv + nF:] = r.S.T
-                np.negative(A0[:nv, nv + nF:], out=A0[:nv, nv + nF:])
+                np.negative(Jf.T, out=A0[:nv, nv:nv + nF])
+                np.negative(r.S.T, out=A0[:nv, nv + nF:])
                 np.negative(h, out=b0[:nv])
             eq_names.append(("dynamics", slice(0, nd)))
         row = nd
@@ -168,8 +165,7 @@ class InverseDynamics:
             tmax = r.tau_limit
             if self.eliminate_tau:
                 C1[j:j + na, :nv] = M[nb:]
-                C1[j:j + na, nv:nv + nF] = Jf[:, nb:].T
-                np.negative(C1[j:j + na, nv:nv + nF], out=C1[j:j + na, nv:nv + nF])
+                np.negative(Jf[:, nb:].T, out=C1[j:j + na, nv:nv + nF])
                 hnb = h[nb:]
                 np.subtract(-tmax, hnb, out=lo1[j:j + na])
                 np.subtract(tmax, hnb, out=hi1[j:j + na])

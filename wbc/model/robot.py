@@ -305,19 +305,25 @@ class RobotModel:
             c.stamp = self._stamp
         return c
 
+    def _cached(self, frame) -> _FrameCache:
+        """This step's cache of ``frame``; the dict lookup by index skips the name resolution."""
+        c = self._frames.get(frame) if frame.__class__ is int else None
+        if c is not None and c.stamp == self._stamp and self._updated:
+            return c
+        self._require()
+        return self._frame(self.frame_id(frame))
+
     def frame_placement(self, frame: str | int) -> pin.SE3:
         """World placement oMf of a frame."""
-        self._require()
-        return self._frame(self.frame_id(frame)).placement
+        return self._cached(frame).placement
 
     def frame_position(self, frame: str | int) -> np.ndarray:
-        return self.frame_placement(frame).translation
+        return self._cached(frame).placement.translation
 
     def frame_jacobian(self, frame: str | int, reference: pin.ReferenceFrame = LWA) -> np.ndarray:
         """6 x nv frame Jacobian [linear; angular], LOCAL_WORLD_ALIGNED by default (or LOCAL)."""
-        self._require()
-        c = self._frame(self.frame_id(frame))
-        if reference == LWA:
+        c = self._cached(frame)
+        if reference is LWA or reference == LWA:
             return c.jac_lwa
         if reference == LOCAL:
             if c.stamp_jl != self._stamp:
@@ -328,9 +334,7 @@ class RobotModel:
 
     def frame_velocity(self, frame: str | int) -> np.ndarray:
         """Spatial velocity [v; w] of the frame origin, LOCAL_WORLD_ALIGNED."""
-        self._require()
-        fid = self.frame_id(frame)
-        c = self._frame(fid)
+        c = self._cached(frame)
         if c.stamp_v != self._stamp:
             c.vel_lwa = c.jac_lwa @ self._v
             c.stamp_v = self._stamp
@@ -342,16 +346,16 @@ class RobotModel:
         For point contacts the linear part is the classical acceleration of the contact point
         (seed 000 §4: J_c u-dot + J-dot_c u = 0), not the spatial one.
         """
-        self._require()
-        fid = self.frame_id(frame)
-        c = self._frame(fid)
-        if reference == LWA:
+        c = self._cached(frame)
+        if reference is LWA or reference == LWA:
             if c.stamp_dl != self._stamp:
+                fid = self.frame_id(frame)
                 c.drift_lwa = pin.getFrameClassicalAcceleration(self.model, self.data, fid, LWA).vector
                 c.stamp_dl = self._stamp
             return c.drift_lwa
         if reference == LOCAL:
             if c.stamp_dlo != self._stamp:
+                fid = self.frame_id(frame)
                 c.drift_local = pin.getFrameClassicalAcceleration(self.model, self.data, fid, LOCAL).vector
                 c.stamp_dlo = self._stamp
             return c.drift_local

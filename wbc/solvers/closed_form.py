@@ -36,20 +36,34 @@ def nullspace_projector(J: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
     return np.eye(J.shape[1]) - pinv(J, rtol) @ J
 
 
+def _pinv_floor(J: np.ndarray, rtol: float) -> np.ndarray:
+    """Pseudo-inverse keeping singular values s > rtol * max(1, s_max): the rank decision of the
+    hierarchical QP (a relative threshold alone would invert the ~1e-12 singular values that a
+    task keeps after projection into a nullspace it nearly leaves, and blow the step up)."""
+    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    keep = s > rtol * max(1.0, s[0] if s.size else 0.0)
+    inv = np.zeros_like(s)
+    inv[keep] = 1.0 / s[keep]
+    return (Vt.T * inv) @ U.T
+
+
 def prioritized(tasks: list[tuple[np.ndarray, np.ndarray]], rtol: float = 1e-10) -> np.ndarray:
     """Recursive nullspace prioritization (seed 000 §2.6 "Task Prioritization", §5):
 
         qdot_i = (J_i Nbar_i)^+ (w_i - J_i sum_{k<i} Nbar_k qdot_k),  qdot = sum_i Nbar_i qdot_i
 
-    with Nbar_i the projector onto the nullspace of the stacked [J_1; ...; J_{i-1}].
+    with Nbar_i the projector onto the nullspace of the stacked [J_1; ...; J_{i-1}], updated
+    recursively as Nbar_{i+1} = Nbar_i - (J_i Nbar_i)^+ (J_i Nbar_i) (the projector onto
+    null(J_i Nbar_i) within range(Nbar_i)). The rank of each projected J_i Nbar_i is decided with
+    s > rtol * max(1, s_max), the rule of :class:`wbc.solvers.hqp.HierarchicalQP` (rank_tol):
+    J_i Nbar_i has the singular values of the HQP's J_i Z_i, so both make the same rank decisions.
     """
     n = tasks[0][0].shape[1]
     qdot = np.zeros(n)
     N = np.eye(n)
-    stacked = np.zeros((0, n))
     for J, w in tasks:
         JN = J @ N
-        qdot = qdot + N @ (pinv(JN, rtol) @ (w - J @ qdot))
-        stacked = np.vstack([stacked, J])
-        N = nullspace_projector(stacked, rtol)
+        P = _pinv_floor(JN, rtol)
+        qdot = qdot + N @ (P @ (w - J @ qdot))
+        N = N - P @ JN
     return qdot

@@ -269,11 +269,16 @@ class HierarchicalQP:
             y, info = lp.dtrtrs(R, res, lower=0, trans=1)  # R^T y = res
             if info != 0:
                 return None
+            if not need_null:
+                yy = np.zeros((r, 1))
+                yy[:m, 0] = y
+                z, _, info = lp.dormqr("L", "N", qr, tau, yy, lwork=64, overwrite_c=1)  # Q [y; 0]
+                return z[:, 0], None, m
             Q, _, info = lp.dorgqr(qr, tau, overwrite_a=1)
             z = Q[:, :m] @ y
-            return z, (Q[:, m:] if need_null else None), m
-        Q, _, info = lp.dorgqr(qr, tau, overwrite_a=0)
-        y, info = lp.dtrtrs(R, Q.T @ res, lower=0, trans=0)
+            return z, Q[:, m:], m
+        c, _, info = lp.dormqr("L", "T", qr, tau, res[:, None], lwork=64)  # Q^T res
+        y, info = lp.dtrtrs(R, c[:r, 0], lower=0, trans=0)
         if info != 0:
             return None
         return y, (np.zeros((r, 0)) if need_null else None), r
@@ -345,12 +350,13 @@ class HierarchicalQP:
                     else:
                         x_try = x if z_ls is None else x + (z_ls if Z is None else Z @ z_ls)
                         ok = True
+                        vmax = np.maximum.reduce
                         if n_acc:
                             cx = acc_C @ x_try
-                            ok = not (np.any(cx < acc_lo - tol) or np.any(cx > acc_hi + tol))
+                            ok = float(vmax(np.maximum(acc_lo - cx, cx - acc_hi))) <= tol
                         if ok and p:
                             cx = L.C @ x_try
-                            ok = not (np.any(cx < L.lo - tol) or np.any(cx > L.hi + tol))
+                            ok = float(vmax(np.maximum(L.lo - cx, cx - L.hi))) <= tol
                         if ok:
                             z = z_ls
                     if ok:
@@ -456,13 +462,16 @@ class HierarchicalQP:
             viol = None
             if L.C.shape[0]:
                 Cx = L.C @ x
-                dlo = Cx - L.lo
-                dhi = L.hi - Cx
-                viol = np.maximum(np.maximum(-dlo, -dhi), 0.0)
-                rep.violation = float(viol.max())
-                rep.active = int(np.count_nonzero((np.abs(dlo) < 1e-6) | (np.abs(dhi) < 1e-6)))
+                dlo = L.lo - Cx
+                dhi = Cx - L.hi
+                viol = np.maximum(dlo, dhi)  # (clipped at 0 when the names are looked up)
+                rep.violation = max(float(np.maximum.reduce(viol)), 0.0)
+                np.abs(dlo, out=dlo)
+                np.abs(dhi, out=dhi)
+                rep.active = int(np.count_nonzero(np.minimum(dlo, dhi) < 1e-6))
             if rep.violation > 0 or rep.residual > 0:
-                rep._worst_src = (e, L.eq_names, np.zeros(0) if viol is None else viol, L.in_names)
+                rep._worst_src = (e, L.eq_names, np.zeros(0) if viol is None else np.maximum(viol, 0.0),
+                                  L.in_names)
             if L.hard and (rep.residual > self.feas_tol * max(1.0, math.sqrt(float(L.b @ L.b)))
                            or rep.violation > self.feas_tol) and rep.status == "ok":
                 rep.status = "infeasible"
