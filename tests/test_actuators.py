@@ -127,3 +127,65 @@ def test_position_velocity_loop_cancels_motor_pole():
     ref = step_response_from_tf(num, den, t, 1.0)
     assert np.abs(th - ref).max() < 5e-3
     assert th.max() < 1.0 + 1e-3                # critically damped: no overshoot
+
+
+# ---------------------------------------------------------------- JointMotors (plant hook)
+from wbc.systems.actuators import JointMotors  # noqa: E402
+
+
+def test_joint_motors_voltage_mode_torque_formula():
+    m = DCMotor(k_t=0.05, k_v=0.06, R_a=2.0, K_r=30.0, I_m=1e-5, F_m=2e-5)
+    jm = JointMotors(m, 2, mode="voltage")
+    v, qd = np.array([10.0, -4.0]), np.array([0.5, -1.0])
+    tau = jm.torque(v, qd, 1e-3)
+    i = (v - m.k_v * m.K_r * qd) / m.R_a                      # L_a = 0: static electrical equation
+    assert np.allclose(jm.current, i)
+    assert np.allclose(tau, m.K_r * (m.k_t * i - m.F_m * m.K_r * qd))
+    # joint-side damping at zero voltage is K_r^2 (F_m + k_t k_v / R_a)
+    assert np.allclose(jm.torque(np.zeros(2), qd, 1e-3), -jm.joint_damping() * qd)
+    # voltage limit
+    jm2 = JointMotors(m, 2, mode="voltage", V_max=5.0)
+    jm2.torque(v, np.zeros(2), 1e-3)
+    assert np.allclose(jm2.voltage, [5.0, -4.0]) and jm2.voltage_saturations == 1
+    # with inductance: exact exponential approach to the static current
+    mL = DCMotor(k_t=0.05, k_v=0.06, R_a=2.0, K_r=30.0, L_a=2e-3)
+    jl = JointMotors(mL, 1, mode="voltage")
+    jl.torque([10.0], [0.0], 1e-3)
+    assert jl.current[0] == pytest.approx(5.0 * (1 - np.exp(-1e-3 * 2.0 / 2e-3)))
+
+
+def test_joint_motors_torque_mode_current_loop_and_limits():
+    m = DCMotor(k_t=0.05, k_v=0.05, R_a=1.0, K_r=50.0, L_a=1e-3)
+    jm = JointMotors(m, 1, mode="torque", current_bandwidth=1000.0)
+    tau = [jm.torque([10.0], [0.0], 1e-3)[0] for _ in range(10)]
+    # first-order current loop: tau_k = 10 (1 - e^{-w_c k dt})
+    assert np.allclose(tau, 10.0 * (1 - np.exp(-1000.0 * 1e-3 * np.arange(1, 11))))
+    # current limit
+    jm = JointMotors(m, 1, mode="torque", current_bandwidth=1e5, i_max=2.0)
+    assert jm.torque([10.0], [0.0], 1e-3)[0] == pytest.approx(50 * 0.05 * 2.0, rel=1e-6)
+    # voltage limit with back-emf: at speed the reachable current is (V_max - k_v K_r qd) / R_a
+    m0 = DCMotor(k_t=0.05, k_v=0.05, R_a=1.0, K_r=50.0)
+    jm = JointMotors(m0, 1, mode="torque", current_bandwidth=1e5, V_max=12.0)
+    tau = jm.torque([100.0], [2.0], 1e-3)[0]
+    assert tau == pytest.approx(50 * 0.05 * (12.0 - 0.05 * 50 * 2.0) / 1.0, rel=1e-6)
+    assert jm.voltage_saturations > 0
+    with pytest.raises(ValueError):
+        JointMotors(m0, mode="speed", n=1)
+    with pytest.raises(ValueError):
+        JointMotors(m0)
+
+
+def test_joint_motors_armature_and_seed_constants():
+    import wbc
+    robot = wbc.load_robot("ur5")
+    jm = JointMotors(DCMotor(K_r=80.0, I_m=2e-5, k_t=0.05, k_v=0.05, R_a=1.0), robot.na)
+    old = jm.apply_armature(robot)
+    assert np.allclose(robot.model.armature, 80.0**2 * 2e-5)
+    robot.update(robot.q0, np.zeros(robot.nv))
+    Md = np.diag(robot.M).copy()
+    robot.model.armature = old
+    robot.update(robot.q0, np.zeros(robot.nv))
+    assert np.allclose(Md - np.diag(robot.M), 80.0**2 * 2e-5)        # crba includes the armature
+    km, Tm = jm.k_m_T_m(Md)
+    ref = DCMotor(K_r=80.0, I_m=2e-5, k_t=0.05, k_v=0.05, R_a=1.0, I_load=Md[0] - 80.0**2 * 2e-5)
+    assert km[0] == pytest.approx(ref.k_m) and Tm[0] == pytest.approx(ref.T_m)

@@ -29,6 +29,17 @@ Decentralized control (§6.2.1, position feedback): ``C(s) = K_p (1 + s T_p) / s
 on the position error, forward path ``G(s) = k_m K_p (1 + s T_p) / (s^2 (1 + s T_m))``,
 closed loop denominator ``T_m s^3 + s^2 + k_m K_p T_p s + k_m K_p``.  Routh:
 stable iff ``T_p > T_m`` (for ``k_m K_p > 0``) -- the seed's design rule.
+
+Robot plants (:class:`JointMotors`, :class:`DecentralizedPositionControl`)
+--------------------------------------------------------------------------
+:class:`JointMotors` is a bank of :class:`DCMotor` (one per actuated joint) for the motor hook of
+:class:`wbc.plants.mujoco_plant.MujocoPlant` (``MujocoPlant(robot, motor=JointMotors(...))``):
+``torque(cmd, qdot, dt)`` turns the command into the joint torque ``K_r (k_t i_a - F_m K_r qdot)``.
+``mode="voltage"`` takes armature voltages, ``mode="torque"`` desired joint torques (current loop).
+The reflected rotor inertia ``K_r^2 I_m`` cannot be added through a torque hook; it is a joint
+armature instead: :meth:`JointMotors.apply_armature` writes it into ``robot.model.armature``
+*before* the plant is built (the plant copies ``model.armature`` into MuJoCo's joint armature, and
+Pinocchio's ``crba`` adds it to ``M``, so the controller's model sees the same inertia).
 """
 
 from __future__ import annotations
@@ -49,6 +60,8 @@ __all__ = [
     "design_position_velocity_loop",
     "PositionFeedbackController",
     "PositionVelocityController",
+    "JointMotors",
+    "DecentralizedPositionControl",
 ]
 
 
@@ -325,3 +338,243 @@ class PositionVelocityController:
         ew = self.K_P * (theta_ref - theta) - omega
         self._int += ew * dt
         return float(np.clip(self.K_V * (self.T_V * ew + self._int), -self.u_max, self.u_max))
+
+
+# --------------------------------------------------------------------------
+# motor bank for the MuJoCo plant hook
+# --------------------------------------------------------------------------
+class JointMotors:
+    """One :class:`DCMotor` per actuated joint, as the ``motor`` hook of ``MujocoPlant``.
+
+    ``torque(cmd, qdot, dt)`` is called by the plant once per physics step with the command vector
+    (``na``) and the joint velocities; it integrates the armature currents over ``dt`` (``n_sub``
+    sub-steps of at most ``dt_electrical``, joint speed held) and returns the joint torques::
+
+        tau = K_r (k_t i_a - F_m K_r qdot)        (motor-side viscous friction F_m, reflected)
+
+    Modes
+    -----
+    * ``"voltage"``: ``cmd`` = amplifier inputs ``v_c``; armature voltage
+      ``v_a = clip(G_v v_c, +-V_max)``; ``L_a di/dt = v_a - R_a i - k_v K_r qdot`` integrated exactly
+      (exponential, ZOH) for ``L_a > 0``, ``i = (v_a - k_v K_r qdot) / R_a`` for ``L_a = 0``;
+      ``|i| <= i_max``.  With the joint-side inertia ``M_ii`` (including the armature) this is seed
+      §6.1's velocity generator, ``theta_m / v_c = k_m / (s (1 + T_m s))`` with ``I = M_ii / K_r^2``.
+    * ``"torque"``: ``cmd`` = desired joint torques; current reference
+      ``i_ref = cmd / (K_r k_t)`` (plus ``F_m K_r qdot / k_t`` if ``friction_compensation``); the
+      closed current loop is first order, ``di/dt = w_c (i_ref - i)`` (``current_bandwidth`` w_c,
+      rad/s), saturated by the current limit ``i_max`` and the voltage the driver can apply:
+      ``L_a di/dt = v_a - R_a i - k_v K_r qdot`` with ``|v_a| <= V_max`` (``L_a > 0``) or
+      ``|R_a i + k_v K_r qdot| <= V_max`` (``L_a = 0``).  ``w_c -> inf``, no limits, no friction:
+      the ideal torque plant.
+
+    ``motors``: one :class:`DCMotor` (copied for every joint, ``n`` needed) or a list; only the
+    parameters are used (``k_t, k_v, R_a, K_r, I_m, F_m, L_a, G_v``), not the motor's own state or
+    ``mode``.  ``V_max`` / ``i_max``: scalars or per-joint arrays (default unlimited).
+    ``current`` (A), ``voltage`` (V, last applied) are per-joint state after each call;
+    ``voltage_saturations`` / ``current_saturations`` count (call, joint) saturations.
+    """
+
+    def __init__(self, motors, n: int | None = None, *, mode: str = "voltage", V_max=np.inf,
+                 i_max=np.inf, current_bandwidth: float = 2000.0, dt_electrical: float = 5e-5,
+                 friction_compensation: bool = False):
+        if mode not in ("voltage", "torque"):
+            raise ValueError("JointMotors mode must be 'voltage' or 'torque'")
+        if isinstance(motors, DCMotor):
+            if n is None:
+                raise ValueError("give n (number of joints) with a single DCMotor")
+            motors = [motors] * int(n)
+        motors = list(motors)
+        if not motors or not all(isinstance(m, DCMotor) for m in motors):
+            raise ValueError("motors must be a DCMotor or a non-empty list of DCMotor")
+        if n is not None and len(motors) != n:
+            raise ValueError(f"{len(motors)} motors for n = {n} joints")
+        self.motors = motors
+        self.n = len(motors)
+        self.mode = mode
+        a = lambda name: np.array([float(getattr(m, name)) for m in motors])  # noqa: E731
+        self.k_t, self.k_v, self.R_a, self.K_r = a("k_t"), a("k_v"), a("R_a"), a("K_r")
+        self.I_m, self.F_m, self.L_a, self.G_v = a("I_m"), a("F_m"), a("L_a"), a("G_v")
+        if np.any(self.k_t <= 0) or np.any(self.R_a <= 0) or np.any(self.K_r <= 0) or np.any(self.L_a < 0):
+            raise ValueError("k_t, R_a, K_r must be positive and L_a >= 0")
+        self.V_max = np.broadcast_to(np.asarray(V_max, float), (self.n,)).copy()
+        self.i_max = np.broadcast_to(np.asarray(i_max, float), (self.n,)).copy()
+        if np.any(self.V_max <= 0) or np.any(self.i_max <= 0):
+            raise ValueError("V_max and i_max must be positive")
+        self.current_bandwidth = float(current_bandwidth)
+        if not self.current_bandwidth > 0:
+            raise ValueError("current_bandwidth must be positive")
+        self.dt_electrical = float(dt_electrical)
+        self.friction_compensation = bool(friction_compensation)
+        self.reset()
+
+    # ---------------- parameters
+    @property
+    def reflected_inertia(self) -> np.ndarray:
+        """``K_r^2 I_m`` per joint (kg m^2, joint side)."""
+        return self.K_r**2 * self.I_m
+
+    @property
+    def stall_torque_per_volt(self) -> np.ndarray:
+        """Joint torque per armature volt at zero speed, ``K_r k_t / R_a``."""
+        return self.K_r * self.k_t / self.R_a
+
+    def joint_damping(self) -> np.ndarray:
+        """Joint-side viscous damping in voltage mode, ``K_r^2 (F_m + k_t k_v / R_a)``."""
+        return self.K_r**2 * (self.F_m + self.k_t * self.k_v / self.R_a)
+
+    def k_m_T_m(self, joint_inertia) -> tuple[np.ndarray, np.ndarray]:
+        """Seed §6.2's ``(k_m, T_m)`` per joint for joint-side inertias ``joint_inertia`` (the
+        diagonal of ``M``, armature included): ``I = M_ii / K_r^2``."""
+        I = np.asarray(joint_inertia, float) / self.K_r**2
+        den = self.R_a * self.F_m + self.k_t * self.k_v
+        return self.k_t / den, self.R_a * I / den
+
+    def apply_armature(self, robot, add: bool = False) -> np.ndarray:
+        """Write ``K_r^2 I_m`` into ``robot.model.armature`` for the actuated dofs (``add=True``
+        adds to what is there); returns the previous armature (to restore).  Call it before
+        building ``MujocoPlant``: the plant copies ``model.armature`` into MuJoCo's joints, and
+        Pinocchio's ``crba`` (``robot.M``) includes it from then on."""
+        arm = robot.model.armature
+        old = np.array(arm, float).copy()
+        nb = robot.nb
+        if robot.na != self.n:
+            raise ValueError(f"robot has {robot.na} actuated joints, JointMotors has {self.n}")
+        new = old.copy()
+        new[nb:nb + self.n] = (old[nb:nb + self.n] if add else 0.0) + self.reflected_inertia
+        robot.model.armature = new
+        return old
+
+    def reset(self) -> None:
+        self.current = np.zeros(self.n)
+        self.voltage = np.zeros(self.n)
+        self.voltage_saturations = 0
+        self.current_saturations = 0
+
+    # ---------------- plant hook
+    def torque(self, cmd, qdot, dt) -> np.ndarray:
+        cmd = np.asarray(cmd, float)
+        qdot = np.asarray(qdot, float)
+        if cmd.shape != (self.n,) or qdot.shape != (self.n,):
+            raise ValueError(f"JointMotors: cmd and qdot must have {self.n} entries")
+        dt = float(dt)
+        n_sub = max(1, int(np.ceil(dt / self.dt_electrical - 1e-9)))
+        h = dt / n_sub
+        wm = self.K_r * qdot
+        emf = self.k_v * wm
+        i = self.current
+        induct = self.L_a > 0
+        if self.mode == "voltage":
+            va = self.G_v * cmd
+            sat = np.abs(va) > self.V_max
+            self.voltage_saturations += int(sat.sum())
+            va = np.clip(va, -self.V_max, self.V_max)
+            i_inf = (va - emf) / self.R_a
+            if induct.any():
+                tau_e = np.where(induct, self.L_a / self.R_a, 1.0)
+                decay = np.exp(-dt / tau_e)
+                i = np.where(induct, i_inf + (i - i_inf) * decay, i_inf)
+            else:
+                i = i_inf
+            csat = np.abs(i) > self.i_max
+            self.current_saturations += int(csat.sum())
+            i = np.clip(i, -self.i_max, self.i_max)
+            self.voltage = va
+        else:
+            i_ref = cmd / (self.K_r * self.k_t)
+            if self.friction_compensation:
+                i_ref = i_ref + self.F_m * wm / self.k_t
+            i_ref = np.clip(i_ref, -self.i_max, self.i_max)
+            # fast path: the exact first-order response over dt; the voltage it needs,
+            # v = R_a i + L_a w_c (i_ref - i) + emf, is linear in i(t) (monotone), so checking both
+            # ends of the interval suffices.  Otherwise sub-steps with the voltage limit.
+            wc = self.current_bandwidth
+            i_end = i_ref + (i - i_ref) * np.exp(-wc * dt)
+            v0 = self.R_a * i + self.L_a * wc * (i_ref - i) + emf
+            v1 = self.R_a * i_end + self.L_a * wc * (i_ref - i_end) + emf
+            if np.all(np.abs(v0) <= self.V_max) and np.all(np.abs(v1) <= self.V_max):
+                self.voltage = v1
+                self.current = i_end
+                return self.K_r * (self.k_t * i_end - self.F_m * wm)
+            a = 1.0 - np.exp(-wc * h)
+            L = np.where(induct, self.L_a, 1.0)
+            sat_any = np.zeros(self.n, dtype=bool)
+            for _ in range(n_sub):
+                i_new = i + a * (i_ref - i)
+                if induct.any():
+                    # voltage limit bounds di/dt = (v_a - R_a i - emf) / L_a
+                    lo = i + h * (-self.V_max - self.R_a * i - emf) / L
+                    hi = i + h * (self.V_max - self.R_a * i - emf) / L
+                    lo = np.where(induct, lo, -np.inf)
+                    hi = np.where(induct, hi, np.inf)
+                else:
+                    lo = hi = None
+                # static voltage limit for L_a = 0: |R_a i + emf| <= V_max
+                lo0 = np.where(induct, -np.inf, (-self.V_max - emf) / self.R_a)
+                hi0 = np.where(induct, np.inf, (self.V_max - emf) / self.R_a)
+                if lo is None:
+                    lo, hi = lo0, hi0
+                else:
+                    lo, hi = np.maximum(lo, lo0), np.minimum(hi, hi0)
+                sat_any |= (i_new < lo) | (i_new > hi)
+                i_new = np.clip(i_new, lo, hi)
+                self.voltage = self.R_a * i_new + emf + self.L_a * (i_new - i) / h
+                i = i_new
+            self.voltage_saturations += int(sat_any.sum())
+        self.current = np.asarray(i, float).copy()
+        return self.K_r * (self.k_t * self.current - self.F_m * wm)
+
+    __call__ = torque
+
+
+@dataclass
+class DecentralizedPositionControl:
+    """Seed §6.2.1 per joint: ``v_c = C(s) (K_r q_ref - K_r q)`` with ``C(s) = K_p (1 + s T_p) / s``
+    (:class:`PositionFeedbackController` on the motor angle ``theta = K_r q``), for
+    :class:`JointMotors` in voltage mode.
+
+    ``gravity_ff`` (optional, a callable ``q -> g(q)`` joint torques) adds the voltage that holds
+    the gravity torque at rest, ``R_a g / (K_r k_t G_v)`` -- a disturbance compensation; without
+    it the integral action still removes the steady error but the transient sags.
+
+    :meth:`design` builds it from per-joint inertias with :func:`design_position_loop`
+    (``T_p > T_m``; a bandwidth too high for ``T_m`` raises :class:`UnstableDesignError`).
+    """
+
+    motors: JointMotors
+    K_p: np.ndarray
+    T_p: np.ndarray
+    gravity_ff: object = None
+    u_max: float = np.inf
+    designs: list = field(default_factory=list)
+
+    def __post_init__(self):
+        n = self.motors.n
+        self.K_p = np.broadcast_to(np.asarray(self.K_p, float), (n,)).copy()
+        self.T_p = np.broadcast_to(np.asarray(self.T_p, float), (n,)).copy()
+        self.reset()
+
+    @classmethod
+    def design(cls, motors: JointMotors, joint_inertia, bandwidth, damping=0.7, gravity_ff=None,
+               **kw) -> "DecentralizedPositionControl":
+        km, Tm = motors.k_m_T_m(joint_inertia)
+        bw = np.broadcast_to(np.asarray(bandwidth, float), (motors.n,))
+        z = np.broadcast_to(np.asarray(damping, float), (motors.n,))
+        ds = [design_position_loop(km[j], Tm[j], bandwidth=bw[j], damping=z[j]) for j in range(motors.n)]
+        return cls(motors, [d.K_p for d in ds], [d.T_p for d in ds], gravity_ff=gravity_ff, designs=ds, **kw)
+
+    def reset(self):
+        self._int = np.zeros(self.motors.n)
+
+    def closed_loop(self, j: int, joint_inertia):
+        """Seed §6.2 ``W(s) = theta / theta_ref`` of joint ``j`` as ``(num, den)``."""
+        km, Tm = self.motors.k_m_T_m(joint_inertia)
+        return position_feedback_closed_loop(km[j], Tm[j], self.K_p[j], self.T_p[j])
+
+    def __call__(self, q, q_ref, dt) -> np.ndarray:
+        m = self.motors
+        e = m.K_r * (np.asarray(q_ref, float) - np.asarray(q, float))
+        self._int += e * dt
+        u = self.K_p * (self.T_p * e + self._int)
+        if self.gravity_ff is not None:
+            u = u + m.R_a * np.asarray(self.gravity_ff(q), float) / (m.K_r * m.k_t * m.G_v)
+        return np.clip(u, -self.u_max, self.u_max)
