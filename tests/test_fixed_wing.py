@@ -92,3 +92,62 @@ def test_simulated_coordinated_turn_matches_closed_form(phi_deg):
     assert np.abs(betas).max() < np.radians(0.5)  # coordinated
     # and the transient from wings level was stable
     assert np.all(np.abs(X[:, 6]) < np.radians(45))
+
+
+# ---------------------------------------------------------------- `wbc run fly_bank` (systems runner)
+def test_simulate_system_fly_bank_radius_and_outputs(tmp_path):
+    import json
+    import tomllib
+
+    from wbc.scenario import scenario_path
+    from wbc.systems.runner import is_system_robot, simulate_system
+
+    sc = tomllib.loads(scenario_path("fly_bank").read_text())
+    assert sc["robot"] == "aerosonde" and is_system_robot("aerosonde")
+    sc["gains"]["fit_after"] = 12.0                       # short run: steady window 12-25 s
+    s = simulate_system(sc, duration=25.0, out_dir=tmp_path, progress=False)
+    V, phi = 25.0, np.radians(30.0)
+    assert s["system"] == "fixed_wing"
+    assert s["turn_radius_closed_form_m"] == pytest.approx(V**2 / (AC.g * np.tan(phi)))
+    assert s["turn_radius_m"] == pytest.approx(s["turn_radius_closed_form_m"], rel=0.02)   # measured 1e-4
+    assert abs(s["turn_rate_rel_error"]) < 0.02
+    assert s["turn_rate_closed_form_deg_s"] == pytest.approx(np.degrees(AC.g * np.tan(phi) / V))
+    assert s["max_altitude_error_m"] < 1.0 and s["max_airspeed_error_m_s"] < 0.25
+    assert s["max_sideslip_deg"] < 0.5
+    for f in ("playback.html", "plots.png", "summary.json"):
+        assert (tmp_path / f).stat().st_size > 1000
+    assert json.loads((tmp_path / "summary.json").read_text())["turn_radius_m"] == pytest.approx(s["turn_radius_m"])
+    assert "data-wbc-commands" in (tmp_path / "playback.html").read_text()
+
+
+def test_simulate_system_fixed_wing_bad_input():
+    from wbc.errors import ConfigError
+    from wbc.systems.runner import simulate_system
+
+    base = {"name": "x", "robot": "aerosonde", "duration": 5.0, "gains": {"bank_deg": 30.0}}
+    with pytest.raises(ConfigError, match="unknown"):
+        simulate_system({**base, "gains": {"waypoints": []}}, progress=False)
+    with pytest.raises(ConfigError, match="not an aircraft"):
+        simulate_system({**base, "robot": "hector", "gains": {"system": "fixed_wing"}}, progress=False)
+    with pytest.raises(ConfigError, match="trim"):
+        simulate_system({**base, "gains": {"airspeed": 8.0, "bank_deg": 45.0}}, progress=False)
+    with pytest.raises(ConfigError, match="bank_deg"):
+        simulate_system({**base, "gains": {"bank_deg": 85.0}}, progress=False)
+
+
+def test_aircraft_model_pose_matches_state():
+    import pinocchio as pin
+
+    from wbc.systems.multirotor import rot_zyx
+    from wbc.systems.runner import _aircraft_q, aircraft_model
+
+    model, vm = aircraft_model(AC)
+    assert model.nq == 7 and vm.ngeoms == 5
+    x = np.r_[25.0, 0, 0, 0, 0, 0, 0.3, 0.1, 0.7, 10.0, 20.0, -50.0]
+    q = _aircraft_q(x)[0]
+    data = model.createData()
+    pin.forwardKinematics(model, data, q)
+    M = data.oMi[1]
+    assert np.allclose(M.translation, [10.0, -20.0, 50.0])            # (N, -E, h)
+    P = np.diag([1.0, -1.0, -1.0])
+    assert np.allclose(M.rotation @ [1, 0, 0], P @ rot_zyx(0.3, 0.1, 0.7) @ [1, 0, 0])   # nose direction

@@ -13,7 +13,29 @@ system settings live in ``[gains]``)::
     # profile gain overrides (pos_kp, att_wn, ...) may also go here
 
 Dispatch: a robot whose profile has ``[actuation] type = "multirotor"`` (robots/hector.toml,
-iris.toml, borinot.toml), or a robot name ``mobile_ur5`` / ``mobile_3link``.
+iris.toml, borinot.toml), a robot name ``mobile_ur5`` / ``mobile_3link``, or the fixed-wing
+aircraft ``aerosonde`` (:mod:`wbc.systems.fixed_wing`; no robot profile, the airframe is
+``Aircraft()``).
+
+Fixed wing (``tasks/fly_bank.toml``)::
+
+    name = "fly_bank"; robot = "aerosonde"; duration = 60.0
+    [gains]
+    system = "fixed_wing"        # optional, checked against the robot
+    airspeed = 25.0              # V_c [m/s]
+    bank_deg = 30.0              # commanded wind-axis bank phi of the steady turn [deg]
+    altitude = 100.0             # h_c [m] (start altitude too)
+    roll_in = 2.0                # straight and level until then [s], then the turn command
+    fit_after = 30.0             # the steady window for the radius / rate fit starts here [s]
+                                 # (default: halfway between roll_in and the end)
+    # TurnAutopilot gains (k_phi, k_p, k_theta, k_q, k_h, k_hd, k_V, k_Vi, k_beta, k_r) may go here
+
+The aircraft starts trimmed straight and level (``trim_level``), the :class:`TurnAutopilot` holds
+altitude and airspeed and rolls into the coordinated turn at ``roll_in``; the summary compares
+the measured turn radius (least-squares circle fit of the ground track) and turn rate (slope of
+the track angle) with the closed form ``R = V^2 / (g tan phi)``, ``chi_dot = g tan(phi) / V``
+(seed 000 §7).  The playback draws a box airframe (fuselage, wing, tail) on a Pinocchio free
+flyer, world z up: ``(x, y, z) = (N, -E, h)``, body ``(x, y, z) = (forward, left, up)``.
 """
 
 from __future__ import annotations
@@ -32,9 +54,15 @@ __all__ = ["simulate_system", "is_system_robot"]
 _GAIN_KEYS_RUNNER = {"controller", "start", "waypoints", "system", "target", "circle_radius", "circle_speed"}
 
 
+FIXED_WING_ROBOTS = ("aerosonde",)
+_FW_KEYS = {"system", "airspeed", "bank_deg", "altitude", "roll_in", "fit_after"}
+_FW_AUTOPILOT_KEYS = {"k_phi", "k_p", "k_theta", "k_q", "k_h", "k_hd", "k_V", "k_Vi", "k_beta", "k_r"}
+
+
 def is_system_robot(robot_name: str) -> bool:
-    """True for robots that ``simulate_system`` runs (multirotor profiles, mobile manipulators)."""
-    if robot_name.startswith("mobile_"):
+    """True for robots that ``simulate_system`` runs (multirotor profiles, mobile manipulators,
+    the fixed-wing ``aerosonde``)."""
+    if robot_name.startswith("mobile_") or robot_name in FIXED_WING_ROBOTS:
         return True
     from ..profiles import find_profile
 
@@ -94,6 +122,16 @@ def simulate_system(scenario: dict, robot_name: str | None = None, duration: flo
         raise ConfigError(f"duration must be positive, got {duration}")
     gains = dict(scenario.get("gains", {}))
     bar = _bar(progress)
+    system = gains.get("system")
+    if str(robot_name) in FIXED_WING_ROBOTS or system == "fixed_wing":
+        if str(robot_name) not in FIXED_WING_ROBOTS:
+            raise ConfigError(f"stack {scenario.get('name', '')!r} is a fixed-wing scenario (system = "
+                              f"\"fixed_wing\"); robot {robot_name!r} is not an aircraft "
+                              f"(known: {', '.join(FIXED_WING_ROBOTS)})")
+        if system not in (None, "fixed_wing"):
+            raise ConfigError(f"robot {robot_name!r} is a fixed-wing aircraft, but the stack says "
+                              f"system = {system!r}")
+        return _fixed_wing(scenario, str(robot_name), duration, out_dir, gains, bar)
     if str(robot_name).startswith("mobile_"):
         return _mobile(scenario, robot_name, duration, out_dir, gains, bar)
     return _aerial(scenario, robot_name, duration, out_dir, gains, bar)
@@ -219,4 +257,182 @@ def _mobile(sc, robot_name, duration, out_dir, gains, bar):
                "wall_time_s": time.perf_counter() - wall0}
     _write(out_dir, robot, L["q"], dt, f"wbc {sc.get('name', '')} {robot.name}", L["t"], ref, meas, labels, "",
            summary)
+    return summary
+
+
+# --------------------------------------------------------------------------
+# fixed wing
+# --------------------------------------------------------------------------
+_NED_TO_ZUP = np.diag([1.0, -1.0, -1.0])   # NED -> (N, -E, up); FRD -> (forward, left, up)
+
+
+def aircraft_model(ac=None):
+    """A Pinocchio free flyer with the aircraft's mass and inertia (``I_xz = 0``) and a box-shaped
+    visual airframe (fuselage, wing, horizontal and vertical tail) for ``write_playback``.
+    Returns ``(model, visual_model)``; body axes forward, left, up."""
+    import pinocchio as pin
+
+    try:
+        import coal as fcl
+    except ImportError:  # pragma: no cover - older pinocchio
+        import hppfcl as fcl
+    from .fixed_wing import Aircraft
+
+    ac = ac or Aircraft()
+    model = pin.Model()
+    model.name = "aerosonde"
+    jid = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root_joint")
+    model.appendBodyToJoint(jid, pin.Inertia(ac.mass, np.zeros(3), np.diag([ac.Ixx, ac.Iyy, ac.Izz])),
+                            pin.SE3.Identity())
+    model.addFrame(pin.Frame("base_link", jid, 0, pin.SE3.Identity(), pin.FrameType.BODY))
+    model.gravity.linear = np.array([0.0, 0.0, -ac.g])
+    L = 2.0                               # fuselage length [m] (drawing only)
+    parts = [  # name, half-size box dims (full lengths), centre, rgba
+        ("fuselage", (L, 0.16, 0.16), (0.0, 0.0, 0.0), (0.85, 0.85, 0.9, 1.0)),
+        ("wing", (ac.c * 1.3, ac.b, 0.03), (0.15, 0.0, 0.05), (0.2, 0.45, 0.85, 1.0)),
+        ("htail", (0.25, 0.9, 0.02), (-0.85, 0.0, 0.02), (0.2, 0.45, 0.85, 1.0)),
+        ("vtail", (0.3, 0.02, 0.35), (-0.85, 0.0, 0.2), (0.85, 0.2, 0.2, 1.0)),
+        ("nose", (0.12, 0.3, 0.02), (L / 2, 0.0, 0.0), (0.1, 0.1, 0.1, 1.0)),   # propeller
+    ]
+    vm = pin.GeometryModel()
+    for name, dims, pos, rgba in parts:
+        go = pin.GeometryObject(name, jid, pin.SE3(np.eye(3), np.array(pos, float)), fcl.Box(*dims))
+        go.meshColor = np.array(rgba)
+        vm.addGeometryObject(go)
+    return model, vm
+
+
+def _aircraft_q(x) -> np.ndarray:
+    """12-state rows -> free-flyer configurations (z-up world, FLU body)."""
+    import pinocchio as pin
+
+    from .multirotor import rot_zyx
+
+    x = np.atleast_2d(x)
+    Q = np.empty((len(x), 7))
+    for k, xk in enumerate(x):
+        R = _NED_TO_ZUP @ rot_zyx(*xk[6:9]) @ _NED_TO_ZUP
+        Q[k, :3] = _NED_TO_ZUP @ xk[9:12]
+        Q[k, 3:] = pin.Quaternion(R).coeffs()
+    return Q
+
+
+def _fixed_wing(sc, robot_name, duration, out_dir, gains, bar):
+    from .fixed_wing import (Aircraft, TrimError, TurnAutopilot, air_data, fit_circle, rk4_step, trim_level,
+                             turn_radius, turn_rate)
+    from .multirotor import rot_zyx
+
+    bad = [k for k in gains if k not in _FW_KEYS | _FW_AUTOPILOT_KEYS]
+    if bad:
+        raise ConfigError(f"unknown [gains] keys {bad} for a fixed-wing stack; "
+                          f"known: {sorted(_FW_KEYS | _FW_AUTOPILOT_KEYS)}")
+
+    def num(key, default):
+        v = gains.get(key, default)
+        try:
+            v = float(v)
+        except (TypeError, ValueError):
+            raise ConfigError(f"[gains] {key} must be a number, got {v!r}") from None
+        if not np.isfinite(v):
+            raise ConfigError(f"[gains] {key} must be finite, got {v}")
+        return v
+
+    ac = Aircraft()
+    V = num("airspeed", 25.0)
+    bank = np.radians(num("bank_deg", 30.0))
+    h_c = num("altitude", 100.0)
+    roll_in = num("roll_in", 2.0)
+    fit_after = num("fit_after", roll_in + 0.5 * (duration - roll_in))
+    if not 0 < abs(bank) < np.radians(80):
+        raise ConfigError(f"bank_deg must be nonzero and below 80 deg in magnitude, got {np.degrees(bank):g}")
+    if not 0 <= roll_in < duration:
+        raise ConfigError(f"roll_in = {roll_in:g} s must lie in [0, duration = {duration:g} s)")
+    if not roll_in <= fit_after < duration:
+        raise ConfigError(f"fit_after = {fit_after:g} s must lie in [roll_in, duration = {duration:g} s)")
+    ap_gains = {k: num(k, 0.0) for k in gains if k in _FW_AUTOPILOT_KEYS}
+    try:
+        x = trim_level(V, ac).state.copy()
+        ap = TurnAutopilot(ac, V_c=V, bank_c=0.0, h_c=h_c, **ap_gains)
+        trim_straight = ap.trim
+        ap.set_turn(V, bank, h_c)       # checks the turn trims before flying
+        trim_turning = ap.trim
+        ap.trim = trim_straight
+    except TrimError as e:
+        raise ConfigError(f"cannot trim the aircraft at V = {V:g} m/s, bank {np.degrees(bank):g} deg: {e}") from None
+    x[11] = -h_c
+    dt = 0.01
+    n = int(round(duration / dt))
+    X = np.empty((n + 1, 12))
+    X[0] = x
+    bank_cmd = np.zeros(n + 1)
+    step_us = np.empty(n)
+    wall0 = time.perf_counter()
+    turning = False
+    for k in range(n):
+        t = k * dt
+        if not turning and t >= roll_in - 1e-12:
+            ap.trim = trim_turning
+            ap.bank_c = bank
+            turning = True
+        bank_cmd[k] = ap.trim.phi
+        c0 = time.perf_counter()
+        u = ap(t, X[k])
+        step_us[k] = (time.perf_counter() - c0) * 1e6
+        X[k + 1] = rk4_step(X[k], u, dt, ac=ac)
+        if not np.all(np.isfinite(X[k + 1])):
+            raise ConfigError(f"fixed-wing simulation diverged at t = {t:.2f} s")
+        if k % 50 == 0 or k == n - 1:
+            bar((k + 1) / n)
+    bank_cmd[n] = ap.trim.phi
+    bar(1.0)
+    wall = time.perf_counter() - wall0
+    t = np.arange(n + 1) * dt
+    air = np.array([air_data(xk)[:3] for xk in X])      # V, alpha, beta
+    h = -X[:, 11]
+    vel = np.array([rot_zyx(*xk[6:9]) @ xk[0:3] for xk in X])
+    chi = np.unwrap(np.arctan2(vel[:, 1], vel[:, 0]))
+    sel = t >= fit_after
+    center, R = fit_circle(X[sel][:, 9:11])
+    rate = float(np.polyfit(t[sel], chi[sel], 1)[0])
+    R_cf, rate_cf = turn_radius(V, abs(bank), ac.g), turn_rate(V, abs(bank), ac.g)
+    summary = {
+        "robot": robot_name, "stack": sc.get("name", ""), "system": "fixed_wing", "controller": "TurnAutopilot",
+        "duration_s": float(duration), "control_dt": dt,
+        "airspeed_cmd_m_s": V, "bank_cmd_deg": float(np.degrees(bank)), "altitude_cmd_m": h_c,
+        "roll_in_s": roll_in, "fit_window_s": [float(fit_after), float(duration)],
+        "trim": {"alpha_deg": float(np.degrees(trim_turning.alpha)), "phi_deg": float(np.degrees(trim_turning.phi)),
+                 "theta_deg": float(np.degrees(trim_turning.theta)),
+                 "controls": [float(c) for c in trim_turning.controls],
+                 "lift_over_weight": float(trim_turning.lift / ac.weight)},
+        "turn_radius_m": float(R), "turn_radius_closed_form_m": R_cf,
+        "turn_radius_rel_error": float(R / R_cf - 1.0),
+        "turn_rate_deg_s": float(np.degrees(abs(rate))), "turn_rate_closed_form_deg_s": float(np.degrees(rate_cf)),
+        "turn_rate_rel_error": float(abs(rate) / rate_cf - 1.0),
+        "turn_center_NE_m": [float(center[0]), float(center[1])],
+        "max_altitude_error_m": float(np.abs(h[sel] - h_c).max()),
+        "max_airspeed_error_m_s": float(np.abs(air[sel, 0] - V).max()),
+        "max_sideslip_deg": float(np.degrees(np.abs(air[sel, 2]).max())),
+        "bank_deg_steady": float(np.degrees(np.mean(X[sel, 6]))),
+        "max_bank_deg": float(np.degrees(np.abs(X[:, 6]).max())),
+        "min_altitude_m": float(h.min()),
+        "step_time_us": {"median": float(np.median(step_us)), "p90": float(np.percentile(step_us, 90)),
+                         "max": float(np.max(step_us))},
+        "wall_time_s": wall, "realtime_factor": float(duration / wall) if wall > 0 else float("inf"),
+    }
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        from ..viewer.playback import write_playback
+        from ..viewer.plots import plot_tracking
+
+        model, vm = aircraft_model(ac)
+        title = f"wbc {sc.get('name', '')} {robot_name}: {np.degrees(bank):g} deg bank at {V:g} m/s"
+        stride = 5   # 20 Hz samples for the playback (it resamples to 30 fps anyway)
+        write_playback(out / "playback.html", model, vm, _aircraft_q(X[::stride]), dt * stride, title=title,
+                       follow_frame="base_link", grid_spacing=10.0, camera_offset=(-7.0, -5.0, 2.5))
+        ref = np.column_stack([np.full_like(t, h_c), np.full_like(t, V), np.degrees(bank_cmd)])
+        meas = np.column_stack([h, air[:, 0], np.degrees(X[:, 6])])
+        plot_tracking(out / "plots.png", t, ref, meas, ["altitude h [m]", "airspeed V [m/s]", "bank phi [deg]"],
+                      title=title + f"; R = {R:.1f} m (closed form {R_cf:.1f} m)")
+        (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
