@@ -163,6 +163,10 @@ def _run_system(args, sc, robot: str) -> int:
     if "final_position_error_m" in s:
         print(f"  final position error {s['final_position_error_m'] * 1e3:.1f} mm, "
               f"max tilt {s.get('max_tilt_deg', float('nan')):.1f} deg, thrust clips {s.get('thrust_clips', 0)}")
+    if "turn_radius_m" in s:
+        print(f"  turn radius {s['turn_radius_m']:.2f} m (closed form {s['turn_radius_closed_form_m']:.2f}), "
+              f"rate {s['turn_rate_deg_s']:.3f} deg/s (closed form {s['turn_rate_closed_form_deg_s']:.3f}), "
+              f"bank {s['bank_deg_steady']:.1f} deg")
     st = s.get("step_time_us", {})
     if st:
         print(f"  control step median {st['median']:.0f} us, p90 {st['p90']:.0f} us")
