@@ -5,6 +5,11 @@ soles (corners at +0.1 / -0.11 m along x, +-0.069 m along y, mu = 0.3), CoM and 
 on level 0, posture on level 1. One QP solve must give a static equilibrium: finite torques inside
 the limits, total normal force m g, each foot's centre of pressure inside its sole, every corner
 force inside its friction pyramid and the equations of motion met.
+
+MuJoCo: the talos profile's ``[feet] sole = [0.1, 0.11, 0.069, 0.069]`` makes :class:`MujocoPlant`
+build a thin box per sole (4 corner contacts, the Contact6D corners); a 3 s closed loop at 1 kHz with
+the same stack and a +-3 cm lateral CoM sway must stay up, track the CoM, keep every plant contact
+force in the Coulomb cone and the torques inside the limits, with no failed tick.
 """
 
 from __future__ import annotations
@@ -13,6 +18,8 @@ import numpy as np
 import pytest
 
 import wbc
+from wbc.controller import WholeBodyController
+from wbc.errors import ConfigError, ModelError
 from wbc.formulations.inverse_dynamics import InverseDynamics
 from wbc.stack import Stack
 from wbc.tasks import ComTask, FrameOrientationTask, PostureTask
@@ -177,21 +184,177 @@ def test_com_acceleration_beyond_the_soles_is_limited_by_the_cop(talos):
         assert x == pytest.approx(-SOLE["lxn"], abs=1e-4)  # on the heel edge
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "MujocoPlant builds one sphere per foot frame (talos profile: radius 0, which MuJoCo rejects); "
-    "flat 6D feet (a box or corner spheres per sole) are not supported, so a Talos balance loop "
-    "cannot be closed in MuJoCo yet"))
-def test_talos_balance_closed_loop_mujoco(talos):
+# ------------------------------------------------------------------------------------ MuJoCo plant
+def test_profile_sole_key(tmp_path):
+    from wbc.profiles import load_profile
+
+    assert load_profile("talos").sole == (SOLE["lxp"], SOLE["lxn"], SOLE["lyp"], SOLE["lyn"])
+    assert load_profile("solo12").sole is None  # old profiles: sphere feet, no sole
+    base = 'name = "x"\n[source]\nexample_robot_data = "talos"\n[feet]\nframes = ["left_sole_link"]\n'
+    for bad in ("[0.1, 0.1, 0.1]", "[0.1, -0.1, 0.1, 0.1]", '["a", 0.1, 0.1, 0.1]', "0.1"):
+        f = tmp_path / "x.toml"
+        f.write_text(base + f"sole = {bad}\n")
+        with pytest.raises(ConfigError, match="sole"):
+            load_profile(f)
+
+
+def test_plant_sole_boxes_on_the_floor(talos):
     from wbc.plants import MujocoPlant
 
-    plant = MujocoPlant(talos)  # currently: ValueError "size 0 must be positive in geom"
+    plant = MujocoPlant(talos)
+    assert plant.sole == (SOLE["lxp"], SOLE["lxn"], SOLE["lyp"], SOLE["lyn"])
+    # the model agrees with Pinocchio (armature 0.1 on the joints that have it, in both)
+    np.testing.assert_array_equal(plant.model.dof_armature, talos.model.armature)
+    q, v = plant.state()
+    talos.update(q, v)
+    T = plant.velocity_transform(q)
+    assert np.abs(plant.mass_matrix() - T.T @ talos.M @ T).max() < 1e-10
+    # standing height from the soles: half_sitting's soles roll 1.7 mrad, so one long edge of each
+    # sole is 0.12 mm below the frame origin; the plant lifts the base by that, RobotModel's
+    # (radius-based) standing configuration does not
+    q_st = plant.standing_configuration()
+    assert 0.0 < q_st[2] - talos.q0[2] < 2e-4
+    np.testing.assert_allclose(q, q_st, atol=1e-12)
+    low = plant.foot_lowest_z(q)
+    assert all(abs(z) < 1e-12 for z in low.values()), low
+    # each box's bottom vertices are the Contact6D corners
+    for f in FEET:
+        g = plant.model.geom(f"foot_{f}").id
+        assert plant.model.geom_type[g] == 6  # mjGEOM_BOX
+        P = talos.frame_placement(f)
+        c6 = Contact6D(f, talos, **SOLE)
+        np.testing.assert_allclose(plant.sole_corners(), c6.corners)
+        R, p = plant.data.geom_xmat[g].reshape(3, 3), plant.data.geom_xpos[g]
+        h = plant.model.geom_size[g]
+        box = np.array([p + R @ (h * [sx, sy, -1]) for sx, sy in ((1, 1), (1, -1), (-1, -1), (-1, 1))])
+        np.testing.assert_allclose(box, (P.rotation @ c6.corners.T).T + P.translation, atol=1e-12)
+    # the corner contacts are found at reset (the lower long edge of each sole touches)
+    pts = plant.contact_points()
+    assert {f for f, _, _ in pts} == set(FEET) and len(pts) >= 4
+    # sphere feet are still available; radius 0 without a sole is a clear error
+    assert MujocoPlant(talos, sole=False, foot_radius=0.02).sole is None
+    with pytest.raises(ModelError, match="radius"):
+        MujocoPlant(talos, sole=False)
+
+
+def test_plant_foot_radius_override_resets_on_the_floor():
+    """Regression: MujocoPlant(..., foot_radius=x) used to reset at robot.standing_configuration(),
+    computed with the profile's radius, so the feet started (x - r_profile) deep in the floor."""
+    from wbc.plants import MujocoPlant
+
+    robot = wbc.load_robot("solo12")
+    r0 = robot.profile.foot_radius
+    np.testing.assert_array_equal(MujocoPlant(robot).state()[0], robot.standing_configuration())
+    for rad in (r0 + 0.01, 0.5 * r0):
+        plant = MujocoPlant(robot, foot_radius=rad)
+        q, _ = plant.state()
+        assert q[2] == pytest.approx(robot.standing_configuration()[2] + rad - r0, abs=1e-12)
+        for f in plant.feet:
+            g = plant.model.geom(f"foot_{f}").id
+            assert plant.model.geom_size[g][0] == rad
+        assert min(plant.data.geom_xpos[plant.model.geom(f"foot_{f}").id][2] - rad for f in plant.feet) \
+            == pytest.approx(0.0, abs=1e-12)
+
+
+def _smooth_sway(t, A, w, t_ramp):
+    """y = A e(t) sin(w t) with a smoothstep envelope e over [0, t_ramp]; (y, y', y'')."""
+    s = min(t / t_ramp, 1.0)
+    e, de, dde = 3 * s * s - 2 * s ** 3, 6 * s * (1 - s) / t_ramp, (6 - 12 * s) / t_ramp ** 2
+    if s >= 1.0:
+        de = dde = 0.0
+    sn, cs = np.sin(w * t), np.cos(w * t)
+    return A * e * sn, A * (de * sn + e * w * cs), A * (dde * sn + 2 * de * w * cs - e * w * w * sn)
+
+
+def test_talos_balance_closed_loop_mujoco(talos):
+    """3 s at 1 kHz on the sole boxes: stand, and sway the CoM +-3 cm laterally at 0.5 Hz (amplitude
+    ramped in over 1 s with a smoothstep, feed-forward velocity and acceleration). Same stack as the
+    one-solve tests (CoM kp 20 + torso orientation on level 0, posture weight 1 + force
+    regularisation on level 1, two Contact6D).
+
+    At 0.5 Hz the LIP ZMP swings +-A (1 + c_z w^2 / g) = +-5.7 cm between the feet (+-8.5 cm), so the
+    lighter foot keeps ~250 N. A faster ramp (0.5 s) adds 2 A e' w cos(w t) ~ 0.56 m/s^2 of lateral
+    acceleration: the lighter foot then unloads to ~8 N, its CoP reaches the inner edge, the outer
+    corners lift (6 contacts) and the vertical force dips to 0.90 m g: the 6D-contact model no longer
+    holds. Measured (1 kHz, this machine): ~8 s; CoM error RMS 0.026 mm (max 0.066 mm); |tau|/limit
+    0.28; sum f_z = m g to 2e-4 after 0.1 s; min foot force 250 N; CoP >= 26 mm inside the soles;
+    sole sliding 0.07 mm.
+
+    Plant contact forces: every corner contact is checked against MuJoCo's elliptic cone (met to
+    1e-14 N). The soles start at zero penetration with half_sitting's 1.7 mrad roll (2 corners per
+    foot touching): for the first ~8 ms the corner forces sit on the cone (|f_t| / f_n = mu, a few
+    hundredths of a mm of sliding) while the 4 corners settle. Later a lightly loaded corner can
+    reach |f_t| / f_n ~ 0.27 (MuJoCo's soft contact spreads the tangential force about evenly over
+    the corners, ~3 N each, while the normal force follows the CoP: 12 N on the unloaded edge); the
+    net force of each sole stays at |f_t| / f_n <= 0.07."""
+    from wbc.plants import MujocoPlant
+
+    DT, T, A, F_SWAY, T_RAMP = 1e-3, 3.0, 0.03, 0.5, 1.0
+    plant = MujocoPlant(talos, dt=DT)
     q, v = plant.state()
     ctrl, contacts, com, _ = build(talos, q)
-    c0 = talos.com.copy()
-    for _ in range(1000):
+    wbcc = WholeBodyController(talos, ctrl)
+    c0 = com.target.copy()
+    anchors = {c.frame: c.anchor.translation.copy() for c in contacts}
+    h0 = q[2]
+    w = 2 * np.pi * F_SWAY
+    status = {"solved": 0, "degraded": 0, "failed": 0}
+    err, fz, cop_margin, fn_foot_min = [], [], np.inf, np.inf
+    tau_ratio = cone = cone_ratio = foot_ratio = 0.0
+    fell = None
+    lxp, lxn, lyp, lyn = plant.sole
+    for k in range(int(round(T / DT))):
+        t = k * DT
+        y, dy, ddy = _smooth_sway(t, A, w, T_RAMP)
+        target = c0 + [0.0, y, 0.0]
+        com.set_target(target, velocity=[0.0, dy, 0.0], acceleration=[0.0, ddy, 0.0])
         q, v = plant.state()
-        talos.update(q, v)
-        res = ctrl.solve()
-        assert res.ok, res.hqp.culprit()
-        plant.step(res.tau)
-    assert np.linalg.norm(talos.com - c0) < 0.01
+        out = wbcc.compute(t, q, v)  # runs talos.update(q, v)
+        status[out.status] += 1
+        assert np.all(np.isfinite(out.tau))
+        tau_ratio = max(tau_ratio, float(np.max(np.abs(out.tau) / talos.tau_limit)))
+        err.append(talos.com - target)
+        for _, _, f in plant.contact_points():  # every corner contact in MuJoCo's (elliptic) cone
+            ft = np.hypot(f[0], f[1])
+            cone = max(cone, ft - MU * f[2], -f[2])
+            if f[2] > 1e-3:
+                cone_ratio = max(cone_ratio, ft / f[2])
+        W = plant.foot_wrenches()
+        fz.append(sum(x[2] for x in W.values()))
+        if t >= 0.05:  # after the first touch-down transient (the soles start at zero penetration)
+            for ft_name, wr in W.items():
+                R = talos.frame_placement(ft_name).rotation
+                fl, tl = R.T @ wr[:3], R.T @ wr[3:]
+                fn_foot_min = min(fn_foot_min, fl[2])
+                foot_ratio = max(foot_ratio, float(np.hypot(fl[0], fl[1]) / fl[2]))
+                cx, cy = -tl[1] / fl[2], tl[0] / fl[2]
+                cop_margin = min(cop_margin, lxp - cx, cx + lxn, lyp - cy, cy + lyn)
+        plant.step(out.tau)
+        if fell is None and (q[2] < h0 - 0.1 or talos.frame_placement("torso_2_link").rotation[2, 2] < 0.95):
+            fell = t
+    q, v = plant.state()
+    talos.update(q, v)
+    e = np.linalg.norm(np.asarray(err), axis=1)
+    rms, rms_late, emax = (float(np.sqrt(np.mean(x ** 2))) for x in (e, e[1000:], e))
+    emax = float(e.max())
+    slide = max(float(np.linalg.norm((talos.frame_position(f) - anchors[f])[:2])) for f in FEET)
+    mg = talos.mass * np.linalg.norm(talos.gravity)
+    fz = np.asarray(fz)
+    msg = (f"status {status}, fell at {fell}, max |tau|/limit {tau_ratio:.3f}, clips {plant.torque_clips}, "
+           f"cone excess {cone:.2e} N (max |f_t|/f_n of a corner {cone_ratio:.3f}, of a foot after 50 ms "
+           f"{foot_ratio:.3f}, mu {MU}), CoM error RMS "
+           f"{rms * 1e3:.3f} mm (after 1 s {rms_late * 1e3:.3f} mm, max {emax * 1e3:.3f} mm), "
+           f"sum f_z / m g in [{fz[100:].min() / mg:.4f}, {fz[100:].max() / mg:.4f}] after 0.1 s, "
+           f"min foot normal force {fn_foot_min:.1f} N, min CoP margin {cop_margin * 1e3:.2f} mm, "
+           f"sole sliding {slide * 1e3:.3f} mm")
+    print(msg)
+    assert fell is None, msg
+    assert status["failed"] == 0, msg
+    assert tau_ratio <= 1.0 + 1e-12 and plant.torque_clips == 0, msg
+    assert cone <= 1e-6, msg
+    assert foot_ratio < 0.5 * MU, msg  # the soles' net forces keep well inside the cone
+    assert rms < 2e-3 and emax < 5e-3, msg
+    assert fn_foot_min > 0.1 * mg, msg  # both feet stay loaded (no lift-off of a whole foot)
+    assert cop_margin > -1e-3, msg  # CoPs inside the soles (1 mm: penetration-midpoint contacts)
+    assert np.all(np.abs(fz[100:] / mg - 1) < 0.02), msg
+    assert slide < 1e-3, msg

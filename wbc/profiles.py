@@ -54,6 +54,9 @@ class RobotProfile:
     end_effector: str | None = None
     feet: tuple[str, ...] = ()
     foot_radius: float = 0.02
+    #: flat rectangular soles ``(lxp, lxn, lyp, lyn)`` (m, in each foot frame: x forward, z the sole
+    #: normal) for 6D-contact feet; None for point (sphere) feet. ``[feet] sole = [...]`` in the TOML.
+    sole: tuple[float, float, float, float] | None = None
     nominal_joints: np.ndarray | None = None
     torque_limit: np.ndarray | float | None = None
     velocity_limit: np.ndarray | float | None = None
@@ -81,6 +84,16 @@ def _parse(data: dict[str, Any], path: Path) -> RobotProfile:
     limits = data.get("limits", {})
     contact = data.get("contact", {})
 
+    sole = feet.get("sole")
+    if sole is not None:
+        try:
+            sole = tuple(float(x) for x in sole)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{path.name}: [feet] sole must be [lxp, lxn, lyp, lyn] (m), got {sole!r}") from None
+        if len(sole) != 4 or not all(np.isfinite(x) and x > 0 for x in sole):
+            raise ConfigError(f"{path.name}: [feet] sole must be 4 positive numbers [lxp, lxn, lyp, lyn] (m), "
+                              f"got {list(sole)}")
+
     def arr(x):
         if x is None:
             return None
@@ -97,6 +110,7 @@ def _parse(data: dict[str, Any], path: Path) -> RobotProfile:
         end_effector=data.get("end_effector"),
         feet=tuple(feet.get("frames", [])),
         foot_radius=float(feet.get("radius", 0.02)),
+        sole=sole,
         nominal_joints=arr(posture.get("joints")),
         torque_limit=arr(limits.get("torque")),
         velocity_limit=arr(limits.get("velocity")),

@@ -17,6 +17,21 @@ The MuJoCo model is generated from ``robot.model`` with ``mujoco.MjSpec`` (no MJ
   parent joint, at the frame placement) and a floor plane at z = 0. Only foot-floor pairs collide
   (feet: contype 1 conaffinity 0; floor: contype 0 conaffinity 1), so there is no self-collision.
   condim 3, friction ``mu`` on both geoms (MuJoCo takes the max).
+* flat feet (humanoid soles): where the profile has ``[feet] sole = [lxp, lxn, lyp, lyn]`` (or the
+  ``sole=`` argument is given), each foot is instead a thin box (``sole_thickness``, 1 cm) whose
+  bottom face is the sole rectangle in the foot frame's z = 0 plane (corners at x = +lxp / -lxn,
+  y = +lyp / -lyn, the corners of :class:`wbc.tasks.contact.Contact6D`). A box rather than 4 corner
+  spheres: MuJoCo's plane-box collider puts one contact at each penetrating vertex, so a flat sole
+  gets exactly the 4 corner contacts the controller models (a corner sphere's contact point moves by
+  ``r sin(tilt)`` as the foot tilts, and a sphere needs a radius offset in the standing height), and
+  the foot is one geom, so :meth:`contact_forces`, :meth:`foot_wrenches` and
+  :meth:`frame_contact_force` sum over it directly. Measured (Talos, half_sitting, 1 ms, default
+  solref/solimp): steady penetration ~0.3 mm, the vertical force settles to m g within 2 % in
+  ~50 ms with no chatter.
+* standing height: :meth:`standing_configuration` raises ``q0``'s base so the plant's own foot
+  geometry (the ``foot_radius`` spheres, or the sole boxes) touches z = 0; :meth:`reset` starts
+  there. (``RobotModel.standing_configuration`` uses the profile's radius, which differs when
+  ``foot_radius=`` overrides it.)
 * optional (for arms in contact): ``obstacles`` = boxes fixed in the world (``{"name", "size"
   (half extents), "pos", "friction"}`` dicts or ``(name, size, pos, friction)`` tuples, optional
   ``"quat"`` wxyz, ``"solref"``, ``"solimp"``), and ``ee_spheres = {frame: radius}``: a massless
@@ -121,6 +136,8 @@ class MujocoPlant:
         obstacles: list | None = None,
         ee_spheres: dict[str, float] | None = None,
         thrusters=None,
+        sole=None,
+        sole_thickness: float = 0.01,
     ):
         if not (np.isfinite(dt) and dt > 0):
             raise InputError(f"dt must be a positive number, got {dt}")
@@ -132,6 +149,23 @@ class MujocoPlant:
         self.mu = float(floor_friction if floor_friction is not None else (prof.friction if prof else 0.8))
         self.foot_radius = float(foot_radius if foot_radius is not None else (prof.foot_radius if prof else 0.02))
         self.feet: list[str] = list(prof.feet) if prof is not None else []
+        # foot geometry: sole boxes (sole = (lxp, lxn, lyp, lyn)) or spheres (sole None)
+        if sole is None:
+            sole = prof.sole if prof is not None else None
+        elif sole is False:
+            sole = None
+        if sole is not None:
+            sole = vector(sole, 4, "sole (lxp, lxn, lyp, lyn)")
+            if np.any(sole <= 0):
+                raise InputError(f"sole (lxp, lxn, lyp, lyn) must be positive, got {sole}")
+            sole = tuple(float(x) for x in sole)
+            if not (np.isfinite(sole_thickness) and sole_thickness > 0):
+                raise InputError(f"sole_thickness must be positive, got {sole_thickness}")
+        elif self.feet and not (np.isfinite(self.foot_radius) and self.foot_radius > 0):
+            raise ModelError(f"MujocoPlant: foot radius must be positive for sphere feet, got {self.foot_radius} "
+                             f"(flat feet: give the profile [feet] sole = [lxp, lxn, lyp, lyn] or sole=)")
+        self.sole: tuple[float, float, float, float] | None = sole
+        self.sole_thickness = float(sole_thickness)
         self.solref = tuple(solref) if solref is not None else (max(DEFAULT_TIMECONST, 4 * self.dt), 1.0)
         self.solimp = tuple(solimp) if solimp is not None else DEFAULT_SOLIMP
         if cone not in ("elliptic", "pyramidal"):
@@ -162,13 +196,14 @@ class MujocoPlant:
         self._data = mujoco.MjData(self._model)
         self._foot_geom_ids = [self._model.geom(f"foot_{f}").id for f in self.feet]
         self._geom_to_foot = {g: f for g, f in zip(self._foot_geom_ids, self.feet)}
+        self._geom_to_foot_id = {f: g for g, f in self._geom_to_foot.items()}
         self._frame_geom = {f: self._model.geom(f"ee_{f}").id for f in self.ee_spheres}
         for f in self.feet:
             self._frame_geom.setdefault(f, self._model.geom(f"foot_{f}").id)
         self._floor_id = self._model.geom("floor").id
         self._Mbuf = np.zeros((self._model.nv, self._model.nv))
         self._cf = np.zeros(6)
-        self.reset(robot.standing_configuration() if robot.floating_base else robot.q0)
+        self.reset(self.standing_configuration())
 
     # ------------------------------------------------------------------ model building
     def _build(self) -> None:
@@ -250,9 +285,16 @@ class MujocoPlant:
             if jid == 0:
                 raise ModelError(f"MujocoPlant: foot frame {f!r} is attached to the universe")
             P = fr.placement
+            if self.sole is None:
+                kind, size, pos = mujoco.mjtGeom.mjGEOM_SPHERE, [self.foot_radius, 0, 0], P.translation.copy()
+            else:
+                lxp, lxn, lyp, lyn = self.sole
+                h = 0.5 * self.sole_thickness
+                centre = np.array([0.5 * (lxp - lxn), 0.5 * (lyp - lyn), h])  # in the foot frame
+                kind, size = mujoco.mjtGeom.mjGEOM_BOX, [0.5 * (lxp + lxn), 0.5 * (lyp + lyn), h]
+                pos = P.translation + P.rotation @ centre
             bodies[jid].add_geom(
-                name=f"foot_{f}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[self.foot_radius, 0, 0],
-                pos=P.translation.copy(), quat=_quat_wxyz(P.rotation),
+                name=f"foot_{f}", type=kind, size=size, pos=pos, quat=_quat_wxyz(P.rotation),
                 contype=1, conaffinity=0, condim=3, friction=[self.mu, 0.005, 0.0001],
                 solref=list(self.solref), solimp=list(self.solimp), mass=0.0,
             )
@@ -401,6 +443,47 @@ class MujocoPlant:
             T[:3, :3] = R.T
         return T
 
+    # ------------------------------------------------------------------ foot geometry
+    def sole_corners(self) -> np.ndarray:
+        """The 4 sole corners (4 x 3) in the foot frame, Contact6D's order; raises without soles."""
+        if self.sole is None:
+            raise ModelError("this plant has sphere feet (no sole)")
+        lxp, lxn, lyp, lyn = self.sole
+        return np.array([[lxp, lyp, 0.0], [lxp, -lyn, 0.0], [-lxn, -lyn, 0.0], [-lxn, lyp, 0.0]])
+
+    def foot_lowest_z(self, q) -> dict[str, float]:
+        """World height of the lowest point of each foot's collision geometry at configuration q
+        (sphere feet: centre z - radius; sole feet: the lowest sole corner)."""
+        pm = self.robot.model
+        d = pm.createData()
+        pin.framesForwardKinematics(pm, d, np.asarray(q, dtype=float))
+        out = {}
+        for f in self.feet:
+            T = d.oMf[self.robot.frame_id(f)]
+            if self.sole is None:
+                out[f] = float(T.translation[2]) - self.foot_radius
+            else:
+                out[f] = float(np.min(T.translation[2] + self.sole_corners() @ T.rotation[2]))
+        return out
+
+    def standing_configuration(self) -> np.ndarray:
+        """``robot.q0`` with the base raised (or lowered) so the lowest point of this plant's foot
+        geometry touches z = 0 (equal to ``robot.standing_configuration()`` for sphere feet of the
+        profile's radius). Fixed-base robots and robots without feet: ``robot.q0``."""
+        r = self.robot
+        q = r.q0.copy()
+        if not r.floating_base or not self.feet:
+            return q
+        if self.sole is None:
+            # same expression as RobotModel.standing_configuration, with this plant's radius
+            d = r.model.createData()
+            pin.framesForwardKinematics(r.model, d, q)
+            zmin = min(d.oMf[r.frame_id(f)].translation[2] for f in self.feet)
+            q[2] += self.foot_radius - zmin
+        else:
+            q[2] -= min(self.foot_lowest_z(q).values())
+        return q
+
     # ------------------------------------------------------------------ simulation
     def reset(self, q, v=None) -> None:
         """Set the state (Pinocchio convention), time 0, clear counters; runs mj_forward."""
@@ -493,6 +576,58 @@ class MujocoPlant:
             R = c.frame.reshape(3, 3)
             out[foot] += sign * (R.T @ self._cf[:3])
         return out
+
+    def foot_wrenches(self) -> dict[str, np.ndarray]:
+        """Per foot: the world-frame wrench ``[f; tau]`` the ground applies on the foot geometry, the
+        torque taken about the foot frame's origin (world axes, like ``Contact6D.wrench``); zeros when
+        the foot touches nothing. For a sole, the centre of pressure in the foot frame is
+        ``(-tau_y, tau_x) / f_z`` of ``R^T f``, ``R^T tau``."""
+        out = {f: np.zeros(6) for f in self.feet}
+        d, m = self._data, self._model
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if g2 in self._geom_to_foot:
+                foot, sign = self._geom_to_foot[g2], 1.0
+            elif g1 in self._geom_to_foot:
+                foot, sign = self._geom_to_foot[g1], -1.0
+            else:
+                continue
+            mujoco.mj_contactForce(m, d, i, self._cf)
+            f = sign * (c.frame.reshape(3, 3).T @ self._cf[:3])
+            # frame origin from MuJoCo's own kinematics (the state may not be in the Pinocchio model)
+            o = self._foot_origin(foot)
+            out[foot][:3] += f
+            out[foot][3:] += np.cross(np.asarray(c.pos) - o, f)
+        return out
+
+    def contact_points(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
+        """Every active foot-floor contact as ``(foot, world position, world force on the foot)``:
+        for a flat sole on the floor, one per penetrating box vertex (the 4 corners)."""
+        out = []
+        d, m = self._data, self._model
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if g2 in self._geom_to_foot:
+                foot, sign = self._geom_to_foot[g2], 1.0
+            elif g1 in self._geom_to_foot:
+                foot, sign = self._geom_to_foot[g1], -1.0
+            else:
+                continue
+            mujoco.mj_contactForce(m, d, i, self._cf)
+            out.append((foot, np.array(c.pos), sign * (c.frame.reshape(3, 3).T @ self._cf[:3])))
+        return out
+
+    def _foot_origin(self, foot: str) -> np.ndarray:
+        """World position of the foot frame's origin from MuJoCo's geom pose."""
+        g = self._geom_to_foot_id[foot]
+        p = self._data.geom_xpos[g]
+        if self.sole is None:
+            return np.array(p)
+        lxp, lxn, lyp, lyn = self.sole
+        centre = np.array([0.5 * (lxp - lxn), 0.5 * (lyp - lyn), 0.5 * self.sole_thickness])
+        return p - self._data.geom_xmat[g].reshape(3, 3) @ centre
 
     def frame_contact_force(self, frame: str) -> np.ndarray:
         """World-frame force the environment applies on the sphere of ``frame`` (an ``ee_spheres``
