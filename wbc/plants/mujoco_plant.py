@@ -25,9 +25,11 @@ The MuJoCo model is generated from ``robot.model`` with ``mujoco.MjSpec`` (no MJ
   gets exactly the 4 corner contacts the controller models (a corner sphere's contact point moves by
   ``r sin(tilt)`` as the foot tilts, and a sphere needs a radius offset in the standing height), and
   the foot is one geom, so :meth:`contact_forces`, :meth:`foot_wrenches` and
-  :meth:`frame_contact_force` sum over it directly. Measured (Talos, half_sitting, 1 ms, default
-  solref/solimp): steady penetration ~0.3 mm, the vertical force settles to m g within 2 % in
-  ~50 ms with no chatter.
+  :meth:`frame_contact_force` sum over it directly. Measured (Talos at half_sitting under
+  InverseDynamics with two Contact6D, 1 ms, default solref/solimp): steady penetration 0.03 mm, all
+  8 corners in contact; the soles start at zero penetration with 2 corners each touching (the
+  1.7 mrad roll of half_sitting), so the vertical force peaks at 1.5 m g in the first 5 ms, is
+  within 1 % of m g after 20 ms and 5e-4 after 50 ms, with no chatter.
 * standing height: :meth:`standing_configuration` raises ``q0``'s base so the plant's own foot
   geometry (the ``foot_radius`` spheres, or the sole boxes) touches z = 0; :meth:`reset` starts
   there. (``RobotModel.standing_configuration`` uses the profile's radius, which differs when
