@@ -32,3 +32,15 @@ def matrix(x, shape: tuple[int, int], name: str) -> np.ndarray:
     if not np.all(np.isfinite(a)):
         raise InputError(f"{name} contains NaN or inf")
     return a
+
+
+def per_axis(x, n: int, name: str) -> np.ndarray:
+    """A scalar broadcast to, or a vector of, size ``n``: finite and non-negative (gains, weights)."""
+    a = np.asarray(x, dtype=float)
+    if a.ndim == 0:
+        a = np.full(n, float(a))
+    if a.shape != (n,):
+        raise InputError(f"{name} must be a scalar or a vector of size {n}, got shape {a.shape}")
+    if not np.all(np.isfinite(a)) or np.any(a < 0):
+        raise InputError(f"{name} must be finite and non-negative, got {a}")
+    return a

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._validate import per_axis
 from .._validate import vector
 from ..errors import InputError, ModelError
 from ..model.robot import RobotModel
@@ -64,15 +65,6 @@ def frequency_from_gains(kp, kd) -> tuple[np.ndarray, np.ndarray]:
     return w, kd / (2.0 * w)
 
 
-def _gain(x, n: int, name: str) -> np.ndarray:
-    a = np.asarray(x, dtype=float)
-    if a.ndim == 0:
-        a = np.full(n, float(a))
-    if a.shape != (n,):
-        raise InputError(f"{name} must be a scalar or a vector of size {n}, got shape {a.shape}")
-    if not np.all(np.isfinite(a)) or np.any(a < 0):
-        raise InputError(f"{name} must be finite and non-negative, got {a}")
-    return a
 
 
 class _JointController:
@@ -82,8 +74,8 @@ class _JointController:
                              "(use the whole-body formulations for floating bases)")
         self.robot = robot
         n = robot.nv
-        self.kp = _gain(kp, n, "kp")
-        self.kd = _gain(kd, n, "kd")
+        self.kp = per_axis(kp, n, "kp")
+        self.kd = per_axis(kd, n, "kd")
         self.clip = bool(clip)
         self.tau_limit = np.asarray(robot.tau_limit, dtype=float).copy()
         self.last_clipped = np.zeros(n, dtype=bool)

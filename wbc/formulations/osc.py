@@ -52,6 +52,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from .._validate import per_axis
 from .._validate import matrix, vector
 from ..errors import ConfigError, InputError, ModelError
 from ..model.robot import RobotModel
@@ -66,15 +67,6 @@ def _fixed_base(robot: RobotModel, who: str) -> None:
         raise ModelError(f"{who} is written for fixed-base robots; {robot.name!r} has a floating base")
 
 
-def _per_axis(x, n: int, name: str) -> np.ndarray:
-    a = np.asarray(x, dtype=float)
-    if a.ndim == 0:
-        a = np.full(n, float(a))
-    if a.shape != (n,):
-        raise InputError(f"{name} must be a scalar or a vector of size {n}, got shape {a.shape}")
-    if not np.all(np.isfinite(a)) or np.any(a < 0):
-        raise InputError(f"{name} must be finite and non-negative, got {a}")
-    return a
 
 
 def damped_spd_inverse(A: np.ndarray, damping: float) -> np.ndarray:
@@ -185,11 +177,11 @@ class OperationalSpaceController:
         self.robot = robot
         self.frame = frame
         self.frame_id = robot.frame_id(frame)
-        self.kp = _per_axis(kp, 6, "kp")
-        self.kd = 2.0 * np.sqrt(self.kp) if kd is None else _per_axis(kd, 6, "kd")
+        self.kp = per_axis(kp, 6, "kp")
+        self.kd = 2.0 * np.sqrt(self.kp) if kd is None else per_axis(kd, 6, "kd")
         n = robot.nv
-        self.posture_kp = _per_axis(posture_kp, n, "posture_kp")
-        self.posture_kd = 2.0 * np.sqrt(self.posture_kp) if posture_kd is None else _per_axis(posture_kd, n, "posture_kd")
+        self.posture_kp = per_axis(posture_kp, n, "posture_kp")
+        self.posture_kd = 2.0 * np.sqrt(self.posture_kp) if posture_kd is None else per_axis(posture_kd, n, "posture_kd")
         self.posture_target = robot.q0.copy() if posture_target is None else vector(posture_target, robot.nq, "posture_target").copy()
         if not (np.isfinite(damping) and damping >= 0):
             raise InputError(f"damping must be >= 0, got {damping}")
@@ -307,10 +299,10 @@ class HybridForceMotion(OperationalSpaceController):
                          posture_target=posture_target, clip=clip)
         self.C = np.asarray(C, dtype=float).copy()
         self.S_F = S_F
-        self.force_kp = _per_axis(force_kp, 6, "force_kp")
-        self.force_ki = _per_axis(force_ki, 6, "force_ki")
-        self.force_damping = _per_axis(force_damping, 6, "force_damping")
-        self.integral_limit = _per_axis(integral_limit, 6, "integral_limit")
+        self.force_kp = per_axis(force_kp, 6, "force_kp")
+        self.force_ki = per_axis(force_ki, 6, "force_ki")
+        self.force_damping = per_axis(force_damping, 6, "force_damping")
+        self.integral_limit = per_axis(integral_limit, 6, "integral_limit")
         self.integral = np.zeros(6)
         self.force_cmd = np.zeros(6)
 

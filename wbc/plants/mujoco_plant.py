@@ -563,6 +563,12 @@ class MujocoPlant:
     def contact_forces(self) -> dict[str, np.ndarray]:
         """World-frame force the ground applies on each foot (sum over its contacts; 0 if none)."""
         out = {f: np.zeros(3) for f in self.feet}
+        for foot, _, f in self._foot_contacts():
+            out[foot] += f
+        return out
+
+    def _foot_contacts(self):
+        """Yield ``(foot, contact, world force on the foot)`` for every active foot-floor contact."""
         d, m = self._data, self._model
         for i in range(d.ncon):
             c = d.contact[i]
@@ -574,10 +580,8 @@ class MujocoPlant:
             else:
                 continue
             mujoco.mj_contactForce(m, d, i, self._cf)
-            # contact.frame rows are the normal and tangents in world; force is on geom2
-            R = c.frame.reshape(3, 3)
-            out[foot] += sign * (R.T @ self._cf[:3])
-        return out
+            # contact.frame rows are the normal and tangents in world; the force acts on geom2
+            yield foot, c, sign * (c.frame.reshape(3, 3).T @ self._cf[:3])
 
     def foot_wrenches(self) -> dict[str, np.ndarray]:
         """Per foot: the world-frame wrench ``[f; tau]`` the ground applies on the foot geometry, the
@@ -585,18 +589,7 @@ class MujocoPlant:
         the foot touches nothing. For a sole, the centre of pressure in the foot frame is
         ``(-tau_y, tau_x) / f_z`` of ``R^T f``, ``R^T tau``."""
         out = {f: np.zeros(6) for f in self.feet}
-        d, m = self._data, self._model
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = int(c.geom1), int(c.geom2)
-            if g2 in self._geom_to_foot:
-                foot, sign = self._geom_to_foot[g2], 1.0
-            elif g1 in self._geom_to_foot:
-                foot, sign = self._geom_to_foot[g1], -1.0
-            else:
-                continue
-            mujoco.mj_contactForce(m, d, i, self._cf)
-            f = sign * (c.frame.reshape(3, 3).T @ self._cf[:3])
+        for foot, c, f in self._foot_contacts():
             # frame origin from MuJoCo's own kinematics (the state may not be in the Pinocchio model)
             o = self._foot_origin(foot)
             out[foot][:3] += f
@@ -606,20 +599,7 @@ class MujocoPlant:
     def contact_points(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
         """Every active foot-floor contact as ``(foot, world position, world force on the foot)``:
         for a flat sole on the floor, one per penetrating box vertex (the 4 corners)."""
-        out = []
-        d, m = self._data, self._model
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = int(c.geom1), int(c.geom2)
-            if g2 in self._geom_to_foot:
-                foot, sign = self._geom_to_foot[g2], 1.0
-            elif g1 in self._geom_to_foot:
-                foot, sign = self._geom_to_foot[g1], -1.0
-            else:
-                continue
-            mujoco.mj_contactForce(m, d, i, self._cf)
-            out.append((foot, np.array(c.pos), sign * (c.frame.reshape(3, 3).T @ self._cf[:3])))
-        return out
+        return [(foot, np.array(c.pos), f) for foot, c, f in self._foot_contacts()]
 
     def _foot_origin(self, foot: str) -> np.ndarray:
         """World position of the foot frame's origin from MuJoCo's geom pose."""

@@ -21,20 +21,11 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from .._validate import vector
+from .._validate import per_axis, vector
 from ..errors import InputError
 from ..model.robot import RobotModel
 
 
-def _per_axis(x, dim: int, name: str) -> np.ndarray:
-    a = np.asarray(x, dtype=float)
-    if a.ndim == 0:
-        a = np.full(dim, float(a))
-    if a.shape != (dim,):
-        raise InputError(f"{name} must be a scalar or a vector of size {dim}, got shape {a.shape}")
-    if not np.all(np.isfinite(a)) or np.any(a < 0):
-        raise InputError(f"{name} must be finite and non-negative, got {a}")
-    return a
 
 
 class Task(ABC):
@@ -57,10 +48,10 @@ class Task(ABC):
     ):
         self.name = name
         self.full_dim = dim
-        self.gain = _per_axis(gain, dim, f"task {name!r} gain")
-        self.kp = _per_axis(kp, dim, f"task {name!r} kp")
-        self.kd = 2.0 * np.sqrt(self.kp) if kd is None else _per_axis(kd, dim, f"task {name!r} kd")
-        self.weight = _per_axis(weight, dim, f"task {name!r} weight")
+        self.gain = per_axis(gain, dim, f"task {name!r} gain")
+        self.kp = per_axis(kp, dim, f"task {name!r} kp")
+        self.kd = 2.0 * np.sqrt(self.kp) if kd is None else per_axis(kd, dim, f"task {name!r} kd")
+        self.weight = per_axis(weight, dim, f"task {name!r} weight")
         self.set_mask(mask)
         self.v_ref = np.zeros(dim)
         self.a_ref = np.zeros(dim)
