@@ -28,20 +28,7 @@ from wbc.tasks.base import Constraint
 # strict: each starts passing once fixed). ProxSuite (0.8) stops at ~1e-7 absolute accuracy and
 # stalls on the nearly singular reduced Hessians of levels with fewer rows than free variables;
 # the default back end (DAQP, with ProxSuite as fallback) meets these checks.
-_KNOWN = {
-    "test_lower_levels_never_change_higher_residuals[0.7-solo12]":
-        "a random 5-level solo12 stack where both QP back ends fail on one level (degraded)",
-    "test_equality_stacks_agree_across_paths[ur5]":
-        "on ill-conditioned real-task stacks the QP paths (closed_form=False) differ from closed_form.prioritized: the Hessian regularisation biases near-singular directions (the lstsq path agrees to ~1e-13)",
-    "test_equality_stacks_agree_across_paths[panda]":
-        "on ill-conditioned real-task stacks the QP paths (closed_form=False) differ from closed_form.prioritized: the Hessian regularisation biases near-singular directions (the lstsq path agrees to ~1e-13)",
-    "test_equality_stacks_agree_across_paths[solo12]":
-        "on ill-conditioned real-task stacks the QP paths (closed_form=False) differ from closed_form.prioritized: the Hessian regularisation biases near-singular directions (the lstsq path agrees to ~1e-13)",
-    "test_inequalities_hold[proxsuite]": "ProxSuite accuracy (~1e-7) on the reduced QPs",
-    "test_each_level_is_optimal_against_direct_qp[proxsuite-solo12]": "ProxSuite accuracy (~1e-7) on the reduced QPs",
-    "test_changing_sizes_reinit_proxsuite": "ProxSuite accuracy (~1e-7) on the reduced QPs",
-    "test_stack_edits_between_solves_without_rebuilding": "ProxSuite warm start vs fresh differ by ~2e-7",
-}
+_KNOWN: dict[str, str] = {}
 
 
 @pytest.fixture(autouse=True)

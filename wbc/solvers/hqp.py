@@ -14,7 +14,10 @@ Z_k an orthonormal basis of null([A_0; ...; A_{k-1}] (weighted, reduced)) (the r
 projection of seed 000 §2.6 / §5 "with prioritization", in basis form). Each level is then a small
 problem in z: an SVD least-squares solve when no inequality is in play (the closed-form path; with
 damping lambda it is the damped pseudo-inverse of seed 000 §2.5), and otherwise a dense QP solved by
-ProxSuite (one persistent, warm-started object per level), DAQP or any qpsolvers back end.
+ProxSuite (persistent, warm-started objects per level and stage), DAQP or any qpsolvers back end.
+The QP is posed in the SVD coordinates of the level (row space of A_k Z_k scaled to an identity
+Hessian, plus its nullspace) and solved in two exact stages (optimal objective, then the
+minimum-norm point on the optimal set), so it reproduces the closed form with no regularisation.
 
 The priority property holds by construction: level k is solved before and independently of the
 levels below it, and nothing below can change A_k x or the slack of level k.
@@ -140,6 +143,8 @@ class HierarchicalQP:
     backend: "proxsuite" (default), "daqp", or "qpsolvers:<name>" for any qpsolvers solver.
     damping: lambda of the damped least squares at each level (0 for the exact hierarchy).
     closed_form: use the SVD least-squares path for levels with no inequality in play.
+    qp_reg: kept for compatibility and unused: the reduced QPs are posed in well-scaled
+    coordinates (see :meth:`_qp_level`) and solved exactly, with no Hessian regularisation.
     """
 
     def __init__(self, backend: str = "daqp", *, damping: float = 0.0, closed_form: bool = True,
@@ -166,7 +171,7 @@ class HierarchicalQP:
         self._x_prev: np.ndarray | None = None
 
     # ------------------------------------------------------------------ QP back ends
-    def _solve_qp(self, k: int, H, g, C, lo, hi, y0) -> tuple[np.ndarray, int, bool]:
+    def _solve_qp(self, k, H, g, C, lo, hi, y0, psd: bool = False) -> tuple[np.ndarray, int, bool]:
         if self.backend == "proxsuite":
             return self._proxsuite(k, H, g, C, lo, hi, y0)
         if self.backend == "daqp":
@@ -175,13 +180,20 @@ class HierarchicalQP:
             lo_c = np.maximum(lo, -_INF)
             hi_c = np.minimum(hi, _INF)
             sense = np.zeros(C.shape[0], dtype=np.int32)
-            kw = {"eps_prox": self.eps_prox} if self.eps_prox is not None else {}
+            kw = {}
+            if self.eps_prox is not None:
+                kw["eps_prox"] = self.eps_prox
+            elif psd:
+                kw["eps_prox"] = 1e-6  # proximal-point iterations: exact on a semidefinite H
+                kw["eta_prox"] = 1e-12
             kw["primal_tol"] = self.eps_abs
             y, _, flag, info = daqp.solve(H, g, C, hi_c, lo_c, sense, primal_start=y0, iter_limit=self.max_iter, **kw)
             return np.asarray(y), int(info.get("iterations", 0)), flag >= 1
         import qpsolvers
 
         name = self.backend.split(":", 1)[1]
+        if psd:  # generic solvers may need a definite H (a small, documented bias in c only)
+            H = H + max(self.qp_reg, 1e-12) * np.diag((np.diag(H) == 0.0).astype(float))
         fin_hi, fin_lo = hi < _INF / 2, lo > -_INF / 2
         G = np.vstack([C[fin_hi], -C[fin_lo]])
         h = np.concatenate([hi[fin_hi], -lo[fin_lo]])
@@ -214,6 +226,121 @@ class HierarchicalQP:
         info = qp.results.info
         ok = info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
         return qp.results.x.copy(), int(info.iter), ok
+
+    def _solve_qp_fb(self, key, H, g, C, lo, hi, y0, psd: bool):
+        """One QP with the configured back end, retried once with the other of DAQP / ProxSuite
+        on failure. Returns (y, iterations, ok, method)."""
+        y, it, ok = self._solve_qp(key, H, g, C, lo, hi, y0, psd)
+        method = self.backend
+        if (not ok or not np.all(np.isfinite(y))) and self.backend in ("daqp", "proxsuite"):
+            # Each back end has failure modes the other does not: DAQP (primal active set) can
+            # stall on degenerate bounds (lo == hi, a contact whose force ramp is at 0); ProxSuite's
+            # ALM can stall on hard problems. Retry once with the other; the report says so.
+            other = "proxsuite" if self.backend == "daqp" else "daqp"
+            saved = self.backend
+            self.backend = other
+            try:
+                y, it2, ok = self._solve_qp(key, H, g, C, lo, hi, y0, psd)
+            finally:
+                self.backend = saved
+            it += it2
+            method = f"{saved}>{other}"
+        return y, it, bool(ok and np.all(np.isfinite(y))), method
+
+    def _qp_level(self, k, L, AZ, res, Z, x, x_prev, acc_C, acc_lo, acc_hi, lam2):
+        """The level's QP in well-scaled reduced coordinates, solved exactly.
+
+        With AZ = U S V^T (rank rk), z = V_r D u + N c, D = (S^2 + lambda^2)^-1/2: the objective
+        ||AZ z - res||^2 + lambda^2 ||z||^2 + ||w||^2 is ||u - D S U_r^T res||^2 + lambda^2 ||c||^2
+        + ||w||^2 up to a constant (identity Hessian in (u, w), whatever the conditioning of AZ),
+        and c (the nullspace of AZ) enters only the inequalities. Stage A solves this (positive
+        semidefinite without damping: the back ends' proximal iterations are exact there), which
+        fixes the optimal (u, w) uniquely; stage B then picks the minimum-norm c on the optimal set
+        (u, w fixed; the closed form's tie-break), so the result is the closed-form / lexicographic
+        solution with no regularisation bias. Returns (z, (s, Vt), ok, iterations, method)."""
+        m, p = L.A.shape[0], L.C.shape[0]
+        r = AZ.shape[1]
+        n_acc = 0 if acc_C is None else acc_C.shape[0]
+        if m:
+            U, s, Vt = np.linalg.svd(AZ, full_matrices=True)
+            if lam2 == 0.0:
+                rk = int(np.count_nonzero(s > self.rank_tol * max(1.0, s[0]))) if s.size else 0
+            else:
+                rk = int(np.count_nonzero(s > 0.0))
+            sr = s[:rk]
+            D = 1.0 / np.sqrt(sr * sr + lam2)
+            t = D * sr * (U[:, :rk].T @ res)
+            svd = (s, Vt)
+        else:
+            rk, Vt, D, t, svd = 0, None, np.zeros(0), np.zeros(0), None
+        nc = r - rk
+        # B maps (u, c) to z
+        if Vt is None:
+            B = None  # identity (all of z is c)
+        else:
+            B = Vt.T.copy()
+            B[:, :rk] *= D
+        nq = n_acc + p
+        reg_c = lam2  # (no regularisation: stage A is exact on the semidefinite H, B picks c)
+        H = np.zeros((r + p, r + p))
+        dg = np.arange(r + p)
+        H[dg, dg] = 1.0
+        H[dg[rk:r], dg[rk:r]] = reg_c
+        g = np.zeros(r + p)
+        g[:rk] = -t
+        Cq = np.zeros((nq, r + p))
+        lo = np.empty(nq)
+        hi = np.empty(nq)
+        if n_acc:
+            Cx = acc_C @ x
+            CZ = acc_C if Z is None else acc_C @ Z
+            Cq[:n_acc, :r] = CZ if B is None else CZ @ B
+            # (z = 0 stays feasible despite the higher levels' solver tolerance)
+            np.minimum(acc_lo - Cx, 0.0, out=lo[:n_acc])
+            np.maximum(acc_hi - Cx, 0.0, out=hi[:n_acc])
+        if p:
+            Ckx = L.C @ x
+            CZ = L.C if Z is None else L.C @ Z
+            Cq[n_acc:, :r] = CZ if B is None else CZ @ B
+            Cq[n_acc:, r:] = -np.eye(p)
+            lo[n_acc:] = L.lo - Ckx
+            hi[n_acc:] = L.hi - Ckx
+        z0 = (x_prev - x) if Z is None else Z.T @ (x_prev - x)
+        y0 = np.zeros(r + p)
+        if Vt is None:
+            y0[:r] = z0
+        else:
+            vz = Vt @ z0
+            y0[:rk] = vz[:rk] / D
+            y0[rk:r] = vz[rk:]
+        psd = nc > 0 and reg_c == 0.0
+        if nq == 0:
+            # unconstrained: the optimum is u = t, c = 0 (no back end needed)
+            y, it, ok, method = -g, 0, True, self.backend
+        else:
+            y, it, ok, method = self._solve_qp_fb((k, 0), H, g, Cq, lo, hi, y0, psd)
+        if not ok:
+            return None, svd, False, it, method
+        if psd and nq:
+            # stage B: min ||c||^2 with (u, w) fixed at the optimum, over the rows that involve c
+            Cc = Cq[:, rk:r]
+            rows = np.flatnonzero(np.abs(Cc).max(axis=1) > 0.0)
+            c_a = y[rk:r]
+            if rows.size:
+                Cc = Cc[rows]
+                fixed = Cq[rows] @ y - Cc @ c_a
+                v = Cc @ c_a
+                loB = np.minimum(lo[rows] - fixed, v)  # stage A's c stays feasible
+                hiB = np.maximum(hi[rows] - fixed, v)
+                yB, it2, okB, _ = self._solve_qp_fb((k, 1), np.eye(nc), np.zeros(nc), Cc, loB, hiB,
+                                                    c_a, False)
+                it += it2
+                if okB:
+                    y[rk:r] = yB
+            else:
+                y[rk:r] = 0.0
+        z = y[:r] if B is None else B @ y[:r]
+        return z, svd, True, it, method
 
     # ------------------------------------------------------------------ the hierarchy
     def _check_rows(self, L: LevelRows) -> None:
@@ -364,49 +491,9 @@ class HierarchicalQP:
                 if rep.method != "lstsq":
                     fast = None
                     rep.method = self.backend
-                    reg = lam2 + (min(self.qp_reg, 1e-10) if L.hard else self.qp_reg)
-                    if self.backend == "proxsuite":
-                        # ProxSuite's ALM stalls (or reports dual infeasibility) on the nearly
-                        # singular reduced Hessians of levels with fewer rows than free variables
-                        reg = max(reg, 1e-8)
-                    H = np.zeros((r + p, r + p))
-                    H[:r, :r] = AZ.T @ AZ
-                    H[np.arange(r), np.arange(r)] += reg
-                    H[np.arange(r, r + p), np.arange(r, r + p)] = 1.0
-                    g = np.zeros(r + p)
-                    g[:r] = -(AZ.T @ res)
-                    Cq = np.zeros((n_acc + p, r + p))
-                    lo = np.empty(n_acc + p)
-                    hi = np.empty(n_acc + p)
-                    if n_acc:
-                        Cx = acc_C @ x
-                        Cq[:n_acc, :r] = acc_C if Z is None else acc_C @ Z
-                        lo[:n_acc] = acc_lo - Cx
-                        hi[:n_acc] = acc_hi - Cx
-                    if p:
-                        Ckx = L.C @ x
-                        Cq[n_acc:, :r] = L.C if Z is None else L.C @ Z
-                        Cq[n_acc:, r:] = -np.eye(p)
-                        lo[n_acc:] = L.lo - Ckx
-                        hi[n_acc:] = L.hi - Ckx
-                    y0 = np.zeros(r + p)
-                    y0[:r] = (x_prev - x) if Z is None else Z.T @ (x_prev - x)
-                    y, rep.iterations, ok = self._solve_qp(k, H, g, Cq, lo, hi, y0)
-                    if (not ok or not np.all(np.isfinite(y))) and self.backend in ("daqp", "proxsuite"):
-                        # Each back end has failure modes the other does not: DAQP (primal active
-                        # set) can stall on degenerate bounds (lo == hi, a contact whose force ramp
-                        # is at 0); ProxSuite's ALM stalls or reports dual infeasibility on nearly
-                        # singular reduced Hessians. Retry once with the other; the report says so.
-                        other = "proxsuite" if self.backend == "daqp" else "daqp"
-                        saved = self.backend
-                        self.backend = other
-                        try:
-                            y, it2, ok = self._solve_qp(k, H, g, Cq, lo, hi, y0)
-                        finally:
-                            self.backend = saved
-                        rep.iterations += it2
-                        rep.method = f"{saved}>{other}"
-                    if not ok or not np.all(np.isfinite(y)):
+                    z, svd, ok, rep.iterations, rep.method = self._qp_level(
+                        k, L, AZ, res, Z, x, x_prev, acc_C, acc_lo, acc_hi, lam2)
+                    if not ok:
                         # keep the higher levels' solution (z = 0): the hard level failing is a
                         # failure, a soft level failing degrades the result
                         rep.status = "failed"
@@ -414,8 +501,7 @@ class HierarchicalQP:
                             status = "failed"
                         elif status == "solved":
                             status = "degraded"
-                        y = np.zeros(r + p)
-                    z = y[:r]
+                        z = None
                 if z is not None:
                     x = x + (z if Z is None else Z @ z)
                 if k < last and m:
@@ -441,7 +527,7 @@ class HierarchicalQP:
                 v = L.C @ x
                 # relax by the optimal slack (and a hair more, so that x stays strictly feasible
                 # for the QPs below despite rounding)
-                eps = 1e-9 * (1.0 + np.abs(v))
+                eps = 1e-10 + 1e-12 * np.abs(v)
                 lo_k = np.minimum(L.lo, v - eps)
                 hi_k = np.maximum(L.hi, v + eps)
                 if acc_C is None:
