@@ -24,10 +24,8 @@ from wbc.tasks import (
 from wbc.tasks.base import Constraint
 
 
-# Known limitations, tracked in the closing note of the session that found them (xfail, not
-# strict: each starts passing once fixed). ProxSuite (0.8) stops at ~1e-7 absolute accuracy and
-# stalls on the nearly singular reduced Hessians of levels with fewer rows than free variables;
-# the default back end (DAQP, with ProxSuite as fallback) meets these checks.
+# Known limitations (non-strict xfail with a reason, by test id). Empty since the two-stage exact
+# reduced QP (wbc/solvers/hqp.py) made ProxSuite and DAQP meet every check here.
 _KNOWN: dict[str, str] = {}
 
 
