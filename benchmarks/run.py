@@ -199,7 +199,7 @@ def main(argv=None):
         ag = ["## Agreement TSID vs wbc, solo12_balance, equal mode (daqp), step 0\n",
               f"* max |udot diff| = {du:.3g}, max |F diff| = {dF:.3g} N, max |tau diff| = {dtau:.3g} Nm",
               f"* FL_FOOT force: TSID {np.round(fl_t, 4).tolist()}, wbc {np.round(fl_w, 4).tolist()}",
-              "* wbc contacts built with mu_wbc = mu / cos(pi/4) (intended to match TSID's pyramid; friction is inactive at this state, max |f_t|/f_n 0.14 < 0.7).\n"]
+              "* wbc contacts built with mu_wbc = mu / cos(pi/4) (the same box as TSID's pyramid; friction is inactive at this state, max |f_t|/f_n 0.14 < 0.7).\n"]
         print("\n".join(ag))
         md += ag
 
