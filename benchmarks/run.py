@@ -152,8 +152,8 @@ def main(argv=None):
               "samples pooled over rounds. Times in us per control step (wbc: robot.update + solve).\n")
     md.append("Problem definitions: benchmarks/peers/README.md; wbc side: benchmarks/wbc_problems.py "
               "(equal = one weighted level like TSID; priority = [CoM, swing] > [orientation] > "
-              "[posture + force reg]). wbc contacts use mu_wbc = mu / cos(pi/4), meant to make wbc's inscribed "
-              "4-face pyramid equal TSID's circumscribed one (it does not quite: see the friction note at the end).\n")
+              "[posture + force reg]). wbc contacts use mu_wbc = mu / cos(pi/4), which makes wbc's inscribed "
+              "4-face pyramid (faces along the tangent axes) exactly TSID's box |f_x|, |f_y| <= mu f_z.\n")
     out_lines = []
     for prob in problems:
         rows = [(lab, samples[(p, lab)]) for (p, lab) in samples if p == prob]
