@@ -159,3 +159,16 @@ def test_system_stack_dispatches_to_the_multirotor_runner(tmp_path, capsys):
     s = json.loads((out / "summary.json").read_text())
     assert s["robot"] == "hector" and not s.get("fell", False), s
     assert s["final_position_error_m"] < 0.02, s["final_position_error_m"]
+
+
+def test_mobile_manipulator_stack_reaches_without_slip(tmp_path, capsys):
+    from wbc.cli import main
+
+    out = tmp_path / "mobile"
+    rc = main(["run", "mobile_reach", "--quiet", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    s = json.loads((out / "summary.json").read_text())
+    assert s["final_ee_error_m"] < 1e-4, s
+    assert s["max_lateral_velocity_m_s"] < 1e-9, s
+    assert (out / "playback.html").is_file() and (out / "plots.png").is_file()

@@ -163,6 +163,11 @@ def _run_system(args, sc, robot: str) -> int:
     if "final_position_error_m" in s:
         print(f"  final position error {s['final_position_error_m'] * 1e3:.1f} mm, "
               f"max tilt {s.get('max_tilt_deg', float('nan')):.1f} deg, thrust clips {s.get('thrust_clips', 0)}")
+    if "max_lateral_velocity_m_s" in s:
+        err = s.get("final_ee_error_m", s.get("final_base_error_m"))
+        what = "end-effector" if "final_ee_error_m" in s else "base"
+        print(f"  final {what} error {err * 1e3:.2f} mm, max sideways base velocity "
+              f"{s['max_lateral_velocity_m_s']:.1e} m/s (no-slip rows hard)")
     if "turn_radius_m" in s:
         print(f"  turn radius {s['turn_radius_m']:.2f} m (closed form {s['turn_radius_closed_form_m']:.2f}), "
               f"rate {s['turn_rate_deg_s']:.3f} deg/s (closed form {s['turn_rate_closed_form_deg_s']:.3f}), "
