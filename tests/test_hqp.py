@@ -600,3 +600,29 @@ def test_changing_sizes_reinit_proxsuite():
             assert _close(level_objective(L1, res.x), level_objective(L1, ref.x), 1e-7)
             f_ref, _ = reference_level_optimum([L0, L1], 1, res.x)
             assert _close(level_objective(L1, res.x), f_ref)
+
+
+def test_qpsolvers_backend_matches_the_native_backends(robots):
+    """Any qpsolvers back end through the same interface gives the same hierarchy (here its proxqp
+    wrapper, a different code path from the native ProxSuite objects), inequalities active. Generic
+    back ends run at their own default tolerances (proxqp through qpsolvers: ~1e-5), hence the
+    looser bounds than for the native back ends."""
+    rng = np.random.default_rng(21)
+    robot = robots["ur5"]
+    n = robot.nv
+    for trial in range(4):
+        random_state(robot, rng)
+        x_feas = 0.3 * rng.standard_normal(n)
+        C = rng.standard_normal((4, n))
+        c = C @ x_feas
+        box = _BoxRows("box", C, c - rng.uniform(0, 0.02, 4), c + rng.uniform(0, 0.02, 4))
+        L0 = assemble_level("hard", [], [box], robot, 1e-3, "velocity", n, hard=True)
+        levels = [L0] + [random_level(rng, robot, f"L{k}", ineq=k == 0, x_ref=x_feas) for k in range(2)]
+        ref = HierarchicalQP("daqp").solve(levels)
+        alt = HierarchicalQP("qpsolvers:proxqp").solve(levels)
+        assert ref.status == "solved" and alt.status == "solved", (ref.culprit(), alt.culprit())
+        assert all(r.method.startswith(("qpsolvers", "lstsq", "skipped")) for r in alt.levels), \
+            [r.method for r in alt.levels]
+        for a, b in zip(ref.levels, alt.levels):
+            assert abs(a.residual - b.residual) <= 1e-4 * max(1.0, a.residual), (a, b)
+            assert b.violation <= 1e-4, b
