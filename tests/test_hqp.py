@@ -625,4 +625,6 @@ def test_qpsolvers_backend_matches_the_native_backends(robots):
             [r.method for r in alt.levels]
         for a, b in zip(ref.levels, alt.levels):
             assert abs(a.residual - b.residual) <= 1e-4 * max(1.0, a.residual), (a, b)
-            assert b.violation <= 1e-4, b
+            # the soft level's own inequalities may be violated (slack): by the same amount
+            assert abs(a.violation - b.violation) <= 1e-4 * max(1.0, a.violation), (a, b)
+        assert alt.levels[0].violation <= 1e-4, alt.levels[0]
