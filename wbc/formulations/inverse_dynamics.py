@@ -66,6 +66,7 @@ class InverseDynamics:
         self.dt = dt
         self.force_reg_level = force_reg_level
         self.solver = HierarchicalQP(backend, damping=damping, qp_reg=qp_reg)
+        self._lay = None  # (structure key, constant layout) of levels()
 
     # ------------------------------------------------------------------ contacts
     def add_contact(self, c: Contact) -> None:
@@ -91,31 +92,77 @@ class InverseDynamics:
         return self.robot.nv + self.nF + (0 if self.eliminate_tau else self.robot.na)
 
     # ------------------------------------------------------------------ assembly
+    def _layout(self, contacts, mot_dims, in_dims, n_jl):
+        """The constant part of the physics / limits / force-regularisation rows for this
+        structure (contact set, their row counts, options): names, zero templates with the
+        constant blocks written, unit weights. Rebuilt when the structure key changes."""
+        key = (self.eliminate_tau, self.torque_limits, n_jl, mot_dims, in_dims,
+               tuple([(id(c), c.nf, c.name) for c in contacts]))
+        lay = self._lay
+        if lay is not None and lay[0] == key:
+            return lay[1]
+        r = self.robot
+        nv, nb, na = r.nv, r.nb, r.na
+        nF = sum(c.nf for c in contacts)
+        n = nv + nF + (0 if self.eliminate_tau else na)
+        nd = nb if self.eliminate_tau else nv
+        m0 = nd + sum(mot_dims)
+        A0 = np.zeros((m0, n))
+        if nd and not self.eliminate_tau:
+            np.negative(r.S.T, out=A0[:nv, nv + nF:])
+        eq_names = [("dynamics", slice(0, nd))] if nd else []
+        row = nd
+        for c, d in zip(contacts, mot_dims):
+            eq_names.append((c.name, slice(row, row + d)))
+            row += d
+        p = sum(in_dims) + (na if self.torque_limits else 0) + n_jl
+        C1 = np.zeros((p, n))
+        in_names = []
+        j = 0
+        for c, d in zip(contacts, in_dims):
+            in_names.append((f"friction:{c.name}", slice(j, j + d)))
+            j += d
+        if self.torque_limits:
+            if not self.eliminate_tau:
+                C1[j:j + na, nv + nF:] = np.eye(na)
+            in_names.append(("torque_limits", slice(j, j + na)))
+            j += na
+        if n_jl:
+            in_names.append(("joint_limits", slice(j, j + n_jl)))
+        Areg = np.zeros((nF, n))
+        Areg[:, nv:nv + nF] = np.eye(nF)
+        lay = dict(n=n, nF=nF, nd=nd, A0=A0, C1=C1, eq_names=eq_names, in_names=in_names,
+                   w0=np.ones(m0), Areg=Areg)
+        self._lay = (key, lay)
+        return lay
+
     def levels(self) -> list[LevelRows]:
         r = self.robot
         nv, nb, na = r.nv, r.nb, r.na
         contacts = self.contacts
-        nF = 0
-        for c in contacts:
-            nF += c.nf
-        n = nv + nF + (0 if self.eliminate_tau else na)
         M, h = r.M, r.nle
-        Jf = np.empty((nF, nv))
+        jac = []
         mot = []
-        m_mot = 0
-        i = 0
+        ineq = []
         for c in contacts:
-            Jf[i:i + c.nf] = c.force_jacobian(r)
+            jac.append(c.force_jacobian(r))
+            mot.append(c.motion_rows(r))
+            ineq.append(c.force_inequalities())
+        jl = None
+        if self.joint_limits is not None:
+            jl = self.joint_limits.acceleration_bounds(r, self.dt)
+        lay = self._layout(contacts, tuple([bc.shape[0] for _, bc in mot]),
+                           tuple([lo.shape[0] for _, lo, _ in ineq]), 0 if jl is None else jl[1].shape[0])
+        n, nF, nd = lay["n"], lay["nF"], lay["nd"]
+        Jf = np.empty((nF, nv))
+        i = 0
+        for c, J in zip(contacts, jac):
+            Jf[i:i + c.nf] = J
             i += c.nf
-            Jc, bc = c.motion_rows(r)
-            mot.append((Jc, bc))
-            m_mot += bc.shape[0]
         self._Jf = Jf  # this step's force Jacobian (solve() recovers tau with it)
         # physics: dynamics then contact motion rows
-        nd = (nb if self.eliminate_tau else nv)
-        A0 = np.zeros((nd + m_mot, n))
-        b0 = np.empty(nd + m_mot)
-        eq_names = []
+        A0 = lay["A0"].copy()
+        b0 = np.empty(A0.shape[0])
         if nd:
             if self.eliminate_tau:
                 A0[:nb, :nv] = M[:nb]
@@ -124,41 +171,25 @@ class InverseDynamics:
             else:
                 A0[:, :nv] = M
                 np.negative(Jf.T, out=A0[:nv, nv:nv + nF])
-                np.negative(r.S.T, out=A0[:nv, nv + nF:])
                 np.negative(h, out=b0[:nv])
-            eq_names.append(("dynamics", slice(0, nd)))
         row = nd
-        for c, (Jc, bc) in zip(contacts, mot):
+        for Jc, bc in mot:
             d = bc.shape[0]
             A0[row:row + d, :nv] = Jc
             b0[row:row + d] = bc
-            eq_names.append((c.name, slice(row, row + d)))
             row += d
         # inequalities: friction / normal force, torque limits, joint limits
-        ineq = []
-        p = 0
-        for c in contacts:
-            C, lo, hi = c.force_inequalities()
-            ineq.append((C, lo, hi))
-            p += lo.shape[0]
-        if self.torque_limits:
-            p += na
-        jl = None
-        if self.joint_limits is not None:
-            jl = self.joint_limits.acceleration_bounds(r, self.dt)
-            p += jl[1].shape[0]
-        C1 = np.zeros((p, n))
+        C1 = lay["C1"].copy()
+        p = C1.shape[0]
         lo1 = np.empty(p)
         hi1 = np.empty(p)
-        in_names = []
         j = 0
-        i = 0
+        i = nv
         for c, (C, lo, hi) in zip(contacts, ineq):
             d = lo.shape[0]
-            C1[j:j + d, nv + i:nv + i + c.nf] = C
+            C1[j:j + d, i:i + c.nf] = C
             lo1[j:j + d] = lo
             hi1[j:j + d] = hi
-            in_names.append((f"friction:{c.name}", slice(j, j + d)))
             j += d
             i += c.nf
         if self.torque_limits:
@@ -170,10 +201,8 @@ class InverseDynamics:
                 np.subtract(-tmax, hnb, out=lo1[j:j + na])
                 np.subtract(tmax, hnb, out=hi1[j:j + na])
             else:
-                C1[j:j + na, nv + nF:] = np.eye(na)
                 np.negative(tmax, out=lo1[j:j + na])
                 hi1[j:j + na] = tmax
-            in_names.append(("torque_limits", slice(j, j + na)))
             j += na
         if jl is not None:
             C, lo, hi = jl
@@ -181,7 +210,6 @@ class InverseDynamics:
             C1[j:j + d, :nv] = C
             lo1[j:j + d] = lo
             hi1[j:j + d] = hi
-            in_names.append(("joint_limits", slice(j, j + d)))
             j += d
         z = np.zeros((0, n))
         e = np.zeros(0)
@@ -189,18 +217,18 @@ class InverseDynamics:
         # construction, solved exactly in closed form), then the inequalities (friction, torque and
         # joint limits) with slacks in the equalities' nullspace. Mixing both in one least-squares
         # objective is badly scaled (M ~ m, J ~ 1) and made both QP back ends stall on go2.
-        physics = LevelRows("physics", A0, b0, np.ones(b0.shape[0]), z, e, e, eq_names, [], hard=True)
-        limits = LevelRows("limits", z, e, e, C1, lo1, hi1, [], in_names, hard=True)
+        physics = LevelRows("physics", A0, b0, lay["w0"].copy(), z, e, e, list(lay["eq_names"]), [], hard=True)
+        limits = LevelRows("limits", z, e, e, C1, lo1, hi1, [], list(lay["in_names"]), hard=True)
         out = [physics, limits]
         user = self.stack.levels
         reg_level = len(user) - 1 if self.force_reg_level is None else self.force_reg_level
         for k, lv in enumerate(user):
-            extra = _force_reg_rows(contacts, nv, n) if (k == reg_level and nF) else None
+            extra = _force_reg_rows(contacts, nv, n, lay["Areg"]) if (k == reg_level and nF) else None
             out.append(assemble_level(lv.name, lv.tasks, lv.constraints, r, self.dt, "acceleration", n,
                                       extra=extra))
         if not user and nF:
             out.append(assemble_level("force_reg", [], [], r, self.dt, "acceleration", n,
-                                      extra=_force_reg_rows(contacts, nv, n)))
+                                      extra=_force_reg_rows(contacts, nv, n, lay["Areg"])))
         return out
 
     def solve(self) -> IDResult:
@@ -224,13 +252,16 @@ class InverseDynamics:
         return IDResult(udot.copy(), tau, forces, res, x)
 
 
-def _force_reg_rows(contacts, nv: int, n: int):
-    """("force_regularization", A, b, w): ||F_c - F_ref||^2 with each contact's weight."""
+def _force_reg_rows(contacts, nv: int, n: int, A=None):
+    """("force_regularization", A, b, w): ||F_c - F_ref||^2 with each contact's weight.
+
+    ``A``: the (constant) rows [0 I (0)], built here when not given (assemble_level copies them)."""
     nF = 0
     for c in contacts:
         nF += c.nf
-    A = np.zeros((nF, n))
-    A[:, nv:nv + nF] = np.eye(nF)
+    if A is None:
+        A = np.zeros((nF, n))
+        A[:, nv:nv + nF] = np.eye(nF)
     b = np.empty(nF)
     w = np.empty(nF)
     i = 0

@@ -62,21 +62,24 @@ class LevelReport:
     """Per-level diagnostics (a plain slotted class: one is built per level and step).
 
     ``worst`` (the name of the task / constraint with the largest residual or violation) is
-    computed on first access from the residual vectors kept at the solution.
+    computed on first access from the residual vectors kept at the solution. For soft levels,
+    ``residual``, ``violation`` and ``active`` are also computed on first access (from the level's
+    rows and the final solution kept by reference), so a control loop that never reads them does
+    not pay for them.
     """
 
-    __slots__ = ("name", "residual", "violation", "n_eq", "n_in", "active", "iterations", "time_us",
-                 "method", "status", "rank", "_worst", "_worst_src")
+    __slots__ = ("name", "_residual", "_violation", "n_eq", "n_in", "_active", "iterations", "time_us",
+                 "method", "status", "rank", "_worst", "_worst_src", "_diag")
 
     def __init__(self, name: str, residual: float = 0.0, violation: float = 0.0, n_eq: int = 0,
                  n_in: int = 0, active: int = 0, iterations: int = 0, time_us: float = 0.0,
                  method: str = "", status: str = "ok", worst: str = "", rank: int = 0):
         self.name = name
-        self.residual = residual  # || W^1/2 (A x - b) || at the solution
-        self.violation = violation  # max inequality violation of this level's rows at the solution
+        self._residual = residual  # || W^1/2 (A x - b) || at the solution
+        self._violation = violation  # max inequality violation of this level's rows at the solution
         self.n_eq = n_eq
         self.n_in = n_in
-        self.active = active  # inequalities at a bound (within 1e-6)
+        self._active = active  # inequalities at a bound (within 1e-6)
         self.iterations = iterations
         self.time_us = time_us
         self.method = method  # "lstsq" | backend name | "skipped" (no freedom left)
@@ -84,19 +87,82 @@ class LevelReport:
         self.rank = rank
         self._worst = worst
         self._worst_src = None  # (e, eq_names, viol, in_names) until ``worst`` is read
+        self._diag = None  # (L, Aw, bw, x) until a diagnostic is read (lazy levels)
+
+    def _compute(self) -> None:
+        """The diagnostics at the solution x (see HierarchicalQP.solve)."""
+        L, Aw, bw, x = self._diag
+        self._diag = None
+        if bw.size:
+            e = Aw @ x - bw
+            self._residual = math.sqrt(float(e @ e))
+        else:
+            e = bw
+        viol = None
+        if L.C.shape[0]:
+            Cx = L.C @ x
+            dlo = L.lo - Cx
+            dhi = Cx - L.hi
+            viol = np.maximum(dlo, dhi)  # (clipped at 0 when the names are looked up)
+            self._violation = max(float(np.maximum.reduce(viol)), 0.0)
+            np.abs(dlo, out=dlo)
+            np.abs(dhi, out=dhi)
+            self._active = int(np.count_nonzero(np.minimum(dlo, dhi) < 1e-6))
+        if self._violation > 0 or self._residual > 0:
+            self._worst_src = (e, L.eq_names, np.zeros(0) if viol is None else np.maximum(viol, 0.0),
+                               L.in_names)
+
+    @property
+    def residual(self) -> float:
+        if self._diag is not None:
+            self._compute()
+        return self._residual
+
+    @residual.setter
+    def residual(self, value: float) -> None:
+        if self._diag is not None:
+            self._compute()
+        self._residual = value
+
+    @property
+    def violation(self) -> float:
+        if self._diag is not None:
+            self._compute()
+        return self._violation
+
+    @violation.setter
+    def violation(self, value: float) -> None:
+        if self._diag is not None:
+            self._compute()
+        self._violation = value
+
+    @property
+    def active(self) -> int:
+        if self._diag is not None:
+            self._compute()
+        return self._active
+
+    @active.setter
+    def active(self, value: int) -> None:
+        if self._diag is not None:
+            self._compute()
+        self._active = value
 
     @property
     def worst(self) -> str:
+        if self._diag is not None:
+            self._compute()
         if self._worst_src is not None:
             e, eq_names, viol, in_names = self._worst_src
             self._worst_src = None
             worst_eq = _group_worst(e, eq_names)
             worst_in = _group_worst(viol, in_names)
-            self._worst = worst_in if self.violation > np.abs(e).max(initial=0.0) else worst_eq
+            self._worst = worst_in if self._violation > np.abs(e).max(initial=0.0) else worst_eq
         return self._worst
 
     @worst.setter
     def worst(self, value: str) -> None:
+        self._diag = None
         self._worst_src = None
         self._worst = value
 
@@ -538,32 +604,22 @@ class HierarchicalQP:
                     acc_hi = np.concatenate((acc_hi, hi_k))
             rep.time_us = (perf() - t0) * 1e6
             reports.append(rep)
-        # Diagnostics at the final solution.
+        # Diagnostics at the final solution: now for the hard levels (their status depends on
+        # them), on first read for the others.
+        # (A copy of x: the result's x may be changed by the caller; the weighted rows Aw, bw are
+        # this solve's own arrays. Levels with inequalities are done now, as the caller may reuse
+        # its C, lo, hi.)
+        xd = x.copy()
         for L, rep, (Aw, bw) in zip(levels, reports, weighted):
-            if bw.size:
-                e = Aw @ x - bw
-                rep.residual = math.sqrt(float(e @ e))
-            else:
-                e = bw
-            viol = None
-            if L.C.shape[0]:
-                Cx = L.C @ x
-                dlo = L.lo - Cx
-                dhi = Cx - L.hi
-                viol = np.maximum(dlo, dhi)  # (clipped at 0 when the names are looked up)
-                rep.violation = max(float(np.maximum.reduce(viol)), 0.0)
-                np.abs(dlo, out=dlo)
-                np.abs(dhi, out=dhi)
-                rep.active = int(np.count_nonzero(np.minimum(dlo, dhi) < 1e-6))
-            if rep.violation > 0 or rep.residual > 0:
-                rep._worst_src = (e, L.eq_names, np.zeros(0) if viol is None else np.maximum(viol, 0.0),
-                                  L.in_names)
-            if L.hard and (rep.residual > self.feas_tol * max(1.0, math.sqrt(float(L.b @ L.b)))
-                           or rep.violation > self.feas_tol) and rep.status == "ok":
-                rep.status = "infeasible"
-                if status == "solved":
-                    status = "infeasible"
-        self._x_prev = x.copy()
+            rep._diag = (L, Aw, bw, xd)
+            if L.hard or L.C.shape[0]:
+                rep._compute()
+                if L.hard and (rep._residual > self.feas_tol * max(1.0, math.sqrt(float(L.b @ L.b)))
+                               or rep._violation > self.feas_tol) and rep.status == "ok":
+                    rep.status = "infeasible"
+                    if status == "solved":
+                        status = "infeasible"
+        self._x_prev = xd
         return HQPResult(x, reports, status, (perf() - t_start) * 1e6)
 
 
