@@ -24,17 +24,6 @@ from wbc.tasks import (
 from wbc.tasks.base import Constraint
 
 
-# Known limitations (non-strict xfail with a reason, by test id). Empty since the two-stage exact
-# reduced QP (wbc/solvers/hqp.py) made ProxSuite and DAQP meet every check here.
-_KNOWN: dict[str, str] = {}
-
-
-@pytest.fixture(autouse=True)
-def _known_limitations(request):
-    reason = _KNOWN.get(request.node.name)
-    if reason:
-        request.applymarker(pytest.mark.xfail(reason=reason, strict=False))
-
 def _seed(*parts):
     return zlib.crc32(repr(parts).encode())
 
