@@ -48,11 +48,14 @@ class WholeBodyController:
             tau -= self.safe_damping * np.asarray(v)[r.nb:]
         return np.clip(tau, -r.tau_limit, r.tau_limit)
 
-    def compute(self, t: float, q, v) -> ControlOutput:
+    def compute(self, t: float, q, v, *, updated: bool = False) -> ControlOutput:
+        """Torques for state (q, v). ``updated=True``: the caller already ran ``robot.update(q, v)``
+        this tick (e.g. to plan footholds from the same cache), so no second Pinocchio pass."""
         t0 = time.perf_counter()
         r = self.robot
         try:
-            r.update(q, v)
+            if not updated:
+                r.update(q, v)
         except InputError as exc:
             self.failures += 1
             return ControlOutput(self.safe_command(None, v), np.zeros(r.nv), {}, "failed",

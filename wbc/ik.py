@@ -24,6 +24,7 @@ import pinocchio as pin
 from ._validate import vector
 from .errors import InputError
 from .model.robot import LWA, RobotModel
+from .tasks.frame import as_se3
 from .solvers.closed_form import damped_pinv, pinv
 
 __all__ = [
@@ -37,28 +38,8 @@ __all__ = [
 
 
 # ---------------------------------------------------------------------------- helpers
-def _data(robot: RobotModel, cache: dict = {}) -> pin.Data:  # noqa: B006 - one Data per model
-    key = id(robot.model)
-    d = cache.get(key)
-    if d is None or d[0] is not robot.model:
-        d = cache[key] = (robot.model, robot.model.createData())
-    return d[1]
 
 
-def _as_target(target) -> pin.SE3:
-    if isinstance(target, pin.SE3):
-        T = target
-    else:
-        a = np.asarray(target, dtype=float)
-        if a.shape != (4, 4):
-            raise InputError(f"IK target must be a pinocchio.SE3 or a 4x4 matrix, got shape {a.shape}")
-        T = pin.SE3(a[:3, :3], a[:3, 3])
-    if not (np.all(np.isfinite(T.rotation)) and np.all(np.isfinite(T.translation))):
-        raise InputError("IK target contains NaN or inf")
-    R = T.rotation
-    if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
-        raise InputError("IK target rotation is not a rotation matrix")
-    return T
 
 
 def _fk(robot: RobotModel, data: pin.Data, fid: int, q: np.ndarray, jacobian: bool = True):
@@ -103,12 +84,12 @@ def iterative_ik(robot: RobotModel, frame: str | int, target, q0, *, tol: float 
     Returns ``(q, converged, iterations, error_norm)``.
     """
     fid = robot.frame_id(frame)
-    T_star = _as_target(target)
+    T_star = as_se3(target, "IK target")
     q = vector(q0, robot.nq, "q0").copy()
     if not (tol > 0 and step > 0 and damping >= 0 and max_iter >= 0):
         raise InputError(f"iterative_ik: need tol > 0, step > 0, damping >= 0, max_iter >= 0 "
                          f"(got tol={tol}, step={step}, damping={damping}, max_iter={max_iter})")
-    data = _data(robot)
+    data = robot.model.createData()
     rows = slice(0, 3) if position_only else slice(0, 6)
     if limits:
         q = _clamp(robot, q)
@@ -176,7 +157,7 @@ class TrajectoryTracker:
 
     def _reference(self, t: float) -> tuple[pin.SE3, np.ndarray]:
         pose, twist = self.reference(t)
-        T = _as_target(pose)
+        T = as_se3(pose, "tracking reference pose")
         w = vector(twist, 6, f"reference twist at t={t}")
         return T, w
 
@@ -263,7 +244,7 @@ def manipulability_gradient(robot: RobotModel, frame: str | int, q, *, position_
     manipulability of the frame's world-aligned Jacobian (position rows only if ``position_only``)."""
     q = vector(q, robot.nq, "q")
     fid = robot.frame_id(frame)
-    data = _data(robot)
+    data = robot.model.createData()
     rows = slice(0, 3) if position_only else slice(0, 6)
     g = np.zeros(robot.nv)
     for i in range(robot.nv):
@@ -280,7 +261,7 @@ def manipulability_gradient(robot: RobotModel, frame: str | int, q, *, position_
 def _frame_point_and_jacobian(robot: RobotModel, fid: int, q):
     if q is None:
         return robot.frame_position(fid), robot.frame_jacobian(fid)[:3]
-    data = _data(robot)
+    data = robot.model.createData()
     T, J = _fk(robot, data, fid, vector(q, robot.nq, "q"))
     return T.translation, J[:3]
 

@@ -26,13 +26,14 @@ its velocity / acceleration feed-forward (position sway, roll / pitch attitude).
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
 
 from .controller import ControlOutput, WholeBodyController
-from .errors import ConfigError
+from .errors import ConfigError, InputError
 from .formulations.inverse_dynamics import InverseDynamics
 from .gaits.command import BaseReference, VelocityCommand
 from .gaits.footstep import raibert_target
@@ -402,6 +403,11 @@ class LocomotionController:
 
     def compute(self, t: float, q, v, contact=None) -> ControlOutput:
         r = self.robot
+        t_tick = time.perf_counter()
+        try:
+            r.update(q, v)  # the one Pinocchio pass of this tick: planning and the QP both read it
+        except InputError:
+            return self.controller.compute(t, q, v)  # reports the bad state, safe command
         dt = self.dt if self.t_last is None else max(t - self.t_last, 1e-6)
         self.t_last = t
         st = self.scheduler.update(t, contact)
@@ -428,7 +434,6 @@ class LocomotionController:
         Rb = pin.Quaternion(np.asarray(q[3:7])).toRotationMatrix()
         v_world = Rb @ np.asarray(v[:3])
         # feet: contacts and swing tasks
-        r.update(q, v)
         active = []
         for i, f in enumerate(self.feet):
             c = self.contacts[i]
@@ -459,6 +464,7 @@ class LocomotionController:
                 p, vel, acc = self.trajs[i].evaluate(tin)
                 self.swing[i].set_target(p, vel, acc)
         self.formulation.set_contacts(active)
-        out = self.controller.compute(t, q, v)
+        out = self.controller.compute(t, q, v, updated=True)
+        out.step_time_us = (time.perf_counter() - t_tick) * 1e6  # the whole tick: plan + update + QP
         self._last_forces = out.forces
         return out

@@ -67,6 +67,16 @@ def frequency_from_gains(kp, kd) -> tuple[np.ndarray, np.ndarray]:
 
 
 
+def clip_torque(ctrl, tau: np.ndarray) -> np.ndarray:
+    """Clip ``tau`` to ``ctrl.tau_limit`` when ``ctrl.clip``; record ``last_clipped`` / ``saturated``."""
+    if ctrl.clip:
+        np.greater(np.abs(tau), ctrl.tau_limit, out=ctrl.last_clipped)
+        ctrl.saturated = bool(ctrl.last_clipped.any())
+        if ctrl.saturated:
+            tau = np.clip(tau, -ctrl.tau_limit, ctrl.tau_limit)
+    return tau
+
+
 class _JointController:
     def __init__(self, robot: RobotModel, kp, kd, clip: bool):
         if robot.floating_base:
@@ -94,12 +104,7 @@ class _JointController:
 
     def _finish(self, tau: np.ndarray) -> np.ndarray:
         self.last_tau_unclipped[:] = tau
-        if self.clip:
-            self.last_clipped[:] = np.abs(tau) > self.tau_limit
-            self.saturated = bool(self.last_clipped.any())
-            if self.saturated:
-                tau = np.clip(tau, -self.tau_limit, self.tau_limit)
-        return tau
+        return clip_torque(self, tau)
 
 
 class JointImpedance(_JointController):

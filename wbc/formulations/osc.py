@@ -53,6 +53,7 @@ import numpy as np
 import pinocchio as pin
 
 from .._validate import per_axis
+from .joint_control import clip_torque
 from .._validate import matrix, vector
 from ..errors import ConfigError, InputError, ModelError
 from ..model.robot import RobotModel
@@ -234,12 +235,7 @@ class OperationalSpaceController:
         return r.M @ (self.posture_kp * e - self.posture_kd * r.v) + r.nle
 
     def _finish(self, tau: np.ndarray) -> np.ndarray:
-        if self.clip:
-            self.last_clipped[:] = np.abs(tau) > self.tau_limit
-            self.saturated = bool(self.last_clipped.any())
-            if self.saturated:
-                tau = np.clip(tau, -self.tau_limit, self.tau_limit)
-        return tau
+        return clip_torque(self, tau)
 
     def compute(self, pose_ref, twist_ref=None, acc_ref=None, *, q=None, v=None) -> np.ndarray:
         """Joint torques tracking ``pose_ref`` (SE3 / 4x4) with twist and acceleration feed-forward
@@ -411,10 +407,4 @@ class MultiObjectiveOSC:
                 raise InputError("pass both q and v (or neither, after robot.update)")
             self.robot.update(q, v)
         udot = self.solve_acceleration(dt)
-        tau = self.robot.M @ udot + self.robot.nle
-        if self.clip:
-            self.last_clipped[:] = np.abs(tau) > self.tau_limit
-            self.saturated = bool(self.last_clipped.any())
-            if self.saturated:
-                tau = np.clip(tau, -self.tau_limit, self.tau_limit)
-        return tau
+        return clip_torque(self, self.robot.M @ udot + self.robot.nle)

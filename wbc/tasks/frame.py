@@ -17,7 +17,8 @@ from ..model.robot import RobotModel
 from .base import Task
 
 
-def _as_se3(target, who: str = "pose target") -> pin.SE3:
+def as_se3(target, who: str = "pose target") -> pin.SE3:
+    """A checked pose: a pinocchio.SE3 or 4x4 matrix, finite, with a proper rotation (names ``who``)."""
     if isinstance(target, pin.SE3):
         T = target
     else:
@@ -53,7 +54,7 @@ class FramePoseTask(Task):
         self.target = d.oMf[self.frame_id].copy()
 
     def set_target(self, target, velocity=None, acceleration=None) -> None:
-        self.target = _as_se3(target, f"task {self.name!r} target").copy()
+        self.target = as_se3(target, f"task {self.name!r} target").copy()
         self.set_reference_derivatives(velocity, acceleration)
 
     def set_target_from_robot(self, robot: RobotModel) -> None:
