@@ -8,7 +8,7 @@ the python of its venv (``_venvs.ensure_venv``).  Runs are interleaved
 A B A B: every round runs each wbc variant then each peer for each problem,
 and the per-step samples of all rounds are pooled.  Prints one table per
 problem (median / p90 / max per step, ratio wbc / peer on the median), the
-per-level cost of wbc (median ``hqp.levels[i].time_us``), the TSID-vs-wbc
+per-part cost of wbc (median fill and solve of ``Solution.fill_us`` / ``solve_us``), the TSID-vs-wbc
 agreement at step 0 (solo12_balance, equal mode) and writes RESULTS.md.
 """
 
@@ -42,7 +42,7 @@ PEERS = {  # problem -> peer libraries
     "ur5_ik": ["pink"],
     "solo12_ik": ["pink"],
 }
-QUICK_PROBLEMS = ["solo12_balance", "solo12_balance_tau", "solo12_trot", "ur5_ik"]
+QUICK_PROBLEMS = ["solo12_balance", "solo12_balance_tau", "solo12_trot", "talos_balance", "ur5_ik", "solo12_ik"]
 DYN_VARIANTS = [("equal", "daqp"), ("priority", "daqp"), ("equal", "proxsuite"), ("priority", "proxsuite")]
 QUICK_DYN_VARIANTS = [("equal", "daqp"), ("priority", "daqp"), ("equal", "proxsuite")]
 IK_VARIANTS = [("equal", "daqp"), ("priority", "daqp")]
@@ -88,6 +88,19 @@ def machine() -> dict:
             "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")}
 
 
+def trot_tick(duration: float) -> list[str]:
+    """The `wbc run trot` tick (planning + model update + QP) from a closed-loop run in MuJoCo."""
+    from wbc.run import simulate
+    from wbc.scenario import load_scenario
+
+    sm = simulate(load_scenario("trot"), duration=duration, progress=False, write_files=False)
+    st = sm["step_time_us"]
+    return ["## `wbc run trot` tick (solo12, MuJoCo, 1 kHz; planning + robot.update + QP)\n",
+            f"* {duration:g} s simulated, fell={sm['fell']}, mean vx {sm['mean_speed']['vx']:.3f} m/s: "
+            f"tick median {st['median']:.1f} us, p90 {st['p90']:.1f} us"
+            + (f", p99 {st['p99']:.1f} us" if "p99" in st else "") + f", max {st['max']:.1f} us\n"]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="few hundred steps, a subset of problems")
@@ -99,6 +112,7 @@ def main(argv=None):
     ap.add_argument("--scaling", action="store_true", help="time vs number of levels (solo12_balance)")
     ap.add_argument("--results", default=str(HERE / "RESULTS.md"), help="markdown output ('' = none)")
     ap.add_argument("--out", default=str(HERE / "out" / "run"))
+    ap.add_argument("--no-trot", action="store_true", help="skip the closed-loop `wbc run trot` tick")
     a = ap.parse_args(argv)
     steps = a.steps or (300 if a.quick else 2000)
     warmup = a.warmup if a.warmup is not None else (30 if a.quick else 200)
@@ -174,10 +188,11 @@ def main(argv=None):
     print("\n".join(out_lines))
     md += out_lines
 
-    # per-level breakdown
-    lv = ["## wbc per-level cost (median us, mean over rounds; 'rest' = step median - sum of levels "
-          "= robot.update + row assembly + bookkeeping)\n",
-          "| problem | variant | " + "levels (name: us) | sum of levels | rest |", "| --- | --- | --- | ---: | ---: |"]
+    # per-part breakdown
+    lv = ["## wbc per-part cost (median us, mean over rounds; fill = plan fill incl. the frame gather, "
+          "solve = the solver call and the hard-row check, rest = step median - fill - solve = "
+          "robot.update + named blocks + bookkeeping)\n",
+          "| problem | variant | " + "parts (name: us) | fill + solve | rest |", "| --- | --- | --- | ---: | ---: |"]
     for (prob, lab), d in levels.items():
         parts = {k: float(np.mean(v)) for k, v in d.items()}
         tot = sum(parts.values())
@@ -217,6 +232,11 @@ def main(argv=None):
         sc.append("")
         print("\n".join(sc))
         md += sc
+
+    if not a.no_trot:
+        tr = trot_tick(2.0 if a.quick else 10.0)
+        print("\n".join(tr))
+        md += tr
 
     if a.results:
         Path(a.results).write_text("\n".join(md) + "\n")

@@ -184,7 +184,7 @@ class DynProblem:
         m, d = self.robot.model, self.check_data
         tag = f"step {k}"
         if not res.ok:
-            failures.append(f"{tag}: hqp status {res.hqp.status}")
+            failures.append(f"{tag}: status {res.status}: {res.message}")
         vals = np.concatenate([res.udot, res.tau] + list(res.forces.values()))
         if not np.all(np.isfinite(vals)):
             failures.append(f"{tag}: non-finite solution")
@@ -244,8 +244,8 @@ class DynProblem:
             t1 = time.perf_counter_ns()
             if k >= warmup:
                 step_ns.append(t1 - t0)
-                for lv in res.hqp.levels:
-                    level_us.setdefault(lv.name, []).append(lv.time_us)
+                for part, us in (("fill", res.fill_us), ("solve", res.solve_us)):
+                    level_us.setdefault(part, []).append(us)
             self.check(q, v, res, info, failures, k)
             if k == 0:
                 first = {"udot": res.udot.copy(), "tau": res.tau.copy(),
@@ -318,11 +318,11 @@ class IKProblem:
             t1 = time.perf_counter_ns()
             if k >= warmup:
                 step_ns.append(t1 - t0)
-                for lv in res.hqp.levels:
-                    level_us.setdefault(lv.name, []).append(lv.time_us)
+                for part, us in (("fill", res.fill_us), ("solve", res.solve_us)):
+                    level_us.setdefault(part, []).append(us)
             qd = res.qdot
-            if not res.hqp.ok or not np.all(np.isfinite(qd)):
-                failures.append(f"step {k}: IK failed ({res.hqp.status})")
+            if not res.ok or not np.all(np.isfinite(qd)):
+                failures.append(f"step {k}: IK failed ({res.status}: {res.message})")
                 break
             q = pin.integrate(r.model, q, qd * IK_DT)
             # checks outside the timing: limits and tracking error of the moving task

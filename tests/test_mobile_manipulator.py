@@ -27,7 +27,8 @@ def test_reach_far_target_without_slip(robot):
     L = MobileManipulatorIK(robot, st).run(robot.q0, 8.0, dt=0.01)
     robot.update(L["q_final"], np.zeros(robot.nv))
     assert np.linalg.norm(robot.frame_position(robot.ee_frame) - tgt) < 1e-3
-    assert np.abs(L["lateral"]).max() < 1e-12                  # every step
+    # every step; the hard level holds to the QP tolerance (DAQP primal_tol 1e-9), not to rounding
+    assert np.abs(L["lateral"]).max() < 1e-9
     assert np.linalg.norm(L["q_final"][:2]) > 0.8 and abs(L["q_final"][2]) > 0.2  # it drove and turned
 
 
@@ -36,7 +37,7 @@ def test_plain_ik_would_slip(robot):
     robot.update(robot.q0, np.zeros(robot.nv))
     qd = IKSolver(robot, st).solve(0.01).qdot
     assert abs(lateral_velocity_of(robot, robot.q0, qd)) > 0.05
-    qd = MobileManipulatorIK(robot, st).solve(0.01)
+    qd = MobileManipulatorIK(robot, st).solve(0.01).qdot
     assert abs(lateral_velocity_of(robot, robot.q0, qd)) < 1e-12
 
 

@@ -16,7 +16,7 @@ import numpy as np
 from .errors import InputError
 from .formulations.inverse_dynamics import InverseDynamics
 from .model.robot import RobotModel
-from .solvers.hqp import LevelReport
+from .solution import LevelReport
 
 
 @dataclass
@@ -24,7 +24,7 @@ class ControlOutput:
     tau: np.ndarray
     udot: np.ndarray
     forces: dict[str, np.ndarray]
-    status: str  # "solved" | "degraded" (a soft level failed) | "failed" (safe command returned)
+    status: str  # "solved" | "degraded" (clipped / soft level uncertified) | "failed" (safe command)
     levels: list[LevelReport] = field(default_factory=list)
     message: str = ""
     step_time_us: float = 0.0
@@ -61,13 +61,17 @@ class WholeBodyController:
             return ControlOutput(self.safe_command(None, v), np.zeros(r.nv), {}, "failed",
                                  message=f"bad state: {exc}", step_time_us=(time.perf_counter() - t0) * 1e6)
         res = self.formulation.solve()
-        st = res.hqp.status
+        st = res.status
         if st not in ("solved", "degraded") or not np.all(np.isfinite(res.tau)):
             self.failures += 1
-            return ControlOutput(self.safe_command(q, v), np.zeros(r.nv), {}, "failed", res.hqp.levels,
-                                 message=f"QP {st}: {res.hqp.culprit()}",
-                                 step_time_us=(time.perf_counter() - t0) * 1e6)
+            why = res.message or res.culprit() or "no finite torque"
+            return ControlOutput(self.safe_command(q, v), np.zeros(r.nv), {}, "failed", res.levels,
+                                 message=f"QP {st}: {why}", step_time_us=(time.perf_counter() - t0) * 1e6)
         tau = np.clip(res.tau, -r.tau_limit, r.tau_limit)
-        status = "solved" if st == "solved" and np.allclose(tau, res.tau, atol=1e-3 * float(r.tau_limit.max())) else "degraded"
-        return ControlOutput(tau, res.udot, res.forces, status, res.hqp.levels,
+        clipped = not np.allclose(tau, res.tau, atol=1e-3 * float(r.tau_limit.max()))
+        status = "solved" if st == "solved" and not clipped else "degraded"
+        msg = "" if status == "solved" else (f"torques clipped to the limits by up to "
+                                             f"{float(np.abs(tau - res.tau).max()):.3g} Nm" if clipped
+                                             else res.message or "a soft level was not certified optimal")
+        return ControlOutput(tau, res.udot, res.forces, status, res.levels, message=msg,
                              step_time_us=(time.perf_counter() - t0) * 1e6)

@@ -302,6 +302,7 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
         "max_tau_over_limit": float(np.max(np.abs(taus) / robot.tau_limit)),
         "solver_failures": failures, "contact_switches": ctl.contact_switches,
         "step_time_us": {"median": float(np.median(solve_us)), "p90": float(np.percentile(solve_us, 90)),
+                         "p99": float(np.percentile(solve_us, 99)),
                          "max": float(solve_us.max())},
         "wall_time_s": wall, "realtime_factor": dur / wall if wall > 0 else float("inf"),
     }

@@ -28,6 +28,8 @@ class Stack:
 
     def __init__(self, levels: list[list[Task | Constraint]] | None = None):
         self.levels: list[Level] = []
+        #: bumped by every structural change (add, remove, move): the formulations recompile their plan
+        self.version = 0
         for i, items in enumerate(levels or []):
             for it in items:
                 self.add(it, level=i)
@@ -40,17 +42,18 @@ class Stack:
         return self.levels[i]
 
     def add(self, item: Task | Constraint, level: int = 0, weight: float | np.ndarray | None = None) -> Task | Constraint:
+        if not isinstance(item, (Task, Constraint)):
+            raise ConfigError(f"cannot add {item!r} to a stack: not a Task or Constraint")
         if self.find(item.name) is not None:
             raise ConfigError(f"the stack already has a task named {item.name!r}")
         lv = self._level(level)
         if isinstance(item, Task):
             if weight is not None:
-                item.weight = np.broadcast_to(np.asarray(weight, float), (item.full_dim,)).copy()
+                item.weight = weight
             lv.tasks.append(item)
-        elif isinstance(item, Constraint):
-            lv.constraints.append(item)
         else:
-            raise ConfigError(f"cannot add {item!r} to a stack: not a Task or Constraint")
+            lv.constraints.append(item)
+        self.version += 1
         return item
 
     def find(self, name: str) -> tuple[int, Task | Constraint] | None:
@@ -75,13 +78,14 @@ class Stack:
             lv.tasks.remove(it)
         else:
             lv.constraints.remove(it)
+        self.version += 1
         return it
 
     def set_weight(self, name: str, weight) -> None:
         it = self.get(name)
         if not isinstance(it, Task):
             raise ConfigError(f"{name!r} is a constraint; constraints have no weight")
-        it.weight = np.broadcast_to(np.asarray(weight, float), (it.full_dim,)).copy()
+        it.weight = weight
 
     def move(self, name: str, level: int) -> None:
         it = self.remove(name)

@@ -9,15 +9,15 @@ Each task contributes J qdot = v_ref + K e; joint limits are hard inequalities o
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-
 import numpy as np
 
 from ..errors import InfeasibleError, InputError
 from ..model.robot import RobotModel
-from ..solvers.hqp import HierarchicalQP, HQPResult, LevelRows
+from ..plan import LevelSpec
+from ..solvers.hqp import LevelRows
 from ..stack import Stack
 from ..tasks.limits import JointLimits, JointVelocityLimits
+from .base import Formulation
 
 
 def _task_rows(tasks, robot: RobotModel, dt: float, level: str):
@@ -93,57 +93,53 @@ def assemble_level(name: str, tasks, constraints, robot: RobotModel, dt: float, 
     return LevelRows(name, A, b, w, Cm, lo_all, hi_all, eq_names, in_names, hard)
 
 
-@dataclass
-class IKResult:
-    qdot: np.ndarray
-    hqp: HQPResult
+class IKSolver(Formulation):
+    """Velocity-level whole-body IK: qdot from a stack (one plan, one solver call per tick).
 
-    @property
-    def ok(self) -> bool:
-        return self.hqp.ok
-
-
-class IKSolver:
-    """Velocity-level whole-body IK with a persistent hierarchical solver.
-
-    ``limits``: add joint position limits (through dt) and velocity limits as hard constraints.
-    ``damping``: damped least squares lambda per level (seed 000 §2.5), robust at singularities.
+    ``limits``: joint position limits (through dt) and velocity limits as a hard first level.
+    ``damping``: the tie-break ``damping^2 ||qdot||^2`` below every level (the minimum-norm qdot
+    among the optimal ones). It never changes a level's optimum; what it does not do is trade task
+    accuracy for smaller velocities near a singularity (the per-level damped least squares of
+    docs/theory.md §3.3): near a singularity the joint velocity limits bound qdot instead.
     """
 
-    def __init__(self, robot: RobotModel, stack: Stack, *, backend: str = "daqp",
-                 damping: float = 1e-3, limits: bool = True, closed_form: bool = True):
-        self.robot = robot
-        self.stack = stack
-        self.hard = [JointLimits(robot), JointVelocityLimits(robot)] if limits else []
-        self.solver = HierarchicalQP(backend, damping=damping, closed_form=closed_form)
+    level_kind = "velocity"
 
-    def levels(self, dt: float) -> list[LevelRows]:
-        n = self.robot.nv
-        out = []
-        if self.hard:
-            out.append(assemble_level("hard", [], self.hard, self.robot, dt, "velocity", n, hard=True))
+    def __init__(self, robot: RobotModel, stack: Stack, *, backend: str = "daqp", damping: float = 1e-6,
+                 limits: bool = True, dt: float = 1e-3, **solver_kw):
+        super().__init__(robot, stack, backend=backend, dt=dt, regularization=float(damping), **solver_kw)
+        self.hard = [JointLimits(robot), JointVelocityLimits(robot)] if limits else []
+
+    def level_specs(self) -> list[LevelSpec]:
+        out = [LevelSpec("hard", hard=True, constraints=list(self.hard))] if self.hard else []
         for lv in self.stack.levels:
-            out.append(assemble_level(lv.name, lv.tasks, lv.constraints, self.robot, dt, "velocity", n))
+            out.append(LevelSpec(lv.name, tasks=list(lv.tasks), constraints=list(lv.constraints)))
         return out
 
-    def solve(self, dt: float) -> IKResult:
-        if not dt > 0:
-            raise InputError(f"dt must be positive, got {dt}")
-        res = self.solver.solve(self.levels(dt), self.robot.nv)
-        return IKResult(res.x, res)
+    def values(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        return {"qdot": x}
 
 
-def solve_ik(robot: RobotModel, stack: Stack, dt: float, *, backend: str = "daqp",
-             damping: float = 1e-3, limits: bool = True, solver: IKSolver | None = None) -> np.ndarray:
-    """One IDK step: qdot for the updated ``robot`` (call ``robot.update(q, v)`` first).
+def solve_ik(robot: RobotModel, tasks, dt: float, *, backend: str = "daqp", damping: float = 1e-6,
+             limits: bool = True, solver: IKSolver | None = None) -> np.ndarray:
+    """One IDK step for users coming from Pink / mink: qdot for the updated ``robot``.
 
-    Raises :class:`InfeasibleError` naming the culprit if the hard constraints cannot be met.
-    For a control loop, keep an :class:`IKSolver` (warm starts, no rebuild) and pass it.
+    ``tasks``: a :class:`Stack`, a list of tasks (one weighted level) or a list of lists of tasks
+    (strict levels, highest first). Call ``robot.update(q, v)`` first. Raises
+    :class:`InfeasibleError` naming the culprit if the hard constraints cannot be met. For a control
+    loop, keep an :class:`IKSolver` (its plan is compiled once) and pass it as ``solver``.
     """
-    s = solver or IKSolver(robot, stack, backend=backend, damping=damping, limits=limits)
-    res = s.solve(dt)
-    if res.hqp.status == "infeasible":
-        raise InfeasibleError(res.hqp.culprit())
-    if res.hqp.status == "failed":
-        raise InfeasibleError(f"the QP back end failed: {res.hqp.culprit()}")
+    if solver is None:
+        if isinstance(tasks, Stack):
+            stack = tasks
+        elif isinstance(tasks, (list, tuple)) and tasks and all(isinstance(t, (list, tuple)) for t in tasks):
+            stack = Stack([list(t) for t in tasks])
+        elif isinstance(tasks, (list, tuple)):
+            stack = Stack([list(tasks)])
+        else:
+            raise InputError("solve_ik takes a Stack, a list of tasks or a list of levels (lists of tasks)")
+        solver = IKSolver(robot, stack, backend=backend, damping=damping, limits=limits)
+    res = solver.solve(dt)
+    if res.status in ("infeasible", "failed"):
+        raise InfeasibleError(res.culprit() or res.message)
     return res.qdot

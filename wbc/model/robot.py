@@ -190,6 +190,11 @@ class RobotModel:
         self._stamp += 1
         self._updated = True
 
+    @property
+    def updated(self) -> bool:
+        """True once ``update(q, v)`` has run (the model has a state)."""
+        return self._updated
+
     def _require(self) -> None:
         if not self._updated:
             raise ModelError(f"robot {self.name!r}: call update(q, v) before reading model quantities")

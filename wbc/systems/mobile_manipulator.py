@@ -7,9 +7,9 @@ base in the visual model.
 
 Control (:class:`MobileManipulatorIK`): the no-slip Pfaffian constraint ``A^T(q) qdot = 0``
 (:func:`wbc.systems.wheeled.nonholonomic_rows`) is the FIRST, hard, level of the hierarchy; the
-joint limits (IKSolver's hard level) and the stack's levels follow, all solved by
-:class:`wbc.solvers.hqp.HierarchicalQP`. Every lower level is solved in the null space of the
-no-slip rows, so the lateral base velocity is zero to rounding whatever the tasks ask. Optional
+joint limits (IKSolver's hard level) and the stack's levels follow, in the IKSolver's compiled plan
+(one hierarchical solve per tick). Every lower level is solved in the optimal set of the no-slip
+rows, so the lateral base velocity is zero to the solver's tolerance whatever the tasks ask. Optional
 base trajectory tracking (a Kanayama law giving (v, omega), mapped by G(q)) is a level of its own.
 """
 
@@ -21,8 +21,9 @@ import pinocchio as pin
 from ..errors import InfeasibleError, InputError
 from ..formulations.idk import IKSolver
 from ..model.robot import RobotModel
-from ..solvers.hqp import HierarchicalQP, LevelRows
+from ..plan import LevelSpec
 from ..stack import Stack
+from ..tasks.base import Task
 from .wheeled import KanayamaController, Unicycle, nonholonomic_rows, planar_base_layout
 
 __all__ = ["build_mobile_manipulator", "MobileManipulatorIK", "lateral_velocity_of"]
@@ -114,35 +115,82 @@ def lateral_velocity_of(robot: RobotModel, q, v) -> float:
     return float(-np.sin(th) * v[ix] + np.cos(th) * v[iy])
 
 
-class MobileManipulatorIK:
-    """IDK with the no-slip rows as a hard first level.
+class _NoSlip(Task):
+    """The no-slip rows A^T(q) qdot = 0 of the base (a hard equality level)."""
 
-    levels = [nonholonomic (hard: A^T(q) qdot = 0), joint limits (hard), base tracking (if a base
-    reference is set), *stack levels].
+    def __init__(self, owner: "MobileManipulatorIK"):
+        super().__init__("no_slip", 1, gain=0.0)
+        self.owner = owner
+
+    def compute_error(self, robot: RobotModel) -> np.ndarray:
+        return np.zeros(1)
+
+    def compute_jacobian(self, robot: RobotModel) -> np.ndarray:
+        A, _ = nonholonomic_rows(self.owner.base_q(), robot.base_v_indices, robot.nv, frame="world")
+        return A
+
+    def compute_drift(self, robot: RobotModel) -> np.ndarray:
+        return np.zeros(1)
+
+
+class _BaseTracking(Task):
+    """Base velocity rows qdot_base = G(q) (v, omega) of the Kanayama law (a level of its own)."""
+
+    def __init__(self, owner: "MobileManipulatorIK", weight: float):
+        super().__init__("base_tracking", 3, gain=0.0, weight=weight)
+        self.owner = owner
+
+    def compute_error(self, robot: RobotModel) -> np.ndarray:
+        return np.zeros(3)
+
+    def compute_jacobian(self, robot: RobotModel) -> np.ndarray:
+        J = np.zeros((3, robot.nv))
+        J[np.arange(3), list(robot.base_v_indices)] = 1.0
+        return J
+
+    def compute_drift(self, robot: RobotModel) -> np.ndarray:
+        return np.zeros(3)
+
+    def velocity_rows(self, robot: RobotModel, dt: float):
+        o = self.owner
+        qb = o.base_q()
+        q_ref, v_ref, w_ref = o.base_ref
+        v, w = o.kanayama(qb, q_ref, v_ref, w_ref)
+        return self.compute_jacobian(robot), Unicycle.input_map(qb) @ np.array([v, w])
+
+
+class MobileManipulatorIK(IKSolver):
+    """IDK with the no-slip rows as a hard first level (one plan, one solver call per tick).
+
+    levels = [nonholonomic + joint limits (hard: A^T(q) qdot = 0, limits), base tracking (if a base
+    reference is set), *stack levels]. ``solve(dt)`` returns the :class:`~wbc.solution.Solution`
+    (``.qdot``); :meth:`step` returns qdot and raises :class:`InfeasibleError` on failure.
     """
 
-    def __init__(self, robot: RobotModel, stack: Stack, *, damping: float = 1e-3, backend: str = "daqp",
-                 kanayama: KanayamaController | None = None, base_weight: float = 1.0):
+    def __init__(self, robot: RobotModel, stack: Stack, *, damping: float = 1e-6, backend: str = "daqp",
+                 kanayama: KanayamaController | None = None, base_weight: float = 1.0, dt: float = 1e-2):
         if not hasattr(robot, "base_v_indices"):
             robot.base_v_indices, frame, _ = planar_base_layout(robot.model)
             if frame != "world":
                 raise InputError("MobileManipulatorIK needs a PX, PY, RZ base (world-frame velocities)")
-        self.robot = robot
-        self.stack = stack
-        self.ik = IKSolver(robot, stack, damping=damping, backend=backend)
-        self.solver = HierarchicalQP(backend, damping=damping)
+        super().__init__(robot, stack, damping=damping, backend=backend, dt=dt)
         self.kanayama = kanayama or KanayamaController()
         self.base_ref = None
-        self.base_weight = float(base_weight)
+        self._no_slip = _NoSlip(self)
+        self._tracking = _BaseTracking(self, base_weight)
         self.last = None
 
     def set_base_reference(self, q_ref, v_ref: float, omega_ref: float) -> None:
         q_ref = np.asarray(q_ref, float)
         if q_ref.shape != (3,) or not np.all(np.isfinite(q_ref)):
             raise InputError(f"base reference must be finite (x, y, theta), got {q_ref}")
+        if self.base_ref is None:
+            self._version += 1
         self.base_ref = (q_ref, float(v_ref), float(omega_ref))
 
     def clear_base_reference(self) -> None:
+        if self.base_ref is not None:
+            self._version += 1
         self.base_ref = None
 
     def base_q(self) -> np.ndarray:
@@ -150,36 +198,22 @@ class MobileManipulatorIK:
         q = self.robot.q
         return np.array([q[ix], q[iy], q[ith]])  # nq == nv for PX, PY, RZ at the root
 
-    def levels(self, dt: float) -> list[LevelRows]:
-        r = self.robot
-        n = r.nv
-        qb = self.base_q()
-        A, b = nonholonomic_rows(qb, r.base_v_indices, n, frame="world")
-        nh = LevelRows("nonholonomic", A, b, np.ones(A.shape[0]), np.zeros((0, n)), np.zeros(0), np.zeros(0),
-                       [("no_slip", slice(0, A.shape[0]))], [], hard=True)
-        out = [nh]
-        ik_levels = self.ik.levels(dt)
-        if self.ik.hard:
-            out.append(ik_levels[0])
-            ik_levels = ik_levels[1:]
+    def level_specs(self) -> list[LevelSpec]:
+        specs = super().level_specs()
+        if self.hard:
+            specs[0].tasks.insert(0, self._no_slip)
+        else:
+            specs.insert(0, LevelSpec("hard", hard=True, tasks=[self._no_slip]))
         if self.base_ref is not None:
-            q_ref, v_ref, w_ref = self.base_ref
-            v, w = self.kanayama(qb, q_ref, v_ref, w_ref)
-            Ab = np.zeros((3, n))
-            Ab[np.arange(3), list(r.base_v_indices)] = 1.0
-            out.append(LevelRows("base_tracking", Ab, Unicycle.input_map(qb) @ np.array([v, w]),
-                                 np.full(3, self.base_weight), np.zeros((0, n)), np.zeros(0), np.zeros(0),
-                                 [("base_tracking", slice(0, 3))], []))
-        return out + ik_levels
+            specs.insert(1, LevelSpec("base_tracking", tasks=[self._tracking]))
+        return specs
 
-    def solve(self, dt: float) -> np.ndarray:
-        if not dt > 0:
-            raise InputError(f"dt must be positive, got {dt}")
-        res = self.solver.solve(self.levels(dt), self.robot.nv)
+    def step(self, dt: float) -> np.ndarray:
+        res = self.solve(dt)
         self.last = res
         if res.status in ("infeasible", "failed"):
-            raise InfeasibleError(res.culprit())
-        return res.x
+            raise InfeasibleError(res.culprit() or res.message)
+        return res.qdot
 
     def run(self, q0, duration: float, dt: float = 0.01, on_step=None) -> dict:
         """Kinematic closed loop: q <- q (+) qdot dt. ``on_step(t, self)`` may move targets.
@@ -194,7 +228,7 @@ class MobileManipulatorIK:
             r.update(q, np.zeros(r.nv))
             if on_step is not None:
                 on_step(t, self)
-            qd = self.solve(dt)
+            qd = self.step(dt)
             T.append(t)
             Q.append(q.copy())
             V.append(qd.copy())

@@ -34,6 +34,14 @@ class Task(ABC):
     #: which variable block the rows act on: "motion" (qdot / udot) or "force" (contact forces)
     space: str = "motion"
     _full: bool = False  # set by set_mask: every row selected (no fancy-index copies)
+    #: the robot a built-in task was built for (formulations refuse a task of another robot)
+    robot: RobotModel | None = None
+    # version counters read by the compiled plan (wbc/plan.py): a changed gain or weight (_pver),
+    # target or reference derivative (_rver) is copied into the plan's rows; a changed mask
+    # (_sver) recompiles it. Set them through the setters and properties, not by writing arrays.
+    _pver: int = 0
+    _rver: int = 0
+    _sver: int = 0
 
     def __init__(
         self,
@@ -48,13 +56,61 @@ class Task(ABC):
     ):
         self.name = name
         self.full_dim = dim
-        self.gain = per_axis(gain, dim, f"task {name!r} gain")
-        self.kp = per_axis(kp, dim, f"task {name!r} kp")
-        self.kd = 2.0 * np.sqrt(self.kp) if kd is None else per_axis(kd, dim, f"task {name!r} kd")
-        self.weight = per_axis(weight, dim, f"task {name!r} weight")
+        self.gain = gain
+        self.kp = kp
+        self.kd = 2.0 * np.sqrt(self.kp) if kd is None else kd
+        self.weight = weight
         self.set_mask(mask)
         self.v_ref = np.zeros(dim)
         self.a_ref = np.zeros(dim)
+
+    # --------------------------------------------------------------- gains and weights
+    def _param(self, value, what: str) -> np.ndarray:
+        a = per_axis(value, self.full_dim, f"task {self.name!r} {what}")
+        if np.any(a < 0):
+            raise InputError(f"task {self.name!r}: {what} must be >= 0, got {value}")
+        self._pver += 1
+        return a
+
+    @property
+    def gain(self) -> np.ndarray:
+        """Velocity-level gain K (1/s), per axis."""
+        return self._gain
+
+    @gain.setter
+    def gain(self, value) -> None:
+        self._gain = self._param(value, "gain")
+
+    @property
+    def kp(self) -> np.ndarray:
+        """Acceleration-level stiffness Kp (1/s^2), per axis."""
+        return self._kp
+
+    @kp.setter
+    def kp(self, value) -> None:
+        self._kp = self._param(value, "kp")
+
+    @property
+    def kd(self) -> np.ndarray:
+        """Acceleration-level damping Kd (1/s), per axis (default 2 sqrt(Kp): critical damping)."""
+        return self._kd
+
+    @kd.setter
+    def kd(self, value) -> None:
+        self._kd = self._param(value, "kd")
+
+    @property
+    def weight(self) -> np.ndarray:
+        """Row weights inside the task's level (>= 0), per axis."""
+        return self._weight
+
+    @weight.setter
+    def weight(self, value) -> None:
+        self._weight = self._param(value, "weight")
+
+    def _touch_target(self) -> None:
+        """Mark the target as changed (called by every target setter)."""
+        self._rver += 1
 
     # --------------------------------------------------------------- to implement
     @abstractmethod
@@ -81,6 +137,9 @@ class Task(ABC):
         self._rows = np.flatnonzero(self.mask)
         self.dim = int(self._rows.size)
         self._full = self.dim == self.full_dim  # fast path: no row selection (no copies)
+        self._sver += 1
+        self._pver += 1
+        self._rver += 1
 
     def set_reference_derivatives(self, velocity=None, acceleration=None) -> None:
         """Feed-forward velocity and acceleration of the reference (full_dim each)."""
@@ -88,9 +147,7 @@ class Task(ABC):
             self.v_ref[:] = vector(velocity, self.full_dim, f"task {self.name!r} reference velocity")
         if acceleration is not None:
             self.a_ref[:] = vector(acceleration, self.full_dim, f"task {self.name!r} reference acceleration")
-
-    def task_velocity(self, robot: RobotModel) -> np.ndarray:
-        return self.compute_jacobian(robot) @ robot.v
+        self._rver += 1
 
     def velocity_rows(self, robot: RobotModel, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """(J, v_ref + K e), masked. With the full mask J is the model's cached array (read only)."""
@@ -130,6 +187,7 @@ class Constraint(ABC):
     """Base class of inequality rows l <= C x <= u on the motion block (limits)."""
 
     space: str = "motion"
+    robot: RobotModel | None = None  # the robot a built-in constraint was built for
 
     def __init__(self, name: str):
         self.name = name

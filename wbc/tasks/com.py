@@ -27,6 +27,10 @@ class ComTask(Task):
 
     def set_target_from_robot(self, robot: RobotModel) -> None:
         self.target[:] = robot.com
+        self._touch_target()
+
+    def linear_target(self) -> np.ndarray:
+        return self.target
 
     def compute_error(self, robot: RobotModel) -> np.ndarray:
         np.subtract(self.target, robot.com, out=self._e)

@@ -15,6 +15,9 @@ A contact contributes (seed 000 §4 "Contact kinematics"):
 
 from __future__ import annotations
 
+import math
+from abc import ABC, abstractmethod
+
 import numpy as np
 
 from .._validate import vector
@@ -42,7 +45,79 @@ def friction_pyramid(mu: float, n_faces: int, normal: np.ndarray) -> np.ndarray:
     return np.cos(a)[:, None] * t1 + np.sin(a)[:, None] * t2 - mu_in * n[None, :]
 
 
-class PointContact:
+class Contact(ABC):
+    """A rigid contact of a robot frame with the environment (the explicit contact interface).
+
+    It owns ``nf`` force variables F_c (generalized force J_f^T F_c), motion rows that keep the
+    contact still, and inequalities on F_c. Every attribute the formulations read is set by the
+    constructor: ``name``, ``frame``, ``frame_id``, ``nf``, ``normal`` (world unit normal), ``mu``,
+    ``f_min``, ``f_max``, ``kp``, ``kd``, ``reg_weight``, ``weight`` (force ramp in [0, 1]),
+    ``f_ref`` (force reference of the regularisation, size nf) and ``robot``.
+    """
+
+    name: str
+    frame: str
+    frame_id: int
+    nf: int
+    kind: str
+    robot: RobotModel | None = None
+    #: structure version read by the formulations' compiled plans: bumped when the regularisation
+    #: weight or the Baumgarte gains change (they are constants of the plan's rows)
+    _sver: int = 0
+
+    @property
+    def reg_weight(self) -> float:
+        """Weight of the force regularisation of this contact's net force (1/N^2 units)."""
+        return self._reg_weight
+
+    @reg_weight.setter
+    def reg_weight(self, value: float) -> None:
+        v = float(value)
+        if not (math.isfinite(v) and v >= 0):
+            raise InputError(f"contact {self.name!r}: reg_weight must be finite and >= 0, got {value}")
+        self._reg_weight = v
+        self._sver += 1
+
+    @property
+    def kp(self) -> float:
+        """Baumgarte stiffness of the contact motion rows (1/s^2)."""
+        return self._kp
+
+    @kp.setter
+    def kp(self, value: float) -> None:
+        v = float(value)
+        if not (math.isfinite(v) and v >= 0):
+            raise InputError(f"contact {self.name!r}: kp must be finite and >= 0, got {value}")
+        self._kp = v
+        self._sver += 1
+
+    @property
+    def kd(self) -> float:
+        """Baumgarte damping of the contact motion rows (1/s)."""
+        return self._kd
+
+    @kd.setter
+    def kd(self, value: float) -> None:
+        v = float(value)
+        if not (math.isfinite(v) and v >= 0):
+            raise InputError(f"contact {self.name!r}: kd must be finite and >= 0, got {value}")
+        self._kd = v
+        self._sver += 1
+
+    @abstractmethod
+    def motion_rows(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
+        """(J_c, b_c) with J_c u-dot = b_c: the contact does not move."""
+
+    @abstractmethod
+    def force_jacobian(self, robot: RobotModel) -> np.ndarray:
+        """J_f (nf x nv): the generalized force of F_c is J_f^T F_c."""
+
+    @abstractmethod
+    def force_inequalities(self, rotation: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(C, lo, hi) on F_c; ``rotation``: the contact frame's world rotation (6D contacts)."""
+
+
+class PointContact(Contact):
     """A point (3D) contact at a frame origin (a foot sphere centre)."""
 
     kind = "point"
@@ -51,6 +126,7 @@ class PointContact:
                  n_faces: int = 4, normal=(0.0, 0.0, 1.0), f_min: float = 0.0, f_max: float = 1e3,
                  kp: float = 0.0, kd: float = 0.0, reg_weight: float = 1e-5):
         self.name = name or f"contact:{frame}"
+        self.robot = robot
         self.frame = frame
         self.frame_id = robot.frame_id(frame)
         self.nf = 3
@@ -92,8 +168,9 @@ class PointContact:
         """J_f (nf x nv): generalized force J_f^T F."""
         return robot.frame_jacobian(self.frame_id)[:3]
 
-    def force_inequalities(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(C, lo, hi) on F: pyramid rows <= 0 and f_min <= n.f <= w f_max."""
+    def force_inequalities(self, rotation: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(C, lo, hi) on F: pyramid rows <= 0 and f_min <= n.f <= w f_max (``rotation`` unused:
+        the normal is the world one given at construction)."""
         G = self._G
         k = G.shape[0] + 1
         C = np.empty((k, 3))
@@ -110,7 +187,7 @@ class PointContact:
         return f"PointContact({self.frame!r}, mu={self.mu})"
 
 
-class Contact6D:
+class Contact6D(Contact):
     """A flat rectangular contact (a humanoid sole) with 4 corner forces.
 
     Corners at (+lxp | -lxn, +lyp | -lyn) in the contact frame (z = normal). The motion rows keep the
@@ -124,6 +201,7 @@ class Contact6D:
                  n_faces: int = 4, f_min: float = 0.0, f_max: float = 1e4, kp: float = 0.0, kd: float = 0.0,
                  reg_weight: float = 1e-5):
         self.name = name or f"contact6d:{frame}"
+        self.robot = robot
         self.frame = frame
         self.frame_id = robot.frame_id(frame)
         self.nf = 12
@@ -156,11 +234,13 @@ class Contact6D:
             r = R @ c
             # v_corner = v + w x r = v - [r]x w
             out[3 * i:3 * i + 3] = J[:3] - np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]]) @ J[3:]
-        self._R = R
         return out
 
-    def force_inequalities(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        R = getattr(self, "_R", np.eye(3))
+    def force_inequalities(self, rotation: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(C, lo, hi) on the 4 corner forces: each in its friction pyramid about the sole normal
+        (the z axis of ``rotation``, the sole's world rotation; identity when None), and
+        f_min/4 <= n.f_corner <= w f_max / 4."""
+        R = np.eye(3) if rotation is None else rotation
         n = R[:, 2]
         G = friction_pyramid(self.mu, self.n_faces, n)
         m = self.n_faces + 1

@@ -60,6 +60,14 @@ class FramePoseTask(Task):
     def set_target_from_robot(self, robot: RobotModel) -> None:
         """Hold the frame where it is now (robot must be updated)."""
         self.target = robot.frame_placement(self.frame_id).copy()
+        self._touch_target()
+
+    def linear_target(self) -> np.ndarray:
+        """The target of the linear rows (position; the orientation rows' entries are unused)."""
+        return np.concatenate([self.target.translation, np.zeros(3)])
+
+    def target_rotation(self) -> np.ndarray:
+        return self.target.rotation
 
     def compute_error(self, robot: RobotModel) -> np.ndarray:
         T = robot.frame_placement(self.frame_id)
@@ -96,6 +104,10 @@ class FramePositionTask(Task):
 
     def set_target_from_robot(self, robot: RobotModel) -> None:
         self.target[:] = robot.frame_position(self.frame_id)
+        self._touch_target()
+
+    def linear_target(self) -> np.ndarray:
+        return self.target
 
     def compute_error(self, robot: RobotModel) -> np.ndarray:
         np.subtract(self.target, robot.frame_position(self.frame_id), out=self._e)
@@ -132,6 +144,13 @@ class FrameOrientationTask(Task):
 
     def set_target_from_robot(self, robot: RobotModel) -> None:
         self.target = robot.frame_placement(self.frame_id).rotation.copy()
+        self._touch_target()
+
+    def linear_target(self) -> np.ndarray:
+        return np.zeros(3)
+
+    def target_rotation(self) -> np.ndarray:
+        return self.target
 
     def compute_error(self, robot: RobotModel) -> np.ndarray:
         return pin.log3(self.target @ robot.frame_placement(self.frame_id).rotation.T)

@@ -31,6 +31,10 @@ class PostureTask(Task):
 
     def set_target_from_robot(self, robot: RobotModel) -> None:
         self.target[:] = robot.q[self._qoff + self.joint_idx]
+        self._touch_target()
+
+    def linear_target(self) -> np.ndarray:
+        return self.target
 
     def compute_error(self, robot: RobotModel) -> np.ndarray:
         # revolute / prismatic joints: nq == nv, the difference is a subtraction

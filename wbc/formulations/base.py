@@ -1,0 +1,145 @@
+"""The one formulation interface: update the model, then ``solve()``; one :class:`Solution` back.
+
+Every formulation follows the same convention:
+
+1. the caller runs ``robot.update(q, v)`` once per tick (one Pinocchio pass);
+2. ``formulation.solve(dt=None)`` compiles its plan if the structure changed (stack, contacts,
+   options), fills the plan's buffers in place (wbc/plan.py), makes one solver call
+   (wbc/solvers/qp.py) and returns a :class:`~wbc.solution.Solution` with the named blocks, the
+   status and the per-level diagnostics.
+
+Subclasses say what their levels are (:meth:`level_specs`) and what the named blocks of the
+solution are (:meth:`values`).
+"""
+
+from __future__ import annotations
+
+import time
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from ..errors import InputError
+from ..model.robot import RobotModel
+from ..plan import LevelSpec, Plan, check_finite, compile_plan, fill, structure_key
+from ..solution import Solution
+from ..solvers.qp import PlanSolver
+from ..stack import Stack
+from ..tasks.contact import Contact
+
+
+class Formulation(ABC):
+    """Base class of the plan-based formulations (IDK, inverse dynamics)."""
+
+    level_kind: str = "acceleration"
+
+    def __init__(self, robot: RobotModel, stack: Stack, *, backend: str, dt: float, **solver_kw):
+        if not isinstance(stack, Stack):
+            raise InputError(f"a formulation needs a wbc.stack.Stack, got {type(stack).__name__}")
+        self.robot = robot
+        self.stack = stack
+        self.dt = _check_dt(dt)
+        self.solver = PlanSolver(backend, **solver_kw)
+        self.plan: Plan | None = None
+        self._plan_key = None
+        #: compiled plans by structure (a trot alternates between a few contact sets and swing
+        #: tasks: each is compiled once, then reused at every switch)
+        self._plans: dict[tuple, Plan] = {}
+        self._version = 0  # bumped by changes of the formulation's own structure (contacts, options)
+        for lv in stack.levels:
+            for it in (*lv.tasks, *lv.constraints):
+                self._check_item(it)
+
+    # -------------------------------------------------------------- to implement
+    @abstractmethod
+    def level_specs(self) -> list[LevelSpec]:
+        """The levels of the problem (hard ones first), for compilation."""
+
+    @abstractmethod
+    def values(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """The named blocks of the solution x."""
+
+    def contacts_for_plan(self) -> list[Contact]:
+        return []
+
+    def compile_options(self) -> dict:
+        return {}
+
+    # -------------------------------------------------------------- common
+    def _check_item(self, it) -> None:
+        r = it.robot
+        if r is not None and r is not self.robot and r.model is not self.robot.model:
+            raise InputError(f"{it.name!r} was built for robot {r.name!r}, not for {self.robot.name!r}")
+
+    def _versioned(self) -> list:
+        """The objects whose structure version the plan depends on (tasks; contacts)."""
+        return [t for lv in self.stack.levels for t in lv.tasks]
+
+    def _unchanged(self) -> bool:
+        """True when nothing structural changed since the last tick (no allocation: this runs
+        every tick)."""
+        seen = self._plan_key
+        if seen is None or seen[0] != self.stack.version or seen[1] != self._version:
+            return False
+        for obj, v in seen[2]:
+            if obj._sver != v:
+                return False
+        return True
+
+    def ensure_plan(self, dt: float) -> Plan:
+        """This structure's plan: the current one, a cached one, or a new compilation."""
+        if self.plan is not None and self._unchanged():
+            return self.plan
+        key = (self.stack.version, self._version, [(o, o._sver) for o in self._versioned()])
+        specs = self.level_specs()
+        contacts = self.contacts_for_plan()
+        skey = (structure_key(specs, contacts), tuple(sorted(self.compile_options().items())))
+        plan = self._plans.get(skey)
+        if plan is None:
+            for lv in specs:
+                for it in (*lv.tasks, *lv.constraints):
+                    self._check_item(it)
+            plan = compile_plan(self.robot, specs, contacts, level_kind=self.level_kind, dt=dt, key=skey,
+                                **self.compile_options())
+            if len(self._plans) >= 64:  # a bound for formulations whose structure keeps changing
+                self._plans.pop(next(iter(self._plans)))
+            self._plans[skey] = plan
+        self.plan, self._plan_key = plan, key
+        return plan
+
+    def solve(self, dt: float | None = None) -> Solution:
+        """Solve this tick's problem (``robot.update(q, v)`` must have run); ``dt`` overrides the
+        formulation's control period for this call."""
+        t0 = time.perf_counter()
+        r = self.robot
+        if not r.updated:
+            raise InputError("solve() before robot.update(q, v): the model has no state yet")
+        dt = self.dt if dt is None else _check_dt(dt)
+        plan = self.ensure_plan(dt)
+        fill(plan, r, dt)
+        t1 = time.perf_counter()
+        try:
+            check_finite(plan)
+        except InputError as exc:
+            return Solution(np.zeros(plan.n), self.values(np.zeros(plan.n)), "failed", str(exc),
+                            (time.perf_counter() - t0) * 1e6, contact_names=self._contact_names())
+        x, status, message, it, snap = self.solver.solve(plan)
+        t2 = time.perf_counter()
+        return Solution(x, self.values(x), status, message, (t2 - t0) * 1e6, self.solver.backend, it,
+                        self._contact_names(), (t1 - t0) * 1e6, (t2 - t1) * 1e6, snap)
+
+    def _contact_names(self) -> tuple[str, ...]:
+        return tuple(c.name for c in self.contacts_for_plan())
+
+    def n_variables(self) -> int:
+        return self.ensure_plan(self.dt).n
+
+
+def _check_dt(dt) -> float:
+    try:
+        v = float(dt)
+    except (TypeError, ValueError):
+        raise InputError(f"dt must be a number, got {dt!r}") from None
+    if not (0.0 < v <= 1.0):
+        raise InputError(f"dt must be in (0, 1] s, got {dt}")
+    return v

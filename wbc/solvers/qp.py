@@ -1,0 +1,306 @@
+"""One native solver call per tick on a compiled plan (see wbc/plan.py and docs/architecture.md).
+
+Two problem shapes (docs/theory.md §7):
+
+* **one soft level** (equal weights, as TSID): the hard levels' rows are the constraints of one QP,
+  ``min ||G_s x - g_s||^2 + eps^2 ||x||^2  s.t.  G_h x = g_h, lo_h <= C_h x <= hi_h``;
+* **strict levels**: the lexicographic problem, as a cascade of one QP per soft level (each
+  level's equalities then held at their achieved values, its inequalities relaxed by their
+  optimal slack; Kanoun et al. 2011), with DAQP calls or persistent ProxSuite objects.
+
+Back ends: ``"daqp"`` (the default: measured fastest at equal accuracy, benchmarks/RESULTS.md) and
+``"proxsuite"`` (persistent ``proxqp.dense.QP`` objects, updated and warm-started each tick). Every
+call has an iteration cap and (DAQP) a time cap. After the solve the hard rows are checked against
+the buffers (``G_h x`` against the bounds, to ``hard_tol``): a result that misses them is retried
+once with the other back end, then reported "infeasible" with the culprit named. The status is never
+better than this check.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..errors import InputError
+from ..plan import BIG, Plan
+from ..solution import RowSnapshot, Solution
+
+BACKENDS = ("daqp", "proxsuite")
+
+
+class PlanSolver:
+    """Solves a :class:`~wbc.plan.Plan`'s buffers in place (one native call per tick).
+
+    ``regularization``: eps of an optional tie-break ``eps^2 ||x||^2`` in every QP (a bias of order
+    eps^2 / (smallest row weight) on the objectives; 0 by default). Without it the Hessians are only
+    semidefinite (a sole's internal corner forces, joints no task covers): DAQP runs proximal-point
+    iterations (eps_prox 1e-8, exact on a semidefinite H; with DAQP's defaults a Talos stance QP
+    stopped 1.6e-8 above its optimum, a CoM residual of 1.8e-4 where 4e-14 is reachable) and
+    ProxSuite its own proximal ALM; the solution is the optimal point nearest the warm start. ``hard_tol``: the largest violation of
+    a hard row (absolute, in the row's units) that still counts as "met". ``max_iter``,
+    ``time_limit`` (s): caps of each call, so a call is bounded whatever the state.
+    """
+
+    def __init__(self, backend: str = "daqp", *, regularization: float = 0.0, hard_tol: float = 1e-5,
+                 max_iter: int = 2000, time_limit: float = 0.05, primal_tol: float = 1e-9):
+        if backend not in BACKENDS:
+            raise InputError(f"unknown QP back end {backend!r}: use one of {BACKENDS}")
+        if not (regularization >= 0 and hard_tol > 0 and max_iter > 0 and time_limit > 0):
+            raise InputError("hard_tol, max_iter and time_limit must be positive, regularization >= 0")
+        self.backend = backend
+        self.regularization = float(regularization)
+        self.hard_tol = float(hard_tol)
+        self.max_iter = int(max_iter)
+        self.time_limit = float(time_limit)
+        self.primal_tol = float(primal_tol)
+        self._daqp_kw = dict(iter_limit=self.max_iter, time_limit=self.time_limit, primal_tol=self.primal_tol,
+                             eps_prox=1e-8, eta_prox=1e-14)
+        self._key = None
+        self._ws: dict = {}
+        self._wss: dict[int, dict] = {}  # workspaces of the plans seen (a formulation caches its plans)
+        self._prox_qps: dict = {}
+
+    # ------------------------------------------------------------------ workspace per plan
+    def _setup(self, plan: Plan) -> dict:
+        if self._key is plan:
+            return self._ws
+        ws = self._wss.get(id(plan))
+        if ws is not None and ws["plan"] is plan:
+            self._key, self._ws = plan, ws
+            return ws
+        L = plan.n_levels
+        soft = [k for k in range(L) if not plan.level_hard[k]]
+        mh = int(plan.level_start[soft[0]]) if soft else int(plan.level_start[-1])
+        if soft and any(plan.level_hard[k] for k in range(soft[0], L)):
+            raise InputError("hard levels must come before the soft ones")
+        n = plan.n
+        ws = dict(plan=plan, mh=mh, soft=soft, n=n, one=len(soft) <= 1, x_prev=None)
+        if ws["one"]:
+            s0 = mh
+            s1 = int(plan.level_start[-1])
+            ws["s"] = slice(s0, s1)
+            ws["H"] = np.zeros((n, n))
+            ws["f"] = np.zeros(n)
+            ws["eye_eps"] = self.regularization ** 2 * np.eye(n)
+        else:
+            # the cascade's held rows: the plan's rows in order (level k holds G[:start_k]); their
+            # bounds and senses change as the levels above are solved (fixed / relaxed)
+            m = int(plan.level_start[-1])
+            ws["cas_lo"] = np.zeros(m)
+            ws["cas_hi"] = np.zeros(m)
+            ws["cas_sense"] = plan.sense.copy()
+            ws["H"] = np.zeros((n, n))
+            ws["f"] = np.zeros(n)
+            ws["eye_eps"] = self.regularization ** 2 * np.eye(n)
+            ws["Gx"] = np.zeros(m)
+        ws["sense_h"] = plan.sense[:mh].copy()
+        if len(self._wss) >= 64:
+            self._wss.pop(next(iter(self._wss)))
+        self._wss[id(plan)] = ws
+        self._key, self._ws = plan, ws
+        return ws
+
+    # ------------------------------------------------------------------ solve
+    def solve(self, plan: Plan) -> tuple[np.ndarray, str, str, int, RowSnapshot]:
+        """(x, status, message, iterations, snapshot) for the plan's current buffers."""
+        ws = self._setup(plan)
+        x, ok, it, method = self._call(self.backend, plan, ws)
+        Gx, viol = self._hard_violation(plan, ws, x)
+        if not ok or viol > self.hard_tol:
+            other = "proxsuite" if self.backend == "daqp" else "daqp"
+            x2, ok2, it2, m2 = self._call(other, plan, ws)
+            Gx2, viol2 = self._hard_violation(plan, ws, x2)
+            if ok2 and (viol2 < viol or not ok):
+                x, ok, Gx, viol, method = x2, ok2, Gx2, viol2, f"{method}>{m2}"
+            it += it2
+        snap = RowSnapshot(Gx, plan.lo.copy(), plan.hi.copy(), plan.level_names, plan.level_hard,
+                           plan.level_start, plan.level_neq, plan.groups, self.hard_tol)
+        if ok and viol <= self.hard_tol:
+            ws["x_prev"] = x
+            return x, "solved", "", it, snap
+        if not np.all(np.isfinite(x)):
+            return np.zeros(plan.n), "failed", f"the QP back end ({method}) returned no finite solution", it, snap
+        # name the hard row group that cannot be met: least-violation point of the hard rows
+        xr = self._least_violation(plan, ws)
+        if xr is not None:
+            Gx = plan.G @ xr
+            snap.Gx = Gx
+            x = xr
+        worst, wv = _worst_hard(plan, Gx)
+        return x, "infeasible", (f"the hard rows cannot be met ({method}): worst row group {worst!r} "
+                                 f"violated by {wv:.3g}"), it, snap
+
+    def _hard_violation(self, plan: Plan, ws: dict, x: np.ndarray) -> tuple[np.ndarray, float]:
+        Gx = plan.G @ x
+        mh = ws["mh"]
+        if not mh:
+            return Gx, 0.0 if np.all(np.isfinite(x)) else np.inf
+        g = Gx[:mh]
+        v = max(float((plan.lo[:mh] - g).max()), float((g - plan.hi[:mh]).max()))
+        return Gx, v if v == v else np.inf
+
+    def _call(self, backend: str, plan: Plan, ws: dict):
+        if ws["one"]:
+            return self._one_qp(backend, plan, ws)
+        return self._cascade(backend, plan, ws)
+
+    # ------------------------------------------------------------------ one QP
+    def _one_qp(self, backend: str, plan: Plan, ws: dict):
+        G, s, mh = plan.G, ws["s"], ws["mh"]
+        Gs = G[s]
+        H, f = ws["H"], ws["f"]
+        np.dot(Gs.T, Gs, out=H)
+        H += ws["eye_eps"]
+        np.dot(Gs.T, plan.hi[s], out=f)
+        np.negative(f, out=f)
+        if backend == "daqp":
+            import daqp
+
+            x, _, flag, info = daqp.solve(H, f, G[:mh], plan.hi[:mh], plan.lo[:mh], ws["sense_h"],
+                                          primal_start=ws["x_prev"], **self._daqp_kw)
+            return np.asarray(x), flag == 1, int(info.get("iterations", 0)), "daqp"
+        return self._prox((id(plan), "one"), plan, H, f, G[:mh], plan.lo[:mh], plan.hi[:mh], ws["sense_h"])
+
+    def _prox(self, key, plan: Plan, H, f, A, lo, hi, sense):
+        """A persistent ProxSuite QP: equality rows (sense 5) as A x = b, the others as l <= C x <= u."""
+        import proxsuite
+
+        eq = sense == 5
+        n = H.shape[0]
+        neq, nin = int(eq.sum()), int((~eq).sum())
+        Ae, be = A[eq], hi[eq]
+        C, l, u = A[~eq], lo[~eq], hi[~eq]
+        entry = self._prox_qps.get(key)
+        if entry is None or entry[0] != (n, neq, nin):
+            qp = proxsuite.proxqp.dense.QP(n, neq, nin)
+            st = qp.settings
+            st.eps_abs = 1e-9
+            st.eps_rel = 0.0
+            st.max_iter = self.max_iter
+            st.eps_primal_inf = 1e-8
+            st.eps_dual_inf = 1e-8
+            st.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            st.verbose = False
+            qp.init(H, f, Ae if neq else None, be if neq else None, C if nin else None,
+                    l if nin else None, u if nin else None)
+            self._prox_qps[key] = ((n, neq, nin), qp)
+        else:
+            qp = entry[1]
+            qp.update(H, f, Ae if neq else None, be if neq else None, C if nin else None,
+                      l if nin else None, u if nin else None)
+        qp.solve()
+        info = qp.results.info
+        ok = info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+        return qp.results.x.copy(), ok, int(info.iter), "proxsuite"
+
+    # ------------------------------------------------------------------ strict levels
+    def _cascade(self, backend: str, plan: Plan, ws: dict):
+        """Strict levels, one QP per soft level (Kanoun et al. 2011; Escande et al. 2014):
+
+            level k:  min ||G_k^eq x - g_k||^2 + ||w||^2 + eps^2 ||x||^2
+                      s.t. the hard rows; the equality rows of the levels above at their achieved
+                      values; their inequalities relaxed to include their achieved point;
+                      lo_k <= C_k x - w <= hi_k (the level's own inequalities, slack w).
+
+        The held rows of level k are the plan's rows G[:start_k] (a view): only their bounds change.
+        (DAQP's native ``break_points`` hierarchy was measured first: on random equality-only
+        stacks its level residuals were up to 17% off the lexicographic optimum, e.g. 3.997 against
+        3.415 on a 6-variable 4/3/6-row stack, so it is not used.)"""
+        n = plan.n
+        G, lo, hi = plan.G, plan.lo, plan.hi
+        mh = ws["mh"]
+        clo, chi, csense = ws["cas_lo"], ws["cas_hi"], ws["cas_sense"]
+        np.copyto(clo, lo)
+        np.copyto(chi, hi)
+        np.copyto(csense, plan.sense)
+        H, f = ws["H"], ws["f"]
+        x = np.zeros(n)
+        it_total = 0
+        for k in ws["soft"]:
+            s0 = int(plan.level_start[k])
+            eqs, ins = plan.level_rows(k)
+            Ge = G[eqs]
+            np.dot(Ge.T, Ge, out=H)
+            H += ws["eye_eps"]
+            np.dot(Ge.T, hi[eqs], out=f)
+            np.negative(f, out=f)
+            p = ins.stop - ins.start
+            if p == 0:
+                A, l_, u_, sn = G[:s0], clo[:s0], chi[:s0], csense[:s0]
+                Hq, fq = H, f
+            else:  # the level's own inequalities with their slack variables w
+                A = np.zeros((s0 + p, n + p))
+                A[:s0, :n] = G[:s0]
+                A[s0:, :n] = G[ins]
+                A[s0:, n:] = -np.eye(p)
+                l_ = np.concatenate([clo[:s0], lo[ins]])
+                u_ = np.concatenate([chi[:s0], hi[ins]])
+                sn = np.concatenate([csense[:s0], np.zeros(p, dtype=np.int32)])
+                Hq = np.zeros((n + p, n + p))
+                Hq[:n, :n] = H
+                Hq[n:, n:] = np.eye(p)
+                fq = np.concatenate([f, np.zeros(p)])
+            if backend == "daqp":
+                import daqp
+
+                y, _, flag, info = daqp.solve(Hq, fq, A, u_, l_, sn, **self._daqp_kw)
+                y, ok, it = np.asarray(y), flag == 1, int(info.get("iterations", 0))
+            else:
+                y, ok, it, _ = self._prox((id(plan), "lvl", k), plan, Hq, fq, A, l_, u_, sn)
+            it_total += it
+            if not ok or not np.all(np.isfinite(y)):
+                return y[:n], False, it_total, backend
+            x = y[:n]
+            # hold this level: its equalities at the achieved values, inequalities relaxed to x
+            e = G[eqs] @ x
+            clo[eqs] = e
+            chi[eqs] = e
+            if p:
+                c = G[ins] @ x
+                np.minimum(lo[ins], c, out=clo[ins])
+                np.maximum(hi[ins], c, out=chi[ins])
+        return x, True, it_total, backend
+
+    def _least_violation(self, plan: Plan, ws: dict) -> np.ndarray | None:
+        """The point of least squared violation of the hard rows (equalities, then inequalities),
+        used to name the culprit of an infeasible problem (failure path only)."""
+        import daqp
+
+        mh = ws["mh"]
+        if not mh:
+            return None
+        eq = plan.sense[:mh] == 5
+        rows = np.concatenate([np.flatnonzero(eq), np.flatnonzero(~eq)])
+        A = np.vstack([plan.G[:mh][rows], np.eye(plan.n) * self.regularization])
+        hi = np.concatenate([plan.hi[:mh][rows], np.zeros(plan.n)])
+        lo = np.concatenate([plan.lo[:mh][rows], np.zeros(plan.n)])
+        sense = np.concatenate([plan.sense[:mh][rows], np.full(plan.n, 5, dtype=np.int32)])
+        ne = int(eq.sum())
+        bp = np.array([b for b in (ne, mh) if b > 0] + [mh + plan.n], dtype=np.int32)
+        bp = np.unique(bp)
+        x, _, flag, _ = daqp.solve(None, None, A, np.minimum(hi, BIG), np.maximum(lo, -BIG), sense, bp,
+                                   iter_limit=self.max_iter, time_limit=self.time_limit)
+        x = np.asarray(x)
+        return x if np.all(np.isfinite(x)) else None
+
+
+def _worst_hard(plan: Plan, Gx: np.ndarray) -> tuple[str, float]:
+    best, bv = "", -1.0
+    for g in plan.groups:
+        if not plan.level_hard[g.level] or g.stop == g.start:
+            continue
+        sl = slice(g.start, g.stop)
+        v = float(np.maximum(plan.lo[sl] - Gx[sl], Gx[sl] - plan.hi[sl]).max())
+        if v > bv:
+            best, bv = g.name, v
+    return best, bv
+
+
+def timed_solve(solver: PlanSolver, plan: Plan) -> tuple[np.ndarray, str, str, int, RowSnapshot, float]:
+    t0 = time.perf_counter()
+    out = solver.solve(plan)
+    return (*out, (time.perf_counter() - t0) * 1e6)
+
+
+__all__ = ["PlanSolver", "BACKENDS", "Solution"]
