@@ -44,6 +44,7 @@ from .stack import Stack
 from .tasks.contact import PointContact
 from .tasks.frame import FramePoseTask, FramePositionTask
 from .tasks.posture import PostureTask
+from .trajectories import MinimumJerkSegment
 
 
 @dataclass
@@ -61,29 +62,6 @@ class LocomotionGains:
     force_reg: float = 1e-4
 
 
-class _MinJerk:
-    """Minimum-jerk segment from p0 (at t0) to p1 (at t0 + T): (p, v, a), held at p1 after."""
-
-    def __init__(self, p0, p1, t0: float, T: float):
-        self.p0 = np.array(p0, dtype=float)
-        self.d = np.asarray(p1, dtype=float) - self.p0
-        self.t0, self.T = float(t0), max(float(T), 1e-6)
-
-    @property
-    def end(self) -> np.ndarray:
-        return self.p0 + self.d
-
-    def done(self, t: float) -> bool:
-        return t >= self.t0 + self.T
-
-    def evaluate(self, t: float):
-        u = min(max((t - self.t0) / self.T, 0.0), 1.0)
-        s = u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
-        ds = 30.0 * u * u * (1.0 - u) ** 2 / self.T
-        dds = (60.0 * u - 180.0 * u * u + 120.0 * u ** 3) / self.T ** 2
-        return self.p0 + s * self.d, ds * self.d, dds * self.d
-
-
 @dataclass
 class _FootOverride:
     """A foot taken out of the scheduler's hands (lift_foot / place_foot)."""
@@ -94,7 +72,7 @@ class _FootOverride:
     height: float = 0.05
     rise: float = 0.5
     ground: np.ndarray | None = None     # where the foot stood (touchdown point for place_foot)
-    seg: _MinJerk | None = None
+    seg: MinimumJerkSegment | None = None
     place_time: float = 0.5
     f0: float | None = None              # normal force when the unload ramp started
 
@@ -182,14 +160,23 @@ class LocomotionController:
         self.contact_switches = 0
         self._yaw0 = 0.0
         self._target = np.zeros(3)
+        # the contact set handed to the formulation, as a bit mask over the feet (bit i: foot i):
+        # set_contacts is called only when it changes (a lift-off or a touchdown)
+        self._active_mask = (1 << len(self.contacts)) - 1
         # standing manoeuvres: per-foot overrides, base shift ramp, per-tick base pose offset
         self.overrides: list[_FootOverride | None] = [None] * 4
         self._last_forces: dict = {}
-        self._shift = _MinJerk(np.zeros(3), np.zeros(3), 0.0, 1e-6)
-        self._off_p, self._off_v, self._off_a = np.zeros(3), np.zeros(3), np.zeros(3)
-        self._rp = np.zeros(2)       # roll, pitch of the base target
-        self._rp_d = np.zeros(2)
-        self._rp_dd = np.zeros(2)
+        self._shift = MinimumJerkSegment(np.zeros(3), np.zeros(3), 0.0, 1e-6)
+        self._shift_pva = (np.zeros(3), np.zeros(3), np.zeros(3))
+        # base offset (position, velocity, acceleration; world) and roll / pitch with their rates, as
+        # Python floats: the tick adds them to the reference in scalars
+        self._off = [0.0] * 9
+        self._rp = [0.0] * 6         # roll, pitch, roll rate, pitch rate, roll acc, pitch acc
+        self._attitude = False       # any of _rp non-zero
+        # base target buffers: the rotation (yaw only / with roll and pitch), the position
+        self._R_yaw = np.eye(3)
+        self._R_att = np.eye(3)
+        self._pos = np.zeros(3)
 
     @staticmethod
     def _leg_length(robot: RobotModel, q) -> float:
@@ -237,18 +224,19 @@ class LocomotionController:
         ``rpy`` (roll, pitch[, ignored yaw]) with its rates sets the base attitude target. Arguments
         left out keep their previous value (all start at zero).
         """
-        for val, dst in ((position, self._off_p), (velocity, self._off_v), (acceleration, self._off_a)):
+        for k, val in enumerate((position, velocity, acceleration)):
             if val is not None:
                 a = np.asarray(val, dtype=float).reshape(-1)
                 if a.size != 3 or not np.all(np.isfinite(a)):
                     raise ConfigError(f"base offset must be 3 finite numbers, got {val!r}")
-                dst[:] = a
-        for val, dst in ((rpy, self._rp), (rpy_rate, self._rp_d), (rpy_acc, self._rp_dd)):
+                self._off[3 * k:3 * k + 3] = a.tolist()
+        for k, val in enumerate((rpy, rpy_rate, rpy_acc)):
             if val is not None:
                 a = np.asarray(val, dtype=float).reshape(-1)
                 if a.size not in (2, 3) or not np.all(np.isfinite(a)):
                     raise ConfigError(f"base attitude must be (roll, pitch) finite numbers, got {val!r}")
-                dst[:] = a[:2]
+                self._rp[2 * k:2 * k + 2] = a[:2].tolist()
+        self._attitude = any(x != 0.0 for x in self._rp)
 
     @property
     def base_shift(self) -> np.ndarray:
@@ -266,7 +254,7 @@ class LocomotionController:
             raise ConfigError(f"shift duration must be > 0, got {duration}")
         off[:o.size] = o
         p, _, _ = self._shift.evaluate(t)
-        self._shift = _MinJerk(p, off, t, duration)
+        self._shift.reset(p.copy(), off, t, duration)
 
     def com_shift_for_support(self, foot, q=None, fraction: float = 1.0) -> np.ndarray:
         """Base xy shift that puts the CoM over the centroid of the other three feet.
@@ -321,7 +309,7 @@ class LocomotionController:
             return
         ground = o.ground.copy()
         ground[2] = self.robot.profile.foot_radius - self.touchdown_depth
-        o.seg = _MinJerk(o.seg.evaluate(t)[0], ground, t, duration)
+        o.seg.reset(o.seg.evaluate(t)[0].copy(), ground, t, duration)
         o.phase, o.t0 = "place", float(t)
 
     @staticmethod
@@ -348,8 +336,8 @@ class LocomotionController:
         r = self.robot
         if o.phase == "unload":
             if o.f0 is None:  # ramp from the force the foot carries now (the last solution's)
-                f = self._last_forces.get(c.name) if self._last_forces else None
-                fn = float(np.dot(f, c.normal)) if f is not None else self.robot.mass * 9.81 / 4
+                fv = self._last_forces.get(c.name) if self._last_forces else None
+                fn = float(np.dot(fv, c.normal)) if fv is not None else self.robot.mass * 9.81 / 4
                 o.f0 = min(max(fn, 1e-3), c.f_max)
             w = 1.0 - smoothstep5((t - o.t0) / o.ramp)
             if w > 0.0 and t < o.t0 + o.ramp:
@@ -358,7 +346,7 @@ class LocomotionController:
             o.phase = "lift"
             p0 = r.frame_position(f).copy()
             o.ground = p0.copy()
-            o.seg = _MinJerk(p0, p0 + np.array([0.0, 0.0, o.height]), t, o.rise)
+            o.seg = MinimumJerkSegment(p0, p0 + np.array([0.0, 0.0, o.height]), t, o.rise)
             self.stack.add(self.swing[i], self._lv_swing)
             self.in_swing[i] = True
             self.contact_switches += 1
@@ -376,94 +364,141 @@ class LocomotionController:
                 w = 1.0
             c.weight = w
             return True
-        # lift / hold / place: swing task on the segment
-        p, vel, acc = o.seg.evaluate(t)
-        self.swing[i].set_target(p, vel, acc)
+        # lift / hold / place: the swing task's target on the segment (written in place)
+        task = self.swing[i]
+        o.seg.evaluate(t, out=(task.target, task.v_ref, task.a_ref))
         return False
 
     # ------------------------------------------------------------------ per tick
-    def _base_yaw_rot(self) -> np.ndarray:
-        return pin.rpy.rpyToMatrix(0.0, 0.0, self.reference.yaw)
+    def _foothold(self, i: int, time_to_td: float) -> np.ndarray:
+        """Raibert touchdown point of foot i (world), aimed ``touchdown_depth`` below the ground.
 
-    def _hip_world(self, i: int, q) -> np.ndarray:
-        R = pin.Quaternion(q[3:7]).toRotationMatrix()
-        yaw = math.atan2(R[1, 0], R[0, 0])
+        Reads this tick's cached state (``robot.q``, ``robot.v``): the hip is the base position plus
+        the hip offset turned by the base yaw, the base velocity is R(quat) v_lin. In Python floats:
+        the numpy version (Quaternion, toRotationMatrix, R @ v, np.array) cost 9 us, this 2 us.
+        """
+        q, v = self.robot.q, self.robot.v
+        x, y, _, qx, qy, qz, qw = q[:7].tolist()
+        vx, vy, vz = v[:3].tolist()
+        # rotation matrix of the unit quaternion (x, y, z, w), the rows used (world x, y)
+        r00, r01, r02 = 1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy - qw * qz), 2.0 * (qx * qz + qw * qy)
+        r10, r11, r12 = 2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz - qw * qx)
+        yaw = math.atan2(r10, r00)
         c, s = math.cos(yaw), math.sin(yaw)
-        o = self.hip_offsets[i]
-        return np.array([q[0] + c * o[0] - s * o[1], q[1] + s * o[0] + c * o[1], 0.0])
-
-    def _foothold(self, i: int, q, v_world, time_to_td: float) -> np.ndarray:
-        st = self.scheduler.state
-        p, _ = raibert_target(self._hip_world(i, q), v_world, self.reference.velocity, self.reference.yaw_rate,
-                              st.stance_duration, self.base_height, time_to_touchdown=time_to_td,
-                              base_position_world=q[:3], max_step=0.5 * self.leg_length, out=self._target)
+        ox, oy, _ = self.hip_offsets[i]
+        ref = self.reference
+        p, _ = raibert_target((x + c * ox - s * oy, y + s * ox + c * oy, 0.0),
+                              (r00 * vx + r01 * vy + r02 * vz, r10 * vx + r11 * vy + r12 * vz),
+                              ref.velocity, ref.yaw_rate, self.scheduler.state.stance_duration,
+                              self.base_height, time_to_touchdown=time_to_td, base_position_world=(x, y),
+                              max_step=0.5 * self.leg_length, out=self._target)
         # aim slightly below the ground so that touchdown happens (late touchdown keeps descending)
         p[2] = self.robot.profile.foot_radius - self.touchdown_depth
         return p
 
-    def compute(self, t: float, q, v, contact=None) -> ControlOutput:
+    def _base_target(self, t: float) -> None:
+        """Base pose target: the integrated reference + the shift ramp + the per-tick offset (+ roll /
+        pitch), with its velocity and acceleration feed-forward, written into the base task in place.
+
+        Sums in Python floats (the numpy sums, concatenates and pin.SE3 / rpyToMatrix of the yaw
+        rotation cost 14 us a tick, these 3 us).
+        """
+        ref = self.reference
+        sp, sv, sa = self._shift.evaluate(t, out=self._shift_pva)
+        o = self._off
+        px, py, pz = ref.position.tolist()
+        vx, vy, vz = ref.velocity.tolist()
+        ax, ay, az = ref.acceleration.tolist()
+        spx, spy, spz = sp.tolist()
+        svx, svy, svz = sv.tolist()
+        sax, say, saz = sa.tolist()
+        task = self.base
+        pos = self._pos
+        pos[0], pos[1], pos[2] = px + spx + o[0], py + spy + o[1], pz + spz + o[2]
+        yaw, wz, dwz = ref.yaw, ref.yaw_rate, ref.yaw_acc
+        if self._attitude:
+            rp = self._rp
+            rpy = np.array([rp[0], rp[1], yaw])
+            rpy_d = np.array([rp[2], rp[3], wz])
+            rpy_dd = np.array([rp[4], rp[5], dwz])
+            R = self._R_att
+            R[:] = pin.rpy.rpyToMatrix(rpy)
+            J = pin.rpy.computeRpyJacobian(rpy, pin.WORLD)
+            Jd = pin.rpy.computeRpyJacobianTimeDerivative(rpy, rpy_d, pin.WORLD)
+            w = J @ rpy_d
+            dw = J @ rpy_dd + Jd @ rpy_d
+            w0, w1, w2 = w.tolist()
+            dw0, dw1, dw2 = dw.tolist()
+        else:
+            R = self._R_yaw
+            c, s = math.cos(yaw), math.sin(yaw)
+            R[0, 0], R[0, 1], R[1, 0], R[1, 1] = c, -s, s, c
+            w0 = w1 = dw0 = dw1 = 0.0
+            w2, dw2 = wz, dwz
+        tgt = task.target
+        tgt.translation = pos
+        tgt.rotation = R
+        task.v_ref[:] = (vx + svx + o[3], vy + svy + o[4], vz + svz + o[5], w0, w1, w2)
+        task.a_ref[:] = (ax + sax + o[6], ay + say + o[7], az + saz + o[8], dw0, dw1, dw2)
+
+    def plan(self, t: float, contact=None) -> None:
+        """The planning side of one tick, before the QP: gait phases, base reference, base target,
+        swing targets, footholds, contact weights and the contact set.
+
+        Reads the robot's cache of this tick (call ``robot.update(q, v)`` first; :meth:`compute`
+        does). In the steady state it allocates nothing: targets are written into the tasks in
+        place, the stack and the formulation's contact set change only at a lift-off or a
+        touchdown. ``contact``: measured contact flags per foot (early / late touchdown), or None.
+        """
         r = self.robot
-        t_tick = time.perf_counter()
-        try:
-            r.update(q, v)  # the one Pinocchio pass of this tick: planning and the QP both read it
-        except InputError:
-            return self.controller.compute(t, q, v)  # reports the bad state, safe command
         dt = self.dt if self.t_last is None else max(t - self.t_last, 1e-6)
         self.t_last = t
         st = self.scheduler.update(t, contact)
         self.reference.step(dt)
-        ref = self.reference
-        # base target: integrated reference + shift ramp + per-tick offset (+ roll / pitch)
-        sp, sv, sa = self._shift.evaluate(t)
-        pos = ref.position + sp + self._off_p
-        lin_v = ref.velocity + sv + self._off_v
-        lin_a = ref.acceleration + sa + self._off_a
-        if self._rp.any() or self._rp_d.any() or self._rp_dd.any():
-            rpy = np.array([self._rp[0], self._rp[1], ref.yaw])
-            rpy_d = np.array([self._rp_d[0], self._rp_d[1], ref.yaw_rate])
-            rpy_dd = np.array([self._rp_dd[0], self._rp_dd[1], ref.yaw_acc])
-            R = pin.rpy.rpyToMatrix(rpy)
-            J = pin.rpy.computeRpyJacobian(rpy, pin.WORLD)
-            Jd = pin.rpy.computeRpyJacobianTimeDerivative(rpy, rpy_d, pin.WORLD)
-            ang_v, ang_a = J @ rpy_d, J @ rpy_dd + Jd @ rpy_d
-        else:
-            R = self._base_yaw_rot()
-            ang_v, ang_a = np.array([0.0, 0.0, ref.yaw_rate]), np.array([0.0, 0.0, ref.yaw_acc])
-        self.base.set_target(pin.SE3(R, pos), velocity=np.concatenate([lin_v, ang_v]),
-                             acceleration=np.concatenate([lin_a, ang_a]))
-        Rb = pin.Quaternion(np.asarray(q[3:7])).toRotationMatrix()
-        v_world = Rb @ np.asarray(v[:3])
-        # feet: contacts and swing tasks
-        active = []
-        for i, f in enumerate(self.feet):
-            c = self.contacts[i]
+        self._base_target(t)
+        stance = st.stance.tolist()
+        t_in = st.time_in_phase.tolist()
+        t_left = st.time_left.tolist()
+        ramp = self.ramp
+        mask = 0
+        for i in range(4):
             if self.overrides[i] is not None:
                 if self._override_tick(i, t, contact):
-                    active.append(c)
+                    mask |= 1 << i
                 continue
-            if st.stance[i]:
+            if stance[i]:
                 if self.in_swing[i]:
                     self.stack.remove(self.swing[i].name)
                     self.in_swing[i] = False
                     self.contact_switches += 1
-                c.weight = self.scheduler.contact_weight(t, i, self.ramp)
-                active.append(c)
-            else:
-                tin = st.time_in_phase[i]
-                if not self.in_swing[i]:
-                    self.in_swing[i] = True
-                    self.contact_switches += 1
-                    p0 = r.frame_position(f).copy()
-                    pe = self._foothold(i, q, v_world, st.swing_duration)
-                    self.trajs[i].reset(p0, pe, self.swing_height, st.swing_duration)
-                    self.stack.add(self.swing[i], self._lv_swing)
-                    self.swing_t0[i] = t
-                elif int(tin / 0.02) != int((tin - dt) / 0.02):
-                    pe = self._foothold(i, q, v_world, max(st.time_left[i], 0.0))
-                    self.trajs[i].retarget(pe, tin)
-                p, vel, acc = self.trajs[i].evaluate(tin)
-                self.swing[i].set_target(p, vel, acc)
-        self.formulation.set_contacts(active)
+                self.contacts[i].weight = self.scheduler.ramp_weight(t_in[i], t_left[i], ramp)
+                mask |= 1 << i
+                continue
+            tin = t_in[i]
+            traj = self.trajs[i]
+            if not self.in_swing[i]:  # lift-off: plan the swing from where the foot is
+                self.in_swing[i] = True
+                self.contact_switches += 1
+                traj.reset(r.frame_position(self.feet[i]), self._foothold(i, st.swing_duration),
+                           self.swing_height, st.swing_duration)
+                self.stack.add(self.swing[i], self._lv_swing)
+                self.swing_t0[i] = t
+            elif int(tin / 0.02) != int((tin - dt) / 0.02):  # re-plan the touchdown point every 20 ms
+                traj.retarget(self._foothold(i, max(t_left[i], 0.0)), tin)
+            task = self.swing[i]
+            traj.evaluate(tin, out=(task.target, task.v_ref, task.a_ref))
+        if mask != self._active_mask:
+            self._active_mask = mask
+            self.formulation.set_contacts([c for i, c in enumerate(self.contacts) if mask >> i & 1])
+
+    def compute(self, t: float, q, v, contact=None) -> ControlOutput:
+        """One control tick: the model update (the one Pinocchio pass), :meth:`plan`, the QP."""
+        t_tick = time.perf_counter()
+        try:
+            self.robot.update(q, v)  # the one Pinocchio pass of this tick: planning and the QP both read it
+        except InputError:
+            return self.controller.compute(t, q, v)  # reports the bad state, safe command
+        self.plan(t, contact)
         out = self.controller.compute(t, q, v, updated=True)
         out.step_time_us = (time.perf_counter() - t_tick) * 1e6  # the whole tick: plan + update + QP
         self._last_forces = out.forces

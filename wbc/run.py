@@ -22,6 +22,7 @@ from .locomotion import LocomotionController, LocomotionGains
 from .model.loader import load_robot
 from .plants.mujoco_plant import MujocoPlant
 from .scenario import Scenario
+from .trajectories import minimum_jerk_ramp
 
 
 class _Progress:
@@ -39,15 +40,6 @@ class _Progress:
             if pct == 100:
                 sys.stderr.write("\n")
             sys.stderr.flush()
-
-
-def _envelope(t: float, T: float) -> tuple[float, float, float]:
-    """Smooth 0 -> 1 fade-in over [0, T] (value, first and second derivative)."""
-    if T <= 0 or t >= T:
-        return 1.0, 0.0, 0.0
-    u = max(t, 0.0) / T
-    return (u ** 3 * (10 - 15 * u + 6 * u * u), 30 * u * u * (1 - u) ** 2 / T,
-            (60 * u - 180 * u * u + 120 * u ** 3) / T ** 2)
 
 
 class _Motion:
@@ -107,7 +99,7 @@ class _Motion:
     def __call__(self, t: float, q, v) -> None:
         ctl, w = self.ctl, self.w
         if self.kind in ("sway", "attitude"):
-            e, de, dde = _envelope(t, math.pi / w)
+            e, de, dde = minimum_jerk_ramp(t, 0.0, math.pi / w)  # fade-in
             s, c = math.sin(w * t), math.cos(w * t)
             x, xd, xdd = e * s, de * s + e * w * c, dde * s + 2 * de * w * c - e * w * w * s
             if self.kind == "sway":

@@ -41,8 +41,12 @@ Seed typos corrected (seed 001 §5)
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from ._validate import vector
+from .errors import InputError
 from .spatial.rotations import (
     _as_rotation,
     _as_vector,
@@ -58,6 +62,9 @@ __all__ = [
     "CubicPTP",
     "TrapezoidalPTP",
     "QuinticPTP",
+    "minimum_jerk",
+    "minimum_jerk_ramp",
+    "MinimumJerkSegment",
     "make_timing",
     "LinearSegment",
     "CircularPath",
@@ -280,21 +287,111 @@ class TrapezoidalPTP(_PTP):
         return q, qd, qdd
 
 
+def minimum_jerk(u):
+    r"""The minimum-jerk (quintic) time scaling and its first two derivatives in ``u``::
+
+        s(u)   = 10 u^3 - 15 u^4 + 6 u^5
+        s'(u)  = 30 u^2 (1 - u)^2
+        s''(u) = 60 u (1 - u) (1 - 2 u)
+
+    the rest-to-rest polynomial with s(0) = 0, s(1) = 1 and zero first and second derivatives at
+    both ends (Flash & Hogan 1985, the minimum of the integrated squared jerk). ``u`` is a float or
+    an array (no clamping: the caller maps time to ``u``). Returns ``(s, s', s'')``.
+
+    This is the one copy of the polynomial: :class:`QuinticPTP`, :class:`MinimumJerkSegment`,
+    :func:`minimum_jerk_ramp`, the gait scheduler's contact-force ramps and the swing foot's late
+    descent evaluate it here.
+    """
+    u2 = u * u
+    w = 1.0 - u
+    return u2 * u * (10.0 + u * (-15.0 + 6.0 * u)), 30.0 * u2 * w * w, 60.0 * u * w * (1.0 - 2.0 * u)
+
+
+def minimum_jerk_ramp(t: float, t0: float, T: float) -> tuple[float, float, float]:
+    """``(s, ds/dt, d2s/dt2)`` of the 0 -> 1 minimum-jerk ramp over ``[t0, t0 + T]`` (T > 0 s).
+
+    ``s = s(u)`` of :func:`minimum_jerk` with ``u = (t - t0) / T``; before ``t0`` it holds 0, after
+    ``t0 + T`` it holds 1, both with zero derivatives (the ramp is C2 at both ends). Python floats
+    (the 3-term scalar path costs about 0.3 us, a numpy call about 1 us).
+    """
+    u = (t - t0) / T
+    if u <= 0.0:
+        return 0.0, 0.0, 0.0
+    if u >= 1.0:
+        return 1.0, 0.0, 0.0
+    s, ds, dds = minimum_jerk(u)
+    return s, ds / T, dds / (T * T)
+
+
+class MinimumJerkSegment:
+    r"""Minimum-jerk segment ``p0 -> p1`` (3-vectors, world) over ``[t0, t0 + T]``::
+
+        p(t) = p0 + s(u) (p1 - p0),  v = s'(u) / T (p1 - p0),  a = s''(u) / T^2 (p1 - p0),
+        u = (t - t0) / T
+
+    with ``s`` of :func:`minimum_jerk`; it holds ``p0`` before ``t0`` and ``p1`` after, at rest.
+    :meth:`reset` re-plans in place and :meth:`evaluate` writes into preallocated arrays (its own,
+    or ``out=(p, v, a)``): no allocation per call. ``T`` [s] must be > 0.
+    """
+
+    def __init__(self, p0, p1, t0: float, T: float):
+        self.p0 = np.zeros(3)
+        self.d = np.zeros(3)
+        self._d = [0.0, 0.0, 0.0]       # the same as Python floats (scalar evaluation)
+        self._p0 = [0.0, 0.0, 0.0]
+        self._p = np.zeros(3)
+        self._v = np.zeros(3)
+        self._a = np.zeros(3)
+        self.reset(p0, p1, t0, T)
+
+    def reset(self, p0, p1, t0: float, T: float) -> "MinimumJerkSegment":
+        """Re-plan the segment in place; returns self."""
+        a0 = vector(p0, 3, "minimum-jerk segment p0")
+        a1 = vector(p1, 3, "minimum-jerk segment p1")
+        t0, T = float(t0), float(T)
+        if not (math.isfinite(t0) and math.isfinite(T) and T > 0.0):
+            raise InputError(f"minimum-jerk segment: need a finite t0 and a duration T > 0 s, got t0 {t0}, T {T}")
+        self.t0, self.T = t0, T
+        self.p0[:] = a0
+        np.subtract(a1, a0, out=self.d)
+        for j in range(3):
+            self._p0[j] = float(a0[j])
+            self._d[j] = float(a1[j] - a0[j])
+        return self
+
+    @property
+    def end(self) -> np.ndarray:
+        """The end point ``p1`` (a new array)."""
+        return self.p0 + self.d
+
+    def done(self, t: float) -> bool:
+        return t >= self.t0 + self.T
+
+    def evaluate(self, t: float, out=None):
+        """``(p, v, a)`` at time ``t`` (s), written into ``out = (p, v, a)`` or the segment's own
+        arrays (overwritten by the next call): 9 scalar writes, no numpy temporaries."""
+        p, v, a = (self._p, self._v, self._a) if out is None else out
+        s, ds, dds = minimum_jerk_ramp(t, self.t0, self.T)
+        p0, d = self._p0, self._d
+        for j in range(3):
+            dj = d[j]
+            p[j] = p0[j] + s * dj
+            v[j] = ds * dj
+            a[j] = dds * dj
+        return p, v, a
+
+
 class QuinticPTP(_PTP):
     r"""Minimum-jerk quintic with zero boundary velocity and acceleration::
 
-        q = qi + (qf - qi) (10 u^3 - 15 u^4 + 6 u^5),   u = (t - t0) / tf
-        qdot = (qf - qi)/tf (30 u^2 - 60 u^3 + 30 u^4)
-        qddot = (qf - qi)/tf^2 (60 u - 180 u^2 + 120 u^3)
+        q = qi + (qf - qi) s(u),  qdot = (qf - qi) s'(u) / tf,  qddot = (qf - qi) s''(u) / tf^2,
+        u = (t - t0) / tf,  s of :func:`minimum_jerk`
     """
 
     def _eval(self, t):
-        u = t / self.tf
+        s, ds, dds = minimum_jerk(t / self.tf)
         D = self.qf - self.qi
-        q = self.qi + D * u**3 * (10.0 + u * (-15.0 + 6.0 * u))
-        qd = D / self.tf * u**2 * (30.0 + u * (-60.0 + 30.0 * u))
-        qdd = D / self.tf**2 * u * (60.0 + u * (-180.0 + 120.0 * u))
-        return q, qd, qdd
+        return self.qi + D * s, D * (ds / self.tf), D * (dds / self.tf**2)
 
 
 def make_timing(length, tf, profile: str = "cubic", qdd_c=None, qd_c=None, t0: float = 0.0):

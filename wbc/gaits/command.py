@@ -78,11 +78,12 @@ class VelocityCommand:
         if dt <= 0.0:
             self.rate[:] = 0.0
             return self.value
-        for j in range(3):
-            old = self.value[j]
-            new = _ramp(old, self.target[j], self.max_acc[j] * dt)
-            self.value[j] = new
-            self.rate[j] = (new - old) / dt
+        # in Python floats, the arrays read and written once (element-wise numpy reads and writes
+        # cost 2.5 us a step, this 1 us)
+        (u0, u1, u2), (c0, c1, c2), (a0, a1, a2) = self.value.tolist(), self.target.tolist(), self.max_acc
+        n0, n1, n2 = _ramp(u0, c0, a0 * dt), _ramp(u1, c1, a1 * dt), _ramp(u2, c2, a2 * dt)
+        self.value[:] = (n0, n1, n2)
+        self.rate[:] = ((n0 - u0) / dt, (n1 - u1) / dt, (n2 - u2) / dt)
         return self.value
 
     def reset(self, vx: float = 0.0, vy: float = 0.0, wz: float = 0.0) -> None:
@@ -133,10 +134,14 @@ class BaseReference:
 
     def step(self, dt: float) -> "BaseReference":
         """Advance by ``dt`` (ramp the command, integrate the pose); returns self."""
+        # in Python floats, each array read and written once (element-wise numpy reads and writes
+        # cost 4 us a step, this 2 us)
         cmd = self.command
-        u0x, u0y, w0 = cmd.value[0], cmd.value[1], cmd.value[2]
+        u0x, u0y, w0 = cmd.value.tolist()
         cmd.step(dt)
-        ux, uy, wz = cmd.value[0], cmd.value[1], cmd.value[2]
+        ux, uy, wz = cmd.value.tolist()
+        ar0, ar1, ar2 = cmd.rate.tolist()
+        px, py, pz = self.position.tolist()
         mx, my, mw = 0.5 * (u0x + ux), 0.5 * (u0y + uy), 0.5 * (w0 + wz)
         th = mw * dt
         if abs(th) < 1e-6:
@@ -146,24 +151,20 @@ class BaseReference:
         bx = (sa * mx - ca * my) * dt
         by = (ca * mx + sa * my) * dt
         c, s = math.cos(self.yaw), math.sin(self.yaw)
-        self.position[0] += c * bx - s * by
-        self.position[1] += s * bx + c * by
+        px += c * bx - s * by
+        py += s * bx + c * by
         self.yaw += th
         self.yaw_rate = wz
-        self.yaw_acc = cmd.rate[2]
+        self.yaw_acc = ar2
         c, s = math.cos(self.yaw), math.sin(self.yaw)
         vwx, vwy = c * ux - s * uy, s * ux + c * uy
-        self.velocity[0], self.velocity[1] = vwx, vwy
-        ar0, ar1 = cmd.rate[0], cmd.rate[1]
-        self.acceleration[0] = c * ar0 - s * ar1 - wz * vwy
-        self.acceleration[1] = s * ar0 + c * ar1 + wz * vwx
         # height: rate-limited
-        dz = self.height_target - self.position[2]
+        dz = self.height_target - pz
         lim = self.max_height_rate * dt
         dz = max(-lim, min(lim, dz))
-        self.position[2] += dz
-        self.velocity[2] = dz / dt if dt > 0 else 0.0
-        self.acceleration[2] = 0.0
+        self.position[:] = (px, py, pz + dz)
+        self.velocity[:] = (vwx, vwy, dz / dt if dt > 0 else 0.0)
+        self.acceleration[:] = (c * ar0 - s * ar1 - wz * vwy, s * ar0 + c * ar1 + wz * vwx, 0.0)
         self.t += dt
         return self
 

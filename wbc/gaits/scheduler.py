@@ -39,6 +39,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..trajectories import minimum_jerk
+
 FL, FR, HL, HR = 0, 1, 2, 3
 LEG_NAMES = ("FL", "FR", "HL", "HR")
 
@@ -46,12 +48,15 @@ _EPS = 1e-9
 
 
 def smoothstep5(x: float) -> float:
-    """C2 ramp ``S(x) = 6x^5 - 15x^4 + 10x^3`` on [0, 1] (0 below, 1 above): S'(0)=S'(1)=S''(0)=S''(1)=0."""
+    """C2 ramp ``S(x) = 6x^5 - 15x^4 + 10x^3`` on [0, 1] (0 below, 1 above): S'(0)=S'(1)=S''(0)=S''(1)=0.
+
+    The minimum-jerk polynomial of :func:`wbc.trajectories.minimum_jerk`, clamped.
+    """
     if x <= 0.0:
         return 0.0
     if x >= 1.0:
         return 1.0
-    return x * x * x * (x * (6.0 * x - 15.0) + 10.0)
+    return minimum_jerk(x)[0]
 
 
 @dataclass(frozen=True)
@@ -329,18 +334,20 @@ class GaitScheduler:
         """
         if self._pending is not None and t >= self._pending[0]:
             self._apply_switch()
-        if contact is not None:
-            for i in range(self.n_feet):
-                if contact[i]:
-                    r = self._eval(t, i)
-                    if not r[0] and (r[6] or r[5] >= self.early_min_progress):
-                        self.touchdown(i, t)
         st = self.state
         st.t = t
         st.stance_duration = self._sched.stance_duration
         st.swing_duration = self._sched.swing_duration
+        emp = self.early_min_progress
         for i in range(self.n_feet):
-            stance, sched, phi, t_in, left, s, late, early, k, _ = self._eval(t, i)
+            r = self._eval(t, i)
+            # a measured contact of a swinging foot (past the scuff window, or late) is a touchdown;
+            # it changes only this foot's state, so the foot is evaluated again (one _eval a foot
+            # otherwise: evaluating every foot twice cost 3 us a tick)
+            if contact is not None and contact[i] and not r[0] and (r[6] or r[5] >= emp):
+                self._record_touchdown(i, t, r[6], r[8])
+                r = self._eval(t, i)
+            stance, sched, phi, t_in, left, s, late, early, k, _ = r
             if not stance and not late:
                 self._last_swing[i] = k
             st.phase[i] = phi
@@ -367,9 +374,14 @@ class GaitScheduler:
         stance, _, _, _, _, _, late, _, k, _ = self._eval(t, foot)
         if stance:
             return False
+        self._record_touchdown(foot, t, late, k)
+        return True
+
+    def _record_touchdown(self, foot: int, t: float, late: bool, k: int) -> None:
+        """A touchdown of a swinging ``foot`` at ``t`` (cycle ``k`` of its phase; ``late``: in the
+        extension, which belongs to the swing of cycle k - 1)."""
         self._td_swing[foot] = k - 1 if late else k
         self._td_time[foot] = float(t)
-        return True
 
     def contact_weight(self, t: float, foot: int, ramp: float) -> float:
         """Smooth contact factor in [0, 1] for force ramps (bound f_n <= w f_max).
@@ -383,6 +395,14 @@ class GaitScheduler:
         stance, _, _, _, left, _, _, _, _, since = self._eval(t, foot)
         if not stance:
             return 0.0
+        return self.ramp_weight(since, left, ramp)
+
+    @staticmethod
+    def ramp_weight(since: float, left: float, ramp: float) -> float:
+        """The stance foot's contact factor ``S(since / ramp) * S(left / ramp)`` from its seconds since
+        touchdown and to the scheduled lift-off (``state.time_in_phase``, ``state.time_left`` of a
+        stance foot after :meth:`update`); 1 for ``ramp <= 0``. :meth:`contact_weight` without the
+        re-evaluation of the foot's phase."""
         if ramp <= 0.0:
             return 1.0
         return smoothstep5(since / ramp) * smoothstep5(left / ramp)

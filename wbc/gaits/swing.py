@@ -37,6 +37,8 @@ import math
 
 import numpy as np
 
+from ..trajectories import minimum_jerk
+
 
 def quintic_coefficients(x0, v0, a0, x1, v1, a1, D):
     """Coefficients ``(c0..c5)`` of the quintic meeting (x0, v0, a0) at 0 and (x1, v1, a1) at D > 0."""
@@ -118,10 +120,12 @@ class SwingTrajectory:
         return self
 
     # ------------------------------------------------------------------ evaluation
-    def evaluate(self, t: float):
-        """(p, v, a) at ``t`` seconds after lift-off (clamped at 0; ``t > T``: late descent)."""
+    def evaluate(self, t: float, out=None):
+        """(p, v, a) at ``t`` seconds after lift-off (clamped at 0; ``t > T``: late descent), written
+        into ``out = (p, v, a)`` (three (3,) arrays, e.g. a task's target and feed-forward) or into
+        the trajectory's own arrays."""
         T = self.duration
-        p, v, a = self.p, self.v, self.a
+        p, v, a = (self.p, self.v, self.a) if out is None else out
         if t <= 0.0:
             t = 0.0
         if t >= T:
@@ -132,9 +136,11 @@ class SwingTrajectory:
             if tau < tr:
                 x = tau / tr
                 x2 = x * x
+                S, dS, _ = minimum_jerk(x)
+                # z = z_end - v_d tr int_0^x S, int_0^x S = x^6 - 3 x^5 + 5/2 x^4
                 p[2] = self.p_end[2] - vd * tr * x2 * x2 * (x * (x - 3.0) + 2.5)
-                v[2] = -vd * x2 * x * (x * (6.0 * x - 15.0) + 10.0)
-                a[2] = -vd / tr * 30.0 * x2 * (x - 1.0) * (x - 1.0)
+                v[2] = -vd * S
+                a[2] = -vd / tr * dS
             else:
                 p[2] = self.p_end[2] - vd * (0.5 * tr + (tau - tr))
                 v[2] = -vd
