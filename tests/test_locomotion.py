@@ -182,3 +182,140 @@ def test_attitude_and_sway_track_with_feed_forward():
     s = _scenario("sway")
     m = s["motion"]
     assert not s["fell"] and m["max_offset_m"] == pytest.approx(0.03, abs=0.003) and m["rms_error_m"] < 0.002, m
+
+
+# ------------------------------------------------------------------ the planning side of the tick (issue 10)
+def _trot_planner(vx=0.3):
+    """solo12 trot planner driven kinematically: the base slides at ``vx`` at its standing height,
+    the measured contacts are the scheduled stance flags of the tick before (no plant, no QP)."""
+    robot = wbc.load_robot("solo12")
+    ctl = LocomotionController(robot, gait="trot", dt=DT)
+    ctl.set_command(vx)
+    q = robot.standing_configuration()
+    v = np.zeros(robot.nv)
+    v[0] = vx
+    x0 = float(q[0])
+    state = {"contact": [True] * 4}
+
+    def tick(k):
+        t = k * DT
+        q[0] = x0 + vx * t
+        robot.update(q, v)
+        for f in robot.profile.feet:  # the frames' cache of this update (the QP reads every foot)
+            robot.frame_position(f)
+        return t, state["contact"]
+
+    def after():
+        state["contact"] = ctl.scheduler.state.scheduled.tolist()
+
+    return robot, ctl, tick, after
+
+
+def test_planning_tick_allocates_nothing_in_steady_state():
+    import gc
+    import tracemalloc
+
+    robot, ctl, tick, after = _trot_planner()
+    for k in range(1000):  # two gait periods: every foot has lifted off and touched down
+        t, c = tick(k)
+        ctl.plan(t, c)
+        after()
+    peaks, net, switch = [], 0, []
+    gc.collect()
+    gc.disable()
+    tracemalloc.start()
+    try:
+        for k in range(1000, 2000):
+            t, c = tick(k)  # the model update (and the frame cache the QP reads) is not the planning tick
+            n0 = ctl.contact_switches
+            tracemalloc.reset_peak()
+            c0 = tracemalloc.get_traced_memory()[0]
+            ctl.plan(t, c)
+            c1, pk = tracemalloc.get_traced_memory()
+            peaks.append(pk - c0)
+            net += c1 - c0
+            switch.append(ctl.contact_switches != n0)
+            after()
+    finally:
+        tracemalloc.stop()
+        gc.enable()
+    peaks, switch = np.array(peaks), np.array(switch)
+    msg = (f"transient bytes per planning tick: median {np.median(peaks):.0f}, max {peaks[~switch].max()} "
+           f"(no switch), {peaks[switch].max()} (switch ticks); net {net} B over {len(peaks)} ticks")
+    assert switch.sum() >= 8, msg  # the window has lift-offs and touchdowns
+    # a tick builds a few short-lived Python lists and tuples of floats and no arrays (a numpy (3,)
+    # vector alone is 136 B; the tick before this change made about 7.7 kB of temporaries); every
+    # 20 ms a swing foot's re-plan builds its new quintic coefficients, and a lift-off or touchdown
+    # the new contact list and swing trajectory
+    assert np.median(peaks) <= 512, msg
+    assert peaks[~switch].max() <= 2048, msg
+    assert peaks[switch].max() <= 4096, msg
+    # nothing kept from tick to tick: the floats of replaced coefficients go to CPython's float free
+    # list (at most 100 floats, 2.4 kB, seen as allocated); a leak of 8 B a tick would be 8 kB
+    assert abs(net) <= 4096, msg
+
+
+def test_planning_writes_targets_in_place_and_contacts_only_at_switches():
+    robot, ctl, tick, after = _trot_planner()
+    base_target, swing_targets = ctl.base.target, [s.target for s in ctl.swing]
+    calls = []
+    set_contacts = ctl.formulation.set_contacts
+    ctl.formulation.set_contacts = lambda cs: (calls.append([c.name for c in cs]), set_contacts(cs))
+    prev = None
+    n_changes = 0
+    for k in range(1200):
+        t, c = tick(k)
+        ctl.plan(t, c)
+        after()
+        st = ctl.scheduler.state
+        stance = tuple(bool(x) for x in st.stance)
+        n_changes += prev is not None and stance != prev
+        prev = stance
+        # the contact set: the stance feet, in leg order
+        assert ctl.formulation.contacts == [c for c, s in zip(ctl.contacts, stance) if s]
+        # base target = integrated reference (no shift, no offset), yaw rotation, feed-forward
+        ref = ctl.reference
+        assert ctl.base.target is base_target
+        np.testing.assert_array_equal(ctl.base.target.translation, ref.position)
+        np.testing.assert_allclose(ctl.base.target.rotation, pin.rpy.rpyToMatrix(0.0, 0.0, ref.yaw), atol=1e-15)
+        np.testing.assert_array_equal(ctl.base.v_ref, [*ref.velocity, 0.0, 0.0, ref.yaw_rate])
+        np.testing.assert_array_equal(ctl.base.a_ref, [*ref.acceleration, 0.0, 0.0, ref.yaw_acc])
+        for i in range(4):
+            assert (ctl.swing[i].name in ctl.stack.names()) == (not stance[i])
+            if not stance[i]:  # the swing task tracks the swing trajectory at the time since lift-off
+                p, pv, pa = (x.copy() for x in ctl.trajs[i].evaluate(st.time_in_phase[i]))
+                assert ctl.swing[i].target is swing_targets[i]
+                np.testing.assert_array_equal(ctl.swing[i].target, p)
+                np.testing.assert_array_equal(ctl.swing[i].v_ref, pv)
+                np.testing.assert_array_equal(ctl.swing[i].a_ref, pa)
+            else:
+                assert ctl.contacts[i].weight == ctl.scheduler.contact_weight(t, i, ctl.ramp)
+    # one set_contacts per change of the stance set (the first tick's set is the constructor's)
+    assert n_changes >= 8 and len(calls) == n_changes
+
+
+def test_foothold_reads_the_cached_state():
+    # the scalar quaternion path against pinocchio's rotation of the base, at a tilted, turned base
+    from wbc.gaits import raibert_target
+
+    robot, ctl, tick, _ = _trot_planner()
+    ctl.plan(*tick(0))
+    g = np.random.default_rng(3)
+    for _ in range(5):
+        q = robot.standing_configuration()
+        q[:3] += g.normal(scale=0.05, size=3)
+        R = pin.rpy.rpyToMatrix(*g.uniform(-0.3, 0.3, 2), g.uniform(-math.pi, math.pi))
+        q[3:7] = pin.Quaternion(R).coeffs()
+        v = g.normal(size=robot.nv)
+        robot.update(q, v)
+        yaw = math.atan2(R[1, 0], R[0, 0])
+        for i in range(4):
+            o = ctl.hip_offsets[i]
+            hip = [q[0] + math.cos(yaw) * o[0] - math.sin(yaw) * o[1],
+                   q[1] + math.sin(yaw) * o[0] + math.cos(yaw) * o[1], 0.0]
+            ref, _ = raibert_target(hip, R @ v[:3], ctl.reference.velocity, ctl.reference.yaw_rate,
+                                    ctl.scheduler.state.stance_duration, ctl.base_height, time_to_touchdown=0.1,
+                                    base_position_world=q[:3], max_step=0.5 * ctl.leg_length)
+            p = ctl._foothold(i, 0.1)
+            np.testing.assert_allclose(p[:2], ref[:2], atol=1e-12)
+            assert p[2] == robot.profile.foot_radius - ctl.touchdown_depth

@@ -1,4 +1,4 @@
-"""Tests for wbc.trajectories (seed 001 §5)."""
+"""Tests for wbc.trajectories: point-to-point profiles, paths, attitudes, the minimum-jerk polynomial."""
 
 import numpy as np
 import pinocchio as pin
@@ -11,10 +11,14 @@ from wbc.trajectories import (
     EulerAttitude,
     GeodesicAttitude,
     LinearSegment,
+    MinimumJerkSegment,
     QuinticPTP,
     TrapezoidalPTP,
     make_timing,
+    minimum_jerk,
+    minimum_jerk_ramp,
 )
+from wbc.errors import InputError
 
 RNG_SEED = 42
 H = 1e-6
@@ -149,6 +153,85 @@ def test_quintic_min_jerk():
     np.testing.assert_allclose(tr.sample(tf / 2)[0], 0.5 * (qi + qf), atol=1e-12)
     np.testing.assert_allclose(tr.sample(tf / 2)[1], 1.875 * (qf - qi) / tf, atol=1e-12)
     check_derivatives(tr, interior_times(tf, 15))
+
+
+def test_minimum_jerk_polynomial_closed_form_and_derivatives():
+    # the expanded monomials, term by term (an independent writing of the polynomial and its
+    # derivatives), and central differences of the value and of the first derivative
+    u = np.random.default_rng(RNG_SEED).uniform(-0.5, 1.5, 41)  # unclamped: also outside [0, 1]
+    s, ds, dds = minimum_jerk(u)
+    np.testing.assert_allclose(s, 10 * u**3 - 15 * u**4 + 6 * u**5, atol=1e-12)
+    np.testing.assert_allclose(ds, 30 * u**2 - 60 * u**3 + 30 * u**4, atol=1e-12)
+    np.testing.assert_allclose(dds, 60 * u - 180 * u**2 + 120 * u**3, atol=1e-11)
+    h = 1e-6
+    np.testing.assert_allclose(ds, (minimum_jerk(u + h)[0] - minimum_jerk(u - h)[0]) / (2 * h), atol=1e-7)
+    np.testing.assert_allclose(dds, (minimum_jerk(u + h)[1] - minimum_jerk(u - h)[1]) / (2 * h), atol=1e-6)
+    # rest to rest: s(0) = 0, s(1) = 1, s' = s'' = 0 at both ends; symmetric s(1 - u) = 1 - s(u)
+    assert minimum_jerk(0.0) == (0.0, 0.0, 0.0)
+    assert minimum_jerk(1.0) == (1.0, 0.0, 0.0)
+    np.testing.assert_allclose(minimum_jerk(1.0 - u)[0], 1.0 - s, atol=1e-12)
+    # floats in, floats out (the scalar hot path)
+    assert all(type(x) is float for x in minimum_jerk(0.3))
+
+
+def test_minimum_jerk_ramp_time_scaling_and_hold():
+    t0, T = 0.4, 0.7
+    for t in np.random.default_rng(RNG_SEED).uniform(t0 + 1e-3, t0 + T - 1e-3, 25):
+        s, ds, dds = minimum_jerk_ramp(t, t0, T)
+        u = (t - t0) / T
+        assert s == pytest.approx(10 * u**3 - 15 * u**4 + 6 * u**5, abs=1e-12)
+        h = 1e-6
+        assert ds == pytest.approx((minimum_jerk_ramp(t + h, t0, T)[0] - minimum_jerk_ramp(t - h, t0, T)[0]) / (2 * h),
+                                   abs=1e-7)
+        assert dds == pytest.approx((minimum_jerk_ramp(t + h, t0, T)[1] - minimum_jerk_ramp(t - h, t0, T)[1]) / (2 * h),
+                                    abs=1e-5)
+    assert minimum_jerk_ramp(t0 - 1.0, t0, T) == (0.0, 0.0, 0.0)
+    assert minimum_jerk_ramp(t0, t0, T) == (0.0, 0.0, 0.0)
+    assert minimum_jerk_ramp(t0 + T, t0, T) == (1.0, 0.0, 0.0)
+    assert minimum_jerk_ramp(t0 + 5.0, t0, T) == (1.0, 0.0, 0.0)
+    # the peak velocity of a rest-to-rest minimum-jerk move is 15/8 of the mean velocity
+    assert minimum_jerk_ramp(t0 + T / 2, t0, T)[1] == pytest.approx(1.875 / T, abs=1e-12)
+
+
+def test_minimum_jerk_segment_against_closed_form():
+    g = np.random.default_rng(RNG_SEED)
+    p0, p1 = g.normal(size=(2, 3))
+    t0, T = 0.25, 0.6
+    seg = MinimumJerkSegment(p0, p1, t0, T)
+    np.testing.assert_allclose(seg.end, p1, atol=1e-15)
+    for t in g.uniform(t0, t0 + T, 20):
+        p, v, a = (x.copy() for x in seg.evaluate(t))  # the segment's own arrays: the next call overwrites them
+        u = (t - t0) / T
+        np.testing.assert_allclose(p, p0 + (10 * u**3 - 15 * u**4 + 6 * u**5) * (p1 - p0), atol=1e-12)
+        np.testing.assert_allclose(v, (30 * u**2 - 60 * u**3 + 30 * u**4) / T * (p1 - p0), atol=1e-12)
+        np.testing.assert_allclose(a, (60 * u - 180 * u**2 + 120 * u**3) / T**2 * (p1 - p0), atol=1e-10)
+        h = 1e-6
+        np.testing.assert_allclose(v, (seg.evaluate(t + h)[0].copy() - seg.evaluate(t - h)[0].copy()) / (2 * h),
+                                   atol=1e-6)
+    # held at rest outside the interval; done() at the end
+    for t, q in ((t0 - 0.1, p0), (t0 + T + 0.1, p1)):
+        p, v, a = seg.evaluate(t)
+        np.testing.assert_allclose(p, q, atol=1e-15)
+        assert not v.any() and not a.any()
+    assert not seg.done(t0 + 0.5 * T) and seg.done(t0 + T)
+    # evaluate writes into the arrays given (a task's target and feed-forward), reset re-plans in place
+    out = (np.zeros(3), np.zeros(3), np.zeros(3))
+    r = seg.evaluate(t0 + 0.3 * T, out=out)
+    assert all(x is y for x, y in zip(r, out))
+    own = seg.evaluate(t0 + 0.3 * T)
+    np.testing.assert_array_equal(own[0], out[0])
+    d_before = seg.d
+    assert seg.reset(p1, p0, 1.0, 0.5) is seg and seg.d is d_before
+    np.testing.assert_allclose(seg.evaluate(1.5)[0], p0, atol=1e-15)
+    np.testing.assert_allclose(seg.evaluate(1.0)[0], p1, atol=1e-15)
+
+
+@pytest.mark.parametrize("bad", [dict(T=0.0), dict(T=-1.0), dict(T=float("nan")), dict(t0=float("inf")),
+                                 dict(p1=[0.0, np.nan, 0.0]), dict(p0=[0.0, 0.0])])
+def test_minimum_jerk_segment_bad_input(bad):
+    kw = dict(p0=np.zeros(3), p1=np.ones(3), t0=0.0, T=1.0) | bad
+    with pytest.raises(InputError):
+        MinimumJerkSegment(**kw)
 
 
 # ------------------------------------------------------------------ segment

@@ -37,6 +37,7 @@ import math
 
 import numpy as np
 
+from ..errors import InputError
 from ..trajectories import minimum_jerk
 
 
@@ -87,22 +88,22 @@ class SwingTrajectory:
         ps = np.asarray(p_start, dtype=float).reshape(3)
         pe = np.asarray(p_end, dtype=float).reshape(3)
         if not (np.all(np.isfinite(ps)) and np.all(np.isfinite(pe))):
-            raise ValueError("swing: p_start and p_end must be finite 3-vectors")
+            raise InputError("swing: p_start and p_end must be finite 3-vectors")
         if not (math.isfinite(duration) and duration > 0.0):
-            raise ValueError(f"swing: duration must be > 0 s, got {duration}")
+            raise InputError(f"swing: duration must be > 0 s, got {duration}")
         if not (math.isfinite(height) and height >= 0.0):
-            raise ValueError(f"swing: height must be >= 0 m, got {height}")
+            raise InputError(f"swing: height must be >= 0 m, got {height}")
         if apex_fraction is not None:
             if not (0.05 <= apex_fraction <= 0.95):
-                raise ValueError(f"swing: apex_fraction must be in [0.05, 0.95], got {apex_fraction}")
+                raise InputError(f"swing: apex_fraction must be in [0.05, 0.95], got {apex_fraction}")
             self.apex_fraction = float(apex_fraction)
         if descent_speed is not None:
             if descent_speed < 0.0:
-                raise ValueError(f"swing: descent_speed must be >= 0, got {descent_speed}")
+                raise InputError(f"swing: descent_speed must be >= 0, got {descent_speed}")
             self.descent_speed = float(descent_speed)
         if descent_ramp is not None:
             if descent_ramp <= 0.0:
-                raise ValueError(f"swing: descent_ramp must be > 0 s, got {descent_ramp}")
+                raise InputError(f"swing: descent_ramp must be > 0 s, got {descent_ramp}")
             self.descent_ramp = float(descent_ramp)
         self.p_start[:] = ps
         self.p_end[:] = pe
@@ -173,23 +174,27 @@ class SwingTrajectory:
         rem = T - t
         if rem < self.min_retarget_time:
             return False
-        pe = np.asarray(p_end, dtype=float).reshape(3)
-        if not np.all(np.isfinite(pe)):
-            raise ValueError("swing: retarget p_end must be a finite 3-vector")
+        pe = np.asarray(p_end, dtype=float)
+        if pe.size != 3:
+            raise InputError(f"swing: retarget p_end must be a finite 3-vector, got shape {pe.shape}")
+        # Python floats, no numpy temporaries: a re-plan every 20 ms of each swing allocates no array
+        ex, ey, ez = pe.reshape(3).tolist() if pe.shape != (3,) else pe.tolist()
+        if not (math.isfinite(ex) and math.isfinite(ey) and math.isfinite(ez)):
+            raise InputError("swing: retarget p_end must be a finite 3-vector")
         t = max(t, 0.0)
         p, v, a = self.evaluate(t)
-        px, py, pz, vx, vy, vz, ax, ay, az = p[0], p[1], p[2], v[0], v[1], v[2], a[0], a[1], a[2]
-        self._hc = [quintic_coefficients(px, vx, ax, pe[0], 0.0, 0.0, rem),
-                    quintic_coefficients(py, vy, ay, pe[1], 0.0, 0.0, rem)]
+        (px, py, pz), (vx, vy, vz), (ax, ay, az) = p.tolist(), v.tolist(), a.tolist()
+        self._hc = [quintic_coefficients(px, vx, ax, ex, 0.0, 0.0, rem),
+                    quintic_coefficients(py, vy, ay, ey, 0.0, 0.0, rem)]
         self._h0 = t
-        if pe[2] != self.p_end[2]:
+        if ez != self.p_end[2]:
             if t < self.t_apex:
-                self.z_apex = max(self.p_start[2], pe[2]) + self.height
+                self.z_apex = max(float(self.p_start[2]), ez) + self.height
                 self._up = quintic_coefficients(pz, vz, az, self.z_apex, 0.0, 0.0, self.t_apex - t)
                 self._up0 = t
-                self._dn = quintic_coefficients(self.z_apex, 0.0, 0.0, pe[2], 0.0, 0.0, T - self.t_apex)
+                self._dn = quintic_coefficients(self.z_apex, 0.0, 0.0, ez, 0.0, 0.0, T - self.t_apex)
             else:
-                self._dn = quintic_coefficients(pz, vz, az, pe[2], 0.0, 0.0, rem)
+                self._dn = quintic_coefficients(pz, vz, az, ez, 0.0, 0.0, rem)
                 self._dn0 = t
-        self.p_end[:] = pe
+        self.p_end[:] = (ex, ey, ez)
         return True
