@@ -8,7 +8,7 @@ import pytest
 from wbc.gaits import (FL, FR, GAITS, HL, HR, BaseReference, GaitSchedule, GaitScheduler,
                        InfeasibleCommandError, SwingTrajectory, VelocityCommand, check_feasible,
                        make_gait, max_step_from_leg_length, quintic_coefficients, quintic_eval,
-                       raibert_target)
+                       raibert_target, smoothstep5)
 
 DT = 1e-3
 
@@ -224,6 +224,35 @@ def test_late_touchdown_extension():
     assert st.stance[FL] and not st.late[FL]
     with pytest.raises(ValueError, match="max_extension"):
         GaitScheduler(g, max_extension=0.5)
+
+
+def test_ramp_weight_from_the_state_is_the_contact_weight():
+    # the planner's per-tick weight (from the state of one update) against contact_weight (which
+    # re-evaluates the foot's phase), through early touchdowns, late touchdowns and scuffs
+    g = GAITS["trot"]
+    s = GaitScheduler(g, max_extension=0.05)
+    rng = np.random.default_rng(7)
+    checked = early = late = 0
+    for t in np.arange(0.0, 4 * g.period, DT):
+        # FR, HL touch down early (late in their swing), FL, HR late (only once extended)
+        r = rng.random(4) < 0.3
+        contact = np.where([False, True, True, False], r & (s.state.swing_progress > 0.6), r & s.state.late)
+        st = s.update(t, contact=contact)
+        for i in range(4):
+            if st.stance[i]:
+                w = s.ramp_weight(st.time_in_phase[i], st.time_left[i], 0.03)
+                assert w == s.contact_weight(t, i, 0.03)
+                checked += 1
+        early += int(st.early.sum())
+        late += int(st.late.sum())
+    assert checked > 1000 and early > 0 and late > 0
+
+
+def test_smoothstep5_is_the_clamped_minimum_jerk_polynomial():
+    for x in np.linspace(-0.5, 1.5, 41):
+        u = min(max(x, 0.0), 1.0)
+        assert smoothstep5(x) == pytest.approx(10 * u**3 - 15 * u**4 + 6 * u**5, abs=1e-12)
+    assert smoothstep5(0.0) == 0.0 and smoothstep5(1.0) == 1.0 and smoothstep5(0.5) == 0.5
 
 
 def test_no_late_extension_by_default():

@@ -1,6 +1,7 @@
 """A stepping quadruped: gait schedule + swing trajectories + Raibert footholds + inverse dynamics.
 
-Per tick (``compute(t, q, v, contact)``):
+Per tick (``compute(t, q, v, contact)``): one model update (the tick's only Pinocchio pass), then
+:meth:`LocomotionController.plan` (steps 1-3, which read that update's cache), then the QP (step 4):
 
 1. the gait scheduler gives each foot its phase (stance / swing), with early and late touchdown
    from the measured ``contact`` flags;
@@ -21,6 +22,11 @@ the CoM over the support triangle of the other three feet, :meth:`lift_foot` ram
 contact force to zero and lifts it (a swing task holds it ``height`` up), :meth:`place_foot` puts it
 back and ramps its force up again. :meth:`set_base_offset` adds a per-tick base pose offset with
 its velocity / acceleration feed-forward (position sway, roll / pitch attitude).
+
+The planning side allocates nothing in the steady state: the task targets and feed-forward terms
+are written into the tasks' arrays in place (the planner computes them, so the checks of the
+tasks' ``set_target`` are not repeated every tick), the per-tick sums run on Python floats, and
+the stack and the formulation's contact set change only at a lift-off or a touchdown.
 """
 
 from __future__ import annotations
@@ -158,7 +164,6 @@ class LocomotionController:
         self.swing_t0 = [0.0] * 4
         self.t_last = None
         self.contact_switches = 0
-        self._yaw0 = 0.0
         self._target = np.zeros(3)
         # the contact set handed to the formulation, as a bit mask over the feet (bit i: foot i):
         # set_contacts is called only when it changes (a lift-off or a touchdown)
@@ -375,7 +380,8 @@ class LocomotionController:
 
         Reads this tick's cached state (``robot.q``, ``robot.v``): the hip is the base position plus
         the hip offset turned by the base yaw, the base velocity is R(quat) v_lin. In Python floats:
-        the numpy version (Quaternion, toRotationMatrix, R @ v, np.array) cost 9 us, this 2 us.
+        with pin.Quaternion, toRotationMatrix, R @ v and np.array a foothold cost 7.0 us, this 3.9 us
+        (medians, interleaved, one process).
         """
         q, v = self.robot.q, self.robot.v
         x, y, _, qx, qy, qz, qw = q[:7].tolist()
@@ -400,8 +406,10 @@ class LocomotionController:
         """Base pose target: the integrated reference + the shift ramp + the per-tick offset (+ roll /
         pitch), with its velocity and acceleration feed-forward, written into the base task in place.
 
-        Sums in Python floats (the numpy sums, concatenates and pin.SE3 / rpyToMatrix of the yaw
-        rotation cost 14 us a tick, these 3 us).
+        Sums in Python floats, written into the task's arrays without its set_target checks: the
+        numpy sums and concatenates, rpyToMatrix of the yaw, pin.SE3 and set_target cost 31.5 us a
+        tick, this 4.2 us (medians, interleaved, one process). With a roll / pitch offset (standing
+        attitude manoeuvres, not the trot) pinocchio's RPY Jacobians are used.
         """
         ref = self.reference
         sp, sv, sa = self._shift.evaluate(t, out=self._shift_pva)

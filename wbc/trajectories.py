@@ -311,8 +311,8 @@ def minimum_jerk_ramp(t: float, t0: float, T: float) -> tuple[float, float, floa
     """``(s, ds/dt, d2s/dt2)`` of the 0 -> 1 minimum-jerk ramp over ``[t0, t0 + T]`` (T > 0 s).
 
     ``s = s(u)`` of :func:`minimum_jerk` with ``u = (t - t0) / T``; before ``t0`` it holds 0, after
-    ``t0 + T`` it holds 1, both with zero derivatives (the ramp is C2 at both ends). Python floats
-    (the 3-term scalar path costs about 0.3 us, a numpy call about 1 us).
+    ``t0 + T`` it holds 1, both with zero derivatives (the ramp is C2 at both ends). Python floats in
+    and out: the per-tick scalar path of the planners.
     """
     u = (t - t0) / T
     if u <= 0.0:

@@ -78,8 +78,8 @@ class VelocityCommand:
         if dt <= 0.0:
             self.rate[:] = 0.0
             return self.value
-        # in Python floats, the arrays read and written once (element-wise numpy reads and writes
-        # cost 2.5 us a step, this 1 us)
+        # in Python floats, the arrays read and written once (element-wise numpy reads and writes:
+        # 1.40 us a step, this 1.12 us; medians, interleaved)
         (u0, u1, u2), (c0, c1, c2), (a0, a1, a2) = self.value.tolist(), self.target.tolist(), self.max_acc
         n0, n1, n2 = _ramp(u0, c0, a0 * dt), _ramp(u1, c1, a1 * dt), _ramp(u2, c2, a2 * dt)
         self.value[:] = (n0, n1, n2)
@@ -134,8 +134,8 @@ class BaseReference:
 
     def step(self, dt: float) -> "BaseReference":
         """Advance by ``dt`` (ramp the command, integrate the pose); returns self."""
-        # in Python floats, each array read and written once (element-wise numpy reads and writes
-        # cost 4 us a step, this 2 us)
+        # in Python floats, each array read and written once (element-wise numpy reads and writes:
+        # 4.5 us a step with the command's, this 3.4 us; medians, interleaved)
         cmd = self.command
         u0x, u0y, w0 = cmd.value.tolist()
         cmd.step(dt)

@@ -343,7 +343,7 @@ class GaitScheduler:
             r = self._eval(t, i)
             # a measured contact of a swinging foot (past the scuff window, or late) is a touchdown;
             # it changes only this foot's state, so the foot is evaluated again (one _eval a foot
-            # otherwise: evaluating every foot twice cost 3 us a tick)
+            # otherwise: with every foot in contact evaluated twice an update cost 5.1 us, now 4.0 us)
             if contact is not None and contact[i] and not r[0] and (r[6] or r[5] >= emp):
                 self._record_touchdown(i, t, r[6], r[8])
                 r = self._eval(t, i)
