@@ -23,8 +23,9 @@ contact force to zero and lifts it (a swing task holds it ``height`` up), :meth:
 back and ramps its force up again. :meth:`set_base_offset` adds a per-tick base pose offset with
 its velocity / acceleration feed-forward (position sway, roll / pitch attitude).
 
-The planning side allocates nothing in the steady state: the task targets and feed-forward terms
-are written into the tasks' arrays in place (the planner computes them, so the checks of the
+The planning side creates no arrays and keeps nothing from tick to tick in the steady state (only
+a few short-lived Python lists and floats): the task targets and feed-forward terms are written
+into the tasks' arrays in place (the planner computes them, so the checks of the
 tasks' ``set_target`` are not repeated every tick), the per-tick sums run on Python floats, and
 the stack and the formulation's contact set change only at a lift-off or a touchdown.
 """
@@ -454,7 +455,7 @@ class LocomotionController:
         swing targets, footholds, contact weights and the contact set.
 
         Reads the robot's cache of this tick (call ``robot.update(q, v)`` first; :meth:`compute`
-        does). In the steady state it allocates nothing: targets are written into the tasks in
+        does). In the steady state it creates no arrays: targets are written into the tasks in
         place, the stack and the formulation's contact set change only at a lift-off or a
         touchdown. ``contact``: measured contact flags per foot (early / late touchdown), or None.
         """

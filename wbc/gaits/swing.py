@@ -3,9 +3,8 @@
 Quintic segments
 ----------------
 Every piece is a quintic in the local time ``tau in [0, D]`` that meets position, velocity and
-acceleration at both ends (the 5th-order extension of the cubic point-to-point interpolation of
-the seed notes, /work/shared/seeds/001_f17ff6ef98ab1bb1.txt §5.1, with the path / time-law split
-``p(t) = p(s(t))`` of §5.3)::
+acceleration at both ends (the 5th-order extension of the cubic point-to-point interpolation,
+Siciliano et al., *Robotics: Modelling, Planning and Control*, Springer 2009, ch. 4)::
 
     x(tau) = c0 + c1 tau + c2 tau^2 + c3 tau^3 + c4 tau^4 + c5 tau^5
     c0 = x0,  c1 = v0,  c2 = a0 / 2,   h = x1 - x0
@@ -14,7 +13,7 @@ the seed notes, /work/shared/seeds/001_f17ff6ef98ab1bb1.txt §5.1, with the path
     c5 = (12 h - 6 (v1 + v0) D + (a1 - a0) D^2) / (2 D^5)
 
 With zero boundary velocities / accelerations this is the minimum-jerk profile
-``x0 + h (10 u^3 - 15 u^4 + 6 u^5)``, ``u = tau / D``.
+``x0 + h s(u)``, ``u = tau / D``, ``s`` of :func:`wbc.trajectories.minimum_jerk`.
 
 Swing of duration T (t = time since lift-off)
 ---------------------------------------------
