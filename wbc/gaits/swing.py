@@ -3,9 +3,8 @@
 Quintic segments
 ----------------
 Every piece is a quintic in the local time ``tau in [0, D]`` that meets position, velocity and
-acceleration at both ends (the 5th-order extension of the cubic point-to-point interpolation of
-the seed notes, /work/shared/seeds/001_f17ff6ef98ab1bb1.txt §5.1, with the path / time-law split
-``p(t) = p(s(t))`` of §5.3)::
+acceleration at both ends (the 5th-order extension of the cubic point-to-point interpolation,
+Siciliano et al., *Robotics: Modelling, Planning and Control*, Springer 2009, ch. 4)::
 
     x(tau) = c0 + c1 tau + c2 tau^2 + c3 tau^3 + c4 tau^4 + c5 tau^5
     c0 = x0,  c1 = v0,  c2 = a0 / 2,   h = x1 - x0
@@ -14,7 +13,7 @@ the seed notes, /work/shared/seeds/001_f17ff6ef98ab1bb1.txt §5.1, with the path
     c5 = (12 h - 6 (v1 + v0) D + (a1 - a0) D^2) / (2 D^5)
 
 With zero boundary velocities / accelerations this is the minimum-jerk profile
-``x0 + h (10 u^3 - 15 u^4 + 6 u^5)``, ``u = tau / D``.
+``x0 + h s(u)``, ``u = tau / D``, ``s`` of :func:`wbc.trajectories.minimum_jerk`.
 
 Swing of duration T (t = time since lift-off)
 ---------------------------------------------
@@ -36,6 +35,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from ..errors import InputError
+from ..trajectories import minimum_jerk
 
 
 def quintic_coefficients(x0, v0, a0, x1, v1, a1, D):
@@ -85,22 +87,22 @@ class SwingTrajectory:
         ps = np.asarray(p_start, dtype=float).reshape(3)
         pe = np.asarray(p_end, dtype=float).reshape(3)
         if not (np.all(np.isfinite(ps)) and np.all(np.isfinite(pe))):
-            raise ValueError("swing: p_start and p_end must be finite 3-vectors")
+            raise InputError("swing: p_start and p_end must be finite 3-vectors")
         if not (math.isfinite(duration) and duration > 0.0):
-            raise ValueError(f"swing: duration must be > 0 s, got {duration}")
+            raise InputError(f"swing: duration must be > 0 s, got {duration}")
         if not (math.isfinite(height) and height >= 0.0):
-            raise ValueError(f"swing: height must be >= 0 m, got {height}")
+            raise InputError(f"swing: height must be >= 0 m, got {height}")
         if apex_fraction is not None:
             if not (0.05 <= apex_fraction <= 0.95):
-                raise ValueError(f"swing: apex_fraction must be in [0.05, 0.95], got {apex_fraction}")
+                raise InputError(f"swing: apex_fraction must be in [0.05, 0.95], got {apex_fraction}")
             self.apex_fraction = float(apex_fraction)
         if descent_speed is not None:
             if descent_speed < 0.0:
-                raise ValueError(f"swing: descent_speed must be >= 0, got {descent_speed}")
+                raise InputError(f"swing: descent_speed must be >= 0, got {descent_speed}")
             self.descent_speed = float(descent_speed)
         if descent_ramp is not None:
             if descent_ramp <= 0.0:
-                raise ValueError(f"swing: descent_ramp must be > 0 s, got {descent_ramp}")
+                raise InputError(f"swing: descent_ramp must be > 0 s, got {descent_ramp}")
             self.descent_ramp = float(descent_ramp)
         self.p_start[:] = ps
         self.p_end[:] = pe
@@ -118,10 +120,12 @@ class SwingTrajectory:
         return self
 
     # ------------------------------------------------------------------ evaluation
-    def evaluate(self, t: float):
-        """(p, v, a) at ``t`` seconds after lift-off (clamped at 0; ``t > T``: late descent)."""
+    def evaluate(self, t: float, out=None):
+        """(p, v, a) at ``t`` seconds after lift-off (clamped at 0; ``t > T``: late descent), written
+        into ``out = (p, v, a)`` (three (3,) arrays, e.g. a task's target and feed-forward) or into
+        the trajectory's own arrays."""
         T = self.duration
-        p, v, a = self.p, self.v, self.a
+        p, v, a = (self.p, self.v, self.a) if out is None else out
         if t <= 0.0:
             t = 0.0
         if t >= T:
@@ -132,9 +136,11 @@ class SwingTrajectory:
             if tau < tr:
                 x = tau / tr
                 x2 = x * x
+                S, dS, _ = minimum_jerk(x)
+                # z = z_end - v_d tr int_0^x S, int_0^x S = x^6 - 3 x^5 + 5/2 x^4
                 p[2] = self.p_end[2] - vd * tr * x2 * x2 * (x * (x - 3.0) + 2.5)
-                v[2] = -vd * x2 * x * (x * (6.0 * x - 15.0) + 10.0)
-                a[2] = -vd / tr * 30.0 * x2 * (x - 1.0) * (x - 1.0)
+                v[2] = -vd * S
+                a[2] = -vd / tr * dS
             else:
                 p[2] = self.p_end[2] - vd * (0.5 * tr + (tau - tr))
                 v[2] = -vd
@@ -167,23 +173,27 @@ class SwingTrajectory:
         rem = T - t
         if rem < self.min_retarget_time:
             return False
-        pe = np.asarray(p_end, dtype=float).reshape(3)
-        if not np.all(np.isfinite(pe)):
-            raise ValueError("swing: retarget p_end must be a finite 3-vector")
+        pe = np.asarray(p_end, dtype=float)
+        if pe.size != 3:
+            raise InputError(f"swing: retarget p_end must be a finite 3-vector, got shape {pe.shape}")
+        # Python floats, no numpy temporaries: a re-plan every 20 ms of each swing allocates no array
+        ex, ey, ez = pe.reshape(3).tolist() if pe.shape != (3,) else pe.tolist()
+        if not (math.isfinite(ex) and math.isfinite(ey) and math.isfinite(ez)):
+            raise InputError("swing: retarget p_end must be a finite 3-vector")
         t = max(t, 0.0)
         p, v, a = self.evaluate(t)
-        px, py, pz, vx, vy, vz, ax, ay, az = p[0], p[1], p[2], v[0], v[1], v[2], a[0], a[1], a[2]
-        self._hc = [quintic_coefficients(px, vx, ax, pe[0], 0.0, 0.0, rem),
-                    quintic_coefficients(py, vy, ay, pe[1], 0.0, 0.0, rem)]
+        (px, py, pz), (vx, vy, vz), (ax, ay, az) = p.tolist(), v.tolist(), a.tolist()
+        self._hc = [quintic_coefficients(px, vx, ax, ex, 0.0, 0.0, rem),
+                    quintic_coefficients(py, vy, ay, ey, 0.0, 0.0, rem)]
         self._h0 = t
-        if pe[2] != self.p_end[2]:
+        if ez != self.p_end[2]:
             if t < self.t_apex:
-                self.z_apex = max(self.p_start[2], pe[2]) + self.height
+                self.z_apex = max(float(self.p_start[2]), ez) + self.height
                 self._up = quintic_coefficients(pz, vz, az, self.z_apex, 0.0, 0.0, self.t_apex - t)
                 self._up0 = t
-                self._dn = quintic_coefficients(self.z_apex, 0.0, 0.0, pe[2], 0.0, 0.0, T - self.t_apex)
+                self._dn = quintic_coefficients(self.z_apex, 0.0, 0.0, ez, 0.0, 0.0, T - self.t_apex)
             else:
-                self._dn = quintic_coefficients(pz, vz, az, pe[2], 0.0, 0.0, rem)
+                self._dn = quintic_coefficients(pz, vz, az, ez, 0.0, 0.0, rem)
                 self._dn0 = t
-        self.p_end[:] = pe
+        self.p_end[:] = (ex, ey, ez)
         return True
