@@ -373,6 +373,7 @@ class LocomotionController:
         # lift / hold / place: the swing task's target on the segment (written in place)
         task = self.swing[i]
         o.seg.evaluate(t, out=(task.target, task.v_ref, task.a_ref))
+        task.target_changed()  # written in place: tell the compiled plan
         return False
 
     # ------------------------------------------------------------------ per tick
@@ -449,6 +450,7 @@ class LocomotionController:
         tgt.rotation = R
         task.v_ref[:] = (vx + svx + o[3], vy + svy + o[4], vz + svz + o[5], w0, w1, w2)
         task.a_ref[:] = (ax + sax + o[6], ay + say + o[7], az + saz + o[8], dw0, dw1, dw2)
+        task.target_changed()  # written in place: tell the compiled plan
 
     def plan(self, t: float, contact=None) -> None:
         """The planning side of one tick, before the QP: gait phases, base reference, base target,
@@ -496,6 +498,7 @@ class LocomotionController:
                 traj.retarget(self._foothold(i, max(t_left[i], 0.0)), tin)
             task = self.swing[i]
             traj.evaluate(tin, out=(task.target, task.v_ref, task.a_ref))
+            task.target_changed()  # written in place: tell the compiled plan
         if mask != self._active_mask:
             self._active_mask = mask
             self.formulation.set_contacts([c for i, c in enumerate(self.contacts) if mask >> i & 1])

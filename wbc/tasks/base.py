@@ -108,8 +108,9 @@ class Task(ABC):
     def weight(self, value) -> None:
         self._weight = self._param(value, "weight")
 
-    def _touch_target(self) -> None:
-        """Mark the target as changed (called by every target setter)."""
+    def target_changed(self) -> None:
+        """Mark the target as changed: every target setter calls it; code that writes ``target``,
+        ``v_ref`` or ``a_ref`` in place (the locomotion planner) calls it after the write."""
         self._rver += 1
 
     # --------------------------------------------------------------- to implement

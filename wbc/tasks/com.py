@@ -27,7 +27,7 @@ class ComTask(Task):
 
     def set_target_from_robot(self, robot: RobotModel) -> None:
         self.target[:] = robot.com
-        self._touch_target()
+        self.target_changed()
 
     def linear_target(self) -> np.ndarray:
         return self.target

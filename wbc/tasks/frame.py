@@ -60,7 +60,7 @@ class FramePoseTask(Task):
     def set_target_from_robot(self, robot: RobotModel) -> None:
         """Hold the frame where it is now (robot must be updated)."""
         self.target = robot.frame_placement(self.frame_id).copy()
-        self._touch_target()
+        self.target_changed()
 
     def linear_target(self) -> np.ndarray:
         """The target of the linear rows (position; the orientation rows' entries are unused)."""
@@ -104,7 +104,7 @@ class FramePositionTask(Task):
 
     def set_target_from_robot(self, robot: RobotModel) -> None:
         self.target[:] = robot.frame_position(self.frame_id)
-        self._touch_target()
+        self.target_changed()
 
     def linear_target(self) -> np.ndarray:
         return self.target
@@ -144,7 +144,7 @@ class FrameOrientationTask(Task):
 
     def set_target_from_robot(self, robot: RobotModel) -> None:
         self.target = robot.frame_placement(self.frame_id).rotation.copy()
-        self._touch_target()
+        self.target_changed()
 
     def linear_target(self) -> np.ndarray:
         return np.zeros(3)

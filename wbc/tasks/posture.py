@@ -31,7 +31,7 @@ class PostureTask(Task):
 
     def set_target_from_robot(self, robot: RobotModel) -> None:
         self.target[:] = robot.q[self._qoff + self.joint_idx]
-        self._touch_target()
+        self.target_changed()
 
     def linear_target(self) -> np.ndarray:
         return self.target
