@@ -1,32 +1,85 @@
-"""Loading robots: by example-robot-data name, by profile name, or from a URDF path."""
+"""Loading robots from every model a user has.
+
+:func:`load_robot` accepts
+
+* a profile name from ``robots/`` ("solo12", "go2", "ur5", ...): the profile names the model source;
+* any example-robot-data name (``example_robot_data.ROBOTS``: "talos", "tiago", "xarm7", ...);
+* a URDF path (``.urdf``), meshes found under ``package_dirs`` (default: the file's folder and its
+  parent);
+* an MJCF path (``.xml`` / ``.mjcf``), parsed by ``pinocchio.buildModelFromMJCF``; the base floats
+  where the file gives the root body a ``<freejoint/>``. The :class:`~wbc.plants.MujocoPlant` of
+  such a robot is compiled from that same file (``robot.mjcf``);
+* a ``pinocchio.Model`` (with optional visual / collision ``GeometryModel``); the base floats where
+  its first joint is a free flyer.
+
+A robot without a profile gets :func:`default_profile`: limits from the model, the model's reference
+posture (example-robot-data's SRDF posture, the MJCF ``qpos0``, else the neutral configuration, each
+joint clipped into its limits), no feet. Inverse kinematics and inverse dynamics work on it;
+locomotion needs feet and :func:`require_feet` says how to write a profile.
+
+``locked_joints=[...]`` keeps those joints fixed at the posture and controls the others
+(``pinocchio.buildReducedModel``): the model, its geometry and the profile's per-joint values are
+reduced together.
+
+Profiles may give joint friction and rotor inertia (``[dynamics] coulomb, viscous, armature``); the
+armature goes into ``model.armature`` here, so ``RobotModel.M`` includes the reflected rotor inertia
+(Pinocchio's CRBA adds it to the diagonal), and the MuJoCo plant applies all three.
+"""
 
 from __future__ import annotations
 
-import io
 import contextlib
+import dataclasses
+import io
 from pathlib import Path
 
+import numpy as np
 import pinocchio as pin
 
-from ..errors import ModelError
-from ..profiles import RobotProfile, find_profile, load_profile
+from ..errors import ConfigError, ModelError
+from ..profiles import RobotProfile, find_profile, list_profiles, load_profile
+from .friction import profile_armature
 from .robot import RobotModel
+
+#: file suffixes read as URDF and as MJCF
+URDF_SUFFIXES = (".urdf",)
+MJCF_SUFFIXES = (".xml", ".mjcf")
+
+#: ``description`` of the profile a robot without one gets (:func:`default_profile`)
+DEFAULT_PROFILE_DESCRIPTION = "default profile: limits from the model, reference posture, no feet"
+
+_FREE_FLYER = "JointModelFreeFlyer"
+
+
+# ---------------------------------------------------------------------------- example-robot-data
+def example_robot_data_names() -> list[str]:
+    """Every robot name example-robot-data ships (``example_robot_data.ROBOTS``), sorted."""
+    import example_robot_data as erd
+
+    return sorted(erd.ROBOTS)
 
 
 def _load_erd(name: str):
-    try:
-        import example_robot_data as erd
-    except ImportError as exc:  # pragma: no cover - a declared dependency
-        raise ModelError("example_robot_data is missing: pip install example-robot-data-loaders") from exc
+    import example_robot_data as erd
+
+    if name not in erd.ROBOTS:
+        raise ModelError(f"unknown example-robot-data robot {name!r}; known: {sorted(erd.ROBOTS)}")
+    loader = erd.ROBOTS[name]
+    if loader.sdf_filename and not pin.WITH_SDFORMAT:
+        raise ModelError(
+            f"example-robot-data ships {name!r} as an SDF file ({loader.path}/{loader.sdf_subpath}/"
+            f"{loader.sdf_filename}), and this Pinocchio build has no SDF parser (pinocchio.WITH_SDFORMAT "
+            "is False; the pip wheel is built without SDFormat). Use a Pinocchio built with SDFormat "
+            "(e.g. conda-forge's), or convert the model to URDF or MJCF and load that file"
+        )
     try:
         with contextlib.redirect_stdout(io.StringIO()):
             return erd.load(name)
-    except ValueError as exc:
-        raise ModelError(f"unknown example-robot-data robot {name!r}: {exc}") from None
     except Exception as exc:  # missing meshes / files inside the data package
         raise ModelError(f"example-robot-data could not load {name!r}: {exc}") from exc
 
 
+# ---------------------------------------------------------------------------- files
 def _load_urdf(path: str, package_dirs, floating_base: bool):
     p = Path(path)
     if not p.is_file():
@@ -35,12 +88,11 @@ def _load_urdf(path: str, package_dirs, floating_base: bool):
     for d in dirs:
         if not Path(d).is_dir():
             raise ModelError(f"package directory not found: {d}")
-    root = pin.JointModelFreeFlyer() if floating_base else None
     try:
-        if root is None:
-            model = pin.buildModelFromUrdf(str(p))
+        if floating_base:
+            model = pin.buildModelFromUrdf(str(p), pin.JointModelFreeFlyer())
         else:
-            model = pin.buildModelFromUrdf(str(p), root)
+            model = pin.buildModelFromUrdf(str(p))
     except Exception as exc:
         raise ModelError(f"could not parse URDF {path}: {exc}") from exc
     try:
@@ -51,72 +103,244 @@ def _load_urdf(path: str, package_dirs, floating_base: bool):
     return model, visual, collision
 
 
+def _load_mjcf(path: str):
+    """Model, visual and collision geometry, and the ``qpos0`` posture of an MJCF file."""
+    p = Path(path)
+    if not p.is_file():
+        raise ModelError(f"MJCF file not found: {path}")
+    try:
+        model = pin.buildModelFromMJCF(str(p))
+    except Exception as exc:
+        raise ModelError(f"could not parse MJCF {path}: {exc}") from exc
+    try:
+        visual = pin.buildGeomFromMJCF(model, str(p), pin.GeometryType.VISUAL)
+        collision = pin.buildGeomFromMJCF(model, str(p), pin.GeometryType.COLLISION)
+    except Exception as exc:
+        raise ModelError(f"MJCF {path}: could not build its geometry (meshes?): {exc}") from exc
+    q0 = model.referenceConfigurations["qpos0"].copy() if "qpos0" in model.referenceConfigurations else None
+    return model, visual, collision, q0
+
+
+def _has_free_flyer(model: pin.Model) -> bool:
+    return model.njoints > 1 and model.joints[1].shortname() == _FREE_FLYER
+
+
+# ---------------------------------------------------------------------------- profiles
+def default_profile(name: str, floating_base: bool) -> RobotProfile:
+    """The profile of a robot that has none: no feet, no end effector, limits and posture from the
+    model (the :class:`RobotProfile` defaults), ``floating_base`` as loaded."""
+    return RobotProfile(name=name, description=DEFAULT_PROFILE_DESCRIPTION, floating_base=floating_base)
+
+
+def require_feet(robot: RobotModel, count: int, what: str) -> RobotProfile:
+    """The robot's profile if it has ``count`` feet and a floating base; otherwise a :class:`ConfigError`
+    that names the robot and says how to write a profile (``what`` names the controller)."""
+    prof = robot.profile
+    n = len(prof.feet) if prof is not None else 0
+    if prof is not None and n == count and robot.floating_base:
+        return prof
+    has = f"{n} feet" + ("" if robot.floating_base else " and a fixed base")
+    origin = "the default profile (no robots/*.toml names it)" if prof is None or prof.path is None \
+        else f"profile {prof.path}"
+    raise ConfigError(
+        f"{what} needs a floating-base robot with {count} feet; robot {robot.name!r} has {has} in {origin}. "
+        f"Write a profile, e.g. robots/my_robot.toml with name = \"my_robot\", floating_base = true, "
+        f"base_frame = \"...\", [source] example_robot_data = \"{robot.name}\" (or urdf = \"path\"), "
+        f"[feet] frames = [{count} foot frame names] and radius = ..., [posture] joints = [...] "
+        f"(see robots/solo12.toml), and load it by name: load_robot(\"my_robot\") or "
+        f"load_robot(..., profile=\"path/to/my_robot.toml\")"
+    )
+
+
+# ---------------------------------------------------------------------------- locking joints
+def _joint_ids(model: pin.Model, names) -> list[int]:
+    import difflib
+
+    if isinstance(names, str):
+        raise ModelError(f"locked_joints must be a list of joint names, got the string {names!r}")
+    known = [model.names[j] for j in range(1, model.njoints)]
+    ids = []
+    for n in names:
+        if not isinstance(n, str) or n not in known:
+            close = difflib.get_close_matches(str(n), known, n=3)
+            hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+            raise ModelError(f"locked_joints: model {model.name!r} has no joint {n!r}{hint} (joints: {known})")
+        ids.append(model.getJointId(n))
+    if len(set(ids)) != len(ids):
+        raise ModelError(f"locked_joints lists a joint more than once: {list(names)}")
+    return sorted(ids)
+
+
+def _lock(model, visual, collision, q_ref, names, floating_base: bool):
+    """``pin.buildReducedModel`` with the joints ``names`` fixed at ``q_ref``.
+
+    Returns the reduced model and geometry, the reduced ``q_ref``, and the masks of the kept actuated
+    velocity coordinates (na) and joint configuration coordinates (nq minus the base's 7).
+    """
+    ids = _joint_ids(model, names)
+    if floating_base and 1 in ids:
+        raise ModelError("locked_joints: the floating base cannot be locked (load with floating_base=False)")
+    v_keep = np.ones(model.nv, dtype=bool)
+    q_keep = np.ones(model.nq, dtype=bool)
+    for j in ids:
+        jm = model.joints[j]
+        v_keep[jm.idx_v:jm.idx_v + jm.nv] = False
+        q_keep[jm.idx_q:jm.idx_q + jm.nq] = False
+    geoms = [g for g in (visual, collision) if g is not None]
+    if geoms:
+        red, red_geoms = pin.buildReducedModel(model, geoms, ids, q_ref)
+    else:
+        red, red_geoms = pin.buildReducedModel(model, ids, q_ref), []
+    it = iter(red_geoms)
+    vis = next(it) if visual is not None else None
+    col = next(it) if collision is not None else None
+    nb, nbq = (6, 7) if floating_base else (0, 0)
+    return red, vis, col, q_ref[q_keep], v_keep[nb:], q_keep[nbq:]
+
+
+def _reduce_profile(prof: RobotProfile, v_keep: np.ndarray) -> RobotProfile:
+    """The profile's per-joint arrays restricted to the kept joints (scalars stay); the posture is
+    carried by the reduced ``q0`` instead (``nominal_joints`` None)."""
+    names = {f.name for f in dataclasses.fields(prof)}
+    changes: dict = {"nominal_joints": None}
+    for key in ("torque_limit", "velocity_limit", "coulomb", "viscous", "armature"):
+        if key not in names:  # the [dynamics] fields of newer profiles
+            continue
+        x = getattr(prof, key)
+        if x is not None and np.ndim(x) == 1:
+            a = np.asarray(x, dtype=float)
+            if a.shape != v_keep.shape:
+                raise ConfigError(f"profile {prof.name!r}: {key} has {a.size} values, the robot has "
+                                  f"{v_keep.size} actuated joints")
+            changes[key] = a[v_keep]
+    return dataclasses.replace(prof, **changes)
+
+
+def _clip_posture(model: pin.Model, q: np.ndarray) -> np.ndarray:
+    """``q`` with every one-coordinate joint clipped into its finite position limits."""
+    q = q.copy()
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        if jm.nq == 1 and jm.nv == 1:
+            lo, hi = model.lowerPositionLimit[jm.idx_q], model.upperPositionLimit[jm.idx_q]
+            if np.isfinite(lo) and np.isfinite(hi) and lo <= hi:
+                q[jm.idx_q] = min(max(q[jm.idx_q], lo), hi)
+    return q
+
+
+# ---------------------------------------------------------------------------- the entry point
 def load_robot(
-    name_or_urdf: str | Path,
+    source: str | Path | pin.Model,
     *,
     floating_base: bool | None = None,
     package_dirs: list[str] | None = None,
     profile: RobotProfile | str | None = None,
+    locked_joints: list[str] | None = None,
+    visual_model: pin.GeometryModel | None = None,
+    collision_model: pin.GeometryModel | None = None,
+    name: str | None = None,
 ) -> RobotModel:
-    """Load a robot.
+    """Load a robot from a profile name, an example-robot-data name, a URDF or MJCF path or a
+    ``pinocchio.Model`` (see the module docstring).
 
-    ``name_or_urdf`` is a profile name from ``robots/`` ("solo12", "go2", "ur5", ...), any
-    example-robot-data name ("talos", "a1", "hector", ...) or a path to a URDF file.
-    ``floating_base`` forces a free-flyer root on or off; by default it is taken from the profile
-    or from the loader. ``profile`` attaches a profile (name or object) to a URDF robot.
+    ``floating_base`` forces a free-flyer root on or off where the source allows it (a URDF, an
+    example-robot-data robot whose loader floats); by default it is the profile's or the model's.
+    ``profile`` attaches a profile (name, TOML path or object). ``locked_joints`` fixes those joints at
+    the posture. ``visual_model`` / ``collision_model``: the geometry of a ``pinocchio.Model`` source.
+    ``name`` names a robot loaded from a ``pinocchio.Model`` or a file (default: the model's name or the
+    file's stem). Raises :class:`ModelError` naming the problem (unknown name, unparsable file, SDF
+    without an SDF parser, unknown locked joint).
     """
-    key = str(name_or_urdf)
-    prof: RobotProfile | None
-    if isinstance(profile, str):
-        prof = load_profile(profile)
+    prof = load_profile(profile) if isinstance(profile, (str, Path)) else profile
+    q0: np.ndarray | None = None
+    mjcf: Path | None = None
+    if isinstance(source, pin.Model):
+        if source.njoints < 2:
+            raise ModelError("load_robot: the pinocchio.Model has no joints")
+        model, visual, collision = pin.Model(source), visual_model, collision_model
+        fb = _has_free_flyer(model)
+        if floating_base is not None and bool(floating_base) != fb:
+            raise ModelError(f"load_robot: floating_base={floating_base} but the model's first joint is "
+                             f"{model.joints[1].shortname()}; build the model with the root joint you want")
+        rname = name or (prof.name if prof else (model.name or "robot"))
     else:
-        prof = profile
-    is_path = key.endswith(".urdf") or Path(key).suffix == ".urdf" or "/" in key
-    if prof is None and not is_path:
-        prof = find_profile(key)
+        if visual_model is not None or collision_model is not None:
+            raise ModelError("visual_model / collision_model go with a pinocchio.Model source only")
+        key = str(source)
+        suffix = Path(key).suffix.lower()
+        is_file = suffix in URDF_SUFFIXES + MJCF_SUFFIXES + (".sdf",) or "/" in key or Path(key).is_file()
+        if is_file:
+            rname = name or (prof.name if prof else Path(key).stem)
+            if suffix in URDF_SUFFIXES:
+                fb = bool(floating_base) if floating_base is not None else bool(prof and prof.floating_base)
+                model, visual, collision = _load_urdf(key, package_dirs, fb)
+            elif suffix in MJCF_SUFFIXES:
+                model, visual, collision, q0 = _load_mjcf(key)
+                fb = _has_free_flyer(model)
+                if floating_base is not None and bool(floating_base) != fb:
+                    raise ModelError(
+                        f"MJCF {key}: floating_base={floating_base}, but the file's root body "
+                        f"{'has' if fb else 'has no'} <freejoint/>; edit the file (the MuJoCo plant is "
+                        "built from it too)")
+                mjcf = Path(key).resolve()
+            elif suffix == ".sdf":
+                raise ModelError(f"{key}: SDF files are not loaded by wbc (pinocchio.WITH_SDFORMAT is "
+                                 f"{pin.WITH_SDFORMAT}); convert it to URDF or MJCF")
+            else:
+                raise ModelError(f"{key}: unknown model file type {suffix!r}; load_robot reads "
+                                 f"{', '.join(URDF_SUFFIXES + MJCF_SUFFIXES)} files")
+        else:
+            if prof is None:
+                prof = find_profile(key)
+            if prof is not None and prof.urdf:
+                fb = floating_base if floating_base is not None else bool(prof.floating_base)
+                model, visual, collision = _load_urdf(prof.urdf, package_dirs or list(prof.package_dirs), fb)
+            else:
+                erd_name = prof.example_robot_data if prof and prof.example_robot_data else key
+                if prof is None and erd_name not in example_robot_data_names():
+                    raise ModelError(
+                        f"unknown robot {key!r}: not a profile ({list_profiles()}), not an example-robot-data "
+                        f"robot ({example_robot_data_names()}), and not a model file "
+                        f"({', '.join(URDF_SUFFIXES + MJCF_SUFFIXES)})")
+                w = _load_erd(erd_name)
+                model, visual, collision = w.model, w.visual_model, w.collision_model
+                q0 = np.asarray(w.q0, dtype=float).copy()
+                loaded_fb = _has_free_flyer(model)
+                fb = loaded_fb if floating_base is None else bool(floating_base)
+                if fb and not loaded_fb:
+                    raise ModelError(
+                        "forcing a floating base on a fixed-base example-robot-data robot needs its URDF: "
+                        f"load it with load_robot({w.urdf!r}, floating_base=True)")
+                if loaded_fb and not fb:
+                    model, visual, collision, q0 = _lock_base(model, visual, collision, q0)
+            rname = name or (prof.name if prof else key)
 
-    q0 = None
-    if is_path:
-        fb = bool(floating_base) if floating_base is not None else bool(prof and prof.floating_base)
-        model, visual, collision = _load_urdf(key, package_dirs, fb)
-        name = prof.name if prof else Path(key).stem
-    elif prof is not None and prof.urdf:
-        fb = floating_base if floating_base is not None else bool(prof.floating_base)
-        model, visual, collision = _load_urdf(prof.urdf, package_dirs or list(prof.package_dirs), fb)
-        name = prof.name
-    else:
-        erd_name = prof.example_robot_data if prof and prof.example_robot_data else key
-        w = _load_erd(erd_name)
-        model, visual, collision = w.model, w.visual_model, w.collision_model
-        q0 = getattr(w, "q0", None)
-        loaded_fb = model.njoints > 1 and model.joints[1].shortname() == "JointModelFreeFlyer"
-        fb = loaded_fb if floating_base is None else floating_base
-        if fb and not loaded_fb:
-            model, visual, collision = _add_free_flyer(w)
-            q0 = None
-        elif loaded_fb and not fb:
-            model, visual, collision, q0 = _lock_base(model, visual, collision, q0)
-        name = prof.name if prof else erd_name
-    return RobotModel(
-        model, name=name, floating_base=fb, visual_model=visual, collision_model=collision,
-        profile=prof, q0=q0,
+    if prof is None:
+        prof = default_profile(rname, fb)
+        q0 = _clip_posture(model, q0 if q0 is not None else pin.neutral(model))
+    if locked_joints:
+        q_ref = pin.neutral(model) if q0 is None else np.asarray(q0, dtype=float).copy()
+        if prof.nominal_joints is not None:
+            nj = np.asarray(prof.nominal_joints, dtype=float)
+            if nj.shape != (model.nq - (7 if fb else 0),):
+                raise ConfigError(f"profile {prof.name!r}: posture.joints has {nj.size} values, robot has "
+                                  f"{model.nq - (7 if fb else 0)} joint coordinates")
+            q_ref[(7 if fb else 0):] = nj
+        model, visual, collision, q0, v_keep, _ = _lock(model, visual, collision, q_ref, locked_joints, fb)
+        prof = _reduce_profile(prof, v_keep)
+        mjcf = None  # the file still has the locked joints: the plant is built from the reduced model
+    robot = RobotModel(
+        model, name=rname, floating_base=fb, visual_model=visual, collision_model=collision,
+        profile=prof, q0=q0, mjcf=mjcf,
     )
-
-
-def _add_free_flyer(w):
-    """Rebuild an example-robot-data fixed-base model with a free-flyer root."""
-    urdf = getattr(w, "urdf", None)
-    raise ModelError(
-        "forcing a floating base on a fixed-base example-robot-data robot needs its URDF: "
-        "load it with load_robot(path_to_urdf, floating_base=True)"
-        + (f" (path {urdf})" if urdf else "")
-    )
+    armature = profile_armature(robot.profile, robot.na)
+    if armature is not None:
+        robot.model.armature[robot.nb:] = armature
+    return robot
 
 
 def _lock_base(model, visual, collision, q0):
     """Remove the free-flyer: the base is fixed at the origin (identity placement)."""
-    import numpy as np
-
     qref = pin.neutral(model) if q0 is None else np.asarray(q0).copy()
     qref[:7] = [0, 0, 0, 0, 0, 0, 1]
     geoms = [visual, collision]

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -68,8 +69,11 @@ class RobotModel:
         collision_model: pin.GeometryModel | None = None,
         profile: RobotProfile | None = None,
         q0: np.ndarray | None = None,
+        mjcf: Path | None = None,
     ):
         self.model = model
+        #: the MJCF file the model was parsed from (the MuJoCo plant compiles that same file), or None
+        self.mjcf = mjcf
         self.data = model.createData()
         self.name = name
         self.floating_base = floating_base

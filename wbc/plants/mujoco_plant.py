@@ -83,6 +83,7 @@ import pinocchio as pin
 
 from .._validate import vector
 from ..errors import InputError, ModelError
+from ..model.friction import JointFriction, profile_friction
 from ..model.robot import RobotModel
 
 DEFAULT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
@@ -140,6 +141,7 @@ class MujocoPlant:
         thrusters=None,
         sole=None,
         sole_thickness: float = 0.01,
+        joint_friction: JointFriction | None = None,
     ):
         if not (np.isfinite(dt) and dt > 0):
             raise InputError(f"dt must be a positive number, got {dt}")
@@ -187,6 +189,11 @@ class MujocoPlant:
                 raise InputError(f"ee_spheres[{f!r}]: radius must be positive, got {rad}")
             self.ee_spheres[f] = float(rad)
 
+        # joint friction: the argument, else the profile's [dynamics] (None: none, or the MJCF file's)
+        jf = joint_friction if joint_friction is not None else profile_friction(robot.profile, robot.na)
+        if jf is not None and (not isinstance(jf, JointFriction) or jf.n != robot.na):
+            raise InputError(f"joint_friction must be a wbc.model.JointFriction of {robot.na} joints, got {jf!r}")
+        self.joint_friction: JointFriction | None = jf
         self.thrusters = thrusters
         self.thrust_clips = 0
         if thrusters is not None:
@@ -209,24 +216,27 @@ class MujocoPlant:
 
     # ------------------------------------------------------------------ model building
     def _build(self) -> None:
+        robot = self.robot
+        # the pose of each Pinocchio joint frame in its MuJoCo body (identity unless MJCF says otherwise)
+        self._joint_in_body: dict[int, pin.SE3] = {}
+        if robot.mjcf is not None:
+            spec, bodies = self._spec_from_mjcf()
+        else:
+            spec, bodies = self._spec_from_model()
+        self._add_geoms(spec, bodies)
+        self.spec = spec
+
+    def _spec_from_model(self):
+        """The MuJoCo spec generated from ``robot.model`` (module docstring): bodies, joints, motors,
+        floor. Returns the spec and the MuJoCo body of each Pinocchio joint."""
         robot, pm = self.robot, self.robot.model
         spec = mujoco.MjSpec()
         spec.modelname = f"wbc_{robot.name}"
         spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
         spec.compiler.autolimits = False
         spec.compiler.degree = False  # ranges in radians (MjSpec defaults to degrees)
-        opt = spec.option
-        opt.timestep = self.dt
-        opt.gravity = np.asarray(pm.gravity.linear, dtype=float)
-        opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-        opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC if self.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL
-        opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
-
-        spec.worldbody.add_geom(
-            name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1], pos=[0, 0, 0],
-            contype=0, conaffinity=1, condim=3, friction=[self.mu, 0.005, 0.0001],
-            solref=list(self.solref), solimp=list(self.solimp),
-        )
+        self._set_options(spec)
+        self._add_floor(spec)
 
         bodies = {0: spec.worldbody}
         # per-joint conversion info: (kind, idx_q, idx_v, qposadr filled after compile)
@@ -266,27 +276,120 @@ class MujocoPlant:
                 jt.armature = float(pm.armature[iv])
                 jt.damping = [0.0, 0.0, 0.0]
                 jt.frictionloss = 0.0
+                if j >= first_actuated:
+                    self._set_joint_friction(jt, iv - robot.nb)
             self._joints.append((kind, iq, iv))
             if j >= first_actuated:
-                lim = float(self.tau_limit[iv - robot.nb])
-                act = spec.add_actuator(
-                    name=f"motor_{pm.names[j]}", target=pm.names[j],
-                    trntype=mujoco.mjtTrn.mjTRN_JOINT,
-                )
-                act.gear = [1, 0, 0, 0, 0, 0]
-                act.gainprm = [1] + [0] * 9
-                act.biasprm = [0] * 10
-                act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-                act.ctrlrange = [-lim, lim]
-                act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-                act.forcerange = [-lim, lim]
+                self._add_motor(spec, pm.names[j], float(self.tau_limit[iv - robot.nb]))
+        return spec, bodies
 
+    # -- shared by both builds
+    def _set_options(self, spec) -> None:
+        """The plant's simulation options (module docstring): dt, gravity, implicitfast, cone, Newton."""
+        opt = spec.option
+        opt.timestep = self.dt
+        opt.gravity = np.asarray(self.robot.model.gravity.linear, dtype=float)
+        opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+        opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC if self.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL
+        opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
+
+    def _add_floor(self, spec) -> None:
+        spec.worldbody.add_geom(
+            name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1], pos=[0, 0, 0],
+            contype=0, conaffinity=1, condim=3, friction=[self.mu, 0.005, 0.0001],
+            solref=list(self.solref), solimp=list(self.solimp),
+        )
+
+    @staticmethod
+    def _add_motor(spec, joint: str, lim: float) -> None:
+        """One torque motor on ``joint``: gear 1, ``ctrlrange = forcerange = +-lim``."""
+        act = spec.add_actuator(name=f"motor_{joint}", target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act.gear = [1, 0, 0, 0, 0, 0]
+        act.gainprm = [1] + [0] * 9
+        act.biasprm = [0] * 10
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.ctrlrange = [-lim, lim]
+        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.forcerange = [-lim, lim]
+
+    def _set_joint_friction(self, jt, i: int) -> None:
+        """Actuated joint ``i``: Coulomb friction as MuJoCo ``frictionloss`` (N m), viscous friction as
+        ``damping`` (N m s/rad), from :attr:`joint_friction` (left as they are when it is None)."""
+        jf = self.joint_friction
+        if jf is None:
+            return
+        jt.frictionloss = float(jf.coulomb[i])
+        jt.damping = [float(jf.viscous[i]), 0.0, 0.0]
+
+    def _spec_from_mjcf(self):
+        """The MuJoCo spec of a robot loaded from an MJCF file: that file as MuJoCo parses it (bodies,
+        inertias, joints, geoms and their contact settings, joint damping / frictionloss / armature),
+        with the plant's options (:meth:`_set_options`), a floor plane named ``floor`` unless the file
+        has a geom of that name, and its actuators replaced by one torque motor per actuated joint.
+        The armature is ``robot.model.armature`` (the file's, or the profile's), friction the
+        profile's where it gives one. The joints must be the Pinocchio model's, in the same order;
+        joint springs (``stiffness``), ``ref`` offsets and equality constraints, which the Pinocchio
+        model does not hold, raise :class:`ModelError`."""
+        robot, pm = self.robot, self.robot.model
+        path = robot.mjcf
+        try:
+            spec = mujoco.MjSpec.from_file(str(path))
+            ref = spec.compile()
+        except Exception as exc:
+            raise ModelError(f"MujocoPlant: MuJoCo could not load the MJCF file {path}: {exc}") from exc
+        if ref.neq:
+            raise ModelError(f"MujocoPlant: {path} has {ref.neq} equality constraints, which the Pinocchio "
+                             "model does not hold")
+        names = [pm.names[j] for j in range(1, pm.njoints)]
+        mj_names = [ref.joint(i).name for i in range(ref.njnt)]
+        if ref.njnt != len(names) or any(a != b for a, b in zip(names, mj_names) if a and b):
+            raise ModelError(f"MujocoPlant: the joints of {path} ({mj_names}) are not the Pinocchio model's "
+                             f"({names})")
+        for a in list(spec.actuators):
+            spec.delete(a)
+        self._set_options(spec)
+        if not any(g.name == "floor" for g in spec.geoms):
+            self._add_floor(spec)
+        mj_types = {"free": mujoco.mjtJoint.mjJNT_FREE, "hinge": mujoco.mjtJoint.mjJNT_HINGE,
+                    "hinge_unbounded": mujoco.mjtJoint.mjJNT_HINGE, "slide": mujoco.mjtJoint.mjJNT_SLIDE}
+        bodies = {0: spec.worldbody}
+        self._joints = []
+        first_actuated = 2 if robot.floating_base else 1
+        for j in range(1, pm.njoints):
+            kind, _ = _joint_kind(pm.joints[j])
+            jt = spec.joints[j - 1]
+            iq, iv = pm.joints[j].idx_q, pm.joints[j].idx_v
+            if jt.type != mj_types[kind] or int(ref.jnt_dofadr[j - 1]) != iv:
+                raise ModelError(f"MujocoPlant: joint {mj_names[j - 1]!r} of {path} is a MuJoCo "
+                                 f"{jt.type.name} at dof {int(ref.jnt_dofadr[j - 1])}, Pinocchio's is "
+                                 f"{pm.joints[j].shortname()} at dof {iv}")
+            if kind != "free" and (float(ref.jnt_stiffness[j - 1]) != 0.0 or float(ref.qpos0[ref.jnt_qposadr[j - 1]]) != 0.0):
+                raise ModelError(f"MujocoPlant: joint {mj_names[j - 1]!r} of {path} has a spring (stiffness) or "
+                                 "a ref offset, which the Pinocchio model does not hold")
+            body = jt.parent
+            bodies[j] = body
+            fr = [f for f in pm.frames if f.parentJoint == j and f.type == pin.FrameType.BODY and f.name == body.name]
+            if fr:
+                self._joint_in_body[j] = fr[0].placement.inverse()
+            if kind != "free":
+                jt.armature = float(pm.armature[iv])
+                if j >= first_actuated:
+                    self._set_joint_friction(jt, iv - robot.nb)
+            self._joints.append((kind, iq, iv))
+            if j >= first_actuated:
+                self._add_motor(spec, jt.name, float(self.tau_limit[iv - robot.nb]))
+        spec.modelname = f"wbc_{robot.name}"
+        return spec, bodies
+
+    def _add_geoms(self, spec, bodies) -> None:
+        """Feet, end-effector spheres, obstacles and thrusters (module docstring)."""
+        robot, pm = self.robot, self.robot.model
         for f in self.feet:
             fr = pm.frames[robot.frame_id(f)]
             jid = fr.parentJoint
             if jid == 0:
                 raise ModelError(f"MujocoPlant: foot frame {f!r} is attached to the universe")
-            P = fr.placement
+            P = self._joint_in_body.get(jid, pin.SE3.Identity()) * fr.placement
             if self.sole is None:
                 kind, size, pos = mujoco.mjtGeom.mjGEOM_SPHERE, [self.foot_radius, 0, 0], P.translation.copy()
             else:
@@ -305,7 +408,7 @@ class MujocoPlant:
             jid = fr.parentJoint
             if jid == 0:
                 raise ModelError(f"MujocoPlant: end-effector frame {f!r} is attached to the universe")
-            P = fr.placement
+            P = self._joint_in_body.get(jid, pin.SE3.Identity()) * fr.placement
             bodies[jid].add_geom(
                 name=f"ee_{f}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[rad, 0, 0],
                 pos=P.translation.copy(), quat=_quat_wxyz(P.rotation),
@@ -321,7 +424,6 @@ class MujocoPlant:
             )
         if self.thrusters is not None:
             self._add_thrusters(spec, bodies)
-        self.spec = spec
 
     def _add_thrusters(self, spec, bodies) -> None:
         """Optional rotors: one site per rotor (z along the rotor axis) in the body of its joint and one

@@ -25,16 +25,24 @@ class JointLimits(Constraint):
     def __init__(self, robot: RobotModel, *, name: str = "joint_limits", gain: float = 0.5,
                  velocity: bool = True, a_max: float | None = None, margin: float = 0.0):
         super().__init__(name)
-        lo, hi = robot.q_lower + margin, robot.q_upper - margin
-        self.idx = np.flatnonzero(np.isfinite(lo) & np.isfinite(hi) & (hi - lo < 1e3))
-        self.lo, self.hi = lo[self.idx], hi[self.idx]
-        self.vmax = np.where(np.isfinite(robot.v_limit[self.idx]), robot.v_limit[self.idx], 1e3) \
+        self._qoff = 7 if robot.floating_base else 0
+        # one-coordinate joints (revolute, prismatic): joint coordinate index (into q past the base)
+        # and velocity index (into the joint velocities); an unbounded revolute joint (cos, sin) has
+        # no position limit, and shifts every later coordinate by one against its velocity
+        first = 2 if robot.floating_base else 1
+        pairs = np.array([(jm.idx_q - self._qoff, jm.idx_v - robot.nb) for jm in robot.model.joints[first:]
+                          if jm.nq == 1 and jm.nv == 1], dtype=int).reshape(-1, 2)
+        lo, hi = robot.q_lower[pairs[:, 0]] + margin, robot.q_upper[pairs[:, 0]] - margin
+        keep = np.isfinite(lo) & np.isfinite(hi) & (hi - lo < 1e3)
+        self.idx = pairs[keep, 0]   # joint coordinates (q past the base)
+        self.vidx = pairs[keep, 1]  # joint velocities (v past the base)
+        self.lo, self.hi = lo[keep], hi[keep]
+        self.vmax = np.where(np.isfinite(robot.v_limit[self.vidx]), robot.v_limit[self.vidx], 1e3) \
             if velocity else np.full(self.idx.size, 1e3)
         self.gain = gain
         self.a_max = a_max if a_max is not None else 50.0
         self.C = np.zeros((self.idx.size, robot.nv))
-        self.C[np.arange(self.idx.size), robot.nb + self.idx] = 1.0
-        self._qoff = 7 if robot.floating_base else 0
+        self.C[np.arange(self.idx.size), robot.nb + self.vidx] = 1.0
 
     def velocity_bounds(self, robot: RobotModel, dt: float):
         q = robot.q[self._qoff + self.idx]
@@ -44,7 +52,7 @@ class JointLimits(Constraint):
 
     def acceleration_bounds(self, robot: RobotModel, dt: float):
         q = robot.q[self._qoff + self.idx]
-        v = robot.v[robot.nb + self.idx]
+        v = robot.v[robot.nb + self.vidx]
         # position after the step
         hi_p = 2.0 * (self.hi - q - v * dt) / dt**2
         lo_p = 2.0 * (self.lo - q - v * dt) / dt**2
