@@ -39,6 +39,7 @@ from .gaits.command import BaseReference, VelocityCommand
 from .gaits.footstep import raibert_target
 from .gaits.scheduler import GaitScheduler, make_gait, smoothstep5
 from .gaits.swing import SwingTrajectory
+from .model.loader import require_feet
 from .model.robot import RobotModel
 from .stack import Stack
 from .tasks.contact import PointContact
@@ -108,9 +109,7 @@ class LocomotionController:
                  backend: str = "daqp", max_acc: tuple[float, float] = (1.0, 1.0),
                  late_touchdown: float | None = None, n_faces: int = 4,
                  touchdown_depth: float = 0.005, priority_levels: int = 2):
-        prof = robot.profile
-        if prof is None or len(prof.feet) != 4 or not robot.floating_base:
-            raise ConfigError(f"robot {robot.name!r} is not a quadruped profile with 4 feet")
+        prof = require_feet(robot, 4, "LocomotionController")
         if mode not in ("priority", "equal"):
             raise ConfigError(f"mode must be 'priority' or 'equal', got {mode!r}")
         self.robot = robot

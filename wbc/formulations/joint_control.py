@@ -26,6 +26,13 @@ D = zeta = kd / (2 sqrt(kp)) (seed 000 §5; seed 001 §6.3.2: Kp = diag(omega_n^
 Kd = diag(2 zeta omega_n)). Gains here are in 1/s^2 and 1/s; :func:`gains_from_frequency` makes
 them from (omega, zeta).
 
+**Friction feed-forward** (both controllers, ``friction=JointFriction(...)``): the joints' friction
+torque -(F_c tanh(v / v_eps) + F_v v) (:mod:`wbc.model.friction`) is cancelled by adding its negative
+to the command, evaluated at the reference velocity q-dot* (``friction_velocity="reference"``, the
+default: smooth, no feedback of velocity noise through the steep tanh) or at the measured one
+(``"measured"``). The rotor armature is in ``robot.M`` (``model.armature``), so the computed torque
+law models it.
+
 Torques beyond ``robot.tau_limit`` are clipped when ``clip=True`` (the default); the controller
 then records which joints saturated in ``last_clipped`` and sets ``saturated``.
 """
@@ -37,6 +44,7 @@ import numpy as np
 from .._validate import per_axis
 from .._validate import vector
 from ..errors import InputError, ModelError
+from ..model.friction import JointFriction
 from ..model.robot import RobotModel
 
 
@@ -78,7 +86,8 @@ def clip_torque(ctrl, tau: np.ndarray) -> np.ndarray:
 
 
 class _JointController:
-    def __init__(self, robot: RobotModel, kp, kd, clip: bool):
+    def __init__(self, robot: RobotModel, kp, kd, clip: bool, friction: JointFriction | None = None,
+                 friction_velocity: str = "reference"):
         if robot.floating_base:
             raise ModelError(f"{type(self).__name__} needs a fixed-base robot; {robot.name!r} floats "
                              "(use the whole-body formulations for floating bases)")
@@ -91,6 +100,13 @@ class _JointController:
         self.last_clipped = np.zeros(n, dtype=bool)
         self.saturated = False
         self.last_tau_unclipped = np.zeros(n)
+        if friction is not None and (not isinstance(friction, JointFriction) or friction.n != n):
+            raise InputError(f"friction must be a wbc.model.JointFriction of {n} joints, got {friction!r}")
+        if friction_velocity not in ("reference", "measured"):
+            raise InputError(f"friction_velocity must be 'reference' or 'measured', got {friction_velocity!r}")
+        self.friction = friction
+        self.friction_velocity = friction_velocity
+        self._v_ref = np.zeros(n)
 
     def _refs(self, q, v, q_ref, v_ref, a_ref):
         n = self.robot.nv
@@ -100,9 +116,12 @@ class _JointController:
         a_ref = np.zeros(n) if a_ref is None else vector(a_ref, n, "a_ref")
         e = self.robot.difference(self.robot.q, q_ref)  # q_ref (-) q
         de = v_ref - self.robot.v
+        self._v_ref[:] = v_ref
         return e, de, a_ref
 
     def _finish(self, tau: np.ndarray) -> np.ndarray:
+        if self.friction is not None:  # cancel F_c tanh(v / v_eps) + F_v v
+            tau = tau + self.friction.torque(self._v_ref if self.friction_velocity == "reference" else self.robot.v)
         self.last_tau_unclipped[:] = tau
         return clip_torque(self, tau)
 
@@ -112,12 +131,15 @@ class JointImpedance(_JointController):
 
     ``kp`` (N m/rad) and ``kd`` (N m s/rad): scalars or per-joint vectors. ``a_ref`` is accepted
     for a uniform interface and adds ``M a_ref`` as a feed-forward only if
-    ``acceleration_feedforward=True`` (off by default: the seed's law has none).
+    ``acceleration_feedforward=True`` (off by default: the seed's law has none). ``friction``: a
+    :class:`~wbc.model.friction.JointFriction` whose torque is added as a feed-forward (module
+    docstring).
     """
 
     def __init__(self, robot: RobotModel, kp, kd, gravity_compensation: bool = True, *,
-                 acceleration_feedforward: bool = False, clip: bool = True):
-        super().__init__(robot, kp, kd, clip)
+                 acceleration_feedforward: bool = False, clip: bool = True,
+                 friction: JointFriction | None = None, friction_velocity: str = "reference"):
+        super().__init__(robot, kp, kd, clip, friction, friction_velocity)
         self.gravity_compensation = bool(gravity_compensation)
         self.acceleration_feedforward = bool(acceleration_feedforward)
 
@@ -136,11 +158,13 @@ class ComputedTorque(_JointController):
     """tau = M (q-ddot* + Kp e + Kd e-dot) + nle (seed 000 §5 inverse dynamics control, 001 §6.3.2).
 
     ``kp`` (1/s^2) and ``kd`` (1/s): scalars or per-joint vectors, e.g. from
-    ``gains_from_frequency(omega, zeta)``.
+    ``gains_from_frequency(omega, zeta)``. ``friction``: a :class:`~wbc.model.friction.JointFriction`
+    whose torque is added as a feed-forward (module docstring); M includes the armature.
     """
 
-    def __init__(self, robot: RobotModel, kp, kd, *, clip: bool = True):
-        super().__init__(robot, kp, kd, clip)
+    def __init__(self, robot: RobotModel, kp, kd, *, clip: bool = True,
+                 friction: JointFriction | None = None, friction_velocity: str = "reference"):
+        super().__init__(robot, kp, kd, clip, friction, friction_velocity)
 
     @classmethod
     def from_frequency(cls, robot: RobotModel, omega, zeta=1.0, **kw) -> "ComputedTorque":

@@ -142,10 +142,12 @@ def require_feet(robot: RobotModel, count: int, what: str) -> RobotProfile:
     has = f"{n} feet" + ("" if robot.floating_base else " and a fixed base")
     origin = "the default profile (no robots/*.toml names it)" if prof is None or prof.path is None \
         else f"profile {prof.path}"
+    erd = prof.example_robot_data if prof is not None and prof.example_robot_data else robot.name
+    source = f"example_robot_data = \"{erd}\"" if erd in example_robot_data_names() else "urdf = \"path/to/robot.urdf\""
     raise ConfigError(
         f"{what} needs a floating-base robot with {count} feet; robot {robot.name!r} has {has} in {origin}. "
         f"Write a profile, e.g. robots/my_robot.toml with name = \"my_robot\", floating_base = true, "
-        f"base_frame = \"...\", [source] example_robot_data = \"{robot.name}\" (or urdf = \"path\"), "
+        f"base_frame = \"...\", [source] {source}, "
         f"[feet] frames = [{count} foot frame names] and radius = ..., [posture] joints = [...] "
         f"(see robots/solo12.toml), and load it by name: load_robot(\"my_robot\") or "
         f"load_robot(..., profile=\"path/to/my_robot.toml\")"
