@@ -1,12 +1,18 @@
 """A MuJoCo plant built from the Pinocchio model, so the simulator and the controller share one robot.
 
-The MuJoCo model is generated from ``robot.model`` with ``mujoco.MjSpec`` (no MJCF file, no meshes):
+A robot loaded from an MJCF file (``robot.mjcf``) is simulated from that same file
+(:meth:`MujocoPlant._spec_from_mjcf`: MuJoCo parses it, the plant sets its options, adds the floor
+and replaces the file's actuators by torque motors). Any other robot's MuJoCo model is generated
+from ``robot.model`` with ``mujoco.MjSpec`` (no MJCF file, no meshes):
 
 * one MuJoCo body per Pinocchio joint, placed at ``model.jointPlacements[j]`` in its parent's body,
   with the joint at the body origin. The body frame after the joint motion is then Pinocchio's
   joint frame, so ``model.inertias[j]`` (mass, lever, rotational inertia about the CoM in the joint
   frame) maps directly to ``mass``, ``ipos`` and ``fullinertia``. MuJoCo's dof order equals
-  Pinocchio's ``v`` order; joint armature comes from ``model.armature``; no damping, no friction loss.
+  Pinocchio's ``v`` order; joint armature comes from ``model.armature``. Joint friction
+  (``joint_friction=`` or the profile's ``[dynamics] coulomb, viscous``, see
+  :mod:`wbc.model.friction`) becomes each actuated joint's ``frictionloss`` (Coulomb, N m) and
+  ``damping`` (viscous, N m s/rad); without it there is none.
 * joint kinds: free flyer (root only), revolute X/Y/Z and unaligned, prismatic X/Y/Z and unaligned,
   unbounded revolute (cos/sin in Pinocchio's q, an angle in MuJoCo's qpos). Ranges come from the
   model limits and are set only where both bounds are finite.
