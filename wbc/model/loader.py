@@ -176,8 +176,8 @@ def _joint_ids(model: pin.Model, names) -> list[int]:
 def _lock(model, visual, collision, q_ref, names, floating_base: bool):
     """``pin.buildReducedModel`` with the joints ``names`` fixed at ``q_ref``.
 
-    Returns the reduced model and geometry, the reduced ``q_ref``, and the masks of the kept actuated
-    velocity coordinates (na) and joint configuration coordinates (nq minus the base's 7).
+    Returns the reduced model and geometry, the reduced ``q_ref``, and the mask of the kept actuated
+    joint velocities (size na).
     """
     ids = _joint_ids(model, names)
     if floating_base and 1 in ids:
@@ -196,8 +196,7 @@ def _lock(model, visual, collision, q_ref, names, floating_base: bool):
     it = iter(red_geoms)
     vis = next(it) if visual is not None else None
     col = next(it) if collision is not None else None
-    nb, nbq = (6, 7) if floating_base else (0, 0)
-    return red, vis, col, q_ref[q_keep], v_keep[nb:], q_keep[nbq:]
+    return red, vis, col, q_ref[q_keep], v_keep[6 if floating_base else 0:]
 
 
 def _reduce_profile(prof: RobotProfile, v_keep: np.ndarray) -> RobotProfile:
@@ -328,7 +327,7 @@ def load_robot(
                 raise ConfigError(f"profile {prof.name!r}: posture.joints has {nj.size} values, robot has "
                                   f"{model.nq - (7 if fb else 0)} joint coordinates")
             q_ref[(7 if fb else 0):] = nj
-        model, visual, collision, q0, v_keep, _ = _lock(model, visual, collision, q_ref, locked_joints, fb)
+        model, visual, collision, q0, v_keep = _lock(model, visual, collision, q_ref, locked_joints, fb)
         prof = _reduce_profile(prof, v_keep)
         mjcf = None  # the file still has the locked joints: the plant is built from the reduced model
     robot = RobotModel(
