@@ -161,6 +161,18 @@ def test_robots_without_profile_get_the_default_one(name):
     _check_ik(robot)
 
 
+def test_zero_limits_of_a_urdf_mean_no_limit():
+    """double_pendulum's URDF says lower = upper = effort = velocity = 0 (placeholders): the default
+    profile reads no limit there, so IK moves the joints (and inverse dynamics is not pinned to tau = 0)."""
+    robot = wbc.load_robot("double_pendulum")
+    assert np.all(np.isinf(robot.tau_limit)) and np.all(np.isinf(robot.v_limit))
+    assert np.all(np.isinf(robot.q_lower)) and np.all(np.isinf(robot.q_upper))
+    res, J, e = _ik_step(robot)
+    # no active limit: the step is the minimum-norm least-squares solution of J qdot = e (to the damping)
+    np.testing.assert_allclose(res.qdot, np.linalg.pinv(J) @ e, rtol=1e-3, atol=1e-9)
+    assert np.linalg.norm(res.qdot) > 0.05
+
+
 def test_default_profile_runs_inverse_dynamics():
     """A robot without a profile under inverse dynamics: the joint accelerations a posture task asks
     for, with tau = M a + nle (fixed base, no contacts)."""

@@ -12,7 +12,8 @@
 * a ``pinocchio.Model`` (with optional visual / collision ``GeometryModel``); the base floats where
   its first joint is a free flyer.
 
-A robot without a profile gets :func:`default_profile`: limits from the model, the model's reference
+A robot without a profile gets :func:`default_profile`: limits from the model (a URDF's placeholders,
+an effort or velocity limit of 0 or a position range ``lower = upper``, read as no limit), the model's reference
 posture (example-robot-data's SRDF posture, the MJCF ``qpos0``, else the neutral configuration, each
 joint clipped into its limits), no feet. Inverse kinematics and inverse dynamics work on it;
 locomotion needs feet and :func:`require_feet` says how to write a profile.
@@ -217,6 +218,22 @@ def _reduce_profile(prof: RobotProfile, v_keep: np.ndarray) -> RobotProfile:
     return dataclasses.replace(prof, **changes)
 
 
+def _unset_placeholder_limits(model: pin.Model) -> None:
+    """A URDF's placeholder limits become no limit in ``model``: an effort or velocity limit of 0 (no
+    joint has zero torque or speed) becomes inf, and a one-coordinate joint whose position range is
+    empty or a point (``lower = upper = 0``: a joint that could not move) gets the range (-inf, inf)."""
+    effort, velocity = np.array(model.effortLimit), np.array(model.velocityLimit)
+    effort[~(effort > 0)] = np.inf
+    velocity[~(velocity > 0)] = np.inf
+    model.effortLimit, model.velocityLimit = effort, velocity
+    lo, hi = np.array(model.lowerPositionLimit), np.array(model.upperPositionLimit)
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        if jm.nq == 1 and jm.nv == 1 and not lo[jm.idx_q] < hi[jm.idx_q]:
+            lo[jm.idx_q], hi[jm.idx_q] = -np.inf, np.inf
+    model.lowerPositionLimit, model.upperPositionLimit = lo, hi
+
+
 def _clip_posture(model: pin.Model, q: np.ndarray) -> np.ndarray:
     """``q`` with every one-coordinate joint clipped into its finite position limits."""
     q = q.copy()
@@ -318,6 +335,7 @@ def load_robot(
 
     if prof is None:
         prof = default_profile(rname, fb)
+        _unset_placeholder_limits(model)
         q0 = _clip_posture(model, q0 if q0 is not None else pin.neutral(model))
     if locked_joints:
         q_ref = pin.neutral(model) if q0 is None else np.asarray(q0, dtype=float).copy()
