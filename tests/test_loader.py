@@ -245,6 +245,19 @@ def test_mjcf_arm_loads_and_plant_is_the_same_file(tmp_path):
     _check_ik(robot)
 
 
+def test_mjcf_plant_places_frame_geoms_in_the_file_bodies(tmp_path):
+    """Spheres the plant adds at Pinocchio frames land where Pinocchio puts the frames, also on a body
+    whose joint sits off the body origin (j2: the Pinocchio joint frame is not the MuJoCo body frame)."""
+    robot = wbc.load_robot(str(_write(tmp_path, "arm3.xml", ARM_XML)))
+    plant = MujocoPlant(robot, ee_spheres={"tip": 0.01, "link2": 0.01, "j2": 0.01})
+    q = np.array([0.4, -0.7, 1.1])
+    plant.reset(q)
+    robot.update(q, np.zeros(3))
+    for f in ("tip", "link2", "j2"):
+        np.testing.assert_allclose(plant.data.geom_xpos[plant.model.geom(f"ee_{f}").id],
+                                   robot.frame_position(f), atol=1e-12)
+
+
 def test_mjcf_floating_base(tmp_path):
     path = _write(tmp_path, "hopper.xml", HOPPER_XML)
     robot = wbc.load_robot(str(path))
