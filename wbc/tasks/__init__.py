@@ -1,6 +1,7 @@
 """Tasks: one concept per file. Each yields rows at the velocity or the acceleration level."""
 
 from .base import Constraint, Task
+from .collision import CollisionAvoidance, Shape
 from .com import ComTask
 from .frame import FrameOrientationTask, FramePoseTask, FramePositionTask, RelativeFrameTask
 from .limits import JointLimits, JointVelocityLimits
@@ -10,4 +11,5 @@ from .posture import PostureTask
 __all__ = [
     "Task", "Constraint", "FramePoseTask", "FramePositionTask", "FrameOrientationTask",
     "RelativeFrameTask", "ComTask", "PostureTask", "MomentumTask", "JointLimits", "JointVelocityLimits",
+    "CollisionAvoidance", "Shape",
 ]
