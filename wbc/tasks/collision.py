@@ -53,7 +53,7 @@ from __future__ import annotations
 
 import difflib
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import coal
@@ -164,10 +164,6 @@ class _Pair:
     i1: int  # geometry indices in the constraint's own geometry model
     i2: int
     pair_index: int  # index in the geometry model's collision pairs
-    j1: int  # parent joints
-    j2: int
-    plane1: np.ndarray | None = field(default=None, repr=False)  # unit normal if o1 is a plane
-    plane2: np.ndarray | None = field(default=None, repr=False)
 
 
 class CollisionAvoidance(Constraint):
@@ -240,7 +236,6 @@ class CollisionAvoidance(Constraint):
                 raise InputError(f"collision {name!r}: a plane cannot be attached to a robot frame ({s.name!r})")
             shapes.append(s)
         names = {g.name for g in gm.geometryObjects}
-        self._planes: dict[int, np.ndarray] = {}
         obstacle_ids: list[int] = []
         robot_ids = list(range(n_robot))
         for s in shapes:
@@ -254,8 +249,6 @@ class CollisionAvoidance(Constraint):
                 fr = model.frames[fid]
                 joint, frame, M = fr.parentJoint, fid, fr.placement * s.placement()
             gid = gm.addGeometryObject(pin.GeometryObject(s.name, joint, frame, M, s.geometry()))
-            if s.kind == "plane":
-                self._planes[gid] = np.asarray(s.normal, dtype=float)
             (obstacle_ids if s.frame is None else robot_ids).append(gid)
         self.geometry_model = gm
         self.obstacles = {s.name: s for s in shapes if s.frame is None}
@@ -291,20 +284,35 @@ class CollisionAvoidance(Constraint):
         for k, cp in enumerate(gm.collisionPairs):
             a, b = cp.first, cp.second
             ga, gb = gm.geometryObjects[a], gm.geometryObjects[b]
-            self.pairs.append(_Pair(f"{ga.name}|{gb.name}", a, b, k, ga.parentJoint, gb.parentJoint,
-                                    self._planes.get(a), self._planes.get(b)))
-        # bounding spheres in each geometry's frame (centre, radius); None for planes
-        self._bound: list[tuple[np.ndarray, float] | None] = []
-        for g in gm.geometryObjects:
-            geo = g.geometry
+            self.pairs.append(_Pair(f"{ga.name}|{gb.name}", a, b, k))
+        # Bounding spheres in the parent joint's frame (centre, radius); planes: world normal, offset.
+        ng = gm.ngeoms
+        self._gjoint = np.array([g.parentJoint for g in gm.geometryObjects], dtype=int)
+        self._gcentre = np.zeros((ng, 3))
+        self._gradius = np.zeros(ng)
+        self._gplane = np.zeros(ng, dtype=bool)
+        self._gnormal = np.zeros((ng, 3))
+        self._goffset = np.zeros(ng)
+        for g, go in enumerate(gm.geometryObjects):
+            geo = go.geometry
             if isinstance(geo, coal.Halfspace):
-                self._bound.append(None)
+                self._gplane[g] = True
+                self._gnormal[g] = np.asarray(geo.n, dtype=float)
+                self._goffset[g] = float(geo.d)
                 continue
             geo.computeLocalAABB()
-            self._bound.append((np.asarray(geo.aabb_center, dtype=float).copy(), float(geo.aabb_radius)))
-        self.distances = np.full(len(self.pairs), np.inf)
-        self.witness = np.zeros((len(self.pairs), 2, 3))
-        self.normals = np.zeros((len(self.pairs), 3))
+            self._gcentre[g] = go.placement.act(np.asarray(geo.aabb_center, dtype=float))
+            self._gradius[g] = float(geo.aabb_radius)
+        P = len(self.pairs)
+        self._i1 = np.array([p.i1 for p in self.pairs], dtype=int)
+        self._i2 = np.array([p.i2 for p in self.pairs], dtype=int)
+        self._j1 = self._gjoint[self._i1]
+        self._j2 = self._gjoint[self._i2]
+        self._joints = sorted({int(j) for j in self._gjoint} - {0})
+        self._zero6 = np.zeros((6, robot.nv))
+        self.distances = np.full(P, np.inf)
+        self.witness = np.zeros((P, 2, 3))
+        self.normals = np.zeros((P, 3))
         self.active = 0
         self._nv = robot.nv
 
@@ -378,124 +386,143 @@ class CollisionAvoidance(Constraint):
         p = vector(position, 3, f"obstacle {name!r} position")
         R = np.eye(3) if rotation is None else matrix(rotation, (3, 3), f"obstacle {name!r} rotation")
         gid = int(self.geometry_model.getGeometryId(name))
-        self.geometry_model.geometryObjects[gid].placement = pin.SE3(R, p)
+        go = self.geometry_model.geometryObjects[gid]
+        go.placement = pin.SE3(R, p)
+        self._gcentre[gid] = go.placement.act(np.asarray(go.geometry.aabb_center, dtype=float))
 
     # ------------------------------------------------------------------ the rows
-    def _distances(self, robot: RobotModel):
-        """(pair, d, p1, p2, n) of the pairs closer than d_i; fills ``distances``."""
-        m, d = robot.model, robot.data
-        gm, gd = self.geometry_model, self.geometry_data
-        pin.updateGeometryPlacements(m, d, gm, gd)
-        di = self.d_influence
-        out = []
-        self.distances[:] = np.inf
-        oMg = gd.oMg
-        for k, pr in enumerate(self.pairs):
-            b1, b2 = self._bound[pr.i1], self._bound[pr.i2]
-            if b1 is not None and b2 is not None:
-                M1, M2 = oMg[pr.i1], oMg[pr.i2]
-                c1 = M1.rotation @ b1[0] + M1.translation
-                c2 = M2.rotation @ b2[0] + M2.translation
-                if float(np.linalg.norm(c1 - c2)) - b1[1] - b2[1] >= di:
-                    continue
-            elif b1 is not None or b2 is not None:  # a plane and a bounded shape
-                ib, b, n = (pr.i1, b1, pr.plane2) if b1 is not None else (pr.i2, b2, pr.plane1)
-                M = oMg[ib]
-                c = M.rotation @ b[0] + M.translation
-                off = float(gm.geometryObjects[pr.i2 if b1 is not None else pr.i1].geometry.d)
-                if float(n @ c) - off - b[1] >= di:
-                    continue
-            res = pin.computeDistance(gm, gd, pr.pair_index)
-            dist = float(res.min_distance)
-            self.distances[k] = dist
-            if dist >= di:
-                continue
-            p1 = np.array(res.getNearestPoint1())
-            p2 = np.array(res.getNearestPoint2())
-            n = self._normal(res, p1, p2, pr, oMg)
-            self.witness[k, 0], self.witness[k, 1], self.normals[k] = p1, p2, n
-            out.append((pr, dist, p1, p2, n))
-        return out
+    def _lower_bounds(self, robot: RobotModel) -> np.ndarray:
+        """A lower bound of every pair's distance from the bounding spheres (a plane: the signed
+        distance of the sphere's centre minus its radius), vectorized over the pairs."""
+        d = robot.data
+        R = np.empty((robot.model.njoints, 3, 3))
+        t = np.empty((robot.model.njoints, 3))
+        R[0], t[0] = np.eye(3), 0.0
+        for j in self._joints:
+            M = d.oMi[j]
+            R[j], t[j] = M.rotation, M.translation
+        jg = self._gjoint
+        c = np.einsum("gij,gj->gi", R[jg], self._gcentre) + t[jg]
+        i1, i2 = self._i1, self._i2
+        p1, p2 = self._gplane[i1], self._gplane[i2]
+        lb = np.linalg.norm(c[i1] - c[i2], axis=1) - self._gradius[i1] - self._gradius[i2]
+        if p1.any() or p2.any():
+            ip = np.where(p1, i1, i2)  # the plane
+            ib = np.where(p1, i2, i1)  # the bounded shape
+            side = np.einsum("ki,ki->k", self._gnormal[ip], c[ib]) - self._goffset[ip] - self._gradius[ib]
+            lb = np.where(p1 | p2, side, lb)
+        return lb
 
-    def _normal(self, res, p1: np.ndarray, p2: np.ndarray, pr: _Pair, oMg) -> np.ndarray:
-        """Unit normal from o1 to o2: along p2 - p1 when the witness points are apart (d > 0), else
-        coal's normal (convex shapes in contact or overlapping), else (meshes in contact, where coal
-        gives none) from o1's bounding-sphere centre to o2's."""
-        n = p2 - p1
-        nn = float(np.linalg.norm(n))
-        if res.min_distance > 1e-9 and nn > 1e-9:
-            return n / nn
-        n = np.array(res.normal)
+    def _distances(self, robot: RobotModel) -> np.ndarray:
+        """Indices of the pairs closer than d_i; fills ``distances``, ``witness`` and ``normals``."""
+        self.distances[:] = np.inf
+        if not self.pairs:
+            return np.zeros(0, dtype=int)
+        cand = np.flatnonzero(self._lower_bounds(robot) < self.d_influence)
+        if cand.size == 0:
+            return cand
+        gm, gd = self.geometry_model, self.geometry_data
+        pin.updateGeometryPlacements(robot.model, robot.data, gm, gd)
+        W, N, D = self.witness, self.normals, self.distances
+        for k in cand.tolist():
+            res = pin.computeDistance(gm, gd, self.pairs[k].pair_index)
+            D[k] = res.min_distance
+            W[k, 0] = res.getNearestPoint1()
+            W[k, 1] = res.getNearestPoint2()
+            N[k] = res.normal
+        act = cand[D[cand] < self.d_influence]
+        if act.size:
+            gap = W[act, 1] - W[act, 0]
+            g = np.linalg.norm(gap, axis=1)
+            ok = (D[act] > 1e-9) & (g > 1e-9)
+            N[act[ok]] = gap[ok] / g[ok, None]
+            for k in act[~ok].tolist():  # touching or overlapping: coal's normal or a fallback
+                N[k] = self._normal(k, gd.oMg)
+        return act
+
+    def _normal(self, k: int, oMg) -> np.ndarray:
+        """Unit normal from o1 to o2 for a touching or overlapping pair: coal's normal (convex shapes),
+        else (meshes, where coal gives none) a plane's normal, or the direction from o1's
+        bounding-sphere centre to o2's."""
+        n = self.normals[k]
         nn = float(np.linalg.norm(n))
         if math.isfinite(nn) and nn > 0.5:
             return n / nn
-        b1, b2 = self._bound[pr.i1], self._bound[pr.i2]
-        if b1 is None or b2 is None:  # a plane: its normal
-            return -pr.plane2 if b1 is not None else pr.plane1.copy()
-        c1 = oMg[pr.i1].act(b1[0])
-        c2 = oMg[pr.i2].act(b2[0])
-        n = c2 - c1
+        i1, i2 = int(self._i1[k]), int(self._i2[k])
+        if self._gplane[i1] or self._gplane[i2]:
+            return self._gnormal[i1].copy() if self._gplane[i1] else -self._gnormal[i2]
+        n = oMg[i2].act(self._gcentre[i2]) - oMg[i1].act(self._gcentre[i1])
         nn = float(np.linalg.norm(n))
         if nn < 1e-12:
-            raise ModelError(f"collision {self.name!r}: pair {pr.name!r} overlaps with no separating direction")
+            raise ModelError(f"collision {self.name!r}: pair {self.pairs[k].name!r} overlaps with no "
+                             f"separating direction")
         return n / nn
 
     @staticmethod
-    def _point_row(robot: RobotModel, j: int, p: np.ndarray, n: np.ndarray, cache: dict) -> np.ndarray | None:
-        """n^T J_p (nv) for the point p (world) fixed on the body of joint j; None on the universe."""
-        if j == 0:
-            return None
-        J = cache.get(j)
-        if J is None:
-            J = cache[j] = pin.getJointJacobian(robot.model, robot.data, j, _WORLD)
-        return n @ J[:3] + np.cross(p, n) @ J[3:]
+    def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Row-wise a x b of (k, 3) arrays (np.cross costs several us per call)."""
+        out = np.empty_like(a)
+        out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+        out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+        out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+        return out
 
-    def _rows(self, robot: RobotModel, active):
-        C = np.zeros((len(active), self._nv))
-        cache: dict = {}
-        for r, (pr, _, p1, p2, n) in enumerate(active):
-            row2 = self._point_row(robot, pr.j2, p2, n, cache)
-            row1 = self._point_row(robot, pr.j1, p1, n, cache)
-            if row2 is not None:
-                C[r] += row2
-            if row1 is not None:
-                C[r] -= row1
-        return C
+    def _jacobians(self, robot: RobotModel, act: np.ndarray):
+        """(J1, J2): (k, 6, nv) world spatial Jacobians of the pairs' joints (zero on the universe)."""
+        j1, j2 = self._j1[act].tolist(), self._j2[act].tolist()
+        J = {0: self._zero6}
+        for j in set(j1) | set(j2):
+            if j:
+                J[j] = pin.getJointJacobian(robot.model, robot.data, j, _WORLD)
+        return np.stack([J[j] for j in j1]), np.stack([J[j] for j in j2])
+
+    def _rows(self, robot: RobotModel, act: np.ndarray):
+        """C (k x nv): J_d = n^T (J_p2 - J_p1) with n^T J_p = n^T J_lin + (p x n)^T J_ang."""
+        J1, J2 = self._jacobians(robot, act)
+        N, P1, P2 = self.normals[act], self.witness[act, 0], self.witness[act, 1]
+        C = np.einsum("ki,kin->kn", N, J2[:, :3] - J1[:, :3])
+        C += np.einsum("ki,kin->kn", self._cross(P2, N), J2[:, 3:])
+        C -= np.einsum("ki,kin->kn", self._cross(P1, N), J1[:, 3:])
+        return C, J1, J2, N, P1, P2
 
     def velocity_bounds(self, robot: RobotModel, dt: float):
         """(J_d, -xi (d - d_s) / (d_i - d_s), +inf) for the pairs with d < d_i (on qdot)."""
-        active = self._distances(robot)
-        self.active = len(active)
-        C = self._rows(robot, active)
+        act = self._distances(robot)
+        self.active = int(act.size)
+        if not act.size:
+            return np.zeros((0, self._nv)), np.zeros(0), np.zeros(0)
+        C = self._rows(robot, act)[0]
         rate = min(self.xi / (self.d_influence - self.d_safe), 1.0 / dt)
-        e = np.array([a[1] for a in active]) - self.d_safe
+        e = self.distances[act] - self.d_safe
         lo = -rate * e
         inside = e < 0.0  # inside the margin: back out within one step, at up to xi
         lo[inside] = np.minimum(-e[inside] / dt, self.xi)
-        return C, lo, np.full(len(active), np.inf)
+        return C, lo, np.full(act.size, np.inf)
 
     def acceleration_bounds(self, robot: RobotModel, dt: float):
         """(J_d, -kd d-dot - kp (d - d_s) - a_d, +inf) for the pairs with d < d_i (on udot)."""
-        active = self._distances(robot)
-        self.active = len(active)
-        C = self._rows(robot, active)
-        m, data = robot.model, robot.data
-        drift = np.zeros(len(active))
-        for r, (pr, _, p1, p2, n) in enumerate(active):
-            for j, p, sign in ((pr.j2, p2, 1.0), (pr.j1, p1, -1.0)):
-                if j == 0:
-                    continue
-                M = data.oMi[j]
-                vw = M.act(data.v[j])  # world-frame spatial velocity (at the world origin)
-                aw = M.act(data.a[j])  # spatial acceleration at zero udot (computeAllTerms)
-                w = vw.angular
-                vp = vw.linear + np.cross(w, p)
-                ap = aw.linear + np.cross(aw.angular, p) + np.cross(w, vp)
-                drift[r] += sign * float(n @ ap)
-        d = np.array([a[1] for a in active])
-        d_dot = C @ robot.v
-        lo = -self.kd * d_dot - self.kp * (d - self.d_safe) - drift
-        return C, lo, np.full(len(active), np.inf)
+        act = self._distances(robot)
+        self.active = int(act.size)
+        if not act.size:
+            return np.zeros((0, self._nv)), np.zeros(0), np.zeros(0)
+        C, J1, J2, N, P1, P2 = self._rows(robot, act)
+        data, v = robot.data, robot.v
+        j1, j2 = self._j1[act].tolist(), self._j2[act].tolist()
+        A = {0: np.zeros(6)}  # world spatial acceleration (at the world origin) at zero udot
+        for j in set(j1) | set(j2):
+            if j:
+                A[j] = data.oMi[j].act(data.a[j]).vector
+        drift = np.zeros(act.size)
+        for Jk, Pk, jk, sign in ((J2, P2, j2, 1.0), (J1, P1, j1, -1.0)):
+            V = Jk @ v  # (k, 6) world spatial velocity [v; omega] at the world origin
+            Ak = np.stack([A[j] for j in jk])
+            w = V[:, 3:]
+            vp = V[:, :3] + self._cross(w, Pk)
+            ap = Ak[:, :3] + self._cross(Ak[:, 3:], Pk) + self._cross(w, vp)
+            drift += sign * np.einsum("ki,ki->k", N, ap)
+        e = self.distances[act] - self.d_safe
+        lo = -self.kd * (C @ v) - self.kp * e - drift
+        return C, lo, np.full(act.size, np.inf)
 
     @property
     def min_distance(self) -> float:
