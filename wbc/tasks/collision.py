@@ -20,7 +20,8 @@ Lamiraux & Wieber (2011), for every pair with d < d_i (docs/theory.md §8.2)::
 allowed shrinks linearly to zero at the safety distance d_s, and a pair inside d_s is pushed
 apart. In discrete time (q+ = q + qdot dt) the linearized distance after the step is
 d + J_d qdot dt; the rate xi / (d_i - d_s) is capped at 1/dt so that the one-step prediction never
-crosses d_s (for xi dt < d_i - d_s the cap is inactive).
+crosses d_s (for xi dt < d_i - d_s the cap is inactive). A pair found inside the margin (d < d_s)
+must back out within one step, at up to xi: J_d qdot >= min((d_s - d) / dt, xi).
 
 Acceleration level (inverse dynamics, OSC), a second-order damper (docs/theory.md §8.3)::
 
