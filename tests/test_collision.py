@@ -278,3 +278,26 @@ def test_moving_an_obstacle(ur5):
     assert ca.distances[0] == pytest.approx(0.05)
     with pytest.raises(ModelError, match="no obstacle"):
         ca.move_obstacle("bal", p)
+
+
+def test_floating_base_rows_match_finite_differences():
+    """solo12 (free-flyer base, velocity in the base frame): self pairs and a floor plane."""
+    solo = wbc.load_robot("solo12")
+    ca = CollisionAvoidance(solo, self_collision=True, obstacles=[Shape.plane("floor", (0, 0, 1), (0, 0, -0.3))],
+                            d_safe=0.0, d_influence=5.0)
+    rng = np.random.default_rng(3)
+    q = solo.random_configuration(rng, 0.5)  # not the symmetric stance: unique witness points
+    q[:3] = (0.0, 0.0, 0.3)
+    q[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(0.2, -0.1, 0.4)).coeffs()
+    v = rng.standard_normal(solo.nv)
+    solo.update(q, v)
+    C, _, _ = ca.velocity_bounds(solo, 0.01)
+    act = np.isfinite(ca.distances)
+    assert act.sum() == C.shape[0] > 10
+    assert np.any(np.abs(C[:, :6]) > 1e-3)  # the base moves every pair relative to the floor
+    h = 1e-5
+    fd = (_distances(ca, solo, pin.integrate(solo.model, q, v * h))
+          - _distances(ca, solo, pin.integrate(solo.model, q, -v * h))) / (2 * h)
+    apart = ca.distances[act] > 1e-4  # separated pairs (an overlapping hull pair uses EPA's normal)
+    assert apart.sum() > 100
+    np.testing.assert_allclose((C @ v)[apart], fd[act][apart], atol=1e-6)

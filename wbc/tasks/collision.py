@@ -282,6 +282,11 @@ class CollisionAvoidance(Constraint):
             seen.add(key)
             gm.addCollisionPair(pin.CollisionPair(a, b))
         self.geometry_data = pin.GeometryData(gm)
+        for req in self.geometry_data.distanceRequests:
+            # GJK's default 1e-6 stops with witness points (and a normal) a few 1e-3 off between hulls,
+            # which shows in J_d; 1e-9 makes J_d match the distance's derivative to 1e-9, at no
+            # measurable cost (a few more GJK iterations)
+            req.gjk_tolerance = 1e-9
         for k, cp in enumerate(gm.collisionPairs):
             a, b = cp.first, cp.second
             ga, gb = gm.geometryObjects[a], gm.geometryObjects[b]
