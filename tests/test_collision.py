@@ -301,3 +301,25 @@ def test_floating_base_rows_match_finite_differences():
     apart = ca.distances[act] > 1e-4  # separated pairs (an overlapping hull pair uses EPA's normal)
     assert apart.sum() > 100
     np.testing.assert_allclose((C @ v)[apart], fd[act][apart], atol=1e-6)
+
+
+def test_rows_below_the_reach_task_yield_to_it(ur5):
+    """The same rows one level below the reach task: the reach wins (the target inside the sphere is
+    reached) and the rows only act in what the reach leaves free."""
+    ur5.update(ur5.q0, np.zeros(ur5.nv))
+    p0 = ur5.frame_position("tool0").copy()
+    c = p0 + np.array([0.05, 0.2, 0.05])
+    target = c + np.array([0.0, -0.03, 0.02])
+    ca = CollisionAvoidance(ur5, obstacles=[Shape.sphere("ball", 0.06, c)],
+                            attached=[Shape.sphere("tool_ball", 0.05, frame="tool0")],
+                            pairs=[("tool_ball", "ball")], d_safe=0.03, d_influence=0.12, xi=0.3)
+    reach = FramePositionTask("tool0", ur5, gain=5.0, target=target)
+    ik = IKSolver(ur5, Stack([[reach], [ca]]))
+    q, dt = ur5.q0.copy(), 0.01
+    for _ in range(400):
+        ur5.update(q, np.zeros(ur5.nv))
+        q = ur5.integrate(q, ik.solve(dt).qdot * dt)
+    ur5.update(q, np.zeros(ur5.nv))
+    ca.velocity_bounds(ur5, dt)
+    assert np.linalg.norm(ur5.frame_position("tool0") - target) < 1e-4
+    assert ca.distances[0] < 0.0  # the tool ball is inside the obstacle: the lower level yielded

@@ -314,7 +314,11 @@ class CollisionAvoidance(Constraint):
         self._i2 = np.array([p.i2 for p in self.pairs], dtype=int)
         self._j1 = self._gjoint[self._i1]
         self._j2 = self._gjoint[self._i2]
-        self._joints = sorted({int(j) for j in self._gjoint} - {0})
+        # the geometries the pairs use (the bounds are computed for these only) and their joints
+        self._gsel = np.unique(np.concatenate((self._i1, self._i2))) if P else np.zeros(0, dtype=int)
+        self._k1 = np.searchsorted(self._gsel, self._i1)
+        self._k2 = np.searchsorted(self._gsel, self._i2)
+        self._joints = sorted({int(j) for j in self._gjoint[self._gsel]} - {0})
         self._zero6 = np.zeros((6, robot.nv))
         self.distances = np.full(P, np.inf)
         self.witness = np.zeros((P, 2, 3))
@@ -407,15 +411,17 @@ class CollisionAvoidance(Constraint):
         for j in self._joints:
             M = d.oMi[j]
             R[j], t[j] = M.rotation, M.translation
-        jg = self._gjoint
-        c = np.einsum("gij,gj->gi", R[jg], self._gcentre) + t[jg]
-        i1, i2 = self._i1, self._i2
+        g = self._gsel
+        jg = self._gjoint[g]
+        c = np.einsum("gij,gj->gi", R[jg], self._gcentre[g]) + t[jg]  # centres of the used geometries
+        i1, i2, k1, k2 = self._i1, self._i2, self._k1, self._k2
         p1, p2 = self._gplane[i1], self._gplane[i2]
-        lb = np.linalg.norm(c[i1] - c[i2], axis=1) - self._gradius[i1] - self._gradius[i2]
+        lb = np.linalg.norm(c[k1] - c[k2], axis=1) - self._gradius[i1] - self._gradius[i2]
         if p1.any() or p2.any():
             ip = np.where(p1, i1, i2)  # the plane
-            ib = np.where(p1, i2, i1)  # the bounded shape
-            side = np.einsum("ki,ki->k", self._gnormal[ip], c[ib]) - self._goffset[ip] - self._gradius[ib]
+            kb = np.where(p1, k2, k1)  # the bounded shape
+            rb = self._gradius[np.where(p1, i2, i1)]
+            side = np.einsum("ki,ki->k", self._gnormal[ip], c[kb]) - self._goffset[ip] - rb
             lb = np.where(p1 | p2, side, lb)
         return lb
 
