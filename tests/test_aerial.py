@@ -1,4 +1,4 @@
-"""Multirotors in MuJoCo: the seed §6 cascaded controller and the whole-body QP
+"""Multirotors in MuJoCo: the docs/theory.md §11.1 cascaded controller and the whole-body QP
 (ActuatedInverseDynamics: M udot + h = B(q) u, 0 <= w^2 <= w_max^2) on the same tasks."""
 import numpy as np
 import pytest

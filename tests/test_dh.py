@@ -1,4 +1,4 @@
-"""Tests for wbc.model.dh (seed 001 §1, §2)."""
+"""Tests for wbc.model.dh (docs/theory.md §2.2, §2.3)."""
 
 import numpy as np
 import pinocchio as pin
@@ -44,7 +44,7 @@ def rrr_fk(q):
 
 
 def rrr_jacobian(q):
-    """Closed form of seed 001 §2: rows (x, y, omega_z)."""
+    """Closed form of docs/theory.md §2.3: rows (x, y, omega_z)."""
     s1, s12, s123 = np.sin(q[0]), np.sin(q[0] + q[1]), np.sin(q.sum())
     c1, c12, c123 = np.cos(q[0]), np.cos(q[0] + q[1]), np.cos(q.sum())
     return np.array(
@@ -82,7 +82,7 @@ def test_planar_rrr_fk_and_jacobian_vs_seed_closed_form():
         np.testing.assert_allclose(J[[0, 1, 5]], rrr_jacobian(q), atol=1e-12)
         np.testing.assert_allclose(J[[2, 3, 4]], 0.0, atol=1e-12)
         np.testing.assert_allclose(dh_jacobian(RRR, None, q), J, atol=1e-12)
-        # seed 001 §2 intermediate frames 0T_1, 0T_2
+        # docs/theory.md §2.3 intermediate frames 0T_1, 0T_2
         frames = dh_forward(RRR, "RRR", q)
         np.testing.assert_allclose(frames[1][:3, 3], [L1 * np.cos(q[0]), L1 * np.sin(q[0]), 0], atol=1e-12)
         np.testing.assert_allclose(frames[3][:3, 3], rrr_fk(q), atol=1e-12)

@@ -14,7 +14,7 @@ def test_trim_level_residuals_zero():
     xd = dynamics(tr.state, tr.controls, ac=AC)
     assert np.abs(xd[:9]).max() < 1e-9            # no accelerations, constant attitude
     assert np.allclose(xd[9:], [25.0, 0, 0])      # flies north at V, level
-    assert tr.theta == pytest.approx(tr.alpha)     # gamma = 0 -> theta = alpha (seed §7)
+    assert tr.theta == pytest.approx(tr.alpha)     # gamma = 0 -> theta = alpha (docs/theory.md §11.2)
     assert 0 < tr.controls[3] < 1 and tr.alpha < AC.alpha_stall
 
 
@@ -26,7 +26,7 @@ def test_trim_turn_residuals_and_lift(phi_deg):
     assert np.abs(tr.residual).max() < 1e-9
     assert abs(tr.side_force) < 1e-6 and abs(tr.beta) < 1e-9        # coordinated: Y = 0
     W = AC.mass * AC.g
-    # exact vertical balance with the thrust component, and the seed's L = mg/cos(phi)
+    # exact vertical balance with the thrust component, and the textbook L = mg/cos(phi)
     assert tr.lift + tr.thrust * np.sin(tr.alpha - AC.eps) == pytest.approx(W / np.cos(phi), rel=1e-9)
     assert tr.lift == pytest.approx(W / np.cos(phi), rel=0.02)
     assert tr.turn_rate == pytest.approx(turn_rate(V, phi))

@@ -1,4 +1,4 @@
-"""Numeric checks of wbc.formulations.floating_base (seed 000 §4 support-consistent dynamics, §5 ID/OSC).
+"""Numeric checks of wbc.formulations.floating_base (docs/theory.md §5.4 support-consistent dynamics, docs/theory.md §6.7 ID/OSC).
 
 Every identity is checked on solo12 at random (non-standing) states; the forward dynamics used as
 reference is solved independently (the KKT system [M J^T; J 0] by numpy, and Pinocchio's
@@ -140,9 +140,9 @@ def test_constraint_forces_equal_kkt_multiplier(solo, nfeet):
     tau = rng.uniform(-1, 1, solo.na)
     F = constraint_forces(M, h, Jc, gamma, S, tau)
     ua, lam = _kkt(M, h, Jc, gamma, S, tau)
-    # F is the force on the robot; the KKT multiplier of [M J^T; J 0] (= the seed's F_c) is -F
+    # F is the force on the robot; the KKT multiplier of [M J^T; J 0] (= the textbook F_c) is -F
     assert np.abs(F + lam).max() < 1e-8, f"|F + lambda| = {np.abs(F + lam).max():.2e}"
-    # seed formula written out: F_c = Lambda_c (J_c M^-1 (S^T tau - b - g) + J-dot_c u)
+    # textbook formula written out: F_c = Lambda_c (J_c M^-1 (S^T tau - b - g) + J-dot_c u)
     Fc_seed = contact_inertia(M, Jc) @ (Jc @ np.linalg.solve(M, S.T @ tau - solo.b - solo.g) + gamma)
     assert np.abs(Fc_seed + F).max() < 1e-8
     pin.computeJointJacobians(solo.model, solo.data, q)
@@ -216,7 +216,7 @@ def _shift_base(robot, q, dp, iters=30):
 
 
 def _three_stance_problem(robot, seed=70):
-    """Seed §5 example: 3 stance feet, FL foot in swing; tasks: swing foot, base pose, posture.
+    """docs/theory.md §6.6 example: 3 stance feet, FL foot in swing; tasks: swing foot, base pose, posture.
 
     The base is shifted 3 cm back and 3 cm right (toward HR) so that the CoM lies inside the support
     triangle FR-HL-HR and the contact forces of the solution are well inside the friction cones.
@@ -262,7 +262,7 @@ def test_osc_priority_vs_equal(solo):
     for r in (rp, re_):
         ua, _ = constrained_acceleration(solo.M, solo.nle, Jc, -bc, solo.S, r.tau)
         assert np.abs(ua - r.udot).max() < 1e-7
-    # the seed's literal equal-priority form (contacts inside the stack) violates the contacts
+    # the textbook literal equal-priority form (contacts inside the stack) violates the contacts
     lit = FloatingBaseOSC(solo, contacts, [swing, base, posture], mode="equal", strict_contacts=False).compute()
     assert lit.contact_residual > 1e-4, f"literal stacked form: contact residual {lit.contact_residual:.3g}"
 

@@ -1,5 +1,5 @@
 """The hierarchical QP (wbc/solvers/hqp.py): strict priority, optimality of every level against an
-independent x-space formulation, agreement with the closed-form formulas (seed 000 §2.5-§2.6, §5),
+independent x-space formulation, agreement with the closed-form formulas (docs/theory.md §3.1-§3.2, §6),
 inequalities, infeasibility reporting, input errors, diagnostics and solver persistence."""
 
 from __future__ import annotations
@@ -347,7 +347,7 @@ def test_one_level_is_stacked_pseudo_inverse(robots):
     L = assemble_level("one", tasks, [], robot, 1e-2, "velocity", robot.nv)
     x = HierarchicalQP().solve([L]).x
     np.testing.assert_allclose(x, cf.pinv(L.A) @ L.b, atol=1e-10, rtol=0)
-    # weighted: (J^T W J)^+ J^T W w (seed 000 §2.6); weights change the solution
+    # weighted: (J^T W J)^+ J^T W w (docs/theory.md §3.2); weights change the solution
     W = rng.uniform(0.1, 10.0, L.b.size)
     Lw = LevelRows("weighted", L.A, L.b, W, L.C, L.lo, L.hi)
     xw = HierarchicalQP().solve([Lw]).x
@@ -360,7 +360,7 @@ def test_one_level_is_stacked_pseudo_inverse(robots):
     xo = HierarchicalQP().solve([Lo]).x
     np.testing.assert_allclose(xo, cf.weighted_pinv(A, W) @ b, atol=1e-10, rtol=0)
     assert np.abs(xo - cf.pinv(A) @ b).max() > 1e-3
-    # damping: the damped pseudo-inverse of seed 000 §2.5
+    # damping: the damped pseudo-inverse of docs/theory.md §3.1
     lam = 0.1
     xd = HierarchicalQP(damping=lam).solve([Lo]).x
     Aw = np.sqrt(W)[:, None] * A

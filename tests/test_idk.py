@@ -1,7 +1,6 @@
 """Inverse differential kinematics (wbc/formulations/idk.py) and wbc/ik.py: joint limits over long
-runs, singular configurations, iterative IK convergence (seed 000 §2.7), quadruped base motion with
-feet fixed, bad references, trajectory tracking (§2.8), nullspace objectives and ellipsoids (seed 001
-§2.3, §3)."""
+runs, singular configurations, iterative IK convergence (docs/theory.md §3.4), quadruped base motion with
+feet fixed, bad references, trajectory tracking (docs/theory.md §3.5), nullspace objectives and ellipsoids (docs/theory.md §3.3, §2.7)."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """Numeric checks of the model layer (wbc.model.RobotModel) against independent references.
 
-Seeds: 000 §3 (projected Newton-Euler M and g), 000 §4 (floating-base point velocity, contact
-kinematics J u-dot + J-dot u = 0), 001 §4 (Christoffel form of b, g_i = dU/dq_i).
+Theory: docs/theory.md §4.2 (projected Newton-Euler M and g), docs/theory.md §5.2 (floating-base point velocity, contact
+kinematics J u-dot + J-dot u = 0), docs/theory.md §4.2 (Christoffel form of b, g_i = dU/dq_i).
 
 References used here are built from per-body quantities (joint Jacobians, body inertias), from
 finite differences of forward kinematics / of M, or from other Pinocchio algorithms on a separate
@@ -130,7 +130,7 @@ def test_gravity_is_sum_of_body_weights(name):
 
 @pytest.mark.parametrize("name", FIXED)
 def test_b_christoffel_form_fixed_base(name):
-    """Seed 001 §4: b_i = sum_jk h_ijk qd_k qd_j, h_ijk = dB_ij/dq_k - 1/2 dB_jk/dq_i (FD of M)."""
+    """docs/theory.md §4.2: b_i = sum_jk h_ijk qd_k qd_j, h_ijk = dB_ij/dq_k - 1/2 dB_jk/dq_i (FD of M)."""
     robot = robot_of(name)
     model = robot.model
     d = model.createData()
@@ -227,7 +227,7 @@ def test_frame_drift_is_time_derivative_of_J_v(name):
 
     Holding the generalized velocity v constant is pinocchio's zero-acceleration: for a free flyer
     the base twist is held constant in the BASE frame, which is exactly what integrate(q, v t) does.
-    Both the linear part (classical acceleration of the frame origin, seed 000 §4 J u-dot + J-dot u)
+    Both the linear part (classical acceleration of the frame origin, docs/theory.md §5 J u-dot + J-dot u)
     and the angular part match. (The LOCAL drift is R^T times the LWA one, not d/dt of J_LOCAL v.)
     """
     robot = robot_of(name)
@@ -370,10 +370,10 @@ def test_cache_follows_state_changes(name):
         assert np.allclose(got[k], want[k], rtol=1e-12, atol=1e-12), f"{name}: stale or wrong {k} after re-update"
 
 
-# ---------------------------------------------------------------------------------- seed 000 §4
+# ---------------------------------------------------------------------------------- docs/theory.md §5
 def test_floating_base_point_velocity_formula_solo12():
     """I v_Q = I v_B + omega x (C_IB B r_BQ) + C_IB B J_Pqj qdot_j, i.e.
-    [I, -[C r]x C, C J_Pqj] u with u = [I v_B (world), B omega, qdot_j] (seed 000 §4)."""
+    [I, -[C r]x C, C J_Pqj] u with u = [I v_B (world), B omega, qdot_j] (docs/theory.md §5)."""
     robot = robot_of("solo12")
     model = robot.model
     d = model.createData()
@@ -399,7 +399,7 @@ def test_floating_base_point_velocity_formula_solo12():
             assert np.allclose(vQ, vQ2, atol=1e-12)
             e_ = rel(robot.frame_velocity(foot)[:3], vQ)
             err = max(err, e_)
-            assert e_ < 1e-10, f"solo12/{foot}: frame_velocity vs seed 000 §4 formula rel err {e_:.3e}"
+            assert e_ < 1e-10, f"solo12/{foot}: frame_velocity vs docs/theory.md §5 formula rel err {e_:.3e}"
             # and the position formula I r_IQ = I r_IB + C B r_BQ
             assert np.allclose(robot.frame_position(foot), q[:3] + Cr, atol=1e-12)
     report("solo12 foot velocity vs [I, -[Cr]x C, C J] u", err)
@@ -552,7 +552,7 @@ def test_profile_list():
 
 def test_drift_convention_pinocchio_v_constant_not_world_base_velocity():
     """Which velocity is held constant matters for a floating base: frame_drift is d/dt(J v) with
-    pinocchio's v (base twist in the BASE frame) constant. Holding the seed's u (world-frame base
+    pinocchio's v (base twist in the BASE frame) constant. Holding the textbook u (world-frame base
     linear velocity) constant instead adds J_base_lin (-omega x v_lin), measurably different."""
     robot = robot_of("solo12")
     model = robot.model

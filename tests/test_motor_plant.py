@@ -1,4 +1,4 @@
-"""UR5 in MuJoCo behind a bank of DC motors (wbc.systems.actuators.JointMotors), seed 001 §6.1-6.2.
+"""UR5 in MuJoCo behind a bank of DC motors (wbc.systems.actuators.JointMotors), docs/theory.md §10.1-§10.2.
 
 Motors (assumed, not a real UR5 drive): joints 1-3 k_t = k_v = 0.07, R_a = 0.5 Ohm, K_r = 100,
 I_m = 5e-5 kg m^2 (armature 0.5 kg m^2); joints 4-6 k_t = k_v = 0.04, R_a = 1 Ohm, K_r = 100,
@@ -7,7 +7,7 @@ plant is built (JointMotors.apply_armature), so MuJoCo's and Pinocchio's M agree
 
 Voltage mode, decentralized PI position loop per joint designed by design_position_loop
 (w_n = 10 rad/s, zeta = 0.7; T_p > T_m), with gravity feed-forward: a 0.1 rad step of each joint
-alone (the others held) follows the §6.2 closed-loop TF with I = M_ii(q0) / K_r^2 within 3 % of the
+alone (the others held) follows the docs/theory.md §10.2 closed-loop TF with I = M_ii(q0) / K_r^2 within 3 % of the
 step (measured 1.0-2.6 %; the wrist_3 joint, whose M_66 is exactly constant, 1.2 % -- the 1 ms
 zero-order hold and the one-step delay of the back-emf in the plant).  M_ii depends only on the
 outboard joints, so with the others held it stays constant during the step; what is left is the
@@ -81,13 +81,13 @@ def test_voltage_mode_step_matches_seed_closed_loop(arm, j):
     robot, jm, plant, Mdiag, grav = arm
     ctl = DecentralizedPositionControl.design(jm, Mdiag, bandwidth=10.0, damping=0.7, gravity_ff=grav)
     km, Tm = jm.k_m_T_m(Mdiag)
-    assert ctl.T_p[j] > Tm[j]                                   # the seed's design rule
+    assert ctl.T_p[j] > Tm[j]                                   # the textbook design rule
     t, Q = _step(plant, jm, ctl, robot.q0.copy(), j, 1.5)
     num, den = ctl.closed_loop(j, Mdiag)
     assert is_hurwitz(den)
     y = robot.q0[j] + STEP * step_response_from_tf(num, den, t)
     err = np.abs(Q[:, j] - y).max() / STEP
-    assert err < 0.03, f"joint {j}: max deviation from the §6.2 TF {100 * err:.2f} % of the step"
+    assert err < 0.03, f"joint {j}: max deviation from the docs/theory.md §10.2 TF {100 * err:.2f} % of the step"
     assert abs(Q[-1, j] - robot.q0[j] - STEP) < 1e-3 * STEP      # integral action: no steady error
     assert plant.torque_clips == 0
 

@@ -29,9 +29,9 @@ def test_plus_quad_matrix_matches_seed():
     w2 = rng.uniform(0, 8e5, 4)
     U = m.mix(w2)
     assert U[0] == pytest.approx(b * w2.sum())
-    assert U[1] == pytest.approx(l * b * (w2[3] - w2[1]))          # seed U2
-    assert U[2] == pytest.approx(l * b * (w2[0] - w2[2]))          # seed M_T pitch l(T1 - T3)
-    assert U[3] == pytest.approx(d * (-w2[0] + w2[1] - w2[2] + w2[3]))  # seed U4
+    assert U[1] == pytest.approx(l * b * (w2[3] - w2[1]))          # textbook U2
+    assert U[2] == pytest.approx(l * b * (w2[0] - w2[2]))          # textbook M_T pitch l(T1 - T3)
+    assert U[3] == pytest.approx(d * (-w2[0] + w2[1] - w2[2] + w2[3]))  # textbook U4
     # cross-check roll/pitch against r x F with F = (0, 0, -T) in FRD
     M = sum(np.cross(m.rotor_positions[i], [0, 0, -b * w2[i]]) for i in range(4))
     assert np.allclose(M[:2], U[1:3])

@@ -73,7 +73,7 @@ def test_joint_impedance_holds_and_sags_without_gravity_compensation(ur5):
     err_gc = np.abs(results[True]).max()
     print(f"joint impedance hold error {err_gc:.2e} rad")
     assert err_gc < 1e-4, f"PD + g holds q0 to {err_gc:.2e} rad after 2 s"  # seen 1.4e-10
-    # without g: equilibrium Kp e = -g(q) (seed 001 §6.3), checked at the reached q
+    # without g: equilibrium Kp e = -g(q) (docs/theory.md §6.1), checked at the reached q
     q_sag = robot.q0 + results[False]
     robot.update(q_sag, np.zeros(robot.nv))
     pred = -np.linalg.solve(np.diag(kp), robot.g)

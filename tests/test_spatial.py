@@ -1,4 +1,4 @@
-"""Numeric tests for wbc.spatial (seed 000 §1, §6)."""
+"""Numeric tests for wbc.spatial (docs/theory.md §1, §11.1)."""
 
 import numpy as np
 import pinocchio as pin
@@ -150,7 +150,7 @@ def test_euler_definitions_match_products_and_pinocchio():
 
 
 def test_xyz_extraction_fixes_seed_typo():
-    # seed writes gamma = atan2(c12, -c11); that is off by pi for a generic angle
+    # some texts write gamma = atan2(c12, -c11); that is off by pi for a generic angle
     a = np.array([0.3, -0.4, 0.7])
     C = euler_to_matrix(a, "XYZ")
     assert not np.isclose(np.arctan2(C[0, 1], -C[0, 0]), a[2])

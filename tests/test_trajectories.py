@@ -1,4 +1,4 @@
-"""Tests for wbc.trajectories (seed 001 §5)."""
+"""Tests for wbc.trajectories (docs/theory.md §9)."""
 
 import numpy as np
 import pinocchio as pin
@@ -82,7 +82,7 @@ def test_trapezoidal_from_acceleration(qi, qf):
         np.testing.assert_allclose(tr.sample(0.0)[0], qi, atol=1e-12)
         np.testing.assert_allclose(tr.sample(tf)[0], qf, atol=1e-12)
         np.testing.assert_allclose([tr.sample(0.0)[1], tr.sample(tf)[1]], 0.0, atol=1e-12)
-        # midpoint q_m = (qi + qf)/2 at t_m = tf/2 (seed typo fixed)
+        # midpoint q_m = (qi + qf)/2 at t_m = tf/2 (common misprint fixed)
         np.testing.assert_allclose(tr.sample(tf / 2)[0], 0.5 * (qi + qf), atol=1e-12)
         # acceleration magnitude and sign follow qf - qi
         np.testing.assert_allclose(tr.sample(0.5 * tc)[2], np.sign(qf - qi) * acc, atol=1e-12)

@@ -1,14 +1,14 @@
 """Single-frame inverse kinematics, trajectory tracking, nullspace objectives and ellipsoids.
 
-* :func:`iterative_ik` - seed 000 §2.7: q <- q + k J^+ (chi* (-) chi(q)), the orientation error the
+* :func:`iterative_ik` - docs/theory.md §3.4: q <- q + k J^+ (chi* (-) chi(q)), the orientation error the
   rotation vector of the "rotation difference" C* C^T (``pin.log3``), world-aligned Jacobian, damped
-  pseudo-inverse steps (seed 000 §2.5), joint limits respected by clamping.
-* :class:`TrajectoryTracker` - seed 000 §2.8: qdot* = J^+ (w*(t) + Kp (chi*(t) (-) chi(q))) for the
+  pseudo-inverse steps (docs/theory.md §3.1), joint limits respected by clamping.
+* :class:`TrajectoryTracker` - docs/theory.md §3.5: qdot* = J^+ (w*(t) + Kp (chi*(t) (-) chi(q))) for the
   position and the orientation, with a callable reference ``t -> (pose, twist)``.
-* Secondary objectives projected in the nullspace (seed 001 §2.3): distance from the joint limits
+* Secondary objectives projected in the nullspace (docs/theory.md §3.3): distance from the joint limits
   H(q) = -1/(2n) sum ((q_i - qbar_i) / (q_iM - q_im))^2, manipulability sqrt(det(J J^T)), distance from
   an obstacle, and :func:`nullspace_gradient_step` qdot = J^+ v + (I - J^+ J) k grad H.
-* Velocity and force ellipsoids and the manipulability measure (seed 001 §3).
+* Velocity and force ellipsoids and the manipulability measure (docs/theory.md §2.7).
 
 Everything here works on its own ``pinocchio.Data`` when given a configuration, so it never touches
 the per-step cache of :class:`~wbc.model.robot.RobotModel`.
@@ -53,7 +53,7 @@ def _fk(robot: RobotModel, data: pin.Data, fid: int, q: np.ndarray, jacobian: bo
 
 
 def frame_error(T: pin.SE3, target: pin.SE3) -> np.ndarray:
-    """chi* (-) chi: [r* - r; log3(C* C^T)] (world axes), seed 000 §2.7."""
+    """chi* (-) chi: [r* - r; log3(C* C^T)] (world axes), docs/theory.md §3.4."""
     return np.concatenate([target.translation - T.translation, pin.log3(target.rotation @ T.rotation.T)])
 
 
@@ -65,18 +65,18 @@ def _clamp(robot: RobotModel, q: np.ndarray) -> np.ndarray:
     return q
 
 
-# ---------------------------------------------------------------------------- §2.7 iterative IK
+# ---------------------------------------------------------------------------- docs/theory.md §3.4 iterative IK
 def iterative_ik(robot: RobotModel, frame: str | int, target, q0, *, tol: float = 1e-6,
                  max_iter: int = 200, step: float = 1.0, damping: float = 1e-6,
                  position_only: bool = False, limits: bool = True,
                  max_step: float | None = 1.0) -> tuple[np.ndarray, bool, int, float]:
-    """Iterative inverse kinematics of one frame (seed 000 §2.7).
+    """Iterative inverse kinematics of one frame (docs/theory.md §3.4).
 
     Repeats ``q <- q (+) step * J^+_lambda (chi* (-) chi(q))`` until ``||chi* (-) chi(q)|| <= tol``,
     with chi* (-) chi = [r* - r; log3(C* C^T)] and J the LOCAL_WORLD_ALIGNED frame Jacobian (the
     rotational rows map qdot to the world angular velocity, whose integral is the rotation vector
     of the rotation difference to first order). ``damping`` is lambda of the damped
-    pseudo-inverse J^T (J J^T + lambda^2 I)^-1 (seed 000 §2.5); ``max_step`` caps the norm of one
+    pseudo-inverse J^T (J J^T + lambda^2 I)^-1 (docs/theory.md §3.1); ``max_step`` caps the norm of one
     update (None: no cap), which keeps the first steps of a far target from overshooting;
     ``limits`` clamps the joints into [q_lower, q_upper] after each update.
     ``position_only`` solves for the frame origin only (3 rows).
@@ -126,9 +126,9 @@ def iterative_ik(robot: RobotModel, frame: str | int, target, q0, *, tol: float 
         it += 1
 
 
-# ---------------------------------------------------------------------------- §2.8 tracking
+# ---------------------------------------------------------------------------- docs/theory.md §3.5 tracking
 class TrajectoryTracker:
-    """Kinematic trajectory control of one frame (seed 000 §2.8).
+    """Kinematic trajectory control of one frame (docs/theory.md §3.5).
 
     ``reference(t) -> (pose, twist)``: the desired pose (``pin.SE3`` or 4x4) and its world-aligned
     twist [v*; omega*] (6). Each :meth:`velocity` call returns
@@ -195,7 +195,7 @@ class TrajectoryTracker:
         return ts, qs, errs
 
 
-# ---------------------------------------------------------------------------- seed 001 §2.3
+# ---------------------------------------------------------------------------- docs/theory.md §3.3
 def _limits_mask(robot: RobotModel) -> np.ndarray:
     lo, hi = robot.q_lower, robot.q_upper
     return np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
@@ -203,7 +203,7 @@ def _limits_mask(robot: RobotModel) -> np.ndarray:
 
 def joint_limit_distance(robot: RobotModel, q) -> float:
     """H(q) = -1/(2n) sum_i ((q_i - qbar_i) / (q_iM - q_im))^2 over the joints with finite limits
-    (qbar = mid-range). H <= 0, and H = 0 at the middle of every range (seed 001 §2.3)."""
+    (qbar = mid-range). H <= 0, and H = 0 at the middle of every range (docs/theory.md §3.3)."""
     q = vector(q, robot.nq, "q")
     m = _limits_mask(robot)
     if not m.any():
@@ -228,7 +228,7 @@ def joint_limit_distance_gradient(robot: RobotModel, q) -> np.ndarray:
 
 
 def manipulability(J) -> float:
-    """w = sqrt(det(J J^T)) (seed 001 §2.3, §3), computed as the product of the singular values
+    """w = sqrt(det(J J^T)) (docs/theory.md §3.3, §2.7), computed as the product of the singular values
     (0 when J has more rows than columns or is rank deficient)."""
     J = np.asarray(J, dtype=float)
     if J.ndim != 2 or not np.all(np.isfinite(J)):
@@ -267,7 +267,7 @@ def _frame_point_and_jacobian(robot: RobotModel, fid: int, q):
 
 
 def obstacle_distance(robot: RobotModel, frame: str | int, point, q=None) -> float:
-    """H = ||p(q) - o||, the distance of the frame origin from an obstacle point o (seed 001 §2.3).
+    """H = ||p(q) - o||, the distance of the frame origin from an obstacle point o (docs/theory.md §3.3).
     With ``q`` None the robot's current (updated) state is used."""
     o = vector(point, 3, "obstacle point")
     p, _ = _frame_point_and_jacobian(robot, robot.frame_id(frame), q)
@@ -286,7 +286,7 @@ def obstacle_distance_gradient(robot: RobotModel, frame: str | int, point, q=Non
 
 
 def nullspace_gradient_step(J, grad, k: float, v=None, *, rtol: float = 1e-10) -> np.ndarray:
-    """qdot = J^+ v + (I - J^+ J) k grad (seed 001 §2.3, qdot_d = k (dH/dq)^T, k > 0 ascends H).
+    """qdot = J^+ v + (I - J^+ J) k grad (docs/theory.md §3.3, qdot_d = k (dH/dq)^T, k > 0 ascends H).
 
     The secondary motion lies in the nullspace of J: J qdot = J J^+ v (= v when v is in the range
     of J), whatever the gradient, and dH/dt gains k grad^T (I - J^+ J) grad >= 0.
@@ -301,9 +301,9 @@ def nullspace_gradient_step(J, grad, k: float, v=None, *, rtol: float = 1e-10) -
     return Jp @ v + float(k) * (grad - Jp @ (J @ grad))
 
 
-# ---------------------------------------------------------------------------- seed 001 §3
+# ---------------------------------------------------------------------------- docs/theory.md §2.7
 def velocity_ellipsoid(J) -> tuple[np.ndarray, np.ndarray]:
-    """E_v = {v : v^T (J J^T)^-1 v = 1}, the image of the unit ball ||qdot|| = 1 (seed 001 §3).
+    """E_v = {v : v^T (J J^T)^-1 v = 1}, the image of the unit ball ||qdot|| = 1 (docs/theory.md §2.7).
 
     Returns (directions, lengths): the columns of ``directions`` (m x m, the left singular vectors
     U of J) are the principal axes, ``lengths`` (m) the semi-axis lengths sigma_i (0 for the
@@ -319,7 +319,7 @@ def velocity_ellipsoid(J) -> tuple[np.ndarray, np.ndarray]:
 
 def force_ellipsoid(J) -> tuple[np.ndarray, np.ndarray]:
     """E_F = {F : F^T (J J^T) F = 1}, the forces balanced by unit joint torques ||tau|| = 1 with
-    tau = J^T F (seed 001 §3). Same axes as the velocity ellipsoid, semi-axis lengths 1 / sigma_i
+    tau = J^T F (docs/theory.md §2.7). Same axes as the velocity ellipsoid, semi-axis lengths 1 / sigma_i
     (inf along directions J cannot produce: forces there cost no torque)."""
     U, s = velocity_ellipsoid(J)
     with np.errstate(divide="ignore"):
@@ -329,5 +329,5 @@ def force_ellipsoid(J) -> tuple[np.ndarray, np.ndarray]:
 
 def manipulability_measure(J) -> float:
     """w(q) = sqrt(det(J J^T)) = prod sigma_i, proportional to the volume of the velocity
-    ellipsoid (seed 001 §3); |det J| for a square J."""
+    ellipsoid (docs/theory.md §2.7); |det J| for a square J."""
     return manipulability(J)

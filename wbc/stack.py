@@ -1,7 +1,7 @@
 """A stack of tasks: an ordered list of levels, each with tasks (weighted) and inequalities.
 
 Level 0 has the highest priority. Tasks on one level share it with weights (equal-weight /
-weighted least squares, seed 000 §2.6); levels below are solved in the optimal set of the levels
+weighted least squares, docs/theory.md §3.2); levels below are solved in the optimal set of the levels
 above (strict priority). Tasks can be added, removed and re-weighted between control steps; the
 solver objects are kept (their sizes follow).
 """

@@ -1,4 +1,4 @@
-r"""Trajectory generation (seed 001 §5).
+r"""Trajectory generation (docs/theory.md §9).
 
 Every trajectory object has ``.sample(t) -> (pos, vel, acc)`` with ``t`` a
 scalar or a 1-D array of times; array ``t`` of shape ``(N,)`` gives outputs of
@@ -9,33 +9,33 @@ interval it **holds its boundary value with zero velocity and acceleration**
 
 Joint-space / scalar profiles (``q`` scalar or a vector, element-wise):
 
-* :class:`CubicPTP` -- cubic point-to-point with boundary velocities (§5.1).
+* :class:`CubicPTP` -- cubic point-to-point with boundary velocities (docs/theory.md §9.1).
 * :class:`TrapezoidalPTP` -- 2-1-2 profile (constant acceleration, cruise,
   constant deceleration) from either the acceleration or the cruise velocity
-  (§5.2), with the seed's feasibility conditions.
+  (docs/theory.md §9.2), with the textbook feasibility conditions.
 * :class:`QuinticPTP` -- minimum-jerk quintic, zero boundary velocity and
   acceleration (swing feet).
 
-Operational space (§5.3), driven by a timing law ``s(t)`` (any of the scalar
+Operational space (docs/theory.md §9.3), driven by a timing law ``s(t)`` (any of the scalar
 profiles above, giving the arc length ``s`` and its derivatives):
 
 * :class:`LinearSegment` -- ``p(s) = p_i + s (p_f - p_i)/||p_f - p_i||``.
 * :class:`CircularPath` -- ``p(s) = c + R [rho cos(s/rho), rho sin(s/rho), 0]``.
-* :class:`EulerAttitude` -- the seed's linear interpolation of Euler angles.
+* :class:`EulerAttitude` -- the textbook linear interpolation of Euler angles.
 * :class:`GeodesicAttitude` -- constant-axis (SLERP-like) interpolation
   ``C(s) = C_i exp(s n)`` via :func:`wbc.spatial.rotvec_log` / ``rotvec_exp``.
 
-Seed typos corrected (seed 001 §5)
+Corrections to commonly printed formulas (docs/theory.md §9)
 ----------------------------------
-* §5.1 cubic boundary system: the seed lists ``qdot(t_i)`` twice and writes
+* docs/theory.md §9.1 cubic boundary system: some texts list ``qdot(t_i)`` twice and write
   ``qdot(t_f) = qdot_i``; the conditions are ``q(t_i) = q_i, q(t_f) = q_f,
   qdot(t_i) = qdot_i, qdot(t_f) = qdot_f``.
-* §5.2: ``q_m = (q_f - q_i)/2`` must be ``q_m = (q_f + q_i)/2`` (the
+* docs/theory.md §9.2: ``q_m = (q_f - q_i)/2`` must be ``q_m = (q_f + q_i)/2`` (the
   mid-point); the other 2-1-2 formulas are correct.
-* §5.3.2 circle: the seed's velocity has second component ``sdot sin(s/rho)``;
+* docs/theory.md §9.3.2 circle: the textbook velocity has second component ``sdot sin(s/rho)``;
   it is ``sdot cos(s/rho)``, i.e. ``pdot = R [-sdot sin, sdot cos, 0]``.  In the
   acceleration the ``sddot`` term of the second component is
-  ``+ sddot cos(s/rho)`` (seed: ``sin``):
+  ``+ sddot cos(s/rho)`` (often printed: ``sin``):
   ``pddot = R [-sdot^2/rho cos - sddot sin, -sdot^2/rho sin + sddot cos, 0]``.
 """
 
@@ -173,7 +173,7 @@ class _PTP:
 
 class CubicPTP(_PTP):
     r"""Cubic point-to-point ``q(t) = a3 tau^3 + a2 tau^2 + a1 tau + a0``,
-    ``tau = t - t0`` (seed 001 §5.1) with ``q(0) = qi``, ``q(tf) = qf``,
+    ``tau = t - t0`` (docs/theory.md §9.1) with ``q(0) = qi``, ``q(tf) = qf``,
     ``qdot(0) = qdi``, ``qdot(tf) = qdf``::
 
         a0 = qi,  a1 = qdi,
@@ -181,7 +181,7 @@ class CubicPTP(_PTP):
         a3 = (-2 (qf - qi) + (qdi + qdf) tf) / tf^3
 
     With zero boundary velocities this is the minimum-``int tau^2 dt``
-    (rest-to-rest, unit inertia) solution of the seed.
+    (rest-to-rest, unit inertia) solution of the textbook form.
     """
 
     def __init__(self, qi, qf, tf, qdi=0.0, qdf=0.0, t0=0.0):
@@ -202,7 +202,7 @@ class CubicPTP(_PTP):
 
 
 class TrapezoidalPTP(_PTP):
-    r"""2-1-2 (trapezoidal velocity) profile of seed 001 §5.2.
+    r"""2-1-2 (trapezoidal velocity) profile of docs/theory.md §9.2.
 
     Give exactly one of
 
@@ -214,7 +214,7 @@ class TrapezoidalPTP(_PTP):
       ``t_c = (qi - qf + qd_c tf) / qd_c`` and
       ``qdd_c = qd_c^2 / (qi - qf + qd_c tf)`` (signs taken along ``qf - qi``).
 
-    The seed requires ``sgn(qdd_c) = sgn(qf - qi)``: the given values are used
+    The textbook form requires ``sgn(qdd_c) = sgn(qf - qi)``: the given values are used
     as magnitudes and the sign of ``qf - qi`` is applied.  Equality in the
     acceleration bound (or ``|qd_c| = 2|qf - qi|/tf``) gives the triangular
     bang-bang profile ``t_c = tf/2``.  Components with ``qf == qi`` are constant.
@@ -298,7 +298,7 @@ class QuinticPTP(_PTP):
 
 
 def make_timing(length, tf, profile: str = "cubic", qdd_c=None, qd_c=None, t0: float = 0.0):
-    r"""Timing law ``s(t)`` from ``0`` to ``length`` in time ``tf`` (seed 001 §5.3):
+    r"""Timing law ``s(t)`` from ``0`` to ``length`` in time ``tf`` (docs/theory.md §9.3):
     ``profile`` is ``"cubic"`` (rest-to-rest), ``"trapezoidal"`` (needs ``qdd_c``
     or ``qd_c`` for ``s``) or ``"quintic"``."""
     length = _finite_scalar(length, "length")
@@ -332,7 +332,7 @@ def _sample_s(timing, t):
 
 # ------------------------------------------------------------------ paths
 class LinearSegment:
-    r"""Straight segment driven by a timing law (seed 001 §5.3.1)::
+    r"""Straight segment driven by a timing law (docs/theory.md §9.3.1)::
 
         p = p_i + s t_hat,  pdot = sdot t_hat,  pddot = sddot t_hat,
         t_hat = (p_f - p_i)/||p_f - p_i||
@@ -363,7 +363,7 @@ class LinearSegment:
 
 class CircularPath:
     r"""Circle of radius ``rho`` about ``center`` in the plane of ``rotation``
-    (seed 001 §5.3.2, typos fixed; see module doc)::
+    (docs/theory.md §9.3.2, typos fixed; see module doc)::
 
         p(s) = c + R [rho cos(s/rho), rho sin(s/rho), 0]
         pdot = R [-sdot sin(s/rho), sdot cos(s/rho), 0]
@@ -401,7 +401,7 @@ class CircularPath:
 
 # ------------------------------------------------------------------ attitude
 class EulerAttitude:
-    r"""Seed 001 §5.3.3 linear interpolation of Euler angles::
+    r"""docs/theory.md §9.3.3 linear interpolation of Euler angles::
 
         phi(s) = phi_i + s (phi_f - phi_i)/||phi_f - phi_i||,
         phidot = sdot (...)/||...||,  phiddot = sddot (...)/||...||

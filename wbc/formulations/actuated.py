@@ -1,6 +1,6 @@
 """Inverse dynamics with a generic actuation map: generalized forces B(q) u instead of S^T tau.
 
-Seed 000 §4-§6: the floating-base equation of motion ``M(q) udot + h(q, u) = S^T tau + J_c^T F`` has
+docs/theory.md §5, §11.1: the floating-base equation of motion ``M(q) udot + h(q, u) = S^T tau + J_c^T F`` has
 its joint torques entering through the selection matrix S. Thrusters (rotors) do not fit S^T: a rotor
 i at point r_i of body j with unit axis a_i produces the wrench (thrust ``b w_i^2`` along a_i at
 r_i, reaction drag torque ``-spin_i d w_i^2`` about a_i) whose generalized force is

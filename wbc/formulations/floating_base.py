@@ -1,30 +1,30 @@
 """Floating-base dynamics in closed form: support-consistent projection, impacts, multi-objective OSC.
 
-Notation (seed 000 §4): u = generalized velocity (Pinocchio's v), nv = nb + na, S = [0 I] the
+Notation (docs/theory.md §5): u = generalized velocity (Pinocchio's v), nv = nb + na, S = [0 I] the
 actuation selection, h = b + g (Pinocchio's ``nle``), J_c (m x nv) the stacked contact Jacobians,
 J-dot_c u their drift. The equations of motion with hard contacts are::
 
     M u-dot + h = S^T tau + J_c^T F,        J_c u-dot + J-dot_c u = 0
 
 where, in wbc's convention (the same as :class:`~wbc.formulations.inverse_dynamics.InverseDynamics`
-and Pinocchio's ``lambda_c``), **F is the force the ground applies on the robot**. The seed's
-F_c (§4 "Support-consistent dynamics") is written with the opposite sign (the force the robot applies
+and Pinocchio's ``lambda_c``), **F is the force the ground applies on the robot**. The textbook
+F_c (docs/theory.md §5.4) is written with the opposite sign (the force the robot applies
 on the ground, i.e. the multiplier of the KKT system [M J_c^T; J_c 0]):
 
-    F_c(seed) = Lambda_c (J_c M^-1 (S^T tau - b - g) + J-dot_c u) = -F,   Lambda_c = (J_c M^-1 J_c^T)^-1
+    F_c(textbook) = Lambda_c (J_c M^-1 (S^T tau - b - g) + J-dot_c u) = -F,   Lambda_c = (J_c M^-1 J_c^T)^-1
 
-Dynamically consistent contact nullspace (seed 000 §4)::
+Dynamically consistent contact nullspace (docs/theory.md §5)::
 
     N_c = I - M^-1 J_c^T Lambda_c J_c,     J_c N_c = 0,    N_c^T M = M N_c,
     N_c^T (M u-dot + b + g) = N_c^T S^T tau                      (the contact forces drop out)
 
-Floating-base inverse dynamics (seed 000 §5)::
+Floating-base inverse dynamics (docs/theory.md §6)::
 
     tau* = (N_c^T S^T)^+ N_c^T (M u-dot + b + g) + Null(N_c^T S^T) tau_0
 
-Impact (seed 000 §4): u+ = N_c u-, E_loss = Delta E_kin = -1/2 Du^T M Du = -1/2 (J_c u-)^T Lambda_c (J_c u-).
+Impact (docs/theory.md §5): u+ = N_c u-, E_loss = Delta E_kin = -1/2 Du^T M Du = -1/2 (J_c u-)^T Lambda_c (J_c u-).
 
-Controllable base DoFs (seed 000 §4): rank(J_c,b) for J_c = [J_c,b  J_c,j]; a quadruped with point
+Controllable base DoFs (docs/theory.md §5): rank(J_c,b) for J_c = [J_c,b  J_c,j]; a quadruped with point
 feet has 3 (one foot), 5 (two feet), 6 (three or more).
 
 Every Lambda_c = (J_c M^-1 J_c^T)^-1 here is a pseudo-inverse (SVD, relative tolerance ``rtol``), so
@@ -92,16 +92,16 @@ def _nullspace_basis(A: np.ndarray, rtol: float = _RTOL) -> np.ndarray:
 
 
 def contact_inertia(M: np.ndarray, Jc: np.ndarray, rtol: float = _RTOL) -> np.ndarray:
-    """End-effector (contact) inertia Lambda_c = (J_c M^-1 J_c^T)^+ (seed 000 §4)."""
+    """End-effector (contact) inertia Lambda_c = (J_c M^-1 J_c^T)^+ (docs/theory.md §5)."""
     M = _check_mat(M, None, None, "M")
     Jc = _check_mat(Jc, None, M.shape[0], "Jc")
     Mi = _minv(M)
     return pinv(Jc @ Mi @ Jc.T, rtol)
 
 
-# ---------------------------------------------------------------------------------------- §4
+# ---------------------------------------------------------------------------------------- docs/theory.md §5
 def contact_nullspace(M: np.ndarray, Jc: np.ndarray, rtol: float = _RTOL) -> np.ndarray:
-    """Dynamically consistent contact nullspace projector (seed 000 §4 "Support-consistent dynamics")::
+    """Dynamically consistent contact nullspace projector (docs/theory.md §5.4)::
 
         N_c = I - M^-1 J_c^T (J_c M^-1 J_c^T)^-1 J_c
 
@@ -122,11 +122,11 @@ def contact_nullspace(M: np.ndarray, Jc: np.ndarray, rtol: float = _RTOL) -> np.
 
 def constraint_forces(M: np.ndarray, h: np.ndarray, Jc: np.ndarray, Jc_dot_u: np.ndarray,
                       S: np.ndarray, tau: np.ndarray, rtol: float = _RTOL) -> np.ndarray:
-    """Contact forces of the hard-contact forward dynamics at torque tau (seed 000 §4)::
+    """Contact forces of the hard-contact forward dynamics at torque tau (docs/theory.md §5)::
 
         F = -Lambda_c (J_c M^-1 (S^T tau - h) + J-dot_c u),    h = b + g
 
-    F is the force **on the robot** (M u-dot + h = S^T tau + J_c^T F); the seed's F_c is -F (see the
+    F is the force **on the robot** (M u-dot + h = S^T tau + J_c^T F); the textbook F_c is -F (see the
     module docstring). It equals Pinocchio's ``data.lambda_c`` of ``forwardDynamics`` and minus the
     multiplier lambda of the KKT system [M J_c^T; J_c 0] [u-dot; lambda] = [S^T tau - h; -J-dot_c u].
     """
@@ -165,7 +165,7 @@ class SupportConsistentTorque:
 def support_consistent_torque(robot: RobotModel, Jc: np.ndarray, udot_des, Jc_dot_u=None, *, tau0=None,
                               M: np.ndarray | None = None, h: np.ndarray | None = None,
                               rtol: float = _RTOL, full_output: bool = False):
-    """Floating-base inverse dynamics by the support-consistent projection (seed 000 §5)::
+    """Floating-base inverse dynamics by the support-consistent projection (docs/theory.md §6)::
 
         tau* = (N_c^T S^T)^+ N_c^T (M u-dot_des + b + g) + Z tau_0,    Z = basis of Null(N_c^T S^T)
 
@@ -213,7 +213,7 @@ def support_consistent_torque(robot: RobotModel, Jc: np.ndarray, udot_des, Jc_do
 
 
 def impact(M: np.ndarray, Jc: np.ndarray, u_minus, rtol: float = _RTOL) -> tuple[np.ndarray, float]:
-    """Perfectly inelastic impact of the contacts J_c (seed 000 §4)::
+    """Perfectly inelastic impact of the contacts J_c (docs/theory.md §5)::
 
         u+ = N_c u-,      E_loss = Delta E_kin = -1/2 Du^T M Du = -1/2 (J_c u-)^T Lambda_c (J_c u-)
 
@@ -230,7 +230,7 @@ def impact(M: np.ndarray, Jc: np.ndarray, u_minus, rtol: float = _RTOL) -> tuple
 
 
 def controllable_base_dofs(Jc: np.ndarray, nb: int = 6, rtol: float = 1e-8) -> int:
-    """rank(J_c,b), J_c = [J_c,b  J_c,j] (seed 000 §4): the number of constraints on the base, i.e. the
+    """rank(J_c,b), J_c = [J_c,b  J_c,j] (docs/theory.md §5): the number of constraints on the base, i.e. the
     base DoFs the contact forces can act on (3 / 5 / 6 for 1 / 2 / 3+ point feet of a quadruped).
     rank(J_c) - rank(J_c,b) is the number of constraints on the actuators (:func:`actuator_constraints`).
     """
@@ -241,7 +241,7 @@ def controllable_base_dofs(Jc: np.ndarray, nb: int = 6, rtol: float = 1e-8) -> i
 
 
 def actuator_constraints(Jc: np.ndarray, nb: int = 6, rtol: float = 1e-8) -> int:
-    """rank(J_c) - rank(J_c,b) (seed 000 §4)."""
+    """rank(J_c) - rank(J_c,b) (docs/theory.md §5)."""
     Jc = np.asarray(Jc, dtype=float)
     return _rank(Jc, rtol) - controllable_base_dofs(Jc, nb, rtol)
 
@@ -258,7 +258,7 @@ def _rank(A: np.ndarray, rtol: float) -> int:
     return int(np.sum(s > rtol * max(1.0, s[0])))
 
 
-# ---------------------------------------------------------------------------------------- §5 OSC
+# ---------------------------------------------------------------------------------------- docs/theory.md §6.3 OSC
 @dataclass
 class FloatingBaseOSCResult:
     udot: np.ndarray
@@ -270,7 +270,7 @@ class FloatingBaseOSCResult:
 
 
 class FloatingBaseOSC:
-    """Closed-form multi-objective OSC for a floating base (seed 000 §5 "OSC with multiple objectives").
+    """Closed-form multi-objective OSC for a floating base (docs/theory.md §6.6).
 
     Each task i gives rows J_i u-dot = a_i* with a_i* = a_ref + Kp e + Kd (v_ref - J_i u) - J-dot_i u
     (:meth:`Task.acceleration_rows`); each contact gives the hard rows J_c u-dot = -J-dot_c u (its
@@ -281,16 +281,16 @@ class FloatingBaseOSC:
 
           u-dot = u-dot_0 + N_0 (W^1/2 A N_0)^+ W^1/2 (a* - A u-dot_0),   A = [J_1; ...; J_nt], a* stacked
 
-      (with ``strict_contacts=False`` the contact rows join the stack, as the seed writes it:
+      (with ``strict_contacts=False`` the contact rows join the stack, as some texts write it:
       u-dot = [J_1; ...; J_c]^+ ([a_1*; ...; 0] - [J-dot_1; ...; J-dot_c] u); then only N_c u-dot is realised);
-    * ``mode="priority"`` (seed 000 §2.6 / §5 recursion, level by level; a level may hold several
+    * ``mode="priority"`` (docs/theory.md §3.2 / §6.6 recursion, level by level; a level may hold several
       tasks, weighted)::
 
           u-dot_i = (J_i N_{i-1})^+ (a_i* - J_i u-dot_{i-1}) ...,   u-dot = sum_i N_{i-1} u-dot_i
 
       with N_i the projector onto the nullspace of [J_c; J_1; ...; J_i].
 
-    The torque then comes from the support-consistent projection (seed 000 §5 floating-base ID):
+    The torque then comes from the support-consistent projection (docs/theory.md §6.7 floating-base ID):
     tau = (N_c^T S^T)^+ N_c^T (M u-dot + b + g) + Z tau_0. ``internal="min_force"`` (default) picks
     tau_0 to minimise sum_c w_c ||F_c - F_ref,c||^2 (w_c = the contact's ``reg_weight``, F_ref its
     ``f_ref``), the choice of :class:`InverseDynamics`' force regularisation; ``internal="min_torque"``

@@ -1,16 +1,16 @@
-"""Task-space inverse dynamics with contacts: the QP in x = (u-dot, F_c[, tau]) (seed 000 §4-§5).
+"""Task-space inverse dynamics with contacts: the QP in x = (u-dot, F_c[, tau]) (docs/theory.md §5-§6).
 
-Equations of motion (seed 000 §4)::
+Equations of motion (docs/theory.md §5)::
 
     M u-dot + b + g = S^T tau + J_f^T F_c
 
-Levels 0 and 1 ("physics", "limits", both hard) hold the physics (seed 000 §5 "OSC as quadratic program"):
+Levels 0 and 1 ("physics", "limits", both hard) hold the physics (docs/theory.md §7.3):
 
 * full form, x = (u-dot, F_c, tau): the nv rows  [M  -J_f^T  -S^T] x = -(b + g);
 * reduced form (default), x = (u-dot, F_c): the nb unactuated rows
   [M_u  -J_f,u^T] x = -(b + g)_u, tau recovered from the actuated rows
   tau = M_a u-dot + (b + g)_a - J_f,a^T F_c  (so torque limits become rows on x);
-* contact motion rows  J_c u-dot = -J-dot_c u  (seed 000 §4 contact kinematics);
+* contact motion rows  J_c u-dot = -J-dot_c u  (docs/theory.md §5.2 contact kinematics);
 * friction pyramids and normal-force bounds on F_c, torque limits, optional joint limits.
 
 The user's levels follow in order with the tasks' acceleration rows [J 0 (0)] x = a*; force

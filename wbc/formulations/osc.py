@@ -4,7 +4,7 @@ Fixed-base robots, joint dynamics ``M q-ddot + b + g = tau`` (``nle = b + g``). 
 LOCAL_WORLD_ALIGNED: the twist w = J q-dot = [v; omega] of the frame origin in world axes, and
 ``J-dot q-dot`` is Pinocchio's classical frame acceleration at zero q-ddot (``robot.frame_drift``).
 
-**End-effector dynamics** (seed 000 §5 "Operational space control")::
+**End-effector dynamics** (docs/theory.md §6.3)::
 
     Lambda w-dot + mu + p = F_e,            tau = J^T F_e
     Lambda = (J M^-1 J^T)^-1
@@ -16,10 +16,10 @@ so the OSC law ``tau* = J^T (Lambda w-dot* + mu + p)`` gives the frame the accel
     w-dot* = kp E (chi* (-) chi) + kd (w* - w) + w-dot*(t)
 
 Here chi* (-) chi = [r* - r; log(C* C^T)] (world-frame position error and rotation vector of the
-rotation difference, seed 000 §2.7), for which E = I with the world-aligned angular velocity.
+rotation difference, docs/theory.md §3.4), for which E = I with the world-aligned angular velocity.
 Near a singularity J M^-1 J^T loses rank; :func:`operational_space_quantities` inverts it with a
 damped eigen-inverse ``Lambda = V diag(s / (s^2 + lambda^2)) V^T`` (the damped least squares of
-seed 000 §2.5 applied to the SPD matrix), which stays SPD and bounded (<= 1 / (2 lambda)).
+docs/theory.md §3.1 applied to the SPD matrix), which stays SPD and bounded (<= 1 / (2 lambda)).
 
 **Redundancy, dynamically consistent nullspace.** With ``Jbar = M^-1 J^T Lambda`` (the
 inertia-weighted generalized inverse) the torque ``N^T tau0`` with ``N^T = I - J^T Jbar^T`` does
@@ -28,7 +28,7 @@ an undamped Lambda). The controllers use ``tau0 = M (Kp_q (q0 - q) - Kd_q q-dot)
 posture PD as an acceleration, plus the nullspace part of b + g, which ``J^T (mu + p)`` alone does
 not compensate on a redundant arm (``J^T p + N^T g = g``).
 
-**Hybrid motion/force control** (seed 000 §5, selection matrices)::
+**Hybrid motion/force control** (docs/theory.md §6.5, selection matrices)::
 
     F_c + Lambda w-dot + mu + p = F_e
     tau* = J^T (Lambda S_M w-dot* + S_F F_c + mu + p)
@@ -38,13 +38,13 @@ C is the rotation from the inertial frame to the contact frame (a world vector x
 coordinates C x); Sigma = diag(sigma) with sigma_i = 1 for a motion-controlled axis, 0 for a
 force-controlled one. :class:`HybridForceMotion` adds PI feedback on the measured contact force.
 
-**Multiple objectives** (seed 000 §5 "OSC with multiple objectives"): the task accelerations
+**Multiple objectives** (docs/theory.md §6.6): the task accelerations
 J_i q-ddot = w-dot*_i - J-dot_i q-dot are solved for q-ddot either with equal priority (one stacked,
 weighted, damped pseudo-inverse) or with strict priority (the hierarchical solver, nullspace of
 the levels above), then ``tau = M q-ddot + nle``. :class:`MultiObjectiveOSC` takes the same task
 objects and :class:`~wbc.stack.Stack` as the IDK solver.
 
-**Compliance** (seed 001 §7): :func:`compliance_equilibrium`.
+**Compliance** (docs/theory.md §6.8): :func:`compliance_equilibrium`.
 """
 
 from __future__ import annotations
@@ -103,7 +103,7 @@ def _as_se3(x) -> pin.SE3:
 
 def operational_space_quantities(robot: RobotModel, frame, damping: float = 1e-6
                                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(Lambda, mu, p, J) of ``frame`` at the robot's updated state (seed 000 §5).
+    """(Lambda, mu, p, J) of ``frame`` at the robot's updated state (docs/theory.md §6).
 
     Lambda = (J M^-1 J^T)^-1 (damped eigen-inverse, ``damping`` = lambda), mu = Lambda J M^-1 b
     - Lambda J-dot q-dot, p = Lambda J M^-1 g; J is the 6 x nv LOCAL_WORLD_ALIGNED Jacobian.
@@ -129,7 +129,7 @@ def nullspace_transpose(robot: RobotModel, J: np.ndarray, Lambda: np.ndarray) ->
 
 
 def compliance_equilibrium(Kp, K_A, x_d, x_e) -> tuple[np.ndarray, np.ndarray]:
-    """Equilibrium of PD + gravity compensation against an elastic environment (seed 001 §7).
+    """Equilibrium of PD + gravity compensation against an elastic environment (docs/theory.md §6.8).
 
     The controller's spring Kp (x_d - x) balances the environment's h_A = K_A (x - x_e) (the
     force the robot exerts on the environment; x_e its rest position), so::
@@ -137,7 +137,7 @@ def compliance_equilibrium(Kp, K_A, x_d, x_e) -> tuple[np.ndarray, np.ndarray]:
         x_inf   = (I + Kp^-1 K_A)^-1 (x_d + Kp^-1 K_A x_e)
         h_A_inf = (I + K_A Kp^-1)^-1 K_A (x_d - x_e)          (= K_A (x_inf - x_e))
 
-    The seed prints ``(I - Kp^-1 K_A)^-1`` in x_inf; the plus sign is the one that balances
+    Some texts print ``(I - Kp^-1 K_A)^-1`` in x_inf; the plus sign is the one that balances
     Kp (x_d - x) = K_A (x - x_e) and agrees with its h_A_inf. ``Kp`` and ``K_A``: matrices, or
     vectors/scalars for diagonal ones.
     """
@@ -161,7 +161,7 @@ def compliance_equilibrium(Kp, K_A, x_d, x_e) -> tuple[np.ndarray, np.ndarray]:
 
 # ---------------------------------------------------------------------- single-frame OSC
 class OperationalSpaceController:
-    """tau = J^T (Lambda S_M w-dot* + mu + p) + N^T tau0 for one frame (seed 000 §5).
+    """tau = J^T (Lambda S_M w-dot* + mu + p) + N^T tau0 for one frame (docs/theory.md §6).
 
     ``kp``, ``kd``: task gains per axis [x y z rx ry rz] (1/s^2, 1/s; scalar or 6-vector; kd
     defaults to 2 sqrt(kp)). ``posture_kp``, ``posture_kd``: the nullspace posture PD (1/s^2, 1/s)
@@ -250,7 +250,7 @@ class OperationalSpaceController:
 
 # ---------------------------------------------------------------------- hybrid motion / force
 def selection_matrices(C, sigma_p, sigma_r) -> tuple[np.ndarray, np.ndarray]:
-    """(S_M, S_F) of seed 000 §5 for the contact rotation C (world -> contact coordinates) and the
+    """(S_M, S_F) of docs/theory.md §6 for the contact rotation C (world -> contact coordinates) and the
     motion-axis flags sigma_p, sigma_r (1 = motion-controlled, 0 = force-controlled)."""
     C = matrix(C, (3, 3), "contact rotation C")
     if np.abs(C @ C.T - np.eye(3)).max() > 1e-6 or np.linalg.det(C) < 0:
@@ -268,7 +268,7 @@ def selection_matrices(C, sigma_p, sigma_r) -> tuple[np.ndarray, np.ndarray]:
 
 
 class HybridForceMotion(OperationalSpaceController):
-    """tau = J^T (Lambda S_M w-dot* + S_F F_c + mu + p) + N^T tau0 (seed 000 §5).
+    """tau = J^T (Lambda S_M w-dot* + S_F F_c + mu + p) + N^T tau0 (docs/theory.md §6).
 
     ``contact_rotation`` C (world -> contact coordinates; identity for a horizontal table whose
     normal is world z), ``sigma_p`` / ``sigma_r``: motion-controlled contact axes (default: x, y
@@ -337,7 +337,7 @@ class HybridForceMotion(OperationalSpaceController):
 
 # ---------------------------------------------------------------------- multiple objectives
 class MultiObjectiveOSC:
-    """Joint torques from a stack of acceleration tasks (seed 000 §5 "OSC with multiple objectives").
+    """Joint torques from a stack of acceleration tasks (docs/theory.md §6.6).
 
     Each task gives J_i q-ddot = a_ref + Kp e + Kd (v_ref - J_i v) - J-dot_i v (``Task.acceleration_rows``).
 

@@ -4,8 +4,8 @@ Quintic segments
 ----------------
 Every piece is a quintic in the local time ``tau in [0, D]`` that meets position, velocity and
 acceleration at both ends (the 5th-order extension of the cubic point-to-point interpolation of
-the seed notes, /work/shared/seeds/001_f17ff6ef98ab1bb1.txt §5.1, with the path / time-law split
-``p(t) = p(s(t))`` of §5.3)::
+docs/theory.md §9.1, with the path / time-law split
+``p(t) = p(s(t))`` of docs/theory.md §9.3)::
 
     x(tau) = c0 + c1 tau + c2 tau^2 + c3 tau^3 + c4 tau^4 + c5 tau^5
     c0 = x0,  c1 = v0,  c2 = a0 / 2,   h = x1 - x0

@@ -1,7 +1,7 @@
-r"""Serial manipulators from standard Denavit-Hartenberg tables (seed 001 §1, §2).
+r"""Serial manipulators from standard Denavit-Hartenberg tables (docs/theory.md §2.2, §2.3).
 
 Each row ``i = 1..n`` of the table is ``(a_i, alpha_i, d_i, theta_i)`` (standard,
-"distal" DH) and the link transform is (seed 001 §1)::
+"distal" DH) and the link transform is (docs/theory.md §2.2)::
 
     {i-1}T_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i)
              = [[c th, -s th c al,  s th s al, a c th],
@@ -25,13 +25,14 @@ with placement ``B_i`` on joint ``i`` equal to DH frame ``i``; ``"ee"`` is the
 last DH frame ``n``.  Pinocchio's ``q`` is the vector of the DH joint
 variables ``q_i`` above, so ``oMf["frame_i"] == dh_forward(...)[i]``.
 
-Seed notes (seed 001): the DH matrix is correct.  In §2 the printed
+Notes on commonly printed forms (docs/theory.md §2.2-§2.3): the DH matrix above is standard. In the
+planar RRR example the printed
 ``0T_3`` of the planar RRR arm is garbled (its last column is broken over two
 matrices); it is ``[[c123, -s123, 0, l1 c1 + l2 c12 + l3 c123],
 [s123, c123, 0, l1 s1 + l2 s12 + l3 s123], [0, 0, 1, 0], [0, 0, 0, 1]]``.
-The "trigonometric inequalities" listed in §1 are identities and read
+The "trigonometric inequalities" often listed with DH tables are identities and read
 ``c1 c2 + s1 s2 = c(1-2)``, ``c1 c2 - s1 s2 = c(1+2)``, ``s1 c2 - c1 s2 = s(1-2)``,
-``s1 c2 + c1 s2 = s(1+2)`` (the seed writes ``c12 +- s12`` on the left).
+``s1 c2 + c1 s2 = s(1+2)`` (some texts write ``c12 +- s12`` on the left).
 """
 
 from __future__ import annotations
@@ -92,7 +93,7 @@ def parse_joint_types(joint_types, n: int) -> list:
 
 
 def dh_transform(a, alpha, d, theta) -> np.ndarray:
-    r"""Standard DH link transform ``{i-1}T_i`` (seed 001 §1), 4x4 numpy array."""
+    r"""Standard DH link transform ``{i-1}T_i`` (docs/theory.md §2.2), 4x4 numpy array."""
     a = _scalar(a, "a")
     alpha = _scalar(alpha, "alpha")
     d = _scalar(d, "d")
@@ -130,7 +131,7 @@ def _as_q(q, n: int) -> np.ndarray:
 def dh_forward(table, joint_types=None, q=None) -> list:
     r"""Forward kinematics of a DH chain: the list ``[0T_0, 0T_1, ..., 0T_n]``
     (``n + 1`` 4x4 arrays, ``0T_0 = I``, so that index ``i`` is DH frame ``i``;
-    seed 001 §1-§2), ``0T_i = 0T_{i-1} {i-1}T_i(q_i)``.  ``q`` defaults to zeros."""
+    docs/theory.md §2.2-§2.3), ``0T_i = 0T_{i-1} {i-1}T_i(q_i)``.  ``q`` defaults to zeros."""
     T = parse_dh_table(table)
     n = T.shape[0]
     types = parse_joint_types(joint_types, n)
@@ -143,7 +144,7 @@ def dh_forward(table, joint_types=None, q=None) -> list:
 
 def dh_jacobian(table, joint_types=None, q=None) -> np.ndarray:
     r"""Geometric Jacobian (6 x n, rows ``[v; omega]`` in the base frame, for the
-    origin ``p`` of DH frame n) built column by column as in seed 001 §2::
+    origin ``p`` of DH frame n) built column by column as in docs/theory.md §2.3::
 
         J_i = [z_{i-1} x (p - p_{i-1}); z_{i-1}]   revolute
         J_i = [z_{i-1};                 0      ]   prismatic
@@ -182,7 +183,7 @@ def dh_model(
     Parameters
     ----------
     table : (n, 4) array_like
-        Rows ``(a, alpha, d, theta_offset)`` (seed 001 §1).  For a prismatic
+        Rows ``(a, alpha, d, theta_offset)`` (docs/theory.md §2.2).  For a prismatic
         joint column 3 is the offset added to ``q_i`` and column 4 the constant
         angle.
     joint_types : str or sequence of 'R'/'P', optional

@@ -1,21 +1,21 @@
 """The robot model: one Pinocchio pass per control step, everything else reads its cache.
 
 ``RobotModel.update(q, v)`` runs ``pinocchio.computeAllTerms`` once. That single pass gives the mass
-matrix M (seed 000 §3, upper triangle, symmetrised here), the nonlinear effects nle = b + g, the joint
+matrix M (docs/theory.md §4, upper triangle, symmetrised here), the nonlinear effects nle = b + g, the joint
 Jacobians, the centre of mass and its Jacobian, the centroidal momentum matrix A_g and momentum h_g,
 and the spatial accelerations of every joint at zero generalized acceleration (the "drift" that
 frame accelerations J-dot*v read). Three further quantities are derived without another pass:
 
-* gravity: g(q) = -sum_i J_{S_i}^T m_i g_0 = -m J_com^T g_0 (seed 000 §3 projected Newton-Euler,
-  001 §4 g_i = dU/dq_i), so b = nle - g;
+* gravity: g(q) = -sum_i J_{S_i}^T m_i g_0 = -m J_com^T g_0 (docs/theory.md §4.2 projected Newton-Euler,
+  docs/theory.md §4.2 g_i = dU/dq_i), so b = nle - g;
 * centroidal momentum drift (floating base): rows 0..5 of b are the wrench transmitted to the root
   by a zero-acceleration, gravity-free RNEA, i.e. the rate of change of the system's spatial momentum
   expressed in the base frame; shifting it to the CoM (world-aligned) gives A_g-dot*v;
 * CoM drift: c-ddot drift = (A_g-dot*v)_linear / m.
 
 Conventions (Pinocchio's): q = [p_base (3), quat_base xyzw (4), q_joints] for a floating base,
-v = [v_base in the BASE frame (3), omega_base in the base frame (3), qdot_joints]. The seed's
-u = [I v_B, B omega, qdot_j] (000 §4) differs in that its base linear velocity is world-frame.
+v = [v_base in the BASE frame (3), omega_base in the base frame (3), qdot_joints]. The textbook
+u = [I v_B, B omega, qdot_j] (docs/theory.md §5) differs in that its base linear velocity is world-frame.
 """
 
 from __future__ import annotations
@@ -183,7 +183,7 @@ class RobotModel:
         M[:] = d.M
         np.copyto(M, M.T, where=self._lower)  # symmetrise from the upper triangle
         self._nle[:] = d.nle
-        # g = -m Jcom^T g0  (seed 000 §3: g = -sum J_S^T F_g), b = nle - g
+        # g = -m Jcom^T g0  (docs/theory.md §4.2: g = -sum J_S^T F_g), b = nle - g
         np.dot(d.Jcom.T, -self.mass * self.gravity, out=self._g)
         np.subtract(self._nle, self._g, out=self._b)
         self._com[:] = d.com[0]
@@ -205,7 +205,7 @@ class RobotModel:
 
     @property
     def M(self) -> np.ndarray:
-        """Joint-space inertia matrix (full, symmetric), seed 000 §3."""
+        """Joint-space inertia matrix (full, symmetric), docs/theory.md §4."""
         self._require()
         return self._M
 
@@ -344,7 +344,7 @@ class RobotModel:
         """J-dot v of the frame (classical acceleration at zero generalized acceleration).
 
         For point contacts the linear part is the classical acceleration of the contact point
-        (seed 000 §4: J_c u-dot + J-dot_c u = 0), not the spatial one.
+        (docs/theory.md §5: J_c u-dot + J-dot_c u = 0), not the spatial one.
         """
         c = self._cached(frame)
         if reference is LWA or reference == LWA:

@@ -328,7 +328,7 @@ class MujocoPlant:
         site actuator with ``gear = [0, 0, b, 0, 0, -spin d]``: control = w^2 (rad^2/s^2) in
         ``[0, w_max^2]``, force ``b w^2`` along the axis at the hub and drag torque ``-spin d w^2``
         about it (the convention of :mod:`wbc.formulations.actuated`). Rotor inertia and gyroscopic
-        effects are neglected (as in seed 000 §6's virtual-input model)."""
+        effects are neglected (as in docs/theory.md §11.1's virtual-input model)."""
         th = self.thrusters
         for i in range(len(th.positions)):
             j = int(th.joints[i])

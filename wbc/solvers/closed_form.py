@@ -1,4 +1,4 @@
-"""Closed-form solvers for equality-only stacks (seed 000 §2.5-§2.6, 001 §2.3).
+"""Closed-form solvers for equality-only stacks (docs/theory.md §3.1-§3.2, §3.3).
 
 These are the textbook formulas, written plainly; the hierarchical QP reproduces them (tested).
 """
@@ -18,21 +18,21 @@ def pinv(J: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
 
 
 def damped_pinv(J: np.ndarray, damping: float) -> np.ndarray:
-    """Damped least squares J^T (J J^T + lambda^2 I)^-1 (seed 000 §2.5, 001 §2.3), via the SVD:
+    """Damped least squares J^T (J J^T + lambda^2 I)^-1 (docs/theory.md §3.1, §3.3), via the SVD:
     sigma_i -> sigma_i / (sigma_i^2 + lambda^2). Minimizes ||w - J qdot||^2 + lambda^2 ||qdot||^2."""
     U, s, Vt = np.linalg.svd(J, full_matrices=False)
     return (Vt.T * (s / (s * s + damping**2))) @ U.T
 
 
 def weighted_pinv(J: np.ndarray, W: np.ndarray) -> np.ndarray:
-    """Weighted least squares (J^T W J)^+ J^T W (seed 000 §2.6): minimizes ||W^1/2 (w - J qdot)||^2,
+    """Weighted least squares (J^T W J)^+ J^T W (docs/theory.md §3.2): minimizes ||W^1/2 (w - J qdot)||^2,
     the minimum-norm solution among the minimizers."""
     sw = np.sqrt(np.asarray(W, float))
     return pinv(sw[:, None] * J) * sw[None, :]
 
 
 def nullspace_projector(J: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
-    """N = I - J^+ J (seed 000 §2.5)."""
+    """N = I - J^+ J (docs/theory.md §3.1)."""
     return np.eye(J.shape[1]) - pinv(J, rtol) @ J
 
 
@@ -48,7 +48,7 @@ def _pinv_floor(J: np.ndarray, rtol: float) -> np.ndarray:
 
 
 def prioritized(tasks: list[tuple[np.ndarray, np.ndarray]], rtol: float = 1e-10) -> np.ndarray:
-    """Recursive nullspace prioritization (seed 000 §2.6 "Task Prioritization", §5):
+    """Recursive nullspace prioritization (docs/theory.md §3.2, §6):
 
         qdot_i = (J_i Nbar_i)^+ (w_i - J_i sum_{k<i} Nbar_k qdot_k),  qdot = sum_i Nbar_i qdot_i
 

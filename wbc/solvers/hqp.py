@@ -1,6 +1,6 @@
 """Strictly prioritized (lexicographic) least squares with inequalities at every level.
 
-Level k (k = 0 first) is the problem (seed 000 §5 "Quadratic minimization", Kanoun et al. 2011,
+Level k (k = 0 first) is the problem (docs/theory.md §7.1, Kanoun et al. 2011,
 Escande et al. 2014)::
 
     min_{x, w}  || W_k^{1/2} (A_k x - b_k) ||^2 + || w ||^2 (+ lambda^2 ||x - x_{k-1}||^2)
@@ -11,9 +11,9 @@ Escande et al. 2014)::
 
 Higher-level equalities are kept *exactly* by working in their nullspace: x = x*_{k-1} + Z_k z with
 Z_k an orthonormal basis of null([A_0; ...; A_{k-1}] (weighted, reduced)) (the recursive nullspace
-projection of seed 000 §2.6 / §5 "with prioritization", in basis form). Each level is then a small
+projection of docs/theory.md §3.2 / §6.6, in basis form). Each level is then a small
 problem in z: an SVD least-squares solve when no inequality is in play (the closed-form path; with
-damping lambda it is the damped pseudo-inverse of seed 000 §2.5), and otherwise a dense QP solved by
+damping lambda it is the damped pseudo-inverse of docs/theory.md §3.1), and otherwise a dense QP solved by
 ProxSuite (persistent, warm-started objects per level and stage), DAQP or any qpsolvers back end.
 The QP is posed in the SVD coordinates of the level (row space of A_k Z_k scaled to an identity
 Hessian, plus its nullspace) and solved in two exact stages (optimal objective, then the

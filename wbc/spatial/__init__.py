@@ -1,8 +1,8 @@
 """Spatial math: rotation and position parametrizations, rate maps (E matrices),
-unit quaternions ([w, x, y, z]) and homogeneous transforms (seed 000 §1, §6).
+unit quaternions ([w, x, y, z]) and homogeneous transforms (docs/theory.md §1, §11.1).
 
 See :mod:`wbc.spatial.rotations`, :mod:`wbc.spatial.positions` and
-:mod:`wbc.spatial.transforms` for the math and the seed typos corrected.
+:mod:`wbc.spatial.transforms` for the math and the common misprints corrected.
 """
 
 from .positions import *  # noqa: F401,F403

@@ -1,4 +1,4 @@
-r"""Position parametrizations and their rate maps (seed 000 §1.1).
+r"""Position parametrizations and their rate maps (docs/theory.md §1.1).
 
 For every parametrization ``chi_P`` of a position ``r`` there is a linear map
 ``rdot = E_P(chi_P) chidot_P`` and, away from singularities,
@@ -28,7 +28,7 @@ For every parametrization ``chi_P`` of a position ``r`` there is a linear map
 
   singular at ``r = 0`` and ``sin(phi) = 0`` (on the z axis).
 
-Seed typos corrected (seed 000 §1.1, spherical coordinates): the seed's
+Corrections to commonly printed formulas (docs/theory.md §1.1, spherical coordinates): the textbook
 position map ``[r c(theta) s(phi), r s(theta) c(phi), z]`` must read
 ``[r c(theta) s(phi), r s(theta) s(phi), r c(phi)]``; in its ``E_P`` the
 (2,3) entry ``r c(theta) s(phi)`` must be ``r s(theta) c(phi)`` and the third
@@ -66,7 +66,7 @@ POSITION_KINDS = ("cartesian", "cylindrical", "spherical")
 
 
 def cylindrical_to_cartesian(chi) -> np.ndarray:
-    """``[rho, theta, z] -> [rho cos(theta), rho sin(theta), z]`` (seed 000 §1.1)."""
+    """``[rho, theta, z] -> [rho cos(theta), rho sin(theta), z]`` (docs/theory.md §1.1)."""
     rho, th, z = _as_vector(chi, 3, "chi")
     return np.array([rho * np.cos(th), rho * np.sin(th), z])
 
@@ -80,7 +80,7 @@ def cartesian_to_cylindrical(r) -> np.ndarray:
 
 def spherical_to_cartesian(chi) -> np.ndarray:
     """``[r, theta, phi] -> [r c(theta) s(phi), r s(theta) s(phi), r c(phi)]``
-    (corrected seed 000 §1.1 map; theta azimuth, phi polar angle from +z)."""
+    (corrected docs/theory.md §1.1 map; theta azimuth, phi polar angle from +z)."""
     r, th, ph = _as_vector(chi, 3, "chi")
     return np.array([r * np.cos(th) * np.sin(ph), r * np.sin(th) * np.sin(ph), r * np.cos(ph)])
 
@@ -95,7 +95,7 @@ def cartesian_to_spherical(p) -> np.ndarray:
 
 
 def E_P_cartesian(chi=None) -> np.ndarray:
-    """Cartesian rate map ``E_P = I`` (seed 000 §1.1)."""
+    """Cartesian rate map ``E_P = I`` (docs/theory.md §1.1)."""
     if chi is not None:
         _as_vector(chi, 3, "chi")
     return np.eye(3)
@@ -107,7 +107,7 @@ def E_P_cartesian_inv(chi=None) -> np.ndarray:
 
 
 def E_P_cylindrical(chi) -> np.ndarray:
-    """Cylindrical ``E_P`` (seed 000 §1.1, correct in the seed)."""
+    """Cylindrical ``E_P`` (docs/theory.md §1.1, correct as usually printed)."""
     rho, th, _ = _as_vector(chi, 3, "chi")
     c, s = np.cos(th), np.sin(th)
     return np.array([[c, -rho * s, 0.0], [s, rho * c, 0.0], [0.0, 0.0, 1.0]])

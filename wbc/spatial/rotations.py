@@ -1,11 +1,11 @@
-r"""Rotation parametrizations (seed 000 §1.2, §1.3, §6).
+r"""Rotation parametrizations (docs/theory.md §1.2, §1.3, §11.1).
 
 Conventions
 -----------
 * ``C = C_AB`` maps coordinates in frame B to frame A: ``A_u = C_AB @ B_u``
-  (seed 000 §1.2).  ``C_BA = C_AB^T``.
+  (docs/theory.md §1.2).  ``C_BA = C_AB^T``.
 * Elementary rotations ``Cx, Cy, Cz`` are the active right-handed rotations of
-  seed 000 §1.2.
+  docs/theory.md §1.2.
 * Euler sets are *intrinsic* (rotating-axes) sequences, i.e. the matrix is the
   product of elementary rotations in the order the letters are written::
 
@@ -18,37 +18,37 @@ Conventions
   ``matrix_to_rpy`` give the ZYX matrix with the angles ordered
   ``[roll, pitch, yaw]`` as Pinocchio's ``pin.rpy.rpyToMatrix`` does.
 * Angular velocity ``A_omega`` is defined by ``[A_omega]_x = Cdot C^T``
-  (seed 000 §1.3) and the E matrices satisfy ``omega = E(chi) chidot``
+  (docs/theory.md §1.3) and the E matrices satisfy ``omega = E(chi) chidot``
   (world / A frame).
-* Unit quaternions are stored **[w, x, y, z]** (scalar first, the seed's
+* Unit quaternions are stored **[w, x, y, z]** (scalar first, the textbook
   ``xi = (xi_0, xi_vec)``), Hamilton product, ``xi = (cos(theta/2), n sin(theta/2))``.
   MuJoCo uses the same [w, x, y, z] order; **Pinocchio uses [x, y, z, w]**
   (``pin.Quaternion(np.array([x, y, z, w]))``, ``q.coeffs()`` is xyzw), see
   :func:`quat_from_pin` / :func:`quat_to_pin`.
 
-Seed typos corrected here (seed 000)
+Corrections to commonly printed formulas
 ------------------------------------
-* Header derivative rules: the seed writes ``(sin x)' = -cos x`` and
+* Header derivative rules: some texts write ``(sin x)' = -cos x`` and
   ``(cos x)' = sin x``; correct is ``(sin x)' = cos x``, ``(cos x)' = -sin x``.
-* XYZ (Cardan) extraction, third angle: the seed writes
+* XYZ (Cardan) extraction, third angle: some texts write
   ``gamma = atan2(c12, -c11)``.  From ``C = Cx(a)Cy(b)Cz(g)``:
   ``c11 = cb cg``, ``c12 = -cb sg``, hence ``gamma = atan2(-c12, c11)``.
-* Angle-axis: the seed writes ``n = (c32-c23, c31-c13, c21-c12)/(2 sin theta)``;
+* Angle-axis: some texts write ``n = (c32-c23, c31-c13, c21-c12)/(2 sin theta)``;
   the second component must be ``c13 - c31`` (vee of the skew part
   ``(C - C^T)/2 = sin(theta) [n]_x``).  The formula is also ill-conditioned
   near ``theta = pi``; :func:`matrix_to_angle_axis` uses the symmetric part
   there.
-* Quaternion extraction: the seed's sqrt-of-diagonal formula with
+* Quaternion extraction: the textbook sqrt-of-diagonal formula with
   ``sgn(.)`` factors loses precision when ``xi_0 -> 0`` (theta -> pi) and the
   sign functions become 0/noisy; :func:`matrix_to_quat` uses Shepperd's
   method (largest of the four squared components first).
-* Body-frame Tait-Bryan rate map ``J_r`` (seed 000 §6): the seed's last row
+* Body-frame Tait-Bryan rate map ``J_r`` (docs/theory.md §11.1): the textbook last row
   ``(0, -sin phi, sin phi cos theta)`` must be ``(0, -sin phi, cos phi cos theta)``;
-  also the seed's labels are swapped (``B_omega_roll = (phi_dot, 0, 0)``, not
-  ``psi_dot``; ``B_omega_yaw = [C_12 C_2B]^T (0, 0, psi_dot)``).  The seed's
+  also the textbook labels are swapped (``B_omega_roll = (phi_dot, 0, 0)``, not
+  ``psi_dot``; ``B_omega_yaw = [C_12 C_2B]^T (0, 0, psi_dot)``).  The textbook
   inverse ``J_r^{-1}`` is correct.
 
-The ZYZ, ZXZ and ZYX extraction formulas of the seed are correct.
+The ZYZ, ZXZ and ZYX extraction formulas of the textbook form are correct.
 """
 
 from __future__ import annotations
@@ -176,7 +176,7 @@ def _conv(convention: str) -> str:
 # basics
 # --------------------------------------------------------------------------
 def skew(v) -> np.ndarray:
-    r"""``[v]_x`` with ``[v]_x u = v x u`` (seed 000 §1.3)."""
+    r"""``[v]_x`` with ``[v]_x u = v x u`` (docs/theory.md §1.3)."""
     x, y, z = _as_vector(v, 3, "v")
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
@@ -196,21 +196,21 @@ def is_rotation_matrix(C, tol: float = 1e-6) -> bool:
 
 
 def Cx(phi) -> np.ndarray:
-    """Elementary rotation about x (seed 000 §1.2)."""
+    """Elementary rotation about x (docs/theory.md §1.2)."""
     phi = _as_scalar(phi, "phi")
     c, s = np.cos(phi), np.sin(phi)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def Cy(phi) -> np.ndarray:
-    """Elementary rotation about y (seed 000 §1.2)."""
+    """Elementary rotation about y (docs/theory.md §1.2)."""
     phi = _as_scalar(phi, "phi")
     c, s = np.cos(phi), np.sin(phi)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def Cz(phi) -> np.ndarray:
-    """Elementary rotation about z (seed 000 §1.2)."""
+    """Elementary rotation about z (docs/theory.md §1.2)."""
     phi = _as_scalar(phi, "phi")
     c, s = np.cos(phi), np.sin(phi)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -224,15 +224,15 @@ _ELEM = {"X": Cx, "Y": Cy, "Z": Cz}
 # --------------------------------------------------------------------------
 def euler_to_matrix(angles, convention: str) -> np.ndarray:
     """Rotation matrix of an intrinsic Euler sequence, ``C = C_l1(a0) C_l2(a1) C_l3(a2)``
-    for ``convention = 'l1 l2 l3'`` in ``('ZYZ', 'ZXZ', 'ZYX', 'XYZ')`` (seed 000 §1.2)."""
+    for ``convention = 'l1 l2 l3'`` in ``('ZYZ', 'ZXZ', 'ZYX', 'XYZ')`` (docs/theory.md §1.2)."""
     conv = _conv(convention)
     a = _as_vector(angles, 3, "angles")
     return _ELEM[conv[0]](a[0]) @ _ELEM[conv[1]](a[1]) @ _ELEM[conv[2]](a[2])
 
 
 def matrix_to_euler(C, convention: str, tol: float = SINGULAR_TOL) -> np.ndarray:
-    r"""Euler angles of ``C`` for ``convention`` (seed 000 §1.2), using 1-based
-    ``c_ij`` entries as in the seed:
+    r"""Euler angles of ``C`` for ``convention`` (docs/theory.md §1.2), using 1-based
+    ``c_ij`` entries as in the textbook form:
 
     * ZYZ: ``[atan2(c23, c13), atan2(sqrt(c13^2+c23^2), c33), atan2(c32, -c31)]``,
       middle angle in ``[0, pi]``.
@@ -241,7 +241,7 @@ def matrix_to_euler(C, convention: str, tol: float = SINGULAR_TOL) -> np.ndarray
     * ZYX: ``[atan2(c21, c11), atan2(-c31, sqrt(c32^2+c33^2)), atan2(c32, c33)]``,
       middle angle in ``[-pi/2, pi/2]``.
     * XYZ: ``[atan2(-c23, c33), atan2(c13, sqrt(c11^2+c12^2)), atan2(-c12, c11)]``,
-      middle angle in ``[-pi/2, pi/2]`` (seed typo ``atan2(c12, -c11)`` fixed).
+      middle angle in ``[-pi/2, pi/2]`` (common misprint ``atan2(c12, -c11)`` fixed).
 
     At a singular configuration (gimbal lock: ``sin(b) = 0`` for proper sets,
     ``cos(b) = 0`` for Tait-Bryan/Cardan sets; detected with ``tol`` on the
@@ -252,7 +252,7 @@ def matrix_to_euler(C, convention: str, tol: float = SINGULAR_TOL) -> np.ndarray
     """
     conv = _conv(convention)
     C = _as_rotation(C)
-    c = lambda i, j: C[i - 1, j - 1]  # noqa: E731  1-based like the seed
+    c = lambda i, j: C[i - 1, j - 1]  # noqa: E731  1-based like the textbook form
     if conv == "ZYZ":
         sb = np.hypot(c(1, 3), c(2, 3))
         b = np.arctan2(sb, c(3, 3))
@@ -282,7 +282,7 @@ def matrix_to_euler(C, convention: str, tol: float = SINGULAR_TOL) -> np.ndarray
 
 
 def zyz_to_matrix(angles) -> np.ndarray:
-    """``Cz(a) Cy(b) Cz(g)`` (proper Euler ZYZ, seed 000 §1.2)."""
+    """``Cz(a) Cy(b) Cz(g)`` (proper Euler ZYZ, docs/theory.md §1.2)."""
     return euler_to_matrix(angles, "ZYZ")
 
 
@@ -292,7 +292,7 @@ def matrix_to_zyz(C) -> np.ndarray:
 
 
 def zxz_to_matrix(angles) -> np.ndarray:
-    """``Cz(a) Cx(b) Cz(g)`` (proper Euler ZXZ, seed 000 §1.2)."""
+    """``Cz(a) Cx(b) Cz(g)`` (proper Euler ZXZ, docs/theory.md §1.2)."""
     return euler_to_matrix(angles, "ZXZ")
 
 
@@ -302,7 +302,7 @@ def matrix_to_zxz(C) -> np.ndarray:
 
 
 def zyx_to_matrix(angles) -> np.ndarray:
-    """``Cz(yaw) Cy(pitch) Cx(roll)``, ``angles = [yaw, pitch, roll]`` (seed 000 §1.2)."""
+    """``Cz(yaw) Cy(pitch) Cx(roll)``, ``angles = [yaw, pitch, roll]`` (docs/theory.md §1.2)."""
     return euler_to_matrix(angles, "ZYX")
 
 
@@ -312,18 +312,18 @@ def matrix_to_zyx(C) -> np.ndarray:
 
 
 def xyz_to_matrix(angles) -> np.ndarray:
-    """``Cx(a) Cy(b) Cz(g)`` (Cardan XYZ, seed 000 §1.2)."""
+    """``Cx(a) Cy(b) Cz(g)`` (Cardan XYZ, docs/theory.md §1.2)."""
     return euler_to_matrix(angles, "XYZ")
 
 
 def matrix_to_xyz(C) -> np.ndarray:
-    """Inverse of :func:`xyz_to_matrix`, ``b in [-pi/2, pi/2]`` (seed typo fixed, see module doc)."""
+    """Inverse of :func:`xyz_to_matrix`, ``b in [-pi/2, pi/2]`` (common misprint fixed, see module doc)."""
     return matrix_to_euler(C, "XYZ")
 
 
 def rpy_to_matrix(rpy) -> np.ndarray:
     """``Cz(yaw) Cy(pitch) Cx(roll)`` with ``rpy = [roll, pitch, yaw]``; equals
-    ``pin.rpy.rpyToMatrix(roll, pitch, yaw)`` and the seed 000 §6 ``C_EB``."""
+    ``pin.rpy.rpyToMatrix(roll, pitch, yaw)`` and the docs/theory.md §11.1 ``C_EB``."""
     r, p, y = _as_vector(rpy, 3, "rpy")
     return euler_to_matrix([y, p, r], "ZYX")
 
@@ -335,7 +335,7 @@ def matrix_to_rpy(C) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------
-# E matrices (world-frame angular velocity from Euler rates), seed 000 §1.3
+# E matrices (world-frame angular velocity from Euler rates), docs/theory.md §1.3
 # --------------------------------------------------------------------------
 def _euler_singular_measure(conv: str, a) -> float:
     # proper sets: sin(b); Tait-Bryan / Cardan: cos(b)
@@ -355,7 +355,7 @@ def _check_euler_singular(conv: str, a, tol: float) -> float:
 
 
 def euler_E(angles, convention: str) -> np.ndarray:
-    r"""``E_R(chi)`` with ``A_omega = E_R(chi) chidot`` (seed 000 §1.3).
+    r"""``E_R(chi)`` with ``A_omega = E_R(chi) chidot`` (docs/theory.md §1.3).
 
     For an intrinsic sequence ``C = C_1(a0) C_2(a1) C_3(a2)`` with unit axes
     ``e_1, e_2, e_3``: ``omega = e_1 a0dot + C_1 e_2 a1dot + C_1 C_2 e_3 a2dot``,
@@ -458,7 +458,7 @@ def omega_to_euler_rates(angles, omega, convention: str, tol: float = SINGULAR_T
 
 
 def body_rates_Jr(rpy) -> np.ndarray:
-    r"""Body-frame Tait-Bryan rate map ``J_r`` of seed 000 §6:
+    r"""Body-frame Tait-Bryan rate map ``J_r`` of docs/theory.md §11.1:
     ``B_omega = J_r [phidot, thetadot, psidot]`` for ``C_EB = Cz(psi) Cy(theta) Cx(phi)``,
     ``rpy = [phi, theta, psi]`` (roll, pitch, yaw)::
 
@@ -467,7 +467,7 @@ def body_rates_Jr(rpy) -> np.ndarray:
                [0, -s(phi), c(phi) c(theta) ]]
 
     Derived as ``B_omega = e_x phidot + Cx(phi)^T e_y thetadot + (Cy(theta)Cx(phi))^T e_z psidot``.
-    Seed typo fixed: the seed's (3,3) entry reads ``sin(phi) cos(theta)``; it is
+    Common misprint fixed: the textbook (3,3) entry reads ``sin(phi) cos(theta)``; it is
     ``cos(phi) cos(theta)``.  Note ``J_r = C_EB^T E_ZYX`` with columns reordered.
     """
     phi, th, _ = _as_vector(rpy, 3, "rpy")
@@ -476,7 +476,7 @@ def body_rates_Jr(rpy) -> np.ndarray:
 
 
 def body_rates_Jr_inv(rpy, tol: float = SINGULAR_TOL) -> np.ndarray:
-    r"""``J_r^{-1}`` of seed 000 §6 (the seed's inverse is correct)::
+    r"""``J_r^{-1}`` of docs/theory.md §11.1 (the textbook inverse is correct)::
 
         [phidot, thetadot, psidot] = [[1, s(phi) t(theta), c(phi) t(theta)],
                                       [0, c(phi),         -s(phi)        ],
@@ -512,11 +512,11 @@ def angle_axis_to_matrix(theta, n) -> np.ndarray:
 
 
 def matrix_to_angle_axis(C, tol: float = 1e-9):
-    r"""``(theta, n)`` with ``theta in [0, pi]`` (seed 000 §1.2).
+    r"""``(theta, n)`` with ``theta in [0, pi]`` (docs/theory.md §1.2).
 
     ``theta = atan2(||vee(C - C^T)||/2, (tr C - 1)/2)`` (better conditioned than
-    the seed's ``acos``), ``n = vee(C - C^T) / (2 sin theta)``, i.e.
-    ``(c32 - c23, c13 - c31, c21 - c12) / (2 sin theta)`` (seed typo ``c31 - c13``
+    the textbook ``acos``), ``n = vee(C - C^T) / (2 sin theta)``, i.e.
+    ``(c32 - c23, c13 - c31, c21 - c12) / (2 sin theta)`` (common misprint ``c31 - c13``
     fixed).  Near ``theta = pi`` the skew part vanishes and ``n`` is taken from
     the symmetric part ``(C + I)/2 = n n^T + cos(theta)(...)`` (largest
     column), with its sign fixed by the skew part.  For ``theta < tol`` the
@@ -531,7 +531,7 @@ def matrix_to_angle_axis(C, tol: float = 1e-9):
 
 def rotvec_exp(phi) -> np.ndarray:
     r"""Exponential map ``C = exp([phi]_x)`` of the rotation vector ``phi = theta n``
-    (seed 000 §1.2 ``varphi = theta n``).  Rodrigues with
+    (docs/theory.md §1.2 ``varphi = theta n``).  Rodrigues with
     ``A = sin(t)/t``, ``B = (1 - cos t)/t^2`` and Taylor series for ``t < 1e-4``
     (robust at 0); equals ``pin.exp3``."""
     phi = _as_vector(phi, 3, "phi")
@@ -643,7 +643,7 @@ def quat_normalize(q) -> np.ndarray:
 
 
 def quat_left_matrix(q) -> np.ndarray:
-    r"""Matrix ``[q]_L`` with ``q (x) p = [q]_L p`` (seed 000 §1.2)::
+    r"""Matrix ``[q]_L`` with ``q (x) p = [q]_L p`` (docs/theory.md §1.2)::
 
         [[w, -x, -y, -z],
          [x,  w, -z,  y],
@@ -662,7 +662,7 @@ def quat_right_matrix(q) -> np.ndarray:
 
 def quat_multiply(p, q) -> np.ndarray:
     r"""Hamilton product ``p (x) q`` ([w, x, y, z]); ``xi_AC = xi_AB (x) xi_BC``
-    corresponds to ``C_AC = C_AB C_BC`` (seed 000 §1.2)."""
+    corresponds to ``C_AC = C_AB C_BC`` (docs/theory.md §1.2)."""
     q = _as_vector(q, 4, "q")
     return quat_left_matrix(p) @ q
 
@@ -674,7 +674,7 @@ def quat_conjugate(q) -> np.ndarray:
 
 
 def quat_inverse(q) -> np.ndarray:
-    """``q^{-1} = conj(q) / |q|^2``; equals the conjugate for unit quaternions (seed 000 §1.2)."""
+    """``q^{-1} = conj(q) / |q|^2``; equals the conjugate for unit quaternions (docs/theory.md §1.2)."""
     q = _as_vector(q, 4, "q")
     n2 = float(q @ q)
     if n2 < 1e-24:
@@ -683,7 +683,7 @@ def quat_inverse(q) -> np.ndarray:
 
 
 def quat_rotate(q, v) -> np.ndarray:
-    r"""``A_r`` from ``(0, A_r) = xi (x) (0, B_r) (x) xi^{-1}`` (seed 000 §1.2),
+    r"""``A_r`` from ``(0, A_r) = xi (x) (0, B_r) (x) xi^{-1}`` (docs/theory.md §1.2),
     evaluated as ``v + 2 w (u x v) + 2 u x (u x v)`` with ``u`` the vector part."""
     q = _as_quat(q)
     v = _as_vector(v, 3, "v")
@@ -702,7 +702,7 @@ def quat_to_matrix(q) -> np.ndarray:
 def matrix_to_quat(C) -> np.ndarray:
     r"""Unit quaternion [w, x, y, z] of ``C`` with ``w >= 0`` (Shepperd's method).
 
-    The seed's formula (seed 000 §1.2) takes ``|xi_k| = sqrt(1 + 2 c_kk - tr C)/2``
+    The textbook formula (docs/theory.md §1.2) takes ``|xi_k| = sqrt(1 + 2 c_kk - tr C)/2``
     and the signs of the off-diagonal differences; here the largest of
     ``4w^2 = 1 + tr C``, ``4x^2 = 1 + c11 - c22 - c33``, ... is computed first
     and the other three components are obtained from off-diagonal sums /
@@ -735,7 +735,7 @@ def matrix_to_quat(C) -> np.ndarray:
 
 
 def quat_from_angle_axis(theta, n) -> np.ndarray:
-    """``xi = (cos(theta/2), n sin(theta/2))`` (seed 000 §1.2); ``n`` is normalized."""
+    """``xi = (cos(theta/2), n sin(theta/2))`` (docs/theory.md §1.2); ``n`` is normalized."""
     theta = _as_scalar(theta, "theta")
     n = _as_vector(n, 3, "n")
     nn = np.linalg.norm(n)

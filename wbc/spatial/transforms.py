@@ -1,11 +1,11 @@
-r"""Homogeneous transforms (seed 000 §1.4).
+r"""Homogeneous transforms (docs/theory.md §1.4).
 
 ``T_AB = [[C_AB, A_r_AB], [0, 1]]`` maps homogeneous coordinates of a point in
 frame B to frame A: ``(A_r_AP, 1) = T_AB (B_r_BP, 1)``.  Its inverse is::
 
     T_AB^{-1} = T_BA = [[C_AB^T, -C_AB^T A_r_AB], [0, 1]],   -C_AB^T A_r_AB = B_r_BA
 
-and transforms compose like rotations: ``T_AC = T_AB T_BC``.  The seed's
+and transforms compose like rotations: ``T_AC = T_AB T_BC``.  The textbook
 formulas are correct here.  ``to_pin`` / ``from_pin`` convert to and from
 ``pinocchio.SE3`` (same convention: ``M.rotation``, ``M.translation``,
 ``M.homogeneous``).
@@ -39,7 +39,7 @@ def _as_transform(T, name: str = "T", tol: float = 1e-6) -> np.ndarray:
 
 
 def make_transform(C=None, r=None) -> np.ndarray:
-    """``T = [[C, r], [0, 1]]`` (seed 000 §1.4); ``C`` defaults to I, ``r`` to 0."""
+    """``T = [[C, r], [0, 1]]`` (docs/theory.md §1.4); ``C`` defaults to I, ``r`` to 0."""
     Cm = np.eye(3) if C is None else _as_rotation(C, "C")
     rv = np.zeros(3) if r is None else _as_vector(r, 3, "r")
     T = np.eye(4)
@@ -59,7 +59,7 @@ def transform_translation(T) -> np.ndarray:
 
 
 def transform_inverse(T) -> np.ndarray:
-    """``T^{-1} = [[C^T, -C^T r], [0, 1]]`` (seed 000 §1.4); no general 4x4 inverse."""
+    """``T^{-1} = [[C^T, -C^T r], [0, 1]]`` (docs/theory.md §1.4); no general 4x4 inverse."""
     T = _as_transform(T)
     C, r = T[:3, :3], T[:3, 3]
     Ti = np.eye(4)

@@ -1,6 +1,6 @@
 """DC-motor actuator model and decentralized joint control.
 
-Theory: seed 001 §6.1 (actuator model) and §6.2 (decentralized joint control).
+Theory: docs/theory.md §10.1 (actuator model) and docs/theory.md §10.2 (decentralized joint control).
 
 Model (motor side, gear ``q_m = K_r q``, ``tau = K_r tau_m``)::
 
@@ -9,26 +9,26 @@ Model (motor side, gear ``q_m = K_r q``, ``tau = K_r tau_m``)::
     I = I_m + I_load / K_r^2    (motor-side inertia; the motor seen from the
                                  joint is K_r^2 I_m, :meth:`DCMotor.reflected_inertia`)
 
-Transfer function voltage -> motor angle (``L_a = 0``, seed §6.2)::
+Transfer function voltage -> motor angle (``L_a = 0``, docs/theory.md §10.2)::
 
     M(s) = k_m / (s (1 + T_m s)),  k_m = k_t / (R_a F_m + k_t k_v),
                                     T_m = R_a I / (R_a F_m + k_t k_v)
 
-which reduces to the seed's ``k_m = 1/k_v``, ``T_m = R_a I / (k_t k_v)`` for
+which reduces to the textbook ``k_m = 1/k_v``, ``T_m = R_a I / (k_t k_v)`` for
 ``F_m = 0``.  With ``L_a > 0`` the electrical pole is kept (second order in
 velocity).  Polynomials are numpy order (highest power first).
 
 Modes
 -----
-* ``"voltage"`` (velocity generator, §6.1.1): input ``v_c``; steady no-load
+* ``"voltage"`` (velocity generator, docs/theory.md §10.1): input ``v_c``; steady no-load
   speed ``w_m = G_v v_c / k_v`` (``F_m = 0``).
-* ``"current"`` (torque generator, §6.1.2 / §6.3): ideal current loop
+* ``"current"`` (torque generator, docs/theory.md §10.1 / §6.1): ideal current loop
   ``i_a = G_i v_c``, motor torque ``tau_m = k_t G_i v_c`` independent of speed.
 
-Decentralized control (§6.2.1, position feedback): ``C(s) = K_p (1 + s T_p) / s``
+Decentralized control (docs/theory.md §10.2, position feedback): ``C(s) = K_p (1 + s T_p) / s``
 on the position error, forward path ``G(s) = k_m K_p (1 + s T_p) / (s^2 (1 + s T_m))``,
 closed loop denominator ``T_m s^3 + s^2 + k_m K_p T_p s + k_m K_p``.  Routh:
-stable iff ``T_p > T_m`` (for ``k_m K_p > 0``) -- the seed's design rule.
+stable iff ``T_p > T_m`` (for ``k_m K_p > 0``) -- the textbook design rule.
 
 Robot plants (:class:`JointMotors`, :class:`DecentralizedPositionControl`)
 --------------------------------------------------------------------------
@@ -120,7 +120,7 @@ class DCMotor:
         return np.array([self.k_m]), np.array([self.T_m, 1.0])
 
     def tf_position(self):
-        """``theta_m(s) / v_a(s)``; seed's ``M(s) = k_m / (s (1 + T_m s))`` for ``L_a = 0``."""
+        """``theta_m(s) / v_a(s)``; the textbook ``M(s) = k_m / (s (1 + T_m s))`` for ``L_a = 0``."""
         num, den = self.tf_velocity()
         return num, np.polymul(den, [1.0, 0.0])
 
@@ -224,7 +224,7 @@ def is_hurwitz(den, tol: float = 0.0) -> bool:
 
 
 def position_feedback_closed_loop(k_m, T_m, K_p, T_p):
-    """Closed loop ``theta / theta_ref`` of seed §6.2.1 (unit feedback)::
+    """Closed loop ``theta / theta_ref`` of docs/theory.md §10.2 (unit feedback)::
 
         W(s) = k_m K_p (1 + s T_p) / (T_m s^3 + s^2 + k_m K_p T_p s + k_m K_p)
     """
@@ -260,7 +260,7 @@ class LoopDesign:
 def design_position_loop(k_m: float, T_m: float, bandwidth: float | None = None,
                          damping: float = 0.7, T_p: float | None = None,
                          K_p: float | None = None) -> LoopDesign:
-    """Seed §6.2.1 design: choose ``T_p > T_m`` and ``K_p``.
+    """docs/theory.md §10.2 design: choose ``T_p > T_m`` and ``K_p``.
 
     * Given ``bandwidth`` (natural frequency ``w_n``, rad/s) and ``damping``
       ``zeta``: place the closed-loop poles at ``s^2 + 2 zeta w_n s + w_n^2``
@@ -324,7 +324,7 @@ class PositionFeedbackController:
 
 @dataclass
 class PositionVelocityController:
-    """P position loop -> PI velocity loop (seed §6.2, "PI control" with
+    """P position loop -> PI velocity loop (docs/theory.md §10.2, "PI control" with
     ``K_c = K_V, T_c = T_V``): ``w_ref = K_P (theta_ref - theta)``,
     ``u = K_V T_V e_w + K_V int(e_w)``."""
 
@@ -357,8 +357,7 @@ class JointMotors:
     * ``"voltage"``: ``cmd`` = amplifier inputs ``v_c``; armature voltage
       ``v_a = clip(G_v v_c, +-V_max)``; ``L_a di/dt = v_a - R_a i - k_v K_r qdot`` integrated exactly
       (exponential, ZOH) for ``L_a > 0``, ``i = (v_a - k_v K_r qdot) / R_a`` for ``L_a = 0``;
-      ``|i| <= i_max``.  With the joint-side inertia ``M_ii`` (including the armature) this is seed
-      §6.1's velocity generator, ``theta_m / v_c = k_m / (s (1 + T_m s))`` with ``I = M_ii / K_r^2``.
+      ``|i| <= i_max``.  With the joint-side inertia ``M_ii`` (including the armature) this is docs/theory.md §10.1's velocity generator, ``theta_m / v_c = k_m / (s (1 + T_m s))`` with ``I = M_ii / K_r^2``.
     * ``"torque"``: ``cmd`` = desired joint torques; current reference
       ``i_ref = cmd / (K_r k_t)`` (plus ``F_m K_r qdot / k_t`` if ``friction_compensation``); the
       closed current loop is first order, ``di/dt = w_c (i_ref - i)`` (``current_bandwidth`` w_c,
@@ -423,7 +422,7 @@ class JointMotors:
         return self.K_r**2 * (self.F_m + self.k_t * self.k_v / self.R_a)
 
     def k_m_T_m(self, joint_inertia) -> tuple[np.ndarray, np.ndarray]:
-        """Seed §6.2's ``(k_m, T_m)`` per joint for joint-side inertias ``joint_inertia`` (the
+        """docs/theory.md §10.2's ``(k_m, T_m)`` per joint for joint-side inertias ``joint_inertia`` (the
         diagonal of ``M``, armature included): ``I = M_ii / K_r^2``."""
         I = np.asarray(joint_inertia, float) / self.K_r**2
         den = self.R_a * self.F_m + self.k_t * self.k_v
@@ -528,7 +527,7 @@ class JointMotors:
 
 @dataclass
 class DecentralizedPositionControl:
-    """Seed §6.2.1 per joint: ``v_c = C(s) (K_r q_ref - K_r q)`` with ``C(s) = K_p (1 + s T_p) / s``
+    """docs/theory.md §10.2 per joint: ``v_c = C(s) (K_r q_ref - K_r q)`` with ``C(s) = K_p (1 + s T_p) / s``
     (:class:`PositionFeedbackController` on the motor angle ``theta = K_r q``), for
     :class:`JointMotors` in voltage mode.
 
@@ -566,7 +565,7 @@ class DecentralizedPositionControl:
         self._int = np.zeros(self.motors.n)
 
     def closed_loop(self, j: int, joint_inertia):
-        """Seed §6.2 ``W(s) = theta / theta_ref`` of joint ``j`` as ``(num, den)``."""
+        """docs/theory.md §10.2 ``W(s) = theta / theta_ref`` of joint ``j`` as ``(num, den)``."""
         km, Tm = self.motors.k_m_T_m(joint_inertia)
         return position_feedback_closed_loop(km[j], Tm[j], self.K_p[j], self.T_p[j])
 

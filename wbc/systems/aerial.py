@@ -1,6 +1,6 @@
-"""Multirotors (and aerial manipulators) in MuJoCo with two controllers (seed 000 §6).
+"""Multirotors (and aerial manipulators) in MuJoCo with two controllers (docs/theory.md §11.1).
 
-* :class:`CascadedFlightController`: the seed's loops: position PD -> desired thrust vector ->
+* :class:`CascadedFlightController`: the textbook loops: position PD -> desired thrust vector ->
   roll/pitch set-points (yaw commanded) -> attitude PD (U2..U4) and U1 -> allocation (mixing,
   saturated) -- :class:`wbc.systems.multirotor.PositionController` on the NED/FRD state converted
   from the Pinocchio state.
@@ -73,11 +73,11 @@ def _require_base_rotors(robot: RobotModel, th: Thrusters) -> None:
     if np.any(th.joints != 1):
         raise InputError("the cascaded controller needs all rotors on the base body")
     if np.any(np.abs(th.axes[:, 2] - 1.0) > 1e-9):
-        raise InputError("the cascaded controller (seed §6 mixing) needs all rotor axes along +z of the base")
+        raise InputError("the cascaded controller (docs/theory.md §11.1 mixing) needs all rotor axes along +z of the base")
 
 
 def multirotor_from_robot(robot: RobotModel, th: Thrusters | None = None) -> Multirotor:
-    """The seed §6 model of a Pinocchio multirotor: total mass, inertia of the whole model about the
+    """The docs/theory.md §11.1 model of a Pinocchio multirotor: total mass, inertia of the whole model about the
     CoM at the neutral configuration (FRD), rotor positions relative to the CoM (FRD),
     ``spin_FRD = -spin``."""
     th = th or thrusters_from_profile(robot)
@@ -126,7 +126,7 @@ def desired_attitude(a_des_world, yaw: float, g: float, max_tilt: float) -> tupl
 
 
 class CascadedFlightController:
-    """Seed §6 cascaded control on the MuJoCo/Pinocchio state: returns rotor w^2 (saturated)."""
+    """docs/theory.md §11.1 cascaded control on the MuJoCo/Pinocchio state: returns rotor w^2 (saturated)."""
 
     name = "cascaded"
 
@@ -174,7 +174,7 @@ class WholeBodyFlightController:
         # accelerate sideways without tilting): the QP's base rows are height + attitude (4 rows,
         # matching 4 rotors), plus the arm posture on the same level for an aerial manipulator
         # (otherwise the arm's reaction torques would be spent on the base's horizontal rows).
-        # Yaw has the least control authority (drag torques): like the seed's saturated mixing
+        # Yaw has the least control authority (drag torques): like the textbook saturated mixing
         # ("yaw is given up first") it is a strictly lower level than height and tilt.
         self.task = FramePoseTask(base, robot, name="base_pose", kp=kp, kd=kd,
                                   mask=[False, False, True, True, True, False])

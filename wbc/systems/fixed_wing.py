@@ -1,6 +1,6 @@
 """Fixed-wing aircraft: aerodynamics, 12-state simulator, trim and autopilot.
 
-Theory: seed 000 §7 (fixed-wing aerodynamics, body-axis equations, steady
+Theory: docs/theory.md §11.2 (fixed-wing aerodynamics, body-axis equations, steady
 level coordinated turn).
 
 Conventions
@@ -12,7 +12,7 @@ Conventions
   ``(u, v, w)`` body velocity w.r.t. ground, ``(p, q, r)`` body rates.
 * Air-relative velocity ``v_r = (u, v, w) - C_EB^T W`` (``W``: wind, NED),
   ``V = |v_r|``, ``alpha = atan2(w_r, u_r)``, ``beta = asin(v_r / V)``.
-* Forces as in the seed's translation equations (stability axes, lift and
+* Forces as in the textbook translation equations (stability axes, lift and
   drag projected with ``alpha``)::
 
       X = F_T cos(eps) - D cos(alpha) + L sin(alpha)
@@ -20,13 +20,13 @@ Conventions
       Z = F_T sin(eps) - D sin(alpha) - L cos(alpha)
 
   so the thrust incidence ``eps`` is measured from ``x_B`` towards ``+z_B``
-  (the seed's sign).  ``F_T = throttle * thrust_max`` with ``throttle`` in [0, 1].
-* Rotation: seed's simplified Euler equations with ``I_xz = 0``.
+  (the textbook sign).  ``F_T = throttle * thrust_max`` with ``throttle`` in [0, 1].
+* Rotation: the textbook simplified Euler equations with ``I_xz = 0``.
 * Controls ``(delta_a, delta_e, delta_r, throttle)`` in rad, rad, rad, [0, 1].
   Signs follow the derivatives: positive ``delta_a`` rolls right
   (``Cl_da > 0``), positive ``delta_e`` is trailing edge down, nose down
   (``Cm_de < 0``), positive ``delta_r`` yaws nose left (``Cn_dr < 0``).
-* Kinematics: ``chi_dot = J_r^{-1} omega`` (seed §7); evaluation with
+* Kinematics: ``chi_dot = J_r^{-1} omega`` (docs/theory.md §11.2); evaluation with
   ``|cos(theta)| < 1e-6`` raises :class:`GimbalLockError`.
 
 Default parameters are loosely based on the Aerosonde small UAV of
@@ -173,7 +173,7 @@ def forces_and_moments(state, controls, wind=(0.0, 0.0, 0.0), ac: Aircraft | Non
 
 
 def dynamics(state, controls, wind=(0.0, 0.0, 0.0), ac: Aircraft | None = None) -> np.ndarray:
-    """12-state derivative (seed §7 translation/rotation/kinematics)."""
+    """12-state derivative (docs/theory.md §11.2 translation/rotation/kinematics)."""
     ac = ac or Aircraft()
     x = np.asarray(state, float)
     u, v, w, p, q, r, phi, theta, psi = x[:9]
@@ -216,7 +216,7 @@ def simulate(x0, controller, T, dt=0.01, wind=(0.0, 0.0, 0.0), ac: Aircraft | No
 
 
 # --------------------------------------------------------------------------
-# closed-form turn relations (seed §7)
+# closed-form turn relations (docs/theory.md §11.2)
 # --------------------------------------------------------------------------
 def min_speed(phi: float = 0.0, ac: Aircraft | None = None) -> float:
     """``V_min(phi) = V_min0 sqrt(1 / cos(phi))``, ``V_min0 = sqrt(2 m g / (rho S CL_max))``."""
@@ -246,7 +246,7 @@ class TrimResult:
     state: np.ndarray          # 12-state at the trim (N = E = D = 0, track angle 0; Euler psi != 0 when alpha, phi != 0)
     controls: np.ndarray       # (delta_a, delta_e, delta_r, throttle)
     V: float
-    bank: float                # wind-axis bank angle mu (= phi of the seed)
+    bank: float                # wind-axis bank angle mu (= phi of the textbook form)
     alpha: float
     beta: float
     turn_rate: float
@@ -281,13 +281,13 @@ def _turn_state(V, mu, alpha, beta, Omega):
 
 def trim_turn(V: float, phi: float, ac: Aircraft | None = None, tol: float = 1e-10,
               max_iter: int = 60) -> TrimResult:
-    """Steady, level, coordinated turn (seed §7).
+    """Steady, level, coordinated turn (docs/theory.md §11.2).
 
-    ``phi`` is the bank angle of the seed's turn diagram, i.e. the roll of
+    ``phi`` is the bank angle of the textbook turn diagram, i.e. the roll of
     the wind axes about the velocity vector.  Coordination (``Y = 0``) and
     level flight give ``psi_dot = g tan(phi) / V``, ``R = V^2 / (g tan phi)``
     and ``L + F_T sin(alpha - eps) = m g / cos(phi)`` (``L = m g / cos phi``
-    when thrust is neglected, as in the seed).
+    when thrust is neglected, as in the textbook form).
 
     Unknowns ``(alpha, beta, delta_a, delta_e, delta_r, throttle)`` are
     solved by damped Gauss-Newton (Levenberg-Marquardt, finite-difference
@@ -417,7 +417,7 @@ class TurnAutopilot:
         self.set_turn(self.V_c, self.bank_c, self.h_c)
 
     def set_turn(self, V_c: float, bank_c: float, h_c: float | None = None):
-        """Command airspeed, wind-axis bank (the seed's phi) and altitude."""
+        """Command airspeed, wind-axis bank (the textbook phi) and altitude."""
         self.V_c, self.bank_c = float(V_c), float(bank_c)
         if h_c is not None:
             self.h_c = float(h_c)

@@ -1,7 +1,7 @@
 """Mobile manipulator: a nonholonomic planar base (x, y, theta) carrying an arm, through IDK.
 
 Model (:func:`build_mobile_manipulator`): prismatic x -> prismatic y -> revolute z (world-frame base
-velocities, seed 001 §8.1) then an arm appended with ``pinocchio.appendModel`` at the base's yaw
+velocities, docs/theory.md §12.1) then an arm appended with ``pinocchio.appendModel`` at the base's yaw
 frame (ur5 from example-robot-data, or a 3-link planar-vertical arm built here), plus a box for the
 base in the visual model.
 

@@ -1,17 +1,17 @@
 """Multirotor (quadrotor) model, control allocation, simulator and controllers.
 
-Theory: seed 000 §6 (Rotorcraft).
+Theory: docs/theory.md §11.1 (Rotorcraft).
 
 Conventions (read this first)
 -----------------------------
 * World frame ``E``: **NED** (x north, y east, z *down*).  Gravity is
-  ``+g`` along ``E z`` exactly as in the seed (``B F_G = C_EB^T [0, 0, m g]``).
+  ``+g`` along ``E z`` exactly as usually printed (``B F_G = C_EB^T [0, 0, m g]``).
   Altitude is ``h = -z``.
 * Body frame ``B``: **FRD** (x forward, y right, z *down*), origin at the CoM.
   Rotor thrust acts along ``-z_B`` (``B F_aero = sum [0, 0, -T_i]``).
-* Rotation: Tait-Bryan ZYX, ``C_EB = Rz(psi) Ry(theta) Rx(phi)`` (seed §6).
+* Rotation: Tait-Bryan ZYX, ``C_EB = Rz(psi) Ry(theta) Rx(phi)`` (docs/theory.md §11.1).
   Quaternions are stored scalar-first ``(w, x, y, z)`` and represent ``C_EB``.
-* Rotor numbering of the default "+" quad (seed §6, moment vector
+* Rotor numbering of the default "+" quad (docs/theory.md §11.1, moment vector
   ``B M_T = [l (T4 - T2), l (T1 - T3), 0]``):
   rotor 1 front (+x_B), rotor 2 right (+y_B), rotor 3 rear (-x_B),
   rotor 4 left (-y_B).  In code rotors are 0-indexed (rotor 1 is index 0).
@@ -19,18 +19,18 @@ Conventions (read this first)
   along ``+z_B`` (clockwise seen from above, since z_B points down); its drag
   reaction torque on the body is ``-spin[i] * d * w_i^2`` about ``z_B``.
   The default quad uses ``spin = (+1, -1, +1, -1)`` which reproduces the
-  seed's ``U4 = d (-w1^2 + w2^2 - w3^2 + w4^2)``.
+  textbook ``U4 = d (-w1^2 + w2^2 - w3^2 + w4^2)``.
 * Virtual inputs ``U = [U1, U2, U3, U4]``: ``U1`` total thrust (N, along
   ``-z_B``), ``U2, U3, U4`` body moments about ``x_B, y_B, z_B`` (N m).
 
-Seed errata fixed here
+Corrections to commonly printed formulas
 ----------------------
-* ``J_r`` (seed §6): the (3,3) entry is printed as ``sin(phi) cos(theta)``;
+* ``J_r`` (docs/theory.md §11.1): the (3,3) entry is printed as ``sin(phi) cos(theta)``;
   deriving ``B omega = (phi_dot, 0, 0) + Rx(phi)^T (0, theta_dot, 0)
   + (Ry(theta) Rx(phi))^T (0, 0, psi_dot)`` gives ``cos(phi) cos(theta)``.
-  The seed also swaps the labels "roll" and "yaw" in the rate sum.
-* ``U3`` (seed §6): printed as ``l b (w3^2 - w1^2)``, which contradicts the
-  seed's own moment vector ``l (T1 - T3)`` for the pitch axis.  With rotor 1
+  Some texts also swap the labels "roll" and "yaw" in the rate sum.
+* ``U3`` (docs/theory.md §11.1): printed as ``l b (w3^2 - w1^2)``, which contradicts the
+  moment vector ``l (T1 - T3)`` for the pitch axis.  With rotor 1
   at the front and z_B down, ``r_1 x (0, 0, -T_1) = (0, l T_1, 0)``, so the
   consistent value is ``U3 = l b (w1^2 - w3^2)``, which we use.
 """
@@ -95,7 +95,7 @@ def rot_z(a: float) -> np.ndarray:
 
 
 def rot_zyx(phi: float, theta: float, psi: float) -> np.ndarray:
-    """``C_EB = Rz(psi) Ry(theta) Rx(phi)`` (seed §6)."""
+    """``C_EB = Rz(psi) Ry(theta) Rx(phi)`` (docs/theory.md §11.1)."""
     return rot_z(psi) @ rot_y(theta) @ rot_x(phi)
 
 
@@ -155,7 +155,7 @@ def quat_from_euler(phi: float, theta: float, psi: float) -> np.ndarray:
 def euler_rates_matrix(phi: float, theta: float) -> np.ndarray:
     """``J_r`` with ``B omega = J_r (phi_dot, theta_dot, psi_dot)``.
 
-    Derived (seed §6, corrected (3,3) entry, see module docstring)::
+    Derived (docs/theory.md §11.1, corrected (3,3) entry, see module docstring)::
 
         J_r = [[1,  0,        -sin(theta)          ],
                [0,  cos(phi),  sin(phi) cos(theta) ],
@@ -169,7 +169,7 @@ def euler_rates_matrix(phi: float, theta: float) -> np.ndarray:
 
 
 def euler_rates_from_body_rates(phi: float, theta: float, omega: np.ndarray) -> np.ndarray:
-    """``chi_dot = J_r^{-1} B omega`` (seed §7, rotation kinematics).
+    """``chi_dot = J_r^{-1} B omega`` (docs/theory.md §11.2, rotation kinematics).
 
     Raises :class:`GimbalLockError` if ``|cos(theta)| < 1e-6``; never divides
     by a smaller cosine.
@@ -201,7 +201,7 @@ def hover_power(m: float, rho: float, A: float, g: float = GRAVITY) -> float:
     """Ideal (momentum-theory) hover power ``P = (m g)^{3/2} / sqrt(2 rho A)``.
 
     ``A`` is the *total* disk area of all rotors (equal thrust sharing among
-    n rotors of area A/n gives the same value), seed §6.
+    n rotors of area A/n gives the same value), docs/theory.md §11.1.
     """
     if m <= 0 or rho <= 0 or A <= 0:
         raise ValueError("hover_power needs m > 0, rho > 0, A > 0")
@@ -209,7 +209,7 @@ def hover_power(m: float, rho: float, A: float, g: float = GRAVITY) -> float:
 
 
 def figure_of_merit(ideal: float, actual: float) -> float:
-    """``FM = ideal power / actual power`` (seed §6).  Must be in (0, 1].
+    """``FM = ideal power / actual power`` (docs/theory.md §11.1).  Must be in (0, 1].
 
     Raises ``ValueError`` for non-positive powers or ``actual < ideal``
     (a propeller cannot beat momentum theory).
@@ -289,7 +289,7 @@ class Multirotor:
 
     @classmethod
     def plus_quad(cls, mass, inertia, l, b, d, w_max, name="quad+", g=GRAVITY) -> "Multirotor":
-        """Seed §6 "+" quad: rotors 1..4 at front, right, rear, left; spin (+,-,+,-)."""
+        """docs/theory.md §11.1 "+" quad: rotors 1..4 at front, right, rear, left; spin (+,-,+,-)."""
         pos = l * np.array([[1.0, 0, 0], [0, 1.0, 0], [-1.0, 0, 0], [0, -1.0, 0]])
         return cls(mass, inertia, pos, np.array([1.0, -1.0, 1.0, -1.0]), b, d, w_max,
                    g=g, name=name, arm_length=float(l))
@@ -354,7 +354,7 @@ class Multirotor:
 
             U1 = b (w1^2 + w2^2 + w3^2 + w4^2)
             U2 = l b (w4^2 - w2^2)
-            U3 = l b (w1^2 - w3^2)        (seed's U3 sign fixed)
+            U3 = l b (w1^2 - w3^2)        (the textbook U3 sign fixed)
             U4 = d (-w1^2 + w2^2 - w3^2 + w4^2)
         """
         P = self.rotor_positions
@@ -463,7 +463,7 @@ class Multirotor:
                                np.asarray(v_body, float), np.asarray(omega, float)])
 
     def dynamics_virtual(self, x: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """State derivative under virtual inputs (seed §6 body dynamics)::
+        """State derivative under virtual inputs (docs/theory.md §11.1 body dynamics)::
 
             m (v_dot + omega x v) = C_EB^T [0,0,m g] + [0,0,-U1]
             I omega_dot + omega x I omega = [U2, U3, U4]
@@ -509,11 +509,11 @@ class Multirotor:
 
 
 # --------------------------------------------------------------------------
-# controllers (seed §6 "3 separate control loops", altitude and position control)
+# controllers (docs/theory.md §11.1 "3 separate control loops", altitude and position control)
 # --------------------------------------------------------------------------
 @dataclass
 class AttitudePD:
-    """Seed §6 attitude PD on Tait-Bryan angles::
+    """docs/theory.md §11.1 attitude PD on Tait-Bryan angles::
 
         U2 = kp_roll (phi_d - phi)   - kd_roll phi_dot
         U3 = kp_pitch(theta_d-theta) - kd_pitch theta_dot
@@ -565,7 +565,7 @@ class AltitudePD:
 
 @dataclass
 class PositionController:
-    """Cascaded position control (seed §6 "full position control").
+    """Cascaded position control (docs/theory.md §11.1).
 
     position error -> desired world acceleration (PD, critically damped by
     default) -> desired thrust vector ``f = m (a_des - g e_z)`` (NED) ->

@@ -7,7 +7,7 @@ system settings live in ``[gains]``)::
 
     name = "step_xyz"; robot = "hector"; duration = 12.0
     [gains]
-    controller = "qp"            # "qp" (whole-body ActuatedInverseDynamics) or "cascaded" (seed §6)
+    controller = "qp"            # "qp" (whole-body ActuatedInverseDynamics) or "cascaded" (docs/theory.md §11.1)
     start = [0.0, 0.0, 1.0]      # initial / hover position (z-up world) [m]
     waypoints = [[0.5, 1.0, 0.0, 1.0, 0.0], ...]   # [t, x, y, z, yaw_deg] steps (hold after t)
     # profile gain overrides (pos_kp, att_wn, ...) may also go here
@@ -34,7 +34,7 @@ The aircraft starts trimmed straight and level (``trim_level``), the :class:`Tur
 altitude and airspeed and rolls into the coordinated turn at ``roll_in``; the summary compares
 the measured turn radius (least-squares circle fit of the ground track) and turn rate (slope of
 the track angle) with the closed form ``R = V^2 / (g tan phi)``, ``chi_dot = g tan(phi) / V``
-(seed 000 §7).  The playback draws a box airframe (fuselage, wing, tail) on a Pinocchio free
+(docs/theory.md §11.2).  The playback draws a box airframe (fuselage, wing, tail) on a Pinocchio free
 flyer, world z up: ``(x, y, z) = (N, -E, h)``, body ``(x, y, z) = (forward, left, up)``.
 """
 

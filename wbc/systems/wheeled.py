@@ -1,6 +1,6 @@
 """Wheeled mobile robots: unicycle, differential drive, bicycle.
 
-Theory: seed 001 §8 (mobile robotics).  Pfaffian constraints
+Theory: docs/theory.md §12 (mobile robotics).  Pfaffian constraints
 ``A^T(q) q_dot = 0`` and input maps ``q_dot = G(q) u`` whose columns span
 ``null(A^T(q))``.
 
@@ -9,8 +9,8 @@ world x axis, counter-clockwise positive; body frame x forward, y left.
 Lateral (sideways) body velocity ``v_lat = -sin(theta) x_dot + cos(theta) y_dot
 = -A^T q_dot`` for the unicycle.
 
-Bicycle (seed §8.3): ``q = (x, y, theta, phi)`` with ``(x, y)`` the *rear*
-wheel contact point, ``phi`` the steering angle, wheelbase ``L``.  The seed's
+Bicycle (docs/theory.md §12.3): ``q = (x, y, theta, phi)`` with ``(x, y)`` the *rear*
+wheel contact point, ``phi`` the steering angle, wheelbase ``L``.  The textbook
 ``G(q)`` is the front-wheel-drive map (input ``v_f`` = front wheel speed,
 ``phi_dot``); the rear-wheel-drive map (input ``v`` = rear speed) is
 ``[cos th, sin th, tan(phi)/L, 0]``.  Both satisfy ``A^T G = 0``.
@@ -26,7 +26,7 @@ Two base layouts are supported:
 
 * ``frame="world"``: three 1-dof joints (prismatic x, prismatic y, revolute z)
   whose velocities are world-frame ``(x_dot, y_dot, theta_dot)``: row
-  ``[sin th, -cos th, 0]`` (seed §8.1).
+  ``[sin th, -cos th, 0]`` (docs/theory.md §12.1).
 * ``frame="local"``: a Pinocchio ``JointModelPlanar`` whose velocity is the
   *body-frame* ``(v_x, v_y, omega)``: row ``[0, -1, 0]`` (no ``q`` dependence).
 
@@ -63,7 +63,7 @@ def lateral_velocity(theta: float, xdot: float, ydot: float) -> float:
 
 
 class Unicycle:
-    """``q = (x, y, theta)``, inputs ``u = (v, omega)`` (seed §8.1)."""
+    """``q = (x, y, theta)``, inputs ``u = (v, omega)`` (docs/theory.md §12.1)."""
 
     nq = 3
 
@@ -99,7 +99,7 @@ class Unicycle:
 
 @dataclass
 class DifferentialDrive(Unicycle):
-    """Differential drive (seed §8.2): wheel radius ``r``, track ``d``
+    """Differential drive (docs/theory.md §12.2): wheel radius ``r``, track ``d``
     (distance between the wheels).  ``v = r (wR + wL)/2``, ``omega = r (wR - wL)/d``."""
 
     r: float = 0.1
@@ -118,10 +118,10 @@ class DifferentialDrive(Unicycle):
 
 @dataclass
 class Bicycle:
-    """Kinematic bicycle (seed §8.3), ``q = (x, y, theta, phi)``, wheelbase ``L``."""
+    """Kinematic bicycle (docs/theory.md §12.3), ``q = (x, y, theta, phi)``, wheelbase ``L``."""
 
     L: float = 1.0
-    drive: str = "front"  # "front" (seed's G) or "rear"
+    drive: str = "front"  # "front" (the textbook G) or "rear"
     nq = 4
 
     def constraint(self, q) -> np.ndarray:

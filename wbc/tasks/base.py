@@ -3,11 +3,11 @@
 A task with error e (target minus current, size m), Jacobian J (m x nv) and drift J-dot*v yields
 linear rows for whichever level it is put on:
 
-* velocity level (inverse differential kinematics, seed 000 §2.5-§2.8)::
+* velocity level (inverse differential kinematics, docs/theory.md §3.1-§3.5)::
 
       J qdot = v_ref + K e                                   (K: ``gain``, 1/s)
 
-* acceleration level (OSC / inverse dynamics, seed 000 §5)::
+* acceleration level (OSC / inverse dynamics, docs/theory.md §6)::
 
       J udot = a_ref + Kp e + Kd (v_ref - J v) - J-dot v     (Kp, Kd: ``kp``, ``kd``)
 

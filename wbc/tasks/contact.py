@@ -1,6 +1,6 @@
 """Contacts: point (3D) and 6D (a rectangular sole), friction pyramids, force bounds and ramps.
 
-A contact contributes (seed 000 §4 "Contact kinematics"):
+A contact contributes (docs/theory.md §5.2):
 
 * motion rows (hard):  J_c u-dot + J-dot_c u = -Kd J_c u - Kp (r_c - r_c0)
   (the plain J_c u-dot + J-dot_c u = 0 with a small Baumgarte stabilisation, Kp = Kd = 0 by default)

@@ -1,6 +1,6 @@
 """Frame tasks: pose, position, orientation, and a frame relative to another.
 
-Errors follow seed 000 §2.7-§2.8: position error Delta r = r* - r in the world frame; orientation
+Errors follow docs/theory.md §3.4-§3.5: position error Delta r = r* - r in the world frame; orientation
 error Delta phi = log(C* C^T), the rotation vector of the "rotation difference" expressed in the
 world frame. Jacobians are LOCAL_WORLD_ALIGNED ([linear; angular], world axes at the frame
 origin), so e-dot = v_ref - J v and the rows of the base class apply unchanged.
@@ -35,7 +35,7 @@ def as_se3(target, who: str = "pose target") -> pin.SE3:
 
 
 class FramePoseTask(Task):
-    """6D pose of a frame: e = [r* - r; log(C* C^T)] (seed 000 §2.7), J = J_LWA (6 x nv)."""
+    """6D pose of a frame: e = [r* - r; log(C* C^T)] (docs/theory.md §3.4), J = J_LWA (6 x nv)."""
 
     def __init__(self, frame: str, robot: RobotModel, *, name: str | None = None, target=None, **kw):
         super().__init__(name or f"pose:{frame}", 6, **kw)
@@ -75,7 +75,7 @@ class FramePoseTask(Task):
 
 
 class FramePositionTask(Task):
-    """3D position of a frame origin: e = r* - r, J = J_P (seed 000 §2.8)."""
+    """3D position of a frame origin: e = r* - r, J = J_P (docs/theory.md §3.5)."""
 
     def __init__(self, frame: str, robot: RobotModel, *, name: str | None = None, target=None, **kw):
         super().__init__(name or f"position:{frame}", 3, **kw)
@@ -109,7 +109,7 @@ class FramePositionTask(Task):
 
 
 class FrameOrientationTask(Task):
-    """Orientation of a frame: e = log(C* C^T) (world), J = J_R (seed 000 §2.7)."""
+    """Orientation of a frame: e = log(C* C^T) (world), J = J_R (docs/theory.md §3.4)."""
 
     def __init__(self, frame: str, robot: RobotModel, *, name: str | None = None, target=None, **kw):
         super().__init__(name or f"orientation:{frame}", 3, **kw)
