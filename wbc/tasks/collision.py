@@ -68,6 +68,9 @@ from .base import Constraint
 
 SHAPE_KINDS = ("sphere", "box", "capsule", "plane")
 _WORLD = pin.ReferenceFrame.WORLD
+_EPS = np.zeros((3, 3, 3))  # Levi-Civita symbol: (a x b)_i = eps_ijk a_j b_k
+_EPS[0, 1, 2] = _EPS[1, 2, 0] = _EPS[2, 0, 1] = 1.0
+_EPS[0, 2, 1] = _EPS[2, 1, 0] = _EPS[1, 0, 2] = -1.0
 
 
 @dataclass(frozen=True)
@@ -472,12 +475,9 @@ class CollisionAvoidance(Constraint):
 
     @staticmethod
     def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Row-wise a x b of (k, 3) arrays (np.cross costs several us per call)."""
-        out = np.empty_like(a)
-        out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-        out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-        out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-        return out
+        """Row-wise a x b of (k, 3) arrays: one einsum with the Levi-Civita symbol (np.cross and
+        column-wise formulas cost several numpy calls each)."""
+        return np.einsum("ijk,nj,nk->ni", _EPS, a, b)
 
     def _jacobians(self, robot: RobotModel, act: np.ndarray):
         """(J1, J2): (k, 6, nv) world spatial Jacobians of the pairs' joints (zero on the universe)."""
