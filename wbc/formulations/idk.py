@@ -1,4 +1,4 @@
-"""Inverse differential kinematics: joint velocities from a stack of tasks (seed 000 §2.5-§2.8).
+"""Inverse differential kinematics: joint velocities from a stack of tasks (docs/theory.md §3.1-§3.5).
 
 Variables x = qdot (size nv; for a floating base the base twist in the base frame, then joints).
 Each task contributes J qdot = v_ref + K e; joint limits are hard inequalities of a first level

@@ -1,28 +1,26 @@
 """Joint-space torque controllers: joint impedance (PD + gravity) and computed torque.
 
 Both work on a fixed-base robot (``tau`` has ``robot.na == robot.nv`` entries) with the dynamics
-(seed 000 §5, seed 001 §6.3)::
+(docs/theory.md §6, §6.1)::
 
     M(q) q-ddot + b(q, q-dot) + g(q) = tau
 
-**Joint impedance** (seed 000 §5 "Joint impedance control", seed 001 §6.3.1 "PD control with
-gravity compensation")::
+**Joint impedance** (docs/theory.md §6.1)::
 
     tau* = Kp (q* - q) + Kd (q-dot* - q-dot) + g-hat(q)
 
 With an exact g-hat and a constant q*, V = 1/2 q-dot^T M q-dot + 1/2 e^T Kp e is a Lyapunov
-function and q -> q* (seed 001 §6.3.1). Without the gravity term the equilibrium sags by
+function and q -> q* (docs/theory.md §6.1). Without the gravity term the equilibrium sags by
 ``Kp^-1 g(q)`` (to first order). Gains are joint stiffness / damping in N m/rad, N m s/rad.
 
-**Computed torque / inverse dynamics / feedback linearization** (seed 000 §5 "Inverse dynamics
-control", seed 001 §6.3.2)::
+**Computed torque / inverse dynamics / feedback linearization** (docs/theory.md §6.2)::
 
     tau   = M-hat(q) y + n-hat(q, q-dot),        n = b + g  (``robot.nle``)
     y     = q-ddot* + Kp (q* - q) + Kd (q-dot* - q-dot)
 
 With an exact model q-ddot = y, so the error obeys e-ddot + Kd e-dot + Kp e = 0: every joint is a
 unit-mass spring-damper with natural frequency omega = sqrt(kp) and damping ratio
-D = zeta = kd / (2 sqrt(kp)) (seed 000 §5; seed 001 §6.3.2: Kp = diag(omega_n^2),
+D = zeta = kd / (2 sqrt(kp)) (docs/theory.md §6; §6.2: Kp = diag(omega_n^2),
 Kd = diag(2 zeta omega_n)). Gains here are in 1/s^2 and 1/s; :func:`gains_from_frequency` makes
 them from (omega, zeta).
 
@@ -49,7 +47,7 @@ from ..model.robot import RobotModel
 
 
 def gains_from_frequency(omega, zeta=1.0) -> tuple[np.ndarray, np.ndarray]:
-    """(kp, kd) = (omega^2, 2 zeta omega) for e-ddot + kd e-dot + kp e = 0 (seed 001 §6.3.2).
+    """(kp, kd) = (omega^2, 2 zeta omega) for e-ddot + kd e-dot + kp e = 0 (docs/theory.md §6.2).
 
     ``omega`` (rad/s) and ``zeta`` may be scalars or per-joint arrays; zeta = 1 is critical damping.
     """
@@ -64,7 +62,7 @@ def gains_from_frequency(omega, zeta=1.0) -> tuple[np.ndarray, np.ndarray]:
 
 def frequency_from_gains(kp, kd) -> tuple[np.ndarray, np.ndarray]:
     """(omega, zeta) = (sqrt(kp), kd / (2 sqrt(kp))), the inverse of :func:`gains_from_frequency`
-    (seed 000 §5: omega = sqrt(k_p), D = k_d / (2 sqrt(k_p)))."""
+    (docs/theory.md §6.2: omega = sqrt(k_p), D = k_d / (2 sqrt(k_p)))."""
     kp = np.asarray(kp, dtype=float)
     kd = np.asarray(kd, dtype=float)
     if not np.all(kp > 0):
@@ -127,11 +125,11 @@ class _JointController:
 
 
 class JointImpedance(_JointController):
-    """tau = Kp (q* - q) + Kd (q-dot* - q-dot) [+ g(q)] (seed 000 §5, seed 001 §6.3.1).
+    """tau = Kp (q* - q) + Kd (q-dot* - q-dot) [+ g(q)] (docs/theory.md §6, §6.1).
 
     ``kp`` (N m/rad) and ``kd`` (N m s/rad): scalars or per-joint vectors. ``a_ref`` is accepted
     for a uniform interface and adds ``M a_ref`` as a feed-forward only if
-    ``acceleration_feedforward=True`` (off by default: the seed's law has none). ``friction``: a
+    ``acceleration_feedforward=True`` (off by default: the textbook law has none). ``friction``: a
     :class:`~wbc.model.friction.JointFriction` whose torque is added as a feed-forward (module
     docstring).
     """
@@ -155,7 +153,7 @@ class JointImpedance(_JointController):
 
 
 class ComputedTorque(_JointController):
-    """tau = M (q-ddot* + Kp e + Kd e-dot) + nle (seed 000 §5 inverse dynamics control, 001 §6.3.2).
+    """tau = M (q-ddot* + Kp e + Kd e-dot) + nle (docs/theory.md §6.2 inverse dynamics control).
 
     ``kp`` (1/s^2) and ``kd`` (1/s): scalars or per-joint vectors, e.g. from
     ``gains_from_frequency(omega, zeta)``. ``friction``: a :class:`~wbc.model.friction.JointFriction`
