@@ -303,9 +303,9 @@ def test_infeasible_hard_limits_give_safe_command():
     r.update(q, v)
     res = rig.id.solve()
     out = rig.ctl.compute(0.0, q, v)
-    msg = (f"HQP status {res.hqp.status!r} ({res.hqp.culprit()}); controller status {out.status!r}, "
+    msg = (f"HQP status {res.status!r} ({res.culprit()}); controller status {out.status!r}, "
            f"message {out.message!r}, tau {out.tau}")
-    assert res.hqp.status in ("infeasible", "failed"), msg
+    assert res.status in ("infeasible", "failed"), msg
     assert out.status == "failed", msg
     assert np.all(np.isfinite(out.tau)) and np.all(np.abs(out.tau) <= 1e-6), msg
     # keep running the loop for 50 ticks: every tick reports failure with a finite, limited command

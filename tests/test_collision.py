@@ -86,7 +86,7 @@ def test_panda_hand_through_its_base_stops_at_the_margin():
     for _ in range(300):
         r.update(q, np.zeros(r.nv))
         res = ik.solve(dt)
-        assert res.hqp.status == "solved"
+        assert res.status == "solved"
         dmin = min(dmin, ca.min_distance)
         q = r.integrate(q, res.qdot * dt)
     r.update(q, np.zeros(r.nv))
@@ -117,7 +117,7 @@ def test_ur5_sweeping_past_a_sphere_keeps_d_safe_idk(ur5):
         reach.set_target(target)
         ur5.update(q, np.zeros(ur5.nv))
         res = ik.solve(dt)
-        assert res.hqp.status == "solved"
+        assert res.status == "solved"
         dmin = min(dmin, ca.min_distance)
         active = max(active, ca.active)
         if np.isfinite(ca.distances[tool]):  # independent: two spheres
@@ -165,7 +165,7 @@ def _id_sweep(robot, ca, reach, n, dt, step):
         reach.set_target(target)
         robot.update(q, v)
         res = idyn.solve()
-        assert res.hqp.status == "solved"
+        assert res.status == "solved"
         yield ca.min_distance
         q, v = step(q, v, res.tau)
 

@@ -294,8 +294,8 @@ def test_osc_matches_inverse_dynamics(solo, mode):
     idf = InverseDynamics(solo, stack, contacts, backend="daqp", force_reg_level=len(levels), qp_reg=0.0)
     solo.update(q, v)
     res = idf.solve()
-    assert res.hqp.status == "solved", res.hqp.culprit()
-    limits = res.hqp.levels[1]
+    assert res.status == "solved", res.culprit()
+    limits = res.levels[1]
     assert limits.active == 0, f"{limits.active} inequalities binding"
     du = np.abs(res.udot - r.udot).max()
     dt = np.abs(res.tau - r.tau).max()

@@ -566,7 +566,7 @@ def test_stack_edits_between_solves_without_rebuilding(robots):
         assert res.ok
         assert s.solver is hqp
         np.testing.assert_allclose(res.qdot, fresh(), atol=1e-7)
-        assert len(res.hqp.levels) == 1 + len(stack.levels)
+        assert len(res.levels) == 1 + len(stack.levels)
 
 
 def test_changing_sizes_reinit_proxsuite():

@@ -108,7 +108,7 @@ def test_standing_balance_one_solve(talos):
     q = talos.q0.copy()
     ctrl, contacts, com, torso = build(talos, q)
     res = ctrl.solve()
-    assert res.ok, res.hqp.culprit()
+    assert res.ok, res.culprit()
     r = talos
     assert res.tau.shape == (r.na,) and np.all(np.isfinite(res.tau))
     assert np.all(np.abs(res.tau) <= r.tau_limit + 1e-6)
@@ -145,7 +145,7 @@ def test_com_acceleration_to_the_left_loads_the_right_foot(talos):
     right of the CoM (c-ddot_y ~ g (c_y - p_y) / c_z): the right foot takes the load at this instant."""
     ctrl, contacts, com, _ = build(talos, talos.q0.copy(), com_offset=(0.0, 0.04, 0.0))
     res = ctrl.solve()
-    assert res.ok, res.hqp.culprit()
+    assert res.ok, res.culprit()
     r = talos
     check_contacts(r, contacts, res)
     assert np.abs(dynamics_residual(r, contacts, res)).max() < 1e-8
@@ -173,7 +173,7 @@ def test_com_acceleration_beyond_the_soles_is_limited_by_the_cop(talos):
     edge of both soles and the CoM accelerates less."""
     ctrl, contacts, com, _ = build(talos, talos.q0.copy(), com_offset=(1.0, 0.0, 0.0))  # 20 m/s^2 asked
     res = ctrl.solve()
-    assert res.ok, res.hqp.culprit()
+    assert res.ok, res.culprit()
     r = talos
     check_contacts(r, contacts, res, tol=1e-5)
     assert np.abs(dynamics_residual(r, contacts, res)).max() < 1e-7

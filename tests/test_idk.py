@@ -53,7 +53,7 @@ def test_joint_limits_never_crossed_over_2s(name):
     for _ in range(steps):
         robot.update(q, np.zeros(robot.nv))
         res = s.solve(dt)
-        assert res.ok, res.hqp.culprit()
+        assert res.ok, res.culprit()
         q = q + dt * res.qdot
         worst = min(worst, float(np.min(q - lo)), float(np.min(hi - q)))
         assert np.all(q >= lo - 1e-9) and np.all(q <= hi + 1e-9)
@@ -164,7 +164,7 @@ def test_quadruped_moves_base_with_feet_fixed(robots):
     for _ in range(1500):
         robot.update(q, np.zeros(robot.nv))
         res = s.solve(dt)
-        assert res.ok, res.hqp.culprit()
+        assert res.ok, res.culprit()
         q = robot.integrate(q, dt * res.qdot)
         robot.update(q, np.zeros(robot.nv))
         cur = {f: robot.frame_position(f).copy() for f in feet}

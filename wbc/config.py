@@ -562,7 +562,7 @@ def run_ik_stack(name, duration: float | None = None, dt: float | None = None, *
         cfg.update_references(k * h)
         r.update(q, zero)
         res = ik.solve(h)
-        status = res.hqp.status
+        status = res.status
         if not res.ok or not np.all(np.isfinite(res.qdot)):
             failures += 1
             continue

@@ -310,8 +310,12 @@ def compile_plan(robot: RobotModel, levels: list[LevelSpec], contacts: list[Cont
         if "torque_limits" in lv.physics and torque_limits and na:
             tl_rows = add("torque_limits", li, na, False, TORQUE_LIMITS)
         for cn in lv.constraints:
-            C, lo_, _ = (cn.acceleration_bounds(robot, dt) if acc else cn.velocity_bounds(robot, dt))
-            sl = add(cn.name, li, lo_.shape[0], False, PY_CONSTRAINT)
+            if cn.max_rows is not None:
+                d = int(cn.max_rows)
+            else:
+                _, lo_, _ = (cn.acceleration_bounds(robot, dt) if acc else cn.velocity_bounds(robot, dt))
+                d = lo_.shape[0]
+            sl = add(cn.name, li, d, False, PY_CONSTRAINT)
             py_constraints.append((cn, sl))
         level_start.append(m)
 
@@ -544,9 +548,22 @@ def fill(plan: Plan, robot: RobotModel, dt: float) -> None:
         hi[sl] = lo[sl]
     for cn, sl in plan.py_constraints:
         C, l, u = cn.acceleration_bounds(robot, dt) if acc else cn.velocity_bounds(robot, dt)
-        G[sl, :C.shape[1]] = C
-        np.clip(l, -BIG, BIG, out=lo[sl])
-        np.clip(u, -BIG, BIG, out=hi[sl])
+        k, d = l.shape[0], sl.stop - sl.start
+        if k == d:
+            G[sl, :C.shape[1]] = C
+            np.clip(l, -BIG, BIG, out=lo[sl])
+            np.clip(u, -BIG, BIG, out=hi[sl])
+        elif cn.max_rows is not None and k < d:  # the unused reserved rows: 0 in (-BIG, BIG)
+            a = sl.start
+            G[a:a + k, :C.shape[1]] = C
+            np.clip(l, -BIG, BIG, out=lo[a:a + k])
+            np.clip(u, -BIG, BIG, out=hi[a:a + k])
+            G[a + k:sl.stop] = 0.0
+            lo[a + k:sl.stop] = -BIG
+            hi[a + k:sl.stop] = BIG
+        else:
+            raise InputError(f"constraint {cn.name!r} gave {k} rows where its plan has {d}: a constraint "
+                             "whose row count varies sets max_rows")
     if acc and plan.contacts:
         _fill_physics(plan, robot)
 

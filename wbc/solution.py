@@ -101,6 +101,7 @@ class Solution:
     method: str = ""
     iterations: int = 0
     contact_names: tuple[str, ...] = ()
+    info: dict = field(default_factory=dict)  # formulation-specific diagnostics
     fill_us: float = 0.0  # the plan's fill (including the frame gather)
     solve_us: float = 0.0  # the solver call(s) and the hard-row check
     _snap: RowSnapshot | None = field(default=None, repr=False)
@@ -141,3 +142,12 @@ class Solution:
     @property
     def forces(self) -> dict[str, np.ndarray]:
         return {name: self.values[name] for name in self.contact_names}
+
+    @classmethod
+    def from_hqp(cls, res, values: dict[str, np.ndarray], contact_names: tuple[str, ...] = ()) -> "Solution":
+        """The Solution of a formulation solved by the reference :class:`~wbc.solvers.hqp.HierarchicalQP`
+        (its per-level reports converted)."""
+        reps = [LevelReport(r.name, False, r.n_eq, r.n_in, r.residual, r.violation, r.active, r.worst,
+                            r.status, r.method, r.iterations, r.time_us) for r in res.levels]
+        msg = "" if res.status == "solved" else (res.culprit() or res.status)
+        return cls(res.x, values, res.status, msg, res.time_us, "hqp", 0, contact_names, _levels=reps)

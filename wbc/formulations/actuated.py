@@ -37,7 +37,8 @@ import pinocchio as pin
 
 from ..errors import InfeasibleError, InputError
 from ..model.robot import RobotModel
-from ..solvers.hqp import HierarchicalQP, HQPResult, LevelRows
+from ..solution import Solution
+from ..solvers.hqp import HierarchicalQP, LevelRows
 from ..stack import Stack
 from .idk import assemble_level
 
@@ -191,17 +192,6 @@ def actuation_map(robot: RobotModel, thrusters: Thrusters, joints: bool = True) 
     return B
 
 
-@dataclass
-class ActuatedResult:
-    udot: np.ndarray
-    u: np.ndarray
-    hqp: HQPResult
-
-    @property
-    def ok(self) -> bool:
-        return self.hqp.ok
-
-
 class ActuatedInverseDynamics:
     """Whole-body inverse dynamics over ``x = (udot, u)`` with ``M udot + h = B(q) u``.
 
@@ -296,9 +286,11 @@ class ActuatedInverseDynamics:
                                  np.zeros((0, nv + m)), np.zeros(0), np.zeros(0), [("effort", slice(0, m))]))
         return out
 
-    def solve(self, dt: float = 1e-3) -> ActuatedResult:
-        """One step at the robot's current (updated) state. Raises :class:`InfeasibleError` when the
-        hard level fails (no input in bounds satisfies the dynamics rows' QP)."""
+    def solve(self, dt: float = 1e-3) -> Solution:
+        """One step at the robot's current (updated) state: the :class:`~wbc.solution.Solution`
+        with blocks "udot" and "u". Raises :class:`InfeasibleError` when the hard level fails (no
+        input in bounds satisfies the dynamics rows' QP). (Solved by the reference
+        :class:`HierarchicalQP`: its rows, B(q) u, are not a compiled-plan row type.)"""
         if not dt > 0:
             raise InputError(f"dt must be positive, got {dt}")
         res = self.solver.solve(self.levels(dt), self.n)
@@ -306,4 +298,4 @@ class ActuatedInverseDynamics:
             raise InfeasibleError(f"actuated inverse dynamics: {res.culprit()}")
         x = res.x
         u = np.clip(x[self.robot.nv:] * self.u_scale, self.u_lo, self.u_hi)
-        return ActuatedResult(x[:self.robot.nv].copy(), u, res)
+        return Solution.from_hqp(res, {"udot": x[:self.robot.nv].copy(), "u": u})

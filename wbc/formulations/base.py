@@ -125,8 +125,9 @@ class Formulation(ABC):
                             (time.perf_counter() - t0) * 1e6, contact_names=self._contact_names())
         x, status, message, it, snap = self.solver.solve(plan)
         t2 = time.perf_counter()
-        return Solution(x, self.values(x), status, message, (t2 - t0) * 1e6, self.solver.backend, it,
-                        self._contact_names(), (t1 - t0) * 1e6, (t2 - t1) * 1e6, snap)
+        return Solution(x, self.values(x), status, message, time_us=(t2 - t0) * 1e6,
+                        method=self.solver.backend, iterations=it, contact_names=self._contact_names(),
+                        fill_us=(t1 - t0) * 1e6, solve_us=(t2 - t1) * 1e6, _snap=snap)
 
     def _contact_names(self) -> tuple[str, ...]:
         return tuple(c.name for c in self.contacts_for_plan())

@@ -27,6 +27,7 @@ from ..plan import BIG, Plan
 from ..solution import RowSnapshot, Solution
 
 BACKENDS = ("daqp", "proxsuite")
+HOLD = 1e-9  # relative band within which the cascade holds a solved level's rows
 
 
 class PlanSolver:
@@ -105,31 +106,50 @@ class PlanSolver:
     def solve(self, plan: Plan) -> tuple[np.ndarray, str, str, int, RowSnapshot]:
         """(x, status, message, iterations, snapshot) for the plan's current buffers."""
         ws = self._setup(plan)
+        ws["skipped"] = []
         x, ok, it, method = self._call(self.backend, plan, ws)
         Gx, viol = self._hard_violation(plan, ws, x)
         if not ok or viol > self.hard_tol:
             other = "proxsuite" if self.backend == "daqp" else "daqp"
+            skipped = ws["skipped"]
+            ws["skipped"] = []
             x2, ok2, it2, m2 = self._call(other, plan, ws)
             Gx2, viol2 = self._hard_violation(plan, ws, x2)
             if ok2 and (viol2 < viol or not ok):
                 x, ok, Gx, viol, method = x2, ok2, Gx2, viol2, f"{method}>{m2}"
+            else:
+                ws["skipped"] = skipped
             it += it2
+        if ws["skipped"] or not ok:
+            # degenerate held sets (dependent rows at an active vertex) that both active-set and
+            # ALM back ends miss: the nested-nullspace reference on the same rows (failure path)
+            xr = self._reference(plan)
+            if xr is not None:
+                Gxr, vr = self._hard_violation(plan, ws, xr)
+                if vr <= self.hard_tol:
+                    x, ok, Gx, viol, method, ws["skipped"] = xr, True, Gxr, vr, f"{method}>hqp", []
         snap = RowSnapshot(Gx, plan.lo.copy(), plan.hi.copy(), plan.level_names, plan.level_hard,
                            plan.level_start, plan.level_neq, plan.groups, self.hard_tol)
         if ok and viol <= self.hard_tol:
             ws["x_prev"] = x
+            if ws["skipped"]:
+                names = ", ".join(repr(plan.level_names[k]) for k in ws["skipped"])
+                return x, "degraded", (f"no back end solved level(s) {names}: kept the optimum of the "
+                                       "levels above there (hard rows hold)"), it, snap
             return x, "solved", "", it, snap
-        if not np.all(np.isfinite(x)):
-            return np.zeros(plan.n), "failed", f"the QP back end ({method}) returned no finite solution", it, snap
         # name the hard row group that cannot be met: least-violation point of the hard rows
         xr = self._least_violation(plan, ws)
         if xr is not None:
-            Gx = plan.G @ xr
-            snap.Gx = Gx
-            x = xr
-        worst, wv = _worst_hard(plan, Gx)
-        return x, "infeasible", (f"the hard rows cannot be met ({method}): worst row group {worst!r} "
-                                 f"violated by {wv:.3g}"), it, snap
+            Gxr = plan.G @ xr
+            worst, wv = _worst_hard(plan, Gxr)
+            if wv > self.hard_tol:
+                snap.Gx = Gxr
+                return xr, "infeasible", (f"the hard rows cannot be met ({method}): worst row group "
+                                          f"{worst!r} violated by {wv:.3g}"), it, snap
+        if not np.all(np.isfinite(x)):
+            x = np.zeros(plan.n)
+        return x, "failed", (f"the QP back ends ({method}) found no solution within {self.max_iter} "
+                             f"iterations / {self.time_limit:g} s, though the hard rows are feasible"), it, snap
 
     def _hard_violation(self, plan: Plan, ws: dict, x: np.ndarray) -> tuple[np.ndarray, float]:
         Gx = plan.G @ x
@@ -241,26 +261,59 @@ class PlanSolver:
                 Hq[:n, :n] = H
                 Hq[n:, n:] = np.eye(p)
                 fq = np.concatenate([f, np.zeros(p)])
-            if backend == "daqp":
-                import daqp
-
-                y, _, flag, info = daqp.solve(Hq, fq, A, u_, l_, sn, **self._daqp_kw)
-                y, ok, it = np.asarray(y), flag == 1, int(info.get("iterations", 0))
-            else:
-                y, ok, it, _ = self._prox((id(plan), "lvl", k), plan, Hq, fq, A, l_, u_, sn)
+            y, ok, it = self._level_qp(backend, plan, k, Hq, fq, A, l_, u_, sn, x, p)
             it_total += it
-            if not ok or not np.all(np.isfinite(y)):
-                return y[:n], False, it_total, backend
+            if not ok:  # the other back end on this level, then keep the levels above's optimum
+                y, ok, it = self._level_qp("proxsuite" if backend == "daqp" else "daqp", plan, k, Hq, fq,
+                                           A, l_, u_, sn, x, p)
+                it_total += it
+            if not ok:
+                if k == ws["soft"][0]:  # nothing above: no feasible point known yet
+                    return x, False, it_total, backend
+                ws["skipped"].append(k)
+                y = np.concatenate([x, np.zeros(p)]) if p else x
             x = y[:n]
-            # hold this level: its equalities at the achieved values, inequalities relaxed to x
+            # hold this level: its equalities at the achieved values and its inequalities relaxed to
+            # include x, each within a band of HOLD (1e-9 (1 + |value|)): held rows that are
+            # dependent on each other or on active inequalities (a reach task along a collision
+            # normal) made DAQP's active set declare the next level infeasible when held exactly
             e = G[eqs] @ x
-            clo[eqs] = e
-            chi[eqs] = e
+            band = HOLD * (1.0 + np.abs(e))
+            np.subtract(e, band, out=clo[eqs])
+            np.add(e, band, out=chi[eqs])
+            csense[eqs] = 0
             if p:
                 c = G[ins] @ x
-                np.minimum(lo[ins], c, out=clo[ins])
-                np.maximum(hi[ins], c, out=chi[ins])
+                band = HOLD * (1.0 + np.abs(c))
+                np.minimum(lo[ins], c - band, out=clo[ins])
+                np.maximum(hi[ins], c + band, out=chi[ins])
         return x, True, it_total, backend
+
+    def _level_qp(self, backend: str, plan: Plan, k: int, H, f, A, lo, hi, sense, x, p: int):
+        """One level's QP with one back end: (y, ok, iterations)."""
+        if backend == "daqp":
+            import daqp
+
+            # start from the level above's solution: it is feasible for this level's held rows
+            y0 = x if p == 0 else np.concatenate([x, np.zeros(p)])
+            y, _, flag, info = daqp.solve(H, f, A, hi, lo, sense, primal_start=y0, **self._daqp_kw)
+            y, ok, it = np.asarray(y), flag == 1, int(info.get("iterations", 0))
+        else:
+            y, ok, it, _ = self._prox((id(plan), "lvl", k), plan, H, f, A, lo, hi, sense)
+        return y, bool(ok and np.all(np.isfinite(y))), it
+
+    def _reference(self, plan: Plan) -> np.ndarray | None:
+        """The plan's rows solved by the reference :class:`~wbc.solvers.hqp.HierarchicalQP`."""
+        from .hqp import HierarchicalQP, LevelRows
+
+        levels = []
+        for k, name in enumerate(plan.level_names):
+            eqs, ins = plan.level_rows(k)
+            G = plan.G
+            levels.append(LevelRows(name, G[eqs], plan.hi[eqs], np.ones(eqs.stop - eqs.start), G[ins],
+                                    plan.lo[ins], plan.hi[ins], hard=bool(plan.level_hard[k])))
+        res = HierarchicalQP("daqp").solve(levels, plan.n)
+        return res.x if res.status in ("solved", "degraded") and np.all(np.isfinite(res.x)) else None
 
     def _least_violation(self, plan: Plan, ws: dict) -> np.ndarray | None:
         """The point of least squared violation of the hard rows (equalities, then inequalities),

@@ -214,7 +214,8 @@ class WholeBodyFlightController:
         res = self.id.solve(dt)
         self.last = res
         n = self.th.n
-        return res.u[:n], res.u[n:]
+        u = res.values["u"]
+        return u[:n], u[n:]
 
 
 def step_metrics(t, y, y0: float, y1: float, t0: float, band: float = 0.05) -> dict:

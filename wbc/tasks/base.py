@@ -189,6 +189,10 @@ class Constraint(ABC):
 
     space: str = "motion"
     robot: RobotModel | None = None  # the robot a built-in constraint was built for
+    #: a constraint whose row count varies from tick to tick (collision pairs inside their
+    #: influence distance) gives its largest row count here: the compiled plan reserves that many
+    #: rows and leaves the unused ones inactive. None: the row count is constant.
+    max_rows: int | None = None
 
     def __init__(self, name: str):
         self.name = name

@@ -312,6 +312,7 @@ class CollisionAvoidance(Constraint):
             geo.computeLocalAABB()
             self._gcentre[g] = go.placement.act(np.asarray(geo.aabb_center, dtype=float))
             self._gradius[g] = float(geo.aabb_radius)
+        self.max_rows = len(self.pairs)  # rows only for the pairs inside d_i: at most one per pair
         P = len(self.pairs)
         self._i1 = np.array([p.i1 for p in self.pairs], dtype=int)
         self._i2 = np.array([p.i2 for p in self.pairs], dtype=int)
