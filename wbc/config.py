@@ -57,7 +57,6 @@ raise :class:`~wbc.errors.ConfigError`, unknown frames :class:`~wbc.errors.Unkno
 
 from __future__ import annotations
 
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -66,9 +65,10 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from ._toml import STACK_KIND, find_data_file, is_stack_file, list_data_files, read_toml
+from ._validate import boolean, check_keys, did_you_mean, finite, real, scalar, string, vector
 from .errors import ConfigError, InputError, ModelError, UnknownFrameError
 from .model.robot import RobotModel
-from .profiles import data_dir
 from .spatial.rotations import rpy_to_matrix
 from .stack import Stack
 from .tasks import (
@@ -77,16 +77,9 @@ from .tasks import (
 )
 from .trajectories import CircularPath
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
 __all__ = ["load_stack", "read_stack_file", "list_stacks", "is_stack_file", "run_ik_stack",
            "StackConfig", "Reference", "CircleTrajectory", "STACK_KIND"]
 
-#: value of the top-level ``kind`` key that marks a task-stack file
-STACK_KIND = "ik"
 
 _TOP_KEYS = {"name", "description", "robot", "kind", "duration", "dt", "tolerance", "level"}
 _LEVEL_KEYS = {"name", "task"}
@@ -183,76 +176,20 @@ class StackConfig:
 
 # ---------------------------------------------------------------------------------- file lookup
 def _resolve(path_or_name) -> Path:
-    p = Path(path_or_name)
-    if p.suffix == ".toml" and p.is_file():
-        return p
-    q = data_dir("tasks") / f"{path_or_name}.toml"
-    if q.is_file():
-        return q
-    raise ConfigError(f"unknown task stack {str(path_or_name)!r}; known stacks: {', '.join(list_stacks())}")
-
-
-def _read(p: Path) -> dict:
-    try:
-        return tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p.name}: invalid TOML: {exc}") from exc
-
-
-def is_stack_file(path) -> bool:
-    """True if ``path`` is a TOML file with ``kind = "ik"`` (a task stack, not a scenario)."""
-    try:
-        return tomllib.loads(Path(path).read_text()).get("kind") == STACK_KIND
-    except (OSError, tomllib.TOMLDecodeError):
-        return False
+    p = find_data_file(path_or_name, "tasks")
+    if p is None:
+        raise ConfigError(f"unknown task stack {str(path_or_name)!r}{did_you_mean(str(path_or_name), list_stacks())}; "
+                          f"known stacks: {', '.join(list_stacks())}")
+    return p
 
 
 def list_stacks() -> list[str]:
     """Names of the shipped task-stack files (``tasks/*.toml`` with ``kind = "ik"``)."""
-    try:
-        folder = data_dir("tasks")
-    except ConfigError:
-        return []
-    return sorted(p.stem for p in folder.glob("*.toml") if is_stack_file(p))
+    return [p.stem for p in list_data_files("tasks") if is_stack_file(p)]
 
 
 # ---------------------------------------------------------------------------------- parsing helpers
-def _vec(x, n: int, what: str, where: str) -> np.ndarray:
-    try:
-        a = np.asarray(x, dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{where}: {what} must be {n} numbers, got {x!r}") from None
-    if a.shape != (n,):
-        raise ConfigError(f"{where}: {what} must have {n} values, got {a.size} ({x!r})")
-    if not np.all(np.isfinite(a)):
-        raise ConfigError(f"{where}: {what} contains NaN or inf")
-    return a
-
-
-def _num(x, what: str, where: str, positive: bool = False) -> float:
-    if isinstance(x, bool) or not isinstance(x, (int, float)) or not np.isfinite(x) or (positive and x <= 0):
-        raise ConfigError(f"{where}: {what} must be a {'positive ' if positive else ''}finite number, got {x!r}")
-    return float(x)
-
-
-def _per_axis(x, what: str, where: str):
-    """A scalar or a list of numbers (the task checks the size)."""
-    if isinstance(x, list):
-        for v in x:
-            _num(v, what, where)
-        return np.asarray(x, float)
-    return _num(x, what, where)
-
-
-def _check_keys(d: dict, allowed: set[str], what: str, where: str) -> None:
-    if not isinstance(d, dict):
-        raise ConfigError(f"{where}: {what} must be a table, got {d!r}")
-    bad = set(d) - allowed
-    if bad:
-        raise ConfigError(f"{where}: unknown key{'s' if len(bad) > 1 else ''} {sorted(bad)} in {what}; "
-                          f"allowed: {sorted(allowed)}")
-
-
+# (the checks themselves live in wbc._validate; here ``where`` names the file, the level and the task)
 def _frame(robot: RobotModel, name, key: str, where: str) -> str:
     if not isinstance(name, str):
         raise ConfigError(f"{where}: {key} must be a frame name (string), got {name!r}")
@@ -275,9 +212,9 @@ def _position_target(tg: dict, p0: np.ndarray, where: str) -> np.ndarray | None:
     if "position" in tg and "offset" in tg:
         raise ConfigError(f"{where}: target has both position and offset; give one")
     if "position" in tg:
-        return _vec(tg["position"], 3, "target.position", where)
+        return vector(tg["position"], 3, f"{where}: target.position", error=ConfigError)
     if "offset" in tg:
-        return p0 + _vec(tg["offset"], 3, "target.offset", where)
+        return p0 + vector(tg["offset"], 3, f"{where}: target.offset", error=ConfigError)
     return None
 
 
@@ -285,14 +222,14 @@ def _rotation_target(tg: dict, R0: np.ndarray, where: str) -> np.ndarray | None:
     if "rpy" in tg and "rpy_offset" in tg:
         raise ConfigError(f"{where}: target has both rpy and rpy_offset; give one")
     if "rpy" in tg:
-        return rpy_to_matrix(_vec(tg["rpy"], 3, "target.rpy", where))
+        return rpy_to_matrix(vector(tg["rpy"], 3, f"{where}: target.rpy", error=ConfigError))
     if "rpy_offset" in tg:
-        return rpy_to_matrix(_vec(tg["rpy_offset"], 3, "target.rpy_offset", where)) @ R0
+        return rpy_to_matrix(vector(tg["rpy_offset"], 3, f"{where}: target.rpy_offset", error=ConfigError)) @ R0
     return None
 
 
 def _trajectory(spec, p0: np.ndarray, where: str) -> CircleTrajectory:
-    _check_keys(spec, _TRAJ_KEYS, "trajectory", where)
+    check_keys(spec, _TRAJ_KEYS, f"{where}: trajectory")
     kind = spec.get("kind")
     if kind != "circle":
         raise ConfigError(f"{where}: unknown trajectory kind {kind!r}; known: ['circle']")
@@ -301,14 +238,14 @@ def _trajectory(spec, p0: np.ndarray, where: str) -> CircleTrajectory:
             raise ConfigError(f"{where}: trajectory needs {k}")
     if ("center" in spec) == ("center_offset" in spec):
         raise ConfigError(f"{where}: trajectory needs exactly one of center or center_offset")
-    c = _vec(spec["center"], 3, "trajectory.center", where) if "center" in spec \
-        else p0 + _vec(spec["center_offset"], 3, "trajectory.center_offset", where)
-    R = rpy_to_matrix(_vec(spec["rpy"], 3, "trajectory.rpy", where)) if "rpy" in spec else np.eye(3)
+    c = vector(spec["center"], 3, f"{where}: trajectory.center", error=ConfigError) if "center" in spec \
+        else p0 + vector(spec["center_offset"], 3, f"{where}: trajectory.center_offset", error=ConfigError)
+    R = rpy_to_matrix(vector(spec["rpy"], 3, f"{where}: trajectory.rpy", error=ConfigError)) if "rpy" in spec else np.eye(3)
     return CircleTrajectory(
-        c, _num(spec["radius"], "trajectory.radius", where, positive=True),
-        _num(spec["period"], "trajectory.period", where, positive=True), R,
-        phase=_num(spec.get("phase", 0.0), "trajectory.phase", where),
-        start=_num(spec.get("start", 0.0), "trajectory.start", where),
+        c, scalar(spec["radius"], f"{where}: trajectory.radius", positive=True, error=ConfigError),
+        scalar(spec["period"], f"{where}: trajectory.period", positive=True, error=ConfigError), R,
+        phase=scalar(spec.get("phase", 0.0), f"{where}: trajectory.phase", error=ConfigError),
+        start=scalar(spec.get("start", 0.0), f"{where}: trajectory.start", error=ConfigError),
     )
 
 
@@ -323,43 +260,33 @@ def _build_item(t: dict, robot: RobotModel, where: str):
     if kind not in _KINDS:
         raise ConfigError(f"{where}: unknown task kind {kind!r}; known kinds: {sorted(_KINDS)}")
     where = f"{where} ({kind}{', ' + repr(t['name']) if 'name' in t else ''})"
-    _check_keys(t, _KINDS[kind], f"a {kind} task", where)
-    check = t.get("check", True)
-    if not isinstance(check, bool):
-        raise ConfigError(f"{where}: check must be true or false, got {check!r}")
+    check_keys(t, _KINDS[kind], f"{where}: a {kind} task")
+    check = boolean(t.get("check", True), f"{where}: check")
 
     kw: dict[str, Any] = {}
     if "name" in t:
-        if not isinstance(t["name"], str) or not t["name"]:
-            raise ConfigError(f"{where}: name must be a non-empty string")
-        kw["name"] = t["name"]
+        kw["name"] = string(t["name"], f"{where}: name")
 
     # ---- constraints
     if kind == "joint_limits":
         for k in ("gain", "a_max", "margin"):
             if k in t:
-                kw[k] = _num(t[k], k, where)
+                kw[k] = scalar(t[k], f"{where}: {k}", error=ConfigError)
         if "velocity" in t:
-            if not isinstance(t["velocity"], bool):
-                raise ConfigError(f"{where}: velocity must be true or false")
-            kw["velocity"] = t["velocity"]
+            kw["velocity"] = boolean(t["velocity"], f"{where}: velocity")
         return _construct(JointLimits, (robot,), kw, where), None, False
     if kind == "joint_velocity_limits":
-        if "v_max" in t:
-            v = t["v_max"]
-            kw["v_max"] = _per_axis(v, "v_max", where) if not isinstance(v, list) else \
-                _vec(v, robot.na, "v_max", where)
+        if "v_max" in t:  # a number or one per joint, > 0 (inf: no limit): the constraint checks the rest
+            kw["v_max"] = real(t["v_max"], f"{where}: v_max", error=ConfigError)
         return _construct(JointVelocityLimits, (robot,), kw, where), None, False
 
     # ---- tasks
+    # numbers here; the task checks the sizes, the signs and the mask (its InputError becomes a ConfigError)
     for k in ("gain", "kp", "kd", "weight"):
         if k in t:
-            kw[k] = _per_axis(t[k], k, where)
+            kw[k] = finite(t[k], f"{where}: {k}", error=ConfigError)
     if "mask" in t:
-        m = t["mask"]
-        if not isinstance(m, list) or not all(isinstance(x, bool) for x in m):
-            raise ConfigError(f"{where}: mask must be a list of true/false, got {m!r}")
-        kw["mask"] = m
+        kw["mask"] = t["mask"]
     tg = t.get("target")
     traj = t.get("trajectory")
     ref = None
@@ -370,7 +297,7 @@ def _build_item(t: dict, robot: RobotModel, where: str):
         frame = _frame(robot, t["frame"], "frame", where)
         T0 = _placement_q0(robot, frame)
         if tg is not None:
-            _check_keys(tg, _TARGET_KEYS[kind], "target", where)
+            check_keys(tg, _TARGET_KEYS[kind], f"{where}: target")
             p = _position_target(tg, T0.translation, where) if kind != "frame_orientation" else None
             R = _rotation_target(tg, T0.rotation, where) if kind != "frame_position" else None
             if kind == "frame_pose":
@@ -392,7 +319,7 @@ def _build_item(t: dict, robot: RobotModel, where: str):
         fb = _frame(robot, t["frame_b"], "frame_b", where)
         item = _construct(RelativeFrameTask, (fa, fb, robot), kw, where)
         if tg is not None:
-            _check_keys(tg, _TARGET_KEYS[kind], "target", where)
+            check_keys(tg, _TARGET_KEYS[kind], f"{where}: target")
             p = _position_target(tg, item.offset.copy(), where)
             R = _rotation_target(tg, item.rotation.copy(), where)
             item.set_target(item.offset if p is None else p, item.rotation if R is None else R)
@@ -400,7 +327,7 @@ def _build_item(t: dict, robot: RobotModel, where: str):
         d = robot.model.createData()
         c0 = pin.centerOfMass(robot.model, d, robot.q0).copy()
         if tg is not None:
-            _check_keys(tg, _TARGET_KEYS[kind], "target", where)
+            check_keys(tg, _TARGET_KEYS[kind], f"{where}: target")
             p = _position_target(tg, c0, where)
             if p is not None:
                 kw["target"] = p
@@ -414,11 +341,8 @@ def _build_item(t: dict, robot: RobotModel, where: str):
                 raise ConfigError(f"{where}: joints must be a non-empty list of joint names, got {joints!r}")
             for j in joints:
                 if j not in robot.joint_names:
-                    import difflib
-
-                    close = difflib.get_close_matches(j, robot.joint_names, n=3)
-                    hint = f"; did you mean {', '.join(map(repr, close))}?" if close else ""
-                    raise ConfigError(f"{where}: robot {robot.name!r} has no joint {j!r}{hint}")
+                    raise ConfigError(f"{where}: robot {robot.name!r} has no joint {j!r}"
+                                      f"{did_you_mean(j, robot.joint_names)}")
             kw["joints"] = joints
         names = joints if joints is not None else robot.joint_names
         if tg is not None:
@@ -430,14 +354,14 @@ def _build_item(t: dict, robot: RobotModel, where: str):
                 q0 = robot.joint_positions(robot.q0)
                 vals = np.array([q0[robot.joint_index(j)] for j in names])
                 for j, v in tg.items():
-                    vals[names.index(j)] = _num(v, f"target.{j}", where)
+                    vals[names.index(j)] = scalar(v, f"{where}: target.{j}", error=ConfigError)
                 kw["target"] = vals
             else:
-                kw["target"] = _vec(tg, len(names), "target (one value per joint)", where)
+                kw["target"] = vector(tg, len(names), f"{where}: target (one value per joint)", error=ConfigError)
         item = _construct(PostureTask, (robot,), kw, where)
     elif kind == "momentum":
         if tg is not None:
-            mom = _vec(tg, 6, "target (momentum [linear; angular])", where)
+            mom = vector(tg, 6, f"{where}: target (momentum [linear; angular])", error=ConfigError)
         item = _construct(MomentumTask, (robot,), kw, where)
         if tg is not None:
             item.set_target(mom)
@@ -463,16 +387,14 @@ def read_stack_file(path_or_name, robot: RobotModel | str | None = None) -> Stac
     ``robot``: a :class:`RobotModel`, a robot name, or None for the file's ``robot`` key.
     """
     p = _resolve(path_or_name)
-    d = _read(p)
+    d = read_toml(p)
     f = p.name
     if d.get("kind") != STACK_KIND:
         if "kind" not in d:
             raise ConfigError(f"{f}: not a task-stack file (no kind = {STACK_KIND!r}; the other tasks/*.toml "
                               f"are locomotion scenarios, see wbc.scenario)")
         raise ConfigError(f"{f}: unknown stack kind {d['kind']!r}; task-stack files have kind = {STACK_KIND!r}")
-    bad = set(d) - _TOP_KEYS
-    if bad:
-        raise ConfigError(f"{f}: unknown key{'s' if len(bad) > 1 else ''} {sorted(bad)}; allowed: {sorted(_TOP_KEYS)}")
+    check_keys(d, _TOP_KEYS, f"{f}: top level")
     robot_name = d.get("robot")
     if robot is None:
         if not isinstance(robot_name, str):
@@ -488,13 +410,13 @@ def read_stack_file(path_or_name, robot: RobotModel | str | None = None) -> Stac
     cfg = StackConfig(
         name=str(d.get("name", p.stem)), path=p, robot=robot, stack=Stack(),
         description=str(d.get("description", "")), robot_name=robot_name,
-        duration=_num(d.get("duration", 3.0), "duration", f, positive=True),
-        dt=_num(d.get("dt", 0.01), "dt", f, positive=True),
-        tolerance=_num(d.get("tolerance", 1e-3), "tolerance", f, positive=True),
+        duration=scalar(d.get("duration", 3.0), f"{f}: duration", positive=True, error=ConfigError),
+        dt=scalar(d.get("dt", 0.01), f"{f}: dt", positive=True, error=ConfigError),
+        tolerance=scalar(d.get("tolerance", 1e-3), f"{f}: tolerance", positive=True, error=ConfigError),
     )
     for i, lv in enumerate(levels):
         wl = f"{f}: level {i}"
-        _check_keys(lv, _LEVEL_KEYS, "[[level]]", wl)
+        check_keys(lv, _LEVEL_KEYS, f"{wl}: [[level]]")
         tasks = lv.get("task")
         if not isinstance(tasks, list) or not tasks:
             raise ConfigError(f"{wl}: no [[level.task]] tables")
@@ -550,8 +472,8 @@ def run_ik_stack(name, duration: float | None = None, dt: float | None = None, *
 
     cfg = read_stack_file(name, robot)
     r = cfg.robot
-    T = cfg.duration if duration is None else _num(duration, "duration", "run_ik_stack", positive=True)
-    h = cfg.dt if dt is None else _num(dt, "dt", "run_ik_stack", positive=True)
+    T = cfg.duration if duration is None else scalar(duration, "run_ik_stack: duration", positive=True)
+    h = cfg.dt if dt is None else scalar(dt, "run_ik_stack: dt", positive=True)
     n = max(1, int(round(T / h)))
     ik = IKSolver(r, cfg.stack, backend=backend, damping=damping, limits=limits)
     q = r.q0.copy()

@@ -15,11 +15,9 @@ class UnknownFrameError(ModelError, KeyError):
     """A frame name that the robot model does not contain."""
 
     def __init__(self, name: str, robot: str, candidates: list[str]):
-        import difflib
+        from ._validate import did_you_mean  # _validate imports this module
 
-        close = difflib.get_close_matches(name, candidates, n=4)
-        hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
-        super().__init__(f"robot {robot!r} has no frame {name!r}{hint}")
+        super().__init__(f"robot {robot!r} has no frame {name!r}{did_you_mean(name, candidates, n=4)}")
         self.name = name
 
     def __str__(self) -> str:  # KeyError would add quotes around the message
@@ -27,11 +25,13 @@ class UnknownFrameError(ModelError, KeyError):
 
 
 class InputError(WbcError, ValueError):
-    """A vector of the wrong size, a NaN/inf value or another malformed input."""
+    """A value passed at run time (a state, a target, a gain, a constructor argument) of the wrong size,
+    type (complex, string) or range (NaN/inf, negative, absurd magnitude)."""
 
 
 class ConfigError(WbcError, ValueError):
-    """A robot profile or task stack file with unknown keys, kinds or values."""
+    """A robot profile, task stack or scenario (a file, or configuration) with unknown keys, kinds or
+    values of the wrong type or range; the message names the file, the section and the key."""
 
 
 class InfeasibleError(WbcError, RuntimeError):

@@ -2,42 +2,80 @@
 
 A profile names where the model comes from (an example-robot-data name or a URDF path), the base
 and feet frames, the foot radius used for contact, the nominal posture, the limits that the URDF
-does not carry (or carries wrongly: solo12's URDF says 1000 N m), the friction coefficient and the
-default gains. Profiles ship inside the wheel (``wbc/_data/robots``) and are also read from the
-source tree (``robots/``) so an editable checkout and a plain ``pip install .`` behave the same.
+does not carry (or carries wrongly: solo12's URDF says 1000 N m), the friction coefficient, the
+joint friction and rotor inertia, and the default gains. Profiles ship inside the wheel
+(``wbc/_data/robots``) and are also read from the source tree (``robots/``) so an editable checkout
+and a plain ``pip install .`` behave the same.
+
+One schema (:data:`SCHEMA`) checks every key at every depth: an unknown key raises
+:class:`~wbc.errors.ConfigError` naming the file, the section and the key with the closest known
+keys; a value of the wrong type or out of range names the file, the section and the key too.
+The keys (units SI, per-joint lists in the model's actuated-joint order)::
+
+    name, description         strings
+    floating_base             true | false (optional: the loader decides)
+    base_frame, end_effector  frame names (checked against the model when it is loaded)
+    [source]                  example_robot_data = NAME | urdf = PATH; package_dirs = [PATH, ...]
+    [feet]                    frames = [distinct frame names]; radius >= 0 (m);
+                              sole = [lxp, lxn, lyp, lyn] (m, each > 0) for flat feet
+    [posture]                 joints = [one value per joint coordinate] (rad | m)
+    [limits]                  torque, velocity: > 0 and finite, one value or one per actuated joint
+                              (N m | N, rad/s | m/s)
+    [contact]                 friction: Coulomb coefficient mu > 0, finite
+    [dynamics]                coulomb (N m), viscous (N m s/rad), armature (kg m^2): >= 0, one value
+                              or one per actuated joint: joint friction tau_f = -coulomb sign(qdot)
+                              - viscous qdot and the reflected rotor inertia added to M's diagonal
+    [gains]                   the names in GAIN_KEYS, each >= 0 and finite
+    [actuation]               type = "multirotor"; b, d, w_max > 0; spin = [+1 | -1, ...];
+                              rotor_frames = [...] | positions = [[x, y, z], ...] (+ frame);
+                              axes = [x, y, z] | one per rotor
+
+A profile read from a file keeps what the file says (a scalar limit stays a float); the profile a
+:class:`~wbc.model.RobotModel` holds is :meth:`RobotProfile.for_model`'s copy, whose per-joint values
+are arrays of size ``na`` and whose frames are known to exist.
 """
 
 from __future__ import annotations
 
-import sys
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
+from ._toml import data_dir, find_data_file, list_data_files, read_toml
+from ._validate import boolean, check_keys, did_you_mean, per_axis, real, scalar, string
 from .errors import ConfigError
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+if TYPE_CHECKING:  # pragma: no cover
+    from .model.robot import RobotModel
 
-_PKG = Path(__file__).resolve().parent
+__all__ = ["RobotProfile", "load_profile", "list_profiles", "find_profile", "data_dir", "GAIN_KEYS"]
 
+#: gains a profile may set, and who reads them: joint_kp/joint_kd (joint PD, wbc.controller),
+#: com_kp, base_kp, posture_kp, swing_kp, task_kp (task gains: locomotion and arm examples),
+#: pos_*/alt_*/att_*/yaw_wn/max_tilt_deg (multirotor flight controller, wbc.systems.aerial)
+GAIN_KEYS = frozenset({
+    "joint_kp", "joint_kd", "com_kp", "base_kp", "posture_kp", "swing_kp", "task_kp",
+    "pos_kp", "pos_kd", "alt_kp", "alt_kd", "att_wn", "yaw_wn", "att_zeta", "max_tilt_deg",
+})
 
-def data_dir(kind: str) -> Path:
-    """Folder holding the shipped ``kind`` files ("robots" or "tasks")."""
-    for candidate in (_PKG / "_data" / kind, _PKG.parent / kind):
-        if candidate.is_dir():
-            return candidate
-    raise ConfigError(f"no {kind}/ data folder found next to the wbc package ({_PKG})")
-
-
-_PROFILE_KEYS = {
-    "name", "description", "source", "floating_base", "base_frame", "end_effector", "feet",
-    "posture", "limits", "contact", "gains", "actuation",
+_TOP = {"name", "description", "source", "floating_base", "base_frame", "end_effector", "feet", "posture",
+        "limits", "contact", "dynamics", "gains", "actuation"}
+_SECTIONS: dict[str, frozenset[str]] = {
+    "source": frozenset({"example_robot_data", "urdf", "package_dirs"}),
+    "feet": frozenset({"frames", "radius", "sole"}),
+    "posture": frozenset({"joints"}),
+    "limits": frozenset({"torque", "velocity"}),
+    "contact": frozenset({"friction"}),
+    "dynamics": frozenset({"coulomb", "viscous", "armature"}),
+    "gains": GAIN_KEYS,
+    "actuation": frozenset({"type", "frame", "rotor_frames", "positions", "axes", "spin", "b", "d", "w_max"}),
 }
+#: every key of every table, for the schema's documentation and tests
+SCHEMA: dict[str, frozenset[str]] = {"": frozenset(_TOP), **_SECTIONS}
+_ACTUATION_TYPES = ("multirotor",)
 
 
 @dataclass(frozen=True)
@@ -58,87 +96,255 @@ class RobotProfile:
     #: normal) for 6D-contact feet; None for point (sphere) feet. ``[feet] sole = [...]`` in the TOML.
     sole: tuple[float, float, float, float] | None = None
     nominal_joints: np.ndarray | None = None
+    #: actuated-joint torque / velocity limits (> 0): a float or an array as written in the file;
+    #: arrays of size na in the profile a RobotModel holds (:meth:`for_model`)
     torque_limit: np.ndarray | float | None = None
     velocity_limit: np.ndarray | float | None = None
     friction: float = 0.8
+    #: joint friction and rotor inertia (``[dynamics]``, >= 0): Coulomb torque (N m), viscous
+    #: coefficient (N m s/rad), armature (kg m^2); None when absent, arrays of size na once resolved
+    coulomb: np.ndarray | None = None
+    viscous: np.ndarray | None = None
+    armature: np.ndarray | None = None
     gains: dict[str, float] = field(default_factory=dict)
     actuation: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
 
     def gain(self, key: str, default: float) -> float:
+        if key not in GAIN_KEYS:
+            raise ConfigError(f"unknown profile gain {key!r}{did_you_mean(key, GAIN_KEYS)}")
         return float(self.gains.get(key, default))
+
+    @property
+    def where(self) -> str:
+        """The file this profile came from (for messages), or its name."""
+        return str(self.path) if self.path is not None else f"profile {self.name!r}"
+
+    def for_model(self, robot: "RobotModel") -> "RobotProfile":
+        """This profile checked against a loaded model: every named frame exists, feet are distinct,
+        per-joint values have one entry per actuated joint. Returns a copy whose per-joint values are
+        float arrays of size ``robot.na``; raises :class:`ConfigError` naming the file and the key."""
+        w = self.where
+        names = set(robot.frame_names)
+
+        def frame(key: str, name: str) -> None:
+            if name not in names:
+                raise ConfigError(f"{w}: {key} = {name!r}: robot {robot.name!r} has no such frame"
+                                  f"{did_you_mean(name, robot.frame_names)}")
+
+        for i, f in enumerate(self.feet):
+            frame(f"[feet] frames[{i}]", f)
+        if self.base_frame is not None:
+            frame("base_frame", self.base_frame)
+        if self.end_effector is not None:
+            frame("end_effector", self.end_effector)
+        for i, f in enumerate(self.actuation.get("rotor_frames", [])):
+            frame(f"[actuation] rotor_frames[{i}]", f)
+        if "frame" in self.actuation:
+            frame("[actuation] frame", self.actuation["frame"])
+
+        nj = robot.nq - (7 if robot.floating_base else 0)
+        nominal = self.nominal_joints
+        if nominal is not None and nominal.shape != (nj,):
+            raise ConfigError(f"{w}: [posture] joints has {nominal.size} values, robot {robot.name!r} has "
+                              f"{nj} joint coordinates")
+
+        def per_joint(key: str, x, positive: bool) -> np.ndarray | None:
+            if x is None:
+                return None
+            return per_axis(x, robot.na, f"{w}: {key} (one value or one per actuated joint)", positive=positive,
+                            error=ConfigError)
+
+        return dataclasses.replace(
+            self,
+            torque_limit=per_joint("[limits] torque", self.torque_limit, True),
+            velocity_limit=per_joint("[limits] velocity", self.velocity_limit, True),
+            coulomb=per_joint("[dynamics] coulomb", self.coulomb, False),
+            viscous=per_joint("[dynamics] viscous", self.viscous, False),
+            armature=per_joint("[dynamics] armature", self.armature, False),
+        )
+
+
+# ------------------------------------------------------------------------------------ parsing
+def _number_or_list(x: Any, name: str, *, positive: bool) -> float | np.ndarray:
+    """A number or a non-empty list of numbers, each finite and > 0 (``positive``) or >= 0."""
+    if isinstance(x, list):
+        if not x:
+            raise ConfigError(f"{name} must be a number or a non-empty list of numbers, got []")
+        for i, v in enumerate(x):
+            scalar(v, f"{name}[{i}]", positive=positive, nonnegative=not positive, error=ConfigError)
+        return np.asarray(x, dtype=float)
+    return scalar(x, name, positive=positive, nonnegative=not positive, error=ConfigError)
+
+
+def _text(x: Any, name: str) -> str:
+    """A string (possibly empty)."""
+    if not isinstance(x, str):
+        raise ConfigError(f"{name} must be a string, got {x!r}")
+    return x
+
+
+def _names(x: Any, name: str) -> tuple[str, ...]:
+    """A list of distinct, non-empty strings."""
+    if not isinstance(x, list):
+        raise ConfigError(f"{name} must be a list of names, got {x!r}")
+    for i, v in enumerate(x):
+        string(v, f"{name}[{i}]")
+    dup = sorted({v for v in x if x.count(v) > 1})
+    if dup:
+        raise ConfigError(f"{name} lists {dup} more than once; each must be distinct")
+    return tuple(x)
+
+
+def _points(x: Any, name: str, *, allow_single: bool) -> np.ndarray:
+    """``[[x, y, z], ...]`` (or one ``[x, y, z]`` if ``allow_single``) of finite numbers, shape (n, 3)."""
+    a = real(x, name, error=ConfigError)
+    if allow_single and a.shape == (3,):
+        a = a[None, :]
+    if a.ndim != 2 or a.shape[1] != 3 or a.shape[0] == 0:
+        raise ConfigError(f"{name} must be {'[x, y, z] or ' if allow_single else ''}a list of [x, y, z], "
+                          f"got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ConfigError(f"{name} contains NaN or inf")
+    return a
+
+
+def _actuation(act: dict[str, Any], w: str) -> dict[str, Any]:
+    s = f"{w}: [actuation]"
+    kind = act.get("type")
+    if kind not in _ACTUATION_TYPES:
+        raise ConfigError(f"{s} type must be one of {list(_ACTUATION_TYPES)}, got {kind!r}")
+    out: dict[str, Any] = {"type": kind}
+    for k in ("b", "d", "w_max"):
+        if k not in act:
+            raise ConfigError(f"{s} lacks {k} (a multirotor needs b, d, w_max and spin)")
+        out[k] = scalar(act[k], f"{s} {k}", positive=True, error=ConfigError)
+    if ("rotor_frames" in act) == ("positions" in act):
+        raise ConfigError(f"{s} needs exactly one of rotor_frames = [...] or positions = [[x, y, z], ...]")
+    if "rotor_frames" in act:
+        out["rotor_frames"] = list(_names(act["rotor_frames"], f"{s} rotor_frames"))
+        n = len(out["rotor_frames"])
+        if "frame" in act:
+            raise ConfigError(f"{s} frame goes with positions, not with rotor_frames")
+    else:
+        pos = _points(act["positions"], f"{s} positions", allow_single=False)
+        out["positions"] = pos.tolist()
+        n = pos.shape[0]
+        if "frame" in act:
+            out["frame"] = string(act["frame"], f"{s} frame")
+    if "spin" not in act:
+        raise ConfigError(f"{s} lacks spin (one +1 or -1 per rotor)")
+    spin = act["spin"]
+    if not isinstance(spin, list) or len(spin) != n or not all(
+            not isinstance(v, bool) and v in (1, -1) for v in spin):
+        raise ConfigError(f"{s} spin must be {n} values of +1 or -1 (one per rotor), got {spin!r}")
+    out["spin"] = [int(v) for v in spin]
+    if "axes" in act:
+        ax = _points(act["axes"], f"{s} axes", allow_single=True)
+        if ax.shape[0] not in (1, n):
+            raise ConfigError(f"{s} axes must be one [x, y, z] or {n} (one per rotor), got {ax.shape[0]}")
+        if np.any(np.linalg.norm(ax, axis=1) < 1e-9):
+            raise ConfigError(f"{s} axes must be non-zero vectors")
+        out["axes"] = act["axes"]
+    return out
 
 
 def _parse(data: dict[str, Any], path: Path) -> RobotProfile:
-    unknown = set(data) - _PROFILE_KEYS
-    if unknown:
-        raise ConfigError(f"{path.name}: unknown keys {sorted(unknown)}; allowed {sorted(_PROFILE_KEYS)}")
-    src = data.get("source", {})
-    if not isinstance(src, dict) or not ({"example_robot_data", "urdf"} & set(src)):
-        raise ConfigError(f"{path.name}: [source] needs example_robot_data = NAME or urdf = PATH")
-    urdf = src.get("urdf")
+    """A :class:`RobotProfile` from the parsed TOML ``data`` of ``path``; every key is checked."""
+    w = str(path)
+    check_keys(data, _TOP, f"{w}: top level")
+    sec: dict[str, dict[str, Any]] = {}
+    for k, allowed in _SECTIONS.items():
+        if k in data:
+            sec[k] = dict(check_keys(data[k], allowed, f"{w}: [{k}]"))
+        else:
+            sec[k] = {}
+
+    def opt(d: dict[str, Any], key: str, check: Callable[[Any, str], Any], label: str) -> Any:
+        return check(d[key], f"{w}: {label}") if key in d else None
+
+    # ---- source
+    src = sec["source"]
+    if "source" not in data or not ({"example_robot_data", "urdf"} & set(src)):
+        raise ConfigError(f"{w}: [source] needs example_robot_data = NAME or urdf = PATH")
+    if {"example_robot_data", "urdf"} <= set(src):
+        raise ConfigError(f"{w}: [source] gives both example_robot_data and urdf; give one")
+    erd = opt(src, "example_robot_data", string, "[source] example_robot_data")
+    urdf = opt(src, "urdf", string, "[source] urdf")
     if urdf is not None and not Path(urdf).is_absolute():
         urdf = str((path.parent / urdf).resolve())
-    feet = data.get("feet", {})
-    posture = data.get("posture", {})
-    limits = data.get("limits", {})
-    contact = data.get("contact", {})
+    pkg = opt(src, "package_dirs", _names, "[source] package_dirs") or ()
 
-    sole = feet.get("sole")
-    if sole is not None:
-        try:
-            sole = tuple(float(x) for x in sole)
-        except (TypeError, ValueError):
-            raise ConfigError(f"{path.name}: [feet] sole must be [lxp, lxn, lyp, lyn] (m), got {sole!r}") from None
-        if len(sole) != 4 or not all(np.isfinite(x) and x > 0 for x in sole):
-            raise ConfigError(f"{path.name}: [feet] sole must be 4 positive numbers [lxp, lxn, lyp, lyn] (m), "
-                              f"got {list(sole)}")
+    # ---- feet
+    feet = sec["feet"]
+    frames = opt(feet, "frames", _names, "[feet] frames") or ()
+    radius = scalar(feet.get("radius", 0.02), f"{w}: [feet] radius", nonnegative=True, error=ConfigError)
+    sole = None
+    if "sole" in feet:
+        raw = feet["sole"]
+        name = f"{w}: [feet] sole [lxp, lxn, lyp, lyn] (m)"
+        if not isinstance(raw, list) or len(raw) != 4:
+            raise ConfigError(f"{name} must be 4 positive numbers, got {raw!r}")
+        sole = tuple(scalar(v, f"{name}[{i}]", positive=True, error=ConfigError) for i, v in enumerate(raw))
 
-    def arr(x):
-        if x is None:
-            return None
-        return float(x) if np.isscalar(x) else np.asarray(x, dtype=float)
+    # ---- posture, limits, contact, dynamics, gains
+    joints = sec["posture"].get("joints")
+    nominal = None
+    if joints is not None:
+        if not isinstance(joints, list) or not joints:
+            raise ConfigError(f"{w}: [posture] joints must be a non-empty list of numbers, got {joints!r}")
+        nominal = np.array([scalar(v, f"{w}: [posture] joints[{i}]", error=ConfigError)
+                            for i, v in enumerate(joints)])
+    lim = sec["limits"]
+    torque = opt(lim, "torque", lambda x, n: _number_or_list(x, n, positive=True), "[limits] torque")
+    velocity = opt(lim, "velocity", lambda x, n: _number_or_list(x, n, positive=True), "[limits] velocity")
+    friction = scalar(sec["contact"].get("friction", 0.8), f"{w}: [contact] friction", positive=True,
+                      error=ConfigError)
+    dyn = {k: opt(sec["dynamics"], k, lambda x, n: _number_or_list(x, n, positive=False), f"[dynamics] {k}")
+           for k in ("coulomb", "viscous", "armature")}
+    gains = {k: scalar(v, f"{w}: [gains] {k}", nonnegative=True, error=ConfigError)
+             for k, v in sec["gains"].items()}
+    if gains.get("max_tilt_deg", 0.0) >= 90.0:
+        raise ConfigError(f"{w}: [gains] max_tilt_deg must be below 90, got {gains['max_tilt_deg']}")
+    actuation = _actuation(sec["actuation"], w) if "actuation" in data else {}
 
     return RobotProfile(
-        name=str(data.get("name", path.stem)),
-        description=str(data.get("description", "")),
-        example_robot_data=src.get("example_robot_data"),
+        name=string(data["name"], f"{w}: name") if "name" in data else path.stem,
+        description=opt(data, "description", _text, "description") or "",
+        example_robot_data=erd,
         urdf=urdf,
-        package_dirs=tuple(str((path.parent / p).resolve()) for p in src.get("package_dirs", [])),
-        floating_base=data.get("floating_base"),
-        base_frame=data.get("base_frame"),
-        end_effector=data.get("end_effector"),
-        feet=tuple(feet.get("frames", [])),
-        foot_radius=float(feet.get("radius", 0.02)),
+        package_dirs=tuple(str((path.parent / p).resolve()) for p in pkg),
+        floating_base=opt(data, "floating_base", boolean, "floating_base"),
+        base_frame=opt(data, "base_frame", string, "base_frame"),
+        end_effector=opt(data, "end_effector", string, "end_effector"),
+        feet=frames,
+        foot_radius=radius,
         sole=sole,
-        nominal_joints=arr(posture.get("joints")),
-        torque_limit=arr(limits.get("torque")),
-        velocity_limit=arr(limits.get("velocity")),
-        friction=float(contact.get("friction", 0.8)),
-        gains={k: float(v) for k, v in data.get("gains", {}).items()},
-        actuation=dict(data.get("actuation", {})),
+        nominal_joints=nominal,
+        torque_limit=torque,
+        velocity_limit=velocity,
+        friction=friction,
+        coulomb=dyn["coulomb"],
+        viscous=dyn["viscous"],
+        armature=dyn["armature"],
+        gains=gains,
+        actuation=actuation,
         path=path,
     )
 
 
 def load_profile(name_or_path: str | Path) -> RobotProfile:
     """Load a profile by name (``"solo12"``) or by path to a TOML file."""
-    p = Path(name_or_path)
-    if p.suffix == ".toml" and p.is_file():
-        path = p
-    else:
-        path = data_dir("robots") / f"{name_or_path}.toml"
-        if not path.is_file():
-            raise ConfigError(f"unknown robot profile {str(name_or_path)!r}; known: {list_profiles()}")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: invalid TOML: {exc}") from exc
-    return _parse(data, path)
+    path = find_data_file(name_or_path, "robots")
+    if path is None:
+        hint = f"; {name_or_path} does not exist" if Path(name_or_path).suffix == ".toml" else ""
+        raise ConfigError(f"unknown robot profile {str(name_or_path)!r}{hint}"
+                          f"{did_you_mean(str(name_or_path), list_profiles())}; known: {list_profiles()}")
+    return _parse(read_toml(path), path)
 
 
 def list_profiles() -> list[str]:
-    return sorted(p.stem for p in data_dir("robots").glob("*.toml"))
+    return [p.stem for p in list_data_files("robots")]
 
 
 def find_profile(name: str) -> RobotProfile | None:

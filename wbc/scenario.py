@@ -6,18 +6,13 @@ per robot), the controller mode and optional pushes and base motions. Unknown ke
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ._toml import STACK_KIND, data_dir, find_data_file, read_toml, tomllib  # noqa: F401 (wbc.cli imports tomllib here)
+from ._toml import is_stack_file as _is_ik_stack
 from .errors import ConfigError
-from .profiles import data_dir
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 _KEYS = {"name", "description", "robot", "duration", "mode", "gait", "command", "push", "motion", "gains"}
 _GAIT_KEYS = {"name", "period", "duty", "swing_height"}
@@ -55,14 +50,6 @@ class Scenario:
         return self.command_per_robot.get(robot, self.command)
 
 
-def _is_ik_stack(p: Path) -> bool:
-    """``kind = "ik"`` files in tasks/ are task stacks for :mod:`wbc.config`, not scenarios."""
-    try:
-        return tomllib.loads(p.read_text()).get("kind") == "ik"
-    except (OSError, tomllib.TOMLDecodeError):
-        return False
-
-
 def list_scenarios() -> list[str]:
     """The shipped locomotion scenarios (``tasks/*.toml`` without ``kind = "ik"``)."""
     return sorted(p.stem for p in data_dir("tasks").glob("*.toml") if not _is_ik_stack(p))
@@ -75,12 +62,10 @@ def list_ik_stacks() -> list[str]:
 
 def scenario_path(name_or_path: str) -> Path:
     """The file of a scenario or task stack given by name or path (ConfigError if none)."""
-    p = Path(name_or_path)
-    if p.suffix == ".toml" and p.is_file():
-        return p
-    q = data_dir("tasks") / f"{name_or_path}.toml"
-    if q.is_file():
+    q = find_data_file(name_or_path, "tasks")
+    if q is not None:
         return q
+    p = Path(name_or_path)
     known = list_scenarios() + list_ik_stacks()
     hint = f"; {p} does not exist" if p.suffix == ".toml" else ""
     raise ConfigError(f"unknown stack {name_or_path!r}{hint}; known stacks: {', '.join(sorted(known))} "
@@ -93,11 +78,8 @@ def is_ik_stack(name_or_path: str) -> bool:
 
 def load_scenario(name_or_path: str) -> Scenario:
     p = scenario_path(name_or_path)
-    try:
-        d = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: invalid TOML: {exc}") from exc
-    if d.get("kind") == "ik":
+    d = read_toml(p)
+    if d.get("kind") == STACK_KIND:
         raise ConfigError(f"{p.name} is an IK task stack (kind = \"ik\"), not a locomotion scenario: "
                           "load it with wbc.config.load_stack / run_ik_stack")
     bad = set(d) - _KEYS

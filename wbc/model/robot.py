@@ -33,6 +33,7 @@ from ..profiles import RobotProfile
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 LOCAL = pin.ReferenceFrame.LOCAL
 WORLD = pin.ReferenceFrame.WORLD
+_F64 = np.dtype(np.float64)
 
 
 @dataclass
@@ -96,10 +97,12 @@ class RobotModel:
         self.v_limit = model.velocityLimit[self.nb:].copy()
         self.tau_limit = model.effortLimit[self.nb:].copy()
         if profile is not None:
+            # the profile checked against this model (frames exist, per-joint sizes), per-joint values (na,)
+            profile = self.profile = profile.for_model(self)
             if profile.torque_limit is not None:
-                self.tau_limit = np.broadcast_to(profile.torque_limit, (self.na,)).astype(float).copy()
+                self.tau_limit = profile.torque_limit.copy()
             if profile.velocity_limit is not None:
-                self.v_limit = np.broadcast_to(profile.velocity_limit, (self.na,)).astype(float).copy()
+                self.v_limit = profile.velocity_limit.copy()
 
         # Actuation selection S (na x nv): S v = joint velocities.
         self.S = np.zeros((self.na, self.nv))
@@ -127,14 +130,8 @@ class RobotModel:
     # ------------------------------------------------------------------ set-up helpers
     def _neutral_posture(self, q0: np.ndarray | None) -> np.ndarray:
         q = pin.neutral(self.model) if q0 is None else np.asarray(q0, dtype=float).copy()
-        if self.profile is not None and self.profile.nominal_joints is not None:
-            nj = np.asarray(self.profile.nominal_joints, dtype=float)
-            if nj.shape != (self.nq - (7 if self.floating_base else 0),):
-                raise ModelError(
-                    f"profile {self.profile.name!r}: posture.joints has {nj.size} values, robot has "
-                    f"{self.nq - (7 if self.floating_base else 0)} joint coordinates"
-                )
-            q[(7 if self.floating_base else 0):] = nj
+        if self.profile is not None and self.profile.nominal_joints is not None:  # size checked by for_model
+            q[(7 if self.floating_base else 0):] = self.profile.nominal_joints
         return q
 
     def frame_id(self, name: str | int) -> int:
@@ -156,14 +153,25 @@ class RobotModel:
             raise ModelError(f"robot {self.name!r} has no joint {name!r}; joints: {self.joint_names}") from None
 
     # ------------------------------------------------------------------ the one pass
+    #: the largest accepted Euclidean norm of q (m, rad): a base 1000 km from the origin is a bug
+    Q_NORM_MAX = 1e6
+    #: the largest accepted Euclidean norm of v (m/s, rad/s): no robot joint or base moves at 1e4 rad/s;
+    #: beyond this the dynamics terms (~ v^2) lose every significant digit and soon overflow
+    V_NORM_MAX = 1e4
+
     def check_state(self, q, v) -> tuple[np.ndarray, np.ndarray]:
-        """Validate sizes, finiteness and the base quaternion norm; return float arrays."""
-        q = np.asarray(q, dtype=float)
-        v = np.asarray(v, dtype=float)
-        if q.shape != (self.nq,) or v.shape != (self.nv,) or not math.isfinite(float(q.sum()) + float(v.sum())):
-            # the detailed checks (they raise naming the problem; a sum that merely overflowed passes)
-            q = vector(q, self.nq, "q")
-            v = vector(v, self.nv, "v")
+        """Validate a state (q, v) and return it as float64 arrays; raise :class:`InputError` naming the
+        problem: a complex, string or other non-real entry (no silent cast), a wrong size, a NaN/inf,
+        a magnitude above :attr:`Q_NORM_MAX` / :attr:`V_NORM_MAX` (Euclidean norms), or a base quaternion
+        q[3:7] whose norm is not 1 (to 1e-6).
+
+        Hot path (float64 vectors of the right size): two dot products, q.q and v.v, compared with the
+        squared bounds (a NaN or inf entry makes them fail too); anything else takes the detailed checks.
+        """
+        if not (q.__class__ is np.ndarray and v.__class__ is np.ndarray and q.dtype == _F64 and v.dtype == _F64
+                and q.shape == (self.nq,) and v.shape == (self.nv,)
+                and q @ q <= self.Q_NORM_MAX * self.Q_NORM_MAX and v @ v <= self.V_NORM_MAX * self.V_NORM_MAX):
+            q, v = self._check_state_slow(q, v)
         if self.floating_base:
             quat = q[3:7]
             n = math.sqrt(float(quat @ quat))
@@ -171,8 +179,24 @@ class RobotModel:
                 raise InputError(f"base quaternion q[3:7] = {q[3:7]} has norm {n:.6g}, expected 1 (xyzw)")
         return q, v
 
+    def _check_state_slow(self, q, v) -> tuple[np.ndarray, np.ndarray]:
+        """The detailed checks of :meth:`check_state` (each raises naming the vector and the entry)."""
+        q = vector(q, self.nq, f"robot {self.name!r} q")
+        v = vector(v, self.nv, f"robot {self.name!r} v")
+        for x, bound, what, unit in ((q, self.Q_NORM_MAX, "q", "m, rad"), (v, self.V_NORM_MAX, "v", "m/s, rad/s")):
+            n = float(np.linalg.norm(x))
+            if not n <= bound:
+                i = int(np.argmax(np.abs(x)))
+                raise InputError(f"robot {self.name!r} {what} has norm {n:.3g}, above the bound {bound:g} ({unit}): "
+                                 f"{what}[{i}] = {x[i]:.3g} is not a physical state")
+        return q, v
+
     def update(self, q, v, *, check: bool = True) -> None:
-        """Run the one Pinocchio pass of this control step at state (q, v)."""
+        """Run the one Pinocchio pass of this control step at state (q, v).
+
+        ``check``: validate (q, v) first (:meth:`check_state`) and, after the pass, that M and nle are
+        finite (one reduction, nle.nle + sum(M)); an overflow raises :class:`InputError`.
+        """
         if check:
             q, v = self.check_state(q, v)
         self._q[:] = q
@@ -183,12 +207,24 @@ class RobotModel:
         M[:] = d.M
         np.copyto(M, M.T, where=self._lower)  # symmetrise from the upper triangle
         self._nle[:] = d.nle
+        if check and not math.isfinite(self._nle @ self._nle + M.sum()):
+            self._check_terms()
         # g = -m Jcom^T g0  (seed 000 §3: g = -sum J_S^T F_g), b = nle - g
         np.dot(d.Jcom.T, -self.mass * self.gravity, out=self._g)
         np.subtract(self._nle, self._g, out=self._b)
         self._com[:] = d.com[0]
         self._stamp += 1
         self._updated = True
+
+    def _check_terms(self) -> None:
+        """After a pass whose quick finiteness test failed: raise if M or nle really has a NaN/inf
+        (a sum of huge but finite entries may overflow on its own), leaving the model not updated."""
+        for x, what in ((self._nle, "nle (the nonlinear effects b + g)"), (self._M, "the mass matrix M")):
+            if not np.all(np.isfinite(x)):
+                self._updated = False
+                raise InputError(f"robot {self.name!r}: {what} is not finite at this state (|q| = "
+                                 f"{np.linalg.norm(self._q):.3g}, |v| = {np.linalg.norm(self._v):.3g}): the state "
+                                 "overflows the dynamics")
 
     def _require(self) -> None:
         if not self._updated:

@@ -5,14 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from .._validate import vector
+from .._validate import robot_model, task_options, vector
 from ..model.robot import RobotModel
 from .base import Task
 
 
 class ComTask(Task):
     def __init__(self, robot: RobotModel, *, name: str = "com", target=None, **kw):
-        super().__init__(name, 3, **kw)
+        self.robot = robot_model(robot, f"task {name!r}")
+        super().__init__(name, 3, **task_options(name, 3, kw))
         self.target = np.zeros(3)
         self._e = np.zeros(3)
         if target is None:

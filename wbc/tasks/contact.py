@@ -17,9 +17,26 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import vector
+from .._validate import robot_model, scalar, vector
 from ..errors import InputError
 from ..model.robot import RobotModel
+
+
+def _friction(mu, n_faces, who: str) -> tuple[float, int]:
+    """(mu, n_faces) checked: mu > 0 and finite (a Coulomb coefficient), n_faces an integer >= 3."""
+    mu = scalar(mu, f"{who} friction coefficient mu", positive=True)
+    if isinstance(n_faces, (bool, np.bool_)) or not isinstance(n_faces, (int, np.integer)) or n_faces < 3:
+        raise InputError(f"{who}: n_faces (friction pyramid faces) must be an integer >= 3, got {n_faces!r}")
+    return mu, int(n_faces)
+
+
+def _force_bounds(f_min, f_max, who: str) -> tuple[float, float]:
+    """(f_min, f_max) checked: finite, 0 <= f_min <= f_max (N; a contact pushes, never pulls)."""
+    lo = scalar(f_min, f"{who} f_min (N)", nonnegative=True)
+    hi = scalar(f_max, f"{who} f_max (N)", positive=True)
+    if lo > hi:
+        raise InputError(f"{who}: f_min {lo} > f_max {hi}")
+    return lo, hi
 
 
 def friction_pyramid(mu: float, n_faces: int, normal: np.ndarray) -> np.ndarray:
@@ -50,17 +67,26 @@ class PointContact:
     def __init__(self, frame: str, robot: RobotModel, *, name: str | None = None, mu: float = 0.7,
                  n_faces: int = 4, normal=(0.0, 0.0, 1.0), f_min: float = 0.0, f_max: float = 1e3,
                  kp: float = 0.0, kd: float = 0.0, reg_weight: float = 1e-5):
+        """Arguments (checked here, :class:`InputError` naming the contact): ``mu`` > 0 finite,
+        ``n_faces`` >= 3 (integer), ``normal`` a finite non-zero 3-vector (world, normalised here),
+        0 <= ``f_min`` <= ``f_max`` < inf (N, along the normal), ``kp``, ``kd`` >= 0 (1/s^2, 1/s),
+        ``reg_weight`` >= 0."""
         self.name = name or f"contact:{frame}"
+        who = f"contact {self.name!r}"
+        self.robot = robot_model(robot, who)
         self.frame = frame
         self.frame_id = robot.frame_id(frame)
         self.nf = 3
-        self.mu, self.n_faces = float(mu), int(n_faces)
-        self.normal = np.asarray(normal, float) / np.linalg.norm(normal)
-        self.f_min, self.f_max = float(f_min), float(f_max)
-        if self.f_min > self.f_max:
-            raise InputError(f"contact {self.name!r}: f_min {f_min} > f_max {f_max}")
-        self.kp, self.kd = kp, kd
-        self.reg_weight = reg_weight
+        self.mu, self.n_faces = _friction(mu, n_faces, who)
+        nrm = vector(normal, 3, f"{who} normal")
+        length = float(np.linalg.norm(nrm))
+        if not length > 1e-9:
+            raise InputError(f"{who}: normal must be a non-zero vector, got {nrm.tolist()}")
+        self.normal = nrm / length
+        self.f_min, self.f_max = _force_bounds(f_min, f_max, who)
+        self.kp = scalar(kp, f"{who} kp", nonnegative=True)
+        self.kd = scalar(kd, f"{who} kd", nonnegative=True)
+        self.reg_weight = scalar(reg_weight, f"{who} reg_weight", nonnegative=True)
         self.weight = 1.0  # force ramp factor in [0, 1]
         self.anchor = np.zeros(3)
         self.f_ref = np.zeros(3)
@@ -123,15 +149,23 @@ class Contact6D:
                  lxp: float = 0.1, lxn: float = 0.11, lyp: float = 0.069, lyn: float = 0.069,
                  n_faces: int = 4, f_min: float = 0.0, f_max: float = 1e4, kp: float = 0.0, kd: float = 0.0,
                  reg_weight: float = 1e-5):
+        """Arguments (checked here, :class:`InputError` naming the contact): ``mu`` > 0 finite,
+        ``n_faces`` >= 3, the sole half-lengths ``lxp, lxn, lyp, lyn`` > 0 finite (m), 0 <= ``f_min``
+        <= ``f_max`` < inf (N, the total normal force), ``kp``, ``kd``, ``reg_weight`` >= 0."""
         self.name = name or f"contact6d:{frame}"
+        who = f"contact {self.name!r}"
+        self.robot = robot_model(robot, who)
         self.frame = frame
         self.frame_id = robot.frame_id(frame)
         self.nf = 12
-        self.mu, self.n_faces = float(mu), int(n_faces)
-        self.f_min, self.f_max = float(f_min), float(f_max)
-        self.kp, self.kd = kp, kd
-        self.reg_weight = reg_weight
+        self.mu, self.n_faces = _friction(mu, n_faces, who)
+        self.f_min, self.f_max = _force_bounds(f_min, f_max, who)
+        self.kp = scalar(kp, f"{who} kp", nonnegative=True)
+        self.kd = scalar(kd, f"{who} kd", nonnegative=True)
+        self.reg_weight = scalar(reg_weight, f"{who} reg_weight", nonnegative=True)
         self.weight = 1.0
+        lxp, lxn, lyp, lyn = (scalar(x, f"{who} sole size {k} (m)", positive=True)
+                              for k, x in (("lxp", lxp), ("lxn", lxn), ("lyp", lyp), ("lyn", lyn)))
         self.corners = np.array([[lxp, lyp, 0.0], [lxp, -lyn, 0.0], [-lxn, -lyn, 0.0], [-lxn, lyp, 0.0]])
         self.anchor = None
         self.f_ref = np.zeros(12)

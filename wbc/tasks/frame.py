@@ -11,10 +11,18 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from .._validate import matrix, vector
+from .._validate import matrix, robot_model, task_options, vector
 from ..errors import InputError
 from ..model.robot import RobotModel
 from .base import Task
+
+
+def as_rotation(R, who: str = "rotation") -> np.ndarray:
+    """A checked rotation matrix: real, finite, 3 x 3, R^T R = I (to 1e-6) and det R = +1."""
+    R = matrix(R, (3, 3), who)
+    if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+        raise InputError(f"{who}: not a rotation matrix (R^T R != I or det R != 1)")
+    return R
 
 
 def as_se3(target, who: str = "pose target") -> pin.SE3:
@@ -22,15 +30,10 @@ def as_se3(target, who: str = "pose target") -> pin.SE3:
     if isinstance(target, pin.SE3):
         T = target
     else:
-        a = np.asarray(target, dtype=float)
-        if a.shape != (4, 4):
-            raise InputError(f"{who} must be a pinocchio.SE3 or a 4x4 matrix, got shape {a.shape}")
+        a = matrix(target, (4, 4), f"{who} (a pinocchio.SE3 or a 4x4 matrix)")
         T = pin.SE3(a[:3, :3], a[:3, 3])
-    if not (np.all(np.isfinite(T.rotation)) and np.all(np.isfinite(T.translation))):
-        raise InputError(f"{who} contains NaN or inf")
-    R = T.rotation
-    if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
-        raise InputError(f"{who}: rotation is not a rotation matrix")
+    vector(T.translation, 3, f"{who} translation")
+    as_rotation(T.rotation, f"{who} rotation")
     return T
 
 
@@ -38,7 +41,9 @@ class FramePoseTask(Task):
     """6D pose of a frame: e = [r* - r; log(C* C^T)] (seed 000 §2.7), J = J_LWA (6 x nv)."""
 
     def __init__(self, frame: str, robot: RobotModel, *, name: str | None = None, target=None, **kw):
-        super().__init__(name or f"pose:{frame}", 6, **kw)
+        name = name or f"pose:{frame}"
+        self.robot = robot_model(robot, f"task {name!r}")
+        super().__init__(name, 6, **task_options(name, 6, kw))
         self.frame = frame
         self.frame_id = robot.frame_id(frame)
         self.target = pin.SE3.Identity()
@@ -78,7 +83,9 @@ class FramePositionTask(Task):
     """3D position of a frame origin: e = r* - r, J = J_P (seed 000 §2.8)."""
 
     def __init__(self, frame: str, robot: RobotModel, *, name: str | None = None, target=None, **kw):
-        super().__init__(name or f"position:{frame}", 3, **kw)
+        name = name or f"position:{frame}"
+        self.robot = robot_model(robot, f"task {name!r}")
+        super().__init__(name, 3, **task_options(name, 3, kw))
         self.frame = frame
         self.frame_id = robot.frame_id(frame)
         self.target = np.zeros(3)
@@ -112,7 +119,9 @@ class FrameOrientationTask(Task):
     """Orientation of a frame: e = log(C* C^T) (world), J = J_R (seed 000 §2.7)."""
 
     def __init__(self, frame: str, robot: RobotModel, *, name: str | None = None, target=None, **kw):
-        super().__init__(name or f"orientation:{frame}", 3, **kw)
+        name = name or f"orientation:{frame}"
+        self.robot = robot_model(robot, f"task {name!r}")
+        super().__init__(name, 3, **task_options(name, 3, kw))
         self.frame = frame
         self.frame_id = robot.frame_id(frame)
         self.target = np.eye(3)
@@ -124,10 +133,7 @@ class FrameOrientationTask(Task):
             self.set_target(target)
 
     def set_target(self, rotation, velocity=None, acceleration=None) -> None:
-        R = matrix(rotation, (3, 3), f"task {self.name!r} target rotation")
-        if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
-            raise InputError(f"task {self.name!r}: target is not a rotation matrix")
-        self.target = R.copy()
+        self.target = as_rotation(rotation, f"task {self.name!r} target rotation").copy()
         self.set_reference_derivatives(velocity, acceleration)
 
     def set_target_from_robot(self, robot: RobotModel) -> None:
@@ -153,7 +159,9 @@ class RelativeFrameTask(Task):
     """
 
     def __init__(self, frame_a: str, frame_b: str, robot: RobotModel, *, name: str | None = None, **kw):
-        super().__init__(name or f"relative:{frame_a}->{frame_b}", 6, **kw)
+        name = name or f"relative:{frame_a}->{frame_b}"
+        self.robot = robot_model(robot, f"task {name!r}")
+        super().__init__(name, 6, **task_options(name, 6, kw))
         self.ida, self.idb = robot.frame_id(frame_a), robot.frame_id(frame_b)
         d = robot.model.createData()
         pin.framesForwardKinematics(robot.model, d, robot.q0)
@@ -165,7 +173,7 @@ class RelativeFrameTask(Task):
     def set_target(self, offset, rotation=None) -> None:
         self.offset = vector(offset, 3, f"task {self.name!r} offset").copy()
         if rotation is not None:
-            self.rotation = matrix(rotation, (3, 3), f"task {self.name!r} rotation").copy()
+            self.rotation = as_rotation(rotation, f"task {self.name!r} rotation").copy()
 
     def compute_error(self, robot: RobotModel) -> np.ndarray:
         Ta, Tb = robot.frame_placement(self.ida), robot.frame_placement(self.idb)

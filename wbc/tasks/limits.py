@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._validate import boolean, real, robot_model, scalar
+from ..errors import InputError
 from ..model.robot import RobotModel
 from .base import Constraint
 
@@ -24,14 +26,30 @@ class JointLimits(Constraint):
 
     def __init__(self, robot: RobotModel, *, name: str = "joint_limits", gain: float = 0.5,
                  velocity: bool = True, a_max: float | None = None, margin: float = 0.0):
+        """``gain`` in (0, 1] (the fraction of the distance to a limit closed per step), ``a_max`` > 0
+        (rad/s^2, the braking deceleration of the viability bound, default 50), ``margin`` >= 0 (rad | m,
+        kept from each limit; it must leave every limited joint a non-empty range), ``velocity``: also
+        bound |qdot| by the model's velocity limits. Bad values raise :class:`InputError` naming the task."""
         super().__init__(name)
+        who = f"constraint {name!r}"
+        self.robot = robot_model(robot, who)
+        gain = scalar(gain, f"{who} gain", positive=True)
+        if gain > 1.0:
+            raise InputError(f"{who}: gain must be in (0, 1] (a fraction of the distance to the limit), got {gain}")
+        margin = scalar(margin, f"{who} margin", nonnegative=True)
+        a_max = 50.0 if a_max is None else scalar(a_max, f"{who} a_max", positive=True)
+        velocity = boolean(velocity, f"{who} velocity", error=InputError)
         lo, hi = robot.q_lower + margin, robot.q_upper - margin
         self.idx = np.flatnonzero(np.isfinite(lo) & np.isfinite(hi) & (hi - lo < 1e3))
         self.lo, self.hi = lo[self.idx], hi[self.idx]
+        empty = self.idx[self.lo > self.hi]
+        if empty.size:
+            raise InputError(f"{who}: margin {margin} leaves no room between the limits of joints "
+                             f"{[robot.joint_names[i] for i in empty]}")
         self.vmax = np.where(np.isfinite(robot.v_limit[self.idx]), robot.v_limit[self.idx], 1e3) \
             if velocity else np.full(self.idx.size, 1e3)
         self.gain = gain
-        self.a_max = a_max if a_max is not None else 50.0
+        self.a_max = a_max
         self.C = np.zeros((self.idx.size, robot.nv))
         self.C[np.arange(self.idx.size), robot.nb + self.idx] = 1.0
         self._qoff = 7 if robot.floating_base else 0
@@ -64,8 +82,22 @@ class JointVelocityLimits(Constraint):
     """|qdot_j| <= v_max (velocity level) / |v + a dt| <= v_max (acceleration level)."""
 
     def __init__(self, robot: RobotModel, *, name: str = "joint_velocity_limits", v_max=None):
+        """``v_max``: > 0 (rad/s | m/s), one value or one per actuated joint, inf = no limit; default the
+        model's velocity limits. Bad values raise :class:`InputError` naming the constraint."""
         super().__init__(name)
-        vmax = robot.v_limit if v_max is None else np.broadcast_to(np.asarray(v_max, float), (robot.na,))
+        who = f"constraint {name!r}"
+        self.robot = robot_model(robot, who)
+        if v_max is None:
+            vmax = robot.v_limit
+        else:
+            vmax = real(v_max, f"{who} v_max")
+            if vmax.ndim == 0:
+                vmax = np.full(robot.na, float(vmax))
+            if vmax.shape != (robot.na,):
+                raise InputError(f"{who}: v_max must be one value or {robot.na} (one per actuated joint), "
+                                 f"got shape {vmax.shape}")
+            if np.any(np.isnan(vmax)) or np.any(vmax <= 0):
+                raise InputError(f"{who}: v_max must be > 0 (inf: no limit), got {vmax.tolist()}")
         self.idx = np.flatnonzero(np.isfinite(vmax))
         self.vmax = np.asarray(vmax, float)[self.idx]
         self.C = np.zeros((self.idx.size, robot.nv))

@@ -9,15 +9,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import vector
+from .._validate import robot_model, task_options, vector
 from ..model.robot import RobotModel
 from .base import Task
 
 
 class MomentumTask(Task):
     def __init__(self, robot: RobotModel, *, name: str = "momentum", kd: float | np.ndarray = 10.0, **kw):
+        self.robot = robot_model(robot, f"task {name!r}")
         kw.setdefault("kp", 0.0)
-        super().__init__(name, 6, kd=kd, **kw)
+        super().__init__(name, 6, kd=kd, **task_options(name, 6, kw))
         self.target = np.zeros(6)
         self.target_rate = np.zeros(6)
         self._zero = np.zeros(6)

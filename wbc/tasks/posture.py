@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import vector
+from .._validate import robot_model, task_options, vector
+from ..errors import InputError
 from ..model.robot import RobotModel
 from .base import Task
 
@@ -12,8 +13,16 @@ from .base import Task
 class PostureTask(Task):
     def __init__(self, robot: RobotModel, *, joints: list[str] | None = None, name: str = "posture",
                  target=None, **kw):
-        idx = np.arange(robot.na) if joints is None else np.array([robot.joint_index(j) for j in joints])
-        super().__init__(name, int(idx.size), **kw)
+        self.robot = robot_model(robot, f"task {name!r}")
+        if joints is None:
+            idx = np.arange(robot.na)
+        else:
+            if isinstance(joints, str) or not all(isinstance(j, str) for j in joints) or not len(joints):
+                raise InputError(f"task {name!r}: joints must be a non-empty list of joint names, got {joints!r}")
+            idx = np.array([robot.joint_index(j) for j in joints])
+            if np.unique(idx).size != idx.size:
+                raise InputError(f"task {name!r}: joints lists a joint more than once: {list(joints)}")
+        super().__init__(name, int(idx.size), **task_options(name, int(idx.size), kw))
         self.joint_idx = idx
         self.v_idx = robot.nb + idx  # columns in the velocity vector
         self.J = np.zeros((idx.size, robot.nv))
