@@ -122,6 +122,8 @@ class RobotModel:
         self._hg_drift = np.zeros(6)
         self._q = np.zeros(self.nq)
         self._v = np.zeros(self.nv)
+        self._qabs = np.zeros(self.nq)  # check_state's scratch buffers
+        self._vabs = np.zeros(self.nv)
         self._stamp = 0
         self._drift_stamp = -1
         self._frames: dict[int, _FrameCache] = {}
@@ -153,24 +155,26 @@ class RobotModel:
             raise ModelError(f"robot {self.name!r} has no joint {name!r}; joints: {self.joint_names}") from None
 
     # ------------------------------------------------------------------ the one pass
-    #: the largest accepted Euclidean norm of q (m, rad): a base 1000 km from the origin is a bug
-    Q_NORM_MAX = 1e6
-    #: the largest accepted Euclidean norm of v (m/s, rad/s): no robot joint or base moves at 1e4 rad/s;
-    #: beyond this the dynamics terms (~ v^2) lose every significant digit and soon overflow
-    V_NORM_MAX = 1e4
+    #: the largest accepted |q_i| (m, rad): a base 1000 km from the origin is a bug, not a state
+    Q_ABS_MAX = 1e6
+    #: the largest accepted |v_i| (m/s, rad/s): no robot joint or base moves at 1e4 rad/s; beyond this
+    #: the dynamics terms (~ v^2) lose their significant digits and soon overflow
+    V_ABS_MAX = 1e4
 
     def check_state(self, q, v) -> tuple[np.ndarray, np.ndarray]:
         """Validate a state (q, v) and return it as float64 arrays; raise :class:`InputError` naming the
-        problem: a complex, string or other non-real entry (no silent cast), a wrong size, a NaN/inf,
-        a magnitude above :attr:`Q_NORM_MAX` / :attr:`V_NORM_MAX` (Euclidean norms), or a base quaternion
-        q[3:7] whose norm is not 1 (to 1e-6).
+        problem: a complex, string or other non-real entry (no silent cast), a wrong size, a NaN/inf, an
+        entry above :attr:`Q_ABS_MAX` / :attr:`V_ABS_MAX` in magnitude, or a base quaternion q[3:7] whose
+        norm is not 1 (to 1e-6).
 
-        Hot path (float64 vectors of the right size): two dot products, q.q and v.v, compared with the
-        squared bounds (a NaN or inf entry makes them fail too); anything else takes the detailed checks.
+        Hot path (float64 vectors of the right size): max |q_i| and max |v_i| (one reduction each, into
+        preallocated buffers) compared with the bounds; a NaN fails the comparison too. Anything else
+        takes the detailed checks.
         """
         if not (q.__class__ is np.ndarray and v.__class__ is np.ndarray and q.dtype == _F64 and v.dtype == _F64
-                and q.shape == (self.nq,) and v.shape == (self.nv,)
-                and q @ q <= self.Q_NORM_MAX * self.Q_NORM_MAX and v @ v <= self.V_NORM_MAX * self.V_NORM_MAX):
+                and q.shape == self._q.shape and v.shape == self._v.shape
+                and np.abs(q, out=self._qabs).max() <= self.Q_ABS_MAX
+                and np.abs(v, out=self._vabs).max() <= self.V_ABS_MAX):
             q, v = self._check_state_slow(q, v)
         if self.floating_base:
             quat = q[3:7]
@@ -183,19 +187,18 @@ class RobotModel:
         """The detailed checks of :meth:`check_state` (each raises naming the vector and the entry)."""
         q = vector(q, self.nq, f"robot {self.name!r} q")
         v = vector(v, self.nv, f"robot {self.name!r} v")
-        for x, bound, what, unit in ((q, self.Q_NORM_MAX, "q", "m, rad"), (v, self.V_NORM_MAX, "v", "m/s, rad/s")):
-            n = float(np.linalg.norm(x))
-            if not n <= bound:
-                i = int(np.argmax(np.abs(x)))
-                raise InputError(f"robot {self.name!r} {what} has norm {n:.3g}, above the bound {bound:g} ({unit}): "
-                                 f"{what}[{i}] = {x[i]:.3g} is not a physical state")
+        for x, bound, what, unit in ((q, self.Q_ABS_MAX, "q", "m, rad"), (v, self.V_ABS_MAX, "v", "m/s, rad/s")):
+            i = int(np.argmax(np.abs(x)))
+            if not abs(x[i]) <= bound:
+                raise InputError(f"robot {self.name!r} {what}[{i}] = {x[i]:.3g} is above the bound |{what}_i| <= "
+                                 f"{bound:.0e} ({unit}): not a physical state")
         return q, v
 
     def update(self, q, v, *, check: bool = True) -> None:
         """Run the one Pinocchio pass of this control step at state (q, v).
 
         ``check``: validate (q, v) first (:meth:`check_state`) and, after the pass, that M and nle are
-        finite (one reduction, nle.nle + sum(M)); an overflow raises :class:`InputError`.
+        finite (sum(nle) + sum(M)); a NaN/inf there raises :class:`InputError`.
         """
         if check:
             q, v = self.check_state(q, v)
@@ -207,7 +210,7 @@ class RobotModel:
         M[:] = d.M
         np.copyto(M, M.T, where=self._lower)  # symmetrise from the upper triangle
         self._nle[:] = d.nle
-        if check and not math.isfinite(self._nle @ self._nle + M.sum()):
+        if check and not math.isfinite(self._nle.sum() + M.sum()):
             self._check_terms()
         # g = -m Jcom^T g0  (seed 000 §3: g = -sum J_S^T F_g), b = nle - g
         np.dot(d.Jcom.T, -self.mass * self.gravity, out=self._g)
