@@ -109,9 +109,9 @@ def vector(x: Any, size: int, name: str, *, positive: bool = False, nonnegative:
     """A real, finite vector of length ``size`` (float64)."""
     a = real(x, name, error=error)
     if a.ndim != 1:
-        raise error(f"{name} must be a 1-D vector of {size} values, got shape {a.shape}")
+        raise error(f"{name} must be a 1-D vector of size {size}, got shape {a.shape}")
     if a.shape[0] != size:
-        raise error(f"{name} must have {size} values, got {a.shape[0]}")
+        raise error(f"{name} must have {size} values, got {a.shape[0]} (a vector of size {size})")
     _finite_or_raise(a, name, error)
     _sign_or_raise(a, name, positive, nonnegative, error)
     return a
