@@ -124,6 +124,7 @@ class RobotModel:
         self._v = np.zeros(self.nv)
         self._qabs = np.zeros(self.nq)  # check_state's scratch buffers
         self._vabs = np.zeros(self.nv)
+        self._ones, self._ones2 = np.ones(self.nv), np.ones(self.nv * self.nv)  # sum(nle) + sum(M) as two dots
         self._stamp = 0
         self._drift_stamp = -1
         self._frames: dict[int, _FrameCache] = {}
@@ -171,16 +172,16 @@ class RobotModel:
         preallocated buffers) compared with the bounds; a NaN fails the comparison too. Anything else
         takes the detailed checks.
         """
-        if not (q.__class__ is np.ndarray and v.__class__ is np.ndarray and q.dtype == _F64 and v.dtype == _F64
+        if not (q.__class__ is np.ndarray and v.__class__ is np.ndarray and q.dtype is _F64 and v.dtype is _F64
                 and q.shape == self._q.shape and v.shape == self._v.shape
                 and np.abs(q, out=self._qabs).max() <= self.Q_ABS_MAX
                 and np.abs(v, out=self._vabs).max() <= self.V_ABS_MAX):
             q, v = self._check_state_slow(q, v)
         if self.floating_base:
             quat = q[3:7]
-            n = math.sqrt(float(quat @ quat))
-            if abs(n - 1.0) > 1e-6:
-                raise InputError(f"base quaternion q[3:7] = {q[3:7]} has norm {n:.6g}, expected 1 (xyzw)")
+            n2 = float(quat @ quat)
+            if not abs(n2 - 1.0) <= 2e-6:  # |n - 1| <= 1e-6 to first order (n^2 - 1 = (n - 1)(n + 1))
+                raise InputError(f"base quaternion q[3:7] = {q[3:7]} has norm {math.sqrt(n2):.6g}, expected 1 (xyzw)")
         return q, v
 
     def _check_state_slow(self, q, v) -> tuple[np.ndarray, np.ndarray]:
@@ -198,7 +199,7 @@ class RobotModel:
         """Run the one Pinocchio pass of this control step at state (q, v).
 
         ``check``: validate (q, v) first (:meth:`check_state`) and, after the pass, that M and nle are
-        finite (sum(nle) + sum(M)); a NaN/inf there raises :class:`InputError`.
+        finite (sum(nle) + sum(M), as two dot products); a NaN/inf there raises :class:`InputError`.
         """
         if check:
             q, v = self.check_state(q, v)
@@ -210,7 +211,7 @@ class RobotModel:
         M[:] = d.M
         np.copyto(M, M.T, where=self._lower)  # symmetrise from the upper triangle
         self._nle[:] = d.nle
-        if check and not math.isfinite(self._nle.sum() + M.sum()):
+        if check and not math.isfinite(self._ones @ self._nle + self._ones2 @ M.ravel()):
             self._check_terms()
         # g = -m Jcom^T g0  (seed 000 §3: g = -sum J_S^T F_g), b = nle - g
         np.dot(d.Jcom.T, -self.mass * self.gravity, out=self._g)
