@@ -124,9 +124,9 @@ class CircleTrajectory:
 
     def __init__(self, center, radius: float, period: float, rotation=None, phase: float = 0.0,
                  start: float = 0.0):
-        if not (np.isfinite(period) and period > 0):
-            raise InputError(f"circle period must be positive, got {period}")
-        rate = 2.0 * np.pi * float(radius) / float(period)
+        period = scalar(period, "circle period (s)", positive=True)
+        radius = scalar(radius, "circle radius (m)", positive=True)
+        rate = 2.0 * np.pi * radius / period
         timing = _ConstantRate(rate, s0=float(phase) * float(radius), t0=float(start))
         self.path = CircularPath(center, radius, rotation, timing)
         self.center, self.radius, self.period = self.path.center, self.path.radius, float(period)
