@@ -102,10 +102,11 @@ class RobotProfile:
     velocity_limit: np.ndarray | float | None = None
     friction: float = 0.8
     #: joint friction and rotor inertia (``[dynamics]``, >= 0): Coulomb torque (N m), viscous
-    #: coefficient (N m s/rad), armature (kg m^2); None when absent, arrays of size na once resolved
-    coulomb: np.ndarray | None = None
-    viscous: np.ndarray | None = None
-    armature: np.ndarray | None = None
+    #: coefficient (N m s/rad), armature (kg m^2); None when absent. In ``robot.profile`` (resolved by
+    #: :meth:`for_model`) each is a float array of size na; read from a file, a float or an array.
+    coulomb: np.ndarray | float | None = None
+    viscous: np.ndarray | float | None = None
+    armature: np.ndarray | float | None = None
     gains: dict[str, float] = field(default_factory=dict)
     actuation: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
