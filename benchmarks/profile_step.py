@@ -86,7 +86,7 @@ def profile(name: str, mode: str, steps: int, warmup: int, backend: str = "daqp"
     med = {k: float(np.median(v)) / 1e3 for k, v in parts.items()}
     med["post"] = med["step"] - med["update"] - med["assemble"] - med["solve"]
     lv = {k: float(np.median(v)) for k, v in levels.items()}
-    methods = [f"{rep.name}:{rep.method}" for rep in res.hqp.levels]
+    methods = [f"{rep.name}:{rep.method}" for rep in res.levels]
     return {"problem": name, "mode": mode, "parts": med, "levels": lv, "methods": methods}
 
 

@@ -79,16 +79,12 @@ class JointFriction:
         return f"JointFriction(coulomb={self.coulomb.tolist()}, viscous={self.viscous.tolist()}, v_eps={self.v_eps})"
 
 
-# The profile's ``[dynamics]`` fields (``RobotProfile.coulomb / viscous / armature``) come with the
-# profile schema; these two readers are the one place that reads them.
-def _profile_value(profile, key: str):
-    return None if profile is None else getattr(profile, key, None)
-
-
+# The profile's ``[dynamics]`` fields (``RobotProfile.coulomb / viscous / armature``): these two
+# readers are the one place that reads them.
 def profile_friction(profile, na: int, *, v_eps: float = DEFAULT_V_EPS) -> JointFriction | None:
     """The :class:`JointFriction` of a profile's ``[dynamics] coulomb, viscous`` (None if it gives
     neither), for ``na`` actuated joints."""
-    c, v = _profile_value(profile, "coulomb"), _profile_value(profile, "viscous")
+    c, v = (None, None) if profile is None else (profile.coulomb, profile.viscous)
     if c is None and v is None:
         return None
     return JointFriction(na, 0.0 if c is None else c, 0.0 if v is None else v, v_eps=v_eps)
@@ -96,5 +92,5 @@ def profile_friction(profile, na: int, *, v_eps: float = DEFAULT_V_EPS) -> Joint
 
 def profile_armature(profile, na: int) -> np.ndarray | None:
     """The profile's ``[dynamics] armature`` (kg m^2) as a vector of size ``na`` (None if absent)."""
-    a = _profile_value(profile, "armature")
+    a = None if profile is None else profile.armature
     return None if a is None else _nonnegative(a, na, "armature")
