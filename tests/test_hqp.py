@@ -202,7 +202,24 @@ def reference_level_optimum(levels, k, x_star):
     sense = np.concatenate([np.full(Ae.shape[0], 5), np.zeros(Ci.shape[0])]).astype(np.int32)
     y, _, flag, _ = daqp.solve(H, g, A_all, np.concatenate([be, ui]), np.concatenate([be, li]), sense,
                                eps_prox=1e-6, primal_tol=1e-10, iter_limit=100000)
-    assert flag == 1, f"reference DAQP exit flag {flag}"
+    if flag != 1:
+        # DAQP's active set can cycle on degenerate reference problems, and whether it does depends
+        # on the processor's rounding (exit flag -2 on an AMD machine, 1 on Intel, same problem):
+        # the reference then comes from ProxSuite's ALM, which has no active-set path to cycle on,
+        # certified below by its own KKT residuals
+        import proxsuite
+
+        qp = proxsuite.proxqp.dense.QP(N, Ae.shape[0], Ci.shape[0])
+        qp.settings.eps_abs = 1e-11
+        qp.settings.eps_rel = 0.0
+        qp.settings.max_iter = 100000
+        qp.settings.verbose = False
+        qp.init(H, g, Ae if Ae.shape[0] else None, be if Ae.shape[0] else None, Ci, li, ui)
+        qp.solve()
+        assert qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED, \
+            f"reference: DAQP exit flag {flag} and ProxSuite {qp.results.info.status}"
+        assert qp.results.info.pri_res < 1e-9 and qp.results.info.dua_res < 1e-9
+        y = qp.results.x.copy()
     y = np.asarray(y)
     x = y[:n]
     e = sw * (L.A @ x - L.b)

@@ -163,6 +163,8 @@ class Plan:
     fmax_buf: np.ndarray
     fmin_buf: np.ndarray
     cw_share: np.ndarray  # (n contacts) work buffer
+    eq_idx: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))  # equality rows
+    eq_buf: np.ndarray = field(default_factory=lambda: np.zeros(0))
     views: dict = field(default_factory=dict)  # preallocated views of the buffers (see _views)
 
     @property
@@ -404,6 +406,8 @@ def compile_plan(robot: RobotModel, levels: list[LevelSpec], contacts: list[Cont
         cw_share=np.zeros(len(contacts) if acc else 0),
     )
     plan.views = _views(plan, robot)
+    plan.eq_idx = np.flatnonzero(sense == 5)
+    plan.eq_buf = np.zeros(plan.eq_idx.size)
     return plan
 
 
@@ -650,12 +654,26 @@ def _fill_physics(plan: Plan, robot: RobotModel) -> None:
         hi[rg] = ref
 
 
+#: largest magnitude a matrix entry or an equality row's target may have (a task asking for
+#: 1e10 m/s^2 is an overflowing gain or state, not a command): past it the tick is refused
+MAX_ROW = 1e10
+
+
 def check_finite(plan: Plan) -> None:
-    """Three reductions over the buffers (bounds are clipped to +-BIG, so all are finite when sane):
-    a NaN or inf row (an overflowing gain, a NaN target) is named instead of reaching the solver."""
-    if math.isfinite(float(plan.G.sum()) + float(plan.lo.sum()) + float(plan.hi.sum())):
+    """A few reductions over the buffers: a NaN, an inf or an absurd magnitude (an overflowing gain,
+    a NaN target) is named instead of reaching the solver, whose run time such values do not bound.
+    (NaN propagates through max/min; bounds of inequality rows are clipped to +-BIG.)"""
+    G, lo, hi = plan.G, plan.lo, plan.hi
+    e = plan.eq_buf
+    hi.take(plan.eq_idx, out=e)
+    g = max(float(G.max()), -float(G.min()))
+    r = max(float(e.max()), -float(e.min())) if e.size else 0.0
+    b = max(-float(lo.min()), float(hi.max()))
+    if g <= MAX_ROW and r <= MAX_ROW and b <= BIG:  # (False for NaN)
         return
-    bad = ~(np.isfinite(plan.G).all(axis=1) & np.isfinite(plan.lo) & np.isfinite(plan.hi))
+    big = lambda a: ~(np.abs(a) <= MAX_ROW)  # noqa: E731 - NaN and inf included
+    bad = big(G).any(axis=1) | ((plan.sense == 5) & big(hi)) | ~(np.abs(lo) <= BIG) | ~(np.abs(hi) <= BIG)
     rows = np.flatnonzero(bad)
-    names = sorted({g.name for g in plan.groups for r in rows if g.start <= r < g.stop}) or ["(sum overflow)"]
-    raise InputError(f"non-finite rows (an overflowing gain, a NaN target or state?) in: {', '.join(names)}")
+    names = sorted({g.name for g in plan.groups for r in rows if g.start <= r < g.stop}) or ["(unknown rows)"]
+    raise InputError(f"non-finite or absurd rows (|entry| > {MAX_ROW:g}: an overflowing gain, a NaN "
+                     f"target or state?) in: {', '.join(names)}")

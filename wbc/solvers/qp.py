@@ -198,6 +198,8 @@ class PlanSolver:
             st.eps_abs = 1e-9
             st.eps_rel = 0.0
             st.max_iter = self.max_iter
+            st.max_iter_in = 200  # (inner iterations per outer one: with the default 1500 an absurd
+            #                        problem ran for minutes inside max_iter)
             st.eps_primal_inf = 1e-8
             st.eps_dual_inf = 1e-8
             st.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT

@@ -1,0 +1,134 @@
+"""Bounded time and an honest status (issue 11): absurd but finite states and gains answer within a
+watchdog (a test of behaviour, not of speed), a hard infeasibility is never reported as a success,
+and the controller's message is never empty unless it solved."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+
+import numpy as np
+import pytest
+
+import wbc
+from wbc.controller import WholeBodyController
+from wbc.errors import InputError
+from wbc.formulations.idk import IKSolver
+from wbc.formulations.inverse_dynamics import InverseDynamics
+from wbc.stack import Stack
+from wbc.tasks import ComTask, FrameOrientationTask, FramePoseTask, PostureTask
+from wbc.tasks.contact import Contact6D, PointContact
+
+WATCHDOG_S = 10.0
+
+
+def _in_child(fn, q):
+    try:
+        q.put(("ok", fn()))
+    except Exception as exc:  # noqa: BLE001 - reported to the parent
+        q.put(("raised", f"{type(exc).__name__}: {exc}"))
+
+
+def under_watchdog(fn):
+    """Run fn() in a forked process; fail the test if it does not answer within WATCHDOG_S."""
+    ctx = mp.get_context("fork")
+    q = ctx.Queue()
+    p = ctx.Process(target=_in_child, args=(fn, q))
+    p.start()
+    p.join(WATCHDOG_S)
+    if p.is_alive():
+        p.kill()
+        p.join()
+        pytest.fail(f"no answer within the {WATCHDOG_S:g} s watchdog (a hang)")
+    return q.get(timeout=5)
+
+
+def _solo_controller():
+    robot = wbc.load_robot("solo12")
+    q = robot.standing_configuration()
+    robot.update(q, np.zeros(robot.nv))
+    contacts = [PointContact(f, robot, mu=robot.profile.friction) for f in robot.profile.feet]
+    com = ComTask(robot, kp=100)
+    com.set_target_from_robot(robot)
+    base = FrameOrientationTask("base_link", robot, kp=100)
+    base.set_target_from_robot(robot)
+    stack = Stack([[com, base], [PostureTask(robot, kp=10, weight=1e-3)]])
+    return robot, q, WholeBodyController(robot, InverseDynamics(robot, stack, contacts))
+
+
+@pytest.mark.parametrize("speed", [1e3, 1e5, 1e200])
+def test_absurd_velocities_answer_failed_with_a_safe_command(speed):
+    def run():
+        robot, q, ctl = _solo_controller()
+        out = ctl.compute(0.0, q, np.full(robot.nv, speed))
+        return out.status, out.message, out.tau, robot.tau_limit
+
+    kind, val = under_watchdog(run)
+    assert kind == "ok", val
+    status, message, tau, lim = val
+    assert np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= lim + 1e-12)
+    if status != "solved":
+        assert message, "a status other than solved needs a message"
+    if speed >= 1e5:
+        assert status == "failed"
+
+
+def test_overflowing_gain_fails_fast_instead_of_hanging():
+    def run():
+        robot = wbc.load_robot("ur5")
+        robot.update(robot.q0, np.zeros(robot.nv))
+        t = FramePoseTask("tool0", robot, gain=1e300)
+        t.set_target(robot.frame_placement("tool0").act(wbc.model.robot.pin.SE3(np.eye(3), np.ones(3))))
+        res = IKSolver(robot, Stack([[t], [PostureTask(robot)]])).solve(1e-3)
+        return res.status, res.message, res.qdot
+
+    kind, val = under_watchdog(run)
+    assert kind == "ok", val
+    status, message, qdot = val
+    assert status == "failed" and "pose:tool0" in message
+    assert np.all(np.isfinite(qdot))
+
+
+def test_solve_before_update_and_bad_dt_are_refused():
+    robot = wbc.load_robot("ur5")
+    ik = IKSolver(robot, Stack([[PostureTask(robot)]]))
+    with pytest.raises(InputError, match="update"):
+        ik.solve(1e-3)
+    robot.update(robot.q0, np.zeros(robot.nv))
+    for dt in (float("inf"), 0.0, -1e-3, float("nan"), "x"):
+        with pytest.raises(InputError, match="dt"):
+            ik.solve(dt)
+
+
+def test_hard_infeasibility_after_a_soft_level_is_infeasible_not_degraded():
+    """Talos at a wild state with torque limits it cannot meet: the status says infeasible and
+    names the culprit, and the controller returns the safe command with a message."""
+    robot = wbc.load_robot("talos")
+    q = robot.standing_configuration()
+    rng = np.random.default_rng(0)
+    q[7:] += 0.8 * rng.standard_normal(robot.na)
+    v = 3.0 * rng.standard_normal(robot.nv)
+    robot.update(q, v)
+    contacts = [Contact6D(f, robot) for f in ("left_sole_link", "right_sole_link")]
+    com = ComTask(robot, kp=1e4)
+    com.set_target(robot.com + np.array([0.3, 0.0, 0.3]))
+    saved = robot.tau_limit.copy()
+    try:
+        robot.tau_limit[:] = 0.5
+        stack = Stack([[com], [PostureTask(robot, kp=10, weight=1e-3)]])
+        idf = InverseDynamics(robot, stack, contacts)
+        res = idf.solve()
+        assert res.status == "infeasible", res.status
+        assert res.message and res.culprit()
+        out = WholeBodyController(robot, idf).compute(0.0, q, v)
+        assert out.status == "failed" and out.message
+        assert np.all(np.abs(out.tau) <= robot.tau_limit + 1e-12)
+    finally:
+        robot.tau_limit[:] = saved
+
+
+def test_a_contact_of_another_robot_is_refused():
+    solo = wbc.load_robot("solo12")
+    go2 = wbc.load_robot("go2")
+    c = PointContact(solo.profile.feet[0], solo)
+    with pytest.raises(InputError, match="built for robot"):
+        InverseDynamics(go2, Stack([[PostureTask(go2)]]), [c])
