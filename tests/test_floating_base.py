@@ -245,17 +245,17 @@ def test_osc_priority_vs_equal(solo):
     pri = FloatingBaseOSC(solo, contacts, [swing, base, posture], mode="priority")
     eq = FloatingBaseOSC(solo, contacts, [swing, base, posture], mode="equal")
     rp, re_ = pri.compute(q, v), eq.compute(q, v)
-    msg = f"priority residuals {rp.residuals}, equal residuals {re_.residuals}"
+    msg = f"priority residuals {rp.info['residuals']}, equal residuals {re_.info['residuals']}"
     for r in (rp, re_):
-        assert r.contact_residual < 1e-9, msg
-        assert r.torque_residual < 1e-8, msg
+        assert r.info["contact_residual"] < 1e-9, msg
+        assert r.info["torque_residual"] < 1e-8, msg
     # priority: the first task (and the second: 9 free DoF = 3 swing + 6 base) exactly
-    assert rp.residuals["swing"] < 1e-8 and rp.residuals["base"] < 1e-8, msg
-    assert rp.residuals["posture"] > 1e-2, msg
+    assert rp.info["residuals"]["swing"] < 1e-8 and rp.info["residuals"]["base"] < 1e-8, msg
+    assert rp.info["residuals"]["posture"] > 1e-2, msg
     # equal: the error is split over all the tasks
-    assert re_.residuals["swing"] > 1e-3 and re_.residuals["base"] > 1e-3, msg
-    assert re_.residuals["posture"] < rp.residuals["posture"], msg
-    total = lambda r: sum(x * x for x in r.residuals.values())  # noqa: E731
+    assert re_.info["residuals"]["swing"] > 1e-3 and re_.info["residuals"]["base"] > 1e-3, msg
+    assert re_.info["residuals"]["posture"] < rp.info["residuals"]["posture"], msg
+    total = lambda r: sum(x * x for x in r.info["residuals"].values())  # noqa: E731
     assert total(re_) < total(rp), msg
     # both torques realise their udot in the hard-contact dynamics
     Jc, bc = pri.contact_rows()
@@ -264,7 +264,7 @@ def test_osc_priority_vs_equal(solo):
         assert np.abs(ua - r.udot).max() < 1e-7
     # the textbook literal equal-priority form (contacts inside the stack) violates the contacts
     lit = FloatingBaseOSC(solo, contacts, [swing, base, posture], mode="equal", strict_contacts=False).compute()
-    assert lit.contact_residual > 1e-4, f"literal stacked form: contact residual {lit.contact_residual:.3g}"
+    assert lit.info["contact_residual"] > 1e-4, f"literal stacked form: contact residual {lit.info['contact_residual']:.3g}"
 
 
 def test_osc_min_torque_vs_min_force(solo):
@@ -287,11 +287,7 @@ def test_osc_matches_inverse_dynamics(solo, mode):
     levels = [[swing], [base], [posture]] if mode == "priority" else [[swing, base, posture]]
     stack = Stack(levels)
     stack.levels.append(Level("force_reg"))  # the force regularisation alone in a last level
-    # qp_reg=0: in priority mode the swing level's min-norm step transiently leaves a friction cone
-    # (the force split is fixed only by the last level), so the HQP takes its QP path there, whose
-    # default regularisation qp_reg=1e-8 biases the swing level (measured |udot diff| 5e-5, swing
-    # residual 5e-6 where 0 is reachable); with 0 DAQP's own tolerance is left (~3e-7)
-    idf = InverseDynamics(solo, stack, contacts, backend="daqp", force_reg_level=len(levels), qp_reg=0.0)
+    idf = InverseDynamics(solo, stack, contacts, backend="daqp", force_reg_level=len(levels))
     solo.update(q, v)
     res = idf.solve()
     assert res.status == "solved", res.culprit()

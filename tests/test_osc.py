@@ -303,10 +303,10 @@ def test_multi_objective_priority_vs_equal(ur5):
     eq = MultiObjectiveOSC(robot, stack, "equal", damping=0.0)
     tau_p = pri.compute()
     tau_e = eq.compute()
-    res_p = np.abs(Ja @ pri.last_udot - ba).max()
-    split = np.abs(Ja @ eq.last_udot - 0.5 * (ba + bb)).max()
-    res_e = np.abs(Ja @ eq.last_udot - ba).max()
-    msg = (f"priority: |A residual| {res_p:.1e} (B residual {np.abs(Jb @ pri.last_udot - bb).max():.3g}); "
+    res_p = np.abs(Ja @ pri.last.udot - ba).max()
+    split = np.abs(Ja @ eq.last.udot - 0.5 * (ba + bb)).max()
+    res_e = np.abs(Ja @ eq.last.udot - ba).max()
+    msg = (f"priority: |A residual| {res_p:.1e} (B residual {np.abs(Jb @ pri.last.udot - bb).max():.3g}); "
            f"equal: |J udot - (bA + bB)/2| {split:.1e}, A residual {res_e:.3g}")
     assert res_p < 1e-8 and split < 1e-8 and res_e > 1.0, msg
     # tau = M udot + nle reproduces udot in the simulator
@@ -315,7 +315,7 @@ def test_multi_objective_priority_vs_equal(ur5):
         plant.reset(q, v)
         plant.data.ctrl[:] = tau
         mujoco.mj_forward(plant.model, plant.data)
-        assert np.abs(plant.data.qacc - ctl.last_udot).max() < 1e-8
+        assert np.abs(plant.data.qacc - ctl.last.udot).max() < 1e-8
 
 
 def test_multi_objective_closed_loop(ur5):

@@ -40,6 +40,7 @@ import numpy as np
 from ..errors import ConfigError, InputError
 from ..model.robot import RobotModel
 from ..solvers.closed_form import pinv
+from ..solution import Solution
 from ..stack import Stack
 from ..tasks.base import Task
 
@@ -259,16 +260,6 @@ def _rank(A: np.ndarray, rtol: float) -> int:
 
 
 # ---------------------------------------------------------------------------------------- docs/theory.md §6.3 OSC
-@dataclass
-class FloatingBaseOSCResult:
-    udot: np.ndarray
-    tau: np.ndarray
-    forces: dict[str, np.ndarray]  # per contact, force on the robot (contact motion-row space)
-    residuals: dict[str, float]  # || W^1/2 (J u-dot - a*) || per task (and "contacts")
-    contact_residual: float
-    torque_residual: float  # || N_c^T (M u-dot + h - S^T tau) ||: 0 when the motion is realizable
-
-
 class FloatingBaseOSC:
     """Closed-form multi-objective OSC for a floating base (docs/theory.md §6.6).
 
@@ -321,7 +312,7 @@ class FloatingBaseOSC:
         if len(set(names)) != len(names):
             raise InputError(f"duplicate contact names: {names}")
         self.levels = self._levels(tasks)
-        self.last: FloatingBaseOSCResult | None = None
+        self.last: Solution | None = None
 
     @staticmethod
     def _levels(tasks) -> list[list[Task]]:
@@ -402,8 +393,12 @@ class FloatingBaseOSC:
         return udot
 
     # ------------------------------------------------------------------ torque
-    def compute(self, q=None, v=None) -> FloatingBaseOSCResult:
-        """Solve at the robot's current state (``robot.update(q, v)`` is run when q, v are given)."""
+    def compute(self, q=None, v=None) -> Solution:
+        """Solve at the robot's current state (``robot.update(q, v)`` is run when q, v are given).
+
+        The :class:`~wbc.solution.Solution` has blocks "udot", "tau" and one per contact (its force
+        on the robot, in its motion-row space) and ``info``: "residuals" (|| W^1/2 (J u-dot - a*) ||
+        per task), "contact_residual", "torque_residual" (|| N_c^T (M u-dot + h - S^T tau) ||)."""
         r = self.robot
         if q is not None or v is not None:
             if q is None or v is None:
@@ -435,5 +430,13 @@ class FloatingBaseOSC:
                 J, a = t.acceleration_rows(r, self.dt)
                 res[t.name] = float(np.linalg.norm(np.sqrt(t.row_weights()) * (J @ udot - a)))
         cres = float(np.linalg.norm(Jc @ udot - bc)) if Jc.shape[0] else 0.0
-        self.last = FloatingBaseOSCResult(udot, sc.tau, forces, res, cres, sc.residual)
+        values = {"udot": udot, "tau": sc.tau, **forces}
+        self.last = Solution(udot, values, "solved", contact_names=tuple(forces),
+                             info={"residuals": res, "contact_residual": cres, "torque_residual": sc.residual})
         return self.last
+
+    def solve(self, dt: float | None = None) -> Solution:
+        """The one formulation interface: solve at the robot's current (updated) state."""
+        if dt is not None:
+            self.dt = float(dt)
+        return self.compute()

@@ -57,7 +57,8 @@ from .joint_control import clip_torque
 from .._validate import matrix, vector
 from ..errors import ConfigError, InputError, ModelError
 from ..model.robot import RobotModel
-from ..solvers.hqp import HierarchicalQP, HQPResult
+from ..solution import Solution
+from ..solvers.hqp import HierarchicalQP
 from ..stack import Stack
 from .idk import assemble_level
 
@@ -349,8 +350,8 @@ class MultiObjectiveOSC:
       ``q-ddot = A_w^T (A_w A_w^T + lambda^2 I)^-1 b_w`` (``A_w = W^1/2 A``); inequality
       constraints are not allowed here.
 
-    Then ``tau = M q-ddot + nle`` (fixed base). ``last_udot`` and (priority) ``last_result`` hold
-    the solution of the last :meth:`compute`.
+    Then ``tau = M q-ddot + nle`` (fixed base). :meth:`solve` returns the
+    :class:`~wbc.solution.Solution` (blocks "udot", "tau"); ``last`` holds the last one.
     """
 
     def __init__(self, robot: RobotModel, stack: Stack, mode: str = "priority", *, damping: float = 1e-6,
@@ -365,8 +366,7 @@ class MultiObjectiveOSC:
         self.clip = bool(clip)
         self.tau_limit = np.asarray(robot.tau_limit, dtype=float).copy()
         self.solver = HierarchicalQP(backend, damping=self.damping) if mode == "priority" else None
-        self.last_udot = np.zeros(robot.nv)
-        self.last_result: HQPResult | None = None
+        self.last: Solution | None = None
         self.last_clipped = np.zeros(robot.nv, dtype=bool)
         self.saturated = False
 
@@ -375,17 +375,19 @@ class MultiObjectiveOSC:
         return [assemble_level(lv.name, lv.tasks, lv.constraints, self.robot, dt, "acceleration", n)
                 for lv in self.stack.levels]
 
-    def solve_acceleration(self, dt: float = 1e-3) -> np.ndarray:
-        """q-ddot for the updated robot."""
+    def solve(self, dt: float | None = None) -> Solution:
+        """q-ddot and tau = M q-ddot + nle (unclipped) for the updated robot."""
+        dt = 1e-3 if dt is None else float(dt)
         levels = self.levels(dt)
         if not levels:
             raise ConfigError("the stack has no level")
+        r = self.robot
         if self.mode == "priority":
-            res = self.solver.solve(levels, self.robot.nv)
-            self.last_result = res
+            res = self.solver.solve(levels, r.nv)
             if res.status != "solved":
                 raise ModelError(f"MultiObjectiveOSC: the hierarchy was not solved: {res.culprit()}")
-            udot = res.x
+            udot = res.x.copy()
+            self.last = Solution.from_hqp(res, {"udot": udot, "tau": r.M @ udot + r.nle})
         else:
             if any(L.C.shape[0] for L in levels):
                 raise ConfigError("mode='equal' is the closed-form stacked pseudo-inverse: it takes no "
@@ -398,13 +400,12 @@ class MultiObjectiveOSC:
             lam2 = self.damping**2
             inv = s / (s * s + lam2) if lam2 > 0 else np.where(s > 1e-9 * max(1.0, s.max(initial=0)), 1 / np.where(s > 0, s, 1), 0)
             udot = Vt.T @ (inv * (U.T @ bw))
-        self.last_udot = udot.copy()
-        return udot
+            self.last = Solution(udot, {"udot": udot, "tau": r.M @ udot + r.nle}, "solved", method="pinv")
+        return self.last
 
     def compute(self, q=None, v=None, dt: float = 1e-3) -> np.ndarray:
         if q is not None or v is not None:
             if q is None or v is None:
                 raise InputError("pass both q and v (or neither, after robot.update)")
             self.robot.update(q, v)
-        udot = self.solve_acceleration(dt)
-        return clip_torque(self, self.robot.M @ udot + self.robot.nle)
+        return clip_torque(self, self.solve(dt).tau)
