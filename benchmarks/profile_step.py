@@ -1,4 +1,4 @@
-"""Where the time of one control step goes (issue 6): per-part medians and a cProfile listing.
+"""Where the time of one control step goes: per-part medians and a cProfile listing.
 
     python benchmarks/profile_step.py [--steps 300] [--problems solo12_balance:equal,ur5_ik:equal]
                                       [--cprofile] [--top 25]
@@ -7,9 +7,10 @@ For each problem (benchmarks/wbc_problems.py, same states as benchmarks/run.py) 
 (perf_counter_ns, medians over the timed steps):
 
 * ``update``   robot.update(q, v) (the Pinocchio pass + caches)
-* ``assemble`` formulation.levels() (task rows, contact rows, LevelRows construction)
-* ``solve``    HierarchicalQP.solve(levels) and, inside it, each level's ``time_us``
-* ``post``     the rest of formulation.solve (tau recovery, result objects)
+* ``fill``     the plan's fill (wbc/plan.py: frame gather, task and physics rows) + the row check
+* ``solve``    the solver call(s) (wbc/solvers/qp.py) and the hard-row check
+* ``post``     the rest of formulation.solve (named blocks, tau recovery, the Solution)
+* ``diag``     reading ``Solution.levels`` (the diagnostics, computed on first read)
 * ``step``     update + formulation.solve() as the benchmark times it
 
 ``--cprofile`` adds a function-level profile of the same steps (cumulative and own time).
@@ -49,8 +50,7 @@ def profile(name: str, mode: str, steps: int, warmup: int, backend: str = "daqp"
     qs, vs = (None, None) if is_ik else _states(p, n)
     q = p.q0.copy()
     v0 = np.zeros(r.nv)
-    parts = {"update": [], "assemble": [], "solve": [], "step": []}
-    levels: dict[str, list[float]] = {}
+    parts = {"update": [], "fill": [], "solve": [], "diag": [], "step": []}
     for k in range(n):
         if is_ik:
             p.moving[0].set_target(p.target((k + 1) * WP.IK_DT))
@@ -70,24 +70,21 @@ def profile(name: str, mode: str, steps: int, warmup: int, backend: str = "daqp"
         t2 = time.perf_counter_ns()
         r.update(qk, vk)
         t3 = time.perf_counter_ns()
-        L = form.levels(WP.IK_DT) if is_ik else form.levels()
+        res2 = form.solve(WP.IK_DT) if is_ik else form.solve()
         t4 = time.perf_counter_ns()
-        hq = form.solver.solve(L, form.robot.nv if is_ik else form.n_variables())
+        _ = res2.levels
         t5 = time.perf_counter_ns()
         if k >= warmup:
             parts["step"].append(t1 - t0)
             parts["update"].append(t3 - t2)
-            parts["assemble"].append(t4 - t3)
-            parts["solve"].append(t5 - t4)
-            for rep in hq.levels:
-                levels.setdefault(rep.name, []).append(rep.time_us)
+            parts["fill"].append(res2.fill_us * 1e3)
+            parts["solve"].append(res2.solve_us * 1e3)
+            parts["diag"].append(t5 - t4)
         if is_ik:
             q = WP.pin.integrate(r.model, q, res.qdot * WP.IK_DT)
     med = {k: float(np.median(v)) / 1e3 for k, v in parts.items()}
-    med["post"] = med["step"] - med["update"] - med["assemble"] - med["solve"]
-    lv = {k: float(np.median(v)) for k, v in levels.items()}
-    methods = [f"{rep.name}:{rep.method}" for rep in res.levels]
-    return {"problem": name, "mode": mode, "parts": med, "levels": lv, "methods": methods}
+    med["post"] = med["step"] - med["update"] - med["fill"] - med["solve"]
+    return {"problem": name, "mode": mode, "parts": med, "status": res.status}
 
 
 def main(argv=None):
@@ -105,9 +102,8 @@ def main(argv=None):
         d = profile(name, mode or "equal", a.steps, a.warmup, a.backend, prof)
         pr = d["parts"]
         print(f"{name:16s} {d['mode']:8s} step {pr['step']:7.1f} us | update {pr['update']:6.1f} "
-              f"assemble {pr['assemble']:6.1f} solve {pr['solve']:6.1f} post {pr['post']:6.1f} | levels "
-              + ", ".join(f"{k} {v:.1f}" for k, v in d["levels"].items())
-              + " | " + " ".join(d["methods"]), flush=True)
+              f"fill {pr['fill']:6.1f} solve {pr['solve']:6.1f} post {pr['post']:6.1f} | diagnostics read "
+              f"{pr['diag']:6.1f} | {d['status']}", flush=True)
         if prof is not None:
             s = io.StringIO()
             st = pstats.Stats(prof, stream=s)

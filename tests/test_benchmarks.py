@@ -14,7 +14,7 @@ def test_run_quick_wbc_only(tmp_path):
     res = tmp_path / "RESULTS.md"
     cmd = [sys.executable, str(ROOT / "benchmarks" / "run.py"), "--quick", "--wbc-only",
            "--rounds", "1", "--steps", "40", "--warmup", "5",
-           "--problems", "solo12_balance,solo12_trot,ur5_ik", "--results", str(res)]
+           "--problems", "solo12_balance,solo12_trot,ur5_ik", "--results", str(res), "--no-trot"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT,
                           env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
@@ -27,5 +27,5 @@ def test_run_quick_wbc_only(tmp_path):
         vals = [float(med), float(p90), float(mx)]
         assert all(math.isfinite(v) and v > 0 for v in vals), (label, vals)
         assert sane == "True", label
-    assert "per-level cost" in out
+    assert "per-part cost" in out
     assert res.exists() and "### solo12_balance" in res.read_text()

@@ -512,9 +512,12 @@ def test_nan_task_target_raises_with_task_name(robots):
     robot.update(robot.q0, np.zeros(robot.nv))
     t = FramePositionTask("tool0", robot, name="reach")
     s = IKSolver(robot, Stack([[t]]))
-    t.target[1] = np.nan
-    with pytest.raises(InputError, match="reach"):
-        s.solve(1e-2)
+    with pytest.raises(ValueError, match="read-only"):  # no silent in-place write
+        t.target[1] = np.nan
+    with t.edit_references() as (target, _, _):
+        target[1] = np.nan
+    res = s.solve(1e-2)  # the sanctioned in-place write of a NaN: the solve fails naming the task
+    assert res.status == "failed" and "reach" in res.message
 
 
 def test_unknown_backend_raises():

@@ -128,16 +128,17 @@ def test_standing_balance_one_solve(talos):
     assert 0.4 * mg < fl[0] < 0.6 * mg and 0.4 * mg < fl[1] < 0.6 * mg
 
 
-def test_low_posture_weight_trades_joint_accelerations_for_force_regularisation(talos):
-    """With the quadruped README's posture weight 1e-3 the force regularisation (1e-5 per corner
-    component, same level) wins: the joints accelerate (~0.6 rad/s^2) at a static equilibrium.
-    Physics still holds; this pins the known tuning trap."""
+def test_low_posture_weight_stands_still(talos):
+    """With the quadruped README's posture weight 1e-3 Talos stands still (issue 11): the force
+    regularisation pulls each sole's net force toward its share of m g and leaves the CoP free, so
+    the static equilibrium is reachable. (Regularising each corner toward zero force, as the first
+    version did, made the joints accelerate at ~0.6-0.99 rad/s^2 here: a tuning trap.)"""
     ctrl, contacts, _, _ = build(talos, talos.q0.copy(), posture_weight=1e-3)
     res = ctrl.solve()
     assert res.ok
     check_contacts(talos, contacts, res)
     assert np.abs(dynamics_residual(talos, contacts, res)).max() < 1e-8
-    assert np.abs(res.udot).max() > 0.1  # documents the trap; weight 1.0 gives < 1e-2 above
+    assert np.abs(res.udot).max() < 1e-3
 
 
 def test_com_acceleration_to_the_left_loads_the_right_foot(talos):
@@ -155,7 +156,9 @@ def test_com_acceleration_to_the_left_loads_the_right_foot(talos):
     # as on the closed-form path. Hence the 1e-3 tolerance.
     np.testing.assert_allclose(r.com_jacobian @ res.udot, [0.0, 20.0 * 0.04, 0.0], atol=1e-3)
     fn = [centre_of_pressure(c, res.forces[c.name], r)[1] for c in contacts]
-    assert fn[1] > 1.5 * fn[0]  # the right foot carries the load
+    # the right foot carries more of the load (the regularisation pulls each sole's net force to
+    # its share of m g, so part of the net CoP shift is made inside the soles, not by the split)
+    assert fn[1] > 1.2 * fn[0]
     # net CoP (world y) against the linear inverted pendulum estimate
     p_y = sum(fn[k] * (r.frame_position(c.frame_id)[1] + centre_of_pressure(c, res.forces[c.name], r)[0][1])
               for k, c in enumerate(contacts)) / sum(fn)

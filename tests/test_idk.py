@@ -197,11 +197,12 @@ def test_bad_references_raise_with_task_named(robots):
     pose = FramePoseTask("tool0", robot, name="tool_pose")
     with pytest.raises(InputError, match="tool_pose"):
         pose.set_reference_derivatives(velocity=np.zeros(5))
-    # a NaN slipped into the target array: the solve names the task
+    # a NaN written into the target in place: the solve fails and names the task
     s = IKSolver(robot, Stack([[pos]]))
-    pos.target[0] = np.nan
-    with pytest.raises(InputError, match="reach"):
-        s.solve(1e-2)
+    with pos.edit_references() as (target, _, _):
+        target[0] = np.nan
+    res = s.solve(1e-2)
+    assert res.status == "failed" and "reach" in res.message
 
 
 def test_bad_pose_target_names_task(robots):

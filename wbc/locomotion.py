@@ -371,8 +371,8 @@ class LocomotionController:
             return True
         # lift / hold / place: the swing task's target on the segment (written in place)
         task = self.swing[i]
-        o.seg.evaluate(t, out=(task.target, task.v_ref, task.a_ref))
-        task.target_changed()  # written in place: tell the compiled plan
+        with task.edit_references() as refs:
+            o.seg.evaluate(t, out=refs)
         return False
 
     # ------------------------------------------------------------------ per tick
@@ -444,12 +444,11 @@ class LocomotionController:
             R[0, 0], R[0, 1], R[1, 0], R[1, 1] = c, -s, s, c
             w0 = w1 = dw0 = dw1 = 0.0
             w2, dw2 = wz, dwz
-        tgt = task.target
-        tgt.translation = pos
-        tgt.rotation = R
-        task.v_ref[:] = (vx + svx + o[3], vy + svy + o[4], vz + svz + o[5], w0, w1, w2)
-        task.a_ref[:] = (ax + sax + o[6], ay + say + o[7], az + saz + o[8], dw0, dw1, dw2)
-        task.target_changed()  # written in place: tell the compiled plan
+        with task.edit_references() as (tgt, v_ref, a_ref):
+            tgt.translation = pos
+            tgt.rotation = R
+            v_ref[:] = (vx + svx + o[3], vy + svy + o[4], vz + svz + o[5], w0, w1, w2)
+            a_ref[:] = (ax + sax + o[6], ay + say + o[7], az + saz + o[8], dw0, dw1, dw2)
 
     def plan(self, t: float, contact=None) -> None:
         """The planning side of one tick, before the QP: gait phases, base reference, base target,
@@ -496,8 +495,8 @@ class LocomotionController:
             elif int(tin / 0.02) != int((tin - dt) / 0.02):  # re-plan the touchdown point every 20 ms
                 traj.retarget(self._foothold(i, max(t_left[i], 0.0)), tin)
             task = self.swing[i]
-            traj.evaluate(tin, out=(task.target, task.v_ref, task.a_ref))
-            task.target_changed()  # written in place: tell the compiled plan
+            with task.edit_references() as refs:
+                traj.evaluate(tin, out=refs)
         if mask != self._active_mask:
             self._active_mask = mask
             self.formulation.set_contacts([c for i, c in enumerate(self.contacts) if mask >> i & 1])

@@ -125,6 +125,7 @@ class Plan:
     t_rhs: np.ndarray
     t_tmp: np.ndarray
     t_entries: list  # [task, r0, r1, slot, ori (local rows 0..dim of orientation axes), pver, rver]
+    t_pose: list  # [(pose task, r0, r1, axes)]: position targets read every tick (an SE3 edited in place)
     py_tasks: list  # [(task, dst slice)]
     py_constraints: list  # [(constraint, slice)]
     # inverse dynamics physics
@@ -237,6 +238,7 @@ def compile_plan(robot: RobotModel, levels: list[LevelSpec], contacts: list[Cont
     level_start, level_neq = [0], []
     t_rows: list[tuple] = []  # (dst, src, kp, kd, gain, w) per built-in task row
     t_entries, py_tasks, py_constraints = [], [], []
+    t_pose = []  # (pose task, t_tgt start, stop, translation axes)
     c_dst, c_src, c_kd, c_kp = [], [], [], []
     c_anchor_entries = []  # (contact, rows in c_dst) of point contacts with a Baumgarte Kp
     fr_rows = []  # (contact index, friction rows of one contact)
@@ -296,6 +298,11 @@ def compile_plan(robot: RobotModel, levels: list[LevelSpec], contacts: list[Cont
                     axes = np.array([int(t._rows[j]) - o for j in js], dtype=np.intp)
                     if js:
                         ori = (r0 + js[0], r0 + js[-1] + 1, None if axes.tolist() == [0, 1, 2] else axes)
+                if isinstance(t, FramePoseTask):  # its SE3 target may be edited in place: read every tick
+                    js = [j for j, r in enumerate(t._rows) if r < 3]
+                    if js:
+                        t_pose.append((t, r0 + js[0], r0 + js[-1] + 1,
+                                       np.array([int(t._rows[j]) for j in js], dtype=np.intp)))
                 t_entries.append([t, r0, r0 + t.dim, s, ori, -1, -1])
             else:
                 groups[-1].code = PY_TASK
@@ -388,7 +395,7 @@ def compile_plan(robot: RobotModel, levels: list[LevelSpec], contacts: list[Cont
         t_dst=t_rows_a[:, 0].copy(), t_runs=_runs(t_rows_a[:, 0]), t_src=t_rows_a[:, 1].copy(),
         t_sw=np.zeros(R), t_skp=np.zeros(R), t_skd=np.zeros(R), t_sgain=np.zeros(R), t_tgt=np.zeros(R),
         t_c0=np.zeros(R), t_J=np.zeros((R, nv)),
-        t_e=np.zeros(R), t_rhs=np.zeros(R), t_tmp=np.zeros(R), t_entries=t_entries, py_tasks=py_tasks,
+        t_e=np.zeros(R), t_rhs=np.zeros(R), t_tmp=np.zeros(R), t_entries=t_entries, t_pose=t_pose, py_tasks=py_tasks,
         py_constraints=py_constraints, contacts=list(contacts) if acc else [],
         c_dst=np.array(c_dst, dtype=np.intp), c_runs=_runs(np.array(c_dst, dtype=np.intp)),
         c_src=np.array(c_src, dtype=np.intp), c_J=np.zeros((len(c_dst), nv)), c_has_kd=any(c_kd),
@@ -515,6 +522,8 @@ def fill(plan: Plan, robot: RobotModel, dt: float) -> None:
             t = entry[0]
             if entry[5] != t._pver or entry[6] != t._rver:
                 _sync_task(plan, entry)
+        for t, r0, r1, axes in plan.t_pose:
+            plan.t_tgt[r0:r1] = t.target.translation[axes]
         src, e, rhs, tmp = plan.t_src, plan.t_e, plan.t_rhs, plan.t_tmp
         plan.val.take(src, out=e)
         np.subtract(plan.t_tgt, e, out=e)

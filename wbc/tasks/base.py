@@ -23,6 +23,13 @@ import numpy as np
 
 from .._validate import per_axis, vector
 from ..errors import InputError
+
+
+def read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only view of ``a`` (``a`` itself stays writable for its owner)."""
+    v = a.view()
+    v.flags.writeable = False
+    return v
 from ..model.robot import RobotModel
 
 
@@ -42,6 +49,7 @@ class Task(ABC):
     _pver: int = 0
     _rver: int = 0
     _sver: int = 0
+    _editor: "_ReferenceEditor | None" = None
 
     def __init__(
         self,
@@ -61,8 +69,10 @@ class Task(ABC):
         self.kd = 2.0 * np.sqrt(self.kp) if kd is None else kd
         self.weight = weight
         self.set_mask(mask)
-        self.v_ref = np.zeros(dim)
-        self.a_ref = np.zeros(dim)
+        self._v_ref = np.zeros(dim)
+        self._a_ref = np.zeros(dim)
+        self.v_ref = read_only(self._v_ref)  # (set_reference_derivatives / edit_references write them)
+        self.a_ref = read_only(self._a_ref)
 
     # --------------------------------------------------------------- gains and weights
     def _param(self, value, what: str) -> np.ndarray:
@@ -109,9 +119,26 @@ class Task(ABC):
         self._weight = self._param(value, "weight")
 
     def target_changed(self) -> None:
-        """Mark the target as changed: every target setter calls it; code that writes ``target``,
-        ``v_ref`` or ``a_ref`` in place (the locomotion planner) calls it after the write."""
+        """Mark the target as changed (every target setter calls it)."""
         self._rver += 1
+
+    def _writable_target(self):
+        """The target object that :meth:`edit_references` hands out (its writable buffer)."""
+        return self._target
+
+    def edit_references(self) -> "_ReferenceEditor":
+        """Write the target, v_ref and a_ref in place (no allocation, no checks per element)::
+
+            with task.edit_references() as (target, v_ref, a_ref):
+                trajectory.evaluate(t, out=(target, v_ref, a_ref))
+
+        The public ``target``, ``v_ref`` and ``a_ref`` arrays are read-only views (an in-place write
+        raises instead of going unnoticed by the compiled plan); leaving the block tells the plan.
+        (Values are not checked here, per tick: a non-finite one makes the next solve fail with the
+        task named.) The editor is built once per task: a planning tick allocates nothing for it."""
+        if self._editor is None:  # (built lazily: a subclass sets its target after Task.__init__)
+            self._editor = _ReferenceEditor(self)
+        return self._editor
 
     # --------------------------------------------------------------- to implement
     @abstractmethod
@@ -145,9 +172,9 @@ class Task(ABC):
     def set_reference_derivatives(self, velocity=None, acceleration=None) -> None:
         """Feed-forward velocity and acceleration of the reference (full_dim each)."""
         if velocity is not None:
-            self.v_ref[:] = vector(velocity, self.full_dim, f"task {self.name!r} reference velocity")
+            self._v_ref[:] = vector(velocity, self.full_dim, f"task {self.name!r} reference velocity")
         if acceleration is not None:
-            self.a_ref[:] = vector(acceleration, self.full_dim, f"task {self.name!r} reference acceleration")
+            self._a_ref[:] = vector(acceleration, self.full_dim, f"task {self.name!r} reference acceleration")
         self._rver += 1
 
     def velocity_rows(self, robot: RobotModel, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -182,6 +209,28 @@ class Task(ABC):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r}, dim={self.dim})"
+
+
+class _ReferenceEditor:
+    """The context manager of :meth:`Task.edit_references` (a class: a generator-based one
+    allocated ~300 B per use, measured by the planning tick's tracemalloc test)."""
+
+    __slots__ = ("task", "refs")
+
+    def __init__(self, task: Task):
+        self.task = task
+        self.refs = (task._writable_target(), task._v_ref, task._a_ref)
+
+    def __enter__(self):
+        t = self.task
+        tg = t._writable_target()
+        if tg is not self.refs[0]:  # (a pose task's SE3 is replaced by set_target)
+            self.refs = (tg, t._v_ref, t._a_ref)
+        return self.refs
+
+    def __exit__(self, *exc) -> bool:
+        self.task._rver += 1
+        return False
 
 
 class Constraint(ABC):

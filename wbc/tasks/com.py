@@ -7,27 +7,28 @@ import pinocchio as pin
 
 from .._validate import robot_model, task_options, vector
 from ..model.robot import RobotModel
-from .base import Task
+from .base import Task, read_only
 
 
 class ComTask(Task):
     def __init__(self, robot: RobotModel, *, name: str = "com", target=None, **kw):
         self.robot = robot_model(robot, f"task {name!r}")
         super().__init__(name, 3, **task_options(name, 3, kw))
-        self.target = np.zeros(3)
+        self._target = np.zeros(3)
+        self.target = read_only(self._target)
         self._e = np.zeros(3)
         if target is None:
             d = robot.model.createData()
-            self.target[:] = pin.centerOfMass(robot.model, d, robot.q0)
+            self._target[:] = pin.centerOfMass(robot.model, d, robot.q0)
         else:
             self.set_target(target)
 
     def set_target(self, position, velocity=None, acceleration=None) -> None:
-        self.target[:] = vector(position, 3, f"task {self.name!r} target")
+        self._target[:] = vector(position, 3, f"task {self.name!r} target")
         self.set_reference_derivatives(velocity, acceleration)
 
     def set_target_from_robot(self, robot: RobotModel) -> None:
-        self.target[:] = robot.com
+        self._target[:] = robot.com
         self.target_changed()
 
     def linear_target(self) -> np.ndarray:

@@ -14,7 +14,7 @@ import pinocchio as pin
 from .._validate import matrix, robot_model, task_options, vector
 from ..errors import InputError
 from ..model.robot import RobotModel
-from .base import Task
+from .base import Task, read_only
 
 
 def as_rotation(R, who: str = "rotation") -> np.ndarray:
@@ -71,6 +71,9 @@ class FramePoseTask(Task):
         """The target of the linear rows (position; the orientation rows' entries are unused)."""
         return np.concatenate([self.target.translation, np.zeros(3)])
 
+    def _writable_target(self) -> pin.SE3:
+        return self.target  # (an SE3: edit_references hands it out; the plan reads it every tick)
+
     def target_rotation(self) -> np.ndarray:
         return self.target.rotation
 
@@ -96,21 +99,22 @@ class FramePositionTask(Task):
         super().__init__(name, 3, **task_options(name, 3, kw))
         self.frame = frame
         self.frame_id = robot.frame_id(frame)
-        self.target = np.zeros(3)
+        self._target = np.zeros(3)
+        self.target = read_only(self._target)
         self._e = np.zeros(3)
         if target is None:
             d = robot.model.createData()
             pin.framesForwardKinematics(robot.model, d, robot.q0)
-            self.target[:] = d.oMf[self.frame_id].translation
+            self._target[:] = d.oMf[self.frame_id].translation
         else:
             self.set_target(target)
 
     def set_target(self, position, velocity=None, acceleration=None) -> None:
-        self.target[:] = vector(position, 3, f"task {self.name!r} target position")
+        self._target[:] = vector(position, 3, f"task {self.name!r} target position")
         self.set_reference_derivatives(velocity, acceleration)
 
     def set_target_from_robot(self, robot: RobotModel) -> None:
-        self.target[:] = robot.frame_position(self.frame_id)
+        self._target[:] = robot.frame_position(self.frame_id)
         self.target_changed()
 
     def linear_target(self) -> np.ndarray:
@@ -136,20 +140,21 @@ class FrameOrientationTask(Task):
         super().__init__(name, 3, **task_options(name, 3, kw))
         self.frame = frame
         self.frame_id = robot.frame_id(frame)
-        self.target = np.eye(3)
+        self._target = np.eye(3)
+        self.target = read_only(self._target)
         if target is None:
             d = robot.model.createData()
             pin.framesForwardKinematics(robot.model, d, robot.q0)
-            self.target = d.oMf[self.frame_id].rotation.copy()
+            self._target[:] = d.oMf[self.frame_id].rotation
         else:
             self.set_target(target)
 
     def set_target(self, rotation, velocity=None, acceleration=None) -> None:
-        self.target = as_rotation(rotation, f"task {self.name!r} target rotation").copy()
+        self._target[:] = as_rotation(rotation, f"task {self.name!r} target rotation")
         self.set_reference_derivatives(velocity, acceleration)
 
     def set_target_from_robot(self, robot: RobotModel) -> None:
-        self.target = robot.frame_placement(self.frame_id).rotation.copy()
+        self._target[:] = robot.frame_placement(self.frame_id).rotation
         self.target_changed()
 
     def linear_target(self) -> np.ndarray:

@@ -7,7 +7,7 @@ import numpy as np
 from .._validate import robot_model, task_options, vector
 from ..errors import InputError
 from ..model.robot import RobotModel
-from .base import Task
+from .base import Task, read_only
 
 
 class PostureTask(Task):
@@ -30,16 +30,17 @@ class PostureTask(Task):
         self._drift = np.zeros(idx.size)
         self._e = np.zeros(idx.size)
         self._qoff = 7 if robot.floating_base else 0
-        self.target = robot.joint_positions(robot.q0)[idx].copy()
+        self._target = robot.joint_positions(robot.q0)[idx].copy()
+        self.target = read_only(self._target)
         if target is not None:
             self.set_target(target)
 
     def set_target(self, joints, velocity=None, acceleration=None) -> None:
-        self.target[:] = vector(joints, self.full_dim, f"task {self.name!r} target")
+        self._target[:] = vector(joints, self.full_dim, f"task {self.name!r} target")
         self.set_reference_derivatives(velocity, acceleration)
 
     def set_target_from_robot(self, robot: RobotModel) -> None:
-        self.target[:] = robot.q[self._qoff + self.joint_idx]
+        self._target[:] = robot.q[self._qoff + self.joint_idx]
         self.target_changed()
 
     def linear_target(self) -> np.ndarray:
