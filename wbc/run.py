@@ -6,7 +6,11 @@ model, the controller and the plant are built once and reused every tick.
 
 from __future__ import annotations
 
+import collections
+import dataclasses
+import difflib
 import json
+import logging
 import math
 import sys
 import time
@@ -20,8 +24,12 @@ from .gaits.command import check_feasible
 from .gaits.scheduler import make_gait
 from .locomotion import LocomotionController, LocomotionGains
 from .model.loader import load_robot
+from .perturb import (ENCODER_VELOCITY_NOISE, PATCH_HEIGHT, Perturbations, friction_patch_box, scenario_pushes,
+                      terrain_boxes)
 from .plants.mujoco_plant import MujocoPlant
 from .scenario import Scenario
+
+log = logging.getLogger("wbc")
 
 
 class _Progress:
@@ -170,29 +178,130 @@ class _Motion:
         return self.info
 
 
+#: longest simulated duration a run accepts (s): the logs are preallocated, 3600 s at 1 kHz is
+#: about 0.5 GB for a quadruped
+MAX_DURATION_S = 3600.0
+#: summary keys that hold wall-clock measurements (they differ between two runs of one seed)
+TIMING_KEYS = ("step_time_us", "wall_time_s", "realtime_factor")
+
+
+def check_duration(duration: float, dt: float) -> float:
+    """``duration`` (s) as a float in ``[dt, MAX_DURATION_S]``; ConfigError otherwise."""
+    if isinstance(duration, bool) or not isinstance(duration, (int, float, np.floating, np.integer)):
+        raise ConfigError(f"duration must be a number of seconds, got {duration!r}")
+    duration = float(duration)
+    if not (math.isfinite(duration) and dt <= duration <= MAX_DURATION_S):
+        raise ConfigError(f"duration must be between one control step ({dt:g} s) and {MAX_DURATION_S:g} s, "
+                          f"got {duration:g}")
+    return duration
+
+
+def check_seed(seed) -> int:
+    """A seed for :class:`numpy.random.SeedSequence`: a non-negative integer."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigError(f"seed must be a non-negative integer, got {seed!r}")
+    return int(seed)
+
+
+def locomotion_gains(scenario_gains: dict, overrides: dict | None) -> LocomotionGains:
+    """The scenario's ``[gains]`` with ``overrides`` on top, by :class:`LocomotionGains` field name
+    (ConfigError on an unknown name or a non-number)."""
+    names = {f.name for f in dataclasses.fields(LocomotionGains)}
+    merged = {**scenario_gains, **(overrides or {})}
+    for k, val in merged.items():
+        if k not in names:
+            close = difflib.get_close_matches(k, sorted(names), n=2)
+            hint = f"; did you mean {', '.join(map(repr, close))}?" if close else ""
+            raise ConfigError(f"unknown locomotion gain {k!r}{hint} (known: {', '.join(sorted(names))})")
+        if val is not None and (isinstance(val, bool) or not isinstance(val, (int, float))
+                                or not math.isfinite(val)):
+            raise ConfigError(f"locomotion gain {k} must be a finite number, got {val!r}")
+    return LocomotionGains(**merged)
+
+
+class _Sensors:
+    """What the controller measures: the plant's state with the perturbations' encoder and IMU noise
+    (see :mod:`wbc.perturb`). The orientation noise turns the base by ``exp(n)`` (base frame) and the
+    joint noise shifts the joints, both through ``pin.integrate`` with a displacement whose linear
+    part is zero (so the base position is exact)."""
+
+    def __init__(self, robot, perturb: Perturbations, rng: np.random.Generator):
+        self.model, self.p, self.rng = robot.model, perturb, rng
+        nv = robot.nv
+        self.sq = np.zeros(nv)  # per-coordinate std of the configuration displacement
+        self.sv = np.zeros(nv)  # per-coordinate std of the velocity noise
+        self.sq[3:6] = self.sv[3:6] = perturb.imu_noise
+        self.sq[6:] = perturb.encoder_noise
+        self.sv[6:] = ENCODER_VELOCITY_NOISE * perturb.encoder_noise
+        self.on = perturb.noisy
+
+    def __call__(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if not self.on:
+            return q, v
+        n = self.rng.standard_normal((2, self.sq.size))
+        return pin.integrate(self.model, q, self.sq * n[0]), v + self.sv * n[1]
+
+
+def _build_plant(robot, perturb: Perturbations, q0: np.ndarray, dt: float) -> tuple[MujocoPlant, np.ndarray]:
+    """The MuJoCo plant with the perturbations' terrain, friction and masses, and the start state."""
+    robot.update(q0, np.zeros(robot.nv))
+    foot_xy = {f: robot.frame_position(f)[:2].copy() for f in robot.profile.feet}
+    mu = perturb.ground_friction if perturb.ground_friction is not None else robot.profile.friction
+    boxes, floor_z = terrain_boxes(foot_xy, perturb.terrain_step, mu)
+    q0 = q0.copy()
+    if perturb.friction_patch is not None:
+        foot, pmu = perturb.friction_patch
+        boxes.append(friction_patch_box(foot_xy, foot, pmu))
+        q0[2] += PATCH_HEIGHT  # the patched foot starts on the patch, the others 1 mm above the floor
+    plant = MujocoPlant(robot, dt=dt, floor_friction=perturb.ground_friction, obstacles=boxes or None)
+    if floor_z != 0.0:
+        plant.set_floor_height(floor_z)
+    if perturb.link_mass_scale != 1.0:
+        plant.scale_masses(perturb.link_mass_scale)
+    if perturb.payload_mass > 0:
+        plant.add_payload(perturb.payload_mass, perturb.payload_offset)
+    plant.reset(q0)
+    return plant, q0
+
+
 def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | None = None,
              command: tuple[float, float, float] | None = None, out_dir: Path | None = None,
              seed: int = 0, live: bool = False, progress: bool = True, write_files: bool = True,
-             dt: float = 1e-3) -> dict:
+             dt: float = 1e-3, perturb: Perturbations | None = None, record: bool = False,
+             gains: dict | None = None) -> dict:
+    """Run a locomotion scenario closed loop in MuJoCo; return the summary (see the module docstring).
+
+    ``seed`` seeds the run's random parts through :class:`numpy.random.SeedSequence` (two
+    independent streams: the scenario's random pushes, and the measurement noise), so one seed gives
+    one run and the summary, timing keys (:data:`TIMING_KEYS`) aside, is bit-identical between runs
+    on one machine. ``perturb``: plant and sensor perturbations (:mod:`wbc.perturb`; its pushes are
+    added to the scenario's). ``record``: the summary also gets ``"log"`` (numpy arrays, not written
+    to summary.json). ``gains``: :class:`LocomotionGains` fields overriding the scenario's."""
+    perturb = Perturbations() if perturb is None else perturb
+    if not isinstance(perturb, Perturbations):
+        raise ConfigError(f"perturb must be a wbc.perturb.Perturbations, got {type(perturb).__name__}")
+    seed = check_seed(seed)
     robot_name = robot_name or sc.robot
     robot = load_robot(robot_name)
     if robot.profile is None or len(robot.profile.feet) != 4:
         raise ConfigError(f"stack {sc.name!r} needs a quadruped profile (4 feet); {robot_name!r} is not one")
-    duration = sc.duration if duration is None else duration
-    if not (math.isfinite(duration) and duration >= dt):
-        raise ConfigError(f"duration must be at least one control step ({dt:g} s), got {duration}")
+    duration = check_duration(sc.duration if duration is None else duration, dt)
+    if perturb.friction_patch is not None and perturb.friction_patch[0] not in robot.profile.feet:
+        raise ConfigError(f"perturbation friction_patch: {robot.name} has no foot {perturb.friction_patch[0]!r}; "
+                          f"feet: {', '.join(robot.profile.feet)}")
     cmd = command if command is not None else sc.command_for(robot.name)
-    gains = LocomotionGains(**{k: v for k, v in sc.gains.items() if hasattr(LocomotionGains, k)})
     ctl = LocomotionController(robot, gait=sc.gait, period=sc.period, duty=sc.duty,
-                               swing_height=sc.swing_height, mode=sc.mode, dt=dt, gains=gains)
+                               swing_height=sc.swing_height, mode=sc.mode, dt=dt,
+                               gains=locomotion_gains(sc.gains, gains))
     sched = ctl.scheduler.schedule
     check_feasible(cmd[0], cmd[1], cmd[2], sched, leg_length=ctl.leg_length,
                    hip_height=min(ctl.base_height, 0.95 * ctl.leg_length),
                    hip_offset=float(max(np.linalg.norm(o[:2]) for o in ctl.hip_offsets)))
-    plant = MujocoPlant(robot, dt=dt)
-    q0 = robot.standing_configuration()
-    plant.reset(q0)
-    rng = np.random.default_rng(seed)
+    push_rng, noise_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
+    pushes = sorted([p for d in sc.pushes for p in scenario_pushes(d, duration, push_rng)] + list(perturb.pushes),
+                    key=lambda p: p.time)
+    plant, q0 = _build_plant(robot, perturb, robot.standing_configuration(), dt)
+    sensors = _Sensors(robot, perturb, noise_rng)
     ctl.set_command(*cmd)
     viewer = None
     if live:
@@ -201,26 +310,30 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
         try:
             viewer = LiveViewer(robot.model, robot.visual_model)
         except Exception as exc:  # noqa: BLE001 - the run goes on without it
-            print(f"wbc: warning: live viewer unavailable ({type(exc).__name__}: {exc}); running without it",
-                  file=sys.stderr, flush=True)
+            log.warning("live viewer unavailable (%s: %s); running without it", type(exc).__name__, exc)
 
     n = int(round(duration / dt))
     feet = list(robot.profile.feet)
     T = np.zeros(n)
     Q = np.zeros((n, robot.nq))
+    Vfull = np.zeros((n, robot.nv)) if record else None
     V = np.zeros((n, 6))  # base velocity (local frame, as pinocchio's v[:6])
     base_vel_cmd = np.zeros((n, 3))
     forces = np.zeros((n, 4, 3))
     sched_log = np.zeros((n, 4), dtype=bool)
+    contact_log = np.zeros((n, 4), dtype=bool) if record else None
+    status_log: list[str] = []
     taus = np.zeros((n, robot.na))
     solve_us = np.zeros(n)
     failures = 0
+    status_counts: dict[str, int] = {}
+    last_message = ""
     cone_violation = 0.0
     fell = False
-    mu = robot.profile.friction
-    pushes = [(float(p.get("start", 2.0)), float(p.get("every", 0.0)), np.asarray(p["velocity"], float))
-              for p in sc.pushes]
-    next_push = [p[0] for p in pushes]
+    mu = robot.profile.friction if perturb.ground_friction is None else perturb.ground_friction
+    ipush = 0
+    latency = collections.deque([np.zeros(robot.na)] * perturb.latency_ticks)
+    strength = perturb.motor_strength
     motion = _Motion(sc.motion, ctl, robot, q0) if sc.motion else None
     bar = _Progress(n, progress)
     wall0 = time.perf_counter()
@@ -228,21 +341,30 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
     try:
         for k in range(n):
             t = k * dt
-            for i, (start, every, dv) in enumerate(pushes):
-                if next_push[i] is not None and t >= next_push[i]:
-                    plant.apply_base_impulse(dv * (1.0 if rng is None else 1.0))
-                    next_push[i] = next_push[i] + every if every > 0 else None
+            while ipush < len(pushes) and t >= pushes[ipush].time:
+                plant.apply_base_impulse(pushes[ipush].velocity)
+                ipush += 1
             q, v = plant.state()
+            qm, vm = sensors(q, v)
             if motion is not None:
-                motion(t, q, v)
+                motion(t, qm, vm)
             cf = plant.foot_in_contact()
-            out = ctl.compute(t, q, v, [cf[f] for f in feet])
+            flags = [cf[f] for f in feet]
+            out = ctl.compute(t, qm, vm, flags)
+            status_counts[out.status] = status_counts.get(out.status, 0) + 1
             if out.status == "failed":
                 failures += 1
-            plant.step(out.tau)
+            if out.status != "solved" and out.message:
+                last_message = out.message
+            latency.append(out.tau)
+            plant.step(strength * latency.popleft())
             T[k] = t
             Q[k] = q
             V[k] = v[:6]
+            if record:
+                Vfull[k] = v
+                contact_log[k] = flags
+                status_log.append(out.status)
             base_vel_cmd[k] = ctl.command.value
             fdict = plant.contact_forces()
             for i, f in enumerate(feet):
@@ -266,7 +388,7 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
     finally:
         if viewer is not None:
             viewer.close()
-            print("[wbc] live viewer closed (the run ended); playback.html replays it", flush=True)
+            log.info("live viewer closed (the run ended); playback.html replays it")
     wall = time.perf_counter() - wall0
     sl = slice(0, k_end)
     T, Q, V, base_vel_cmd = T[sl], Q[sl], V[sl], base_vel_cmd[sl]
@@ -304,9 +426,16 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
         "step_time_us": {"median": float(np.median(solve_us)), "p90": float(np.percentile(solve_us, 90)),
                          "max": float(solve_us.max())},
         "wall_time_s": wall, "realtime_factor": dur / wall if wall > 0 else float("inf"),
+        "seed": seed, "pushes": [{"time": p.time, "velocity": list(p.velocity)} for p in pushes[:ipush]],
+        "perturbations": _perturb_summary(perturb), "status_counts": status_counts,
+        "message": last_message,
     }
     if motion is not None:
         summary["motion"] = motion.summary(T, forces, rpy, Q)
+    log_arrays = None
+    if record:
+        log_arrays = {"t": T, "q": Q, "v": Vfull[sl], "tau": taus, "command": base_vel_cmd,
+                      "contact": contact_log[sl], "status": np.asarray(status_log, dtype=str)}
     if write_files and out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         from .viewer.playback import write_playback
@@ -322,4 +451,13 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
         except NotImplementedError:
             pass
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    if log_arrays is not None:
+        summary["log"] = log_arrays
     return summary
+
+
+def _perturb_summary(p: Perturbations) -> dict:
+    """The non-default perturbation fields (the pushes are listed in the summary's ``pushes``)."""
+    d, default = dataclasses.asdict(p), dataclasses.asdict(Perturbations())
+    return {k: list(val) if isinstance(val, tuple) else val
+            for k, val in d.items() if k != "pushes" and val != default[k]}

@@ -31,7 +31,7 @@ _MOTION_KEYS_BY_KIND = {
     "attitude": {"kind", "axis", "amplitude", "frequency"},
     "three_legs": {"kind", "foot", "height", "start", "shift_time", "hold", "ramp", "fraction"},
 }
-_PUSH_KEYS = {"start", "every", "velocity"}
+_PUSH_KEYS = {"start", "every", "velocity", "random"}
 
 
 @dataclass

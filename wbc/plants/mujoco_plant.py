@@ -559,6 +559,66 @@ class MujocoPlant:
         self._data.qvel[0:3] += dv  # MuJoCo's free-joint linear velocity is world-frame
         mujoco.mj_forward(self._model, self._data)
 
+    # ------------------------------------------------------------------ plant perturbations
+    def add_payload(self, mass: float, offset=(0.0, 0.0, 0.0)) -> None:
+        """Fix a point mass ``mass`` (kg) to the base at ``offset`` (m, base frame), in the plant only.
+
+        The base body becomes the union of the two: with the base's mass m1, centre of mass c1 and
+        inertia I1 (about c1), and the point p = offset, m = m1 + mass, c = (m1 c1 + mass p) / m, and
+        by the parallel-axis theorem I = I1 + m1 S(c1 - c) + mass S(p - c), S(d) = |d|^2 1 - d d^T.
+        MuJoCo stores I by its principal axes (``body_inertia``, ``body_iquat``); the constants that
+        depend on the masses are recomputed (``mj_setConst``)."""
+        if not self.robot.floating_base:
+            raise ModelError("add_payload needs a floating base robot")
+        if not (np.isfinite(mass) and mass >= 0):
+            raise InputError(f"payload mass must be finite and >= 0, got {mass}")
+        p = vector(offset, 3, "payload offset")
+        if mass == 0:
+            return
+        m, b = self._model, 1  # body 1: the free-flyer base
+        m1, c1 = float(m.body_mass[b]), np.array(m.body_ipos[b])
+        R1 = np.zeros(9)
+        mujoco.mju_quat2Mat(R1, m.body_iquat[b])
+        R1 = R1.reshape(3, 3)
+        I1 = R1 @ np.diag(m.body_inertia[b]) @ R1.T
+        mt = m1 + float(mass)
+        c = (m1 * c1 + mass * p) / mt
+
+        def S(d):
+            return float(d @ d) * np.eye(3) - np.outer(d, d)
+
+        I = I1 + m1 * S(c1 - c) + mass * S(p - c)
+        w, E = np.linalg.eigh(0.5 * (I + I.T))
+        if np.linalg.det(E) < 0:
+            E[:, 0] = -E[:, 0]
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, E.reshape(-1))
+        m.body_mass[b] = mt
+        m.body_ipos[b] = c
+        m.body_inertia[b] = w
+        m.body_iquat[b] = quat
+        mujoco.mj_setConst(m, self._data)
+        mujoco.mj_forward(m, self._data)
+
+    def scale_masses(self, scale: float) -> None:
+        """Multiply every body's mass and rotational inertia by ``scale`` (> 0), in the plant only
+        (centres of mass unchanged; the mass-dependent constants recomputed with ``mj_setConst``)."""
+        if not (np.isfinite(scale) and scale > 0):
+            raise InputError(f"mass scale must be finite and > 0, got {scale}")
+        m = self._model
+        m.body_mass[1:] *= scale
+        m.body_inertia[1:] *= scale
+        mujoco.mj_setConst(m, self._data)
+        mujoco.mj_forward(m, self._data)
+
+    def set_floor_height(self, z: float) -> None:
+        """Move the floor plane to height ``z`` (m; a hole's bottom when the rest of the ground is
+        ``obstacles`` boxes)."""
+        if not np.isfinite(z):
+            raise InputError(f"floor height must be finite, got {z}")
+        self._model.geom_pos[self._floor_id][2] = float(z)
+        mujoco.mj_forward(self._model, self._data)
+
     # ------------------------------------------------------------------ contacts
     def contact_forces(self) -> dict[str, np.ndarray]:
         """World-frame force the ground applies on each foot (sum over its contacts; 0 if none)."""
