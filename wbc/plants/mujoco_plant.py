@@ -566,8 +566,7 @@ class MujocoPlant:
         The base body becomes the union of the two: with the base's mass m1, centre of mass c1 and
         inertia I1 (about c1), and the point p = offset, m = m1 + mass, c = (m1 c1 + mass p) / m, and
         by the parallel-axis theorem I = I1 + m1 S(c1 - c) + mass S(p - c), S(d) = |d|^2 1 - d d^T.
-        MuJoCo stores I by its principal axes (``body_inertia``, ``body_iquat``); the constants that
-        depend on the masses are recomputed (``mj_setConst``)."""
+        The model is recompiled (the state is kept; call :meth:`reset` to restart)."""
         if not self.robot.floating_base:
             raise ModelError("add_payload needs a floating base robot")
         if not (np.isfinite(mass) and mass >= 0):
@@ -575,48 +574,43 @@ class MujocoPlant:
         p = vector(offset, 3, "payload offset")
         if mass == 0:
             return
-        m, b = self._model, 1  # body 1: the free-flyer base
-        m1, c1 = float(m.body_mass[b]), np.array(m.body_ipos[b])
-        R1 = np.zeros(9)
-        mujoco.mju_quat2Mat(R1, m.body_iquat[b])
-        R1 = R1.reshape(3, 3)
-        I1 = R1 @ np.diag(m.body_inertia[b]) @ R1.T
+        body = self.spec.body(self.robot.model.names[1])
+        m1, c1 = float(body.mass), np.array(body.ipos, dtype=float)
+        xx, yy, zz, xy, xz, yz = (float(x) for x in body.fullinertia)
+        I1 = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
         mt = m1 + float(mass)
         c = (m1 * c1 + mass * p) / mt
 
-        def S(d):
+        def S(d: np.ndarray) -> np.ndarray:
             return float(d @ d) * np.eye(3) - np.outer(d, d)
 
         I = I1 + m1 * S(c1 - c) + mass * S(p - c)
-        w, E = np.linalg.eigh(0.5 * (I + I.T))
-        if np.linalg.det(E) < 0:
-            E[:, 0] = -E[:, 0]
-        quat = np.zeros(4)
-        mujoco.mju_mat2Quat(quat, E.reshape(-1))
-        m.body_mass[b] = mt
-        m.body_ipos[b] = c
-        m.body_inertia[b] = w
-        m.body_iquat[b] = quat
-        mujoco.mj_setConst(m, self._data)
-        mujoco.mj_forward(m, self._data)
+        body.mass = mt
+        body.ipos = c
+        body.fullinertia = [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
+        self._recompile()
 
     def scale_masses(self, scale: float) -> None:
         """Multiply every body's mass and rotational inertia by ``scale`` (> 0), in the plant only
-        (centres of mass unchanged; the mass-dependent constants recomputed with ``mj_setConst``)."""
+        (centres of mass unchanged). The model is recompiled (the state is kept)."""
         if not (np.isfinite(scale) and scale > 0):
             raise InputError(f"mass scale must be finite and > 0, got {scale}")
-        m = self._model
-        m.body_mass[1:] *= scale
-        m.body_inertia[1:] *= scale
-        mujoco.mj_setConst(m, self._data)
-        mujoco.mj_forward(m, self._data)
+        for body in self.spec.bodies[1:]:  # [0] is the world
+            body.mass = float(body.mass) * scale
+            body.fullinertia = [float(x) * scale for x in body.fullinertia]
+        self._recompile()
 
     def set_floor_height(self, z: float) -> None:
         """Move the floor plane to height ``z`` (m; a hole's bottom when the rest of the ground is
-        ``obstacles`` boxes)."""
+        ``obstacles`` boxes). The model is recompiled (the state is kept)."""
         if not np.isfinite(z):
             raise InputError(f"floor height must be finite, got {z}")
-        self._model.geom_pos[self._floor_id][2] = float(z)
+        self.spec.geom("floor").pos = [0.0, 0.0, float(z)]
+        self._recompile()
+
+    def _recompile(self) -> None:
+        """Compile the edited spec; MuJoCo keeps the state and the names (so the ids) of the old model."""
+        self._model, self._data = self.spec.recompile(self._model, self._data)
         mujoco.mj_forward(self._model, self._data)
 
     # ------------------------------------------------------------------ contacts
