@@ -239,7 +239,10 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--command", type=_command, metavar="VX,VY,WZ",
                    help="body velocity command in m/s, m/s, rad/s (default: the stack's), e.g. 0.3,0,0")
     r.add_argument("--out", type=Path, help="output folder (default runs/<stack>-<robot>/); its parent must exist")
-    r.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    r.add_argument("--seed", type=int, default=0,
+                   help="seed of the run's random parts (default 0): the time, direction and size of the "
+                        "stack's random pushes ([[push]] random = true, e.g. trot_push); one seed gives the "
+                        "same summary.json, its wall-clock fields (step_time_us, wall_time_s, realtime_factor) aside")
     r.add_argument("--live", action="store_true",
                    help="also stream the run to a live meshcat viewer (prints its URL; does not wait for a browser)")
     r.add_argument("--quiet", action="store_true", help="no progress bar (the summary is still printed)")
