@@ -41,6 +41,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..spatial.rotations import (Cx, Cy, Cz, SingularityError, body_rates_Jr, body_rates_Jr_inv, matrix_to_quat,
+                                 matrix_to_rpy, quat_normalize, quat_to_matrix, rpy_to_matrix)
+
 GRAVITY = 9.81
 GIMBAL_EPS = 1e-6
 
@@ -68,7 +71,7 @@ __all__ = [
 ]
 
 
-class GimbalLockError(ValueError):
+class GimbalLockError(SingularityError):
     """Raised when the Tait-Bryan rate map is evaluated at |cos(theta)| < 1e-6."""
 
 
@@ -77,112 +80,63 @@ class InfeasibleAllocationError(ValueError):
 
 
 # --------------------------------------------------------------------------
-# rotations
+# rotations: the maths is wbc.spatial.rotations'; here the names of this module's convention
+# (``C_EB = Rz(psi) Ry(theta) Rx(phi)``, quaternions (w, x, y, z)) and its gimbal-lock policy
+# (raise at |cos(theta)| < GIMBAL_EPS rather than pick one of the equivalent angle sets)
 # --------------------------------------------------------------------------
-def rot_x(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+rot_x, rot_y, rot_z = Cx, Cy, Cz
 
 
-def rot_y(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def rot_z(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+def _check_gimbal(cos_theta: float, theta: float) -> None:
+    if abs(cos_theta) < GIMBAL_EPS:
+        raise GimbalLockError(
+            f"gimbal lock: |cos(theta)| = {abs(cos_theta):.3e} < {GIMBAL_EPS:g} at theta = "
+            f"{np.degrees(theta):.4f} deg; Tait-Bryan roll and yaw are not separable, Euler rates undefined"
+        )
 
 
 def rot_zyx(phi: float, theta: float, psi: float) -> np.ndarray:
-    """``C_EB = Rz(psi) Ry(theta) Rx(phi)`` (seed §6)."""
-    return rot_z(psi) @ rot_y(theta) @ rot_x(phi)
+    """``C_EB = Rz(psi) Ry(theta) Rx(phi)`` (:func:`wbc.spatial.rotations.rpy_to_matrix`)."""
+    return rpy_to_matrix((phi, theta, psi))
 
 
 def euler_zyx_from_rot(R: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`rot_zyx`: returns ``(phi, theta, psi)``.
+    """Inverse of :func:`rot_zyx`: ``(phi, theta, psi)`` (:func:`wbc.spatial.rotations.matrix_to_rpy`).
 
-    Raises :class:`GimbalLockError` when ``|cos(theta)| < 1e-6`` (roll and
-    yaw are then not separable).
-    """
+    Raises :class:`GimbalLockError` when ``|cos(theta)| < 1e-6``."""
     R = np.asarray(R, dtype=float)
-    s_th = float(np.clip(-R[2, 0], -1.0, 1.0))
-    c_th = float(np.hypot(R[2, 1], R[2, 2]))
-    if c_th < GIMBAL_EPS:
-        raise GimbalLockError(
-            f"gimbal lock: |cos(theta)| = {c_th:.3e} < {GIMBAL_EPS:g}; "
-            "Tait-Bryan roll and yaw are not defined at theta = +-90 deg"
-        )
-    return np.array([np.arctan2(R[2, 1], R[2, 2]), np.arctan2(s_th, c_th),
-                     np.arctan2(R[1, 0], R[0, 0])])
+    _check_gimbal(float(np.hypot(R[2, 1], R[2, 2])), float(np.arcsin(np.clip(-R[2, 0], -1.0, 1.0))))
+    return matrix_to_rpy(R)
 
 
 def quat_to_rot(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a unit quaternion ``(w, x, y, z)``."""
-    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    """Rotation matrix of a quaternion ``(w, x, y, z)``, normalised first."""
+    return quat_to_matrix(quat_normalize(q))
 
 
 def rot_to_quat(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion ``(w, x, y, z)`` with ``w >= 0`` of a rotation matrix."""
-    R = np.asarray(R, dtype=float)
-    tr = np.trace(R)
-    if tr > 0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q = np.array([0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s,
-                      (R[1, 0] - R[0, 1]) / s])
-    else:
-        i = int(np.argmax(np.diag(R)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k])
-        q = np.empty(4)
-        q[0] = (R[k, j] - R[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (R[j, i] + R[i, j]) / s
-        q[1 + k] = (R[k, i] + R[i, k]) / s
-    q /= np.linalg.norm(q)
-    return q if q[0] >= 0 else -q
+    """Unit quaternion ``(w, x, y, z)`` with ``w >= 0`` of a rotation matrix
+    (:func:`wbc.spatial.rotations.matrix_to_quat`)."""
+    return matrix_to_quat(R)
 
 
 def quat_from_euler(phi: float, theta: float, psi: float) -> np.ndarray:
-    return rot_to_quat(rot_zyx(phi, theta, psi))
+    return matrix_to_quat(rot_zyx(phi, theta, psi))
 
 
 def euler_rates_matrix(phi: float, theta: float) -> np.ndarray:
-    """``J_r`` with ``B omega = J_r (phi_dot, theta_dot, psi_dot)``.
-
-    Derived (seed §6, corrected (3,3) entry, see module docstring)::
-
-        J_r = [[1,  0,        -sin(theta)          ],
-               [0,  cos(phi),  sin(phi) cos(theta) ],
-               [0, -sin(phi),  cos(phi) cos(theta) ]]
-
-    ``det(J_r) = cos(theta)``: singular at theta = +-90 deg (gimbal lock).
-    """
-    cf, sf = np.cos(phi), np.sin(phi)
-    ct, st = np.cos(theta), np.sin(theta)
-    return np.array([[1.0, 0.0, -st], [0.0, cf, sf * ct], [0.0, -sf, cf * ct]])
+    """``J_r`` with ``B omega = J_r (phi_dot, theta_dot, psi_dot)``
+    (:func:`wbc.spatial.rotations.body_rates_Jr`); ``det(J_r) = cos(theta)``."""
+    return body_rates_Jr((phi, theta, 0.0))
 
 
 def euler_rates_from_body_rates(phi: float, theta: float, omega: np.ndarray) -> np.ndarray:
-    """``chi_dot = J_r^{-1} B omega`` (seed §7, rotation kinematics).
+    """``chi_dot = J_r^{-1} B omega`` (:func:`wbc.spatial.rotations.body_rates_Jr_inv`).
 
-    Raises :class:`GimbalLockError` if ``|cos(theta)| < 1e-6``; never divides
-    by a smaller cosine.
+    Raises :class:`GimbalLockError` if ``|cos(theta)| < 1e-6``; never divides by a smaller cosine.
     """
-    ct = np.cos(theta)
-    if abs(ct) < GIMBAL_EPS:
-        raise GimbalLockError(
-            f"gimbal lock: |cos(theta)| = {abs(ct):.3e} < {GIMBAL_EPS:g} at "
-            f"theta = {np.degrees(theta):.4f} deg; J_r is singular, Euler rates undefined"
-        )
-    p, q, r = np.asarray(omega, dtype=float)
-    cf, sf, tt = np.cos(phi), np.sin(phi), np.tan(theta)
-    return np.array([p + q * sf * tt + r * cf * tt, q * cf - r * sf, (q * sf + r * cf) / ct])
+    _check_gimbal(float(np.cos(theta)), float(theta))
+    return body_rates_Jr_inv((phi, theta, 0.0), tol=GIMBAL_EPS) @ np.asarray(omega, dtype=float)
 
 
 def _wrap(a):
