@@ -165,7 +165,7 @@ def test_unknown_gain_and_foot_are_refused():
                  perturb=Perturbations(friction_patch=("LF", 0.2)))
     with pytest.raises(ConfigError, match="seed"):
         simulate(sc, duration=0.01, progress=False, write_files=False, seed=-1)
-    with pytest.raises(ConfigError, match="3600"):
+    with pytest.raises(ConfigError, match="600 s"):
         simulate(sc, duration=1e9, progress=False, write_files=False)
 
 

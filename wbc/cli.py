@@ -1,25 +1,29 @@
 """Command line: ``wbc run STACK``, ``wbc robots``, ``wbc stacks``, ``wbc info ROBOT``.
 
-Every input error ends with one ``wbc: error: ...`` line on stderr and exit status 2 (a fall in a
-run: status 1); no traceback unless the error is a bug (then status 3, with the traceback).
+Every input error, from argument parsing included, is one ``wbc: error: ...`` line on stderr with
+exit status 2 (a fall in a run: status 1); an internal error (a bug) is one such line with status 3
+(``-v`` adds its traceback). Messages go through the ``wbc`` logger (``-v``: debug, ``-q``:
+warnings only, no progress bar).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import logging
 import math
 import os
 import sys
-import traceback
 from pathlib import Path
 
 from .errors import WbcError
 
+log = logging.getLogger("wbc")
+
 RUN_HELP = """\
 Simulate a locomotion scenario (tasks/*.toml) on a quadruped in MuJoCo at 1 kHz and write
 OUT/playback.html (self-contained meshcat replay, opens offline in any browser), OUT/plots.png and
-OUT/summary.json. Exit status 0: done, 1: the robot fell, 2: bad input.
+OUT/summary.json. Exit status 0: done, 1: the robot fell, 2: bad input. --duration is at most
+600 s (ten minutes of simulated time: every tick is kept for the plots and the playback).
 
 IK task stacks (kind = "ik" files in tasks/) run kinematically and write OUT/summary.json.
 
@@ -40,8 +44,11 @@ class _ArgError(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
+    """argparse without its own error output: the message comes back as one ``wbc: error:`` line."""
+
     def error(self, message):  # no SystemExit from main(): return 2 with a clear line
-        raise _ArgError(f"{self.format_usage()}{self.prog}: error: {message}")
+        cmd = self.prog.split(" ", 1)[1] if " " in self.prog else ""
+        raise _ArgError(f"{message} (`wbc {cmd + ' ' if cmd else ''}--help` lists the options)")
 
 
 def _command(s: str) -> tuple[float, float, float]:
@@ -57,17 +64,34 @@ def _command(s: str) -> tuple[float, float, float]:
 
 
 def _duration(s: str) -> float:
+    from .run import MAX_DURATION_S
+
     try:
         d = float(s)
     except ValueError:
         raise argparse.ArgumentTypeError(f"must be a number of seconds, got {s!r}") from None
     if not (math.isfinite(d) and d > 0):
         raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {s!r}")
+    if d < 1e-3:
+        raise argparse.ArgumentTypeError(f"{s} s is shorter than one control step (0.001 s)")
+    if d > MAX_DURATION_S:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_DURATION_S:g} s, got {s}")
     return d
 
 
+def _seed(s: str) -> int:
+    try:
+        n = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {s!r}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {s!r}")
+    return n
+
+
 def _fail(msg: str, code: int = 2) -> int:
-    print(f"wbc: error: {msg}", file=sys.stderr)
+    """One ``wbc: error: ...`` line on stderr (a message over several lines is joined)."""
+    print(f"wbc: error: {' '.join(str(msg).split())}", file=sys.stderr)
     return code
 
 
@@ -85,7 +109,7 @@ def _check_robot_for_scenario(name: str, stack: str) -> str | None:
     else:
         return (f"unknown robot {name!r}: `wbc run` needs a robot profile; quadruped profiles: "
                 f"{', '.join(quads)} (all profiles: {', '.join(profiles)}; `wbc robots` describes them)")
-    if len(prof.feet) != 4 or not getattr(prof, "floating_base", True):
+    if len(prof.feet) != 4 or prof.floating_base is False:
         what = prof.description or name
         return (f"stack {stack!r} is a legged (quadruped) stack but robot {name!r} ({what}) has "
                 f"{len(prof.feet)} feet; use a quadruped: {', '.join(quads)}")
@@ -110,59 +134,19 @@ def _check_out(out: Path, default: bool = False) -> str | None:
     return None
 
 
-def _run_ik(args) -> int:
-    from .config import run_ik_stack
-
-    if args.command is not None or args.live:
-        return _fail(f"{args.stack!r} is an IK task stack: --command and --live apply to locomotion scenarios")
-    out = args.out if args.out is not None else Path("runs") / f"{Path(args.stack).stem}"
-    msg = _check_out(out, default=args.out is None)
-    if msg:
-        return _fail(msg)
-    print(f"wbc run {args.stack}: IK task stack" + (f", {args.duration:g} s" if args.duration else "")
-          + f" -> {out}/")
-    s = run_ik_stack(args.stack, duration=args.duration, robot=args.robot)
-    s = {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in s.items()}
+def _print_ik(s: dict) -> None:
     print(f"  {'converged' if s['converged'] else 'NOT converged'}: max task error {s['max_error']:.2e} "
           f"(tolerance {s['tolerance']:g}), {s['steps']} steps, {s['failures']} failed, "
           f"{s['time_per_step_us']:.0f} us/step")
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "summary.json").write_text(json.dumps(s, indent=2))
-    print(f"  wrote {out}/summary.json")
-    if args.json:
-        print(json.dumps(s))
-    return 0 if s["converged"] else 1
 
 
-def _run_system(args, sc, robot: str) -> int:
-    """Multirotors and mobile manipulators (wbc.systems.runner), same outputs as legged runs."""
-    import sys as _sys
-
-    from .scenario import scenario_path
-    from .systems.runner import simulate_system
-
-    if args.command is not None:
-        return _fail(f"--command applies to legged stacks; {robot!r} runs the {sc.name!r} system scenario")
-    if args.duration is not None and not args.duration >= 1e-3:
-        return _fail(f"--duration {args.duration:g} s is shorter than one control step (0.001 s)")
-    out = args.out if args.out is not None else Path("runs") / f"{sc.name}-{Path(robot).stem}"
-    msg = _check_out(out, default=args.out is None)
-    if msg:
-        return _fail(msg)
-    if _sys.version_info >= (3, 11):
-        import tomllib
-    else:  # pragma: no cover
-        import tomli as tomllib
-    raw = tomllib.loads(scenario_path(args.stack).read_text())
-    if not args.quiet:
-        print(f"wbc run {sc.name}: system {robot} -> {out}/", flush=True)
-    s = simulate_system(raw, robot, args.duration, out, progress=not args.quiet)
+def _print_system(s: dict) -> None:
     for st in s.get("steps", []):
         print(f"  step {st['axis']}: {st['from']:g} -> {st['to']:g}, overshoot {100 * st['overshoot']:.1f}%, "
               f"settling {st['settling_time_s']:.2f} s, final error {st['final_error'] * 1e3:.1f} mm")
     if "final_position_error_m" in s:
         print(f"  final position error {s['final_position_error_m'] * 1e3:.1f} mm, "
-              f"max tilt {s.get('max_tilt_deg', float('nan')):.1f} deg, thrust clips {s.get('thrust_clips', 0)}")
+              f"max tilt {s['max_tilt_deg']:.1f} deg, thrust clips {s['thrust_clips']}")
     if "max_lateral_velocity_m_s" in s:
         err = s.get("final_ee_error_m", s.get("final_base_error_m"))
         what = "end-effector" if "final_ee_error_m" in s else "base"
@@ -172,42 +156,12 @@ def _run_system(args, sc, robot: str) -> int:
         print(f"  turn radius {s['turn_radius_m']:.2f} m (closed form {s['turn_radius_closed_form_m']:.2f}), "
               f"rate {s['turn_rate_deg_s']:.3f} deg/s (closed form {s['turn_rate_closed_form_deg_s']:.3f}), "
               f"bank {s['bank_deg_steady']:.1f} deg")
-    st = s.get("step_time_us", {})
+    st = s.get("step_time_us")
     if st:
         print(f"  control step median {st['median']:.0f} us, p90 {st['p90']:.0f} us")
-    print(f"  wrote {out}/playback.html, plots.png, summary.json")
-    if args.json:
-        print(json.dumps(s, default=float))
-    return 1 if s.get("fell") else 0
 
 
-def _run(args) -> int:
-    from .scenario import is_ik_stack, load_scenario
-
-    if is_ik_stack(args.stack):
-        return _run_ik(args)
-    sc = load_scenario(args.stack)
-    robot = args.robot or sc.robot
-    from .systems.runner import is_system_robot
-
-    if is_system_robot(robot):
-        return _run_system(args, sc, robot)
-    msg = _check_robot_for_scenario(robot, sc.name)
-    if msg:
-        return _fail(msg)
-    duration = args.duration if args.duration is not None else sc.duration
-    if duration < 1e-3:
-        return _fail(f"--duration {duration:g} s is shorter than one control step (0.001 s)")
-    out = args.out if args.out is not None else Path("runs") / f"{sc.name}-{Path(robot).stem}"
-    msg = _check_out(out, default=args.out is None)
-    if msg:
-        return _fail(msg)
-    from .run import simulate
-
-    if not args.quiet:
-        print(f"wbc run {sc.name}: robot {robot}, {duration:g} s -> {out}/", flush=True)
-    s = simulate(sc, robot_name=robot, duration=duration, command=args.command, out_dir=out,
-                 seed=args.seed, live=args.live, progress=not args.quiet)
+def _print_legged(s: dict) -> None:
     ms, cs, bh, st = s["mean_speed"], s["commanded_speed"], s["base_height"], s["step_time_us"]
     print(f"  {'FELL at %.2f s' % s['duration_s'] if s['fell'] else 'ok'}: {s['duration_s']:.2f} s, "
           f"distance {s['distance_m']:.2f} m, mean speed vx {ms['vx']:.3f} (cmd {cs['vx']:.3f}) "
@@ -215,6 +169,10 @@ def _run(args) -> int:
     print(f"  base height {bh['min']:.3f}..{bh['max']:.3f} m, solver failures {s['solver_failures']}, "
           f"max |tau|/limit {s['max_tau_over_limit']:.2f}, friction cone violation "
           f"{s['max_friction_cone_violation_N']:.2g} N, contact switches {s['contact_switches']}")
+    if s["pushes"]:
+        print(f"  {len(s['pushes'])} pushes (seed {s['seed']}): "
+              + ", ".join(f"{p['time']:.2f} s {math.hypot(*p['velocity'][:2]):.2f} m/s" for p in s["pushes"][:4])
+              + (" ..." if len(s["pushes"]) > 4 else ""))
     m = s.get("motion")
     if m and m.get("kind") == "three_legs":
         print(f"  three legs: {m['foot']} held {m['held_s']:.1f} s at {m['clearance_min_m'] * 100:.1f}.."
@@ -222,42 +180,128 @@ def _run(args) -> int:
               f"{'put back' if m['completed'] else 'NOT put back'}")
     print(f"  control step median {st['median']:.0f} us, p90 {st['p90']:.0f} us, max {st['max']:.0f} us; "
           f"simulation wall {s['wall_time_s']:.1f} s")
-    print(f"  wrote {out}/playback.html, plots.png, summary.json")
+
+
+def _run(args) -> int:
+    from .run import check_legged_options, run_stack, stack_kind
+
+    kind = stack_kind(args.stack, args.robot)
+    check_legged_options(args.stack, kind, command=args.command, live=args.live)
+    if kind == "ik":
+        name, what = Path(args.stack).stem, "IK task stack"
+    else:
+        from .scenario import load_scenario
+
+        sc = load_scenario(args.stack)
+        robot = args.robot or sc.robot
+        if kind == "legged":
+            msg = _check_robot_for_scenario(robot, sc.name)
+            if msg:
+                return _fail(msg)
+        name, what = f"{sc.name}-{Path(robot).stem}", f"{'system' if kind == 'system' else 'robot'} {robot}"
+    out = args.out if args.out is not None else Path("runs") / name
+    msg = _check_out(out, default=args.out is None)
+    if msg:
+        return _fail(msg)
+    if not args.quiet:
+        dur = f", {args.duration:g} s" if args.duration is not None else ""
+        print(f"wbc run {Path(args.stack).stem}: {what}{dur} -> {out}/", flush=True)
+    kind, s = run_stack(args.stack, robot=args.robot, duration=args.duration, command=args.command, out_dir=out,
+                        seed=args.seed, live=args.live, progress=not args.quiet)
+    {"ik": _print_ik, "system": _print_system, "legged": _print_legged}[kind](s)
+    print(f"  wrote {out}/" + ("summary.json" if kind == "ik" else "playback.html, plots.png, summary.json"))
     if args.json:
-        print(json.dumps(s))
-    return 1 if s["fell"] else 0
+        from .viewer.output import summary_json
+
+        print(summary_json(s, indent=None))
+    if kind == "ik":
+        return 0 if s["converged"] else 1
+    return 1 if s.get("fell") else 0
 
 
-def main(argv: list[str] | None = None) -> int:
+class _Formatter(logging.Formatter):
+    """Info messages as they are; warnings and errors as ``wbc: warning: ...``."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        msg = super().format(record)
+        return msg if record.levelno == logging.INFO else f"wbc: {record.levelname.lower()}: {msg}"
+
+
+class _StderrHandler(logging.StreamHandler):
+    """Writes to the current ``sys.stderr`` (which tests and notebooks may replace)."""
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value) -> None:
+        pass
+
+
+def _configure_logging(verbose: int, quiet: bool) -> None:
+    """The ``wbc`` logger of the command line: warnings always (``wbc: warning: ...``), progress
+    messages unless ``-q``, debug messages with ``-v``."""
+    logger = logging.getLogger("wbc")
+    for h in [h for h in logger.handlers if isinstance(h, _StderrHandler)]:
+        logger.removeHandler(h)
+    h = _StderrHandler()
+    h.setFormatter(_Formatter())
+    logger.addHandler(h)
+    logger.propagate = False
+    logger.setLevel(logging.DEBUG if verbose else logging.WARNING if quiet else logging.INFO)
+
+
+def _parser() -> _Parser:
+    from .run import MAX_DURATION_S
+
     ap = _Parser(prog="wbc", description="Whole-body control for legged robots and arms")
+    _verbosity(ap, None)
     sub = ap.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
     r = sub.add_parser("run", help="simulate a stack (tasks/*.toml) on a robot in MuJoCo",
                        description=RUN_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     r.add_argument("stack", help="stack name (`wbc stacks` lists them) or a .toml path")
-    r.add_argument("--robot", help="robot profile (default: the stack's; `wbc robots` lists them)")
-    r.add_argument("--duration", type=_duration, help="simulated seconds (default: the stack's)")
+    r.add_argument("--robot", help="robot profile name or path to a profile .toml (default: the stack's; "
+                                   "`wbc robots` lists them)")
+    r.add_argument("--duration", type=_duration,
+                   help=f"simulated seconds, at most {MAX_DURATION_S:g} (default: the stack's)")
     r.add_argument("--command", type=_command, metavar="VX,VY,WZ",
                    help="body velocity command in m/s, m/s, rad/s (default: the stack's), e.g. 0.3,0,0")
     r.add_argument("--out", type=Path, help="output folder (default runs/<stack>-<robot>/); its parent must exist")
-    r.add_argument("--seed", type=int, default=0,
+    r.add_argument("--seed", type=_seed, default=0,
                    help="seed of the run's random parts (default 0): the time, direction and size of the "
                         "stack's random pushes ([[push]] random = true, e.g. trot_push); one seed gives the "
-                        "same summary.json, its wall-clock fields (step_time_us, wall_time_s, realtime_factor) aside")
+                        "same summary.json, its wall-clock fields (step_time_us, wall_time_s, "
+                        "realtime_factor) aside")
     r.add_argument("--live", action="store_true",
                    help="also stream the run to a live meshcat viewer (prints its URL; does not wait for a browser)")
-    r.add_argument("--quiet", action="store_true", help="no progress bar (the summary is still printed)")
     r.add_argument("--json", action="store_true", help="also print the summary as one JSON line")
-    sub.add_parser("robots", help="list robot profiles")
-    sub.add_parser("stacks", help="list stacks")
+    _verbosity(r, argparse.SUPPRESS)
+    for name, text in (("robots", "list robot profiles"), ("stacks", "list stacks")):
+        _verbosity(sub.add_parser(name, help=text), argparse.SUPPRESS)
     i = sub.add_parser("info", help="print a robot's model summary")
     i.add_argument("robot")
+    _verbosity(i, argparse.SUPPRESS)
+    return ap
+
+
+def _verbosity(p: argparse.ArgumentParser, default) -> None:
+    """``-v`` / ``-q`` on the main parser and on each command (``wbc -q run ...`` or ``wbc run ... -q``)."""
+    p.add_argument("-v", "--verbose", action="count", default=0 if default is None else default,
+                   help="more messages (debug; tracebacks of internal errors)")
+    p.add_argument("-q", "--quiet", action="store_true", default=False if default is None else default,
+                   help="warnings and results only: no progress bar, no progress messages")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = _parser()
     try:
         args = ap.parse_args(argv)
     except _ArgError as exc:
-        print(str(exc), file=sys.stderr)
-        return 2
+        return _fail(str(exc))
     except SystemExit as exc:  # --help
         return int(exc.code or 0) if isinstance(exc.code, int) or exc.code is None else 2
+    _configure_logging(args.verbose, args.quiet)
     try:
         if args.cmd == "robots":
             from .profiles import list_profiles, load_profile
@@ -267,32 +311,33 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{n:10s} {p.description}")
             return 0
         if args.cmd == "stacks":
-            from .scenario import list_ik_stacks, list_scenarios, load_scenario
+            from .scenario import list_ik_stacks, list_scenarios, load_scenario, scenario_path, tomllib
 
             for n in list_scenarios():
                 print(f"{n:14s} {load_scenario(n).description}")
             for n in list_ik_stacks():
-                from .scenario import scenario_path, tomllib
-
                 desc = tomllib.loads(scenario_path(n).read_text()).get("description", "")
                 print(f"{n:14s} [ik] {desc}")
             return 0
         if args.cmd == "info":
-            from .model.loader import load_robot
+            from .run import resolve_robot
 
-            print(load_robot(args.robot).summary())
+            print(resolve_robot(args.robot).summary())
             return 0
         return _run(args)
     except KeyboardInterrupt:
-        print("\nwbc: interrupted", file=sys.stderr)
-        return 130
+        print("", file=sys.stderr)
+        return _fail("interrupted", 130)
     except (WbcError, ValueError) as exc:
         return _fail(str(exc))
+    except MemoryError as exc:
+        return _fail(f"out of memory ({exc}); try a shorter --duration")
     except OSError as exc:
-        return _fail(f"{exc.strerror or exc}: {exc.filename}" if getattr(exc, "filename", None) else str(exc))
-    except Exception as exc:  # noqa: BLE001 - a bug: say so, with the traceback
-        traceback.print_exc()
-        return _fail(f"internal error (please report): {type(exc).__name__}: {exc}", 3)
+        return _fail(f"{exc.strerror or exc}: {exc.filename}" if exc.filename else str(exc))
+    except Exception as exc:  # noqa: BLE001 - a bug: say so (the traceback with -v)
+        log.debug("internal error", exc_info=True)
+        hint = "" if args.verbose else " (run with -v for the traceback)"
+        return _fail(f"internal error, please report it: {type(exc).__name__}: {exc}{hint}", 3)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -9,7 +9,6 @@ from __future__ import annotations
 import collections
 import dataclasses
 import difflib
-import json
 import logging
 import math
 import sys
@@ -27,26 +26,12 @@ from .model.loader import load_robot
 from .perturb import (ENCODER_VELOCITY_NOISE, PATCH_HEIGHT, Perturbations, friction_patch_box, scenario_pushes,
                       terrain_boxes)
 from .plants.mujoco_plant import MujocoPlant
-from .scenario import Scenario
+from .profiles import load_profile
+from .progress import Progress
+from .scenario import Scenario, is_ik_stack, load_scenario, scenario_path
+from .viewer.output import write_run
 
 log = logging.getLogger("wbc")
-
-
-class _Progress:
-    def __init__(self, total: int, enabled: bool):
-        self.total, self.enabled, self.last = total, enabled and total > 0, -1
-
-    def __call__(self, k: int) -> None:
-        if not self.enabled:
-            return
-        pct = int(100 * (k + 1) / self.total)
-        if pct != self.last:
-            self.last = pct
-            bar = "#" * (pct // 4) + "-" * (25 - pct // 4)
-            sys.stderr.write(f"\r  simulating [{bar}] {pct:3d}%")
-            if pct == 100:
-                sys.stderr.write("\n")
-            sys.stderr.flush()
 
 
 def _envelope(t: float, T: float) -> tuple[float, float, float]:
@@ -178,9 +163,10 @@ class _Motion:
         return self.info
 
 
-#: longest simulated duration a run accepts (s): the logs are preallocated, 3600 s at 1 kHz is
-#: about 0.5 GB for a quadruped
-MAX_DURATION_S = 3600.0
+#: longest simulated duration a run accepts (s). A legged run keeps every tick (about 430 bytes a
+#: tick for a quadruped, twice that while the summary and the plots are made) and replays them in
+#: playback.html, so 600 s at 1 kHz is about 0.5 GB of memory and ten minutes of wall time
+MAX_DURATION_S = 600.0
 #: summary keys that hold wall-clock measurements (they differ between two runs of one seed)
 TIMING_KEYS = ("step_time_us", "wall_time_s", "realtime_factor")
 
@@ -194,6 +180,18 @@ def check_duration(duration: float, dt: float) -> float:
         raise ConfigError(f"duration must be between one control step ({dt:g} s) and {MAX_DURATION_S:g} s, "
                           f"got {duration:g}")
     return duration
+
+
+def resolve_robot(name_or_path: str):
+    """The robot of ``--robot``: a profile path (``*.toml``: the profile is read from that file, its
+    model from its ``[source]``), a profile name, an example-robot-data name or a URDF path."""
+    p = Path(str(name_or_path))
+    if p.suffix == ".toml":
+        if not p.is_file():
+            raise ConfigError(f"robot profile {p} does not exist")
+        prof = load_profile(p)
+        return load_robot(prof.name, profile=prof)
+    return load_robot(name_or_path)
 
 
 def check_seed(seed) -> int:
@@ -282,7 +280,7 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
         raise ConfigError(f"perturb must be a wbc.perturb.Perturbations, got {type(perturb).__name__}")
     seed = check_seed(seed)
     robot_name = robot_name or sc.robot
-    robot = load_robot(robot_name)
+    robot = resolve_robot(robot_name)
     if robot.profile is None or len(robot.profile.feet) != 4:
         raise ConfigError(f"stack {sc.name!r} needs a quadruped profile (4 feet); {robot_name!r} is not one")
     duration = check_duration(sc.duration if duration is None else duration, dt)
@@ -335,7 +333,7 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
     latency = collections.deque([np.zeros(robot.na)] * perturb.latency_ticks)
     strength = perturb.motor_strength
     motion = _Motion(sc.motion, ctl, robot, q0) if sc.motion else None
-    bar = _Progress(n, progress)
+    bar = Progress(n, progress)
     wall0 = time.perf_counter()
     k_end = n
     try:
@@ -377,7 +375,7 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
             solve_us[k] = out.step_time_us
             if viewer is not None and k % 33 == 0:
                 viewer.display(q)
-            bar(k)
+            bar.update()
             qx, qy, qz, qw = q[3], q[4], q[5], q[6]
             roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
             pitch = math.asin(max(-1.0, min(1.0, 2.0 * (qw * qy - qz * qx))))
@@ -386,6 +384,7 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
                 k_end = k + 1
                 break
     finally:
+        bar.close()
         if viewer is not None:
             viewer.close()
             log.info("live viewer closed (the run ended); playback.html replays it")
@@ -437,20 +436,14 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
         log_arrays = {"t": T, "q": Q, "v": Vfull[sl], "tau": taus, "command": base_vel_cmd,
                       "contact": contact_log[sl], "status": np.asarray(status_log, dtype=str)}
     if write_files and out_dir is not None:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        from .viewer.playback import write_playback
+        from .viewer.plots import plot_run
 
-        write_playback(out_dir / "playback.html", robot.model, robot.visual_model, Q, dt,
-                       title=f"wbc {sc.name} {robot.name}")
-        try:
-            from .viewer.plots import plot_run
-
-            plot_run(out_dir / "plots.png", t=T, base_vel=base_vel, base_vel_cmd=base_vel_cmd,
-                     base_height=Q[:, 2], base_rpy=rpy, contact_forces=forces, contact_schedule=sched_log,
-                     foot_names=feet, tau=taus, tau_limit=robot.tau_limit, solve_time_us=solve_us)
-        except NotImplementedError:
-            pass
-        (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+        write_run(out_dir, summary, model=robot.model, visual_model=robot.visual_model, qs=Q, dt=dt,
+                  title=f"wbc {sc.name} {robot.name}",
+                  plot=lambda path: plot_run(path, t=T, base_vel=base_vel, base_vel_cmd=base_vel_cmd,
+                                             base_height=Q[:, 2], base_rpy=rpy, contact_forces=forces,
+                                             contact_schedule=sched_log, foot_names=feet, tau=taus,
+                                             tau_limit=robot.tau_limit, solve_time_us=solve_us))
     if log_arrays is not None:
         summary["log"] = log_arrays
     return summary
@@ -461,3 +454,70 @@ def _perturb_summary(p: Perturbations) -> dict:
     d, default = dataclasses.asdict(p), dataclasses.asdict(Perturbations())
     return {k: list(val) if isinstance(val, tuple) else val
             for k, val in d.items() if k != "pushes" and val != default[k]}
+
+
+def stack_kind(stack: str, robot: str | None = None) -> str:
+    """What runs ``stack`` (a ``tasks/*.toml`` name or path) on ``robot`` (default: the stack's):
+    ``"ik"`` (a task stack, ``kind = "ik"``), ``"system"`` (a multirotor, fixed-wing or mobile
+    manipulator robot) or ``"legged"`` (a quadruped scenario)."""
+    if is_ik_stack(stack):
+        return "ik"
+    from .systems.runner import is_system_robot
+
+    return "system" if is_system_robot(robot or load_scenario(stack).robot) else "legged"
+
+
+def run_stack(stack: str, *, robot: str | None = None, duration: float | None = None,
+              command: tuple[float, float, float] | None = None, out_dir: Path | None = None, seed: int = 0,
+              live: bool = False, progress: bool = True) -> tuple[str, dict]:
+    """Run a stack (a ``tasks/*.toml`` name or path) by its kind; return ``(kind, summary)``.
+
+    The one dispatch of ``wbc run``:
+
+    * ``"ik"``: a task stack (``kind = "ik"``), run kinematically by :func:`wbc.config.run_ik_stack`;
+      its summary goes to ``out_dir/summary.json``;
+    * ``"system"``: a multirotor, fixed-wing or mobile-manipulator robot
+      (:func:`wbc.systems.runner.simulate_system`);
+    * ``"legged"``: a quadruped scenario in MuJoCo (:func:`simulate`).
+
+    Every kind writes its files with :func:`wbc.viewer.output.write_run` and accepts durations up to
+    :data:`MAX_DURATION_S`. ``command`` and ``live`` apply to legged scenarios only (a ConfigError
+    elsewhere, so neither is silently ignored); the other kinds have no random parts to seed."""
+    if duration is not None:
+        duration = check_duration(duration, 1e-3)
+    seed = check_seed(seed)
+    kind = stack_kind(stack, robot)
+    if kind == "ik":
+        from .config import run_ik_stack
+
+        check_legged_options(stack, kind, command=command, live=live)
+        s = run_ik_stack(stack, duration=duration, robot=None if robot is None else resolve_robot(robot))
+        s = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in s.items()}
+        if out_dir is not None:
+            write_run(out_dir, s)
+        return "ik", s
+    sc = load_scenario(stack)
+    robot = robot or sc.robot
+    if kind == "system":
+        from .systems.runner import simulate_system
+
+        check_legged_options(stack, kind, command=command, live=live)
+        if sys.version_info >= (3, 11):
+            import tomllib
+        else:  # pragma: no cover
+            import tomli as tomllib
+        raw = tomllib.loads(scenario_path(stack).read_text())
+        return "system", simulate_system(raw, robot, duration, out_dir, progress=progress)
+    return "legged", simulate(sc, robot_name=robot, duration=duration, command=command, out_dir=out_dir,
+                              seed=seed, live=live, progress=progress)
+
+
+def check_legged_options(stack: str, kind: str, *, command=None, live: bool = False) -> None:
+    """ConfigError when a legged-only option (``command``, ``live``) is set for a stack of another
+    ``kind`` (see :func:`stack_kind`), so that no option is silently ignored."""
+    if kind == "legged":
+        return
+    given = [name for name, v in (("--command", command), ("--live", live)) if v is not None and v is not False]
+    if given:
+        raise ConfigError(f"{' and '.join(given)} {'apply' if len(given) > 1 else 'applies'} to legged "
+                          f"(quadruped) scenarios; {stack!r} is {'an IK task stack' if kind == 'ik' else 'a system stack'}")

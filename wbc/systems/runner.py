@@ -40,14 +40,16 @@ flyer, world z up: ``(x, y, z) = (N, -E, h)``, body ``(x, y, z) = (forward, left
 
 from __future__ import annotations
 
-import json
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import ConfigError
+from ..progress import Progress
+from ..run import check_duration, resolve_robot
+from ..viewer.output import write_run
+from ..viewer.plots import plot_tracking
 
 __all__ = ["simulate_system", "is_system_robot"]
 
@@ -64,28 +66,11 @@ def is_system_robot(robot_name: str) -> bool:
     the fixed-wing ``aerosonde``)."""
     if robot_name.startswith("mobile_") or robot_name in FIXED_WING_ROBOTS:
         return True
-    from ..profiles import find_profile
+    from ..profiles import find_profile, load_profile
 
-    p = find_profile(robot_name)
+    path = Path(robot_name)
+    p = load_profile(path) if path.suffix == ".toml" and path.is_file() else find_profile(robot_name)
     return bool(p is not None and p.actuation.get("type") == "multirotor")
-
-
-def _bar(enabled):
-    if callable(enabled):
-        return enabled
-    last = [-1]
-
-    def f(frac):
-        if not enabled:
-            return
-        pct = int(100 * frac)
-        if pct != last[0]:
-            last[0] = pct
-            sys.stderr.write(f"\r  simulating [{'#' * (pct // 4)}{'-' * (25 - pct // 4)}] {pct:3d}%")
-            if pct >= 100:
-                sys.stderr.write("\n")
-            sys.stderr.flush()
-    return f
 
 
 def _setpoint_fn(start, waypoints):
@@ -108,7 +93,7 @@ def _setpoint_fn(start, waypoints):
 
 
 def simulate_system(scenario: dict, robot_name: str | None = None, duration: float | None = None,
-                    out_dir: Path | str | None = None, progress=True) -> dict:
+                    out_dir: Path | str | None = None, progress: bool = True) -> dict:
     """Run ``scenario`` (a dict as parsed from TOML) on ``robot_name`` (default ``scenario["robot"]``)
     for ``duration`` s (default ``scenario["duration"]``); write playback.html, plots.png and
     summary.json into ``out_dir`` (if given); return the summary."""
@@ -117,11 +102,14 @@ def simulate_system(scenario: dict, robot_name: str | None = None, duration: flo
     robot_name = robot_name or scenario.get("robot")
     if not robot_name:
         raise ConfigError("no robot: give robot_name or a 'robot' key in the scenario")
-    duration = float(scenario.get("duration", 5.0) if duration is None else duration)
-    if not (np.isfinite(duration) and duration > 0):
-        raise ConfigError(f"duration must be positive, got {duration}")
+    duration = check_duration(scenario.get("duration", 5.0) if duration is None else duration, 1e-3)
     gains = dict(scenario.get("gains", {}))
-    bar = _bar(progress)
+    with Progress(100, progress, unit="%") as bar:
+        return _dispatch(scenario, str(robot_name), duration, out_dir, gains, bar)
+
+
+def _dispatch(scenario: dict, robot_name: str, duration: float, out_dir, gains: dict, bar: Progress) -> dict:
+    """The system's simulation of ``robot_name`` (``bar`` advances by fractions of the run)."""
     system = gains.get("system")
     if str(robot_name) in FIXED_WING_ROBOTS or system == "fixed_wing":
         if str(robot_name) not in FIXED_WING_ROBOTS:
@@ -140,21 +128,14 @@ def simulate_system(scenario: dict, robot_name: str | None = None, duration: flo
 def _write(out_dir, robot, Q, dt, title, t, ref, meas, labels, units, summary):
     if out_dir is None:
         return
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    from ..viewer.playback import write_playback
-    from ..viewer.plots import plot_tracking
-
-    write_playback(out / "playback.html", robot.model, robot.visual_model, Q, dt, title=title)
-    plot_tracking(out / "plots.png", t, ref, meas, labels, title=title, units=units)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    write_run(out_dir, summary, model=robot.model, visual_model=robot.visual_model, qs=Q, dt=dt, title=title,
+              plot=lambda path: plot_tracking(path, t, ref, meas, labels, title=title, units=units))
 
 
 def _aerial(sc, robot_name, duration, out_dir, gains, bar):
-    from ..model.loader import load_robot
     from .aerial import CascadedFlightController, FlightGains, WholeBodyFlightController, fly, step_metrics
 
-    robot = load_robot(robot_name)
+    robot = resolve_robot(robot_name)
     if robot.profile is None or robot.profile.actuation.get("type") != "multirotor":
         raise ConfigError(f"robot {robot_name!r} has no [actuation] type = \"multirotor\" in its profile")
     kind = str(gains.get("controller", "qp"))
@@ -181,10 +162,10 @@ def _aerial(sc, robot_name, duration, out_dir, gains, bar):
     def sp_bar(t, _n=n):
         k = int(round(t / dt))
         if k % 50 == 0 or k == _n - 1:
-            bar((k + 1) / _n)
+            bar.fraction((k + 1) / _n)
         return sp(t)
     L = fly(robot, ctl, sp_bar, duration, dt=dt)
-    bar(1.0)
+    bar.fraction(1.0)
     wall = time.perf_counter() - wall0
     t = L["t"]
     meas = np.column_stack([L["p"], L["rpy"][:, 2]])
@@ -236,7 +217,7 @@ def _mobile(sc, robot_name, duration, out_dir, gains, bar):
             raise ConfigError(f"target must be [x, y, z], got {gains['target']}")
         ee = FramePositionTask(robot.ee_frame, robot, gain=2.0, target=tgt)
         mm = MobileManipulatorIK(robot, Stack([[ee], [post]]))
-        L = mm.run(robot.q0, duration, dt, on_step=lambda t, s: bar(t / duration))
+        L = mm.run(robot.q0, duration, dt, on_step=lambda t, s: bar.fraction(t / duration))
         ref, meas, labels = np.tile(tgt, (len(L["t"]), 1)), L["ee"], ["ee x [m]", "ee y [m]", "ee z [m]"]
         extra = {"final_ee_error_m": float(np.linalg.norm(L["ee"][-1] - tgt))}
     else:
@@ -244,13 +225,13 @@ def _mobile(sc, robot_name, duration, out_dir, gains, bar):
         mm = MobileManipulatorIK(robot, Stack([[post]]))
 
         def on_step(t, s):
-            bar(t / duration)
+            bar.fraction(t / duration)
             s.set_base_reference(*circle_reference(t, R, V))
         L = mm.run(robot.q0, duration, dt, on_step=on_step)
         ref = np.array([circle_reference(t, R, V)[0][:2] for t in L["t"]])
         meas, labels = L["q"][:, :2], ["base x [m]", "base y [m]"]
         extra = {"final_base_error_m": float(np.linalg.norm(meas[-1] - ref[-1]))}
-    bar(1.0)
+    bar.fraction(1.0)
     summary = {"robot": robot.name, "stack": sc.get("name", ""), "system": "mobile_manipulator",
                "duration_s": duration, "control_dt": dt,
                "max_lateral_velocity_m_s": float(np.abs(L["lateral"]).max()), **extra,
@@ -382,9 +363,9 @@ def _fixed_wing(sc, robot_name, duration, out_dir, gains, bar):
         if not np.all(np.isfinite(X[k + 1])):
             raise ConfigError(f"fixed-wing simulation diverged at t = {t:.2f} s")
         if k % 50 == 0 or k == n - 1:
-            bar((k + 1) / n)
+            bar.fraction((k + 1) / n)
     bank_cmd[n] = ap.trim.phi
-    bar(1.0)
+    bar.fraction(1.0)
     wall = time.perf_counter() - wall0
     t = np.arange(n + 1) * dt
     air = np.array([air_data(xk)[:3] for xk in X])      # V, alpha, beta
@@ -420,19 +401,14 @@ def _fixed_wing(sc, robot_name, duration, out_dir, gains, bar):
         "wall_time_s": wall, "realtime_factor": float(duration / wall) if wall > 0 else float("inf"),
     }
     if out_dir is not None:
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        from ..viewer.playback import write_playback
-        from ..viewer.plots import plot_tracking
-
         model, vm = aircraft_model(ac)
         title = f"wbc {sc.get('name', '')} {robot_name}: {np.degrees(bank):g} deg bank at {V:g} m/s"
         stride = 5   # 20 Hz samples for the playback (it resamples to 30 fps anyway)
-        write_playback(out / "playback.html", model, vm, _aircraft_q(X[::stride]), dt * stride, title=title,
-                       follow_frame="base_link", grid_spacing=10.0, camera_offset=(-7.0, -5.0, 2.5))
         ref = np.column_stack([np.full_like(t, h_c), np.full_like(t, V), np.degrees(bank_cmd)])
         meas = np.column_stack([h, air[:, 0], np.degrees(X[:, 6])])
-        plot_tracking(out / "plots.png", t, ref, meas, ["altitude h [m]", "airspeed V [m/s]", "bank phi [deg]"],
-                      title=title + f"; R = {R:.1f} m (closed form {R_cf:.1f} m)")
-        (out / "summary.json").write_text(json.dumps(summary, indent=2))
+        write_run(out_dir, summary, model=model, visual_model=vm, qs=_aircraft_q(X[::stride]), dt=dt * stride,
+                  title=title, follow_frame="base_link", grid_spacing=10.0, camera_offset=(-7.0, -5.0, 2.5),
+                  plot=lambda path: plot_tracking(path, t, ref, meas,
+                                                  ["altitude h [m]", "airspeed V [m/s]", "bank phi [deg]"],
+                                                  title=title + f"; R = {R:.1f} m (closed form {R_cf:.1f} m)"))
     return summary
