@@ -172,3 +172,68 @@ def test_mobile_manipulator_stack_reaches_without_slip(tmp_path, capsys):
     assert s["final_ee_error_m"] < 1e-4, s
     assert s["max_lateral_velocity_m_s"] < 1e-9, s
     assert (out / "playback.html").is_file() and (out / "plots.png").is_file()
+
+
+# --------------------------------------------------------------------------- one error line, exit 2
+def _wbc(*argv, timeout=120):
+    """``python -m wbc.cli ARGV`` in a subprocess (the watchdog catches a hang; it is no speed test)."""
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "wbc.cli", *argv], capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["run", "reach", "--duration", "1e9"], "at most 600 s"),     # an IK stack
+    (["run", "hover", "--duration", "1e9"], "at most 600 s"),     # a multirotor
+    (["run", "trot", "--duration", "1e9"], "at most 600 s"),      # a quadruped
+    (["run", "trot", "--duration", "inf"], "positive number"),
+    (["run", "trot", "--bogus"], "unrecognized arguments: --bogus"),
+    (["run"], "required: stack"),
+    (["run", "trot", "--seed", "-1"], "--seed"),
+    (["run", "trot", "--seed", "x"], "--seed"),
+    (["run", "reach", "--command", "0.1,0,0"], "--command applies to legged"),
+    (["fly"], "invalid choice: 'fly'"),
+    (["info", "nosuch_robot_xyz"], "nosuch_robot_xyz"),
+])
+def test_every_error_is_one_wbc_error_line_with_status_2(argv, needle):
+    res = _wbc(*argv)
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2, (res.returncode, res.stdout, res.stderr)
+    assert len(lines) == 1 and lines[0].startswith("wbc: error: "), res.stderr
+    assert needle in lines[0], lines[0]
+    assert res.stdout == "", res.stdout  # nothing ran
+
+
+def test_robot_profile_path(tmp_path, capsys):
+    """--robot PATH.toml reads that profile (here a renamed solo12 with another foot radius)."""
+    from wbc.profiles import data_dir
+
+    text = (data_dir("robots") / "solo12.toml").read_text()
+    assert 'name = "solo12"' in text and "radius = 0.0175" in text
+    prof = tmp_path / "my_solo.toml"
+    prof.write_text(text.replace('name = "solo12"', 'name = "my_solo"').replace("radius = 0.0175", "radius = 0.02"))
+    out = tmp_path / "run"
+    rc, stdout, err = _run_cli(capsys, "run", "trot", "--robot", str(prof), "--duration", "0.05", "--out", str(out),
+                               "--quiet", "--json")
+    assert rc == 0, err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["robot"] == "my_solo" and json.loads(stdout.strip().splitlines()[-1])["robot"] == "my_solo"
+    # the profile's foot radius sets the standing height: 2.5 mm higher than solo12's
+    ref = tmp_path / "ref"
+    assert main(["run", "trot", "--duration", "0.05", "--out", str(ref), "-q"]) == 0
+    r = json.loads((ref / "summary.json").read_text())
+    assert s["base_height"]["max"] - r["base_height"]["max"] == pytest.approx(0.0025, abs=5e-4)
+    missing = tmp_path / "nope.toml"
+    rc, _, err = _run_cli(capsys, "run", "trot", "--robot", str(missing), "-q")
+    assert rc == 2 and "nope.toml" in err and err.count("\n") == 1
+
+
+def test_quiet_and_verbose(tmp_path):
+    """Default: a progress bar (tqdm) on stderr; -q: none, only results on stdout."""
+    loud = _wbc("run", "trot", "--duration", "0.2", "--out", str(tmp_path / "a"))
+    quiet = _wbc("run", "trot", "--duration", "0.2", "--out", str(tmp_path / "b"), "-q")
+    assert loud.returncode == 0 and quiet.returncode == 0, loud.stderr + quiet.stderr
+    assert "simulating" in loud.stderr and "200/200" in loud.stderr.replace(" ", ""), loud.stderr
+    assert quiet.stderr == "", quiet.stderr
+    assert "wbc run trot" in loud.stdout and "wbc run trot" not in quiet.stdout
+    assert "wrote" in quiet.stdout
