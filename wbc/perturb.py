@@ -20,7 +20,9 @@ differs from its model). :func:`wbc.run.simulate` applies them as follows:
   std ``ENCODER_VELOCITY_NOISE * encoder_noise`` (rad/s) on every joint velocity: a velocity
   estimate low-passed at 50 rad/s from the noisy encoder has about that noise;
 * ``imu_noise``: the measured base orientation is turned by ``exp(n)``, ``n ~ N(0, imu_noise^2 I3)``
-  (rad, base frame), and the measured base angular rate gets ``N(0, imu_noise^2)`` per axis (rad/s).
+  (rad, base frame), and the measured base angular rate gets ``N(0, imu_noise^2)`` per axis (rad/s),
+  or ``N(0, imu_rate_noise^2)`` where ``imu_rate_noise`` is given (an IMU's attitude estimate and
+  its gyro have noises of different sizes: e.g. 2e-3 rad and 1e-2 rad/s).
   Base position and linear velocity stay exact (a state estimator's output is assumed);
 * ``friction_patch = (foot, mu)``: a 1 mm thick box of friction ``mu`` on the floor under that
   foot's start position (see :func:`friction_patch_box`);
@@ -103,6 +105,8 @@ class Perturbations:
     imu_noise: float = 0.0
     friction_patch: tuple[str, float] | None = None
     terrain_step: float = 0.0
+    #: rad/s, std of the angular-rate noise when it differs from ``imu_noise`` (None: ``imu_noise``)
+    imu_rate_noise: float | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -128,6 +132,8 @@ class Perturbations:
         set_(self, "latency_ticks", int(lat))
         set_(self, "encoder_noise", _number("encoder_noise", self.encoder_noise, lo=0.0))
         set_(self, "imu_noise", _number("imu_noise", self.imu_noise, lo=0.0))
+        if self.imu_rate_noise is not None:
+            set_(self, "imu_rate_noise", _number("imu_rate_noise", self.imu_rate_noise, lo=0.0))
         if self.friction_patch is not None:
             try:
                 foot, mu = self.friction_patch
@@ -143,9 +149,14 @@ class Perturbations:
         set_(self, "terrain_step", h)
 
     @property
+    def rate_noise(self) -> float:
+        """The std of the measured base angular rate's noise (rad/s)."""
+        return self.imu_noise if self.imu_rate_noise is None else self.imu_rate_noise
+
+    @property
     def noisy(self) -> bool:
         """Whether the measurements get noise."""
-        return self.encoder_noise > 0 or self.imu_noise > 0
+        return self.encoder_noise > 0 or self.imu_noise > 0 or self.rate_noise > 0
 
 
 def random_pushes(rng: np.random.Generator, *, speed: float, start: float, every: float, until: float,

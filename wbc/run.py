@@ -1,7 +1,21 @@
 """Closed-loop runs: a scenario on a robot in MuJoCo, with playback, plots and a summary.
 
-``simulate(...)`` is what ``wbc run`` calls. Control and simulation both run at 1 kHz; the robot
-model, the controller and the plant are built once and reused every tick.
+:func:`run_stack` is what ``wbc run`` calls: it sends a stack to its simulation by kind
+(:func:`stack_kind`: an IK task stack, a system, or a legged scenario). :func:`simulate` runs a
+legged scenario: control and simulation both at 1 kHz; the robot model, the controller and the
+plant are built once and reused every tick. Per tick: the scenario's pushes that are due, the
+plant's state, the measurement (:mod:`wbc.perturb`'s noise), the scenario's base motion, the
+controller, and the plant step with the torque of ``latency_ticks`` ticks ago.
+
+The summary (also ``summary.json``): ``fell`` (base below half its standing height, or roll or
+pitch beyond 1.2 rad), ``mean_speed`` (heading frame, after the first second or 20 % of the run)
+and ``commanded_speed``, ``base_height``, ``solver_failures`` (ticks with status "failed"),
+``status_counts``, ``message`` (the last non-empty controller message on a status other than
+"solved") and ``unexplained_statuses`` (ticks with such a status and an empty message),
+``max_tau_over_limit``, ``max_friction_cone_violation_N``, ``seed``, ``pushes`` (those applied),
+``perturbations`` (the non-default fields), and the wall-clock fields :data:`TIMING_KEYS`
+(``step_time_us``, ``wall_time_s``, ``realtime_factor``): everything but those is bit-identical
+between two runs of one seed on one machine.
 """
 
 from __future__ import annotations
@@ -228,7 +242,8 @@ class _Sensors:
         nv = robot.nv
         self.sq = np.zeros(nv)  # per-coordinate std of the configuration displacement
         self.sv = np.zeros(nv)  # per-coordinate std of the velocity noise
-        self.sq[3:6] = self.sv[3:6] = perturb.imu_noise
+        self.sq[3:6] = perturb.imu_noise
+        self.sv[3:6] = perturb.rate_noise
         self.sq[6:] = perturb.encoder_noise
         self.sv[6:] = ENCODER_VELOCITY_NOISE * perturb.encoder_noise
         self.on = perturb.noisy
@@ -326,6 +341,7 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
     failures = 0
     status_counts: dict[str, int] = {}
     last_message = ""
+    unexplained = 0  # ticks whose status is not "solved" and whose message is empty
     cone_violation = 0.0
     fell = False
     mu = robot.profile.friction if perturb.ground_friction is None else perturb.ground_friction
@@ -352,8 +368,11 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
             status_counts[out.status] = status_counts.get(out.status, 0) + 1
             if out.status == "failed":
                 failures += 1
-            if out.status != "solved" and out.message:
-                last_message = out.message
+            if out.status != "solved":
+                if out.message:
+                    last_message = out.message
+                else:
+                    unexplained += 1
             latency.append(out.tau)
             plant.step(strength * latency.popleft())
             T[k] = t
@@ -427,7 +446,7 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
         "wall_time_s": wall, "realtime_factor": dur / wall if wall > 0 else float("inf"),
         "seed": seed, "pushes": [{"time": p.time, "velocity": list(p.velocity)} for p in pushes[:ipush]],
         "perturbations": _perturb_summary(perturb), "status_counts": status_counts,
-        "message": last_message,
+        "message": last_message, "unexplained_statuses": unexplained,
     }
     if motion is not None:
         summary["motion"] = motion.summary(T, forces, rpy, Q)

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .config import is_stack_file, list_stacks
 from .errors import ConfigError
 from .profiles import data_dir
 
@@ -55,22 +56,14 @@ class Scenario:
         return self.command_per_robot.get(robot, self.command)
 
 
-def _is_ik_stack(p: Path) -> bool:
-    """``kind = "ik"`` files in tasks/ are task stacks for :mod:`wbc.config`, not scenarios."""
-    try:
-        return tomllib.loads(p.read_text()).get("kind") == "ik"
-    except (OSError, tomllib.TOMLDecodeError):
-        return False
-
-
 def list_scenarios() -> list[str]:
-    """The shipped locomotion scenarios (``tasks/*.toml`` without ``kind = "ik"``)."""
-    return sorted(p.stem for p in data_dir("tasks").glob("*.toml") if not _is_ik_stack(p))
+    """The shipped locomotion and system scenarios (``tasks/*.toml`` without ``kind = "ik"``)."""
+    return sorted(p.stem for p in data_dir("tasks").glob("*.toml") if not is_stack_file(p))
 
 
 def list_ik_stacks() -> list[str]:
     """The shipped IK task stacks (``tasks/*.toml`` with ``kind = "ik"``, run by ``wbc run`` too)."""
-    return sorted(p.stem for p in data_dir("tasks").glob("*.toml") if _is_ik_stack(p))
+    return list_stacks()
 
 
 def scenario_path(name_or_path: str) -> Path:
@@ -88,7 +81,8 @@ def scenario_path(name_or_path: str) -> Path:
 
 
 def is_ik_stack(name_or_path: str) -> bool:
-    return _is_ik_stack(scenario_path(name_or_path))
+    """Whether the stack (name or path) is an IK task stack (``kind = "ik"``, :mod:`wbc.config`)."""
+    return is_stack_file(scenario_path(name_or_path))
 
 
 def load_scenario(name_or_path: str) -> Scenario:
