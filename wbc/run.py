@@ -34,7 +34,6 @@ import pinocchio as pin
 
 from .errors import ConfigError
 from .gaits.command import check_feasible
-from .gaits.scheduler import make_gait
 from .locomotion import LocomotionController, LocomotionGains
 from .model.loader import load_robot
 from .perturb import (ENCODER_VELOCITY_NOISE, PATCH_HEIGHT, Perturbations, friction_patch_box, scenario_pushes,
