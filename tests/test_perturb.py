@@ -198,3 +198,16 @@ def test_same_seed_same_summary_other_seed_other(tmp_path):
     assert len(a["pushes"]) == 1 and len(c["pushes"]) == 1
     assert a["pushes"] != c["pushes"]
     assert a["mean_speed"] != c["mean_speed"] and a["base_height"] != c["base_height"]
+
+
+@pytest.mark.parametrize("push, needle", [
+    ("start = 1.0", "needs velocity"),
+    ("velocity = [0.3, 0.0]", "push velocity"),
+    ("velocity = [0.3, 0.0, 0.0]\nrandom = 1", "random must be true or false"),
+    ("velocity = [0.3, 0.0, 0.0]\nevery = -2.0", "push every"),
+])
+def test_bad_scenario_push_is_refused_when_loaded(tmp_path, push, needle):
+    f = tmp_path / "bad_push.toml"
+    f.write_text(f'name = "bad_push"\n[gait]\nname = "trot"\n[[push]]\n{push}\n')
+    with pytest.raises(ConfigError, match=f"bad_push.toml: .*{needle}"):
+        load_scenario(str(f))

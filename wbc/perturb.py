@@ -195,6 +195,8 @@ def scenario_pushes(push: dict, until: float, rng: np.random.Generator) -> tuple
     every/4)`` (``U(-0.25, 0.25)`` s for a single push), its horizontal part turned to an azimuth
     ``U(0, 2 pi)`` and its size scaled by ``U(0.75, 1.25)`` (the vertical part kept); without it,
     the nominal pushes."""
+    if "velocity" not in push:
+        raise ConfigError("[[push]] needs velocity = [vx, vy, vz] (m/s)")
     start = _number("push start", push.get("start", 2.0), lo=0.0)
     every = _number("push every", push.get("every", 0.0), lo=0.0)
     dv = np.asarray(_vec3("push velocity", push["velocity"]), dtype=float)

@@ -2,6 +2,12 @@
 
 A scenario file names the default robot, the duration, the gait, the velocity command (optionally
 per robot), the controller mode and optional pushes and base motions. Unknown keys are errors.
+
+``[[push]]``: ``start`` (s, default 2), ``every`` (s; 0 or absent: once), ``velocity`` (m/s, the
+world-frame jump of the base's linear velocity) and ``random`` (default false): with
+``random = true`` the run's ``--seed`` draws each push's time (jitter ``U(-every/4, every/4)``),
+direction (a uniform azimuth for the horizontal part) and size (``U(0.75, 1.25)`` times the
+nominal), see :func:`wbc.perturb.scenario_pushes`.
 """
 
 from __future__ import annotations
@@ -11,8 +17,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .config import is_stack_file, list_stacks
 from .errors import ConfigError
+from .perturb import scenario_pushes
 from .profiles import data_dir
 
 if sys.version_info >= (3, 11):
@@ -131,6 +140,10 @@ def load_scenario(name_or_path: str) -> Scenario:
         bad = set(pu) - _PUSH_KEYS
         if bad:
             raise ConfigError(f"{p.name}: [[push]] has unknown keys {sorted(bad)}; allowed: {sorted(_PUSH_KEYS)}")
+        try:  # the values' checks (the pushes themselves are drawn by the run, from its seed)
+            scenario_pushes(pu, 0.0, np.random.default_rng(0))
+        except ConfigError as exc:
+            raise ConfigError(f"{p.name}: {exc}") from None
     mode = d.get("mode", "priority")
     if mode not in ("priority", "equal"):
         raise ConfigError(f"{p.name}: mode must be 'priority' or 'equal', got {mode!r}")
