@@ -4,9 +4,9 @@ low friction and uneven ground (wbc.perturb).
 Each case either HOLDS (no fall, and the mean planar speed within 20 % of the command:
 ``|v_mean - v_cmd| <= 0.2 |v_cmd|``) or FAILS SAFE: the controller's status says something went
 wrong before the end (a tick whose status is not "solved"), its message says what, and the
-commanded torques stay finite and within the torque limits. A case that does neither (a fall, or a
-speed off by more than 20 %, while every tick said "solved"; a NaN torque; a torque beyond its
-limit) fails the test. The test records which of the two happened; the table is printed at the
+commanded torques stay finite and within the torque limits; a fall must be flagged within the
+second before it. A case that does neither (a fall, or a speed off by more than 20 %, while every
+tick said "solved"; a NaN torque; a torque beyond its limit) fails the test. The test records which of the two happened; the table is printed at the
 end of the module (``pytest -rA tests/test_faults.py`` or ``-s`` shows it).
 
 The sizes, chosen as those of real sensors and pushes:
@@ -43,6 +43,7 @@ ENCODER_NOISE = 1e-3      # rad (and ENCODER_VELOCITY_NOISE * this = 0.05 rad/s)
 IMU_ATTITUDE_NOISE = 2e-3  # rad
 IMU_RATE_NOISE = 1e-2      # rad/s
 SEED = 1
+FALL_WINDOW = 1.0          # s: a fall must be flagged (a status other than "solved") in this window before it
 
 _rows: list[tuple[str, str, str, str]] = []
 
@@ -80,10 +81,19 @@ def _run(robot: str, case: str, duration: float, perturb: Perturbations) -> str:
         outcome = "held"
     else:
         what = f"fell at {s['duration_s']:.2f} s" if s["fell"] else f"speed off by {100 * speed_err:.0f}%"
-        assert len(bad) > 0, f"{robot} {case}: {what} while every tick reported 'solved' ({detail})"
+        pushed = [p for p in s["pushes"] if p["time"] <= s["duration_s"]]
+        if s["fell"] and pushed:
+            p = pushed[-1]
+            what += (f", {s['duration_s'] - p['time']:.2f} s after the push at {p['time']:.2f} s "
+                     f"(azimuth {np.degrees(np.arctan2(p['velocity'][1], p['velocity'][0])):.0f} deg)")
+        # a fall must be flagged in the second before it; a speed off, anywhere
+        window = bad[L["t"][bad] >= L["t"][-1] - FALL_WINDOW] if s["fell"] else bad
+        assert len(window) > 0, (f"{robot} {case}: {what} while every tick "
+                                 f"{'of its last %g s ' % FALL_WINDOW if s['fell'] else ''}reported 'solved' ({detail})")
         assert s["message"], f"{robot} {case}: {what}, status {s['status_counts']} but no message"
         outcome = "failed safe"
-        detail += f"; first at {L['t'][bad[0]]:.3f} s; {what}; message: {s['message'][:90]}"
+        detail += (f"; {what}; {len(window)} non-solved ticks in its last {FALL_WINDOW:g} s, from "
+                   f"{L['t'][window[0]]:.3f} s; message: {s['message'][:90]}")
     _rows.append((robot, case, outcome, detail))
     return outcome
 

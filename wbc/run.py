@@ -237,7 +237,7 @@ class _Sensors:
     part is zero (so the base position is exact)."""
 
     def __init__(self, robot, perturb: Perturbations, rng: np.random.Generator):
-        self.model, self.p, self.rng = robot.model, perturb, rng
+        self.model, self.rng = robot.model, rng
         nv = robot.nv
         self.sq = np.zeros(nv)  # per-coordinate std of the configuration displacement
         self.sv = np.zeros(nv)  # per-coordinate std of the velocity noise
