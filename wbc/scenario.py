@@ -2,6 +2,12 @@
 
 A scenario file names the default robot, the duration, the gait, the velocity command (optionally
 per robot), the controller mode and optional pushes and base motions. Unknown keys are errors.
+
+``[[push]]``: ``start`` (s, default 2), ``every`` (s; 0 or absent: once), ``velocity`` (m/s, the
+world-frame jump of the base's linear velocity) and ``random`` (default false): with
+``random = true`` the run's ``--seed`` draws each push's time (jitter ``U(-every/4, every/4)``),
+direction (a uniform azimuth for the horizontal part) and size (``U(0.75, 1.25)`` times the
+nominal), see :func:`wbc.perturb.scenario_pushes`.
 """
 
 from __future__ import annotations
@@ -10,9 +16,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ._toml import STACK_KIND, data_dir, find_data_file, read_toml, tomllib  # noqa: F401 (wbc.cli imports tomllib here)
 from ._toml import is_stack_file as _is_ik_stack
 from .errors import ConfigError
+from .perturb import scenario_pushes
 
 _KEYS = {"name", "description", "robot", "duration", "mode", "gait", "command", "push", "motion", "gains"}
 _GAIT_KEYS = {"name", "period", "duty", "swing_height"}
@@ -26,7 +35,7 @@ _MOTION_KEYS_BY_KIND = {
     "attitude": {"kind", "axis", "amplitude", "frequency"},
     "three_legs": {"kind", "foot", "height", "start", "shift_time", "hold", "ramp", "fraction"},
 }
-_PUSH_KEYS = {"start", "every", "velocity"}
+_PUSH_KEYS = {"start", "every", "velocity", "random"}
 
 
 @dataclass
@@ -51,7 +60,7 @@ class Scenario:
 
 
 def list_scenarios() -> list[str]:
-    """The shipped locomotion scenarios (``tasks/*.toml`` without ``kind = "ik"``)."""
+    """The shipped locomotion and system scenarios (``tasks/*.toml`` without ``kind = "ik"``)."""
     return sorted(p.stem for p in data_dir("tasks").glob("*.toml") if not _is_ik_stack(p))
 
 
@@ -119,6 +128,10 @@ def load_scenario(name_or_path: str) -> Scenario:
         bad = set(pu) - _PUSH_KEYS
         if bad:
             raise ConfigError(f"{p.name}: [[push]] has unknown keys {sorted(bad)}; allowed: {sorted(_PUSH_KEYS)}")
+        try:  # the values' checks (the pushes themselves are drawn by the run, from its seed)
+            scenario_pushes(pu, 0.0, np.random.default_rng(0))
+        except ConfigError as exc:
+            raise ConfigError(f"{p.name}: {exc}") from None
     mode = d.get("mode", "priority")
     if mode not in ("priority", "equal"):
         raise ConfigError(f"{p.name}: mode must be 'priority' or 'equal', got {mode!r}")
