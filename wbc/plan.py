@@ -164,6 +164,8 @@ class Plan:
     fmax_buf: np.ndarray
     fmin_buf: np.ndarray
     cw_share: np.ndarray  # (n contacts) work buffer
+    contact_names: tuple = ()
+    contact_slices: list = field(default_factory=list)
     eq_idx: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))  # equality rows
     eq_buf: np.ndarray = field(default_factory=lambda: np.zeros(0))
     views: dict = field(default_factory=dict)  # preallocated views of the buffers (see _views)
@@ -413,6 +415,8 @@ def compile_plan(robot: RobotModel, levels: list[LevelSpec], contacts: list[Cont
         cw_share=np.zeros(len(contacts) if acc else 0),
     )
     plan.views = _views(plan, robot)
+    plan.contact_names = tuple(c.name for c in plan.contacts)
+    plan.contact_slices = [blocks[c.name] for c in plan.contacts]
     plan.eq_idx = np.flatnonzero(sense == 5)
     plan.eq_buf = np.zeros(plan.eq_idx.size)
     return plan

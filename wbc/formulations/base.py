@@ -130,7 +130,8 @@ class Formulation(ABC):
                         fill_us=(t1 - t0) * 1e6, solve_us=(t2 - t1) * 1e6, _snap=snap)
 
     def _contact_names(self) -> tuple[str, ...]:
-        return tuple(c.name for c in self.contacts_for_plan())
+        plan = self.plan
+        return plan.contact_names if plan is not None else ()
 
     def n_variables(self) -> int:
         return self.ensure_plan(self.dt).n

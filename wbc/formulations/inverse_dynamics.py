@@ -124,17 +124,16 @@ class InverseDynamics(Formulation):
         nv, nb = r.nv, r.nb
         plan = self.plan
         nF = plan.nF if plan is not None else 0
-        udot = x[:nv].copy()
+        udot = x[:nv]  # (x is this tick's own array: the blocks are views of it)
         F = x[nv:nv + nF]
-        if self.eliminate_tau:
-            tau = r.M[nb:] @ udot + r.nle[nb:]
+        if self.eliminate_tau:  # the actuated rows: tau = M_a udot + h_a - J_f,a^T F
+            tau = r.M[nb:] @ udot
+            tau += r.nle[nb:]
             if nF:
                 tau -= plan.Jf[:, nb:].T @ F
         else:
-            tau = x[nv + nF:].copy()
+            tau = x[nv + nF:]
         out = {"udot": udot, "tau": tau}
-        i = 0
-        for c in self.contacts:
-            out[c.name] = F[i:i + c.nf].copy()
-            i += c.nf
+        for c, sl in zip(plan.contacts, plan.contact_slices):
+            out[c.name] = x[sl]
         return out

@@ -96,6 +96,7 @@ class PlanSolver:
             ws["eye_eps"] = self.regularization ** 2 * np.eye(n)
             ws["Gx"] = np.zeros(m)
         ws["sense_h"] = plan.sense[:mh].copy()
+        ws["lo_h"], ws["hi_h"], ws["hbuf"] = plan.lo[:mh], plan.hi[:mh], np.zeros(mh)
         if len(self._wss) >= 64:
             self._wss.pop(next(iter(self._wss)))
         self._wss[id(plan)] = ws
@@ -152,12 +153,16 @@ class PlanSolver:
                              f"iterations / {self.time_limit:g} s, though the hard rows are feasible"), it, snap
 
     def _hard_violation(self, plan: Plan, ws: dict, x: np.ndarray) -> tuple[np.ndarray, float]:
-        Gx = plan.G @ x
+        """(G x, the largest violation of a hard row): the check behind every "solved"."""
+        Gx = plan.G @ x  # (a new array: the Solution's diagnostics keep it)
         mh = ws["mh"]
         if not mh:
             return Gx, 0.0 if np.all(np.isfinite(x)) else np.inf
-        g = Gx[:mh]
-        v = max(float((plan.lo[:mh] - g).max()), float((g - plan.hi[:mh]).max()))
+        g, buf = Gx[:mh], ws["hbuf"]
+        np.subtract(ws["lo_h"], g, out=buf)
+        v = float(buf.max())
+        np.subtract(g, ws["hi_h"], out=buf)
+        v = max(v, float(buf.max()))
         return Gx, v if v == v else np.inf
 
     def _call(self, backend: str, plan: Plan, ws: dict):
