@@ -24,7 +24,7 @@ import pinocchio as pin
 from ._validate import vector
 from .errors import InputError
 from .model.robot import LWA, RobotModel
-from .tasks.frame import as_se3
+from .tasks.frame import as_se3, pose_error
 from .solvers.closed_form import damped_pinv, pinv
 
 __all__ = [
@@ -52,9 +52,7 @@ def _fk(robot: RobotModel, data: pin.Data, fid: int, q: np.ndarray, jacobian: bo
     return T, J
 
 
-def frame_error(T: pin.SE3, target: pin.SE3) -> np.ndarray:
-    """chi* (-) chi: [r* - r; log3(C* C^T)] (world axes), docs/theory.md §3.4."""
-    return np.concatenate([target.translation - T.translation, pin.log3(target.rotation @ T.rotation.T)])
+frame_error = pose_error  # (the one pose error lives with the pose task)
 
 
 def _clamp(robot: RobotModel, q: np.ndarray) -> np.ndarray:

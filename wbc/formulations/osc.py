@@ -58,6 +58,7 @@ from .._validate import matrix, vector
 from ..errors import ConfigError, InputError, ModelError
 from ..model.robot import RobotModel
 from ..solution import Solution
+from ..tasks.frame import as_se3, pose_error
 from ..solvers.hqp import HierarchicalQP
 from ..stack import Stack
 from .idk import assemble_level
@@ -83,23 +84,6 @@ def damped_spd_inverse(A: np.ndarray, damping: float) -> np.ndarray:
             raise ModelError("J M^-1 J^T is singular; use damping > 0")
         inv = 1.0 / s
     return (V * inv) @ V.T
-
-
-def _pose_error(T: pin.SE3, T_ref: pin.SE3) -> np.ndarray:
-    """chi* (-) chi = [r* - r; log(C* C^T)] (world)."""
-    e = np.empty(6)
-    e[:3] = T_ref.translation - T.translation
-    e[3:] = pin.log3(T_ref.rotation @ T.rotation.T)
-    return e
-
-
-def _as_se3(x) -> pin.SE3:
-    if isinstance(x, pin.SE3):
-        return x
-    a = np.asarray(x, dtype=float)
-    if a.shape == (4, 4):
-        return pin.SE3(a[:3, :3].copy(), a[:3, 3].copy())
-    raise InputError(f"pose reference must be a pinocchio.SE3 or a 4x4 matrix, got shape {a.shape}")
 
 
 def operational_space_quantities(robot: RobotModel, frame, damping: float = 1e-6
@@ -222,7 +206,7 @@ class OperationalSpaceController:
         """w-dot* = kp (chi* (-) chi) + kd (w* - w) + w-dot*(t) at the updated state."""
         r = self.robot
         T = r.frame_placement(self.frame_id)
-        self.error = _pose_error(T, _as_se3(pose_ref))
+        self.error = pose_error(T, as_se3(pose_ref, "OSC pose reference"))
         w_ref = np.zeros(6) if twist_ref is None else vector(twist_ref, 6, "twist_ref")
         a_ref = np.zeros(6) if acc_ref is None else vector(acc_ref, 6, "acc_ref")
         w = self.J @ r.v

@@ -31,11 +31,6 @@ def weighted_pinv(J: np.ndarray, W: np.ndarray) -> np.ndarray:
     return pinv(sw[:, None] * J) * sw[None, :]
 
 
-def nullspace_projector(J: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
-    """N = I - J^+ J (docs/theory.md §3.1)."""
-    return np.eye(J.shape[1]) - pinv(J, rtol) @ J
-
-
 def _pinv_floor(J: np.ndarray, rtol: float) -> np.ndarray:
     """Pseudo-inverse keeping singular values s > rtol * max(1, s_max): the rank decision of the
     hierarchical QP (a relative threshold alone would invert the ~1e-12 singular values that a

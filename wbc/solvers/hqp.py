@@ -118,11 +118,6 @@ class LevelReport:
             self._compute()
         return self._residual
 
-    @residual.setter
-    def residual(self, value: float) -> None:
-        if self._diag is not None:
-            self._compute()
-        self._residual = value
 
     @property
     def violation(self) -> float:
@@ -130,11 +125,6 @@ class LevelReport:
             self._compute()
         return self._violation
 
-    @violation.setter
-    def violation(self, value: float) -> None:
-        if self._diag is not None:
-            self._compute()
-        self._violation = value
 
     @property
     def active(self) -> int:
@@ -142,11 +132,6 @@ class LevelReport:
             self._compute()
         return self._active
 
-    @active.setter
-    def active(self, value: int) -> None:
-        if self._diag is not None:
-            self._compute()
-        self._active = value
 
     @property
     def worst(self) -> str:
@@ -160,11 +145,6 @@ class LevelReport:
             self._worst = worst_in if self._violation > np.abs(e).max(initial=0.0) else worst_eq
         return self._worst
 
-    @worst.setter
-    def worst(self, value: str) -> None:
-        self._diag = None
-        self._worst_src = None
-        self._worst = value
 
     def __repr__(self) -> str:
         return (f"LevelReport({self.name!r}, residual={self.residual:.3g}, violation={self.violation:.3g}, "

@@ -223,11 +223,12 @@ class Contact6D(Contact):
 
     def __init__(self, frame: str, robot: RobotModel, *, name: str | None = None, mu: float = 0.3,
                  lxp: float = 0.1, lxn: float = 0.11, lyp: float = 0.069, lyn: float = 0.069,
-                 n_faces: int = 4, f_min: float = 0.0, f_max: float = 1e4, kp: float = 0.0, kd: float = 0.0,
+                 n_faces: int = 4, f_min: float = 0.0, f_max: float = 1e4, kd: float = 0.0,
                  reg_weight: float = 1e-5):
         """Arguments (checked here, :class:`InputError` naming the contact): ``mu`` > 0 finite,
         ``n_faces`` >= 3, the sole half-lengths ``lxp, lxn, lyp, lyn`` > 0 finite (m), 0 <= ``f_min``
-        <= ``f_max`` < inf (N, the total normal force), ``kp``, ``kd``, ``reg_weight`` >= 0."""
+        <= ``f_max`` < inf (N, the total normal force), ``kd``, ``reg_weight`` >= 0. (A sole has no
+        position feedback ``kp``: its motion rows hold the whole frame still, damped by ``kd``.)"""
         self.name = name or f"contact6d:{frame}"
         who = f"contact {self.name!r}"
         self.robot = robot_model(robot, who)
@@ -236,7 +237,7 @@ class Contact6D(Contact):
         self.nf = 12
         self.mu, self.n_faces = _friction(mu, n_faces, who)
         self.f_min, self.f_max = _force_bounds(f_min, f_max, who)
-        self.kp = scalar(kp, f"{who} kp", nonnegative=True)
+        self._kp = 0.0
         self.kd = scalar(kd, f"{who} kd", nonnegative=True)
         self.reg_weight = scalar(reg_weight, f"{who} reg_weight", nonnegative=True)
         self.weight = 1.0
@@ -249,6 +250,16 @@ class Contact6D(Contact):
 
     def set_anchor_from_robot(self, robot: RobotModel) -> None:
         self.anchor = robot.frame_placement(self.frame_id).copy()
+
+    @property
+    def kp(self) -> float:
+        """0: a sole has no position feedback (see the constructor)."""
+        return 0.0
+
+    @kp.setter
+    def kp(self, value: float) -> None:
+        if float(value) != 0.0:
+            raise InputError(f"contact {self.name!r}: a 6D contact takes no kp (its rows hold the sole still)")
 
     def motion_rows(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
         J = robot.frame_jacobian(self.frame_id)

@@ -37,6 +37,15 @@ def as_se3(target, who: str = "pose target") -> pin.SE3:
     return T
 
 
+def pose_error(T: pin.SE3, target: pin.SE3) -> np.ndarray:
+    """chi* (-) chi = [r* - r; log3(C* C^T)] (world axes, docs/theory.md §3.4): the one pose error of
+    wbc (the pose task, iterative IK, trajectory tracking and OSC use it)."""
+    e = np.empty(6)
+    np.subtract(target.translation, T.translation, out=e[:3])
+    e[3:] = pin.log3(target.rotation @ T.rotation.T)
+    return e
+
+
 class FramePoseTask(Task):
     """6D pose of a frame: e = [r* - r; log(C* C^T)] (docs/theory.md §3.4), J = J_LWA (6 x nv)."""
 
@@ -78,9 +87,7 @@ class FramePoseTask(Task):
         return self.target.rotation
 
     def compute_error(self, robot: RobotModel) -> np.ndarray:
-        T = robot.frame_placement(self.frame_id)
-        self._e[:3] = self.target.translation - T.translation
-        self._e[3:] = pin.log3(self.target.rotation @ T.rotation.T)
+        self._e[:] = pose_error(robot.frame_placement(self.frame_id), self.target)
         return self._e
 
     def compute_jacobian(self, robot: RobotModel) -> np.ndarray:
