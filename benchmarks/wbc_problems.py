@@ -126,8 +126,8 @@ class DynProblem:
             for fr in TALOS_SOLES:
                 # wbc's f_max is the sole total (f_max/4 per corner); TSID's is per vertex
                 c = Contact6D(fr, r, mu=TALOS_MU / PYR, lxp=0.1, lxn=0.11, lyp=0.069, lyn=0.069,
-                              f_min=4 * TALOS_FMIN, f_max=4 * TALOS_FMAX, kp=KP_CONTACT,
-                              kd=kd(KP_CONTACT), reg_weight=W_FORCE_REG)
+                              f_min=4 * TALOS_FMIN, f_max=4 * TALOS_FMAX,
+                              kd=kd(KP_CONTACT), reg_weight=W_FORCE_REG)  # (a sole takes no kp)
                 c.set_anchor_from_robot(r)
                 contacts.append(c)
             ori_frame = "torso_2_link"

@@ -113,9 +113,10 @@ def test_standing_balance_one_solve(talos):
     assert res.tau.shape == (r.na,) and np.all(np.isfinite(res.tau))
     assert np.all(np.abs(res.tau) <= r.tau_limit + 1e-6)
     mg = r.mass * np.linalg.norm(r.gravity)
-    # world-vertical total force = m g; the soles are tilted 2 mrad in half_sitting, so the sum of
-    # the normal (sole z) components is m g cos(tilt), 1.5e-6 below m g
-    assert total_vertical_force(contacts, res) == pytest.approx(mg, rel=1e-8)
+    # world-vertical total force = m g (to 1e-6: the QP's force tie-break, 1e-10 / N^2, lets the CoM
+    # accelerate by ~1e-6 m/s^2); the soles are tilted 2 mrad in half_sitting, so the sum of the
+    # normal (sole z) components is m g cos(tilt), 1.5e-6 below m g
+    assert total_vertical_force(contacts, res) == pytest.approx(mg, rel=1e-6)
     assert total_normal_force(r, contacts, res) == pytest.approx(mg, rel=1e-5)
     check_contacts(r, contacts, res)
     assert np.abs(dynamics_residual(r, contacts, res)).max() < 1e-8

@@ -208,10 +208,10 @@ def test_id_solution_equals_reference_hierarchy(robots, name, mode, backend):
         levels, n = _reference_id_levels(robot, stack, contacts, idf.dt)
         ref = HierarchicalQP("daqp").solve(levels, n)
         assert ref.status == "solved"
-        # lexicographic optimum: each level's residual is the reference's, to the back end's accuracy
-        # (DAQP's native hierarchy keeps a level's optimum to ~1e-8 relative, ProxSuite's cascade
-        # to ~1e-10; a lower level gains at most that much)
-        tol = 1e-6
+        # lexicographic optimum: each level's residual is the reference's, to the back ends'
+        # accuracy and the plan's force tie-break (1e-10 / N^2 on the contact forces, which moves a
+        # level's residual by ~1e-6 at most: 1.4e-6 m/s^2 on Talos's CoM level, measured)
+        tol = 1e-5
         for L in levels[2:]:
             sw = np.sqrt(L.w)
             r_plan = np.linalg.norm(sw * (L.A @ res.x - L.b))

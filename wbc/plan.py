@@ -48,6 +48,9 @@ VELOCITY, ACCELERATION = "velocity", "acceleration"
 # row-block codes (what fills a block of rows; see fill())
 PY_TASK, PY_CONSTRAINT, FRAME_TASK, COM_TASK, POSTURE_TASK, CONTACT_MOTION, DYNAMICS, TORQUE_LIMITS, \
     FRICTION, FORCE_REG = range(10)
+#: tie-break weight of every contact force variable (1/N^2): fixes a sole's internal corner forces,
+#: which no row determines, at a cost 1e-5 of the force regularisation's default weight
+FORCE_TIEBREAK = 1e-10
 BIG = 1e20  # bound magnitude standing for "no bound" (the QP back ends take finite bounds)
 BUILTIN_TASKS = (FramePoseTask, FramePositionTask, FrameOrientationTask, ComTask, PostureTask)
 
@@ -164,6 +167,7 @@ class Plan:
     fmax_buf: np.ndarray
     fmin_buf: np.ndarray
     cw_share: np.ndarray  # (n contacts) work buffer
+    tiebreak: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (n,) Hessian diagonal tie-break
     contact_names: tuple = ()
     contact_slices: list = field(default_factory=list)
     eq_idx: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))  # equality rows
@@ -415,6 +419,8 @@ def compile_plan(robot: RobotModel, levels: list[LevelSpec], contacts: list[Cont
         cw_share=np.zeros(len(contacts) if acc else 0),
     )
     plan.views = _views(plan, robot)
+    plan.tiebreak = np.zeros(n)
+    plan.tiebreak[nv:nv + nF] = FORCE_TIEBREAK
     plan.contact_names = tuple(c.name for c in plan.contacts)
     plan.contact_slices = [blocks[c.name] for c in plan.contacts]
     plan.eq_idx = np.flatnonzero(sense == 5)

@@ -126,7 +126,7 @@ class Formulation(ABC):
         x, status, message, it, snap = self.solver.solve(plan)
         t2 = time.perf_counter()
         return Solution(x, self.values(x), status, message, time_us=(t2 - t0) * 1e6,
-                        method=self.solver.backend, iterations=it, contact_names=self._contact_names(),
+                        method=self.solver.last_method, iterations=it, contact_names=self._contact_names(),
                         fill_us=(t1 - t0) * 1e6, solve_us=(t2 - t1) * 1e6, _snap=snap)
 
     def _contact_names(self) -> tuple[str, ...]:

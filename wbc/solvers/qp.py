@@ -34,11 +34,13 @@ class PlanSolver:
     """Solves a :class:`~wbc.plan.Plan`'s buffers in place (one native call per tick).
 
     ``regularization``: eps of an optional tie-break ``eps^2 ||x||^2`` in every QP (a bias of order
-    eps^2 / (smallest row weight) on the objectives; 0 by default). Without it the Hessians are only
-    semidefinite (a sole's internal corner forces, joints no task covers): DAQP runs proximal-point
-    iterations (eps_prox 1e-8, exact on a semidefinite H; with DAQP's defaults a Talos stance QP
-    stopped 1.6e-8 above its optimum, a CoM residual of 1.8e-4 where 4e-14 is reachable) and
-    ProxSuite its own proximal ALM; the solution is the optimal point nearest the warm start. ``hard_tol``: the largest violation of
+    eps^2 / (smallest row weight) on the objectives; 0 by default). The plan adds its own tie-break
+    on the contact forces (``plan.tiebreak``: 1e-10 / N^2, against the force regularisation's 1e-5:
+    it spreads a sole's internal corner forces, which no row determines). A Hessian that is still
+    only semidefinite (joints no task covers) makes DAQP retry with proximal-point iterations
+    (eps_prox 1e-8: exact, but on a Talos stance QP 2942 iterations / 13.8 ms against 26 / 0.1 ms
+    with the force tie-break; DAQP's own default proximal setting stopped 1.6e-8 above the
+    optimum). ProxSuite handles semidefinite Hessians with its proximal ALM. ``hard_tol``: the largest violation of
     a hard row (absolute, in the row's units) that still counts as "met". ``max_iter``,
     ``time_limit`` (s): caps of each call, so a call is bounded whatever the state.
     """
@@ -55,8 +57,10 @@ class PlanSolver:
         self.max_iter = int(max_iter)
         self.time_limit = float(time_limit)
         self.primal_tol = float(primal_tol)
+        self.last_method = ""
         self._daqp_kw = dict(iter_limit=self.max_iter, time_limit=self.time_limit, primal_tol=self.primal_tol,
-                             eps_prox=1e-8, eta_prox=1e-14)
+                             eps_prox=0.0)
+        self._daqp_prox_kw = dict(self._daqp_kw, eps_prox=1e-8, eta_prox=1e-14)
         self._key = None
         self._ws: dict = {}
         self._wss: dict[int, dict] = {}  # workspaces of the plans seen (a formulation caches its plans)
@@ -83,7 +87,7 @@ class PlanSolver:
             ws["s"] = slice(s0, s1)
             ws["H"] = np.zeros((n, n))
             ws["f"] = np.zeros(n)
-            ws["eye_eps"] = self.regularization ** 2 * np.eye(n)
+            ws["eye_eps"] = np.diag(self.regularization ** 2 + plan.tiebreak)
         else:
             # the cascade's held rows: the plan's rows in order (level k holds G[:start_k]); their
             # bounds and senses change as the levels above are solved (fixed / relaxed)
@@ -93,7 +97,7 @@ class PlanSolver:
             ws["cas_sense"] = plan.sense.copy()
             ws["H"] = np.zeros((n, n))
             ws["f"] = np.zeros(n)
-            ws["eye_eps"] = self.regularization ** 2 * np.eye(n)
+            ws["eye_eps"] = np.diag(self.regularization ** 2 + plan.tiebreak)
             ws["Gx"] = np.zeros(m)
         ws["sense_h"] = plan.sense[:mh].copy()
         ws["lo_h"], ws["hi_h"], ws["hbuf"] = plan.lo[:mh], plan.hi[:mh], np.zeros(mh)
@@ -129,6 +133,9 @@ class PlanSolver:
                 Gxr, vr = self._hard_violation(plan, ws, xr)
                 if vr <= self.hard_tol:
                     x, ok, Gx, viol, method, ws["skipped"] = xr, True, Gxr, vr, f"{method}>hqp", []
+            else:
+                method = f"{method}>hqp(failed)"
+        self.last_method = method  # e.g. "daqp", "daqp>proxsuite" (a fallback), "daqp>hqp"
         snap = RowSnapshot(Gx, plan.lo.copy(), plan.hi.copy(), plan.level_names, plan.level_hard,
                            plan.level_start, plan.level_neq, plan.groups, self.hard_tol)
         if ok and viol <= self.hard_tol:
@@ -184,6 +191,9 @@ class PlanSolver:
 
             x, _, flag, info = daqp.solve(H, f, G[:mh], plan.hi[:mh], plan.lo[:mh], ws["sense_h"],
                                           primal_start=ws["x_prev"], **self._daqp_kw)
+            if flag == -5:  # H only semidefinite (a stack that leaves joints free): proximal iterations
+                x, _, flag, info = daqp.solve(H, f, G[:mh], plan.hi[:mh], plan.lo[:mh], ws["sense_h"],
+                                              primal_start=ws["x_prev"], **self._daqp_prox_kw)
             return np.asarray(x), flag == 1, int(info.get("iterations", 0)), "daqp"
         return self._prox((id(plan), "one"), plan, H, f, G[:mh], plan.lo[:mh], plan.hi[:mh], ws["sense_h"])
 
@@ -304,6 +314,8 @@ class PlanSolver:
             # start from the level above's solution: it is feasible for this level's held rows
             y0 = x if p == 0 else np.concatenate([x, np.zeros(p)])
             y, _, flag, info = daqp.solve(H, f, A, hi, lo, sense, primal_start=y0, **self._daqp_kw)
+            if flag == -5:  # only semidefinite: proximal iterations (exact, slower)
+                y, _, flag, info = daqp.solve(H, f, A, hi, lo, sense, primal_start=y0, **self._daqp_prox_kw)
             y, ok, it = np.asarray(y), flag == 1, int(info.get("iterations", 0))
         else:
             y, ok, it, _ = self._prox((id(plan), "lvl", k), plan, H, f, A, lo, hi, sense)
