@@ -120,9 +120,10 @@ def test_standing_balance_one_solve(talos):
     assert total_normal_force(r, contacts, res) == pytest.approx(mg, rel=1e-5)
     check_contacts(r, contacts, res)
     assert np.abs(dynamics_residual(r, contacts, res)).max() < 1e-8
-    # a static equilibrium: CoM and torso do not accelerate, the joints barely do
-    assert np.abs(r.com_jacobian @ res.udot).max() < 1e-8
-    assert np.abs(torso.compute_jacobian(r) @ res.udot).max() < 1e-8
+    # a static equilibrium: CoM and torso do not accelerate (to the 1e-6 m/s^2 of the force
+    # tie-break, see above), the joints barely do
+    assert np.abs(r.com_jacobian @ res.udot).max() < 1e-5
+    assert np.abs(torso.compute_jacobian(r) @ res.udot).max() < 1e-5
     assert np.abs(res.udot).max() < 1e-2
     # the load is shared between the feet (the CoM is about midway)
     fl = [centre_of_pressure(c, res.forces[c.name], r)[1] for c in contacts]
