@@ -147,14 +147,14 @@ class Plan:
     jf_is_cJ: bool  # every contact is a point contact: J_f is the motion rows' Jacobian c_J
     jf_points: np.ndarray  # rows of J_f filled from the features
     Jf: np.ndarray  # (nF, nv)
-    sixd: list  # [(contact, slot, F offset)]
+    sixd: list  # [(contact, slot, F offset, W buffer)]
     dyn_rows: slice
     tl_rows: slice
     fr_normal_rows: np.ndarray  # rows of G bounding n.f of each contact point
     fr_point_fmax: np.ndarray  # f_max share of each such row (f_max, or f_max / 4 for 6D corners)
     fr_point_fmin: np.ndarray
     fr_point_contact: np.ndarray  # contact index of each such row
-    fr6d: list  # [(contact, frame slot, rows slice, F offset)] 6D friction rows (normal follows the sole)
+    fr6d: list  # [(contact, frame slot, coef, basis buffer, block buffer, 4 corner views of G)]
     reg_rows: slice  # 3 rows per contact: its net force (a point's force, a sole's corner sum)
     reg_contact: np.ndarray  # contact index of each row
     reg_sw: np.ndarray  # sqrt of each row's regularisation weight
@@ -363,7 +363,10 @@ def compile_plan(robot: RobotModel, levels: list[LevelSpec], contacts: list[Cont
         if isinstance(c, PointContact):
             jf_src[foff:foff + 3] = 6 * s + np.arange(3)
         else:
-            sixd.append((c, s, foff))
+            # J_corners (12 x nv) = W (12 x 6) J6 with W = [I, -[R c_j]x] per corner
+            W = np.zeros((12, 6))
+            W[np.arange(12), np.tile(np.arange(3), 4)] = 1.0
+            sixd.append((c, s, foff, W))
         sw = math.sqrt(c.reg_weight)
         reg_sw[3 * ci:3 * ci + 3] = sw
         reg_coef[3 * ci:3 * ci + 3] = sw * c.normal
@@ -385,7 +388,20 @@ def compile_plan(robot: RobotModel, levels: list[LevelSpec], contacts: list[Cont
             fr_fmin.append(c.f_min)
             fr_contact.append(ci)
         else:
-            fr6d.append((c, slots[c.frame_id], sl, f0))
+            m1 = c.n_faces + 1
+            # each corner's [pyramid; normal] rows = coef @ [t1; t2; n] (the basis of the sole normal)
+            a = 2 * np.pi * np.arange(c.n_faces) / c.n_faces
+            coef = np.zeros((m1, 3))
+            coef[:-1, 0], coef[:-1, 1], coef[:-1, 2] = np.cos(a), np.sin(a), -c.mu * np.cos(np.pi / c.n_faces)
+            coef[-1, 2] = 1.0
+            blocks6 = [G[sl.start + j * m1:sl.start + (j + 1) * m1, f0 + 3 * j:f0 + 3 * j + 3] for j in range(4)]
+            lo[sl], hi[sl] = -BIG, 0.0
+            for j in range(4):  # the normal rows' bounds follow the ramp, like a point contact's
+                fr_normal.append(sl.start + j * m1 + c.n_faces)
+                fr_fmax.append(c.f_max / 4)
+                fr_fmin.append(c.f_min / 4)
+                fr_contact.append(ci)
+            fr6d.append((c, slots[c.frame_id], coef, np.zeros((3, 3)), np.zeros((m1, 3)), blocks6))
 
     t_rows_a = np.array(t_rows, dtype=np.intp).reshape(-1, 2)
     R = t_rows_a.shape[0]
@@ -464,6 +480,14 @@ def _views(plan: Plan, robot: RobotModel) -> dict[str, np.ndarray]:
             lo[tl] = -robot.tau_limit
             hi[tl] = robot.tau_limit
     return V
+
+
+# the entries of -[r]x in the 12 x 6 corner map W (rows 3j+a, columns 3+b): -[r]x = [[0, r2, -r1],
+# [-r2, 0, r0], [r1, -r0, 0]] per corner
+_SK_ROWS = np.array([3 * j + a for j in range(4) for a in (0, 0, 1, 1, 2, 2)])
+_SK_COLS = np.array([3 + b for _ in range(4) for b in (1, 2, 0, 2, 0, 1)])
+_SK_AXIS = np.array([2, 1, 2, 0, 1, 0])
+_SK_SIGN = np.tile(np.array([1.0, -1.0, -1.0, 1.0, 1.0, -1.0]), 4)
 
 
 def _runs(dst: np.ndarray) -> list[tuple[int, int, int, int]]:
@@ -620,16 +644,11 @@ def _fill_physics(plan: Plan, robot: RobotModel) -> None:
     Jf = plan.Jf
     if not plan.jf_is_cJ:
         Jf[plan.jf_points] = plan.Jfeat[plan.jf_src[plan.jf_points]]
-        for c, s, f0 in plan.sixd:
-            Jl, Ja = plan.Jfeat[6 * s:6 * s + 3], plan.Jfeat[6 * s + 3:6 * s + 6]
-            Rm = plan.rot[s]
-            for j in range(4):
-                r = Rm @ c.corners[j]
-                # v_corner = v + w x r = v - [r]x w
-                Jc = Jf[f0 + 3 * j:f0 + 3 * j + 3]
-                Jc[0] = Jl[0] - (r[1] * Ja[2] - r[2] * Ja[1])
-                Jc[1] = Jl[1] - (r[2] * Ja[0] - r[0] * Ja[2])
-                Jc[2] = Jl[2] - (r[0] * Ja[1] - r[1] * Ja[0])
+        for c, s, f0, W in plan.sixd:
+            r = c.corners @ plan.rot[s].T  # (4, 3) corners in world axes
+            # -[r]x in each corner's rows, columns 3:6 (v_corner = v + w x r = v - [r]x w)
+            W[_SK_ROWS, _SK_COLS] = r[:, _SK_AXIS].ravel() * _SK_SIGN
+            np.dot(W, plan.Jfeat[6 * s:6 * s + 6], out=Jf[f0:f0 + 12])
     V = plan.views
     if "dyn_GM" in V:  # eliminated tau: [M_u  -J_f,u^T] x = -h_u ; full: [M  -J_f^T  -S^T] x = -h
         np.copyto(V["dyn_GM"], V["dyn_M"])
@@ -651,11 +670,19 @@ def _fill_physics(plan: Plan, robot: RobotModel) -> None:
         hi[plan.fr_normal_rows] = fmax
         np.minimum(plan.fr_point_fmin, fmax, out=fmin)
         lo[plan.fr_normal_rows] = fmin
-    for c, s, sl, f0 in plan.fr6d:
-        C, l, u = c.force_inequalities(plan.rot[s])
-        G[sl, f0:f0 + c.nf] = C
-        np.clip(l, -BIG, BIG, out=lo[sl])
-        np.clip(u, -BIG, BIG, out=hi[sl])
+    for c, s, coef, B, Cc, blocks6 in plan.fr6d:  # pyramids about the sole normal n = R e_z
+        n = plan.rot[s][:, 2]
+        nx, ny, nz = n.tolist()
+        # t1 = n x e_x (or n x e_y near |n_x| = 1), t2 = n x t1: friction_pyramid's basis
+        t1x, t1y, t1z = (0.0, nz, -ny) if abs(nx) < 0.9 else (-nz, 0.0, nx)
+        k = 1.0 / math.sqrt(t1x * t1x + t1y * t1y + t1z * t1z)
+        t1x, t1y, t1z = t1x * k, t1y * k, t1z * k
+        B[0] = t1x, t1y, t1z
+        B[1] = ny * t1z - nz * t1y, nz * t1x - nx * t1z, nx * t1y - ny * t1x
+        B[2] = n
+        np.dot(coef, B, out=Cc)
+        for blk in blocks6:
+            np.copyto(blk, Cc)
     # force regularisation  sqrt(w_reg) (F - F_ref)
     rg = plan.reg_rows
     if rg.stop > rg.start:

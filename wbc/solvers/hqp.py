@@ -258,7 +258,8 @@ class HierarchicalQP:
             qp = proxsuite.proxqp.dense.QP(dims[0], 0, dims[1])
             qp.settings.eps_abs = self.eps_abs
             qp.settings.eps_rel = 0.0
-            qp.settings.max_iter = max(self.max_iter, 10000)
+            qp.settings.max_iter = self.max_iter
+            qp.settings.max_iter_in = 100  # (bounded inner loops: ProxSuite's 1500 default ran for seconds)
             qp.settings.eps_dual_inf = 1e-3  # the reduced QPs are bounded (slacks, regularisation)
             qp.settings.eps_primal_inf = 1e-6
             qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START

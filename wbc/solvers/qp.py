@@ -28,6 +28,7 @@ from ..solution import RowSnapshot, Solution
 
 BACKENDS = ("daqp", "proxsuite")
 HOLD = 1e-9  # relative band within which the cascade holds a solved level's rows
+CASCADE_PROX = 1e-10  # proximal weight toward the level above's solution (all levels but the last)
 
 
 class PlanSolver:
@@ -41,8 +42,11 @@ class PlanSolver:
     (eps_prox 1e-8: exact, but on a Talos stance QP 2942 iterations / 13.8 ms against 26 / 0.1 ms
     with the force tie-break; DAQP's own default proximal setting stopped 1.6e-8 above the
     optimum). ProxSuite handles semidefinite Hessians with its proximal ALM. ``hard_tol``: the largest violation of
-    a hard row (absolute, in the row's units) that still counts as "met". ``max_iter``,
-    ``time_limit`` (s): caps of each call, so a call is bounded whatever the state.
+    a hard row (absolute, in the row's units) that still counts as "met". ``max_iter``: the
+    iteration cap of each back-end call (ProxSuite: min(max_iter, 200) outer and 50 inner ones);
+    ``time_limit`` (s): the budget of one ``solve``, fallbacks included: DAQP calls get what is left of
+    it, and no fallback starts once it is spent, so a tick is bounded whatever the state (a failing
+    tick then returns "failed" and the controller its safe command).
     """
 
     def __init__(self, backend: str = "daqp", *, regularization: float = 0.0, hard_tol: float = 1e-5,
@@ -58,6 +62,7 @@ class PlanSolver:
         self.time_limit = float(time_limit)
         self.primal_tol = float(primal_tol)
         self.last_method = ""
+        self._deadline = 0.0
         self._daqp_kw = dict(iter_limit=self.max_iter, time_limit=self.time_limit, primal_tol=self.primal_tol,
                              eps_prox=0.0)
         self._daqp_prox_kw = dict(self._daqp_kw, eps_prox=1e-8, eta_prox=1e-14)
@@ -98,6 +103,7 @@ class PlanSolver:
             ws["H"] = np.zeros((n, n))
             ws["f"] = np.zeros(n)
             ws["eye_eps"] = np.diag(self.regularization ** 2 + plan.tiebreak)
+            ws["eye_prox"] = CASCADE_PROX * np.eye(n)
             ws["Gx"] = np.zeros(m)
         ws["sense_h"] = plan.sense[:mh].copy()
         ws["lo_h"], ws["hi_h"], ws["hbuf"] = plan.lo[:mh], plan.hi[:mh], np.zeros(mh)
@@ -112,9 +118,10 @@ class PlanSolver:
         """(x, status, message, iterations, snapshot) for the plan's current buffers."""
         ws = self._setup(plan)
         ws["skipped"] = []
+        self._deadline = time.perf_counter() + self.time_limit
         x, ok, it, method = self._call(self.backend, plan, ws)
         Gx, viol = self._hard_violation(plan, ws, x)
-        if not ok or viol > self.hard_tol:
+        if (not ok or viol > self.hard_tol) and self._left() > 0:
             other = "proxsuite" if self.backend == "daqp" else "daqp"
             skipped = ws["skipped"]
             ws["skipped"] = []
@@ -125,7 +132,17 @@ class PlanSolver:
             else:
                 ws["skipped"] = skipped
             it += it2
-        if ws["skipped"] or not ok:
+        infeasible = None
+        if not ok or viol > self.hard_tol:
+            # can the hard rows be met at all? their least-violation point (one DAQP call) names
+            # the culprit if not; this comes before the slow reference fallback below
+            xr = self._least_violation(plan, ws)
+            if xr is not None:
+                Gxr = plan.G @ xr
+                worst, wv = _worst_hard(plan, Gxr)
+                if wv > self.hard_tol:
+                    infeasible = (xr, Gxr, worst, wv)
+        if infeasible is None and (ws["skipped"] or not ok) and self._left() > 0:
             # degenerate held sets (dependent rows at an active vertex) that both active-set and
             # ALM back ends miss: the nested-nullspace reference on the same rows (failure path)
             xr = self._reference(plan)
@@ -145,19 +162,25 @@ class PlanSolver:
                 return x, "degraded", (f"no back end solved level(s) {names}: kept the optimum of the "
                                        "levels above there (hard rows hold)"), it, snap
             return x, "solved", "", it, snap
-        # name the hard row group that cannot be met: least-violation point of the hard rows
-        xr = self._least_violation(plan, ws)
-        if xr is not None:
-            Gxr = plan.G @ xr
-            worst, wv = _worst_hard(plan, Gxr)
-            if wv > self.hard_tol:
-                snap.Gx = Gxr
-                return xr, "infeasible", (f"the hard rows cannot be met ({method}): worst row group "
-                                          f"{worst!r} violated by {wv:.3g}"), it, snap
+        if infeasible is not None:
+            xr, Gxr, worst, wv = infeasible
+            snap.Gx = Gxr
+            return xr, "infeasible", (f"the hard rows cannot be met ({method}): worst row group "
+                                      f"{worst!r} violated by {wv:.3g}"), it, snap
         if not np.all(np.isfinite(x)):
             x = np.zeros(plan.n)
         return x, "failed", (f"the QP back ends ({method}) found no solution within {self.max_iter} "
-                             f"iterations / {self.time_limit:g} s, though the hard rows are feasible"), it, snap
+                             f"iterations / {self.time_limit:g} s"), it, snap
+
+    def _left(self) -> float:
+        """Seconds left of this solve's time budget."""
+        return self._deadline - time.perf_counter()
+
+    def _dkw(self, prox: bool = False) -> dict:
+        """DAQP settings for one call: the iteration cap and what is left of the time budget."""
+        kw = self._daqp_prox_kw if prox else self._daqp_kw
+        kw["time_limit"] = max(self._left(), 1e-4)
+        return kw
 
     def _hard_violation(self, plan: Plan, ws: dict, x: np.ndarray) -> tuple[np.ndarray, float]:
         """(G x, the largest violation of a hard row): the check behind every "solved"."""
@@ -190,14 +213,14 @@ class PlanSolver:
             import daqp
 
             x, _, flag, info = daqp.solve(H, f, G[:mh], plan.hi[:mh], plan.lo[:mh], ws["sense_h"],
-                                          primal_start=ws["x_prev"], **self._daqp_kw)
+                                          primal_start=ws["x_prev"], **self._dkw())
             if flag == -5:  # H only semidefinite (a stack that leaves joints free): proximal iterations
                 x, _, flag, info = daqp.solve(H, f, G[:mh], plan.hi[:mh], plan.lo[:mh], ws["sense_h"],
-                                              primal_start=ws["x_prev"], **self._daqp_prox_kw)
+                                              primal_start=ws["x_prev"], **self._dkw(prox=True))
             return np.asarray(x), flag == 1, int(info.get("iterations", 0)), "daqp"
         return self._prox((id(plan), "one"), plan, H, f, G[:mh], plan.lo[:mh], plan.hi[:mh], ws["sense_h"])
 
-    def _prox(self, key, plan: Plan, H, f, A, lo, hi, sense):
+    def _prox(self, key, plan: Plan, H, f, A, lo, hi, sense, x0=None):
         """A persistent ProxSuite QP: equality rows (sense 5) as A x = b, the others as l <= C x <= u."""
         import proxsuite
 
@@ -212,12 +235,12 @@ class PlanSolver:
             st = qp.settings
             st.eps_abs = 1e-9
             st.eps_rel = 0.0
-            st.max_iter = self.max_iter
-            st.max_iter_in = 200  # (inner iterations per outer one: with the default 1500 an absurd
-            #                        problem ran for minutes inside max_iter)
+            st.max_iter = min(self.max_iter, 200)
+            st.max_iter_in = 50  # (inner iterations per outer one: with the default 1500 an absurd
+            #                       problem ran for minutes inside max_iter)
             st.eps_primal_inf = 1e-8
             st.eps_dual_inf = 1e-8
-            st.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            st.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START
             st.verbose = False
             qp.init(H, f, Ae if neq else None, be if neq else None, C if nin else None,
                     l if nin else None, u if nin else None)
@@ -226,7 +249,9 @@ class PlanSolver:
             qp = entry[1]
             qp.update(H, f, Ae if neq else None, be if neq else None, C if nin else None,
                       l if nin else None, u if nin else None)
-        qp.solve()
+        if x0 is None:
+            x0 = qp.results.x if entry is not None else np.zeros(n)
+        qp.solve(x0, None, None)  # primal warm start: the level above's solution, else the last tick's
         info = qp.results.info
         ok = info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
         return qp.results.x.copy(), ok, int(info.iter), "proxsuite"
@@ -235,10 +260,15 @@ class PlanSolver:
     def _cascade(self, backend: str, plan: Plan, ws: dict):
         """Strict levels, one QP per soft level (Kanoun et al. 2011; Escande et al. 2014):
 
-            level k:  min ||G_k^eq x - g_k||^2 + ||w||^2 + eps^2 ||x||^2
+            level k:  min ||G_k^eq x - g_k||^2 + ||w||^2 + eps^2 ||x||^2 + rho^2 ||x - x_(k-1)||^2
                       s.t. the hard rows; the equality rows of the levels above at their achieved
                       values; their inequalities relaxed to include their achieved point;
                       lo_k <= C_k x - w <= hi_k (the level's own inequalities, slack w).
+
+        rho^2 = CASCADE_PROX (1e-8) on every level but the last: a level of a few rows leaves most of
+        x free, and this keeps its Hessian definite (DAQP without proximal iterations: on a Talos
+        3-level stack those took up to 2000 iterations per level) by staying near the level above's
+        solution, which shifts the level's optimum by ~1e-8 relative (the test tolerance is 1e-5).
 
         The held rows of level k are the plan's rows G[:start_k] (a view): only their bounds change.
         (DAQP's native ``break_points`` hierarchy was measured first: on random equality-only
@@ -254,6 +284,7 @@ class PlanSolver:
         H, f = ws["H"], ws["f"]
         x = np.zeros(n)
         it_total = 0
+        last = ws["soft"][-1]
         for k in ws["soft"]:
             s0 = int(plan.level_start[k])
             eqs, ins = plan.level_rows(k)
@@ -262,6 +293,9 @@ class PlanSolver:
             H += ws["eye_eps"]
             np.dot(Ge.T, hi[eqs], out=f)
             np.negative(f, out=f)
+            if k != last:  # stay near the level above's solution (definite H, see the docstring)
+                H += ws["eye_prox"]
+                f -= CASCADE_PROX * x
             p = ins.stop - ins.start
             if p == 0:
                 A, l_, u_, sn = G[:s0], clo[:s0], chi[:s0], csense[:s0]
@@ -313,12 +347,13 @@ class PlanSolver:
 
             # start from the level above's solution: it is feasible for this level's held rows
             y0 = x if p == 0 else np.concatenate([x, np.zeros(p)])
-            y, _, flag, info = daqp.solve(H, f, A, hi, lo, sense, primal_start=y0, **self._daqp_kw)
+            y, _, flag, info = daqp.solve(H, f, A, hi, lo, sense, primal_start=y0, **self._dkw())
             if flag == -5:  # only semidefinite: proximal iterations (exact, slower)
-                y, _, flag, info = daqp.solve(H, f, A, hi, lo, sense, primal_start=y0, **self._daqp_prox_kw)
+                y, _, flag, info = daqp.solve(H, f, A, hi, lo, sense, primal_start=y0, **self._dkw(prox=True))
             y, ok, it = np.asarray(y), flag == 1, int(info.get("iterations", 0))
         else:
-            y, ok, it, _ = self._prox((id(plan), "lvl", k), plan, H, f, A, lo, hi, sense)
+            y0 = x if p == 0 else np.concatenate([x, np.zeros(p)])
+            y, ok, it, _ = self._prox((id(plan), "lvl", k), plan, H, f, A, lo, hi, sense, y0)
         return y, bool(ok and np.all(np.isfinite(y))), it
 
     def _reference(self, plan: Plan) -> np.ndarray | None:
@@ -331,7 +366,7 @@ class PlanSolver:
             G = plan.G
             levels.append(LevelRows(name, G[eqs], plan.hi[eqs], np.ones(eqs.stop - eqs.start), G[ins],
                                     plan.lo[ins], plan.hi[ins], hard=bool(plan.level_hard[k])))
-        res = HierarchicalQP("daqp").solve(levels, plan.n)
+        res = HierarchicalQP("daqp", max_iter=200).solve(levels, plan.n)
         return res.x if res.status in ("solved", "degraded") and np.all(np.isfinite(res.x)) else None
 
     def _least_violation(self, plan: Plan, ws: dict) -> np.ndarray | None:
@@ -352,7 +387,7 @@ class PlanSolver:
         bp = np.array([b for b in (ne, mh) if b > 0] + [mh + plan.n], dtype=np.int32)
         bp = np.unique(bp)
         x, _, flag, _ = daqp.solve(None, None, A, np.minimum(hi, BIG), np.maximum(lo, -BIG), sense, bp,
-                                   iter_limit=self.max_iter, time_limit=self.time_limit)
+                                   iter_limit=self.max_iter, time_limit=max(self._left(), 5e-3))
         x = np.asarray(x)
         return x if np.all(np.isfinite(x)) else None
 
