@@ -559,6 +559,60 @@ class MujocoPlant:
         self._data.qvel[0:3] += dv  # MuJoCo's free-joint linear velocity is world-frame
         mujoco.mj_forward(self._model, self._data)
 
+    # ------------------------------------------------------------------ plant perturbations
+    def add_payload(self, mass: float, offset=(0.0, 0.0, 0.0)) -> None:
+        """Fix a point mass ``mass`` (kg) to the base at ``offset`` (m, base frame), in the plant only.
+
+        The base body becomes the union of the two: with the base's mass m1, centre of mass c1 and
+        inertia I1 (about c1), and the point p = offset, m = m1 + mass, c = (m1 c1 + mass p) / m, and
+        by the parallel-axis theorem I = I1 + m1 S(c1 - c) + mass S(p - c), S(d) = |d|^2 1 - d d^T.
+        The model is recompiled (the state is kept; call :meth:`reset` to restart)."""
+        if not self.robot.floating_base:
+            raise ModelError("add_payload needs a floating base robot")
+        if not (np.isfinite(mass) and mass >= 0):
+            raise InputError(f"payload mass must be finite and >= 0, got {mass}")
+        p = vector(offset, 3, "payload offset")
+        if mass == 0:
+            return
+        body = self.spec.body(self.robot.model.names[1])
+        m1, c1 = float(body.mass), np.array(body.ipos, dtype=float)
+        xx, yy, zz, xy, xz, yz = (float(x) for x in body.fullinertia)
+        I1 = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+        mt = m1 + float(mass)
+        c = (m1 * c1 + mass * p) / mt
+
+        def S(d: np.ndarray) -> np.ndarray:
+            return float(d @ d) * np.eye(3) - np.outer(d, d)
+
+        I = I1 + m1 * S(c1 - c) + mass * S(p - c)
+        body.mass = mt
+        body.ipos = c
+        body.fullinertia = [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
+        self._recompile()
+
+    def scale_masses(self, scale: float) -> None:
+        """Multiply every body's mass and rotational inertia by ``scale`` (> 0), in the plant only
+        (centres of mass unchanged). The model is recompiled (the state is kept)."""
+        if not (np.isfinite(scale) and scale > 0):
+            raise InputError(f"mass scale must be finite and > 0, got {scale}")
+        for body in self.spec.bodies[1:]:  # [0] is the world
+            body.mass = float(body.mass) * scale
+            body.fullinertia = [float(x) * scale for x in body.fullinertia]
+        self._recompile()
+
+    def set_floor_height(self, z: float) -> None:
+        """Move the floor plane to height ``z`` (m; a hole's bottom when the rest of the ground is
+        ``obstacles`` boxes). The model is recompiled (the state is kept)."""
+        if not np.isfinite(z):
+            raise InputError(f"floor height must be finite, got {z}")
+        self.spec.geom("floor").pos = [0.0, 0.0, float(z)]
+        self._recompile()
+
+    def _recompile(self) -> None:
+        """Compile the edited spec; MuJoCo keeps the state and the names (so the ids) of the old model."""
+        self._model, self._data = self.spec.recompile(self._model, self._data)
+        mujoco.mj_forward(self._model, self._data)
+
     # ------------------------------------------------------------------ contacts
     def contact_forces(self) -> dict[str, np.ndarray]:
         """World-frame force the ground applies on each foot (sum over its contacts; 0 if none)."""
