@@ -123,7 +123,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from .engine import Outcome, ray_session, run_all
     from .report import write_report
     from .results import RUNS_FILE, ResultStore
-    from .spec import load_spec
+    from .spec import axis_value, load_spec
 
     spec = load_spec(args.spec)
     if args.retry_failed and not args.resume:
@@ -133,8 +133,7 @@ def _sweep(args: argparse.Namespace) -> int:
         print(f"{spec.path}: {len(spec.runs)} runs of {spec.scenario.name!r}, axes: {axes}; "
               f"time limit {spec.time_limit:g} s per run")
         for r in spec.runs:
-            print(f"  run {r.index:5d}: " + ", ".join(f"{k}={r.params[k]}" for k in spec.axis_names
-                                                       if k in r.params or k in ("command", "payload_offset")))
+            print(f"  run {r.index:5d}: " + ", ".join(f"{k}={axis_value(r.params, k)}" for k in spec.axis_names))
         return 0
     out = args.out if args.out is not None else Path("runs") / f"sweep-{spec.name}"
     store = ResultStore(out, spec, resume=args.resume, retry_failed=args.retry_failed)

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from .results import read_meta
+from .spec import axis_value
 
 MAX_BARS = 12
 _COLS = 3
@@ -83,6 +84,9 @@ def write_report(runs_path: Path, png: Path) -> dict[str, Any]:
     from matplotlib.figure import Figure
 
     cols, meta = load_runs(runs_path)
+    for a in meta["axes"]:  # vector / component axes: one label column per axis
+        if a not in cols:
+            cols[a] = [str(axis_value(dict(zip(cols, row)), a)) for row in zip(*cols.values())]
     n = len(cols["run"])
     ok = _survived(cols) if n else np.zeros(0, bool)
     varied = [a for a in meta["axes"] if a in cols and len(set(cols[a])) > 1]

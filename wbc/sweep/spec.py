@@ -158,6 +158,20 @@ class _Where:
         return ConfigError(": ".join(parts) + ": " + msg)
 
 
+#: the runs.parquet columns of a vector parameter
+VECTOR_COLUMNS = {"command": ("command_vx", "command_vy", "command_wz"),
+                  "payload_offset": ("payload_offset_x", "payload_offset_y", "payload_offset_z")}
+
+
+def axis_value(params: dict[str, Any], name: str) -> Any:
+    """The value of axis ``name`` in a run's flat parameters (a tuple for a vector parameter)."""
+    if name in VECTOR_COLUMNS:
+        return tuple(params[c] for c in VECTOR_COLUMNS[name])
+    if name in ("vx", "vy", "wz"):
+        return params[f"command_{name}"]
+    return params[name]
+
+
 def _known_parameters() -> list[str]:
     return sorted(_FLOAT + _INT + _VEC3 + _NAME) + [f"gains.{g}" for g in _gain_names()]
 
