@@ -375,7 +375,7 @@ values = [0.2, 60.0, 60.0, 0.2]
     assert sorted([by[1]["status"], by[2]["status"]]) == ["timeout", "worker_died"]
     dead = by[1] if by[1]["status"] == "worker_died" else by[2]
     late = by[2] if dead is by[1] else by[1]
-    assert dead["error"] and dead["fell"] is None
+    assert "WorkerCrashedError" in dead["error"] and dead["fell"] is None
     assert "time limit of 30 s" in late["error"] and late["wall_time_s"] >= 30.0
     assert "worker_died" in err and "timeout" in err
 

@@ -154,7 +154,8 @@ def _sweep(args: argparse.Namespace) -> int:
                     store.add(o)
                     bar.update(o.status, o.summary.get("fell"))
                     if o.status != "ok":
-                        bar.bar.write(f"  run {o.run.index}: {o.status}: {o.error.splitlines()[0] if o.error else ''}")
+                        bar.bar.write(f"  run {o.run.index}: {o.status}: {o.error.splitlines()[0] if o.error else ''}",
+                                      file=sys.stderr)
 
                 try:
                     interrupted = not run_all(spec.scenario, todo, slots=slots, time_limit=spec.time_limit,
