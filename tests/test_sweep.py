@@ -195,6 +195,14 @@ def test_two_sweeps_into_one_folder_are_refused(tmp_path):
     ResultStore(tmp_path / "o", s, resume=False).close()  # the lock went with the first store
 
 
+def test_an_unreachable_cluster_address_is_a_clear_error(tmp_path, capsys):
+    pytest.importorskip("ray")
+    port = _free_port()  # bound, then closed: nothing listens there
+    spec = _spec(tmp_path, 'scenario = "trot"\nduration = 0.2\n')
+    assert _sweep_cli(spec, "--address", f"127.0.0.1:{port}", "--out", tmp_path / "o") == 2
+    assert f"cannot reach the Ray cluster at 127.0.0.1:{port}" in capsys.readouterr().err
+
+
 # ---------------------------------------------------------------------------------------------
 # sweeps on Ray
 

@@ -47,13 +47,20 @@ def _workers(s: str) -> int:
     return n
 
 
+def _address(s: str) -> str:
+    host, sep, port = s.rpartition(":")
+    if s != "auto" and not (sep and host and port.isdigit()):
+        raise argparse.ArgumentTypeError(f"must be 'auto' or HOST:PORT (e.g. 127.0.0.1:6379), got {s!r}")
+    return s
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The sweep's arguments on ``p`` (shared by ``wbc sweep`` and ``python -m wbc.sweep``)."""
     p.add_argument("spec", type=Path, help="sweep spec (.toml; see sweeps/)")
     p.add_argument("--out", type=Path, help="output folder (default runs/sweep-<spec name>/)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--workers", type=_workers, help=f"local Ray with N worker CPUs (default: {os.cpu_count()})")
-    g.add_argument("--address", help="join a running Ray cluster: 'auto' or HOST:PORT")
+    g.add_argument("--address", type=_address, help="join a running Ray cluster: 'auto' or HOST:PORT")
     p.add_argument("--resume", action="store_true", help="continue the sweep in --out, skipping finished runs")
     p.add_argument("--retry-failed", action="store_true",
                    help="with --resume: also run again the runs that errored, timed out or lost their worker")

@@ -138,6 +138,8 @@ def ray_session(workers: int | None = None, address: str | None = None) -> Itera
         ray.init(address="local", num_cpus=n, include_dashboard=False, log_to_driver=False,
                  logging_level=logging.WARNING)
     else:
+        if address != "auto":
+            _check_reachable(address)
         try:
             ray.init(address=address, log_to_driver=False, logging_level=logging.WARNING)
         except (ConnectionError, RuntimeError, ValueError) as exc:
@@ -149,6 +151,19 @@ def ray_session(workers: int | None = None, address: str | None = None) -> Itera
         yield slots
     finally:
         ray.shutdown()
+
+
+def _check_reachable(address: str, timeout: float = 10.0) -> None:
+    """ConfigError unless ``HOST:PORT`` accepts a TCP connection (Ray itself retries a dead
+    address for minutes)."""
+    host, sep, port = address.rpartition(":")
+    if not sep or not host or not port.isdigit():
+        raise ConfigError(f"--address must be 'auto' or HOST:PORT, got {address!r}")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as exc:
+        raise ConfigError(f"cannot reach the Ray cluster at {address}: {exc.strerror or exc} "
+                          "(is `ray start --head` running there?)") from None
 
 
 def _outcome_from_exception(run: Run, exc: BaseException, wall: float) -> Outcome:
