@@ -112,6 +112,7 @@ def write_report(runs_path: Path, png: Path) -> dict[str, Any]:
             r = [v["largest"] for v in pm.values()]
             ax.plot(th, r + r[:1], "b-", lw=2, label="largest push survived (all runs)")
             ax.fill(th, r + r[:1], color="b", alpha=0.12)
+            ax.set_ylim(0, 1.05 * max(max(v["rate"]) for v in pm.values()))
             ax.set_theta_zero_location("N")  # forward (+x, 0 deg) up; +y (the robot's left) to the left
             ax.set_title("push recovery: largest push survived per direction (m/s)\n"
                          "dots: tried pushes, green = all survived, red = none", fontsize=9)
