@@ -96,7 +96,7 @@ values = [80.0]
 
 
 def test_push_of_a_run_is_size_times_the_direction_in_the_world_plane(tmp_path):
-    from wbc.sweep.engine import perturbations
+    from wbc.sweep.spec import perturbations
 
     s = load_spec(_spec(tmp_path, """
 scenario = "trot"
@@ -126,6 +126,8 @@ values = [135.0]
     ("[axes.link_mass_scale]\nvalues = [1.0, -0.5]", "link_mass_scale", "values", "must be > 0"),
     ("[axes.seed]\nrange = [0, 2]\ncount = 2\nnum = 2", "seed", "range", "exactly one of 'num'"),
     ("[axes.push_size]\nvalue = [0.1]", "push_size", "value", "unknown keys"),
+    ("[axes.terrain_step]\nvalues = [0.1, -0.9]", "terrain_step", "values", "within +-0.5"),
+    ("[axes.duration]\nvalues = [0.0005]", "duration", "values", "must be >= 0.001"),
 ])
 def test_bad_axes_name_the_file_the_axis_and_the_key(tmp_path, body, axis, key, words):
     p = _spec(tmp_path, f'scenario = "trot"\nduration = 1.0\n{body}\n')

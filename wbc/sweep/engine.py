@@ -38,7 +38,7 @@ from typing import Any
 
 from ..errors import ConfigError
 from ..scenario import Scenario
-from .spec import Run
+from .spec import Run, perturbations
 
 #: statuses of a recorded run
 STATUSES = ("ok", "error", "timeout", "worker_died")
@@ -58,28 +58,6 @@ class Outcome:
     summary: dict[str, Any] = field(default_factory=dict)
     log: dict[str, Any] | None = None
     feet: tuple[str, ...] = ()
-
-
-def perturbations(params: dict[str, Any]):
-    """The :class:`wbc.perturb.Perturbations` of a run's flat parameters.
-
-    The push is a change ``dv = s (cos d, sin d, 0)`` of the base's world-frame linear velocity at
-    ``push_time`` (``s = push_size`` m/s, ``d = push_direction`` in degrees); ``push_size = 0``
-    means no push.
-    """
-    from ..perturb import Perturbations, Push
-
-    pushes = ()
-    s = params["push_size"]
-    if s > 0:
-        a = math.radians(params["push_direction"])
-        pushes = (Push(time=params["push_time"], velocity=(s * math.cos(a), s * math.sin(a), 0.0)),)
-    return Perturbations(
-        pushes=pushes, payload_mass=params["payload_mass"],
-        payload_offset=(params["payload_offset_x"], params["payload_offset_y"], params["payload_offset_z"]),
-        link_mass_scale=params["link_mass_scale"], ground_friction=params["ground_friction"],
-        motor_strength=params["motor_strength"], latency_ticks=params["latency_ticks"],
-        encoder_noise=params["encoder_noise"], imu_noise=params["imu_noise"], terrain_step=params["terrain_step"])
 
 
 def execute_run(sc: Scenario, params: dict[str, Any], record: bool) -> dict[str, Any]:

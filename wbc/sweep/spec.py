@@ -80,7 +80,7 @@ _NAME = ("robot",)
 #: lower bounds of the parameters (value, open?) checked per value
 _LOWER = {"push_size": (0.0, False), "push_time": (0.0, False), "payload_mass": (0.0, False),
           "link_mass_scale": (0.0, True), "ground_friction": (0.0, True), "motor_strength": (0.0, True),
-          "encoder_noise": (0.0, False), "imu_noise": (0.0, False), "duration": (0.0, True),
+          "encoder_noise": (0.0, False), "imu_noise": (0.0, False), "duration": (1e-3, False),
           "latency_ticks": (0, False), "seed": (0, False)}
 #: the default time limit per run: this many wall seconds per simulated second, and at least the floor
 DEFAULT_LIMIT_PER_SIM_S = 30.0
@@ -221,7 +221,41 @@ def _value(where: _Where, name: str, v: Any, kind: str, *, axis: str | None, key
         lo, open_ = _LOWER[name]
         if v < lo or (open_ and v == lo):
             raise where.error(f"{name} must be {'>' if open_ else '>='} {lo:g}, got {v:g}", **loc)
+    hi = _upper().get(name)
+    if hi is not None and abs(v) > hi:
+        raise where.error(f"{name} must be {'within +-' if name == 'terrain_step' else '<= '}{hi:g}, got {v:g}",
+                          **loc)
     return v
+
+
+def _upper() -> dict[str, float]:
+    """Upper bounds of |value| that the runner enforces (wbc.perturb, wbc.run)."""
+    from ..perturb import MAX_LATENCY_TICKS, MAX_TERRAIN_STEP
+    from ..run import MAX_DURATION_S
+
+    return {"terrain_step": MAX_TERRAIN_STEP, "latency_ticks": MAX_LATENCY_TICKS, "duration": MAX_DURATION_S}
+
+
+def perturbations(params: dict[str, Any]):
+    """The :class:`wbc.perturb.Perturbations` of a run's flat parameters.
+
+    The push is a change ``dv = s (cos d, sin d, 0)`` of the base's world-frame linear velocity at
+    ``push_time`` (``s = push_size`` m/s, ``d = push_direction`` in degrees); ``push_size = 0``
+    means no push.
+    """
+    from ..perturb import Perturbations, Push
+
+    pushes = ()
+    s = params["push_size"]
+    if s > 0:
+        a = math.radians(params["push_direction"])
+        pushes = (Push(time=params["push_time"], velocity=(s * math.cos(a), s * math.sin(a), 0.0)),)
+    return Perturbations(
+        pushes=pushes, payload_mass=params["payload_mass"],
+        payload_offset=(params["payload_offset_x"], params["payload_offset_y"], params["payload_offset_z"]),
+        link_mass_scale=params["link_mass_scale"], ground_friction=params["ground_friction"],
+        motor_strength=params["motor_strength"], latency_ticks=params["latency_ticks"],
+        encoder_noise=params["encoder_noise"], imu_noise=params["imu_noise"], terrain_step=params["terrain_step"])
 
 
 def _axis(where: _Where, name: str, d: Any, rng: np.random.Generator) -> Axis:
@@ -420,6 +454,10 @@ def load_spec(path: str | Path) -> SweepSpec:
             ax = "push_time" if any(a.name == "push_time" for a in axes) else None
             raise where.error(f"push_time {p['push_time']:g} s is not inside the run (duration {p['duration']:g} s)",
                               axis=ax, table=None if ax else "base", key="values" if ax else "push_time")
+        try:  # the runner's own checks, per run (the values were checked one by one above)
+            perturbations(p)
+        except ConfigError as exc:
+            raise where.error(f"run {i} ({', '.join(f'{a.name}={v}' for a, v in zip(axes, combo))}): {exc}") from None
         runs.append(Run(i, p))
     return SweepSpec(path=path, name=str(d.get("name", path.stem)), description=str(d.get("description", "")),
                      scenario=sc, scenario_text=spath.read_text(), duration=duration, time_limit=time_limit,
