@@ -184,6 +184,21 @@ def test_without_ray_the_command_says_how_to_install_it(tmp_path, monkeypatch, c
     assert not (tmp_path / "o").exists()
 
 
+def test_sweep_subcommand_plugs_into_a_parent_parser():
+    import argparse
+
+    from wbc.sweep.cli import add_parser
+
+    ap = argparse.ArgumentParser(prog="wbc")
+    add_parser(ap.add_subparsers(dest="cmd"))
+    a = ap.parse_args(["sweep", "s.toml", "--workers", "2", "--resume", "--record"])
+    assert (a.cmd, a.spec, a.workers, a.address, a.resume, a.record) == ("sweep", Path("s.toml"), 2, None, True, True)
+    assert ap.parse_args(["sweep", "s.toml", "--address", "10.0.0.1:6379"]).address == "10.0.0.1:6379"
+    for bad in (["--workers", "2", "--address", "auto"], ["--workers", "0"], ["--address", "nohost"]):
+        with pytest.raises(SystemExit):
+            ap.parse_args(["sweep", "s.toml", *bad])
+
+
 def test_two_sweeps_into_one_folder_are_refused(tmp_path):
     from wbc.sweep.results import ResultStore
 
