@@ -40,8 +40,6 @@ from ..errors import ConfigError
 from ..scenario import Scenario
 from .spec import Run, perturbations
 
-#: statuses of a recorded run
-STATUSES = ("ok", "error", "timeout", "worker_died")
 #: how often (s) the driver wakes up to check the deadlines when nothing finishes
 _POLL_S = 0.25
 
