@@ -176,6 +176,21 @@ def test_shipped_specs_expand():
     assert all(0.8 <= r.params["link_mass_scale"] < 1.2 and 0.3 <= r.params["ground_friction"] < 1.0 for r in mv.runs)
 
 
+def test_push_map_is_the_size_up_to_which_every_run_survived():
+    from wbc.sweep.report import push_map
+
+    # direction 0: 0.2 ok, 0.4 one seed of two fell, 0.6 ok -> 0.2; direction 90: all ok -> 0.6;
+    # direction 180: 0.2 fell -> 0; an errored run is not a survival
+    runs = [(0, 0.2, "ok", False), (0, 0.2, "ok", False), (0, 0.4, "ok", True), (0, 0.4, "ok", False),
+            (0, 0.6, "ok", False), (90, 0.2, "ok", False), (90, 0.4, "ok", False), (90, 0.6, "ok", False),
+            (180, 0.2, "ok", True), (180, 0.4, "ok", False), (270, 0.2, "ok", False), (270, 0.4, "timeout", None)]
+    cols = {"push_direction": [r[0] for r in runs], "push_size": [r[1] for r in runs],
+            "status": [r[2] for r in runs], "fell": [r[3] for r in runs]}
+    pm = push_map(cols)
+    assert {d: v["largest"] for d, v in pm.items()} == {0.0: 0.2, 90.0: 0.6, 180.0: 0.0, 270.0: 0.2}
+    assert pm[0.0]["rate"] == {0.2: 1.0, 0.4: 0.5, 0.6: 1.0}
+
+
 def test_without_ray_the_command_says_how_to_install_it(tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
     assert _sweep_cli(ROOT / "sweeps" / "push_recovery.toml", "--out", tmp_path / "o") == 2
@@ -261,12 +276,13 @@ def test_six_run_push_sweep_on_local_ray_writes_the_table_and_the_plot(tmp_path)
             assert r["sim_duration_s"] == pytest.approx(2.0)
     # a 0.2 m/s push is well inside what the trot absorbs (trot_push survives 0.3 m/s every 2 s)
     assert not any(r["fell"] for r in rows if r["push_size"] == 0.2)
-    # the polar map: largest size per direction at which every run survived, from the rows directly
+    # the polar map, from the rows directly: 0.2 always survived, so 1.6 if that survived too
     cols = pq.read_table(out / "runs.parquet").to_pydict()
     pm = push_map(cols)
     for d in (0.0, 120.0, 240.0):
-        alive = [r["push_size"] for r in rows if r["push_direction"] == d and not r["fell"]]
-        assert pm[d]["largest"] == max(alive)
+        big = [r for r in rows if r["push_direction"] == d and r["push_size"] == 1.6]
+        assert pm[d]["largest"] == (0.2 if big[0]["fell"] else 1.6)
+        assert pm[d]["rate"] == {0.2: 1.0, 1.6: 0.0 if big[0]["fell"] else 1.0}
     img = np.asarray(Image.open(out / "plots.png").convert("L"))
     assert img.shape[0] >= 400 and img.shape[1] >= 1000 and img.std() > 10  # drawn, not blank
     assert not (out / ".sweep.lock.tmp").exists() and not (out / "runs.parquet.tmp").exists()

@@ -3,9 +3,11 @@
 A run *survives* when it finished (status ``ok``) without falling. Panels:
 
 * **push-recovery polar map** (when the push size is varied): for each push direction ``d``, the
-  largest push size ``s`` such that every run at ``(d, s)`` survived (all seeds and other axes
-  together; 0 when none did), drawn as a closed curve; every tried ``(d, s)`` is a dot coloured by
-  its survival rate;
+  largest push size ``s`` such that every run at ``(d, s')`` survived for every tried ``s' <= s``
+  (all seeds and other axes together; 0 when the smallest size already failed): the size up to
+  which the push is survived without exception, drawn as a closed curve. Every tried ``(d, s)``
+  is a dot coloured by its survival rate (a larger push can be survived when a smaller one was
+  not: the outcome depends on the gait phase the push meets);
 * **survival rate per axis value**: one bar chart per varied axis (a number axis with more than
   :data:`MAX_BARS` distinct values, e.g. a random sample, is binned into that many equal bins);
 * **speed error distribution**: histogram of ``speed_error`` (m/s, the planar distance between
@@ -35,8 +37,8 @@ def _survived(cols: dict[str, list]) -> np.ndarray:
 
 
 def push_map(cols: dict[str, list]) -> dict[float, dict[str, Any]]:
-    """Per push direction (deg): ``largest`` survived size (m/s; every run at that size survived)
-    and ``rate`` = {size: survival rate}."""
+    """Per push direction (deg): ``largest`` size (m/s) up to which every run survived (every
+    tried size not above it, all runs at each) and ``rate`` = {size: survival rate}."""
     ok = _survived(cols)
     by: dict[float, dict[float, list[bool]]] = defaultdict(lambda: defaultdict(list))
     for d, s, k in zip(cols["push_direction"], cols["push_size"], ok):
@@ -44,7 +46,11 @@ def push_map(cols: dict[str, list]) -> dict[float, dict[str, Any]]:
     out = {}
     for d in sorted(by):
         rate = {s: float(np.mean(v)) for s, v in sorted(by[d].items())}
-        largest = max((s for s, r in rate.items() if r == 1.0), default=0.0)
+        largest = 0.0
+        for s, r in rate.items():  # ascending sizes: stop at the first size not always survived
+            if r < 1.0:
+                break
+            largest = s
         out[d] = {"largest": largest, "rate": rate}
     return out
 
@@ -110,7 +116,7 @@ def write_report(runs_path: Path, png: Path) -> dict[str, Any]:
                            edgecolors="k", linewidths=0.3, zorder=3)
             th = np.radians(list(pm) + [next(iter(pm))])
             r = [v["largest"] for v in pm.values()]
-            ax.plot(th, r + r[:1], "b-", lw=2, label="largest push survived (all runs)")
+            ax.plot(th, r + r[:1], "b-", lw=2, label="largest push survived (it and all smaller, every run)")
             ax.fill(th, r + r[:1], color="b", alpha=0.12)
             ax.set_ylim(0, 1.05 * max(max(v["rate"]) for v in pm.values()))
             ax.set_theta_zero_location("N")  # forward (+x, 0 deg) up; +y (the robot's left) to the left
