@@ -95,7 +95,7 @@ def _fail(msg: str, code: int = 2) -> int:
     return code
 
 
-def _check_robot_for_scenario(name: str, stack: str) -> str | None:
+def check_robot_for_scenario(name: str, stack: str) -> str | None:
     """None if ``name`` can run a legged scenario, else the message why not."""
     from .profiles import list_profiles, load_profile
 
@@ -195,7 +195,7 @@ def _run(args) -> int:
         sc = load_scenario(args.stack)
         robot = args.robot or sc.robot
         if kind == "legged":
-            msg = _check_robot_for_scenario(robot, sc.name)
+            msg = check_robot_for_scenario(robot, sc.name)
             if msg:
                 return _fail(msg)
         name, what = f"{sc.name}-{Path(robot).stem}", f"{'system' if kind == 'system' else 'robot'} {robot}"
@@ -282,6 +282,9 @@ def _parser() -> _Parser:
     i = sub.add_parser("info", help="print a robot's model summary")
     i.add_argument("robot")
     _verbosity(i, argparse.SUPPRESS)
+    from .sweep.cli import add_parser as add_sweep_parser
+
+    add_sweep_parser(sub)
     return ap
 
 
@@ -319,6 +322,10 @@ def main(argv: list[str] | None = None) -> int:
                 desc = tomllib.loads(scenario_path(n).read_text()).get("description", "")
                 print(f"{n:14s} [ik] {desc}")
             return 0
+        if args.cmd == "sweep":
+            from .sweep.cli import run as run_sweep
+
+            return run_sweep(args)
         if args.cmd == "info":
             from .run import resolve_robot
 

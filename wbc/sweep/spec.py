@@ -343,13 +343,13 @@ def _flatten_base(where: _Where, base: Any) -> list[tuple[str, Any]]:
 
 def check_robot(robot: str, scenario: Scenario) -> str | None:
     """None if ``robot`` can run the legged ``scenario`` (a quadruped profile), else why not."""
-    from ..cli import _check_robot_for_scenario
+    from ..cli import check_robot_for_scenario
     from ..systems.runner import is_system_robot
 
     if is_system_robot(robot):
         return (f"robot {robot!r} is a system (multirotor / mobile manipulator) robot; a sweep runs the "
                 f"legged scenario {scenario.name!r} on quadrupeds")
-    return _check_robot_for_scenario(robot, scenario.name)
+    return check_robot_for_scenario(robot, scenario.name)
 
 
 def _resolve(base: dict[str, Any], values: dict[str, Any], sc: Scenario, duration: float) -> dict[str, Any]:
