@@ -36,7 +36,7 @@ def data_dir(kind: str) -> Path:
 
 _PROFILE_KEYS = {
     "name", "description", "source", "floating_base", "base_frame", "end_effector", "feet",
-    "posture", "limits", "contact", "gains", "actuation",
+    "posture", "limits", "contact", "gains", "actuation", "frames", "walk",
 }
 
 
@@ -63,6 +63,13 @@ class RobotProfile:
     friction: float = 0.8
     gains: dict[str, float] = field(default_factory=dict)
     actuation: dict[str, Any] = field(default_factory=dict)
+    #: extra operational frames added to the model at load, ``(name, parent frame, xyz in the parent
+    #: frame (m))``: e.g. a sole frame on the sole surface of a URDF without one (``[frames.NAME]
+    #: parent = "...", xyz = [x, y, z]`` in the TOML)
+    frames: tuple[tuple[str, str, tuple[float, float, float]], ...] = ()
+    #: biped walking parameters (``[walk]``: step_width, t_single, t_double, swing_height (m, s),
+    #: max_step_length, max_step_lateral (m), max_step_yaw (rad)); see wbc.walking
+    walk: dict[str, float] = field(default_factory=dict)
     path: Path | None = None
 
     def gain(self, key: str, default: float) -> float:
@@ -94,6 +101,18 @@ def _parse(data: dict[str, Any], path: Path) -> RobotProfile:
             raise ConfigError(f"{path.name}: [feet] sole must be 4 positive numbers [lxp, lxn, lyp, lyn] (m), "
                               f"got {list(sole)}")
 
+    frames = []
+    for fname, spec in data.get("frames", {}).items():
+        if not isinstance(spec, dict) or set(spec) != {"parent", "xyz"}:
+            raise ConfigError(f"{path.name}: [frames.{fname}] needs exactly parent = FRAME and xyz = [x, y, z]")
+        try:
+            xyz = tuple(float(x) for x in spec["xyz"])
+        except (TypeError, ValueError):
+            xyz = ()
+        if len(xyz) != 3 or not all(np.isfinite(xyz)):
+            raise ConfigError(f"{path.name}: [frames.{fname}] xyz must be 3 finite numbers (m), got {spec['xyz']!r}")
+        frames.append((str(fname), str(spec["parent"]), xyz))
+
     def arr(x):
         if x is None:
             return None
@@ -117,8 +136,26 @@ def _parse(data: dict[str, Any], path: Path) -> RobotProfile:
         friction=float(contact.get("friction", 0.8)),
         gains={k: float(v) for k, v in data.get("gains", {}).items()},
         actuation=dict(data.get("actuation", {})),
+        frames=tuple(frames),
+        walk=_walk_table(data.get("walk", {}), path),
         path=path,
     )
+
+
+_WALK_KEYS = {"step_width", "t_single", "t_double", "swing_height", "max_step_length", "max_step_lateral",
+              "max_step_yaw"}
+
+
+def _walk_table(w: Any, path: Path) -> dict[str, float]:
+    if not isinstance(w, dict) or set(w) - _WALK_KEYS:
+        bad = sorted(set(w) - _WALK_KEYS) if isinstance(w, dict) else w
+        raise ConfigError(f"{path.name}: [walk] has unknown keys {bad}; allowed {sorted(_WALK_KEYS)}")
+    out = {}
+    for k, v in w.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (np.isfinite(v) and v > 0):
+            raise ConfigError(f"{path.name}: walk.{k} must be a positive number, got {v!r}")
+        out[k] = float(v)
+    return out
 
 
 def load_profile(name_or_path: str | Path) -> RobotProfile:

@@ -97,10 +97,27 @@ def load_robot(
         elif loaded_fb and not fb:
             model, visual, collision, q0 = _lock_base(model, visual, collision, q0)
         name = prof.name if prof else erd_name
+    if prof is not None and prof.frames:
+        _add_profile_frames(model, prof)
     return RobotModel(
         model, name=name, floating_base=fb, visual_model=visual, collision_model=collision,
         profile=prof, q0=q0,
     )
+
+
+def _add_profile_frames(model: pin.Model, prof: RobotProfile) -> None:
+    """Add the profile's ``[frames]`` (operational frames fixed in a parent frame) to ``model``."""
+    import numpy as np
+
+    for name, parent, xyz in prof.frames:
+        if model.existFrame(name):
+            raise ModelError(f"profile {prof.name!r}: [frames.{name}]: the model already has a frame {name!r}")
+        if not model.existFrame(parent):
+            raise ModelError(f"profile {prof.name!r}: [frames.{name}]: no parent frame {parent!r} in the model")
+        pf = model.frames[model.getFrameId(parent)]
+        placement = pf.placement * pin.SE3(np.eye(3), np.asarray(xyz, dtype=float))
+        model.addFrame(pin.Frame(name, pf.parentJoint, model.getFrameId(parent), placement,
+                                 pin.FrameType.OP_FRAME))
 
 
 def _add_free_flyer(w):

@@ -1,0 +1,266 @@
+"""Humanoid walking (issue 12): DCM planner, biped footsteps, support polygons, closed loops in MuJoCo.
+
+The planner tests check the DCM plan against the LIPM's closed form (x(t) = x0 cosh(t/Tc) +
+Tc x0' sinh(t/Tc) about the ZMP) and the DCM's exponential dynamics xi' = w (xi - p), integrated
+independently (RK4 on the pendulum) rather than through the planner's own formulas.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import wbc
+from wbc.errors import ConfigError, ModelError
+from wbc.gaits.command import InfeasibleCommandError
+from wbc.gaits.dcm import DCMPlan, ZmpSegment, dcm_control, lipm_flow, lipm_omega
+from wbc.gaits.footsteps import LEFT, RIGHT, FootstepPlanner, StepLimits, foot_point, zmp_segments
+from wbc.gaits.support import convex_hull, polygon_margin, project_to_polygon, support_polygon
+
+G = 9.81
+
+
+def _rk4_lipm(x, xd, p_of_t, t0, t1, omega, n=4000):
+    """RK4 on x'' = w^2 (x - p(t)) (2D), an integration independent of the closed forms."""
+    h = (t1 - t0) / n
+    y = np.concatenate([x, xd]).astype(float)
+    t = t0
+
+    def f(t, y):
+        return np.concatenate([y[2:], omega ** 2 * (y[:2] - p_of_t(t))])
+
+    for _ in range(n):
+        k1 = f(t, y)
+        k2 = f(t + h / 2, y + h / 2 * k1)
+        k3 = f(t + h / 2, y + h / 2 * k2)
+        k4 = f(t + h, y + h * k3)
+        y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        t += h
+    return y[:2], y[2:]
+
+
+# ------------------------------------------------------------------------------------ LIPM / DCM
+def test_lipm_flow_is_the_cosh_sinh_closed_form():
+    z0 = 0.87
+    w = lipm_omega(z0, G)
+    Tc = 1 / w
+    assert w == pytest.approx(math.sqrt(G / z0))
+    x0, xd0 = np.array([0.03, -0.02]), np.array([0.1, 0.25])
+    for t in (0.0, 0.1, 0.37, 1.0):
+        x, xd = lipm_flow(x0, xd0, np.zeros(2), np.zeros(2), t, w)
+        np.testing.assert_allclose(x, x0 * math.cosh(t / Tc) + Tc * xd0 * math.sinh(t / Tc), rtol=1e-14, atol=1e-15)
+        np.testing.assert_allclose(xd, x0 / Tc * math.sinh(t / Tc) + xd0 * math.cosh(t / Tc), rtol=1e-14, atol=1e-15)
+    # a moving ZMP: against RK4 on the pendulum
+    p0, pd = np.array([0.01, 0.0]), np.array([0.2, -0.4])
+    x, xd = lipm_flow(x0, xd0, p0, pd, 0.6, w)
+    xr, xdr = _rk4_lipm(x0, xd0, lambda s: p0 + pd * s, 0.0, 0.6, w)
+    np.testing.assert_allclose(x, xr, atol=1e-10)
+    np.testing.assert_allclose(xd, xdr, atol=1e-10)
+
+
+def _plan():
+    w = lipm_omega(0.8, G)
+    a, b, c, d = np.array([0.0, 0.0]), np.array([0.0, 0.09]), np.array([0.2, -0.09]), np.array([0.2, 0.0])
+    segs = [ZmpSegment(0.0, 0.5, a, b), ZmpSegment(0.5, 1.3, b, b), ZmpSegment(1.3, 1.5, b, c),
+            ZmpSegment(1.5, 2.3, c, c), ZmpSegment(2.3, 3.0, c, d)]
+    return DCMPlan(segs, w), segs, w
+
+
+def test_dcm_plan_obeys_the_exponential_dynamics_and_ends_at_rest():
+    plan, segs, w = _plan()
+    # terminal: at rest over the last ZMP
+    xi, xid, p = plan.evaluate(3.0)
+    np.testing.assert_allclose(xi, segs[-1].p1)
+    np.testing.assert_allclose(xid, 0.0)
+    # xi' = w (xi - p): finite differences of xi against the returned rate and the ZMP
+    for t in np.linspace(0.01, 2.99, 37):
+        h = 1e-6
+        if any(abs(t - s.t0) < 2 * h for s in segs):
+            continue
+        xi, xid, p = plan.evaluate(t)
+        fd = (plan.evaluate(t + h)[0] - plan.evaluate(t - h)[0]) / (2 * h)
+        np.testing.assert_allclose(fd, w * (xi - p), atol=1e-6)
+        np.testing.assert_allclose(xid, w * (xi - p), atol=1e-12)
+    # continuity at the segment boundaries
+    for s in segs[1:]:
+        np.testing.assert_allclose(plan.evaluate(s.t0 - 1e-9)[0], plan.evaluate(s.t0 + 1e-9)[0], atol=1e-8)
+    # over a constant-ZMP segment the DCM is p + (xi0 - p) e^{w t} exactly
+    s = segs[1]
+    xi0 = plan.evaluate(s.t0)[0]
+    for t in (0.6, 1.0, 1.29):
+        np.testing.assert_allclose(plan.evaluate(t)[0], s.p0 + (xi0 - s.p0) * math.exp(w * (t - s.t0)), atol=1e-12)
+
+
+def test_dcm_plan_com_is_bounded_lipm_motion():
+    """A CoM started on the plan's DCM (x' = w (xi - x)) follows the LIPM of the planned ZMP (RK4)
+    and ends at rest over the last ZMP: the DCM plan is the bounded solution."""
+    plan, segs, w = _plan()
+    x0 = np.array([0.0, 0.0])
+    xd0 = w * (plan.evaluate(0.0)[0] - x0)
+    times = np.array([0.4, 1.0, 2.0, 3.0])
+    X = plan.com_trajectory(x0, 0.0, times)
+
+    def p_of_t(t):
+        return plan.evaluate(t)[2]
+
+    for t, x in zip(times, X):
+        xr, _ = _rk4_lipm(x0, xd0, p_of_t, 0.0, t, w, n=int(6000 * t))
+        np.testing.assert_allclose(x, xr, atol=2e-6)
+    # on a constant segment the CoM is the cosh/sinh closed form about that ZMP
+    s = segs[3]
+    xa = plan.com_trajectory(x0, 0.0, [s.t0])[0]
+    xda = w * (plan.evaluate(s.t0)[0] - xa)
+    t = 0.5
+    xb = plan.com_trajectory(x0, 0.0, [s.t0 + t])[0]
+    Tc = 1 / w
+    np.testing.assert_allclose(xb, s.p0 + (xa - s.p0) * math.cosh(t / Tc) + Tc * xda * math.sinh(t / Tc), atol=1e-10)
+    # after the plan the CoM keeps converging to the final ZMP (at rest there)
+    xe = plan.com_trajectory(x0, 0.0, [8.0])[0]
+    assert np.linalg.norm(xe - segs[-1].p1) < 1e-3
+
+
+def test_dcm_feedback_makes_the_error_decay_at_rate_k():
+    """Under the ZMP command p = p_ref + (1 + k/w)(xi - xi_ref), the DCM error of the LIPM decays
+    as exp(-k t): simulate the pendulum (RK4) from a perturbed state."""
+    plan, segs, w = _plan()
+    k = 3.0
+    x = np.array([0.02, -0.03])
+    xd = w * (plan.evaluate(0.5)[0] - x) + np.array([0.05, 0.0])
+    xi = x + xd / w
+    e0 = xi - plan.evaluate(0.5)[0]
+    t, h = 0.5, 1e-4
+    for _ in range(int(0.8 / h)):
+        # the command of this instant held over h (zero-order hold; h small)
+        xi = x + xd / w
+        xr, _, pr = plan.evaluate(t)
+        p, acc = dcm_control(xi, xr, pr, x, w, k)
+        np.testing.assert_allclose(acc, w * w * (x - p))
+        x, xd = lipm_flow(x, xd, p, np.zeros(2), h, w)
+        t += h
+    e1 = x + xd / w - plan.evaluate(t)[0]
+    np.testing.assert_allclose(e1, e0 * math.exp(-k * 0.8), atol=2e-4 * np.abs(e0).max() + 1e-9)
+
+
+def test_dcm_plan_rejects_bad_segments():
+    with pytest.raises(wbc.errors.InputError):
+        DCMPlan([], 3.0)
+    a = np.zeros(2)
+    with pytest.raises(wbc.errors.InputError, match="contiguous"):
+        DCMPlan([ZmpSegment(0, 1, a, a), ZmpSegment(1.5, 2, a, a)], 3.0)
+    with pytest.raises(wbc.errors.InputError):
+        lipm_omega(-1.0)
+
+
+# ------------------------------------------------------------------------------------ footsteps
+def _planner():
+    return FootstepPlanner(0.2, 0.8, 0.2, StepLimits(0.3, 0.2, 0.35))
+
+
+def test_footsteps_forward_alternate_and_advance_v_T():
+    P = _planner()
+    feet = [np.array([0.0, 0.1, 0.0]), np.array([0.0, -0.1, 0.0])]
+    steps = P.plan(1.0, feet, np.zeros(3), RIGHT, [(0.2, 0.0, 0.0)] * 4, stop=True)
+    assert [s.swing for s in steps] == [RIGHT, LEFT, RIGHT, LEFT, RIGHT]
+    assert steps[-1].final and not any(s.final for s in steps[:-1])
+    for k, s in enumerate(steps[:4]):
+        assert s.t_lift == pytest.approx(1.0 + k * P.period)
+        assert s.t_touch - s.t_lift == pytest.approx(0.8) and s.t_end - s.t_touch == pytest.approx(0.2)
+        # the body advanced (k + 1) v T; the foot sits w/2 beside it
+        assert s.target[0] == pytest.approx((k + 1) * 0.2 * P.period)
+        assert s.target[1] == pytest.approx(0.1 if s.swing == LEFT else -0.1)
+    # consecutive landings 0.2 m apart in x; the closing step puts the feet side by side, w apart
+    fin = steps[-1]
+    stance = steps[-2].target
+    np.testing.assert_allclose(fin.target[:2], stance[:2] + [0.0, -0.2])
+
+
+def test_footsteps_lateral_keep_the_width_and_move_vy_per_step():
+    P = _planner()
+    vy = 0.1
+    assert P.first_swing(vy, 0.0) == LEFT and P.first_swing(-vy, 0.0) == RIGHT
+    assert P.first_swing(0.0, 0.3) == LEFT and P.first_swing(0.0, 0.0) == RIGHT
+    feet = [np.array([0.0, 0.1, 0.0]), np.array([0.0, -0.1, 0.0])]
+    steps = P.plan(0.0, feet, np.zeros(3), LEFT, [(0.0, vy, 0.0)] * 6)
+    y = {LEFT: 0.1, RIGHT: -0.1}
+    mids = []
+    for k, s in enumerate(steps):
+        y[s.swing] = s.target[1]
+        sep = y[LEFT] - y[RIGHT]
+        mids.append(0.5 * (y[LEFT] + y[RIGHT]))
+        # leading (left) step opens to w + 2 vy T, the trailing one closes to w (the first step
+        # starts from the standing width: w + 1.5 vy T)
+        want = 0.2 + (1.5 if k == 0 else 2.0) * vy * P.period if s.swing == LEFT else 0.2
+        assert sep == pytest.approx(want)
+    # after the first step the feet' midpoint moves vy T per step on average
+    assert (mids[5] - mids[1]) / 4 == pytest.approx(vy * P.period)
+
+
+def test_footsteps_turning_follows_the_circle():
+    P = _planner()
+    vx, wz = 0.2, 0.3
+    feet = [np.array([0.0, 0.1, 0.0]), np.array([0.0, -0.1, 0.0])]
+    steps = P.plan(0.0, feet, np.zeros(3), LEFT, [(vx, 0.0, wz)] * 8)
+    R = vx / wz
+    for k, s in enumerate(steps):
+        yaw = (k + 1) * wz * P.period
+        assert s.target[2] == pytest.approx(yaw)
+        # the foot is w/2 beside the body on the circle of radius vx / wz about (0, R)
+        body = np.array([R * math.sin(yaw), R * (1 - math.cos(yaw))])
+        side = 1.0 if s.swing == LEFT else -1.0
+        np.testing.assert_allclose(s.target[:2], body + side * 0.1 * np.array([-math.sin(yaw), math.cos(yaw)]),
+                                   atol=1e-9)
+
+
+def test_footsteps_command_beyond_the_limits_is_an_error():
+    P = _planner()
+    P.check_command(0.3, 0.1, 0.35)  # on the limits
+    for cmd, what in (((0.31, 0, 0), "step length"), ((0, 0.11, 0), "lateral"), ((0, 0, -0.4), "yaw"),
+                      ((math.nan, 0, 0), "finite")):
+        with pytest.raises(InfeasibleCommandError, match=what):
+            P.check_command(*cmd)
+    with pytest.raises(ConfigError):
+        FootstepPlanner(0.2, 0.0, 0.2, StepLimits(0.3, 0.2, 0.35))
+    with pytest.raises(ConfigError):
+        StepLimits(0.3, -1.0, 0.35)
+
+
+def test_zmp_segments_single_support_on_the_stance_sole():
+    P = _planner()
+    feet = [np.array([0.0, 0.1, 0.0]), np.array([0.0, -0.1, 0.0])]
+    steps = P.plan(1.0, feet, np.zeros(3), RIGHT, [(0.2, 0.0, 0.0)] * 2, stop=True)
+    c = np.array([-0.005, 0.0])
+    segs = zmp_segments(0.0, [-0.005, 0.0], steps, feet, c, stand_after=True)
+    plan = DCMPlan(segs, lipm_omega(0.87))
+    for s in steps:
+        st = foot_point(feet[s.stance], c)
+        for t in np.linspace(s.t_lift + 1e-6, s.t_touch - 1e-6, 5):
+            np.testing.assert_allclose(plan.evaluate(t)[2], st, atol=1e-12)
+        feet[s.swing] = s.target
+    # after the stop the ZMP and the DCM rest at the midpoint of the feet
+    mid = 0.5 * (foot_point(feet[0], c) + foot_point(feet[1], c))
+    np.testing.assert_allclose(plan.evaluate(steps[-1].t_end + 1.0)[0], mid, atol=1e-12)
+
+
+# ------------------------------------------------------------------------------------ support polygon
+def test_support_polygon_margin_and_projection():
+    sole = (0.1, 0.11, 0.069, 0.069)
+    poly = support_polygon([np.array([0.0, 0.0, 0.0])], sole)
+    assert len(poly) == 4
+    assert polygon_margin([0.0, 0.0], poly) == pytest.approx(0.069)
+    assert polygon_margin([0.09, 0.0], poly) == pytest.approx(0.01)
+    assert polygon_margin([0.2, 0.0], poly) == pytest.approx(-0.1)
+    assert polygon_margin([0.2, 0.169], poly) == pytest.approx(-math.hypot(0.1, 0.1))
+    np.testing.assert_allclose(project_to_polygon([0.3, 0.0], poly), [0.1, 0.0], atol=1e-12)
+    np.testing.assert_allclose(project_to_polygon([0.3, 0.0], poly, 0.01), [0.09, 0.0], atol=1e-12)
+    np.testing.assert_allclose(project_to_polygon([0.0, 0.01], poly, 0.01), [0.0, 0.01], atol=1e-12)
+    # two feet: the hull of 8 corners has 4 outer corners (a rectangle)
+    two = support_polygon([np.array([0.0, 0.1, 0.0]), np.array([0.0, -0.1, 0.0])], sole)
+    assert len(two) == 4
+    assert polygon_margin([0.0, 0.0], two) == pytest.approx(0.1)
+    # a rotated foot: margin is invariant
+    rot = support_polygon([np.array([1.0, 2.0, 0.7])], sole)
+    p = foot_point([1.0, 2.0, 0.7], [0.05, 0.0])
+    assert polygon_margin(p, rot) == pytest.approx(0.05)
+    assert len(convex_hull([[0, 0], [1, 0], [0.5, 0], [1, 1], [0, 1], [0.5, 0.5]])) == 4
