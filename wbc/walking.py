@@ -1,0 +1,430 @@
+"""A walking humanoid: footsteps + DCM plan + swing feet + inverse dynamics on two 6D soles.
+
+Per tick (``compute(t, q, v, contact)``):
+
+1. the velocity command (:class:`~wbc.gaits.command.VelocityCommand`, acceleration limited) is
+   stepped; footsteps (:class:`~wbc.gaits.footsteps.FootstepPlanner`) are planned ``horizon``
+   steps ahead at every step boundary (and at the start and stop of a walk);
+2. the ZMP plan of those steps gives the DCM reference (:class:`~wbc.gaits.dcm.DCMPlan`,
+   Englsberger et al. 2015); the measured DCM ``xi = c + c' / w`` is fed back into a ZMP command
+   ``p_cmd = p_ref + (1 + k / w) (xi - xi_ref)``, kept inside the current support polygon (less
+   ``zmp_margin``), and the CoM task asks for the LIPM acceleration ``w^2 (c - p_cmd)``
+   horizontally and holds the CoM height;
+3. feet: stance soles are :class:`~wbc.tasks.contact.Contact6D` (corner forces in friction
+   pyramids: CoP inside the sole, friction and yaw torque limits) whose normal-force bound
+   ``weight * f_max`` ramps (smoothstep, over the double support) to zero before a lift-off and up
+   from zero after a touchdown; the swing sole is a :class:`~wbc.tasks.frame.FramePoseTask` on a
+   :class:`~wbc.gaits.swing.SwingTrajectory` (apex ``swing_height`` above the floor at mid-swing,
+   zero velocity and acceleration at lift-off; it lands flat at ``touchdown_depth`` below the floor
+   with zero velocity, i.e. it touches the floor just before the end at a few mm/s, and keeps
+   descending at 0.05 m/s when it is late) with the yaw on a minimum-jerk quintic;
+4. the inverse-dynamics QP (:class:`~wbc.formulations.inverse_dynamics.InverseDynamics`, torque
+   limits on) gives tau. ``mode="priority"``: level 0 CoM + pelvis and torso orientation + swing
+   sole, level 1 posture + force regularisation (strict priorities); ``mode="equal"``: all on one
+   level with weights (``LocomotionGains``-like :class:`WalkingGains`).
+
+Capture steps (Pratt et al. 2006; Englsberger et al. 2015, step adjustment): while standing, when
+the measured DCM leaves the support polygon shrunk by ``capture_margin`` the controller steps with
+the foot on the side the DCM moves to, placing it so that the DCM lands on the new sole; while
+walking, the touchdown point of the swing foot is moved by the DCM error predicted at touchdown,
+``(xi - xi_ref) exp(w t_left)`` (its part beyond ``step_adjust_deadband``), within the step limits.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+import pinocchio as pin
+
+from .controller import ControlOutput, WholeBodyController
+from .errors import ConfigError, InputError, ModelError
+from .formulations.inverse_dynamics import InverseDynamics
+from .gaits.command import VelocityCommand
+from .gaits.dcm import DCMPlan, ZmpSegment, dcm_control, lipm_omega
+from .gaits.footsteps import LEFT, RIGHT, FootstepPlanner, Step, StepLimits, foot_point, zmp_segments
+from .gaits.scheduler import smoothstep5
+from .gaits.support import project_to_polygon, support_polygon
+from .gaits.swing import SwingTrajectory, quintic_coefficients, quintic_eval
+from .model.robot import RobotModel
+from .stack import Stack
+from .tasks.com import ComTask
+from .tasks.contact import Contact6D
+from .tasks.frame import FrameOrientationTask, FramePoseTask
+from .tasks.posture import PostureTask
+
+#: torso frames of the shipped humanoids (the pelvis is the profile's base frame)
+TORSO_FRAMES = {"talos": "torso_2_link", "g1": "torso_link"}
+
+
+@dataclass
+class WalkingGains:
+    com_kp_z: float = 100.0
+    dcm_k: float = 3.0            #: DCM error decay rate k (1/s)
+    ori_kp: float = 100.0         #: pelvis and torso orientation
+    swing_kp: float = 600.0
+    posture_kp: float = 20.0
+    posture_weight: float = 1.0
+    #: mode "equal" weights (one level); in "priority" mode every level-0 task has weight 1
+    com_weight: float = 100.0
+    ori_weight: float = 10.0
+    swing_weight: float = 100.0
+    force_reg: float = 1e-5
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def _yaw_of(R: np.ndarray) -> float:
+    return math.atan2(R[1, 0], R[0, 0])
+
+
+def _rz(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+class WalkingController:
+    """Whole-body walking controller for a biped profile with two flat soles (module docstring)."""
+
+    def __init__(self, robot: RobotModel, *, mode: str = "priority", dt: float = 1e-3,
+                 gains: WalkingGains | None = None, backend: str = "daqp", max_acc=(0.5, 0.5),
+                 max_yaw_acc: float = 1.0, horizon: int = 3, t_single: float | None = None,
+                 t_double: float | None = None, swing_height: float | None = None, zmp_margin: float = 0.01,
+                 touchdown_depth: float = 0.003, capture_margin: float = 0.0,
+                 step_adjust_deadband: float = 0.02, torso_frame: str | None = None):
+        prof = robot.profile
+        if prof is None or not robot.floating_base or len(prof.feet) != 2:
+            raise ConfigError(f"robot {robot.name!r} is not a biped profile with 2 feet (a humanoid)")
+        if prof.sole is None:
+            raise ConfigError(f"robot {robot.name!r} has no soles: walking needs flat feet "
+                              "([feet] sole = [lxp, lxn, lyp, lyn] in its profile)")
+        if mode not in ("priority", "equal"):
+            raise ConfigError(f"mode must be 'priority' or 'equal', got {mode!r}")
+        if horizon < 1:
+            raise ConfigError(f"horizon must be >= 1 step, got {horizon}")
+        self.robot, self.dt, self.mode, self.horizon = robot, float(dt), mode, int(horizon)
+        self.g = replace(gains) if gains is not None else WalkingGains()
+        g = self.g
+        w = prof.walk
+        need = {"step_width", "max_step_length", "max_step_lateral", "max_step_yaw"} - set(w)
+        if need:
+            raise ConfigError(f"robot {robot.name!r}: its profile's [walk] table lacks {sorted(need)}")
+        self.feet = list(prof.feet)  # [left, right]
+        self.sole = prof.sole
+        lxp, lxn, lyp, lyn = self.sole
+        self.sole_centre = np.array([0.5 * (lxp - lxn), 0.5 * (lyp - lyn)])
+        self.planner = FootstepPlanner(
+            w["step_width"], t_single or w.get("t_single", 0.8), t_double or w.get("t_double", 0.2),
+            StepLimits(w["max_step_length"], w["max_step_lateral"], w["max_step_yaw"]))
+        self.swing_height = swing_height if swing_height is not None else w.get("swing_height", 0.05)
+        self.touchdown_depth = float(touchdown_depth)
+        self.zmp_margin = float(zmp_margin)
+        self.capture_margin = float(capture_margin)
+        self.step_adjust_deadband = float(step_adjust_deadband)
+        q_stand = robot.standing_configuration()
+        robot.update(q_stand, np.zeros(robot.nv))
+        self.mass_g = robot.mass * float(np.linalg.norm(robot.gravity))
+        foot_z = float(np.mean([robot.frame_position(f)[2] for f in self.feet]))
+        self.com_height = float(robot.com[2]) - foot_z
+        self.omega = lipm_omega(self.com_height, float(np.linalg.norm(robot.gravity)))
+        self.base_frame = prof.base_frame
+        self.torso_frame = torso_frame or TORSO_FRAMES.get(robot.name)
+        if self.torso_frame is None:
+            raise ConfigError(f"robot {robot.name!r}: name its torso frame (torso_frame=)")
+        # contacts and tasks (built once; the stack changes only by adding / removing the swing task)
+        self.contacts = [Contact6D(f, robot, mu=prof.friction, lxp=lxp, lxn=lxn, lyp=lyp, lyn=lyn,
+                                   f_max=2.0 * self.mass_g, reg_weight=g.force_reg) for f in self.feet]
+        eq = mode == "equal"
+        self.com = ComTask(robot, kp=[0.0, 0.0, g.com_kp_z], kd=[0.0, 0.0, 2 * math.sqrt(g.com_kp_z)],
+                           weight=g.com_weight if eq else 1.0)
+        self.pelvis = FrameOrientationTask(self.base_frame, robot, name="pelvis", kp=g.ori_kp,
+                                           weight=g.ori_weight if eq else 1.0)
+        self.torso = FrameOrientationTask(self.torso_frame, robot, name="torso", kp=g.ori_kp,
+                                          weight=g.ori_weight if eq else 1.0)
+        self.swing = [FramePoseTask(f, robot, name=f"swing:{f}", kp=g.swing_kp,
+                                    weight=g.swing_weight if eq else 1.0) for f in self.feet]
+        self.posture = PostureTask(robot, kp=g.posture_kp, weight=g.posture_weight)
+        self._lv_top, self._lv_post = (0, 0) if eq else (0, 1)
+        self.stack = Stack()
+        for task in (self.com, self.pelvis, self.torso):
+            self.stack.add(task, self._lv_top)
+        self.stack.add(self.posture, self._lv_post)
+        self.formulation = InverseDynamics(robot, self.stack, list(self.contacts), backend=backend, dt=dt)
+        self.controller = WholeBodyController(robot, self.formulation)
+        self.command = VelocityCommand(max_acc=max_acc, max_yaw_acc=max_yaw_acc)
+        self.traj = SwingTrajectory(np.zeros(3), np.zeros(3), self.swing_height, self.planner.t_single)
+        self._yaw_c = quintic_coefficients(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+        # state
+        self.feet_pose = [self._pose_of(f) for f in self.feet]   # the soles' (x, y, yaw) on the floor
+        self.body = np.array([*(0.5 * (self.feet_pose[0][:2] + self.feet_pose[1][:2])),
+                              0.5 * (self.feet_pose[0][2] + self.feet_pose[1][2])])
+        self.steps: list[Step] = []
+        self.walking = False
+        self.swinging: int | None = None    # the foot in the air
+        self.t_touchdown: list[float | None] = [None, None]
+        self.step_count = 0
+        self.capture_steps = 0
+        self.t_last: float | None = None
+        self.p_ref = self._midpoint()
+        self.plan = DCMPlan([ZmpSegment(0.0, 1.0, self.p_ref, self.p_ref)], self.omega)
+        self.log: dict[str, np.ndarray] = {}
+        self._yaw_ref = (float(self.body[2]), 0.0, 0.0)
+        self._yaw_seg: tuple[float, float, float, float] | None = None  # t0, T, yaw0, yaw1
+        self.p_cmd = self.p_ref.copy()
+        self.xi = self.p_ref.copy()
+        self.xi_ref = self.p_ref.copy()
+        self.events: list[tuple[float, str, int]] = []  # (t, "lift" | "touch", foot)
+
+    # ------------------------------------------------------------------ helpers
+    def _pose_of(self, frame) -> np.ndarray:
+        T = self.robot.frame_placement(frame)
+        return np.array([T.translation[0], T.translation[1], _yaw_of(T.rotation)])
+
+    def _midpoint(self) -> np.ndarray:
+        return 0.5 * (foot_point(self.feet_pose[0], self.sole_centre) + foot_point(self.feet_pose[1], self.sole_centre))
+
+    def set_command(self, vx: float, vy: float = 0.0, wz: float = 0.0) -> None:
+        """Set the walking command (body frame, m/s and rad/s); checked against the step limits."""
+        self.planner.check_command(vx, vy, wz)
+        self.command.set(vx, vy, wz)
+
+    def _predicted_command(self, t_ahead: float) -> tuple[float, float, float]:
+        c = self.command
+        out = []
+        for j in range(3):
+            d = c.target[j] - c.value[j]
+            lim = c.max_acc[j] * max(t_ahead, 0.0)
+            out.append(float(c.value[j] + max(-lim, min(lim, d))))
+        return tuple(out)
+
+    def _command_zero(self) -> bool:
+        return not (np.any(self.command.target != 0.0) or np.any(np.abs(self.command.value) > 1e-9))
+
+    # ------------------------------------------------------------------ planning
+    def _replan(self, t: float, t_lift: float, swing: int) -> None:
+        """Plan the steps from the lift-off at ``t_lift`` of ``swing`` and rebuild the DCM plan."""
+        P = self.planner
+        cmds = []
+        stop = False
+        for k in range(self.horizon):
+            c = self._predicted_command(t_lift + (k + 0.5) * P.period - t)
+            if all(x == 0.0 for x in c) and self._command_zero():
+                stop = True
+                break
+            cmds.append(c)
+        self.steps = P.plan(t_lift, self.feet_pose, self.body, swing, cmds, stop=stop)
+        self._rebuild_dcm(t)
+
+    def _rebuild_dcm(self, t: float) -> None:
+        stand = bool(self.steps) and self.steps[-1].final
+        segs = zmp_segments(t, self.p_ref, self.steps, self.feet_pose, self.sole_centre, stand_after=stand)
+        self.plan = DCMPlan(segs, self.omega)
+
+    def _start_walk(self, t: float, swing: int, t_lift: float) -> None:
+        self.walking = True
+        self._replan(t, t_lift, swing)
+
+    # ------------------------------------------------------------------ capture step (standing)
+    def _capture(self, t: float, xi: np.ndarray, poly: np.ndarray) -> bool:
+        """Start a capture step when the measured DCM is outside the (shrunk) support polygon."""
+        inside = project_to_polygon(xi, poly, self.capture_margin)
+        if np.linalg.norm(inside - xi) < 1e-9:
+            return False
+        # step with the foot on the side the DCM leaves to (lateral), else the one behind
+        yaw = float(self.body[2])
+        lat = -math.sin(yaw) * (xi[0] - self.body[0]) + math.cos(yaw) * (xi[1] - self.body[1])
+        swing = LEFT if lat > 0 else RIGHT
+        P = self.planner
+        t_lift = t + 0.05
+        st = self.feet_pose[1 - swing]
+        # predicted DCM at touchdown over the stance sole's centre: xi_td = p + (xi - p) e^{w T}
+        p = foot_point(st, self.sole_centre)
+        xi_td = p + (xi - p) * math.exp(self.omega * (t_lift + P.t_single - t))
+        tgt = self._clip_target(st, swing, xi_td - (foot_point(np.array([0, 0, st[2]]), self.sole_centre)))
+        self.steps = [Step(swing, self.feet_pose[swing].copy(), tgt, t_lift, t_lift + P.t_single,
+                           t_lift + P.period, t_unload=t)]
+        self.steps.append(Step(1 - swing, st.copy(), P.closing_target(tgt, 1 - swing), t_lift + P.period,
+                               t_lift + P.period + P.t_single, t_lift + P.period + P.t_single + P.t_stop,
+                               final=True))
+        self.walking = True
+        self.capture_steps += 1
+        self._rebuild_dcm(t)
+        return True
+
+    def _clip_target(self, stance_pose, swing: int, xy) -> np.ndarray:
+        """A touchdown pose at ``xy`` (world) for ``swing``, clipped to the step limits around the
+        stance foot (forward +-max_length, lateral width .. width + max_lateral), yaw of the stance."""
+        P = self.planner
+        sigma = 1.0 if swing == LEFT else -1.0
+        R = _rz(float(stance_pose[2]))[:2, :2]
+        d = R.T @ (np.asarray(xy, float) - stance_pose[:2])
+        d[0] = min(max(d[0], -P.limits.max_length), P.limits.max_length)
+        lat = sigma * d[1]
+        lat = min(max(lat, P.width), P.width + P.limits.max_lateral)
+        d[1] = sigma * lat
+        p = stance_pose[:2] + R @ d
+        return np.array([p[0], p[1], float(stance_pose[2])])
+
+    # ------------------------------------------------------------------ per tick
+    def compute(self, t: float, q, v, contact=None) -> ControlOutput:
+        """Torques for the measured state; ``contact`` = [left, right] plant contact flags (or None)."""
+        r = self.robot
+        t_tick = time.perf_counter()
+        try:
+            r.update(q, v)
+        except InputError:
+            return self.controller.compute(t, q, v)
+        dt = self.dt if self.t_last is None else max(t - self.t_last, 1e-6)
+        self.t_last = t
+        self.command.step(dt)
+        w = self.omega
+        com = r.com
+        cv = r.com_velocity
+        xi = com[:2] + cv[:2] / w
+        self.xi = xi
+        # ---- phase
+        if not self.walking:
+            if not self._command_zero():
+                c = self.command.target
+                self._start_walk(t, FootstepPlanner.first_swing(c[1], c[2]), t + self.planner.t_start)
+            else:
+                poly = support_polygon(self.feet_pose, self.sole)
+                self._capture(t, xi, poly)
+        step = self.steps[0] if self.walking and self.steps else None
+        if step is not None and t >= step.t_end and self.swinging is None:
+            self.steps.pop(0)
+            self.step_count += 1
+            if step.body is not None:
+                self.body = step.body.copy()
+            if step.final:
+                self.walking = False
+                self.steps = []
+                self.body = np.array([*(0.5 * (self.feet_pose[0][:2] + self.feet_pose[1][:2])),
+                                      self.feet_pose[step.swing][2]])
+                mid = self._midpoint()
+                self.plan = DCMPlan([ZmpSegment(t, t + 1.0, mid, mid)], w)
+                step = None
+            else:
+                self._replan(t, t, step.stance)
+                step = self.steps[0] if self.steps else None
+        # ---- feet
+        active = []
+        for i, f in enumerate(self.feet):
+            c = self.contacts[i]
+            if step is not None and i == step.swing and not step.lifted and t >= step.t_lift:
+                self._lift(i, step, t)
+            if self.swinging == i:
+                tin = t - self._t_lift
+                T_sw = self._T_sw
+                touched = contact is not None and bool(contact[i])
+                if (touched and tin >= 0.85 * T_sw) or tin >= T_sw + 0.15:
+                    self._touchdown(i, step, t)
+                else:
+                    self._swing_tick(i, step, tin, T_sw, xi, t)
+                    continue
+            # a contact: its normal-force bound ramps down before a lift-off, up after a touchdown
+            wgt = 1.0
+            nxt = None
+            if step is not None:
+                if not step.lifted:
+                    nxt = step                  # waiting for this step's lift-off
+                elif len(self.steps) > 1 and not step.final:
+                    nxt = self.steps[1]         # double support after a touchdown: the next one
+            if nxt is not None and i == nxt.swing:
+                t0 = nxt.t_unload if nxt.t_unload is not None else nxt.t_lift - self.planner.t_double
+                if t >= t0:
+                    wgt = 1.0 - smoothstep5((t - t0) / max(nxt.t_lift - t0, 1e-3))
+            td = self.t_touchdown[i]
+            if td is not None:
+                u = (t - td) / self.planner.t_double
+                if u >= 1.0:
+                    self.t_touchdown[i] = None
+                else:
+                    wgt = min(wgt, smoothstep5(u)) if nxt is None or i != nxt.swing else smoothstep5(u) * wgt
+            c.weight = wgt
+            active.append(c)
+        self.formulation.set_contacts(active)
+        # ---- CoM from the DCM
+        xi_ref, _, p_ref = self.plan.evaluate(t)
+        self.xi_ref, self.p_ref = xi_ref, p_ref
+        p_cmd, acc = dcm_control(xi, xi_ref, p_ref, com[:2], w, self.g.dcm_k)
+        poses = [self.feet_pose[i] for i in range(2) if self.swinging != i]
+        poly = support_polygon(poses, self.sole)
+        p_cl = project_to_polygon(p_cmd, poly, self.zmp_margin)
+        self.p_cmd = p_cl
+        acc = w * w * (com[:2] - p_cl)
+        self.com.set_target([com[0], com[1], self.com_height + self._floor_z()], velocity=np.zeros(3),
+                            acceleration=[acc[0], acc[1], 0.0])
+        # ---- pelvis / torso yaw: the mean of the feet's yaw
+        yaw, yd, ydd = self._heading(t, step)
+        R = _rz(yaw)
+        for task in (self.pelvis, self.torso):
+            task.set_target(R, velocity=[0.0, 0.0, yd], acceleration=[0.0, 0.0, ydd])
+        out = self.controller.compute(t, q, v, updated=True)
+        out.step_time_us = (time.perf_counter() - t_tick) * 1e6
+        return out
+
+    def _lift(self, i: int, step: Step, t: float) -> None:
+        r, f = self.robot, self.feet[i]
+        step.lifted = True
+        self.swinging = i
+        p0 = r.frame_position(f).copy()
+        T = max(step.t_touch - t, 0.5 * self.planner.t_single)
+        self.traj.reset(p0, [step.target[0], step.target[1], -self.touchdown_depth], self.swing_height, T)
+        yaw0 = _yaw_of(r.frame_placement(f).rotation)
+        self._yaw_c = quintic_coefficients(yaw0, 0.0, 0.0, yaw0 + _wrap(step.target[2] - yaw0), 0.0, 0.0, T)
+        self._t_lift = t
+        self._T_sw = T
+        self.stack.add(self.swing[i], self._lv_top)
+        self.events.append((t, "lift", i))
+
+    def _touchdown(self, i: int, step: Step, t: float) -> None:
+        self.stack.remove(self.swing[i].name)
+        self.swinging = None
+        self.t_touchdown[i] = t
+        self.feet_pose[i] = self._pose_of(self.feet[i])
+        step.target = self.feet_pose[i].copy()
+        self.events.append((t, "touch", i))
+        self._rebuild_dcm(t)
+
+    def _floor_z(self) -> float:
+        return 0.0
+
+    def _heading(self, t: float, step: Step | None) -> tuple[float, float, float]:
+        """Pelvis / torso yaw target: a minimum-jerk move from the feet's mean yaw at lift-off to
+        their mean after the step, over the step (lift-off to the end of double support)."""
+        if step is not None:
+            a = self.feet_pose[step.stance][2]
+            y0 = a + 0.5 * _wrap(step.start[2] - a)
+            y1 = a + 0.5 * _wrap(step.target[2] - a)
+            T = step.t_end - step.t_lift
+            tau = min(max(t - step.t_lift, 0.0), T)
+            c = quintic_coefficients(y0, 0.0, 0.0, y1, 0.0, 0.0, T)
+            return quintic_eval(c, tau)
+        a, b = self.feet_pose[0][2], self.feet_pose[1][2]
+        return a + 0.5 * _wrap(b - a), 0.0, 0.0
+
+    def _swing_tick(self, i: int, step: Step, tin: float, T_sw: float, xi, t: float) -> None:
+        # step adjustment: move the touchdown by the DCM error predicted at touchdown (beyond a deadband)
+        t_left = T_sw - tin
+        if t_left > 0.1:
+            e = (xi - self.xi_ref) * math.exp(self.omega * t_left)
+            n = float(np.linalg.norm(e))
+            if n > self.step_adjust_deadband:
+                shift = e * (1.0 - self.step_adjust_deadband / n)
+                st = self.feet_pose[step.stance]
+                nominal = step.target[:2]
+                tgt = self._clip_target(st, i, nominal + shift)
+                tgt[2] = step.target[2]
+                if int(tin / 0.02) != int((tin - self.dt) / 0.02):
+                    self.traj.retarget([tgt[0], tgt[1], -self.touchdown_depth], tin)
+        p, vel, acc = self.traj.evaluate(tin)
+        yaw, yd, ydd = quintic_eval(self._yaw_c, min(tin, T_sw))
+        if tin >= T_sw:
+            yd = ydd = 0.0
+        self.swing[i].set_target(pin.SE3(_rz(yaw), p.copy()), velocity=np.array([vel[0], vel[1], vel[2], 0.0, 0.0, yd]),
+                                 acceleration=np.array([acc[0], acc[1], acc[2], 0.0, 0.0, ydd]))
