@@ -264,3 +264,53 @@ def test_support_polygon_margin_and_projection():
     p = foot_point([1.0, 2.0, 0.7], [0.05, 0.0])
     assert polygon_margin(p, rot) == pytest.approx(0.05)
     assert len(convex_hull([[0, 0], [1, 0], [0.5, 0], [1, 1], [0, 1], [0.5, 0.5]])) == 4
+
+
+# ------------------------------------------------------------------------------------ profiles
+def test_g1_profile_soles_and_urdf_torque_limits():
+    import example_robot_data as erd
+    import pinocchio as pin
+    from wbc.plants import MujocoPlant
+
+    g1 = wbc.load_robot("g1")
+    ref = erd.load("g1").model
+    # the real torque limits of the URDF (no override in the profile)
+    np.testing.assert_array_equal(g1.tau_limit, ref.effortLimit[6:])
+    assert g1.tau_limit.max() == 139.0 and g1.tau_limit.min() == 5.0
+    # the sole frames lie on the plane through the bottom of the URDF's foot collision spheres
+    g1.update(g1.standing_configuration(), np.zeros(g1.nv))
+    d = ref.createData()
+    col = erd.load("g1").collision_model
+    pin.framesForwardKinematics(ref, d, g1.standing_configuration())
+    gd = pin.GeometryData(col)
+    pin.updateGeometryPlacements(ref, d, col, gd)
+    for f, link in zip(g1.profile.feet, ("left_ankle_roll_link", "right_ankle_roll_link")):
+        lid = ref.getFrameId(link)
+        bottoms = [gd.oMg[k].translation[2] - o.geometry.radius for k, o in enumerate(col.geometryObjects)
+                   if o.parentFrame == lid and o.geometry.__class__.__name__ == "Sphere"]
+        assert len(bottoms) == 4
+        assert g1.frame_position(f)[2] == pytest.approx(min(bottoms), abs=1e-9)
+        assert abs(g1.frame_position(f)[2]) < 1e-9  # standing: the soles on z = 0
+    # bent knees in the nominal posture (not the URDF's singular straight legs)
+    assert g1.q0[7 + 3] == pytest.approx(0.6)
+    plant = MujocoPlant(g1)
+    assert plant.sole == g1.profile.sole
+    assert all(abs(z) < 1e-12 for z in plant.foot_lowest_z(plant.state()[0]).values())
+
+
+def test_profile_frames_and_walk_table_errors(tmp_path):
+    from wbc.profiles import load_profile
+
+    base = 'name = "x"\n[source]\nexample_robot_data = "g1"\n'
+    for body, what in (('[frames.a]\nparent = "pelvis"\n', "parent"),
+                       ('[frames.a]\nparent = "pelvis"\nxyz = [0, 0]\n', "xyz"),
+                       ('[walk]\nstep_width = -0.1\n', "step_width"),
+                       ('[walk]\nstride = 0.1\n', "unknown")):
+        f = tmp_path / "x.toml"
+        f.write_text(base + body)
+        with pytest.raises(ConfigError, match=what):
+            load_profile(f)
+    f = tmp_path / "y.toml"
+    f.write_text(base + '[frames.a]\nparent = "no_such_link"\nxyz = [0, 0, 0]\n')
+    with pytest.raises(ModelError, match="no_such_link"):
+        wbc.load_robot("g1", profile=load_profile(f))

@@ -104,6 +104,7 @@ def simulate_humanoid(sc: Scenario, *, robot_name: str | None = None, duration: 
     swing_foot = np.full(n, -1)
     forces = np.zeros((n, 2, 3))
     foot_xy = np.zeros((n, 2, 2))
+    foot_yaw = np.zeros((n, 2))
     torso_rp = np.zeros((n, 2))
     taus = np.zeros((n, robot.na))
     tick_us = np.zeros(n)
@@ -146,6 +147,8 @@ def simulate_humanoid(sc: Scenario, *, robot_name: str | None = None, duration: 
         vel_cmd[k] = ctl.command.value
         for i, f in enumerate(feet):
             foot_xy[k, i] = robot.frame_position(f)[:2]
+            Rf = robot.frame_placement(f).rotation
+            foot_yaw[k, i] = math.atan2(Rf[1, 0], Rf[0, 0])
         swing_foot[k] = -1 if ctl.swinging is None else ctl.swinging
         taus[k] = out.tau
         tick_us[k] = out.step_time_us
@@ -181,8 +184,8 @@ def simulate_humanoid(sc: Scenario, *, robot_name: str | None = None, duration: 
     for key in log:
         log[key] = log[key][sl]
     com_z, margin, single, swing_foot = com_z[sl], margin[sl], single[sl], swing_foot[sl]
-    forces, foot_xy, torso_rp, taus, tick_us, vel, vel_cmd = (a[sl] for a in (forces, foot_xy, torso_rp, taus,
-                                                                             tick_us, vel, vel_cmd))
+    forces, foot_xy, foot_yaw, torso_rp, taus, tick_us, vel, vel_cmd = (
+        a[sl] for a in (forces, foot_xy, foot_yaw, torso_rp, taus, tick_us, vel, vel_cmd))
     dur = float(T[-1] + dt)
     # foot slip: per stance interval (touchdown + 20 ms .. lift-off) of each foot
     slips = []
@@ -213,6 +216,8 @@ def simulate_humanoid(sc: Scenario, *, robot_name: str | None = None, duration: 
         mean_v[0] = np.linalg.lstsq(A, c * d[:, 0] + s * d[:, 1], rcond=None)[0][0]
         mean_v[1] = np.linalg.lstsq(A, -s * d[:, 0] + c * d[:, 1], rcond=None)[0][0]
         mean_v[2] = np.linalg.lstsq(A, yaw_u, rcond=None)[0][0]
+        if abs(mean_v[2]) > 0.05:  # turning: the mean heading-frame velocity (whole steps average the sway)
+            mean_v[:2] = vel[moving, :2].mean(axis=0)
     ss = single & np.isfinite(margin)
     summary = {
         "robot": robot.name, "stack": sc.name, "gait": "biped", "mode": sc.mode, "controller": "dcm",
@@ -246,12 +251,12 @@ def simulate_humanoid(sc: Scenario, *, robot_name: str | None = None, duration: 
 
         write_playback(out_dir / "playback.html", robot.model, robot.visual_model, Q, dt,
                        title=f"wbc {sc.name} {robot.name}")
-        from .viewer.plots import plot_biped
+        from .viewer.biped_plots import plot_biped
 
         stance = np.stack([swing_foot != 0, swing_foot != 1], axis=1)
         plot_biped(out_dir / "plots.png", t=T, com=log["com"], zmp=log["zmp"], zmp_ref=log["p_ref"],
                    dcm=log["xi"], dcm_ref=log["xi_ref"], foot_xy=foot_xy, stance=stance, sole=prof.sole,
-                   foot_yaw=None, base_vel=vel, base_vel_cmd=vel_cmd, torso_rp=torso_rp, margin=margin,
+                   foot_yaw=foot_yaw, base_vel=vel, base_vel_cmd=vel_cmd, torso_rp=torso_rp, margin=margin,
                    single=single, contact_forces=forces, foot_names=feet, tau=taus, tau_limit=robot.tau_limit,
                    tick_us=tick_us, title=f"wbc {sc.name} {robot.name}")
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
