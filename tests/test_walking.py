@@ -314,3 +314,126 @@ def test_profile_frames_and_walk_table_errors(tmp_path):
     f.write_text(base + '[frames.a]\nparent = "no_such_link"\nxyz = [0, 0, 0]\n')
     with pytest.raises(ModelError, match="no_such_link"):
         wbc.load_robot("g1", profile=load_profile(f))
+
+
+# ------------------------------------------------------------------------------------ bad input
+def test_walking_rejects_non_humanoids_and_robots_without_soles(tmp_path):
+    from wbc.profiles import load_profile
+    from wbc.run_humanoid import simulate_humanoid
+    from wbc.scenario import Scenario
+    from wbc.walking import WalkingController
+
+    with pytest.raises(ConfigError, match="biped"):
+        WalkingController(wbc.load_robot("solo12"))
+    # Talos without its [feet] sole: a clear error, not a traceback deep in the plant
+    text = (wbc.profiles.data_dir("robots") / "talos.toml").read_text()
+    f = tmp_path / "talos_nosole.toml"
+    f.write_text("\n".join(line for line in text.splitlines() if not line.startswith("sole")))
+    bare = wbc.load_robot("talos", profile=load_profile(f))
+    with pytest.raises(ConfigError, match="no soles"):
+        WalkingController(bare)
+    sc = Scenario(name="walk", robot="talos", duration=1.0, gait="trot", command=(0.2, 0.0, 0.0))
+    with pytest.raises(ConfigError, match="quadruped gait"):
+        simulate_humanoid(sc, write_files=False, progress=False)
+    sc = Scenario(name="walk", robot="solo12", duration=1.0, gait="walk", command=(0.1, 0.0, 0.0))
+    with pytest.raises(ConfigError, match="humanoid"):
+        simulate_humanoid(sc, write_files=False, progress=False)
+
+
+def test_walking_command_beyond_the_step_limits_is_an_error():
+    from wbc.run_humanoid import simulate_humanoid
+    from wbc.scenario import Scenario
+    from wbc.walking import WalkingController
+
+    talos = wbc.load_robot("talos")
+    ctl = WalkingController(talos)
+    # Talos: T = 1 s, max step 0.3 m -> at most 0.3 m/s; lateral 0.2 m -> |vy| <= 0.1; yaw 0.35 rad/s
+    ctl.set_command(0.3, 0.0, 0.0)
+    for cmd in ((0.5, 0.0, 0.0), (0.0, 0.15, 0.0), (0.0, 0.0, 0.5)):
+        with pytest.raises(InfeasibleCommandError, match="beyond the robot"):
+            ctl.set_command(*cmd)
+    sc = Scenario(name="walk", robot="talos", duration=1.0, gait="walk", command=(0.8, 0.0, 0.0))
+    with pytest.raises(InfeasibleCommandError, match="step length"):
+        simulate_humanoid(sc, write_files=False, progress=False)
+
+
+# ------------------------------------------------------------------------------------ closed loops
+_RUNS: dict = {}
+
+
+def _run(robot, name, duration, cmd=None, pushes=(), gait="walk", out_dir=None):
+    from wbc.run_humanoid import simulate_humanoid
+    from wbc.scenario import Scenario
+
+    key = (robot, name, duration, cmd, tuple(map(str, pushes)), gait, out_dir is not None)
+    if key not in _RUNS:
+        sc = Scenario(name=name, robot=robot, duration=duration, gait=gait, command=cmd or (0.0, 0.0, 0.0),
+                      pushes=list(pushes))
+        _RUNS[key] = simulate_humanoid(sc, progress=False, write_files=out_dir is not None, out_dir=out_dir)
+    return _RUNS[key]
+
+
+def _check_walk(s, v_cmd, *, min_steps, rel=0.2):
+    msg = {k: s[k] for k in ("fell_at_s", "mean_speed", "steps", "zmp_margin_single_support_min_m",
+                             "foot_slip_max_m", "torso_roll", "torso_pitch", "status", "torque_clips")}
+    print(msg)
+    assert not s["fell"], msg
+    assert s["status"]["failed"] == 0, msg
+    assert s["torque_clips"] == 0 and s["max_tau_over_limit"] <= 1.0 + 1e-9, msg
+    assert s["steps"] >= min_steps, msg
+    for k, v in zip(("vx", "vy", "wz"), v_cmd):
+        if v != 0.0:
+            assert abs(s["mean_speed"][k] - v) <= rel * abs(v), msg
+    assert max(abs(x) for x in s["torso_roll"] + s["torso_pitch"]) < 0.1, msg
+    # the measured ZMP (plant contact forces) stays inside the stance sole on every single-support tick
+    assert s["zmp_outside_ticks_single_support"] == 0 and s["zmp_margin_single_support_min_m"] > 0.0, msg
+    assert s["foot_slip_max_m"] < 0.01, msg
+
+
+def test_talos_starts_walking_and_stops_short():
+    """3.5 s: the start (1 s of double support moving the ZMP onto the left... right sole), two
+    steps at 0.2 m/s; the acceptance numbers of the 10 s walk on a short run."""
+    s = _run("talos", "walk", 3.5, (0.2, 0.0, 0.0))
+    _check_walk(s, (0.0, 0.0, 0.0), min_steps=2)
+    assert s["distance_m"] > 0.2
+    assert s["foot_slip_max_m"] < 0.002
+
+
+@pytest.mark.slow
+def test_talos_walks_10s_forward():
+    s = _run("talos", "walk", 10.0, (0.2, 0.0, 0.0))
+    _check_walk(s, (0.2, 0.0, 0.0), min_steps=8)
+
+
+def test_humanoid_run_writes_files_and_playback_shows_the_robot(tmp_path):
+    """A short Talos run writes playback.html, plots.png and summary.json; headless Chromium draws
+    the humanoid in playback.html (solid non-sky shapes near the centre, where the camera follows
+    the base), compared with the same scene without geometry (test_viewer's screenshot helpers)."""
+    import json as _json
+
+    import pinocchio as pin
+    from test_viewer import _blob_pixels, _center, _screenshot
+
+    from wbc.viewer.playback import write_playback
+
+    s = _run("talos", "walk", 0.3, (0.2, 0.0, 0.0), out_dir=tmp_path)
+    for name in ("playback.html", "plots.png", "summary.json"):
+        assert (tmp_path / name).is_file(), name
+    summ = _json.loads((tmp_path / "summary.json").read_text())
+    assert summ["robot"] == "talos" and summ["steps"] == s["steps"]
+    for k in ("zmp_margin_min_m", "foot_slip_max_m", "torso_roll", "torso_pitch", "step_time_us"):
+        assert k in summ
+    from PIL import Image
+
+    assert Image.open(tmp_path / "plots.png").size[0] == 1600
+    talos = wbc.load_robot("talos")
+    qs = np.tile(talos.q0, (10, 1))
+    empty = write_playback(tmp_path / "empty.html", talos.model, pin.GeometryModel(), qs, 0.03)
+    img = _screenshot(tmp_path / "playback.html", tmp_path / "robot.png", tmp_path)
+    ref = _screenshot(empty, tmp_path / "empty.png", tmp_path)
+    assert img.std() > 20
+    robot_px = int(_center(_blob_pixels(img)).sum())
+    empty_px = int(_center(_blob_pixels(ref)).sum())
+    area = _center(img[..., 0]).size
+    assert empty_px < 0.002 * area, empty_px
+    assert robot_px > 0.01 * area, (robot_px, empty_px)

@@ -95,7 +95,7 @@ class WalkingController:
                  max_yaw_acc: float = 1.0, horizon: int = 3, t_single: float | None = None,
                  t_double: float | None = None, swing_height: float | None = None, zmp_margin: float = 0.01,
                  touchdown_depth: float = 0.003, capture_margin: float = 0.0,
-                 step_adjust_deadband: float = 0.02, torso_frame: str | None = None):
+                 step_adjust_deadband: float = 0.02, torso_frame: str | None = None, damping: float = 0.0):
         prof = robot.profile
         if prof is None or not robot.floating_base or len(prof.feet) != 2:
             raise ConfigError(f"robot {robot.name!r} is not a biped profile with 2 feet (a humanoid)")
@@ -153,7 +153,8 @@ class WalkingController:
         for task in (self.com, self.pelvis, self.torso):
             self.stack.add(task, self._lv_top)
         self.stack.add(self.posture, self._lv_post)
-        self.formulation = InverseDynamics(robot, self.stack, list(self.contacts), backend=backend, dt=dt)
+        self.formulation = InverseDynamics(robot, self.stack, list(self.contacts), backend=backend, dt=dt,
+                                           damping=damping)
         self.controller = WholeBodyController(robot, self.formulation)
         self.command = VelocityCommand(max_acc=max_acc, max_yaw_acc=max_yaw_acc)
         self.traj = SwingTrajectory(np.zeros(3), np.zeros(3), self.swing_height, self.planner.t_single)
