@@ -391,8 +391,9 @@ def _check_walk(s, v_cmd, *, min_steps, rel=0.2):
 
 
 def test_talos_starts_walking_and_stops_short():
-    """3.5 s: the start (1 s of double support moving the ZMP onto the left... right sole), two
-    steps at 0.2 m/s; the acceptance numbers of the 10 s walk on a short run."""
+    """3.5 s: the start (1 s of double support moving the ZMP onto the left sole, the right foot
+    steps first), two steps toward 0.2 m/s (the command ramps at 0.5 m/s^2); the acceptance checks
+    of the 10 s walk except the mean speed, on a short run."""
     s = _run("talos", "walk", 3.5, (0.2, 0.0, 0.0))
     _check_walk(s, (0.0, 0.0, 0.0), min_steps=2)
     assert s["distance_m"] > 0.2

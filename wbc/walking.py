@@ -24,8 +24,11 @@ Per tick (``compute(t, q, v, contact)``):
    level with weights (``LocomotionGains``-like :class:`WalkingGains`).
 
 Capture steps (Pratt et al. 2006; Englsberger et al. 2015, step adjustment): while standing, when
-the measured DCM leaves the support polygon shrunk by ``capture_margin`` the controller steps with
-the foot on the side the DCM moves to, placing it so that the DCM lands on the new sole; while
+the measured DCM leaves the support polygon shrunk by ``capture_margin`` (5 cm) the controller
+steps (unloading the swing foot over ``capture_unload`` s, a swing of ``capture_t_single`` s, half
+the nominal single support) with the foot on the side the DCM moves to (the right one for a
+sagittal push), placing the new sole's centre where the DCM is predicted at touchdown with the ZMP
+saturated on the stance sole, ``xi_td = p + (xi - p) exp(w t_td)``, then closes the feet; while
 walking, the touchdown point of the swing foot is moved by the DCM error predicted at touchdown,
 ``(xi - xi_ref) exp(w t_left)`` (its part beyond ``step_adjust_deadband``), within the step limits.
 """
@@ -94,8 +97,9 @@ class WalkingController:
                  gains: WalkingGains | None = None, backend: str = "daqp", max_acc=(0.5, 0.5),
                  max_yaw_acc: float = 1.0, horizon: int = 3, t_single: float | None = None,
                  t_double: float | None = None, swing_height: float | None = None, zmp_margin: float = 0.01,
-                 touchdown_depth: float = 0.003, capture_margin: float = 0.0,
-                 step_adjust_deadband: float = 0.02, torso_frame: str | None = None, damping: float = 0.0):
+                 touchdown_depth: float = 0.003, capture_margin: float = 0.05,
+                 step_adjust_deadband: float = 0.02, torso_frame: str | None = None, damping: float = 0.0,
+                 capture_t_single: float | None = None, capture_unload: float = 0.05):
         prof = robot.profile
         if prof is None or not robot.floating_base or len(prof.feet) != 2:
             raise ConfigError(f"robot {robot.name!r} is not a biped profile with 2 feet (a humanoid)")
@@ -124,6 +128,9 @@ class WalkingController:
         self.touchdown_depth = float(touchdown_depth)
         self.zmp_margin = float(zmp_margin)
         self.capture_margin = float(capture_margin)
+        self.capture_unload = float(capture_unload)
+        self.capture_t_single = (0.5 * self.planner.t_single if capture_t_single is None
+                                 else float(capture_t_single))
         self.step_adjust_deadband = float(step_adjust_deadband)
         q_stand = robot.standing_configuration()
         robot.update(q_stand, np.zeros(robot.nv))
@@ -235,22 +242,24 @@ class WalkingController:
         inside = project_to_polygon(xi, poly, self.capture_margin)
         if np.linalg.norm(inside - xi) < 1e-9:
             return False
-        # step with the foot on the side the DCM leaves to (lateral), else the one behind
+        # step with the foot on the side the DCM leaves to (for a lateral push), else the right foot
         yaw = float(self.body[2])
         lat = -math.sin(yaw) * (xi[0] - self.body[0]) + math.cos(yaw) * (xi[1] - self.body[1])
-        swing = LEFT if lat > 0 else RIGHT
+        swing = LEFT if lat > 0.5 * self.planner.width else RIGHT
         P = self.planner
-        t_lift = t + 0.05
+        t_lift = t + self.capture_unload
+        t_sw = self.capture_t_single
         st = self.feet_pose[1 - swing]
-        # predicted DCM at touchdown over the stance sole's centre: xi_td = p + (xi - p) e^{w T}
-        p = foot_point(st, self.sole_centre)
-        xi_td = p + (xi - p) * math.exp(self.omega * (t_lift + P.t_single - t))
-        tgt = self._clip_target(st, swing, xi_td - (foot_point(np.array([0, 0, st[2]]), self.sole_centre)))
-        self.steps = [Step(swing, self.feet_pose[swing].copy(), tgt, t_lift, t_lift + P.t_single,
-                           t_lift + P.period, t_unload=t)]
-        self.steps.append(Step(1 - swing, st.copy(), P.closing_target(tgt, 1 - swing), t_lift + P.period,
-                               t_lift + P.period + P.t_single, t_lift + P.period + P.t_single + P.t_stop,
-                               final=True))
+        # the ZMP saturates on the stance sole where it is nearest the DCM; the DCM at touchdown is
+        # then xi_td = p + (xi - p) e^{w (t_td - t)}: the new sole's centre goes there
+        p = project_to_polygon(xi, support_polygon([st], self.sole), self.zmp_margin)
+        xi_td = p + (xi - p) * math.exp(self.omega * (t_lift + t_sw - t))
+        tgt = self._clip_target(st, swing, xi_td - foot_point(np.array([0.0, 0.0, st[2]]), self.sole_centre))
+        self.steps = [Step(swing, self.feet_pose[swing].copy(), tgt, t_lift, t_lift + t_sw,
+                           t_lift + t_sw + P.t_double, t_unload=t)]
+        t2 = t_lift + t_sw + P.t_double
+        self.steps.append(Step(1 - swing, st.copy(), P.closing_target(tgt, 1 - swing), t2, t2 + P.t_single,
+                               t2 + P.t_single + P.t_stop, final=True))
         self.walking = True
         self.capture_steps += 1
         self._rebuild_dcm(t)
