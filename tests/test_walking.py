@@ -438,3 +438,31 @@ def test_humanoid_run_writes_files_and_playback_shows_the_robot(tmp_path):
     area = _center(img[..., 0]).size
     assert empty_px < 0.002 * area, empty_px
     assert robot_px > 0.01 * area, (robot_px, empty_px)
+
+
+@pytest.mark.slow
+def test_talos_turns_and_walks_sideways():
+    s = _run("talos", "walk_turn", 6.0, (0.1, 0.0, 0.3))
+    _check_walk(s, (0.0, 0.0, 0.3), min_steps=4)
+    s = _run("talos", "walk_side", 6.0, (0.0, 0.1, 0.0))
+    _check_walk(s, (0.0, 0.1, 0.0), min_steps=4)
+
+
+@pytest.mark.slow
+def test_talos_survives_lateral_pushes_while_walking():
+    s = _run("talos", "walk_push", 7.0, (0.2, 0.0, 0.0),
+             pushes=({"start": 2.5, "every": 3.0, "velocity": [0.0, 0.2, 0.0]},))
+    assert len(s["pushes"]) == 2
+    assert not s["fell"] and s["status"]["failed"] == 0, s
+    assert max(abs(x) for x in s["torso_roll"] + s["torso_pitch"]) < 0.1, s
+
+
+@pytest.mark.slow
+def test_talos_standing_push_is_caught_by_a_capture_step():
+    """A forward push of 0.4 m/s puts the DCM 0.4 / w = 0.12 m ahead, beyond the toes (0.09 m
+    ahead of the CoM): ankle torque alone cannot bring it back; the capture step does."""
+    s = _run("talos", "stand_push", 3.5, gait="stand",
+             pushes=({"start": 1.0, "velocity": [0.4, 0.0, 0.0]},))
+    assert s["capture_steps"] >= 1, s
+    assert not s["fell"] and s["status"]["failed"] == 0, s
+    assert s["steps"] >= 2, s  # the capture step and the closing step
