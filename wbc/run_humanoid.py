@@ -38,10 +38,12 @@ HUMANOID_GAITS = ("walk", "biped", "stand")
 
 
 def is_humanoid(robot_name: str) -> bool:
-    """Whether a robot profile is a biped with flat soles (what :func:`simulate_humanoid` runs)."""
-    from .profiles import find_profile
+    """Whether ``robot_name`` (a profile name or a profile .toml path) is a floating-base robot
+    with two feet: what :func:`simulate_humanoid` runs (it then checks the soles)."""
+    from .profiles import find_profile, load_profile
 
-    prof = find_profile(robot_name)
+    p = Path(robot_name)
+    prof = load_profile(p) if p.suffix == ".toml" and p.is_file() else find_profile(robot_name)
     return prof is not None and len(prof.feet) == 2 and bool(prof.floating_base)
 
 
@@ -117,6 +119,15 @@ def simulate_humanoid(sc: Scenario, *, robot_name: str | None = None, duration: 
     push_log = []
     h0 = float(q0[2])
     fell = None
+    viewer = None
+    if live:
+        from .viewer.playback import LiveViewer
+
+        try:
+            viewer = LiveViewer(robot.model, robot.visual_model)
+        except Exception as exc:  # noqa: BLE001 - the run goes on without it
+            print(f"wbc: warning: live viewer unavailable ({type(exc).__name__}: {exc}); running without it",
+                  file=sys.stderr, flush=True)
     bar_last = -1
     wall0 = time.perf_counter()
     k_end = n
@@ -166,6 +177,8 @@ def simulate_humanoid(sc: Scenario, *, robot_name: str | None = None, duration: 
         if incontact and np.all(np.isfinite(zmp)):
             poses = [ctl._pose_of(feet[i]) for i in incontact]
             margin[k] = polygon_margin(zmp, support_polygon(poses, prof.sole))
+        if viewer is not None and k % 33 == 0:
+            viewer.display(q)
         if progress and n > 0:
             pct = int(100 * (k + 1) / n)
             if pct != bar_last:
@@ -179,6 +192,8 @@ def simulate_humanoid(sc: Scenario, *, robot_name: str | None = None, duration: 
             k_end = k + 1
             break
     wall = time.perf_counter() - wall0
+    if viewer is not None:
+        viewer.close()
     sl = slice(0, k_end)
     T, Q = T[sl], Q[sl]
     for key in log:

@@ -43,7 +43,7 @@ import numpy as np
 import pinocchio as pin
 
 from .controller import ControlOutput, WholeBodyController
-from .errors import ConfigError, InputError, ModelError
+from .errors import ConfigError, InputError
 from .formulations.inverse_dynamics import InverseDynamics
 from .gaits.command import VelocityCommand
 from .gaits.dcm import DCMPlan, ZmpSegment, dcm_control, lipm_omega
@@ -179,9 +179,6 @@ class WalkingController:
         self.t_last: float | None = None
         self.p_ref = self._midpoint()
         self.plan = DCMPlan([ZmpSegment(0.0, 1.0, self.p_ref, self.p_ref)], self.omega)
-        self.log: dict[str, np.ndarray] = {}
-        self._yaw_ref = (float(self.body[2]), 0.0, 0.0)
-        self._yaw_seg: tuple[float, float, float, float] | None = None  # t0, T, yaw0, yaw1
         self.p_cmd = self.p_ref.copy()
         self.xi = self.p_ref.copy()
         self.xi_ref = self.p_ref.copy()
@@ -367,7 +364,7 @@ class WalkingController:
         p_cl = project_to_polygon(p_cmd, poly, self.zmp_margin)
         self.p_cmd = p_cl
         acc = w * w * (com[:2] - p_cl)
-        self.com.set_target([com[0], com[1], self.com_height + self._floor_z()], velocity=np.zeros(3),
+        self.com.set_target([com[0], com[1], self.com_height], velocity=np.zeros(3),
                             acceleration=[acc[0], acc[1], 0.0])
         # ---- pelvis / torso yaw: the mean of the feet's yaw
         yaw, yd, ydd = self._heading(t, step)
@@ -400,9 +397,6 @@ class WalkingController:
         step.target = self.feet_pose[i].copy()
         self.events.append((t, "touch", i))
         self._rebuild_dcm(t)
-
-    def _floor_z(self) -> float:
-        return 0.0
 
     def _heading(self, t: float, step: Step | None) -> tuple[float, float, float]:
         """Pelvis / torso yaw target: a minimum-jerk move from the feet's mean yaw at lift-off to
