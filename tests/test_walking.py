@@ -454,6 +454,14 @@ def test_g1_walks_10s_forward():
 
 
 @pytest.mark.slow
+def test_g1_turns_and_walks_sideways():
+    s = _run("g1", "walk_turn", 6.0, (0.1, 0.0, 0.3))
+    _check_walk(s, (0.0, 0.0, 0.3), min_steps=7, zmp_tol=5e-4)
+    s = _run("g1", "walk_side", 6.0, (0.0, 0.1, 0.0))
+    _check_walk(s, (0.0, 0.1, 0.0), min_steps=7, zmp_tol=5e-4)
+
+
+@pytest.mark.slow
 def test_talos_turns_and_walks_sideways():
     s = _run("talos", "walk_turn", 6.0, (0.1, 0.0, 0.3))
     _check_walk(s, (0.0, 0.0, 0.3), min_steps=4)
