@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import ConfigError
-from .gaits.support import polygon_margin, sole_corners_world, support_polygon
+from .gaits.support import polygon_margin, support_polygon
 from .model.loader import load_robot
 from .plants.mujoco_plant import MujocoPlant
 from .scenario import Scenario
