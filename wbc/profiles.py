@@ -62,7 +62,11 @@ GAIN_KEYS = frozenset({
 })
 
 _TOP = {"name", "description", "source", "floating_base", "base_frame", "end_effector", "feet", "posture",
-        "limits", "contact", "dynamics", "gains", "actuation"}
+        "limits", "contact", "dynamics", "gains", "actuation", "frames", "walk"}
+#: [walk] (bipeds, wbc.walking): step width, single / double support durations, swing height (m, s),
+#: step limits (m, m, rad); every value > 0
+WALK_KEYS = frozenset({"step_width", "t_single", "t_double", "swing_height", "max_step_length",
+                       "max_step_lateral", "max_step_yaw"})
 _SECTIONS: dict[str, frozenset[str]] = {
     "source": frozenset({"example_robot_data", "urdf", "package_dirs"}),
     "feet": frozenset({"frames", "radius", "sole"}),
@@ -72,6 +76,7 @@ _SECTIONS: dict[str, frozenset[str]] = {
     "dynamics": frozenset({"coulomb", "viscous", "armature"}),
     "gains": GAIN_KEYS,
     "actuation": frozenset({"type", "frame", "rotor_frames", "positions", "axes", "spin", "b", "d", "w_max"}),
+    "walk": WALK_KEYS,
 }
 #: every key of every table, for the schema's documentation and tests
 SCHEMA: dict[str, frozenset[str]] = {"": frozenset(_TOP), **_SECTIONS}
@@ -109,6 +114,12 @@ class RobotProfile:
     armature: np.ndarray | float | None = None
     gains: dict[str, float] = field(default_factory=dict)
     actuation: dict[str, Any] = field(default_factory=dict)
+    #: extra operational frames added to the model at load, ``(name, parent frame, xyz in the parent
+    #: frame (m))``: e.g. a sole frame on the sole surface of a URDF without one (``[frames.NAME]
+    #: parent = "...", xyz = [x, y, z]`` in the TOML)
+    frames: tuple[tuple[str, str, tuple[float, float, float]], ...] = ()
+    #: biped walking parameters (``[walk]``, see WALK_KEYS and wbc.walking)
+    walk: dict[str, float] = field(default_factory=dict)
     path: Path | None = None
 
     def gain(self, key: str, default: float) -> float:
@@ -308,6 +319,23 @@ def _parse(data: dict[str, Any], path: Path) -> RobotProfile:
     if gains.get("max_tilt_deg", 0.0) >= 90.0:
         raise ConfigError(f"{w}: [gains] max_tilt_deg must be below 90, got {gains['max_tilt_deg']}")
     actuation = _actuation(sec["actuation"], w) if "actuation" in data else {}
+    walk = {k: scalar(v, f"{w}: [walk] {k}", positive=True, error=ConfigError) for k, v in sec["walk"].items()}
+    # ---- [frames.NAME] parent = FRAME, xyz = [x, y, z]: operational frames added at load
+    extra = []
+    ftab = data.get("frames", {})
+    if not isinstance(ftab, dict):
+        raise ConfigError(f"{w}: [frames] must be a table of [frames.NAME] tables")
+    for fname, spec in ftab.items():
+        if not isinstance(spec, dict):
+            raise ConfigError(f"{w}: [frames.{fname}] must be a table with parent = FRAME and xyz = [x, y, z]")
+        check_keys(spec, {"parent", "xyz"}, f"{w}: [frames.{fname}]")
+        if set(spec) != {"parent", "xyz"}:
+            raise ConfigError(f"{w}: [frames.{fname}] needs parent = FRAME and xyz = [x, y, z]")
+        xyz = spec["xyz"]
+        if not isinstance(xyz, list) or len(xyz) != 3:
+            raise ConfigError(f"{w}: [frames.{fname}] xyz must be 3 finite numbers (m), got {xyz!r}")
+        xyz = tuple(scalar(v, f"{w}: [frames.{fname}] xyz[{i}]", error=ConfigError) for i, v in enumerate(xyz))
+        extra.append((str(fname), string(spec["parent"], f"{w}: [frames.{fname}] parent"), xyz))
 
     return RobotProfile(
         name=string(data["name"], f"{w}: name") if "name" in data else path.stem,
@@ -330,6 +358,8 @@ def _parse(data: dict[str, Any], path: Path) -> RobotProfile:
         armature=dyn["armature"],
         gains=gains,
         actuation=actuation,
+        frames=tuple(extra),
+        walk=walk,
         path=path,
     )
 

@@ -348,6 +348,8 @@ def load_robot(
         model, visual, collision, q0, v_keep = _lock(model, visual, collision, q_ref, locked_joints, fb)
         prof = _reduce_profile(prof, v_keep)
         mjcf = None  # the file still has the locked joints: the plant is built from the reduced model
+    if prof is not None and prof.frames:
+        _add_profile_frames(model, prof)
     robot = RobotModel(
         model, name=rname, floating_base=fb, visual_model=visual, collision_model=collision,
         profile=prof, q0=q0, mjcf=mjcf,
@@ -366,3 +368,16 @@ def _lock_base(model, visual, collision, q0):
     red, red_geoms = pin.buildReducedModel(model, geoms, [1], qref)
     q0r = qref[7:]
     return red, red_geoms[0], red_geoms[1], q0r
+
+
+def _add_profile_frames(model: pin.Model, prof: RobotProfile) -> None:
+    """Add the profile's ``[frames]`` (operational frames fixed in a parent frame) to ``model``."""
+    for name, parent, xyz in prof.frames:
+        if model.existFrame(name):
+            raise ModelError(f"profile {prof.name!r}: [frames.{name}]: the model already has a frame {name!r}")
+        if not model.existFrame(parent):
+            raise ModelError(f"profile {prof.name!r}: [frames.{name}]: no parent frame {parent!r} in the model")
+        pf = model.frames[model.getFrameId(parent)]
+        placement = pf.placement * pin.SE3(np.eye(3), np.asarray(xyz, dtype=float))
+        model.addFrame(pin.Frame(name, pf.parentJoint, model.getFrameId(parent), placement,
+                                 pin.FrameType.OP_FRAME))
