@@ -109,10 +109,12 @@ def check_robot_for_scenario(name: str, stack: str) -> str | None:
     else:
         return (f"unknown robot {name!r}: `wbc run` needs a robot profile; quadruped profiles: "
                 f"{', '.join(quads)} (all profiles: {', '.join(profiles)}; `wbc robots` describes them)")
+    if len(prof.feet) == 2 and prof.floating_base:
+        return None  # a biped: wbc.run_humanoid checks its soles and the scenario's gait
     if len(prof.feet) != 4 or prof.floating_base is False:
         what = prof.description or name
-        return (f"stack {stack!r} is a legged (quadruped) stack but robot {name!r} ({what}) has "
-                f"{len(prof.feet)} feet; use a quadruped: {', '.join(quads)}")
+        return (f"stack {stack!r} is a legged stack but robot {name!r} ({what}) has "
+                f"{len(prof.feet)} feet; use a quadruped ({', '.join(quads)}) or a biped (talos, g1)")
     return None
 
 
@@ -161,7 +163,21 @@ def _print_system(s: dict) -> None:
         print(f"  control step median {st['median']:.0f} us, p90 {st['p90']:.0f} us")
 
 
+def _print_biped(s: dict) -> None:
+    ms, cs, st = s["mean_speed"], s["commanded_speed"], s["step_time_us"]
+    print(f"  {'FELL at %.2f s' % s['fell_at_s'] if s['fell'] else 'ok'}: {s['duration_s']:.2f} s, "
+          f"{s['steps']} steps, distance {s['distance_m']:.2f} m, mean speed vx {ms['vx']:.3f} (cmd "
+          f"{cs['vx']:.3f}) vy {ms['vy']:.3f} (cmd {cs['vy']:.3f}) wz {ms['wz']:.3f} (cmd {cs['wz']:.3f})")
+    print(f"  smallest ZMP margin in single support {s['zmp_margin_single_support_min_m'] * 100:.1f} cm, "
+          f"foot slip max {s['foot_slip_max_m'] * 100:.2f} cm, solver failures {s['solver_failures']}, "
+          f"max |tau|/limit {s['max_tau_over_limit']:.2f}")
+    print(f"  control step median {st['median']:.0f} us, p99 {st.get('p99', float('nan')):.0f} us; "
+          f"simulation wall {s['wall_time_s']:.1f} s")
+
+
 def _print_legged(s: dict) -> None:
+    if "steps" in s:  # a biped's walking summary (wbc.run_humanoid)
+        return _print_biped(s)
     ms, cs, bh, st = s["mean_speed"], s["commanded_speed"], s["base_height"], s["step_time_us"]
     print(f"  {'FELL at %.2f s' % s['duration_s'] if s['fell'] else 'ok'}: {s['duration_s']:.2f} s, "
           f"distance {s['distance_m']:.2f} m, mean speed vx {ms['vx']:.3f} (cmd {cs['vx']:.3f}) "

@@ -489,7 +489,8 @@ def run_stack(stack: str, *, robot: str | None = None, duration: float | None = 
       its summary goes to ``out_dir/summary.json``;
     * ``"system"``: a multirotor, fixed-wing or mobile-manipulator robot
       (:func:`wbc.systems.runner.simulate_system`);
-    * ``"legged"``: a quadruped scenario in MuJoCo (:func:`simulate`).
+    * ``"legged"``: a legged scenario in MuJoCo: :func:`simulate` for a quadruped,
+      :func:`wbc.run_humanoid.simulate_humanoid` for a biped (two soles).
 
     Every kind writes its files with :func:`wbc.viewer.output.write_run` and accepts durations up to
     :data:`MAX_DURATION_S`. ``command`` and ``live`` apply to legged scenarios only (a ConfigError
@@ -519,8 +520,11 @@ def run_stack(stack: str, *, robot: str | None = None, duration: float | None = 
             import tomli as tomllib
         raw = tomllib.loads(scenario_path(stack).read_text())
         return "system", simulate_system(raw, robot, duration, out_dir, progress=progress)
-    return "legged", simulate(sc, robot_name=robot, duration=duration, command=command, out_dir=out_dir,
-                              seed=seed, live=live, progress=progress)
+    from .run_humanoid import is_humanoid, simulate_humanoid
+
+    run = simulate_humanoid if is_humanoid(robot) else simulate  # a biped walks, a quadruped trots
+    return "legged", run(sc, robot_name=robot, duration=duration, command=command, out_dir=out_dir,
+                         seed=seed, live=live, progress=progress)
 
 
 def check_legged_options(stack: str, kind: str, *, command=None, live: bool = False) -> None:

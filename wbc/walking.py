@@ -161,7 +161,7 @@ class WalkingController:
             self.stack.add(task, self._lv_top)
         self.stack.add(self.posture, self._lv_post)
         self.formulation = InverseDynamics(robot, self.stack, list(self.contacts), backend=backend, dt=dt,
-                                           damping=damping)
+                                           regularization=damping)
         self.controller = WholeBodyController(robot, self.formulation)
         self.command = VelocityCommand(max_acc=max_acc, max_yaw_acc=max_yaw_acc)
         self.traj = SwingTrajectory(np.zeros(3), np.zeros(3), self.swing_height, self.planner.t_single)
