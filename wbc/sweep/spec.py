@@ -54,20 +54,16 @@ import hashlib
 import itertools
 import json
 import math
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .._toml import read_toml
 from ..errors import ConfigError
 from ..scenario import Scenario, is_ik_stack, load_scenario, scenario_path
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 _TOP_KEYS = {"name", "description", "scenario", "duration", "time_limit", "sample_seed", "base", "axes"}
 _AXIS_KEYS = {"values", "range", "num", "count"}
@@ -381,14 +377,7 @@ def load_spec(path: str | Path) -> SweepSpec:
     """Parse and validate a sweep spec and expand its runs (ConfigError naming file, axis and key)."""
     path = Path(path)
     where = _Where(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read the sweep spec: {exc.strerror or exc}") from exc
-    try:
-        d = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: invalid TOML: {exc}") from exc
+    d = read_toml(path)  # (the one TOML reader: ConfigError naming the file)
     bad = set(d) - _TOP_KEYS
     if bad:
         raise where.error(f"unknown top-level keys {sorted(bad)}; allowed: {sorted(_TOP_KEYS)}", key=sorted(bad)[0])
