@@ -1,0 +1,149 @@
+// wbc._kernel: the compiled per-tick model pass of wbc, on Pinocchio's own Model and Data.
+//
+// The functions take the `pinocchio.Model` / `pinocchio.Data` objects that the Python side holds
+// (their C++ objects are reached through boost.python's converter registry, shared with
+// Pinocchio's bindings) and numpy arrays, checked by views.hpp, that they write in place.
+// Use them through wbc/kernel.py, which validates the arguments and raises wbc's InputError.
+#include <Python.h>
+
+// Pinocchio first: its headers set up boost.mpl's limits that boost.python's headers then use.
+#include "pinocchio/algorithm/compute-all-terms.hpp"
+#include "pinocchio/algorithm/frames.hpp"
+#include "pinocchio/multibody.hpp"
+
+#include <boost/python/extract.hpp>
+#include <boost/python/object.hpp>
+
+#include <exception>
+
+#include "views.hpp"
+
+namespace bp = boost::python;
+using pinocchio::Data;
+using pinocchio::Model;
+
+namespace wbc_kernel {
+namespace {
+
+/// The C++ Model behind a pinocchio.Model, or nullptr with TypeError set.
+Model* as_model(PyObject* obj) {
+  bp::extract<Model&> ex(obj);
+  if (!ex.check()) {
+    PyErr_SetString(PyExc_TypeError, "model must be a pinocchio.Model");
+    return nullptr;
+  }
+  return &ex();
+}
+
+/// The C++ Data behind a pinocchio.Data created from `model`, or nullptr with an error set.
+Data* as_data(PyObject* obj, const Model& model) {
+  bp::extract<Data&> ex(obj);
+  if (!ex.check()) {
+    PyErr_SetString(PyExc_TypeError, "data must be a pinocchio.Data");
+    return nullptr;
+  }
+  Data& d = ex();
+  if (static_cast<int>(d.oMi.size()) != model.njoints || static_cast<int>(d.oMf.size()) != model.nframes ||
+      d.M.rows() != model.nv || d.J.cols() != model.nv || d.nle.size() != model.nv) {
+    PyErr_SetString(PyExc_ValueError, "data was not created by this model (model.createData())");
+    return nullptr;
+  }
+  return &d;
+}
+
+/// computeAllTerms(q, v) with M symmetrised from its upper triangle, as the Python binding does,
+/// so that the Data the Python side reads afterwards is the same in both paths.
+void model_pass(const Model& model, Data& data, const double* q, const double* v) {
+  pinocchio::computeAllTerms(model, data, CVecMap(q, model.nq), CVecMap(v, model.nv));
+  data.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose().triangularView<Eigen::StrictlyLower>();
+  pinocchio::updateFramePlacements(model, data);
+}
+
+/// Write frame `fid`'s LOCAL_WORLD_ALIGNED Jacobian (6 x nv rows of `J`), its placement
+/// (R row-major then p, 12 numbers) and its classical acceleration at zero generalized
+/// acceleration [linear; angular] (6 numbers). Needs model_pass first.
+void frame_terms(const Model& model, Data& data, int fid, Eigen::Ref<RowMatrix> J,
+                 double* pose, double* acc) {
+  J.setZero();
+  pinocchio::getFrameJacobian(model, data, static_cast<pinocchio::FrameIndex>(fid),
+                              pinocchio::LOCAL_WORLD_ALIGNED, J);
+  const pinocchio::SE3& oMf = data.oMf[static_cast<std::size_t>(fid)];
+  Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> R(pose);
+  Eigen::Map<Eigen::Vector3d> p(pose + 9);
+  R = oMf.rotation();
+  p = oMf.translation();
+  const pinocchio::Motion a = pinocchio::getFrameClassicalAcceleration(
+      model, data, static_cast<pinocchio::FrameIndex>(fid), pinocchio::LOCAL_WORLD_ALIGNED);
+  Eigen::Map<Eigen::Matrix<double, 6, 1>> out(acc);
+  out = a.toVector();
+}
+
+const char gather_doc[] =
+    "gather(model, data, q, v, frame_ids, J, pose, acc, M, nle, com, Jcom) -> None\n\n"
+    "One Pinocchio pass at (q, v) (computeAllTerms, M symmetrised, updateFramePlacements), then for\n"
+    "each frame id i: J[6i:6i+6] = LOCAL_WORLD_ALIGNED frame Jacobian, pose[i] = (R row-major, p),\n"
+    "acc[i] = classical frame acceleration at zero generalized acceleration [linear; angular];\n"
+    "M (nv, nv), nle (nv), com (3) = data.com[0], Jcom (3, nv). Every array is written in place.";
+
+PyObject* gather(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+  if (nargs != 12) {
+    PyErr_Format(PyExc_TypeError,
+                 "gather takes 12 arguments (model, data, q, v, frame_ids, J, pose, acc, M, nle, com, "
+                 "Jcom), got %zd",
+                 nargs);
+    return nullptr;
+  }
+  Model* model = as_model(args[0]);
+  if (!model) return nullptr;
+  Data* data = as_data(args[1], *model);
+  if (!data) return nullptr;
+  const Py_ssize_t nq = model->nq, nv = model->nv;
+  View q, v, ids, J, pose, acc, M, nle, com, Jcom;
+  const Py_ssize_t s_q[] = {nq}, s_v[] = {nv}, s_any[] = {-1};
+  if (!q.open(args[2], "q", Kind::f64, 1, s_q, false) || !v.open(args[3], "v", Kind::f64, 1, s_v, false) ||
+      !ids.open(args[4], "frame_ids", Kind::i32, 1, s_any, false))
+    return nullptr;
+  const Py_ssize_t k = ids.extent(0);
+  const Py_ssize_t s_J[] = {6 * k, nv}, s_pose[] = {k, 12}, s_acc[] = {k, 6}, s_M[] = {nv, nv},
+                   s_com[] = {3}, s_Jcom[] = {3, nv};
+  if (!J.open(args[5], "J", Kind::f64, 2, s_J, true) || !pose.open(args[6], "pose", Kind::f64, 2, s_pose, true) ||
+      !acc.open(args[7], "acc", Kind::f64, 2, s_acc, true) || !M.open(args[8], "M", Kind::f64, 2, s_M, true) ||
+      !nle.open(args[9], "nle", Kind::f64, 1, s_v, true) || !com.open(args[10], "com", Kind::f64, 1, s_com, true) ||
+      !Jcom.open(args[11], "Jcom", Kind::f64, 2, s_Jcom, true))
+    return nullptr;
+  for (Py_ssize_t i = 0; i < k; ++i) {
+    const int fid = ids.i32()[i];
+    if (fid < 0 || fid >= model->nframes) {
+      PyErr_Format(PyExc_ValueError, "frame_ids[%zd] = %d is not a frame of the model (%d frames)", i, fid,
+                   model->nframes);
+      return nullptr;
+    }
+  }
+  if (!all_finite(q.f64(), nq, "q") || !all_finite(v.f64(), nv, "v")) return nullptr;
+  try {
+    model_pass(*model, *data, q.f64(), v.f64());
+    RowMap Jall = J.rows(6 * k, nv);
+    for (Py_ssize_t i = 0; i < k; ++i)
+      frame_terms(*model, *data, ids.i32()[i], Jall.middleRows(6 * i, 6), pose.f64() + 12 * i, acc.f64() + 6 * i);
+    M.rows(nv, nv) = data->M;
+    nle.vec() = data->nle;
+    VecMap(com.f64(), 3) = data->com[0];
+    Jcom.rows(3, nv) = data->Jcom;
+  } catch (const std::exception& e) {
+    PyErr_Format(PyExc_RuntimeError, "pinocchio: %s", e.what());
+    return nullptr;
+  }
+  Py_RETURN_NONE;
+}
+
+PyMethodDef methods[] = {
+    {"gather", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(gather)), METH_FASTCALL, gather_doc},
+    {nullptr, nullptr, 0, nullptr}};
+
+PyModuleDef module_def = {PyModuleDef_HEAD_INIT, "wbc._kernel",
+                          "Compiled per-tick model pass of wbc (use it through wbc.kernel).", -1, methods};
+
+}  // namespace
+}  // namespace wbc_kernel
+
+PyMODINIT_FUNC PyInit__kernel() { return PyModule_Create(&wbc_kernel::module_def); }
