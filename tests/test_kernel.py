@@ -86,12 +86,12 @@ def test_gather_no_frames_and_repeated_frames():
     rng = np.random.default_rng(1)
     q, v = random_state(robot, rng)
     out = kernel.GatherBuffers.allocate(robot.nv, 0)
-    kernel.gather_into(robot.model, robot.model.createData(), q, v, [], out)
+    kernel.gather_into(robot.model, robot.model.createData(), q, v, np.zeros(0, dtype=np.int32), out)
     _, ref = reference(robot.model, q, v, np.zeros(0, dtype=np.int32))
     assert np.max(np.abs(out.M - ref.M)) <= TOL
     foot = robot.frame_id(robot.profile.feet[0])
     out2 = kernel.GatherBuffers.allocate(robot.nv, 2)
-    kernel.gather_into(robot.model, robot.model.createData(), q, v, [foot, foot], out2)
+    kernel.gather_into(robot.model, robot.model.createData(), q, v, np.array([foot, foot], dtype=np.int32), out2)
     assert np.array_equal(out2.J[:6], out2.J[6:]) and np.array_equal(out2.acc[0], out2.acc[1])
 
 
@@ -112,43 +112,47 @@ def _bad_cases(robot):
     nan_v = np.zeros(nv)
     nan_v[3] = np.nan
     other = robot_of("ur5")
+    # case -> (the arguments that differ, a word the error message must contain)
     return {
-        "q size": dict(q=np.zeros(robot.nq + 1)),
-        "v nan": dict(v=nan_v),
-        "q inf": dict(q=np.full(robot.nq, np.inf)),
-        "frame out of range": dict(frame_ids=np.array([0, robot.model.nframes], dtype=np.int32)),
-        "negative frame": dict(frame_ids=np.array([-1], dtype=np.int32)),
-        "J rows": dict(J=np.zeros((6 * k - 1, nv))),
-        "J float32": dict(J=np.zeros((6 * k, nv), dtype=np.float32)),
-        "J Fortran order": dict(J=np.zeros((6 * k, nv), order="F")),
-        "pose shape": dict(pose=np.zeros((k, 16))),
-        "acc strided": dict(acc=np.zeros((k, 12))[:, ::2]),
-        "M list": dict(M=[[0.0] * nv] * nv),
-        "nle size": dict(nle=np.zeros(nv + 1)),
-        "com size": dict(com=np.zeros(4)),
-        "Jcom read-only": dict(Jcom=ro),
-        "data of another model": dict(data=other.model.createData()),
-        "model not a model": dict(model="solo12"),
+        "q size": (dict(q=np.zeros(robot.nq + 1)), "q has extent"),
+        "q list": (dict(q=robot.q0.tolist()), "q must be"),
+        "v nan": (dict(v=nan_v), "v has a non-finite entry at index 3"),
+        "q inf": (dict(q=np.full(robot.nq, np.inf)), "q has a non-finite"),
+        "frame out of range": (dict(frame_ids=np.array([0] * (k - 1) + [robot.model.nframes], dtype=np.int32)),
+                               f"frame_ids\\[{k - 1}\\] = {robot.model.nframes} is not a frame"),
+        "negative frame": (dict(frame_ids=np.array([-1] + [0] * (k - 1), dtype=np.int32)), "frame_ids\\[0\\] = -1"),
+        "frame ids int64": (dict(frame_ids=np.zeros(k, dtype=np.int64)), "frame_ids must have dtype int32"),
+        "J rows": (dict(J=np.zeros((6 * k - 1, nv))), "J has extent"),
+        "J float32": (dict(J=np.zeros((6 * k, nv), dtype=np.float32)), "J must have dtype float64"),
+        "J Fortran order": (dict(J=np.zeros((6 * k, nv), order="F")), "J must be a writable C-contiguous"),
+        "pose shape": (dict(pose=np.zeros((k, 16))), "pose has extent"),
+        "acc strided": (dict(acc=np.zeros((k, 12))[:, ::2]), "acc must be"),
+        "M list": (dict(M=[[0.0] * nv] * nv), "M must be"),
+        "M 1-D": (dict(M=np.zeros(nv * nv)), "M must have 2 dimension"),
+        "nle size": (dict(nle=np.zeros(nv + 1)), "nle has extent"),
+        "com size": (dict(com=np.zeros(4)), "com has extent"),
+        "Jcom read-only": (dict(Jcom=ro), "Jcom must be a writable"),
+        "data of another model": (dict(data=other.model.createData()), "data was not created by this model"),
+        "data not a data": (dict(data=np.zeros(3)), "data must be a pinocchio.Data"),
+        "model not a model": (dict(model="solo12"), "model must be a pinocchio.Model"),
     }
 
 
 @pytest.mark.parametrize("case", list(_bad_cases(robot_of("solo12"))))
 def test_bad_input_raises_input_error(case):
     robot = robot_of("solo12")
-    args = _call(robot, **_bad_cases(robot)[case])
-    with pytest.raises(InputError):
-        kernel.gather(**args)
+    override, message = _bad_cases(robot)[case]
+    with pytest.raises(InputError, match=message):
+        kernel.gather(**_call(robot, **override))
 
 
 @pytest.mark.parametrize("case", list(_bad_cases(robot_of("solo12"))))
 def test_cpp_boundary_rejects_bad_buffers_on_its_own(case):
-    """Called directly (no Python checks), the extension raises instead of touching bad memory."""
+    """Called directly, the extension raises a plain TypeError/ValueError instead of touching memory."""
     robot = robot_of("solo12")
-    args = _call(robot, **_bad_cases(robot)[case])
-    for key in ("q", "v"):  # the wrapper would convert these; the raw call takes arrays as they are
-        args[key] = np.asarray(args[key], dtype=float)
-    with pytest.raises((TypeError, ValueError)):
-        raw_gather(*args.values())
+    override, message = _bad_cases(robot)[case]
+    with pytest.raises((TypeError, ValueError), match=message):
+        raw_gather(*_call(robot, **override).values())
 
 
 def test_cpp_boundary_rejects_wrong_argument_count():

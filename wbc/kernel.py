@@ -15,10 +15,10 @@
 
 * ``M`` (nv x nv, full), ``nle = b + g`` (nv), ``com = c`` (3, m) and ``Jcom`` (3 x nv).
 
-Every output is a preallocated float64 C-ordered array written in place. The arguments are checked
-here (sizes, dtypes, contiguity, writability, finiteness, frame ids, that ``data`` belongs to
-``model``) and bad input raises :class:`wbc.errors.InputError`; the C++ side checks the buffers
-again, so a direct call of ``wbc._kernel`` cannot pass it a pointer of the wrong size either.
+Every output is a preallocated float64 C-ordered array written in place. Every argument is checked at
+the C++ boundary before any pointer is used (wbc/csrc/views.hpp: types, dtypes, dimensions, extents,
+contiguity, writability, finiteness of q and v, frame ids in range, ``data`` created by ``model``);
+the wrapper here raises what it reports as :class:`wbc.errors.InputError`.
 """
 
 from __future__ import annotations
@@ -28,7 +28,6 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin  # loads libpinocchio_default and Boost.Python, which wbc._kernel links
 
-from ._validate import vector
 from .errors import InputError
 
 try:
@@ -58,62 +57,23 @@ class GatherBuffers:
                    np.zeros(nv), np.zeros(3), np.zeros((3, nv)))
 
 
-def _output(a: object, shape: tuple[int, ...], name: str) -> np.ndarray:
-    """``a`` itself if it is a writable C-contiguous float64 array of ``shape``; InputError otherwise."""
-    if not isinstance(a, np.ndarray):
-        raise InputError(f"{name} must be a numpy array, got {type(a).__name__}")
-    if a.dtype != np.float64 or a.shape != shape:
-        raise InputError(f"{name} must be a float64 array of shape {shape}, got {a.dtype} {a.shape}")
-    if not a.flags.c_contiguous or not a.flags.writeable:
-        raise InputError(f"{name} must be a writable C-contiguous array (the kernel writes it in place)")
-    return a
-
-
-def frame_id_array(model: pin.Model, frame_ids) -> np.ndarray:
-    """``frame_ids`` as a C-contiguous int32 vector of valid frame indices of ``model``."""
-    ids = np.asarray(frame_ids)
-    if ids.ndim != 1 or (ids.size and not np.issubdtype(ids.dtype, np.integer)):
-        raise InputError(f"frame_ids must be a vector of frame indices, got {ids.dtype} {ids.shape}")
-    bad = ids[(ids < 0) | (ids >= model.nframes)]
-    if bad.size:
-        raise InputError(f"frame_ids {bad.tolist()} are not frames of the model ({model.nframes} frames)")
-    return np.ascontiguousarray(ids, dtype=np.int32)
-
-
-def check_model_data(model: object, data: object) -> None:
-    """InputError unless ``model`` is a pinocchio.Model and ``data`` was created by it."""
-    if not isinstance(model, pin.Model):
-        raise InputError(f"model must be a pinocchio.Model, got {type(model).__name__}")
-    if not isinstance(data, pin.Data):
-        raise InputError(f"data must be a pinocchio.Data, got {type(data).__name__}")
-    if data.M.shape != (model.nv, model.nv) or len(data.oMf) != model.nframes or len(data.oMi) != model.njoints:
-        raise InputError("data was not created by this model (use model.createData())")
-
-
-def gather(model: pin.Model, data: pin.Data, q, v, frame_ids, J: np.ndarray, pose: np.ndarray,
-           acc: np.ndarray, M: np.ndarray, nle: np.ndarray, com: np.ndarray, Jcom: np.ndarray) -> None:
+def gather(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, frame_ids: np.ndarray,
+           J: np.ndarray, pose: np.ndarray, acc: np.ndarray, M: np.ndarray, nle: np.ndarray,
+           com: np.ndarray, Jcom: np.ndarray) -> None:
     """One Pinocchio pass at (q, v) and the per-frame terms, written into the given arrays.
 
-    See the module docstring for what each output holds. ``data`` is left as
-    ``pin.computeAllTerms`` + ``pin.updateFramePlacements`` leave it, so Python code that reads
-    ``data`` afterwards sees the same state as on the Python path.
+    ``q`` (nq) and ``v`` (nv) are float64 arrays, ``frame_ids`` an int32 array of frame indices, the
+    outputs preallocated float64 C-ordered arrays of the shapes in the module docstring (see
+    :class:`GatherBuffers`). ``data`` is left as ``pin.computeAllTerms`` + ``pin.updateFramePlacements``
+    leave it, so Python code that reads ``data`` afterwards sees the same state as on the Python path.
+
+    The checks run in C++ before any pointer is used (they cost well under a microsecond, where the
+    same checks in numpy would cost more than the pass itself); their error, naming the argument and
+    what is wrong with it, is raised here as :class:`InputError`.
     """
-    check_model_data(model, data)
-    nq, nv = model.nq, model.nv
-    q = np.ascontiguousarray(vector(q, nq, "q"))
-    v = np.ascontiguousarray(vector(v, nv, "v"))
-    ids = frame_id_array(model, frame_ids)
-    k = ids.shape[0]
-    _output(J, (6 * k, nv), "J")
-    _output(pose, (k, 12), "pose")
-    _output(acc, (k, 6), "acc")
-    _output(M, (nv, nv), "M")
-    _output(nle, (nv,), "nle")
-    _output(com, (3,), "com")
-    _output(Jcom, (3, nv), "Jcom")
     try:
-        _kernel.gather(model, data, q, v, ids, J, pose, acc, M, nle, com, Jcom)
-    except (TypeError, ValueError) as e:  # the C++ boundary's own checks (unreachable after the above)
+        _kernel.gather(model, data, q, v, frame_ids, J, pose, acc, M, nle, com, Jcom)
+    except (TypeError, ValueError) as e:
         raise InputError(f"kernel.gather: {e}") from None
 
 
