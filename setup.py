@@ -25,8 +25,8 @@ from setuptools.command.build_py import build_py
 from setuptools.errors import CompileError, SetupError
 
 ROOT = Path(__file__).resolve().parent
-SOURCES = ["wbc/csrc/module.cpp"]
-HEADERS = ["wbc/csrc/views.hpp"]
+SOURCES = ["wbc/csrc/module.cpp", "wbc/csrc/plan_fill.cpp"]
+HEADERS = ["wbc/csrc/views.hpp", "wbc/csrc/pinobj.hpp", "wbc/csrc/plan_fill.hpp"]
 # The compile definitions of Pinocchio's exported CMake target (lib/cmake/pinocchio/pinocchioTargets.cmake):
 # boost::variant of 20+ joint types needs the larger MPL limits; the library's explicit template
 # instantiations are used instead of recompiling the algorithms.
@@ -133,7 +133,8 @@ kernel = Extension(
     depends=HEADERS,
     language="c++",
     define_macros=DEFINES,
-    extra_compile_args=["-std=c++17", "-O2", "-g0", "-fvisibility=hidden", "-Wno-deprecated-declarations"],
+    extra_compile_args=["-std=c++17", "-O2", "-g0", "-fvisibility=hidden", "-Wno-deprecated-declarations",
+                        "-ffp-contract=off"],
     extra_link_args=["-Wl,-rpath,$ORIGIN/../cmeel.prefix/lib"],
 )
 

@@ -16,6 +16,8 @@
 
 #include <exception>
 
+#include "pinobj.hpp"
+#include "plan_fill.hpp"
 #include "views.hpp"
 
 namespace bp = boost::python;
@@ -23,9 +25,7 @@ using pinocchio::Data;
 using pinocchio::Model;
 
 namespace wbc_kernel {
-namespace {
 
-/// The C++ Model behind a pinocchio.Model, or nullptr with TypeError set.
 Model* as_model(PyObject* obj) {
   bp::extract<Model&> ex(obj);
   if (!ex.check()) {
@@ -35,21 +35,25 @@ Model* as_model(PyObject* obj) {
   return &ex();
 }
 
-/// The C++ Data behind a pinocchio.Data created from `model`, or nullptr with an error set.
+bool data_matches(const Model& model, const Data& d) {
+  if (static_cast<int>(d.oMi.size()) != model.njoints || static_cast<int>(d.oMf.size()) != model.nframes ||
+      d.M.rows() != model.nv || d.J.cols() != model.nv || d.nle.size() != model.nv) {
+    PyErr_SetString(PyExc_ValueError, "data was not created by this model (model.createData())");
+    return false;
+  }
+  return true;
+}
+
 Data* as_data(PyObject* obj, const Model& model) {
   bp::extract<Data&> ex(obj);
   if (!ex.check()) {
     PyErr_SetString(PyExc_TypeError, "data must be a pinocchio.Data");
     return nullptr;
   }
-  Data& d = ex();
-  if (static_cast<int>(d.oMi.size()) != model.njoints || static_cast<int>(d.oMf.size()) != model.nframes ||
-      d.M.rows() != model.nv || d.J.cols() != model.nv || d.nle.size() != model.nv) {
-    PyErr_SetString(PyExc_ValueError, "data was not created by this model (model.createData())");
-    return nullptr;
-  }
-  return &d;
+  return data_matches(model, ex()) ? &ex() : nullptr;
 }
+
+namespace {
 
 /// computeAllTerms(q, v) with M symmetrised from its upper triangle, as the Python binding does,
 /// so that the Data the Python side reads afterwards is the same in both paths.
@@ -136,7 +140,48 @@ PyObject* gather(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
   Py_RETURN_NONE;
 }
 
+const char capsule_name[] = "wbc._kernel.PlanFill";
+
+void capsule_release(PyObject* capsule) {
+  release_plan(static_cast<PlanFill*>(PyCapsule_GetPointer(capsule, capsule_name)));
+}
+
+const char bind_doc[] =
+    "bind_plan(spec, model, data) -> handle\n\n"
+    "Open the buffers and index arrays of a plan (spec: a dict built by wbc.kernel.PlanKernel) once,\n"
+    "check every index against what it indexes, and return the handle that fill_plan runs.";
+
+PyObject* bind(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+  if (nargs != 3) {
+    PyErr_Format(PyExc_TypeError, "bind_plan takes 3 arguments (spec, model, data), got %zd", nargs);
+    return nullptr;
+  }
+  PlanFill* plan = bind_plan(args[0], args[1], args[2]);
+  if (!plan) return nullptr;
+  PyObject* capsule = PyCapsule_New(plan, capsule_name, capsule_release);
+  if (!capsule) release_plan(plan);
+  return capsule;
+}
+
+const char fill_doc[] =
+    "fill_plan(handle, tau_limit) -> None\n\n"
+    "One tick of the bound plan: gather the frames from the Data of robot.update(q, v), write the\n"
+    "built-in task rows and (acceleration level with contacts) the physics rows in place.";
+
+PyObject* fill(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+  if (nargs != 2) {
+    PyErr_Format(PyExc_TypeError, "fill_plan takes 2 arguments (handle, tau_limit), got %zd", nargs);
+    return nullptr;
+  }
+  auto* plan = static_cast<PlanFill*>(PyCapsule_GetPointer(args[0], capsule_name));
+  if (!plan) return nullptr;  // TypeError/ValueError set: not a handle of bind_plan
+  if (!fill_plan(plan, args[1])) return nullptr;
+  Py_RETURN_NONE;
+}
+
 PyMethodDef methods[] = {
+    {"bind_plan", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(bind)), METH_FASTCALL, bind_doc},
+    {"fill_plan", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(fill)), METH_FASTCALL, fill_doc},
     {"gather", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(gather)), METH_FASTCALL, gather_doc},
     {nullptr, nullptr, 0, nullptr}};
 

@@ -12,6 +12,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <cmath>
 #include <cstring>
 
 namespace wbc_kernel {
@@ -21,7 +22,29 @@ using RowMap = Eigen::Map<RowMatrix>;
 using VecMap = Eigen::Map<Eigen::VectorXd>;
 using CVecMap = Eigen::Map<const Eigen::VectorXd>;
 
-enum class Kind { f64, i32 };
+enum class Kind { f64, i32, i64, b8 };
+
+inline const char* kind_name(Kind k) {
+  switch (k) {
+    case Kind::f64: return "float64";
+    case Kind::i32: return "int32";
+    case Kind::i64: return "int64";
+    default: return "bool";
+  }
+}
+
+/// Whether a buffer's struct-module format and item size are those of `kind`.
+inline bool format_is(const char* fmt, Py_ssize_t itemsize, Kind kind) {
+  if (fmt[0] == '<' || fmt[0] == '=' || fmt[0] == '@') ++fmt;
+  if (fmt[0] == 0 || fmt[1] != 0) return false;
+  const char c = fmt[0];
+  switch (kind) {
+    case Kind::f64: return c == 'd' && itemsize == 8;
+    case Kind::i32: return (c == 'i' || c == 'l') && itemsize == 4;
+    case Kind::i64: return (c == 'l' || c == 'q') && itemsize == 8;
+    default: return c == '?' && itemsize == 1;
+  }
+}
 
 /// A released-on-destruction buffer view of one argument.
 class View {
@@ -41,18 +64,13 @@ class View {
     if (PyObject_GetBuffer(obj, &buf_, flags) != 0) {
       PyErr_Clear();
       PyErr_Format(PyExc_ValueError, "%s must be a %sC-contiguous %s array", name,
-                   writable ? "writable " : "", kind == Kind::f64 ? "float64" : "int32");
+                   writable ? "writable " : "", kind_name(kind));
       return false;
     }
     open_ = true;
-    const char* fmt = buf_.format ? buf_.format : "B";
-    if (fmt[0] == '<' || fmt[0] == '=' || fmt[0] == '@') ++fmt;
-    const bool format_ok = kind == Kind::f64 ? (std::strcmp(fmt, "d") == 0 && buf_.itemsize == 8)
-                                             : ((std::strcmp(fmt, "i") == 0 || std::strcmp(fmt, "l") == 0) &&
-                                                buf_.itemsize == 4);
-    if (!format_ok) {
-      PyErr_Format(PyExc_ValueError, "%s must have dtype %s, got format '%s'", name,
-                   kind == Kind::f64 ? "float64" : "int32", buf_.format ? buf_.format : "B");
+    if (!format_is(buf_.format ? buf_.format : "B", buf_.itemsize, kind)) {
+      PyErr_Format(PyExc_ValueError, "%s must have dtype %s, got format '%s'", name, kind_name(kind),
+                   buf_.format ? buf_.format : "B");
       return false;
     }
     if (buf_.ndim != ndim) {
@@ -73,6 +91,9 @@ class View {
   Py_ssize_t size() const { return buf_.len / buf_.itemsize; }
   double* f64() const { return static_cast<double*>(buf_.buf); }
   const std::int32_t* i32() const { return static_cast<const std::int32_t*>(buf_.buf); }
+  const std::int64_t* i64() const { return static_cast<const std::int64_t*>(buf_.buf); }
+  const bool* b8() const { return static_cast<const bool*>(buf_.buf); }
+  bool is_open() const { return open_; }
 
   /// The whole buffer as a (rows x cols) row-major map; `rows * cols` must equal size().
   RowMap rows(Eigen::Index r, Eigen::Index c) const { return RowMap(f64(), r, c); }

@@ -1,0 +1,541 @@
+// The compiled fill of a plan: the C++ twin of wbc/plan.py's gather() and fill() for the built-in
+// row types, step for step in the same order of floating-point operations, so that both paths
+// write the same buffers (the Python fill is the reference; tests/test_kernel.py compares them).
+//
+// Rows (docs/theory.md §3, §5-§6; all task rows pre-multiplied by sqrt(w)):
+//   task, acceleration level   sqrt(w) J u-dot = sqrt(w) (a_ref + Kd v_ref) + sqrt(w) Kp e - sqrt(w) Kd J v - sqrt(w) J-dot v
+//   task, velocity level       sqrt(w) J q-dot = sqrt(w) v_ref + sqrt(w) K e
+//   with e = target - value for linear features and e = log3(R* R^T) for orientation rows;
+//   contact motion             J_c u-dot = -J-dot_c v - Kd J_c v - Kp (r - r0)
+//   dynamics                   [M_u  -J_f,u^T] (u-dot, F) = -h_u           (tau eliminated; full M otherwise)
+//   torque limits              -tau_max - h_a <= M_a u-dot - J_f,a^T F <= tau_max - h_a
+//   friction                   pyramid rows C f <= 0, f_min <= n.f <= w f_max (6D: per corner, n the sole's z axis)
+//   force regularisation       sqrt(w_reg) F = sqrt(w_reg) F_ref
+#include "plan_fill.hpp"
+
+#include "pinocchio/algorithm/centroidal.hpp"
+#include "pinocchio/algorithm/frames.hpp"
+#include "pinocchio/multibody.hpp"
+#include "pinocchio/spatial.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <exception>
+#include <memory>
+#include <string>
+
+#include "pinobj.hpp"
+#include "views.hpp"
+
+namespace wbc_kernel {
+
+using pinocchio::Data;
+using pinocchio::Model;
+using Mat3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
+using Vec3 = Eigen::Vector3d;
+
+namespace {
+constexpr double BIG = 1e20;  // wbc.plan.BIG: the bound standing for "no bound"
+}
+
+struct PlanFill {
+  PyObject* model_obj = nullptr;  // strong references: the C++ objects stay alive while bound
+  PyObject* data_obj = nullptr;
+  Model* model = nullptr;
+  Data* data = nullptr;
+  // sizes and switches
+  long nv = 0, nb = 0, nF = 0, n = 0, m = 0, K = 0, k = 0, R = 0, na = 0;
+  long com_row = -1, joint_row = 0, dyn0 = 0, dyn1 = 0, tl0 = 0, tl1 = 0, reg0 = 0, reg1 = 0;
+  bool acc = false, physics = false, eliminate_tau = true, c_has_kd = false, c_has_kp = false, jf_is_cJ = false,
+       weight_share = true, floating = false;
+  double mass = 0.0, weight_mg = 0.0;
+  // gather
+  View frame_ids, need_pose, Jfeat, drift, val, Jv, rot, joint_q, q, v, gravity;
+  View G, lo, hi;
+  // built-in tasks
+  View t_src, t_dst, t_sw, t_skp, t_skd, t_sgain, t_tgt, t_c0, t_J, t_e, t_rhs, ori, ori_target;
+  // contacts and physics
+  View c_src, c_dst, c_kd, c_kp, c_anchor, c_rhs, c_J, jf_src, Jf, sixd, sixd_corners;
+  View fr_normal_rows, fr_point_fmax, fr_point_fmin, fr_point_contact, fr6d, fr6d_par;
+  View reg_contact, reg_coef, reg_sw, f_ref, cweights, cw_share;
+
+  ~PlanFill() {
+    Py_XDECREF(model_obj);
+    Py_XDECREF(data_obj);
+  }
+};
+
+namespace {
+
+// ------------------------------------------------------------------------------------ binding
+/// Reads the spec dict, naming the missing or malformed key in its error.
+class Spec {
+ public:
+  explicit Spec(PyObject* d) : d_(d) {}
+
+  bool integer(const char* key, long& out) const {
+    PyObject* o = item(key);
+    if (!o) return false;
+    out = PyLong_AsLong(o);
+    if (out == -1 && PyErr_Occurred()) {
+      PyErr_Format(PyExc_ValueError, "plan spec %s must be an integer", key);
+      return false;
+    }
+    return true;
+  }
+  bool flag(const char* key, bool& out) const {
+    long x = 0;
+    if (!integer(key, x)) return false;
+    out = x != 0;
+    return true;
+  }
+  bool real(const char* key, double& out) const {
+    PyObject* o = item(key);
+    if (!o) return false;
+    out = PyFloat_AsDouble(o);
+    if (out == -1.0 && PyErr_Occurred()) {
+      PyErr_Format(PyExc_ValueError, "plan spec %s must be a number", key);
+      return false;
+    }
+    return std::isfinite(out) || (PyErr_Format(PyExc_ValueError, "plan spec %s is not finite", key), false);
+  }
+  /// Array `key` of `kind` with extents `shape` (a negative extent: any).
+  bool array(const char* key, View& out, Kind kind, std::initializer_list<Py_ssize_t> shape,
+             bool writable = false) const {
+    PyObject* o = item(key);
+    if (!o) return false;
+    const std::string name = std::string("plan.") + key;
+    return out.open(o, name.c_str(), kind, static_cast<int>(shape.size()), shape.begin(), writable);
+  }
+
+ private:
+  PyObject* item(const char* key) const {
+    PyObject* o = PyDict_GetItemString(d_, key);  // borrowed
+    if (!o) PyErr_Format(PyExc_KeyError, "plan spec has no entry %s", key);
+    return o;
+  }
+  PyObject* d_;
+};
+
+/// All entries of an index array in [lo, hi); ValueError naming it otherwise.
+bool in_range(const View& a, long lo, long hi, const char* name) {
+  const std::int64_t* x = a.i64();
+  for (Py_ssize_t i = 0; i < a.size(); ++i) {
+    if (x[i] < lo || x[i] >= hi) {
+      PyErr_Format(PyExc_ValueError, "plan.%s[%zd] = %lld is outside [%ld, %ld)", name, i,
+                   static_cast<long long>(x[i]), lo, hi);
+      return false;
+    }
+  }
+  return true;
+}
+
+bool slice_ok(long a, long b, long m, const char* name) {
+  if (0 <= a && a <= b && b <= m) return true;
+  PyErr_Format(PyExc_ValueError, "plan rows %s = [%ld, %ld) are outside the %ld rows of G", name, a, b, m);
+  return false;
+}
+
+bool bind_all(PlanFill& p, const Spec& s) {
+  const Model& model = *p.model;
+  long nq = model.nq;
+  if (!(s.flag("acc", p.acc) && s.flag("physics", p.physics) && s.flag("eliminate_tau", p.eliminate_tau) &&
+        s.flag("c_has_kd", p.c_has_kd) && s.flag("c_has_kp", p.c_has_kp) && s.flag("jf_is_cJ", p.jf_is_cJ) &&
+        s.flag("weight_share", p.weight_share) && s.flag("floating", p.floating) && s.integer("nb", p.nb) &&
+        s.integer("nF", p.nF) && s.integer("com_row", p.com_row) && s.integer("joint_row", p.joint_row) &&
+        s.integer("dyn0", p.dyn0) && s.integer("dyn1", p.dyn1) && s.integer("tl0", p.tl0) &&
+        s.integer("tl1", p.tl1) && s.integer("reg0", p.reg0) && s.integer("reg1", p.reg1) &&
+        s.real("mass", p.mass) && s.real("weight_mg", p.weight_mg)))
+    return false;
+  p.nv = model.nv;
+  p.na = p.nv - p.nb;
+  const long nv = p.nv, nF = p.nF;
+  if (p.nb < 0 || p.na < 0 || nF < 0 || !(p.mass > 0.0)) {
+    PyErr_SetString(PyExc_ValueError, "plan spec: inconsistent nb, nF or mass");
+    return false;
+  }
+  // gather
+  if (!(s.array("frame_ids", p.frame_ids, Kind::i64, {-1}) && s.array("G", p.G, Kind::f64, {-1, -1}, true)))
+    return false;
+  p.k = p.frame_ids.extent(0);
+  p.m = p.G.extent(0);
+  p.n = p.G.extent(1);
+  const long k = p.k, m = p.m;
+  if (p.n < nv + nF) {
+    PyErr_Format(PyExc_ValueError, "plan.G has %ld columns, fewer than nv + nF = %ld", p.n, nv + nF);
+    return false;
+  }
+  if (!(s.array("Jfeat", p.Jfeat, Kind::f64, {-1, nv}, true) && in_range(p.frame_ids, 0, model.nframes, "frame_ids")))
+    return false;
+  p.K = p.Jfeat.extent(0);
+  const long K = p.K;
+  if (!(s.array("need_pose", p.need_pose, Kind::b8, {k}) && s.array("drift", p.drift, Kind::f64, {K}, true) &&
+        s.array("val", p.val, Kind::f64, {K}, true) && s.array("Jv", p.Jv, Kind::f64, {K}, true) &&
+        s.array("rot", p.rot, Kind::f64, {k, 3, 3}, true) && s.array("joint_q", p.joint_q, Kind::i64, {p.na}) &&
+        s.array("q", p.q, Kind::f64, {nq}) && s.array("v", p.v, Kind::f64, {nv}) &&
+        s.array("gravity", p.gravity, Kind::f64, {3}) && s.array("lo", p.lo, Kind::f64, {m}, true) &&
+        s.array("hi", p.hi, Kind::f64, {m}, true) && in_range(p.joint_q, 0, nq, "joint_q")))
+    return false;
+  if (6 * k > K || (p.com_row >= 0 && p.com_row + 3 > K) || p.joint_row < 0 || p.joint_row + p.na != K) {
+    PyErr_SetString(PyExc_ValueError, "plan feature rows (6 per frame, 3 for the CoM, one per joint) do not add up");
+    return false;
+  }
+  // built-in tasks
+  if (!s.array("t_src", p.t_src, Kind::i64, {-1})) return false;
+  p.R = p.t_src.extent(0);
+  const long R = p.R;
+  if (!(s.array("t_dst", p.t_dst, Kind::i64, {R}) && s.array("t_sw", p.t_sw, Kind::f64, {R}) &&
+        s.array("t_skp", p.t_skp, Kind::f64, {R}) && s.array("t_skd", p.t_skd, Kind::f64, {R}) &&
+        s.array("t_sgain", p.t_sgain, Kind::f64, {R}) && s.array("t_tgt", p.t_tgt, Kind::f64, {R}) &&
+        s.array("t_c0", p.t_c0, Kind::f64, {R}) && s.array("t_J", p.t_J, Kind::f64, {R, nv}, true) &&
+        s.array("t_e", p.t_e, Kind::f64, {R}, true) && s.array("t_rhs", p.t_rhs, Kind::f64, {R}, true) &&
+        s.array("ori", p.ori, Kind::i64, {-1, 6}) && in_range(p.t_src, 0, K, "t_src") &&
+        in_range(p.t_dst, 0, m, "t_dst")))
+    return false;
+  const long n_ori = p.ori.extent(0);
+  if (!s.array("ori_target", p.ori_target, Kind::f64, {n_ori, 3, 3})) return false;
+  for (long i = 0; i < n_ori; ++i) {  // (e0, e1, slot, axis0, axis1, axis2): e[e0:e1] = log3(...)[axes]
+    const std::int64_t* o = p.ori.i64() + 6 * i;
+    bool ok = 0 <= o[0] && o[0] < o[1] && o[1] <= R && o[1] - o[0] <= 3 && 0 <= o[2] && o[2] < k;
+    for (long j = 0; ok && j < o[1] - o[0]; ++j) ok = 0 <= o[3 + j] && o[3 + j] < 3;
+    if (!ok) {
+      PyErr_Format(PyExc_ValueError, "plan.ori[%ld] is not (e0, e1, slot, axes) within the task rows", i);
+      return false;
+    }
+  }
+  // contacts and physics
+  if (!s.array("c_src", p.c_src, Kind::i64, {-1})) return false;
+  const long nc_rows = p.c_src.extent(0);
+  if (!(s.array("c_dst", p.c_dst, Kind::i64, {nc_rows}) && s.array("c_kd", p.c_kd, Kind::f64, {nc_rows}) &&
+        s.array("c_kp", p.c_kp, Kind::f64, {nc_rows}) && s.array("c_anchor", p.c_anchor, Kind::f64, {nc_rows}) &&
+        s.array("c_rhs", p.c_rhs, Kind::f64, {nc_rows}, true) && s.array("Jf", p.Jf, Kind::f64, {nF, nv}, true) &&
+        s.array("c_J", p.c_J, Kind::f64, {p.jf_is_cJ ? -1 : nc_rows, nv}, true) &&
+        s.array("jf_src", p.jf_src, Kind::i64, {nF}) && s.array("sixd", p.sixd, Kind::i64, {-1, 2}) &&
+        in_range(p.c_src, 0, K, "c_src") && in_range(p.c_dst, 0, m, "c_dst") && in_range(p.jf_src, -1, K, "jf_src")))
+    return false;
+  if (p.jf_is_cJ && nc_rows != nF) {
+    PyErr_SetString(PyExc_ValueError, "plan.jf_is_cJ needs as many contact motion rows as force variables");
+    return false;
+  }
+  const long n6 = p.sixd.extent(0);
+  if (!s.array("sixd_corners", p.sixd_corners, Kind::f64, {n6, 4, 3})) return false;
+  for (long i = 0; i < n6; ++i) {
+    const std::int64_t* x = p.sixd.i64() + 2 * i;
+    if (x[0] < 0 || x[0] >= k || x[1] < 0 || x[1] + 12 > nF) {
+      PyErr_Format(PyExc_ValueError, "plan.sixd[%ld] (slot, force offset) is out of range", i);
+      return false;
+    }
+  }
+  if (!(s.array("cweights", p.cweights, Kind::f64, {-1}))) return false;
+  const long ncon = p.cweights.extent(0);
+  if (!(s.array("cw_share", p.cw_share, Kind::f64, {ncon}, true) &&
+        s.array("fr_normal_rows", p.fr_normal_rows, Kind::i64, {-1}) &&
+        s.array("fr6d", p.fr6d, Kind::i64, {-1, 5}) && s.array("reg_contact", p.reg_contact, Kind::i64, {nF}) &&
+        s.array("reg_coef", p.reg_coef, Kind::f64, {nF}) && s.array("reg_sw", p.reg_sw, Kind::f64, {nF}) &&
+        s.array("f_ref", p.f_ref, Kind::f64, {nF}) && in_range(p.fr_normal_rows, 0, m, "fr_normal_rows") &&
+        in_range(p.reg_contact, 0, std::max(ncon, 1L), "reg_contact")))
+    return false;
+  const long nfr = p.fr_normal_rows.extent(0), n6f = p.fr6d.extent(0);
+  if (!(s.array("fr_point_fmax", p.fr_point_fmax, Kind::f64, {nfr}) &&
+        s.array("fr_point_fmin", p.fr_point_fmin, Kind::f64, {nfr}) &&
+        s.array("fr_point_contact", p.fr_point_contact, Kind::i64, {nfr}) &&
+        s.array("fr6d_par", p.fr6d_par, Kind::f64, {n6f, 4}) &&
+        in_range(p.fr_point_contact, 0, std::max(ncon, 1L), "fr_point_contact")))
+    return false;
+  for (long i = 0; i < n6f; ++i) {  // (slot, row0, row1, f0, contact), (mu, n_faces, f_min, f_max)
+    const std::int64_t* x = p.fr6d.i64() + 5 * i;
+    const double nfaces = p.fr6d_par.f64()[4 * i + 1];
+    // x[3] is the first column of the contact's forces in G (nv + its offset in F)
+    if (x[0] < 0 || x[0] >= k || x[1] < 0 || x[2] > m || x[3] < nv || x[3] + 12 > nv + nF || x[4] < 0 ||
+        x[4] >= ncon || !(nfaces >= 3 && nfaces <= 64) || x[2] - x[1] != 4 * (static_cast<long>(nfaces) + 1)) {
+      PyErr_Format(PyExc_ValueError, "plan.fr6d[%ld] (slot, rows, force offset, contact) is out of range", i);
+      return false;
+    }
+  }
+  const long nd = p.eliminate_tau ? p.nb : nv;
+  return slice_ok(p.dyn0, p.dyn1, m, "dyn_rows") && slice_ok(p.tl0, p.tl1, m, "tl_rows") &&
+         slice_ok(p.reg0, p.reg1, m, "reg_rows") &&
+         (p.dyn1 == p.dyn0 || p.dyn1 - p.dyn0 == nd ||
+          (PyErr_SetString(PyExc_ValueError, "plan dynamics rows do not match nb / nv"), false)) &&
+         (p.tl1 == p.tl0 || p.tl1 - p.tl0 == p.na ||
+          (PyErr_SetString(PyExc_ValueError, "plan torque-limit rows do not match na"), false)) &&
+         (p.reg1 == p.reg0 || p.reg1 - p.reg0 == nF ||
+          (PyErr_SetString(PyExc_ValueError, "plan force-regularisation rows do not match nF"), false));
+}
+
+// ------------------------------------------------------------------------------------ one tick
+inline Vec3 cross(const Vec3& a, const Vec3& b) {  // np.cross's formula, term for term
+  return Vec3(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]);
+}
+
+inline double norm3(const Vec3& a) { return std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]); }
+
+/// Frame Jacobians, drifts, positions and rotations; CoM rows; joint positions (plan.gather).
+void gather(PlanFill& p) {
+  const Model& model = *p.model;
+  Data& data = *p.data;
+  const long nv = p.nv;
+  RowMap Jfeat = p.Jfeat.rows(p.K, nv);
+  double* drift = p.drift.f64();
+  double* val = p.val.f64();
+  for (long s = 0; s < p.k; ++s) {
+    const auto fid = static_cast<pinocchio::FrameIndex>(p.frame_ids.i64()[s]);
+    auto J = Jfeat.middleRows(6 * s, 6);
+    J.setZero();
+    pinocchio::getFrameJacobian(model, data, fid, pinocchio::LOCAL_WORLD_ALIGNED, J);  // also sets oMf[fid]
+    if (p.acc) {
+      const pinocchio::Motion a = pinocchio::getFrameClassicalAcceleration(model, data, fid, pinocchio::LOCAL_WORLD_ALIGNED);
+      Eigen::Map<Eigen::Matrix<double, 6, 1>> d(drift + 6 * s);
+      d = a.toVector();
+    }
+    if (p.need_pose.b8()[s]) {
+      const pinocchio::SE3& oMf = data.oMf[fid];
+      Eigen::Map<Vec3> pos(val + 6 * s);
+      Eigen::Map<Mat3> Rs(p.rot.f64() + 9 * s);
+      pos = oMf.translation();
+      Rs = oMf.rotation();
+    }
+  }
+  if (p.com_row >= 0) {
+    const long c = p.com_row;
+    Jfeat.middleRows(c, 3) = data.Jcom;
+    Eigen::Map<Vec3>(val + c) = data.com[0];
+    if (p.acc) {  // RobotModel.com_drift: c-ddot at zero generalized acceleration
+      Eigen::Map<Vec3> cd(drift + c);
+      if (p.floating) {
+        // b = nle - g, g = J_com^T (-m g0); (A_g-dot v)_lin = R_base b[:3]
+        const Vec3 mg = -p.mass * Eigen::Map<const Vec3>(p.gravity.f64());
+        const Vec3 g3 = data.Jcom.leftCols(3).transpose() * mg;
+        const Vec3 b3 = data.nle.head<3>() - g3;
+        const Vec3 f_lin = data.oMi[1].rotation() * b3;
+        cd = f_lin / p.mass;
+      } else {
+        pinocchio::computeCentroidalMomentumTimeVariation(model, data, CVecMap(p.q.f64(), model.nq),
+                                                          CVecMap(p.v.f64(), nv), Eigen::VectorXd::Zero(nv));
+        cd = data.dhg.linear() / p.mass;
+      }
+    }
+  }
+  const double* q = p.q.f64();
+  const std::int64_t* jq = p.joint_q.i64();
+  for (long j = 0; j < p.na; ++j) val[p.joint_row + j] = q[jq[j]];
+}
+
+/// Built-in task rows (the first part of plan.fill).
+void fill_tasks(PlanFill& p) {
+  const long R = p.R, nv = p.nv;
+  if (R == 0) return;
+  const std::int64_t* src = p.t_src.i64();
+  const std::int64_t* dst = p.t_dst.i64();
+  const double *sw = p.t_sw.f64(), *skp = p.t_skp.f64(), *skd = p.t_skd.f64(), *sgain = p.t_sgain.f64(),
+               *tgt = p.t_tgt.f64(), *c0 = p.t_c0.f64(), *val = p.val.f64(), *drift = p.drift.f64();
+  double *e = p.t_e.f64(), *rhs = p.t_rhs.f64(), *lo = p.lo.f64(), *hi = p.hi.f64();
+  for (long r = 0; r < R; ++r) e[r] = tgt[r] - val[src[r]];
+  for (long i = 0; i < p.ori.extent(0); ++i) {  // orientation rows: e = log3(R* R^T), world axes
+    const std::int64_t* o = p.ori.i64() + 6 * i;
+    const Mat3 Rt = Eigen::Map<const Mat3>(p.ori_target.f64() + 9 * i);
+    const Mat3 Rs = Eigen::Map<const Mat3>(p.rot.f64() + 9 * o[2]);
+    const Eigen::Matrix3d D = Rt * Rs.transpose();  // column-major: what log3 takes
+    const Vec3 ev = pinocchio::log3(D);
+    for (long j = 0; j < o[1] - o[0]; ++j) e[o[0] + j] = ev[o[3 + j]];
+  }
+  RowMap Jfeat = p.Jfeat.rows(p.K, nv);
+  if (p.acc) {
+    Eigen::Map<Eigen::VectorXd> Jv(p.Jv.f64(), p.K);
+    Jv.noalias() = Jfeat * CVecMap(p.v.f64(), nv);
+    for (long r = 0; r < R; ++r) {
+      double x = skp[r] * e[r];
+      x -= Jv[src[r]] * skd[r];
+      x += c0[r];
+      x -= drift[src[r]] * sw[r];
+      rhs[r] = x;
+    }
+  } else {
+    for (long r = 0; r < R; ++r) rhs[r] = sgain[r] * e[r] + c0[r];
+  }
+  RowMap tJ = p.t_J.rows(R, nv);
+  RowMap G = p.G.rows(p.m, p.n);
+  for (long r = 0; r < R; ++r) {
+    tJ.row(r) = Jfeat.row(src[r]) * sw[r];
+    G.row(dst[r]).head(nv) = tJ.row(r);
+    lo[dst[r]] = rhs[r];
+    hi[dst[r]] = rhs[r];
+  }
+}
+
+/// The pyramid of wbc.tasks.contact.friction_pyramid: row a of n_faces, term for term.
+void pyramid(double mu, int n_faces, const Vec3& normal, Eigen::Ref<RowMatrix> out) {
+  const Vec3 nn = normal / norm3(normal);
+  Vec3 t1 = std::abs(nn[0]) < 0.9 ? cross(nn, Vec3(1.0, 0.0, 0.0)) : cross(nn, Vec3(0.0, 1.0, 0.0));
+  t1 /= norm3(t1);
+  const Vec3 t2 = cross(nn, t1);
+  const double mu_in = mu * std::cos(M_PI / n_faces);
+  for (int a = 0; a < n_faces; ++a) {
+    const double ang = 2 * M_PI * a / n_faces;
+    const double ca = std::cos(ang), sa = std::sin(ang);
+    for (int j = 0; j < 3; ++j) out(a, j) = ca * t1[j] + sa * t2[j] - mu_in * nn[j];
+  }
+}
+
+/// Dynamics, contact motion, friction, torque limits and force regularisation (plan._fill_physics).
+void fill_physics(PlanFill& p, const double* tau_max) {
+  const long nv = p.nv, nb = p.nb, nF = p.nF, K = p.K;
+  const Data& data = *p.data;
+  RowMap G = p.G.rows(p.m, p.n);
+  RowMap Jfeat = p.Jfeat.rows(K, nv);
+  RowMap Jf = p.Jf.rows(nF, nv);
+  double *lo = p.lo.f64(), *hi = p.hi.f64();
+  const double* w = p.cweights.f64();
+  const double* v = p.v.f64();
+  // contact motion
+  const long nc = p.c_src.extent(0);
+  if (nc) {
+    const std::int64_t* src = p.c_src.i64();
+    const std::int64_t* dst = p.c_dst.i64();
+    RowMap cJ = p.jf_is_cJ ? Jf : p.c_J.rows(nc, nv);
+    double* rhs = p.c_rhs.f64();
+    for (long r = 0; r < nc; ++r) {
+      cJ.row(r) = Jfeat.row(src[r]);
+      rhs[r] = -p.drift.f64()[src[r]];
+    }
+    if (p.c_has_kd) {
+      const Eigen::VectorXd cJv = cJ * CVecMap(v, nv);
+      for (long r = 0; r < nc; ++r) rhs[r] -= p.c_kd.f64()[r] * cJv[r];
+    }
+    if (p.c_has_kp) {
+      for (long r = 0; r < nc; ++r) rhs[r] -= p.c_kp.f64()[r] * (p.val.f64()[src[r]] - p.c_anchor.f64()[r]);
+    }
+    for (long r = 0; r < nc; ++r) {
+      G.row(dst[r]).head(nv) = cJ.row(r);
+      lo[dst[r]] = rhs[r];
+      hi[dst[r]] = rhs[r];
+    }
+  }
+  // force Jacobian: point rows from the features, 6D corners J_lin - [R c]x J_ang
+  if (!p.jf_is_cJ) {
+    const std::int64_t* js = p.jf_src.i64();
+    for (long r = 0; r < nF; ++r)
+      if (js[r] >= 0) Jf.row(r) = Jfeat.row(js[r]);
+    for (long i = 0; i < p.sixd.extent(0); ++i) {
+      const long s = p.sixd.i64()[2 * i], f0 = p.sixd.i64()[2 * i + 1];
+      const Mat3 Rm = Eigen::Map<const Mat3>(p.rot.f64() + 9 * s);
+      const auto Jl = Jfeat.middleRows(6 * s, 3);
+      const auto Ja = Jfeat.middleRows(6 * s + 3, 3);
+      for (long j = 0; j < 4; ++j) {
+        const Vec3 r = Rm * Eigen::Map<const Vec3>(p.sixd_corners.f64() + 12 * i + 3 * j);
+        auto Jc = Jf.middleRows(f0 + 3 * j, 3);
+        for (long col = 0; col < nv; ++col) {  // v_corner = v + w x r = v - [r]x w
+          Jc(0, col) = Jl(0, col) - (r[1] * Ja(2, col) - r[2] * Ja(1, col));
+          Jc(1, col) = Jl(1, col) - (r[2] * Ja(0, col) - r[0] * Ja(2, col));
+          Jc(2, col) = Jl(2, col) - (r[0] * Ja(1, col) - r[1] * Ja(0, col));
+        }
+      }
+    }
+  }
+  const Eigen::MatrixXd& M = data.M;  // symmetric (robot.update / the binding symmetrise it)
+  const Eigen::VectorXd& h = data.nle;
+  if (p.dyn1 > p.dyn0) {  // [M_u  -J_f,u^T] x = -h_u  (tau eliminated) ; [M  -J_f^T  -S^T] x = -h
+    const long nd = p.dyn1 - p.dyn0;
+    G.block(p.dyn0, 0, nd, nv) = M.topRows(nd);
+    G.block(p.dyn0, nv, nd, nF) = -Jf.leftCols(nd).transpose();
+    for (long r = 0; r < nd; ++r) lo[p.dyn0 + r] = hi[p.dyn0 + r] = -h[r];
+  }
+  if (p.tl1 > p.tl0 && p.eliminate_tau) {  // tau = M_a udot + h_a - J_f,a^T F within +-tau_max
+    const long na = p.na;
+    G.block(p.tl0, 0, na, nv) = M.bottomRows(na);
+    G.block(p.tl0, nv, na, nF) = -Jf.rightCols(na).transpose();
+    for (long r = 0; r < na; ++r) {
+      lo[p.tl0 + r] = -(tau_max[r] + h[nb + r]);
+      hi[p.tl0 + r] = tau_max[r] - h[nb + r];
+    }
+  }
+  // friction: point contacts' normal-force rows follow the ramp; 6D rows follow the sole
+  for (long i = 0; i < p.fr_normal_rows.extent(0); ++i) {
+    const long row = p.fr_normal_rows.i64()[i];
+    const double fmax = w[p.fr_point_contact.i64()[i]] * p.fr_point_fmax.f64()[i];
+    hi[row] = fmax;
+    lo[row] = std::min(p.fr_point_fmin.f64()[i], fmax);
+  }
+  for (long i = 0; i < p.fr6d.extent(0); ++i) {
+    const std::int64_t* x = p.fr6d.i64() + 5 * i;
+    const double* par = p.fr6d_par.f64() + 4 * i;
+    const int nfaces = static_cast<int>(par[1]);
+    const long row0 = x[1], f0 = x[3], mrows = nfaces + 1;
+    const Mat3 Rm = Eigen::Map<const Mat3>(p.rot.f64() + 9 * x[0]);
+    const Vec3 nrm = Rm.col(2);
+    RowMatrix pyr(nfaces, 3);
+    pyramid(par[0], nfaces, nrm, pyr);
+    const double fmax = w[x[4]] * par[3] / 4;
+    G.block(row0, f0, 4 * mrows, 12).setZero();
+    for (long c = 0; c < 4; ++c) {
+      const long r0 = row0 + c * mrows;
+      G.block(r0, f0 + 3 * c, nfaces, 3) = pyr;
+      G.block(r0 + nfaces, f0 + 3 * c, 1, 3) = nrm.transpose();
+      for (long r = 0; r < nfaces; ++r) {
+        lo[r0 + r] = -BIG;
+        hi[r0 + r] = 0.0;
+      }
+      lo[r0 + nfaces] = std::clamp(std::min(par[2] / 4, fmax), -BIG, BIG);  // np.clip(l, -BIG, BIG)
+      hi[r0 + nfaces] = std::clamp(fmax, -BIG, BIG);
+    }
+  }
+  // force regularisation  sqrt(w_reg) (F - F_ref)
+  if (p.reg1 > p.reg0) {
+    double* ref = lo + p.reg0;
+    if (p.weight_share) {
+      const long ncon = p.cweights.extent(0);
+      double tot = 0.0;
+      for (long c = 0; c < ncon; ++c) tot += w[c];
+      const double share = tot > 0 ? p.weight_mg / tot : 0.0;
+      double* cs = p.cw_share.f64();
+      for (long c = 0; c < ncon; ++c) cs[c] = w[c] * share;
+      for (long j = 0; j < nF; ++j) ref[j] = cs[p.reg_contact.i64()[j]] * p.reg_coef.f64()[j];
+    } else {
+      for (long j = 0; j < nF; ++j) ref[j] = p.f_ref.f64()[j] * p.reg_sw.f64()[j];
+    }
+    for (long j = 0; j < nF; ++j) hi[p.reg0 + j] = ref[j];
+  }
+}
+
+}  // namespace
+
+PlanFill* bind_plan(PyObject* spec, PyObject* model_obj, PyObject* data_obj) {
+  if (!PyDict_Check(spec)) {
+    PyErr_SetString(PyExc_TypeError, "bind_plan: the plan spec must be a dict");
+    return nullptr;
+  }
+  auto p = std::make_unique<PlanFill>();
+  p->model = as_model(model_obj);
+  if (!p->model) return nullptr;
+  p->data = as_data(data_obj, *p->model);
+  if (!p->data) return nullptr;
+  Py_INCREF(model_obj);
+  Py_INCREF(data_obj);
+  p->model_obj = model_obj;
+  p->data_obj = data_obj;
+  if (!bind_all(*p, Spec(spec))) return nullptr;
+  return p.release();
+}
+
+void release_plan(PlanFill* plan) { delete plan; }
+
+bool fill_plan(PlanFill* p, PyObject* tau_limit) {
+  if (p->model->nv != p->nv || !data_matches(*p->model, *p->data)) {
+    if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "the model changed since the plan was bound");
+    return false;
+  }
+  View tau;
+  const Py_ssize_t s_tau[] = {p->na};
+  if (!tau.open(tau_limit, "tau_limit", Kind::f64, 1, s_tau, false)) return false;
+  try {
+    gather(*p);
+    fill_tasks(*p);
+    if (p->physics) fill_physics(*p, tau.f64());
+  } catch (const std::exception& e) {
+    PyErr_Format(PyExc_RuntimeError, "pinocchio: %s", e.what());
+    return false;
+  }
+  return true;
+}
+
+}  // namespace wbc_kernel
