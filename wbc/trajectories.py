@@ -1,4 +1,5 @@
-r"""Trajectory generation (seed 001 §5).
+r"""Trajectory generation (point-to-point profiles and operational-space paths as in Siciliano,
+Sciavicco, Villani, Oriolo, *Robotics: Modelling, Planning and Control*, Springer 2009, ch. 4).
 
 Every trajectory object has ``.sample(t) -> (pos, vel, acc)`` with ``t`` a
 scalar or a 1-D array of times; array ``t`` of shape ``(N,)`` gives outputs of
@@ -9,40 +10,43 @@ interval it **holds its boundary value with zero velocity and acceleration**
 
 Joint-space / scalar profiles (``q`` scalar or a vector, element-wise):
 
-* :class:`CubicPTP` -- cubic point-to-point with boundary velocities (§5.1).
+* :class:`CubicPTP` -- cubic point-to-point with boundary velocities.
 * :class:`TrapezoidalPTP` -- 2-1-2 profile (constant acceleration, cruise,
-  constant deceleration) from either the acceleration or the cruise velocity
-  (§5.2), with the seed's feasibility conditions.
+  constant deceleration) from either the acceleration or the cruise velocity,
+  with its feasibility conditions.
 * :class:`QuinticPTP` -- minimum-jerk quintic, zero boundary velocity and
-  acceleration (swing feet).
+  acceleration.
 
-Operational space (§5.3), driven by a timing law ``s(t)`` (any of the scalar
+The minimum-jerk polynomial itself (:func:`minimum_jerk`, :func:`minimum_jerk_ramp`,
+:class:`MinimumJerkSegment`, allocation-free for per-tick use) lives here once; the
+locomotion planner, the gait scheduler's force ramps and the swing foot use it.
+
+Operational space, driven by a timing law ``s(t)`` (any of the scalar
 profiles above, giving the arc length ``s`` and its derivatives):
 
 * :class:`LinearSegment` -- ``p(s) = p_i + s (p_f - p_i)/||p_f - p_i||``.
 * :class:`CircularPath` -- ``p(s) = c + R [rho cos(s/rho), rho sin(s/rho), 0]``.
-* :class:`EulerAttitude` -- the seed's linear interpolation of Euler angles.
+* :class:`EulerAttitude` -- linear interpolation of Euler angles.
 * :class:`GeodesicAttitude` -- constant-axis (SLERP-like) interpolation
   ``C(s) = C_i exp(s n)`` via :func:`wbc.spatial.rotvec_log` / ``rotvec_exp``.
 
-Seed typos corrected (seed 001 §5)
-----------------------------------
-* §5.1 cubic boundary system: the seed lists ``qdot(t_i)`` twice and writes
-  ``qdot(t_f) = qdot_i``; the conditions are ``q(t_i) = q_i, q(t_f) = q_f,
-  qdot(t_i) = qdot_i, qdot(t_f) = qdot_f``.
-* §5.2: ``q_m = (q_f - q_i)/2`` must be ``q_m = (q_f + q_i)/2`` (the
-  mid-point); the other 2-1-2 formulas are correct.
-* §5.3.2 circle: the seed's velocity has second component ``sdot sin(s/rho)``;
-  it is ``sdot cos(s/rho)``, i.e. ``pdot = R [-sdot sin, sdot cos, 0]``.  In the
-  acceleration the ``sddot`` term of the second component is
-  ``+ sddot cos(s/rho)`` (seed: ``sin``):
+Formulas (each checked against finite differences in the tests)
+---------------------------------------------------------------
+* cubic boundary system: ``q(t_i) = q_i, q(t_f) = q_f, qdot(t_i) = qdot_i,
+  qdot(t_f) = qdot_f``.
+* 2-1-2: the mid-point is ``q_m = (q_f + q_i)/2`` at ``t_f / 2``.
+* circle: ``pdot = R [-sdot sin(s/rho), sdot cos(s/rho), 0]``,
   ``pddot = R [-sdot^2/rho cos - sddot sin, -sdot^2/rho sin + sddot cos, 0]``.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from ._validate import vector
+from .errors import InputError
 from .spatial.rotations import (
     _as_rotation,
     _as_vector,
@@ -58,6 +62,9 @@ __all__ = [
     "CubicPTP",
     "TrapezoidalPTP",
     "QuinticPTP",
+    "minimum_jerk",
+    "minimum_jerk_ramp",
+    "MinimumJerkSegment",
     "make_timing",
     "LinearSegment",
     "CircularPath",
@@ -173,7 +180,7 @@ class _PTP:
 
 class CubicPTP(_PTP):
     r"""Cubic point-to-point ``q(t) = a3 tau^3 + a2 tau^2 + a1 tau + a0``,
-    ``tau = t - t0`` (seed 001 §5.1) with ``q(0) = qi``, ``q(tf) = qf``,
+    ``tau = t - t0`` with ``q(0) = qi``, ``q(tf) = qf``,
     ``qdot(0) = qdi``, ``qdot(tf) = qdf``::
 
         a0 = qi,  a1 = qdi,
@@ -181,7 +188,7 @@ class CubicPTP(_PTP):
         a3 = (-2 (qf - qi) + (qdi + qdf) tf) / tf^3
 
     With zero boundary velocities this is the minimum-``int tau^2 dt``
-    (rest-to-rest, unit inertia) solution of the seed.
+    (rest-to-rest, unit inertia) solution.
     """
 
     def __init__(self, qi, qf, tf, qdi=0.0, qdf=0.0, t0=0.0):
@@ -202,7 +209,7 @@ class CubicPTP(_PTP):
 
 
 class TrapezoidalPTP(_PTP):
-    r"""2-1-2 (trapezoidal velocity) profile of seed 001 §5.2.
+    r"""2-1-2 (trapezoidal velocity) profile.
 
     Give exactly one of
 
@@ -214,7 +221,7 @@ class TrapezoidalPTP(_PTP):
       ``t_c = (qi - qf + qd_c tf) / qd_c`` and
       ``qdd_c = qd_c^2 / (qi - qf + qd_c tf)`` (signs taken along ``qf - qi``).
 
-    The seed requires ``sgn(qdd_c) = sgn(qf - qi)``: the given values are used
+    The profile needs ``sgn(qdd_c) = sgn(qf - qi)``: the given values are used
     as magnitudes and the sign of ``qf - qi`` is applied.  Equality in the
     acceleration bound (or ``|qd_c| = 2|qf - qi|/tf``) gives the triangular
     bang-bang profile ``t_c = tf/2``.  Components with ``qf == qi`` are constant.
@@ -280,25 +287,115 @@ class TrapezoidalPTP(_PTP):
         return q, qd, qdd
 
 
+def minimum_jerk(u):
+    r"""The minimum-jerk (quintic) time scaling and its first two derivatives in ``u``::
+
+        s(u)   = 10 u^3 - 15 u^4 + 6 u^5
+        s'(u)  = 30 u^2 (1 - u)^2
+        s''(u) = 60 u (1 - u) (1 - 2 u)
+
+    the rest-to-rest polynomial with s(0) = 0, s(1) = 1 and zero first and second derivatives at
+    both ends (Flash & Hogan 1985, the minimum of the integrated squared jerk). ``u`` is a float or
+    an array (no clamping: the caller maps time to ``u``). Returns ``(s, s', s'')``.
+
+    This is the one copy of the polynomial: :class:`QuinticPTP`, :class:`MinimumJerkSegment`,
+    :func:`minimum_jerk_ramp`, the gait scheduler's contact-force ramps and the swing foot's late
+    descent evaluate it here.
+    """
+    u2 = u * u
+    w = 1.0 - u
+    return u2 * u * (10.0 + u * (-15.0 + 6.0 * u)), 30.0 * u2 * w * w, 60.0 * u * w * (1.0 - 2.0 * u)
+
+
+def minimum_jerk_ramp(t: float, t0: float, T: float) -> tuple[float, float, float]:
+    """``(s, ds/dt, d2s/dt2)`` of the 0 -> 1 minimum-jerk ramp over ``[t0, t0 + T]`` (T > 0 s).
+
+    ``s = s(u)`` of :func:`minimum_jerk` with ``u = (t - t0) / T``; before ``t0`` it holds 0, after
+    ``t0 + T`` it holds 1, both with zero derivatives (the ramp is C2 at both ends). Python floats in
+    and out: the per-tick scalar path of the planners.
+    """
+    u = (t - t0) / T
+    if u <= 0.0:
+        return 0.0, 0.0, 0.0
+    if u >= 1.0:
+        return 1.0, 0.0, 0.0
+    s, ds, dds = minimum_jerk(u)
+    return s, ds / T, dds / (T * T)
+
+
+class MinimumJerkSegment:
+    r"""Minimum-jerk segment ``p0 -> p1`` (3-vectors, world) over ``[t0, t0 + T]``::
+
+        p(t) = p0 + s(u) (p1 - p0),  v = s'(u) / T (p1 - p0),  a = s''(u) / T^2 (p1 - p0),
+        u = (t - t0) / T
+
+    with ``s`` of :func:`minimum_jerk`; it holds ``p0`` before ``t0`` and ``p1`` after, at rest.
+    :meth:`reset` re-plans in place and :meth:`evaluate` writes into preallocated arrays (its own,
+    or ``out=(p, v, a)``): no allocation per call. ``T`` [s] must be > 0.
+    """
+
+    def __init__(self, p0, p1, t0: float, T: float):
+        self.p0 = np.zeros(3)
+        self.d = np.zeros(3)
+        self._d = [0.0, 0.0, 0.0]       # the same as Python floats (scalar evaluation)
+        self._p0 = [0.0, 0.0, 0.0]
+        self._p = np.zeros(3)
+        self._v = np.zeros(3)
+        self._a = np.zeros(3)
+        self.reset(p0, p1, t0, T)
+
+    def reset(self, p0, p1, t0: float, T: float) -> "MinimumJerkSegment":
+        """Re-plan the segment in place; returns self."""
+        a0 = vector(p0, 3, "minimum-jerk segment p0")
+        a1 = vector(p1, 3, "minimum-jerk segment p1")
+        t0, T = float(t0), float(T)
+        if not (math.isfinite(t0) and math.isfinite(T) and T > 0.0):
+            raise InputError(f"minimum-jerk segment: need a finite t0 and a duration T > 0 s, got t0 {t0}, T {T}")
+        self.t0, self.T = t0, T
+        self.p0[:] = a0
+        np.subtract(a1, a0, out=self.d)
+        for j in range(3):
+            self._p0[j] = float(a0[j])
+            self._d[j] = float(a1[j] - a0[j])
+        return self
+
+    @property
+    def end(self) -> np.ndarray:
+        """The end point ``p1`` (a new array)."""
+        return self.p0 + self.d
+
+    def done(self, t: float) -> bool:
+        return t >= self.t0 + self.T
+
+    def evaluate(self, t: float, out=None):
+        """``(p, v, a)`` at time ``t`` (s), written into ``out = (p, v, a)`` or the segment's own
+        arrays (overwritten by the next call): 9 scalar writes, no numpy temporaries."""
+        p, v, a = (self._p, self._v, self._a) if out is None else out
+        s, ds, dds = minimum_jerk_ramp(t, self.t0, self.T)
+        p0, d = self._p0, self._d
+        for j in range(3):
+            dj = d[j]
+            p[j] = p0[j] + s * dj
+            v[j] = ds * dj
+            a[j] = dds * dj
+        return p, v, a
+
+
 class QuinticPTP(_PTP):
     r"""Minimum-jerk quintic with zero boundary velocity and acceleration::
 
-        q = qi + (qf - qi) (10 u^3 - 15 u^4 + 6 u^5),   u = (t - t0) / tf
-        qdot = (qf - qi)/tf (30 u^2 - 60 u^3 + 30 u^4)
-        qddot = (qf - qi)/tf^2 (60 u - 180 u^2 + 120 u^3)
+        q = qi + (qf - qi) s(u),  qdot = (qf - qi) s'(u) / tf,  qddot = (qf - qi) s''(u) / tf^2,
+        u = (t - t0) / tf,  s of :func:`minimum_jerk`
     """
 
     def _eval(self, t):
-        u = t / self.tf
+        s, ds, dds = minimum_jerk(t / self.tf)
         D = self.qf - self.qi
-        q = self.qi + D * u**3 * (10.0 + u * (-15.0 + 6.0 * u))
-        qd = D / self.tf * u**2 * (30.0 + u * (-60.0 + 30.0 * u))
-        qdd = D / self.tf**2 * u * (60.0 + u * (-180.0 + 120.0 * u))
-        return q, qd, qdd
+        return self.qi + D * s, D * (ds / self.tf), D * (dds / self.tf**2)
 
 
 def make_timing(length, tf, profile: str = "cubic", qdd_c=None, qd_c=None, t0: float = 0.0):
-    r"""Timing law ``s(t)`` from ``0`` to ``length`` in time ``tf`` (seed 001 §5.3):
+    r"""Timing law ``s(t)`` from ``0`` to ``length`` in time ``tf``:
     ``profile`` is ``"cubic"`` (rest-to-rest), ``"trapezoidal"`` (needs ``qdd_c``
     or ``qd_c`` for ``s``) or ``"quintic"``."""
     length = _finite_scalar(length, "length")
@@ -332,7 +429,7 @@ def _sample_s(timing, t):
 
 # ------------------------------------------------------------------ paths
 class LinearSegment:
-    r"""Straight segment driven by a timing law (seed 001 §5.3.1)::
+    r"""Straight segment driven by a timing law::
 
         p = p_i + s t_hat,  pdot = sdot t_hat,  pddot = sddot t_hat,
         t_hat = (p_f - p_i)/||p_f - p_i||
@@ -363,7 +460,7 @@ class LinearSegment:
 
 class CircularPath:
     r"""Circle of radius ``rho`` about ``center`` in the plane of ``rotation``
-    (seed 001 §5.3.2, typos fixed; see module doc)::
+    (see the module doc)::
 
         p(s) = c + R [rho cos(s/rho), rho sin(s/rho), 0]
         pdot = R [-sdot sin(s/rho), sdot cos(s/rho), 0]
@@ -401,7 +498,7 @@ class CircularPath:
 
 # ------------------------------------------------------------------ attitude
 class EulerAttitude:
-    r"""Seed 001 §5.3.3 linear interpolation of Euler angles::
+    r"""Linear interpolation of Euler angles::
 
         phi(s) = phi_i + s (phi_f - phi_i)/||phi_f - phi_i||,
         phidot = sdot (...)/||...||,  phiddot = sddot (...)/||...||
