@@ -158,3 +158,216 @@ def test_cpp_boundary_rejects_bad_buffers_on_its_own(case):
 def test_cpp_boundary_rejects_wrong_argument_count():
     with pytest.raises(TypeError, match="12 arguments"):
         raw_gather(1, 2, 3)
+
+
+# ---------------------------------------------------------------------------------- the plan's fill
+# The kernel's fill of a compiled plan (wbc.kernel.PlanKernel) against the Python fill of the same
+# structure (WBC_KERNEL=0, the reference): two formulations over the same stack and contacts, one
+# compiled with the kernel and one without, filled at the same random states, targets, gains,
+# weights, masks, ramp weights and anchors; every buffer the fill writes must agree to 1e-12
+# (relative to the entry's magnitude where it exceeds 1: M and h reach hundreds on Talos).
+from wbc.formulations.idk import IKSolver  # noqa: E402
+from wbc.formulations.inverse_dynamics import InverseDynamics  # noqa: E402
+from wbc.plan import fill as plan_fill  # noqa: E402
+from wbc.stack import Stack  # noqa: E402
+from wbc.tasks import ComTask, FrameOrientationTask, FramePoseTask, FramePositionTask, PostureTask  # noqa: E402
+from wbc.tasks.base import Task  # noqa: E402
+from wbc.tasks.contact import Contact6D, PointContact  # noqa: E402
+
+BUFFERS = ("G", "lo", "hi", "Jfeat", "drift", "val", "rot", "Jv", "t_e", "t_rhs", "t_J", "c_rhs", "c_J", "Jf",
+           "cweights", "cw_share")
+TASK_FRAMES = {"ur5": ["tool0", "wrist_2_link", "forearm_link"], "solo12": ["base_link", "FL_FOOT", "HR_FOOT"],
+               "talos": ["torso_2_link", "gripper_left_joint", "left_sole_link", "arm_right_4_link"]}
+
+
+class JointSum(Task):
+    """A user's own task (a Python entry of the plan): the sum of the joint positions."""
+
+    def __init__(self):
+        super().__init__("joint_sum", 1, gain=1.0, kp=5.0, kd=1.0)
+        self.target = 0.3
+
+    def compute_error(self, r):
+        return np.array([self.target - r.q[-r.na:].sum()])
+
+    def compute_jacobian(self, r):
+        J = np.zeros((1, r.nv))
+        J[0, r.nb:] = 1.0
+        return J
+
+    def compute_drift(self, r):
+        return np.zeros(1)
+
+
+def _tasks(robot, rng):
+    tasks = []
+    for i, f in enumerate(TASK_FRAMES[robot.name]):
+        kind = i % 3
+        kw = dict(kp=float(rng.uniform(1, 200)), kd=float(rng.uniform(1, 30)), gain=float(rng.uniform(0.5, 5)),
+                  weight=rng.uniform(0.1, 3.0, 6 if kind == 0 else 3))
+        if kind == 0:
+            t = FramePoseTask(f, robot, name=f"pose{i}", **kw)
+            t.set_mask(np.array([True, True, False, True, False, True]) if i else np.ones(6, bool))
+        elif kind == 1:
+            t = FramePositionTask(f, robot, name=f"pos{i}", **kw)
+        else:
+            t = FrameOrientationTask(f, robot, name=f"ori{i}", **kw)
+            t.set_mask(np.array([True, False, True]))
+        tasks.append(t)
+    if robot.floating_base:
+        tasks.append(ComTask(robot, kp=float(rng.uniform(10, 100)), weight=rng.uniform(0.5, 2, 3)))
+    post = PostureTask(robot, kp=float(rng.uniform(1, 20)), weight=float(rng.uniform(1e-3, 1e-1)), gain=1.0)
+    mask = np.ones(robot.na, bool)
+    mask[rng.choice(robot.na, size=2, replace=False)] = False
+    post.set_mask(mask)
+    return tasks + [post, JointSum()]
+
+
+def _retarget(tasks, robot, rng):
+    """New targets, reference derivatives, gains and weights (the plan syncs them by version)."""
+    for t in tasks:
+        if isinstance(t, FramePoseTask):
+            t.set_target(pin.SE3(pin.exp3(0.4 * rng.standard_normal(3)), 0.2 * rng.standard_normal(3)),
+                         velocity=rng.standard_normal(6), acceleration=rng.standard_normal(6))
+        elif isinstance(t, FramePositionTask):
+            t.set_target(0.3 * rng.standard_normal(3), velocity=rng.standard_normal(3))
+        elif isinstance(t, FrameOrientationTask):
+            t.set_target(pin.exp3(0.5 * rng.standard_normal(3)), acceleration=rng.standard_normal(3))
+        elif isinstance(t, ComTask):
+            t.set_target(np.array([0, 0, 0.4]) + 0.05 * rng.standard_normal(3), velocity=rng.standard_normal(3))
+        elif isinstance(t, PostureTask):
+            t.set_target(robot.joint_positions(robot.q0) + 0.2 * rng.standard_normal(robot.na))
+        if not isinstance(t, JointSum):
+            t.kp = float(rng.uniform(1, 100))
+            t.weight = rng.uniform(0.1, 2.0, t.mask.size)
+
+
+def _contacts(robot, rng):
+    if robot.name == "talos":
+        return [Contact6D(f, robot, mu=float(rng.uniform(0.3, 0.9)), kd=float(rng.uniform(0, 5)))
+                for f in ("left_sole_link", "right_sole_link")]
+    if robot.name == "solo12":
+        return [PointContact(f, robot, mu=0.7, kd=2.0, kp=(10.0 if i % 2 else 0.0), n_faces=4 + i)
+                for i, f in enumerate(robot.profile.feet)]
+    return []
+
+
+def _state(robot, rng):
+    q = robot.random_configuration(rng, scale=0.5)
+    if robot.floating_base:
+        q[:3] = 0.1 * rng.standard_normal(3) + np.array([0, 0, 0.5])
+    return q, rng.standard_normal(robot.nv)
+
+
+def _compare(ref, ker) -> float:
+    worst = 0.0
+    for name in BUFFERS:
+        a, b = getattr(ker, name), getattr(ref, name)
+        assert a.shape == b.shape, name
+        if a.size == 0:
+            continue
+        err = float(np.max(np.abs(a - b) / np.maximum(1.0, np.abs(b))))
+        assert err <= TOL, f"{name}: kernel and Python fill differ by {err:.3g}"
+        worst = max(worst, err)
+    return worst
+
+
+FILL_CASES = [("ur5", "velocity", {}), ("ur5", "acceleration", {}), ("solo12", "velocity", {}),
+              ("solo12", "acceleration", {}), ("solo12", "acceleration", dict(force_reference="contact")),
+              ("solo12", "acceleration", dict(eliminate_tau=False, joint_limits=True)),
+              ("talos", "acceleration", {}), ("talos", "acceleration", dict(force_reference="contact")),
+              ("talos", "acceleration", dict(eliminate_tau=False))]
+
+
+@pytest.mark.parametrize("name,level,options", FILL_CASES,
+                         ids=[f"{n}-{lv}-{'-'.join(o) or 'default'}" for n, lv, o in FILL_CASES])
+def test_kernel_fill_equals_python_fill(name, level, options, monkeypatch):
+    robot = robot_of(name)
+    rng = np.random.default_rng(hash((name, level, tuple(options))) % 2**32)
+    q, v = _state(robot, rng)
+    robot.update(q, v)
+    tasks = _tasks(robot, rng)
+    stack = Stack([tasks[:2], tasks[2:]])
+    contacts = _contacts(robot, rng) if level == "acceleration" else []
+
+    def formulation():
+        if level == "velocity":
+            return IKSolver(robot, stack, dt=1e-2)
+        return InverseDynamics(robot, stack, contacts, dt=1e-3, **options)
+
+    monkeypatch.setenv("WBC_KERNEL", "0")  # read when a plan is compiled
+    ref = formulation()
+    ref.ensure_plan(ref.dt)
+    monkeypatch.setenv("WBC_KERNEL", "1")
+    ker = formulation()
+    ker.ensure_plan(ker.dt)
+    worst = 0.0
+    for tick in range(6):
+        q, v = _state(robot, rng)
+        robot.update(q, v)
+        _retarget(tasks, robot, rng)
+        for i, c in enumerate(contacts):
+            c.weight = 0.0 if (tick + i) % 4 == 0 else float(rng.uniform(0, 1))  # ramps, one may be off
+            c.anchor = robot.frame_position(c.frame_id) + 0.01 * rng.standard_normal(3) \
+                if isinstance(c, PointContact) else c.anchor
+            if options.get("force_reference") == "contact":
+                c.f_ref[:] = rng.standard_normal(c.nf) * 20.0
+        p_ref, p_ker = ref.ensure_plan(ref.dt), ker.ensure_plan(ker.dt)
+        assert p_ref.kernel is None and p_ker.kernel is not None
+        plan_fill(p_ref, robot, ref.dt)
+        plan_fill(p_ker, robot, ker.dt)
+        worst = max(worst, _compare(p_ref, p_ker))
+    print(f"{name} {level} {options}: worst relative difference {worst:.3g}")
+
+
+def test_kernel_solution_equals_python_solution(monkeypatch):
+    """Same buffers, same solver: the solved torques and forces agree too (solo12 balance)."""
+    robot = robot_of("solo12")
+    rng = np.random.default_rng(5)
+    q = robot.standing_configuration()
+    robot.update(q, np.zeros(robot.nv))
+    com = ComTask(robot, kp=50.0)
+    com.set_target_from_robot(robot)
+    post = PostureTask(robot, kp=10.0, weight=1e-3)
+    contacts = [PointContact(f, robot) for f in robot.profile.feet]
+    stack = Stack([[com, post]])
+    monkeypatch.setenv("WBC_KERNEL", "0")
+    ref = InverseDynamics(robot, stack, contacts)
+    ref.ensure_plan(ref.dt)
+    monkeypatch.setenv("WBC_KERNEL", "1")
+    ker = InverseDynamics(robot, stack, contacts)
+    ker.ensure_plan(ker.dt)
+    assert ref.plan.kernel is None and ker.plan.kernel is not None
+    for _ in range(3):
+        robot.update(q, 0.1 * rng.standard_normal(robot.nv))
+        a, b = ref.solve(), ker.solve()
+        assert a.status == b.status == "solved"
+        assert np.max(np.abs(a.tau - b.tau)) <= 1e-9 * max(1.0, np.max(np.abs(a.tau)))
+
+
+def test_kernel_bind_rejects_a_corrupt_plan(monkeypatch):
+    """An index that points outside its buffer is refused when the plan is bound, not used."""
+    robot = robot_of("solo12")
+    robot.update(robot.standing_configuration(), np.zeros(robot.nv))
+    monkeypatch.setenv("WBC_KERNEL", "0")
+    form = InverseDynamics(robot, Stack([[ComTask(robot)]]), [PointContact(f, robot) for f in robot.profile.feet])
+    plan = form.ensure_plan(form.dt)
+    plan.c_dst[0] = plan.G.shape[0]  # one past the last row
+    with pytest.raises(InputError, match="c_dst"):
+        kernel.PlanKernel(plan, robot)
+    plan.c_dst[0] = 0
+    plan.t_src[0] = -1
+    with pytest.raises(InputError, match="t_src"):
+        kernel.PlanKernel(plan, robot)
+
+
+def test_wbc_kernel_env_selects_the_path(monkeypatch):
+    robot = robot_of("ur5")
+    robot.update(robot.q0, np.zeros(robot.nv))
+    stack = Stack([[PostureTask(robot, gain=1.0)]])
+    monkeypatch.setenv("WBC_KERNEL", "0")
+    assert not kernel.enabled() and IKSolver(robot, stack).ensure_plan(1e-3).kernel is None
+    monkeypatch.setenv("WBC_KERNEL", "1")
+    assert kernel.enabled() and IKSolver(robot, stack).ensure_plan(1e-3).kernel is not None
+    monkeypatch.delenv("WBC_KERNEL")
+    assert kernel.enabled()  # built: the default

@@ -1,4 +1,10 @@
-"""The compiled per-tick model pass ``wbc._kernel``, behind the argument checks that keep it safe.
+"""The compiled kernel ``wbc._kernel``: the plan's fill in C++, and a one-call model pass.
+
+:class:`PlanKernel` executes a compiled plan's fill (wbc/plan.py) in one C++ call per tick: the
+gather of the frames and the rows of the built-in tasks (frame pose, position, orientation, CoM,
+posture) and of the physics (contact motion, force Jacobian, dynamics, torque limits, friction,
+force regularisation), in the same order of floating-point operations as the Python fill, which
+stays the reference (``WBC_KERNEL=0`` selects it, see :func:`enabled`).
 
 :func:`gather` runs, in one C++ call on Pinocchio's own ``Model``/``Data``,
 
@@ -23,6 +29,7 @@ the wrapper here raises what it reports as :class:`wbc.errors.InputError`.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,11 +39,27 @@ from .errors import InputError
 
 try:
     from . import _kernel
-except ImportError as exc:  # an editable checkout that was never built, or a broken build
-    raise ImportError(
-        f"wbc._kernel (the compiled kernel) cannot be imported ({exc}); build it with "
-        "`pip install .` (or `pip install -e .`) from the repository root"
-    ) from exc
+except ImportError as exc:  # a source checkout that was never built, or a broken build
+    _kernel = None
+    _IMPORT_ERROR = f"wbc._kernel (the compiled kernel) cannot be imported ({exc}); build it with " \
+                    "`pip install .` (or `pip install -e .`) from the repository root"
+
+
+def enabled() -> bool:
+    """Whether compiled plans use the kernel: ``WBC_KERNEL=0`` selects the Python fill (the reference),
+    ``WBC_KERNEL=1`` requires the kernel (ImportError when it is not built); unset, the kernel is used
+    when it is built. Read when a plan is compiled."""
+    flag = os.environ.get("WBC_KERNEL", "").strip()
+    if flag == "0":
+        return False
+    if flag == "1" and _kernel is None:
+        raise ImportError(_IMPORT_ERROR)
+    return _kernel is not None
+
+
+def _require() -> None:
+    if _kernel is None:
+        raise ImportError(_IMPORT_ERROR)
 
 
 @dataclass(frozen=True)
@@ -71,6 +94,7 @@ def gather(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, frame
     same checks in numpy would cost more than the pass itself); their error, naming the argument and
     what is wrong with it, is raised here as :class:`InputError`.
     """
+    _require()
     try:
         _kernel.gather(model, data, q, v, frame_ids, J, pose, acc, M, nle, com, Jcom)
     except (TypeError, ValueError) as e:
@@ -80,3 +104,89 @@ def gather(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, frame
 def gather_into(model: pin.Model, data: pin.Data, q, v, frame_ids, out: GatherBuffers) -> None:
     """:func:`gather` into the arrays of a :class:`GatherBuffers`."""
     gather(model, data, q, v, frame_ids, out.J, out.pose, out.acc, out.M, out.nle, out.com, out.Jcom)
+
+
+def _i64(a: np.ndarray) -> np.ndarray:
+    """An index array as the C-contiguous int64 the kernel reads (a view when it already is one)."""
+    return np.ascontiguousarray(a, dtype=np.int64)
+
+
+class PlanKernel:
+    """The compiled fill of one plan (wbc/plan.py): ``fill`` is the twin of the Python path's
+    ``gather`` + built-in task rows + ``_fill_physics``, in one C++ call.
+
+    Binding converts what the plan keeps as Python objects into arrays once (orientation rows, 6D
+    soles, friction blocks) and hands every buffer to C++, which checks each shape and each index
+    against what it indexes. Each tick, :meth:`fill` copies what lives on the task and contact
+    objects (target rotations, ramp weights, Baumgarte anchors, force references) into those arrays,
+    then makes the one call. The caller syncs the tasks' gains and targets first (plan._sync_task)
+    and fills the Python entries (a user's own tasks and constraints) itself.
+    """
+
+    def __init__(self, plan, robot) -> None:
+        _require()
+        acc = plan.level_kind == "acceleration"
+        self._ori = [e for e in plan.t_entries if e[4] is not None]  # frame tasks with orientation rows
+        ori = np.zeros((len(self._ori), 6), dtype=np.int64)
+        for i, e in enumerate(self._ori):
+            e0, e1, axes = e[4]
+            ori[i, :3] = e0, e1, e[3]
+            ori[i, 3:3 + e1 - e0] = np.arange(3) if axes is None else axes
+        self.ori_target = np.zeros((len(self._ori), 3, 3))
+        contacts = plan.contacts
+        index = {id(c): i for i, c in enumerate(contacts)}
+        sixd = np.array([(s, f0) for _, s, f0 in plan.sixd], dtype=np.int64).reshape(-1, 2)
+        corners = np.array([c.corners for c, _, _ in plan.sixd], dtype=float).reshape(-1, 4, 3)
+        fr6d = np.array([(s, sl.start, sl.stop, f0, index[id(c)]) for c, s, sl, f0 in plan.fr6d],
+                        dtype=np.int64).reshape(-1, 5)
+        fr6d_par = np.array([(c.mu, c.n_faces, c.f_min, c.f_max) for c, _, _, _ in plan.fr6d],
+                            dtype=float).reshape(-1, 4)
+        self.reg_fref = np.zeros(plan.reg_sw.shape[0])
+        self._own_fref = plan.force_reference != "weight_share"
+        self._physics = acc and bool(contacts)
+        dr, tl, rg = plan.dyn_rows, plan.tl_rows, plan.reg_rows
+        spec = dict(
+            acc=int(acc), physics=int(self._physics), eliminate_tau=int(plan.eliminate_tau),
+            c_has_kd=int(plan.c_has_kd), c_has_kp=int(bool(plan.c_anchor_entries)), jf_is_cJ=int(plan.jf_is_cJ),
+            weight_share=int(not self._own_fref), floating=int(robot.floating_base), nb=plan.nb, nF=plan.nF,
+            com_row=plan.com_row, joint_row=plan.joint_row, dyn0=dr.start, dyn1=dr.stop, tl0=tl.start,
+            tl1=tl.stop, reg0=rg.start, reg1=rg.stop, mass=robot.mass, weight_mg=plan.weight_mg,
+            frame_ids=_i64(plan.frame_ids), need_pose=plan.need_pose, Jfeat=plan.Jfeat, drift=plan.drift,
+            val=plan.val, Jv=plan.Jv, rot=plan.rot, joint_q=_i64(plan.joint_q), q=robot.q, v=robot.v,
+            gravity=robot.gravity, G=plan.G, lo=plan.lo, hi=plan.hi,
+            t_src=_i64(plan.t_src), t_dst=_i64(plan.t_dst), t_sw=plan.t_sw, t_skp=plan.t_skp, t_skd=plan.t_skd,
+            t_sgain=plan.t_sgain, t_tgt=plan.t_tgt, t_c0=plan.t_c0, t_J=plan.t_J, t_e=plan.t_e,
+            t_rhs=plan.t_rhs, ori=ori, ori_target=self.ori_target,
+            c_src=_i64(plan.c_src), c_dst=_i64(plan.c_dst), c_kd=plan.c_kd, c_kp=plan.c_kp,
+            c_anchor=plan.c_anchor, c_rhs=plan.c_rhs, c_J=plan.c_J, jf_src=_i64(plan.jf_src), Jf=plan.Jf,
+            sixd=sixd, sixd_corners=corners, fr_normal_rows=_i64(plan.fr_normal_rows),
+            fr_point_fmax=plan.fr_point_fmax, fr_point_fmin=plan.fr_point_fmin,
+            fr_point_contact=_i64(plan.fr_point_contact), fr6d=fr6d, fr6d_par=fr6d_par,
+            reg_contact=_i64(plan.reg_contact), reg_coef=plan.reg_coef, reg_sw=plan.reg_sw,
+            reg_fref=self.reg_fref, cweights=plan.cweights, cw_share=plan.cw_share,
+        )
+        try:
+            self._handle = _kernel.bind_plan(spec, robot.model, robot.data)
+        except (KeyError, TypeError, ValueError) as e:
+            raise InputError(f"kernel: cannot bind the plan: {e}") from None
+        self._robot = robot
+
+    def fill(self, plan, robot) -> None:
+        """This tick's built-in rows (``robot.update(q, v)`` has run; the tasks are synced)."""
+        if robot is not self._robot:
+            raise InputError("kernel: this plan was bound to another robot")
+        for i, e in enumerate(self._ori):
+            np.copyto(self.ori_target[i], e[0].target_rotation())
+        if self._physics:
+            w = plan.cweights
+            w[:] = [c.weight for c in plan.contacts]
+            for c, sl in plan.c_anchor_entries:
+                plan.c_anchor[sl] = c.anchor
+            if self._own_fref:
+                ref = self.reg_fref
+                for i, c in enumerate(plan.contacts):
+                    ref[3 * i:3 * i + 3] = c.f_ref.reshape(-1, 3).sum(axis=0)
+        try:
+            _kernel.fill_plan(self._handle, robot.tau_limit)
+        except (TypeError, ValueError) as e:
+            raise InputError(f"kernel: {e}") from None

@@ -35,6 +35,8 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InputError
+from .kernel import PlanKernel
+from .kernel import enabled as kernel_enabled
 from .model.robot import RobotModel
 from .tasks.base import Constraint, Task
 from .tasks.com import ComTask
@@ -164,6 +166,7 @@ class Plan:
     fmin_buf: np.ndarray
     cw_share: np.ndarray  # (n contacts) work buffer
     views: dict = field(default_factory=dict)  # preallocated views of the buffers (see _views)
+    kernel: PlanKernel | None = None  # the compiled fill (wbc/kernel.py); None: the Python fill below
 
     @property
     def n_levels(self) -> int:
@@ -400,6 +403,7 @@ def compile_plan(robot: RobotModel, levels: list[LevelSpec], contacts: list[Cont
         cw_share=np.zeros(len(contacts) if acc else 0),
     )
     plan.views = _views(plan, robot)
+    plan.kernel = PlanKernel(plan, robot) if kernel_enabled() else None
     return plan
 
 
@@ -497,16 +501,36 @@ def gather(plan: Plan, robot: RobotModel) -> None:
 def fill(plan: Plan, robot: RobotModel, dt: float) -> None:
     """Write this tick's rows into the plan's buffers (robot.update(q, v) must have run)."""
     acc = plan.level_kind == ACCELERATION
-    gather(plan, robot)
-    nv = plan.nv
+    for entry in plan.t_entries:  # built-in tasks' changed gains, weights, targets -> their plan rows
+        t = entry[0]
+        if entry[5] != t._pver or entry[6] != t._rver:
+            _sync_task(plan, entry)
+    if plan.kernel is not None:  # the compiled twin of _fill_builtin (wbc/kernel.py)
+        plan.kernel.fill(plan, robot)
+    else:
+        _fill_builtin(plan, robot)
+    # ---- user tasks (python entries)
     G, lo, hi = plan.G, plan.lo, plan.hi
+    for t, sl in plan.py_tasks:
+        J, b = t.acceleration_rows(robot, dt) if acc else t.velocity_rows(robot, dt)
+        sw = np.sqrt(t.row_weights())
+        G[sl, :J.shape[1]] = J * sw[:, None]
+        lo[sl] = b * sw
+        hi[sl] = lo[sl]
+    for cn, sl in plan.py_constraints:
+        C, l, u = cn.acceleration_bounds(robot, dt) if acc else cn.velocity_bounds(robot, dt)
+        G[sl, :C.shape[1]] = C
+        np.clip(l, -BIG, BIG, out=lo[sl])
+        np.clip(u, -BIG, BIG, out=hi[sl])
+
+
+def _fill_builtin(plan: Plan, robot: RobotModel) -> None:
+    """The Python fill of the built-in rows (the reference of the kernel): gather, tasks, physics."""
+    acc = plan.level_kind == ACCELERATION
+    gather(plan, robot)
     # ---- built-in tasks (rows pre-multiplied by sqrt(w)):
     #      acceleration  a_ref + Kp e + Kd (v_ref - J v) - Jdot v ;  velocity  v_ref + K e
     if plan.t_dst.size:
-        for entry in plan.t_entries:
-            t = entry[0]
-            if entry[5] != t._pver or entry[6] != t._rver:
-                _sync_task(plan, entry)
         src, e, rhs, tmp = plan.t_src, plan.t_e, plan.t_rhs, plan.t_tmp
         plan.val.take(src, out=e)
         np.subtract(plan.t_tgt, e, out=e)
@@ -535,18 +559,6 @@ def fill(plan: Plan, robot: RobotModel, dt: float) -> None:
             np.copyto(Gv, Jv)
             np.copyto(lov, rv)
             np.copyto(hiv, rv)
-    # ---- user tasks (python entries)
-    for t, sl in plan.py_tasks:
-        J, b = t.acceleration_rows(robot, dt) if acc else t.velocity_rows(robot, dt)
-        sw = np.sqrt(t.row_weights())
-        G[sl, :J.shape[1]] = J * sw[:, None]
-        lo[sl] = b * sw
-        hi[sl] = lo[sl]
-    for cn, sl in plan.py_constraints:
-        C, l, u = cn.acceleration_bounds(robot, dt) if acc else cn.velocity_bounds(robot, dt)
-        G[sl, :C.shape[1]] = C
-        np.clip(l, -BIG, BIG, out=lo[sl])
-        np.clip(u, -BIG, BIG, out=hi[sl])
     if acc and plan.contacts:
         _fill_physics(plan, robot)
 

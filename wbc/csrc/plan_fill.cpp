@@ -57,7 +57,7 @@ struct PlanFill {
   // contacts and physics
   View c_src, c_dst, c_kd, c_kp, c_anchor, c_rhs, c_J, jf_src, Jf, sixd, sixd_corners;
   View fr_normal_rows, fr_point_fmax, fr_point_fmin, fr_point_contact, fr6d, fr6d_par;
-  View reg_contact, reg_coef, reg_sw, f_ref, cweights, cw_share;
+  View reg_contact, reg_coef, reg_sw, reg_fref, cweights, cw_share;
 
   ~PlanFill() {
     Py_XDECREF(model_obj);
@@ -230,9 +230,9 @@ bool bind_all(PlanFill& p, const Spec& s) {
   const long ncon = p.cweights.extent(0);
   if (!(s.array("cw_share", p.cw_share, Kind::f64, {ncon}, true) &&
         s.array("fr_normal_rows", p.fr_normal_rows, Kind::i64, {-1}) &&
-        s.array("fr6d", p.fr6d, Kind::i64, {-1, 5}) && s.array("reg_contact", p.reg_contact, Kind::i64, {nF}) &&
-        s.array("reg_coef", p.reg_coef, Kind::f64, {nF}) && s.array("reg_sw", p.reg_sw, Kind::f64, {nF}) &&
-        s.array("f_ref", p.f_ref, Kind::f64, {nF}) && in_range(p.fr_normal_rows, 0, m, "fr_normal_rows") &&
+        s.array("fr6d", p.fr6d, Kind::i64, {-1, 5}) && s.array("reg_contact", p.reg_contact, Kind::i64, {3 * ncon}) &&
+        s.array("reg_coef", p.reg_coef, Kind::f64, {3 * ncon}) && s.array("reg_sw", p.reg_sw, Kind::f64, {3 * ncon}) &&
+        s.array("reg_fref", p.reg_fref, Kind::f64, {3 * ncon}) && in_range(p.fr_normal_rows, 0, m, "fr_normal_rows") &&
         in_range(p.reg_contact, 0, std::max(ncon, 1L), "reg_contact")))
     return false;
   const long nfr = p.fr_normal_rows.extent(0), n6f = p.fr6d.extent(0);
@@ -259,8 +259,8 @@ bool bind_all(PlanFill& p, const Spec& s) {
           (PyErr_SetString(PyExc_ValueError, "plan dynamics rows do not match nb / nv"), false)) &&
          (p.tl1 == p.tl0 || p.tl1 - p.tl0 == p.na ||
           (PyErr_SetString(PyExc_ValueError, "plan torque-limit rows do not match na"), false)) &&
-         (p.reg1 == p.reg0 || p.reg1 - p.reg0 == nF ||
-          (PyErr_SetString(PyExc_ValueError, "plan force-regularisation rows do not match nF"), false));
+         (p.reg1 == p.reg0 || p.reg1 - p.reg0 == 3 * p.cweights.extent(0) ||
+          (PyErr_SetString(PyExc_ValueError, "plan force-regularisation rows are not 3 per contact"), false));
 }
 
 // ------------------------------------------------------------------------------------ one tick
@@ -479,21 +479,21 @@ void fill_physics(PlanFill& p, const double* tau_max) {
       hi[r0 + nfaces] = std::clamp(fmax, -BIG, BIG);
     }
   }
-  // force regularisation  sqrt(w_reg) (F - F_ref)
+  // force regularisation  sqrt(w_reg) (F_net - F_ref), 3 rows per contact (its net force)
   if (p.reg1 > p.reg0) {
     double* ref = lo + p.reg0;
-    if (p.weight_share) {
-      const long ncon = p.cweights.extent(0);
+    const long ncon = p.cweights.extent(0), nr = 3 * ncon;
+    if (p.weight_share) {  // each contact's share of m g along its normal, by ramp weight
       double tot = 0.0;
       for (long c = 0; c < ncon; ++c) tot += w[c];
       const double share = tot > 0 ? p.weight_mg / tot : 0.0;
       double* cs = p.cw_share.f64();
       for (long c = 0; c < ncon; ++c) cs[c] = w[c] * share;
-      for (long j = 0; j < nF; ++j) ref[j] = cs[p.reg_contact.i64()[j]] * p.reg_coef.f64()[j];
-    } else {
-      for (long j = 0; j < nF; ++j) ref[j] = p.f_ref.f64()[j] * p.reg_sw.f64()[j];
+      for (long j = 0; j < nr; ++j) ref[j] = cs[p.reg_contact.i64()[j]] * p.reg_coef.f64()[j];
+    } else {  // the contacts' own references (net of a sole's corners), summed by wbc/kernel.py
+      for (long j = 0; j < nr; ++j) ref[j] = p.reg_fref.f64()[j] * p.reg_sw.f64()[j];
     }
-    for (long j = 0; j < nF; ++j) hi[p.reg0 + j] = ref[j];
+    for (long j = 0; j < nr; ++j) hi[p.reg0 + j] = ref[j];
   }
 }
 
