@@ -11,6 +11,8 @@ the Python wrapper, and the C++ boundary rejects it on its own when called direc
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -173,6 +175,7 @@ from wbc.stack import Stack  # noqa: E402
 from wbc.tasks import ComTask, FrameOrientationTask, FramePoseTask, FramePositionTask, PostureTask  # noqa: E402
 from wbc.tasks.base import Task  # noqa: E402
 from wbc.tasks.contact import Contact6D, PointContact  # noqa: E402
+from wbc.tasks.limits import JointLimits  # noqa: E402
 
 BUFFERS = ("G", "lo", "hi", "Jfeat", "drift", "val", "rot", "Jv", "t_e", "t_rhs", "t_J", "c_rhs", "c_J", "Jf",
            "cweights", "cw_share")
@@ -223,16 +226,25 @@ def _tasks(robot, rng):
     return tasks + [post, JointSum()]
 
 
+def _near_rotation(robot, frame_id, rng) -> np.ndarray:
+    """A target rotation within 2.5 rad of the frame's current one: log3 is ill-conditioned near pi
+    (its derivative grows as 1/sin(theta)), where the two paths' 3x3 products, rounded differently
+    by numpy's BLAS and by Eigen, would give orientation errors that differ by far more than 1e-12."""
+    w = rng.standard_normal(3)
+    w *= rng.uniform(0.0, 2.5) / np.linalg.norm(w)
+    return robot.frame_placement(frame_id).rotation @ pin.exp3(w)
+
+
 def _retarget(tasks, robot, rng):
     """New targets, reference derivatives, gains and weights (the plan syncs them by version)."""
     for t in tasks:
         if isinstance(t, FramePoseTask):
-            t.set_target(pin.SE3(pin.exp3(0.4 * rng.standard_normal(3)), 0.2 * rng.standard_normal(3)),
+            t.set_target(pin.SE3(_near_rotation(robot, t.frame_id, rng), 0.2 * rng.standard_normal(3)),
                          velocity=rng.standard_normal(6), acceleration=rng.standard_normal(6))
         elif isinstance(t, FramePositionTask):
             t.set_target(0.3 * rng.standard_normal(3), velocity=rng.standard_normal(3))
         elif isinstance(t, FrameOrientationTask):
-            t.set_target(pin.exp3(0.5 * rng.standard_normal(3)), acceleration=rng.standard_normal(3))
+            t.set_target(_near_rotation(robot, t.frame_id, rng), acceleration=rng.standard_normal(3))
         elif isinstance(t, ComTask):
             t.set_target(np.array([0, 0, 0.4]) + 0.05 * rng.standard_normal(3), velocity=rng.standard_normal(3))
         elif isinstance(t, PostureTask):
@@ -272,18 +284,20 @@ def _compare(ref, ker) -> float:
     return worst
 
 
-FILL_CASES = [("ur5", "velocity", {}), ("ur5", "acceleration", {}), ("solo12", "velocity", {}),
+SEED_OFFSET = int(os.environ.get("WBC_TEST_SEED", "0"))  # another seed: WBC_TEST_SEED=N
+FILL_CASES = [("ur5", "velocity", {}), ("ur5", "acceleration", {}),
+              ("ur5", "acceleration", dict(joint_limits=True)), ("solo12", "velocity", {}),
               ("solo12", "acceleration", {}), ("solo12", "acceleration", dict(force_reference="contact")),
               ("solo12", "acceleration", dict(eliminate_tau=False, joint_limits=True)),
               ("talos", "acceleration", {}), ("talos", "acceleration", dict(force_reference="contact")),
-              ("talos", "acceleration", dict(eliminate_tau=False))]
+              ("talos", "acceleration", dict(eliminate_tau=False, joint_limits=True))]
 
 
 @pytest.mark.parametrize("name,level,options", FILL_CASES,
                          ids=[f"{n}-{lv}-{'-'.join(o) or 'default'}" for n, lv, o in FILL_CASES])
 def test_kernel_fill_equals_python_fill(name, level, options, monkeypatch):
     robot = robot_of(name)
-    rng = np.random.default_rng(hash((name, level, tuple(options))) % 2**32)
+    rng = np.random.default_rng([FILL_CASES.index((name, level, options)), SEED_OFFSET])
     q, v = _state(robot, rng)
     robot.update(q, v)
     tasks = _tasks(robot, rng)
@@ -314,6 +328,13 @@ def test_kernel_fill_equals_python_fill(name, level, options, monkeypatch):
                 c.f_ref[:] = rng.standard_normal(c.nf) * 20.0
         p_ref, p_ker = ref.ensure_plan(ref.dt), ker.ensure_plan(ker.dt)
         assert p_ref.kernel is None and p_ker.kernel is not None
+        gain, a_max = float(rng.uniform(0.1, 1.0)), float(rng.uniform(5, 100))
+        for p in (p_ref, p_ker):  # the joint limits' parameters, and (tick 3) their arrays replaced
+            for cn, _ in p.py_constraints:
+                if isinstance(cn, JointLimits):
+                    cn.gain, cn.a_max = gain, a_max
+                    if tick == 3:
+                        cn.lo, cn.hi = cn.lo - 0.05, cn.hi + 0.05
         plan_fill(p_ref, robot, ref.dt)
         plan_fill(p_ker, robot, ker.dt)
         worst = max(worst, _compare(p_ref, p_ker))

@@ -36,6 +36,7 @@ import numpy as np
 import pinocchio as pin  # loads libpinocchio_default and Boost.Python, which wbc._kernel links
 
 from .errors import InputError
+from .tasks.limits import JointLimits, JointVelocityLimits
 
 try:
     from . import _kernel
@@ -113,18 +114,25 @@ def _i64(a: np.ndarray) -> np.ndarray:
 
 class PlanKernel:
     """The compiled fill of one plan (wbc/plan.py): ``fill`` is the twin of the Python path's
-    ``gather`` + built-in task rows + ``_fill_physics``, in one C++ call.
+    ``gather`` + built-in task rows + ``_fill_physics`` + the rows of the joint limits
+    (:class:`~wbc.tasks.limits.JointLimits`, :class:`~wbc.tasks.limits.JointVelocityLimits`), in one
+    C++ call.
 
     Binding converts what the plan keeps as Python objects into arrays once (orientation rows, 6D
-    soles, friction blocks) and hands every buffer to C++, which checks each shape and each index
-    against what it indexes. Each tick, :meth:`fill` copies what lives on the task and contact
-    objects (target rotations, ramp weights, Baumgarte anchors, force references) into those arrays,
-    then makes the one call. The caller syncs the tasks' gains and targets first (plan._sync_task)
-    and fills the Python entries (a user's own tasks and constraints) itself.
+    soles, friction blocks, joint-limit blocks) and hands every buffer to C++, which checks each
+    shape and each index against what it indexes. Each tick, :meth:`fill` copies what lives on the
+    task, contact and limit objects (target rotations, ramp weights, Baumgarte anchors, force
+    references, limit gains) into those arrays, then makes the one call. The caller syncs the tasks'
+    gains and targets first (plan._sync_task) and fills the remaining Python entries
+    (:attr:`py_constraints` and the plan's ``py_tasks``: a user's own tasks and constraints).
     """
 
     def __init__(self, plan, robot) -> None:
         _require()
+        self._robot = robot
+        self._bind(plan, robot)
+
+    def _bind(self, plan, robot) -> None:
         acc = plan.level_kind == "acceleration"
         self._ori = [e for e in plan.t_entries if e[4] is not None]  # frame tasks with orientation rows
         ori = np.zeros((len(self._ori), 6), dtype=np.int64)
@@ -144,6 +152,22 @@ class PlanKernel:
         self.reg_fref = np.zeros(plan.reg_sw.shape[0])
         self._own_fref = plan.force_reference != "weight_share"
         self._physics = acc and bool(contacts)
+        # joint limits (the built-in constraint classes, exactly) run in C++ on their own arrays
+        self._limits = [(cn, sl) for cn, sl in plan.py_constraints
+                        if type(cn) is JointLimits or type(cn) is JointVelocityLimits]
+        self.py_constraints = [(cn, sl) for cn, sl in plan.py_constraints
+                               if not (type(cn) is JointLimits or type(cn) is JointVelocityLimits)]
+        self.lim_par = np.zeros((len(self._limits), 2))
+        lim = {"lim_head": np.array([(0 if type(cn) is JointLimits else 1, sl.start, sl.stop - sl.start)
+                                     for cn, sl in self._limits], dtype=np.int64).reshape(-1, 3),
+               "lim_par": self.lim_par}
+        self._lim_arrays = []
+        for i, (cn, sl) in enumerate(self._limits):
+            arrays = (cn.idx, cn.vmax) + ((cn.lo, cn.hi) if type(cn) is JointLimits else ())
+            self._lim_arrays.append(arrays)
+            lim[f"lim{i}_idx"], lim[f"lim{i}_vmax"] = arrays[0], arrays[1]
+            if type(cn) is JointLimits:
+                lim[f"lim{i}_lo"], lim[f"lim{i}_hi"] = arrays[2], arrays[3]
         dr, tl, rg = plan.dyn_rows, plan.tl_rows, plan.reg_rows
         spec = dict(
             acc=int(acc), physics=int(self._physics), eliminate_tau=int(plan.eliminate_tau),
@@ -163,18 +187,27 @@ class PlanKernel:
             fr_point_fmax=plan.fr_point_fmax, fr_point_fmin=plan.fr_point_fmin,
             fr_point_contact=_i64(plan.fr_point_contact), fr6d=fr6d, fr6d_par=fr6d_par,
             reg_contact=_i64(plan.reg_contact), reg_coef=plan.reg_coef, reg_sw=plan.reg_sw,
-            reg_fref=self.reg_fref, cweights=plan.cweights, cw_share=plan.cw_share,
+            reg_fref=self.reg_fref, cweights=plan.cweights, cw_share=plan.cw_share, **lim,
         )
         try:
             self._handle = _kernel.bind_plan(spec, robot.model, robot.data)
         except (KeyError, TypeError, ValueError) as e:
             raise InputError(f"kernel: cannot bind the plan: {e}") from None
-        self._robot = robot
 
-    def fill(self, plan, robot) -> None:
+    def _limits_rebound(self) -> bool:
+        """Whether a joint-limit constraint's arrays were replaced since binding (then rebind)."""
+        for (cn, _), arrays in zip(self._limits, self._lim_arrays):
+            now = (cn.idx, cn.vmax) + ((cn.lo, cn.hi) if type(cn) is JointLimits else ())
+            if any(a is not b for a, b in zip(now, arrays)):
+                return True
+        return False
+
+    def fill(self, plan, robot, dt: float) -> None:
         """This tick's built-in rows (``robot.update(q, v)`` has run; the tasks are synced)."""
         if robot is not self._robot:
             raise InputError("kernel: this plan was bound to another robot")
+        if self._limits and self._limits_rebound():
+            self._bind(plan, robot)
         for i, e in enumerate(self._ori):
             np.copyto(self.ori_target[i], e[0].target_rotation())
         if self._physics:
@@ -186,7 +219,12 @@ class PlanKernel:
                 ref = self.reg_fref
                 for i, c in enumerate(plan.contacts):
                     ref[3 * i:3 * i + 3] = c.f_ref.reshape(-1, 3).sum(axis=0)
+        if self._limits:
+            par = self.lim_par
+            for i, (cn, _) in enumerate(self._limits):
+                if type(cn) is JointLimits:
+                    par[i, 0], par[i, 1] = cn.gain, cn.a_max
         try:
-            _kernel.fill_plan(self._handle, robot.tau_limit)
+            _kernel.fill_plan(self._handle, robot.tau_limit, dt)
         except (TypeError, ValueError) as e:
             raise InputError(f"kernel: {e}") from None

@@ -505,10 +505,12 @@ def fill(plan: Plan, robot: RobotModel, dt: float) -> None:
         t = entry[0]
         if entry[5] != t._pver or entry[6] != t._rver:
             _sync_task(plan, entry)
-    if plan.kernel is not None:  # the compiled twin of _fill_builtin (wbc/kernel.py)
-        plan.kernel.fill(plan, robot)
+    if plan.kernel is not None:  # the compiled twin of _fill_builtin and of the joint limits (wbc/kernel.py)
+        plan.kernel.fill(plan, robot, dt)
+        py_constraints = plan.kernel.py_constraints
     else:
         _fill_builtin(plan, robot)
+        py_constraints = plan.py_constraints
     # ---- user tasks (python entries)
     G, lo, hi = plan.G, plan.lo, plan.hi
     for t, sl in plan.py_tasks:
@@ -517,7 +519,7 @@ def fill(plan: Plan, robot: RobotModel, dt: float) -> None:
         G[sl, :J.shape[1]] = J * sw[:, None]
         lo[sl] = b * sw
         hi[sl] = lo[sl]
-    for cn, sl in plan.py_constraints:
+    for cn, sl in py_constraints:
         C, l, u = cn.acceleration_bounds(robot, dt) if acc else cn.velocity_bounds(robot, dt)
         G[sl, :C.shape[1]] = C
         np.clip(l, -BIG, BIG, out=lo[sl])

@@ -164,18 +164,21 @@ PyObject* bind(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
 }
 
 const char fill_doc[] =
-    "fill_plan(handle, tau_limit) -> None\n\n"
+    "fill_plan(handle, tau_limit, dt) -> None\n\n"
     "One tick of the bound plan: gather the frames from the Data of robot.update(q, v), write the\n"
-    "built-in task rows and (acceleration level with contacts) the physics rows in place.";
+    "built-in task rows, (acceleration level with contacts) the physics rows and the joint-limit rows\n"
+    "in place; dt (s) is the control period of the joint limits' one-step bounds.";
 
 PyObject* fill(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
-  if (nargs != 2) {
-    PyErr_Format(PyExc_TypeError, "fill_plan takes 2 arguments (handle, tau_limit), got %zd", nargs);
+  if (nargs != 3) {
+    PyErr_Format(PyExc_TypeError, "fill_plan takes 3 arguments (handle, tau_limit, dt), got %zd", nargs);
     return nullptr;
   }
   auto* plan = static_cast<PlanFill*>(PyCapsule_GetPointer(args[0], capsule_name));
   if (!plan) return nullptr;  // TypeError/ValueError set: not a handle of bind_plan
-  if (!fill_plan(plan, args[1])) return nullptr;
+  const double dt = PyFloat_AsDouble(args[2]);
+  if (dt == -1.0 && PyErr_Occurred()) return nullptr;
+  if (!fill_plan(plan, args[1], dt)) return nullptr;
   Py_RETURN_NONE;
 }
 

@@ -11,6 +11,7 @@
 //   torque limits              -tau_max - h_a <= M_a u-dot - J_f,a^T F <= tau_max - h_a
 //   friction                   pyramid rows C f <= 0, f_min <= n.f <= w f_max (6D: per corner, n the sole's z axis)
 //   force regularisation       sqrt(w_reg) F = sqrt(w_reg) F_ref
+//   joint limits               wbc/tasks/limits.py (JointLimits, JointVelocityLimits), both levels
 #include "plan_fill.hpp"
 
 #include "pinocchio/algorithm/centroidal.hpp"
@@ -23,6 +24,7 @@
 #include <exception>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "pinobj.hpp"
 #include "views.hpp"
@@ -37,6 +39,12 @@ using Vec3 = Eigen::Vector3d;
 namespace {
 constexpr double BIG = 1e20;  // wbc.plan.BIG: the bound standing for "no bound"
 }
+
+/// One JointLimits (kind 0) or JointVelocityLimits (kind 1) block of rows, on the constraint's own arrays.
+struct Limit {
+  long kind = 0, row0 = 0, n = 0;
+  View idx, lo, hi, vmax;
+};
 
 struct PlanFill {
   PyObject* model_obj = nullptr;  // strong references: the C++ objects stay alive while bound
@@ -58,6 +66,9 @@ struct PlanFill {
   View c_src, c_dst, c_kd, c_kp, c_anchor, c_rhs, c_J, jf_src, Jf, sixd, sixd_corners;
   View fr_normal_rows, fr_point_fmax, fr_point_fmin, fr_point_contact, fr6d, fr6d_par;
   View reg_contact, reg_coef, reg_sw, reg_fref, cweights, cw_share;
+  // joint limits: per block (gain, a_max), copied from the constraint objects each tick
+  std::vector<std::unique_ptr<Limit>> limits;
+  View lim_par;
 
   ~PlanFill() {
     Py_XDECREF(model_obj);
@@ -251,6 +262,29 @@ bool bind_all(PlanFill& p, const Spec& s) {
       PyErr_Format(PyExc_ValueError, "plan.fr6d[%ld] (slot, rows, force offset, contact) is out of range", i);
       return false;
     }
+  }
+  // joint limits
+  View head;
+  if (!s.array("lim_head", head, Kind::i64, {-1, 3})) return false;
+  const long nl = head.extent(0);
+  if (!s.array("lim_par", p.lim_par, Kind::f64, {nl, 2})) return false;
+  for (long i = 0; i < nl; ++i) {
+    auto L = std::make_unique<Limit>();
+    const std::int64_t* h = head.i64() + 3 * i;
+    L->kind = h[0], L->row0 = h[1], L->n = h[2];
+    if ((L->kind != 0 && L->kind != 1) || L->n < 0 || L->row0 < 0 || L->row0 + L->n > m) {
+      PyErr_Format(PyExc_ValueError, "plan.lim_head[%ld] (kind, first row, rows) is out of range", i);
+      return false;
+    }
+    const std::string k_idx = "lim" + std::to_string(i) + "_idx", k_lo = "lim" + std::to_string(i) + "_lo",
+                      k_hi = "lim" + std::to_string(i) + "_hi", k_vmax = "lim" + std::to_string(i) + "_vmax";
+    if (!(s.array(k_idx.c_str(), L->idx, Kind::i64, {L->n}) && s.array(k_vmax.c_str(), L->vmax, Kind::f64, {L->n}) &&
+          in_range(L->idx, 0, p.na, k_idx.c_str())))
+      return false;
+    if (L->kind == 0 &&
+        !(s.array(k_lo.c_str(), L->lo, Kind::f64, {L->n}) && s.array(k_hi.c_str(), L->hi, Kind::f64, {L->n})))
+      return false;
+    p.limits.push_back(std::move(L));
   }
   const long nd = p.eliminate_tau ? p.nb : nv;
   return slice_ok(p.dyn0, p.dyn1, m, "dyn_rows") && slice_ok(p.tl0, p.tl1, m, "tl_rows") &&
@@ -497,6 +531,58 @@ void fill_physics(PlanFill& p, const double* tau_max) {
   }
 }
 
+/// Joint limit rows: C = selection of the limited joints' velocity columns, bounds as in
+/// wbc/tasks/limits.py term for term, clipped to +-BIG as plan.fill clips a constraint's bounds.
+void fill_limits(PlanFill& p, double dt) {
+  RowMap G = p.G.rows(p.m, p.n);
+  double *lo = p.lo.f64(), *hi = p.hi.f64();
+  const double *q = p.q.f64(), *v = p.v.f64();
+  const long qoff = p.floating ? 7 : 0;
+  const double dt2 = dt * dt;  // Python's dt**2
+  for (std::size_t b = 0; b < p.limits.size(); ++b) {
+    const Limit& L = *p.limits[b];
+    const double gain = p.lim_par.f64()[2 * b], a_max = p.lim_par.f64()[2 * b + 1];
+    const std::int64_t* idx = L.idx.i64();
+    const double* vmax = L.vmax.f64();
+    for (long i = 0; i < L.n; ++i) {
+      const long row = L.row0 + i;
+      G.row(row).head(p.nv).setZero();
+      G(row, p.nb + idx[i]) = 1.0;
+      double l, u;
+      const double vi = v[p.nb + idx[i]];
+      if (L.kind == 1) {  // JointVelocityLimits
+        if (p.acc) {
+          l = (-vmax[i] - vi) / dt;
+          u = (vmax[i] - vi) / dt;
+        } else {
+          l = -vmax[i];
+          u = vmax[i];
+        }
+      } else {  // JointLimits
+        const double qi = q[qoff + idx[i]], ql = L.lo.f64()[i], qh = L.hi.f64()[i];
+        if (p.acc) {
+          const double hi_p = 2.0 * (qh - qi - vi * dt) / dt2;
+          const double lo_p = 2.0 * (ql - qi - vi * dt) / dt2;
+          const double d_hi = std::max(qh - qi - vi * dt, 0.0);
+          const double d_lo = std::max(qi + vi * dt - ql, 0.0);
+          const double hi_v = (std::sqrt(2 * a_max * d_hi) - vi) / dt;
+          const double lo_v = (-std::sqrt(2 * a_max * d_lo) - vi) / dt;
+          const double hi_vm = (vmax[i] - vi) / dt, lo_vm = (-vmax[i] - vi) / dt;
+          u = std::min(std::min(hi_p, hi_v), hi_vm);
+          l = std::max(std::max(lo_p, lo_v), lo_vm);
+        } else {
+          l = std::max(-vmax[i], gain * (ql - qi) / dt);
+          u = std::min(vmax[i], gain * (qh - qi) / dt);
+        }
+        const double l2 = std::min(l, u), u2 = std::max(u, l);
+        l = l2, u = u2;
+      }
+      lo[row] = std::clamp(l, -BIG, BIG);
+      hi[row] = std::clamp(u, -BIG, BIG);
+    }
+  }
+}
+
 }  // namespace
 
 PlanFill* bind_plan(PyObject* spec, PyObject* model_obj, PyObject* data_obj) {
@@ -519,7 +605,11 @@ PlanFill* bind_plan(PyObject* spec, PyObject* model_obj, PyObject* data_obj) {
 
 void release_plan(PlanFill* plan) { delete plan; }
 
-bool fill_plan(PlanFill* p, PyObject* tau_limit) {
+bool fill_plan(PlanFill* p, PyObject* tau_limit, double dt) {
+  if (!(dt > 0.0) || !std::isfinite(dt)) {
+    PyErr_Format(PyExc_ValueError, "dt must be positive and finite, got %g", dt);
+    return false;
+  }
   if (p->model->nv != p->nv || !data_matches(*p->model, *p->data)) {
     if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "the model changed since the plan was bound");
     return false;
@@ -531,6 +621,7 @@ bool fill_plan(PlanFill* p, PyObject* tau_limit) {
     gather(*p);
     fill_tasks(*p);
     if (p->physics) fill_physics(*p, tau.f64());
+    fill_limits(*p, dt);
   } catch (const std::exception& e) {
     PyErr_Format(PyExc_RuntimeError, "pinocchio: %s", e.what());
     return false;
