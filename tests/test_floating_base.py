@@ -1,4 +1,4 @@
-"""Numeric checks of wbc.formulations.floating_base (seed 000 §4 support-consistent dynamics, §5 ID/OSC).
+"""Numeric checks of wbc.formulations.floating_base (docs/theory.md §5.4 support-consistent dynamics, docs/theory.md §6.7 ID/OSC).
 
 Every identity is checked on solo12 at random (non-standing) states; the forward dynamics used as
 reference is solved independently (the KKT system [M J^T; J 0] by numpy, and Pinocchio's
@@ -140,9 +140,9 @@ def test_constraint_forces_equal_kkt_multiplier(solo, nfeet):
     tau = rng.uniform(-1, 1, solo.na)
     F = constraint_forces(M, h, Jc, gamma, S, tau)
     ua, lam = _kkt(M, h, Jc, gamma, S, tau)
-    # F is the force on the robot; the KKT multiplier of [M J^T; J 0] (= the seed's F_c) is -F
+    # F is the force on the robot; the KKT multiplier of [M J^T; J 0] (= the textbook F_c) is -F
     assert np.abs(F + lam).max() < 1e-8, f"|F + lambda| = {np.abs(F + lam).max():.2e}"
-    # seed formula written out: F_c = Lambda_c (J_c M^-1 (S^T tau - b - g) + J-dot_c u)
+    # textbook formula written out: F_c = Lambda_c (J_c M^-1 (S^T tau - b - g) + J-dot_c u)
     Fc_seed = contact_inertia(M, Jc) @ (Jc @ np.linalg.solve(M, S.T @ tau - solo.b - solo.g) + gamma)
     assert np.abs(Fc_seed + F).max() < 1e-8
     pin.computeJointJacobians(solo.model, solo.data, q)
@@ -216,7 +216,7 @@ def _shift_base(robot, q, dp, iters=30):
 
 
 def _three_stance_problem(robot, seed=70):
-    """Seed §5 example: 3 stance feet, FL foot in swing; tasks: swing foot, base pose, posture.
+    """docs/theory.md §6.6 example: 3 stance feet, FL foot in swing; tasks: swing foot, base pose, posture.
 
     The base is shifted 3 cm back and 3 cm right (toward HR) so that the CoM lies inside the support
     triangle FR-HL-HR and the contact forces of the solution are well inside the friction cones.
@@ -245,26 +245,26 @@ def test_osc_priority_vs_equal(solo):
     pri = FloatingBaseOSC(solo, contacts, [swing, base, posture], mode="priority")
     eq = FloatingBaseOSC(solo, contacts, [swing, base, posture], mode="equal")
     rp, re_ = pri.compute(q, v), eq.compute(q, v)
-    msg = f"priority residuals {rp.residuals}, equal residuals {re_.residuals}"
+    msg = f"priority residuals {rp.info['residuals']}, equal residuals {re_.info['residuals']}"
     for r in (rp, re_):
-        assert r.contact_residual < 1e-9, msg
-        assert r.torque_residual < 1e-8, msg
+        assert r.info["contact_residual"] < 1e-9, msg
+        assert r.info["torque_residual"] < 1e-8, msg
     # priority: the first task (and the second: 9 free DoF = 3 swing + 6 base) exactly
-    assert rp.residuals["swing"] < 1e-8 and rp.residuals["base"] < 1e-8, msg
-    assert rp.residuals["posture"] > 1e-2, msg
+    assert rp.info["residuals"]["swing"] < 1e-8 and rp.info["residuals"]["base"] < 1e-8, msg
+    assert rp.info["residuals"]["posture"] > 1e-2, msg
     # equal: the error is split over all the tasks
-    assert re_.residuals["swing"] > 1e-3 and re_.residuals["base"] > 1e-3, msg
-    assert re_.residuals["posture"] < rp.residuals["posture"], msg
-    total = lambda r: sum(x * x for x in r.residuals.values())  # noqa: E731
+    assert re_.info["residuals"]["swing"] > 1e-3 and re_.info["residuals"]["base"] > 1e-3, msg
+    assert re_.info["residuals"]["posture"] < rp.info["residuals"]["posture"], msg
+    total = lambda r: sum(x * x for x in r.info["residuals"].values())  # noqa: E731
     assert total(re_) < total(rp), msg
     # both torques realise their udot in the hard-contact dynamics
     Jc, bc = pri.contact_rows()
     for r in (rp, re_):
         ua, _ = constrained_acceleration(solo.M, solo.nle, Jc, -bc, solo.S, r.tau)
         assert np.abs(ua - r.udot).max() < 1e-7
-    # the seed's literal equal-priority form (contacts inside the stack) violates the contacts
+    # the textbook literal equal-priority form (contacts inside the stack) violates the contacts
     lit = FloatingBaseOSC(solo, contacts, [swing, base, posture], mode="equal", strict_contacts=False).compute()
-    assert lit.contact_residual > 1e-4, f"literal stacked form: contact residual {lit.contact_residual:.3g}"
+    assert lit.info["contact_residual"] > 1e-4, f"literal stacked form: contact residual {lit.info['contact_residual']:.3g}"
 
 
 def test_osc_min_torque_vs_min_force(solo):
@@ -287,15 +287,11 @@ def test_osc_matches_inverse_dynamics(solo, mode):
     levels = [[swing], [base], [posture]] if mode == "priority" else [[swing, base, posture]]
     stack = Stack(levels)
     stack.levels.append(Level("force_reg"))  # the force regularisation alone in a last level
-    # qp_reg=0: in priority mode the swing level's min-norm step transiently leaves a friction cone
-    # (the force split is fixed only by the last level), so the HQP takes its QP path there, whose
-    # default regularisation qp_reg=1e-8 biases the swing level (measured |udot diff| 5e-5, swing
-    # residual 5e-6 where 0 is reachable); with 0 DAQP's own tolerance is left (~3e-7)
-    idf = InverseDynamics(solo, stack, contacts, backend="daqp", force_reg_level=len(levels), qp_reg=0.0)
+    idf = InverseDynamics(solo, stack, contacts, backend="daqp", force_reg_level=len(levels))
     solo.update(q, v)
     res = idf.solve()
-    assert res.hqp.status == "solved", res.hqp.culprit()
-    limits = res.hqp.levels[1]
+    assert res.status == "solved", res.culprit()
+    limits = res.levels[1]
     assert limits.active == 0, f"{limits.active} inequalities binding"
     du = np.abs(res.udot - r.udot).max()
     dt = np.abs(res.tau - r.tau).max()

@@ -1,5 +1,5 @@
 """The hierarchical QP (wbc/solvers/hqp.py): strict priority, optimality of every level against an
-independent x-space formulation, agreement with the closed-form formulas (seed 000 §2.5-§2.6, §5),
+independent x-space formulation, agreement with the closed-form formulas (docs/theory.md §3.1-§3.2, §6),
 inequalities, infeasibility reporting, input errors, diagnostics and solver persistence."""
 
 from __future__ import annotations
@@ -202,7 +202,24 @@ def reference_level_optimum(levels, k, x_star):
     sense = np.concatenate([np.full(Ae.shape[0], 5), np.zeros(Ci.shape[0])]).astype(np.int32)
     y, _, flag, _ = daqp.solve(H, g, A_all, np.concatenate([be, ui]), np.concatenate([be, li]), sense,
                                eps_prox=1e-6, primal_tol=1e-10, iter_limit=100000)
-    assert flag == 1, f"reference DAQP exit flag {flag}"
+    if flag != 1:
+        # DAQP's active set can cycle on degenerate reference problems, and whether it does depends
+        # on the processor's rounding (exit flag -2 on an AMD machine, 1 on Intel, same problem):
+        # the reference then comes from ProxSuite's ALM, which has no active-set path to cycle on,
+        # certified below by its own KKT residuals
+        import proxsuite
+
+        qp = proxsuite.proxqp.dense.QP(N, Ae.shape[0], Ci.shape[0])
+        qp.settings.eps_abs = 1e-11
+        qp.settings.eps_rel = 0.0
+        qp.settings.max_iter = 100000
+        qp.settings.verbose = False
+        qp.init(H, g, Ae if Ae.shape[0] else None, be if Ae.shape[0] else None, Ci, li, ui)
+        qp.solve()
+        assert qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED, \
+            f"reference: DAQP exit flag {flag} and ProxSuite {qp.results.info.status}"
+        assert qp.results.info.pri_res < 1e-9 and qp.results.info.dua_res < 1e-9
+        y = qp.results.x.copy()
     y = np.asarray(y)
     x = y[:n]
     e = sw * (L.A @ x - L.b)
@@ -347,7 +364,7 @@ def test_one_level_is_stacked_pseudo_inverse(robots):
     L = assemble_level("one", tasks, [], robot, 1e-2, "velocity", robot.nv)
     x = HierarchicalQP().solve([L]).x
     np.testing.assert_allclose(x, cf.pinv(L.A) @ L.b, atol=1e-10, rtol=0)
-    # weighted: (J^T W J)^+ J^T W w (seed 000 §2.6); weights change the solution
+    # weighted: (J^T W J)^+ J^T W w (docs/theory.md §3.2); weights change the solution
     W = rng.uniform(0.1, 10.0, L.b.size)
     Lw = LevelRows("weighted", L.A, L.b, W, L.C, L.lo, L.hi)
     xw = HierarchicalQP().solve([Lw]).x
@@ -360,7 +377,7 @@ def test_one_level_is_stacked_pseudo_inverse(robots):
     xo = HierarchicalQP().solve([Lo]).x
     np.testing.assert_allclose(xo, cf.weighted_pinv(A, W) @ b, atol=1e-10, rtol=0)
     assert np.abs(xo - cf.pinv(A) @ b).max() > 1e-3
-    # damping: the damped pseudo-inverse of seed 000 §2.5
+    # damping: the damped pseudo-inverse of docs/theory.md §3.1
     lam = 0.1
     xd = HierarchicalQP(damping=lam).solve([Lo]).x
     Aw = np.sqrt(W)[:, None] * A
@@ -495,9 +512,12 @@ def test_nan_task_target_raises_with_task_name(robots):
     robot.update(robot.q0, np.zeros(robot.nv))
     t = FramePositionTask("tool0", robot, name="reach")
     s = IKSolver(robot, Stack([[t]]))
-    t.target[1] = np.nan
-    with pytest.raises(InputError, match="reach"):
-        s.solve(1e-2)
+    with pytest.raises(ValueError, match="read-only"):  # no silent in-place write
+        t.target[1] = np.nan
+    with t.edit_references() as (target, _, _):
+        target[1] = np.nan
+    res = s.solve(1e-2)  # the sanctioned in-place write of a NaN: the solve fails naming the task
+    assert res.status == "failed" and "reach" in res.message
 
 
 def test_unknown_backend_raises():
@@ -566,7 +586,7 @@ def test_stack_edits_between_solves_without_rebuilding(robots):
         assert res.ok
         assert s.solver is hqp
         np.testing.assert_allclose(res.qdot, fresh(), atol=1e-7)
-        assert len(res.hqp.levels) == 1 + len(stack.levels)
+        assert len(res.levels) == 1 + len(stack.levels)
 
 
 def test_changing_sizes_reinit_proxsuite():

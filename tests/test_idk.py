@@ -1,7 +1,6 @@
 """Inverse differential kinematics (wbc/formulations/idk.py) and wbc/ik.py: joint limits over long
-runs, singular configurations, iterative IK convergence (seed 000 §2.7), quadruped base motion with
-feet fixed, bad references, trajectory tracking (§2.8), nullspace objectives and ellipsoids (seed 001
-§2.3, §3)."""
+runs, singular configurations, iterative IK convergence (docs/theory.md §3.4), quadruped base motion with
+feet fixed, bad references, trajectory tracking (docs/theory.md §3.5), nullspace objectives and ellipsoids (docs/theory.md §3.3, §2.7)."""
 
 from __future__ import annotations
 
@@ -54,7 +53,7 @@ def test_joint_limits_never_crossed_over_2s(name):
     for _ in range(steps):
         robot.update(q, np.zeros(robot.nv))
         res = s.solve(dt)
-        assert res.ok, res.hqp.culprit()
+        assert res.ok, res.culprit()
         q = q + dt * res.qdot
         worst = min(worst, float(np.min(q - lo)), float(np.min(hi - q)))
         assert np.all(q >= lo - 1e-9) and np.all(q <= hi + 1e-9)
@@ -165,7 +164,7 @@ def test_quadruped_moves_base_with_feet_fixed(robots):
     for _ in range(1500):
         robot.update(q, np.zeros(robot.nv))
         res = s.solve(dt)
-        assert res.ok, res.hqp.culprit()
+        assert res.ok, res.culprit()
         q = robot.integrate(q, dt * res.qdot)
         robot.update(q, np.zeros(robot.nv))
         cur = {f: robot.frame_position(f).copy() for f in feet}
@@ -198,11 +197,12 @@ def test_bad_references_raise_with_task_named(robots):
     pose = FramePoseTask("tool0", robot, name="tool_pose")
     with pytest.raises(InputError, match="tool_pose"):
         pose.set_reference_derivatives(velocity=np.zeros(5))
-    # a NaN slipped into the target array: the solve names the task
+    # a NaN written into the target in place: the solve fails and names the task
     s = IKSolver(robot, Stack([[pos]]))
-    pos.target[0] = np.nan
-    with pytest.raises(InputError, match="reach"):
-        s.solve(1e-2)
+    with pos.edit_references() as (target, _, _):
+        target[0] = np.nan
+    res = s.solve(1e-2)
+    assert res.status == "failed" and "reach" in res.message
 
 
 def test_bad_pose_target_names_task(robots):

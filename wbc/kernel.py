@@ -152,11 +152,12 @@ class PlanKernel:
         self.reg_fref = np.zeros(plan.reg_sw.shape[0])
         self._own_fref = plan.force_reference != "weight_share"
         self._physics = acc and bool(contacts)
-        # joint limits (the built-in constraint classes, exactly) run in C++ on their own arrays
-        self._limits = [(cn, sl) for cn, sl in plan.py_constraints
-                        if type(cn) is JointLimits or type(cn) is JointVelocityLimits]
-        self.py_constraints = [(cn, sl) for cn, sl in plan.py_constraints
-                               if not (type(cn) is JointLimits or type(cn) is JointVelocityLimits)]
+        # joint limits (the built-in constraint classes, exactly, with their fixed row count) run in
+        # C++ on their own arrays; every other constraint stays a Python entry
+        compiled = [(type(cn) is JointLimits or type(cn) is JointVelocityLimits) and cn.max_rows is None
+                    for cn, _ in plan.py_constraints]
+        self._limits = [e for e, c in zip(plan.py_constraints, compiled) if c]
+        self.py_constraints = [e for e, c in zip(plan.py_constraints, compiled) if not c]
         self.lim_par = np.zeros((len(self._limits), 2))
         lim = {"lim_head": np.array([(0 if type(cn) is JointLimits else 1, sl.start, sl.stop - sl.start)
                                      for cn, sl in self._limits], dtype=np.int64).reshape(-1, 3),

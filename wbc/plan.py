@@ -127,6 +127,7 @@ class Plan:
     t_rhs: np.ndarray
     t_tmp: np.ndarray
     t_entries: list  # [task, r0, r1, slot, ori (local rows 0..dim of orientation axes), pver, rver]
+    t_pose: list  # [(pose task, r0, r1, axes)]: position targets read every tick (an SE3 edited in place)
     py_tasks: list  # [(task, dst slice)]
     py_constraints: list  # [(constraint, slice)]
     # inverse dynamics physics
@@ -165,6 +166,8 @@ class Plan:
     fmax_buf: np.ndarray
     fmin_buf: np.ndarray
     cw_share: np.ndarray  # (n contacts) work buffer
+    eq_idx: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))  # equality rows
+    eq_buf: np.ndarray = field(default_factory=lambda: np.zeros(0))
     views: dict = field(default_factory=dict)  # preallocated views of the buffers (see _views)
     kernel: PlanKernel | None = None  # the compiled fill (wbc/kernel.py); None: the Python fill below
 
@@ -238,6 +241,7 @@ def compile_plan(robot: RobotModel, levels: list[LevelSpec], contacts: list[Cont
     level_start, level_neq = [0], []
     t_rows: list[tuple] = []  # (dst, src, kp, kd, gain, w) per built-in task row
     t_entries, py_tasks, py_constraints = [], [], []
+    t_pose = []  # (pose task, t_tgt start, stop, translation axes)
     c_dst, c_src, c_kd, c_kp = [], [], [], []
     c_anchor_entries = []  # (contact, rows in c_dst) of point contacts with a Baumgarte Kp
     fr_rows = []  # (contact index, friction rows of one contact)
@@ -297,6 +301,11 @@ def compile_plan(robot: RobotModel, levels: list[LevelSpec], contacts: list[Cont
                     axes = np.array([int(t._rows[j]) - o for j in js], dtype=np.intp)
                     if js:
                         ori = (r0 + js[0], r0 + js[-1] + 1, None if axes.tolist() == [0, 1, 2] else axes)
+                if isinstance(t, FramePoseTask):  # its SE3 target may be edited in place: read every tick
+                    js = [j for j, r in enumerate(t._rows) if r < 3]
+                    if js:
+                        t_pose.append((t, r0 + js[0], r0 + js[-1] + 1,
+                                       np.array([int(t._rows[j]) for j in js], dtype=np.intp)))
                 t_entries.append([t, r0, r0 + t.dim, s, ori, -1, -1])
             else:
                 groups[-1].code = PY_TASK
@@ -313,8 +322,12 @@ def compile_plan(robot: RobotModel, levels: list[LevelSpec], contacts: list[Cont
         if "torque_limits" in lv.physics and torque_limits and na:
             tl_rows = add("torque_limits", li, na, False, TORQUE_LIMITS)
         for cn in lv.constraints:
-            C, lo_, _ = (cn.acceleration_bounds(robot, dt) if acc else cn.velocity_bounds(robot, dt))
-            sl = add(cn.name, li, lo_.shape[0], False, PY_CONSTRAINT)
+            if cn.max_rows is not None:
+                d = int(cn.max_rows)
+            else:
+                _, lo_, _ = (cn.acceleration_bounds(robot, dt) if acc else cn.velocity_bounds(robot, dt))
+                d = lo_.shape[0]
+            sl = add(cn.name, li, d, False, PY_CONSTRAINT)
             py_constraints.append((cn, sl))
         level_start.append(m)
 
@@ -385,7 +398,7 @@ def compile_plan(robot: RobotModel, levels: list[LevelSpec], contacts: list[Cont
         t_dst=t_rows_a[:, 0].copy(), t_runs=_runs(t_rows_a[:, 0]), t_src=t_rows_a[:, 1].copy(),
         t_sw=np.zeros(R), t_skp=np.zeros(R), t_skd=np.zeros(R), t_sgain=np.zeros(R), t_tgt=np.zeros(R),
         t_c0=np.zeros(R), t_J=np.zeros((R, nv)),
-        t_e=np.zeros(R), t_rhs=np.zeros(R), t_tmp=np.zeros(R), t_entries=t_entries, py_tasks=py_tasks,
+        t_e=np.zeros(R), t_rhs=np.zeros(R), t_tmp=np.zeros(R), t_entries=t_entries, t_pose=t_pose, py_tasks=py_tasks,
         py_constraints=py_constraints, contacts=list(contacts) if acc else [],
         c_dst=np.array(c_dst, dtype=np.intp), c_runs=_runs(np.array(c_dst, dtype=np.intp)),
         c_src=np.array(c_src, dtype=np.intp), c_J=np.zeros((len(c_dst), nv)), c_has_kd=any(c_kd),
@@ -403,6 +416,8 @@ def compile_plan(robot: RobotModel, levels: list[LevelSpec], contacts: list[Cont
         cw_share=np.zeros(len(contacts) if acc else 0),
     )
     plan.views = _views(plan, robot)
+    plan.eq_idx = np.flatnonzero(sense == 5)
+    plan.eq_buf = np.zeros(plan.eq_idx.size)
     plan.kernel = PlanKernel(plan, robot) if kernel_enabled() else None
     return plan
 
@@ -505,6 +520,8 @@ def fill(plan: Plan, robot: RobotModel, dt: float) -> None:
         t = entry[0]
         if entry[5] != t._pver or entry[6] != t._rver:
             _sync_task(plan, entry)
+    for t, r0, r1, axes in plan.t_pose:
+        plan.t_tgt[r0:r1] = t.target.translation[axes]
     if plan.kernel is not None:  # the compiled twin of _fill_builtin and of the joint limits (wbc/kernel.py)
         plan.kernel.fill(plan, robot, dt)
         py_constraints = plan.kernel.py_constraints
@@ -521,9 +538,22 @@ def fill(plan: Plan, robot: RobotModel, dt: float) -> None:
         hi[sl] = lo[sl]
     for cn, sl in py_constraints:
         C, l, u = cn.acceleration_bounds(robot, dt) if acc else cn.velocity_bounds(robot, dt)
-        G[sl, :C.shape[1]] = C
-        np.clip(l, -BIG, BIG, out=lo[sl])
-        np.clip(u, -BIG, BIG, out=hi[sl])
+        k, d = l.shape[0], sl.stop - sl.start
+        if k == d:
+            G[sl, :C.shape[1]] = C
+            np.clip(l, -BIG, BIG, out=lo[sl])
+            np.clip(u, -BIG, BIG, out=hi[sl])
+        elif cn.max_rows is not None and k < d:  # the unused reserved rows: 0 in (-BIG, BIG)
+            a = sl.start
+            G[a:a + k, :C.shape[1]] = C
+            np.clip(l, -BIG, BIG, out=lo[a:a + k])
+            np.clip(u, -BIG, BIG, out=hi[a:a + k])
+            G[a + k:sl.stop] = 0.0
+            lo[a + k:sl.stop] = -BIG
+            hi[a + k:sl.stop] = BIG
+        else:
+            raise InputError(f"constraint {cn.name!r} gave {k} rows where its plan has {d}: a constraint "
+                             "whose row count varies sets max_rows")
 
 
 def _fill_builtin(plan: Plan, robot: RobotModel) -> None:
@@ -647,12 +677,26 @@ def _fill_physics(plan: Plan, robot: RobotModel) -> None:
         hi[rg] = ref
 
 
+#: largest magnitude a matrix entry or an equality row's target may have (a task asking for
+#: 1e10 m/s^2 is an overflowing gain or state, not a command): past it the tick is refused
+MAX_ROW = 1e10
+
+
 def check_finite(plan: Plan) -> None:
-    """Three reductions over the buffers (bounds are clipped to +-BIG, so all are finite when sane):
-    a NaN or inf row (an overflowing gain, a NaN target) is named instead of reaching the solver."""
-    if math.isfinite(float(plan.G.sum()) + float(plan.lo.sum()) + float(plan.hi.sum())):
+    """A few reductions over the buffers: a NaN, an inf or an absurd magnitude (an overflowing gain,
+    a NaN target) is named instead of reaching the solver, whose run time such values do not bound.
+    (NaN propagates through max/min; bounds of inequality rows are clipped to +-BIG.)"""
+    G, lo, hi = plan.G, plan.lo, plan.hi
+    e = plan.eq_buf
+    hi.take(plan.eq_idx, out=e)
+    g = max(float(G.max()), -float(G.min()))
+    r = max(float(e.max()), -float(e.min())) if e.size else 0.0
+    b = max(-float(lo.min()), float(hi.max()))
+    if g <= MAX_ROW and r <= MAX_ROW and b <= BIG:  # (False for NaN)
         return
-    bad = ~(np.isfinite(plan.G).all(axis=1) & np.isfinite(plan.lo) & np.isfinite(plan.hi))
+    big = lambda a: ~(np.abs(a) <= MAX_ROW)  # noqa: E731 - NaN and inf included
+    bad = big(G).any(axis=1) | ((plan.sense == 5) & big(hi)) | ~(np.abs(lo) <= BIG) | ~(np.abs(hi) <= BIG)
     rows = np.flatnonzero(bad)
-    names = sorted({g.name for g in plan.groups for r in rows if g.start <= r < g.stop}) or ["(sum overflow)"]
-    raise InputError(f"non-finite rows (an overflowing gain, a NaN target or state?) in: {', '.join(names)}")
+    names = sorted({g.name for g in plan.groups for r in rows if g.start <= r < g.stop}) or ["(unknown rows)"]
+    raise InputError(f"non-finite or absurd rows (|entry| > {MAX_ROW:g}: an overflowing gain, a NaN "
+                     f"target or state?) in: {', '.join(names)}")

@@ -2,22 +2,26 @@
 
 A scenario file names the default robot, the duration, the gait, the velocity command (optionally
 per robot), the controller mode and optional pushes and base motions. Unknown keys are errors.
+
+``[[push]]``: ``start`` (s, default 2), ``every`` (s; 0 or absent: once), ``velocity`` (m/s, the
+world-frame jump of the base's linear velocity) and ``random`` (default false): with
+``random = true`` the run's ``--seed`` draws each push's time (jitter ``U(-every/4, every/4)``),
+direction (a uniform azimuth for the horizontal part) and size (``U(0.75, 1.25)`` times the
+nominal), see :func:`wbc.perturb.scenario_pushes`.
 """
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .errors import ConfigError
-from .profiles import data_dir
+import numpy as np
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from ._toml import STACK_KIND, data_dir, find_data_file, read_toml, tomllib  # noqa: F401 (wbc.cli imports tomllib here)
+from ._toml import is_stack_file as _is_ik_stack
+from .errors import ConfigError
+from .perturb import scenario_pushes
 
 _KEYS = {"name", "description", "robot", "duration", "mode", "gait", "command", "push", "motion", "gains"}
 _GAIT_KEYS = {"name", "period", "duty", "swing_height"}
@@ -31,7 +35,7 @@ _MOTION_KEYS_BY_KIND = {
     "attitude": {"kind", "axis", "amplitude", "frequency"},
     "three_legs": {"kind", "foot", "height", "start", "shift_time", "hold", "ramp", "fraction"},
 }
-_PUSH_KEYS = {"start", "every", "velocity"}
+_PUSH_KEYS = {"start", "every", "velocity", "random"}
 
 
 @dataclass
@@ -55,16 +59,8 @@ class Scenario:
         return self.command_per_robot.get(robot, self.command)
 
 
-def _is_ik_stack(p: Path) -> bool:
-    """``kind = "ik"`` files in tasks/ are task stacks for :mod:`wbc.config`, not scenarios."""
-    try:
-        return tomllib.loads(p.read_text()).get("kind") == "ik"
-    except (OSError, tomllib.TOMLDecodeError):
-        return False
-
-
 def list_scenarios() -> list[str]:
-    """The shipped locomotion scenarios (``tasks/*.toml`` without ``kind = "ik"``)."""
+    """The shipped locomotion and system scenarios (``tasks/*.toml`` without ``kind = "ik"``)."""
     return sorted(p.stem for p in data_dir("tasks").glob("*.toml") if not _is_ik_stack(p))
 
 
@@ -75,12 +71,10 @@ def list_ik_stacks() -> list[str]:
 
 def scenario_path(name_or_path: str) -> Path:
     """The file of a scenario or task stack given by name or path (ConfigError if none)."""
-    p = Path(name_or_path)
-    if p.suffix == ".toml" and p.is_file():
-        return p
-    q = data_dir("tasks") / f"{name_or_path}.toml"
-    if q.is_file():
+    q = find_data_file(name_or_path, "tasks")
+    if q is not None:
         return q
+    p = Path(name_or_path)
     known = list_scenarios() + list_ik_stacks()
     hint = f"; {p} does not exist" if p.suffix == ".toml" else ""
     raise ConfigError(f"unknown stack {name_or_path!r}{hint}; known stacks: {', '.join(sorted(known))} "
@@ -93,11 +87,8 @@ def is_ik_stack(name_or_path: str) -> bool:
 
 def load_scenario(name_or_path: str) -> Scenario:
     p = scenario_path(name_or_path)
-    try:
-        d = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: invalid TOML: {exc}") from exc
-    if d.get("kind") == "ik":
+    d = read_toml(p)
+    if d.get("kind") == STACK_KIND:
         raise ConfigError(f"{p.name} is an IK task stack (kind = \"ik\"), not a locomotion scenario: "
                           "load it with wbc.config.load_stack / run_ik_stack")
     bad = set(d) - _KEYS
@@ -137,6 +128,10 @@ def load_scenario(name_or_path: str) -> Scenario:
         bad = set(pu) - _PUSH_KEYS
         if bad:
             raise ConfigError(f"{p.name}: [[push]] has unknown keys {sorted(bad)}; allowed: {sorted(_PUSH_KEYS)}")
+        try:  # the values' checks (the pushes themselves are drawn by the run, from its seed)
+            scenario_pushes(pu, 0.0, np.random.default_rng(0))
+        except ConfigError as exc:
+            raise ConfigError(f"{p.name}: {exc}") from None
     mode = d.get("mode", "priority")
     if mode not in ("priority", "equal"):
         raise ConfigError(f"{p.name}: mode must be 'priority' or 'equal', got {mode!r}")

@@ -1,27 +1,28 @@
 """The robot model: one Pinocchio pass per control step, everything else reads its cache.
 
 ``RobotModel.update(q, v)`` runs ``pinocchio.computeAllTerms`` once. That single pass gives the mass
-matrix M (seed 000 §3, upper triangle, symmetrised here), the nonlinear effects nle = b + g, the joint
+matrix M (docs/theory.md §4, upper triangle, symmetrised here), the nonlinear effects nle = b + g, the joint
 Jacobians, the centre of mass and its Jacobian, the centroidal momentum matrix A_g and momentum h_g,
 and the spatial accelerations of every joint at zero generalized acceleration (the "drift" that
 frame accelerations J-dot*v read). Three further quantities are derived without another pass:
 
-* gravity: g(q) = -sum_i J_{S_i}^T m_i g_0 = -m J_com^T g_0 (seed 000 §3 projected Newton-Euler,
-  001 §4 g_i = dU/dq_i), so b = nle - g;
+* gravity: g(q) = -sum_i J_{S_i}^T m_i g_0 = -m J_com^T g_0 (docs/theory.md §4.2 projected Newton-Euler,
+  docs/theory.md §4.2 g_i = dU/dq_i), so b = nle - g;
 * centroidal momentum drift (floating base): rows 0..5 of b are the wrench transmitted to the root
   by a zero-acceleration, gravity-free RNEA, i.e. the rate of change of the system's spatial momentum
   expressed in the base frame; shifting it to the CoM (world-aligned) gives A_g-dot*v;
 * CoM drift: c-ddot drift = (A_g-dot*v)_linear / m.
 
 Conventions (Pinocchio's): q = [p_base (3), quat_base xyzw (4), q_joints] for a floating base,
-v = [v_base in the BASE frame (3), omega_base in the base frame (3), qdot_joints]. The seed's
-u = [I v_B, B omega, qdot_j] (000 §4) differs in that its base linear velocity is world-frame.
+v = [v_base in the BASE frame (3), omega_base in the base frame (3), qdot_joints]. The textbook
+u = [I v_B, B omega, qdot_j] (docs/theory.md §5) differs in that its base linear velocity is world-frame.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -33,6 +34,7 @@ from ..profiles import RobotProfile
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 LOCAL = pin.ReferenceFrame.LOCAL
 WORLD = pin.ReferenceFrame.WORLD
+_F64 = np.dtype(np.float64)
 
 
 @dataclass
@@ -68,8 +70,11 @@ class RobotModel:
         collision_model: pin.GeometryModel | None = None,
         profile: RobotProfile | None = None,
         q0: np.ndarray | None = None,
+        mjcf: Path | None = None,
     ):
         self.model = model
+        #: the MJCF file the model was parsed from (the MuJoCo plant compiles that same file), or None
+        self.mjcf = mjcf
         self.data = model.createData()
         self.name = name
         self.floating_base = floating_base
@@ -96,10 +101,12 @@ class RobotModel:
         self.v_limit = model.velocityLimit[self.nb:].copy()
         self.tau_limit = model.effortLimit[self.nb:].copy()
         if profile is not None:
+            # the profile checked against this model (frames exist, per-joint sizes), per-joint values (na,)
+            profile = self.profile = profile.for_model(self)
             if profile.torque_limit is not None:
-                self.tau_limit = np.broadcast_to(profile.torque_limit, (self.na,)).astype(float).copy()
+                self.tau_limit = profile.torque_limit.copy()
             if profile.velocity_limit is not None:
-                self.v_limit = np.broadcast_to(profile.velocity_limit, (self.na,)).astype(float).copy()
+                self.v_limit = profile.velocity_limit.copy()
 
         # Actuation selection S (na x nv): S v = joint velocities.
         self.S = np.zeros((self.na, self.nv))
@@ -119,6 +126,9 @@ class RobotModel:
         self._hg_drift = np.zeros(6)
         self._q = np.zeros(self.nq)
         self._v = np.zeros(self.nv)
+        self._qabs = np.zeros(self.nq)  # check_state's scratch buffers
+        self._vabs = np.zeros(self.nv)
+        self._ones, self._ones2 = np.ones(self.nv), np.ones(self.nv * self.nv)  # sum(nle) + sum(M) as two dots
         self._stamp = 0
         self._drift_stamp = -1
         self._frames: dict[int, _FrameCache] = {}
@@ -127,14 +137,8 @@ class RobotModel:
     # ------------------------------------------------------------------ set-up helpers
     def _neutral_posture(self, q0: np.ndarray | None) -> np.ndarray:
         q = pin.neutral(self.model) if q0 is None else np.asarray(q0, dtype=float).copy()
-        if self.profile is not None and self.profile.nominal_joints is not None:
-            nj = np.asarray(self.profile.nominal_joints, dtype=float)
-            if nj.shape != (self.nq - (7 if self.floating_base else 0),):
-                raise ModelError(
-                    f"profile {self.profile.name!r}: posture.joints has {nj.size} values, robot has "
-                    f"{self.nq - (7 if self.floating_base else 0)} joint coordinates"
-                )
-            q[(7 if self.floating_base else 0):] = nj
+        if self.profile is not None and self.profile.nominal_joints is not None:  # size checked by for_model
+            q[(7 if self.floating_base else 0):] = self.profile.nominal_joints
         return q
 
     def frame_id(self, name: str | int) -> int:
@@ -156,23 +160,51 @@ class RobotModel:
             raise ModelError(f"robot {self.name!r} has no joint {name!r}; joints: {self.joint_names}") from None
 
     # ------------------------------------------------------------------ the one pass
+    #: the largest accepted |q_i| (m, rad): a base 1000 km from the origin is a bug, not a state
+    Q_ABS_MAX = 1e6
+    #: the largest accepted |v_i| (m/s, rad/s): no robot joint or base moves at 1e4 rad/s; beyond this
+    #: the dynamics terms (~ v^2) lose their significant digits and soon overflow
+    V_ABS_MAX = 1e4
+
     def check_state(self, q, v) -> tuple[np.ndarray, np.ndarray]:
-        """Validate sizes, finiteness and the base quaternion norm; return float arrays."""
-        q = np.asarray(q, dtype=float)
-        v = np.asarray(v, dtype=float)
-        if q.shape != (self.nq,) or v.shape != (self.nv,) or not math.isfinite(float(q.sum()) + float(v.sum())):
-            # the detailed checks (they raise naming the problem; a sum that merely overflowed passes)
-            q = vector(q, self.nq, "q")
-            v = vector(v, self.nv, "v")
+        """Validate a state (q, v) and return it as float64 arrays; raise :class:`InputError` naming the
+        problem: a complex, string or other non-real entry (no silent cast), a wrong size, a NaN/inf, an
+        entry above :attr:`Q_ABS_MAX` / :attr:`V_ABS_MAX` in magnitude, or a base quaternion q[3:7] whose
+        norm is not 1 (to 1e-6).
+
+        Hot path (float64 vectors of the right size): max |q_i| and max |v_i| (one reduction each, into
+        preallocated buffers) compared with the bounds; a NaN fails the comparison too. Anything else
+        takes the detailed checks.
+        """
+        if not (q.__class__ is np.ndarray and v.__class__ is np.ndarray and q.dtype is _F64 and v.dtype is _F64
+                and q.shape == self._q.shape and v.shape == self._v.shape
+                and np.abs(q, out=self._qabs).max() <= self.Q_ABS_MAX
+                and np.abs(v, out=self._vabs).max() <= self.V_ABS_MAX):
+            q, v = self._check_state_slow(q, v)
         if self.floating_base:
             quat = q[3:7]
-            n = math.sqrt(float(quat @ quat))
-            if abs(n - 1.0) > 1e-6:
-                raise InputError(f"base quaternion q[3:7] = {q[3:7]} has norm {n:.6g}, expected 1 (xyzw)")
+            n2 = float(quat @ quat)
+            if not abs(n2 - 1.0) <= 2e-6:  # |n - 1| <= 1e-6 to first order (n^2 - 1 = (n - 1)(n + 1))
+                raise InputError(f"base quaternion q[3:7] = {q[3:7]} has norm {math.sqrt(n2):.6g}, expected 1 (xyzw)")
+        return q, v
+
+    def _check_state_slow(self, q, v) -> tuple[np.ndarray, np.ndarray]:
+        """The detailed checks of :meth:`check_state` (each raises naming the vector and the entry)."""
+        q = vector(q, self.nq, f"robot {self.name!r} q")
+        v = vector(v, self.nv, f"robot {self.name!r} v")
+        for x, bound, what, unit in ((q, self.Q_ABS_MAX, "q", "m, rad"), (v, self.V_ABS_MAX, "v", "m/s, rad/s")):
+            i = int(np.argmax(np.abs(x)))
+            if not abs(x[i]) <= bound:
+                raise InputError(f"robot {self.name!r} {what}[{i}] = {x[i]:.3g} is above the bound |{what}_i| <= "
+                                 f"{bound:.0e} ({unit}): not a physical state")
         return q, v
 
     def update(self, q, v, *, check: bool = True) -> None:
-        """Run the one Pinocchio pass of this control step at state (q, v)."""
+        """Run the one Pinocchio pass of this control step at state (q, v).
+
+        ``check``: validate (q, v) first (:meth:`check_state`) and, after the pass, that M and nle are
+        finite (sum(nle) + sum(M), as two dot products); a NaN/inf there raises :class:`InputError`.
+        """
         if check:
             q, v = self.check_state(q, v)
         self._q[:] = q
@@ -183,7 +215,9 @@ class RobotModel:
         M[:] = d.M
         np.copyto(M, M.T, where=self._lower)  # symmetrise from the upper triangle
         self._nle[:] = d.nle
-        # g = -m Jcom^T g0  (seed 000 §3: g = -sum J_S^T F_g), b = nle - g
+        if check and not math.isfinite(self._ones @ self._nle + self._ones2 @ M.ravel()):
+            self._check_terms()
+        # g = -m Jcom^T g0  (docs/theory.md §4.2: g = -sum J_S^T F_g), b = nle - g
         np.dot(d.Jcom.T, -self.mass * self.gravity, out=self._g)
         np.subtract(self._nle, self._g, out=self._b)
         self._com[:] = d.com[0]
@@ -194,6 +228,16 @@ class RobotModel:
     def updated(self) -> bool:
         """True once ``update(q, v)`` has run (the model has a state)."""
         return self._updated
+
+    def _check_terms(self) -> None:
+        """After a pass whose quick finiteness test failed: raise if M or nle really has a NaN/inf
+        (a sum of huge but finite entries may overflow on its own), leaving the model not updated."""
+        for x, what in ((self._nle, "nle (the nonlinear effects b + g)"), (self._M, "the mass matrix M")):
+            if not np.all(np.isfinite(x)):
+                self._updated = False
+                raise InputError(f"robot {self.name!r}: {what} is not finite at this state (|q| = "
+                                 f"{np.linalg.norm(self._q):.3g}, |v| = {np.linalg.norm(self._v):.3g}): the state "
+                                 "overflows the dynamics")
 
     def _require(self) -> None:
         if not self._updated:
@@ -210,7 +254,7 @@ class RobotModel:
 
     @property
     def M(self) -> np.ndarray:
-        """Joint-space inertia matrix (full, symmetric), seed 000 §3."""
+        """Joint-space inertia matrix (full, symmetric), docs/theory.md §4."""
         self._require()
         return self._M
 
@@ -349,7 +393,7 @@ class RobotModel:
         """J-dot v of the frame (classical acceleration at zero generalized acceleration).
 
         For point contacts the linear part is the classical acceleration of the contact point
-        (seed 000 §4: J_c u-dot + J-dot_c u = 0), not the spatial one.
+        (docs/theory.md §5: J_c u-dot + J-dot_c u = 0), not the spatial one.
         """
         c = self._cached(frame)
         if reference is LWA or reference == LWA:

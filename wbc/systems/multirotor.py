@@ -1,17 +1,17 @@
 """Multirotor (quadrotor) model, control allocation, simulator and controllers.
 
-Theory: seed 000 §6 (Rotorcraft).
+Theory: docs/theory.md §11.1 (Rotorcraft).
 
 Conventions (read this first)
 -----------------------------
 * World frame ``E``: **NED** (x north, y east, z *down*).  Gravity is
-  ``+g`` along ``E z`` exactly as in the seed (``B F_G = C_EB^T [0, 0, m g]``).
+  ``+g`` along ``E z`` exactly as usually printed (``B F_G = C_EB^T [0, 0, m g]``).
   Altitude is ``h = -z``.
 * Body frame ``B``: **FRD** (x forward, y right, z *down*), origin at the CoM.
   Rotor thrust acts along ``-z_B`` (``B F_aero = sum [0, 0, -T_i]``).
-* Rotation: Tait-Bryan ZYX, ``C_EB = Rz(psi) Ry(theta) Rx(phi)`` (seed §6).
+* Rotation: Tait-Bryan ZYX, ``C_EB = Rz(psi) Ry(theta) Rx(phi)`` (docs/theory.md §11.1).
   Quaternions are stored scalar-first ``(w, x, y, z)`` and represent ``C_EB``.
-* Rotor numbering of the default "+" quad (seed §6, moment vector
+* Rotor numbering of the default "+" quad (docs/theory.md §11.1, moment vector
   ``B M_T = [l (T4 - T2), l (T1 - T3), 0]``):
   rotor 1 front (+x_B), rotor 2 right (+y_B), rotor 3 rear (-x_B),
   rotor 4 left (-y_B).  In code rotors are 0-indexed (rotor 1 is index 0).
@@ -19,18 +19,18 @@ Conventions (read this first)
   along ``+z_B`` (clockwise seen from above, since z_B points down); its drag
   reaction torque on the body is ``-spin[i] * d * w_i^2`` about ``z_B``.
   The default quad uses ``spin = (+1, -1, +1, -1)`` which reproduces the
-  seed's ``U4 = d (-w1^2 + w2^2 - w3^2 + w4^2)``.
+  textbook ``U4 = d (-w1^2 + w2^2 - w3^2 + w4^2)``.
 * Virtual inputs ``U = [U1, U2, U3, U4]``: ``U1`` total thrust (N, along
   ``-z_B``), ``U2, U3, U4`` body moments about ``x_B, y_B, z_B`` (N m).
 
-Seed errata fixed here
+Corrections to commonly printed formulas
 ----------------------
-* ``J_r`` (seed §6): the (3,3) entry is printed as ``sin(phi) cos(theta)``;
+* ``J_r`` (docs/theory.md §11.1): the (3,3) entry is printed as ``sin(phi) cos(theta)``;
   deriving ``B omega = (phi_dot, 0, 0) + Rx(phi)^T (0, theta_dot, 0)
   + (Ry(theta) Rx(phi))^T (0, 0, psi_dot)`` gives ``cos(phi) cos(theta)``.
-  The seed also swaps the labels "roll" and "yaw" in the rate sum.
-* ``U3`` (seed §6): printed as ``l b (w3^2 - w1^2)``, which contradicts the
-  seed's own moment vector ``l (T1 - T3)`` for the pitch axis.  With rotor 1
+  Some texts also swap the labels "roll" and "yaw" in the rate sum.
+* ``U3`` (docs/theory.md §11.1): printed as ``l b (w3^2 - w1^2)``, which contradicts the
+  moment vector ``l (T1 - T3)`` for the pitch axis.  With rotor 1
   at the front and z_B down, ``r_1 x (0, 0, -T_1) = (0, l T_1, 0)``, so the
   consistent value is ``U3 = l b (w1^2 - w3^2)``, which we use.
 """
@@ -40,6 +40,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from ..spatial.rotations import (Cx, Cy, Cz, SingularityError, body_rates_Jr, body_rates_Jr_inv, matrix_to_quat,
+                                 matrix_to_rpy, quat_normalize, quat_to_matrix, rpy_to_matrix)
 
 GRAVITY = 9.81
 GIMBAL_EPS = 1e-6
@@ -68,7 +71,7 @@ __all__ = [
 ]
 
 
-class GimbalLockError(ValueError):
+class GimbalLockError(SingularityError):
     """Raised when the Tait-Bryan rate map is evaluated at |cos(theta)| < 1e-6."""
 
 
@@ -77,112 +80,63 @@ class InfeasibleAllocationError(ValueError):
 
 
 # --------------------------------------------------------------------------
-# rotations
+# rotations: the maths is wbc.spatial.rotations'; here the names of this module's convention
+# (``C_EB = Rz(psi) Ry(theta) Rx(phi)``, quaternions (w, x, y, z)) and its gimbal-lock policy
+# (raise at |cos(theta)| < GIMBAL_EPS rather than pick one of the equivalent angle sets)
 # --------------------------------------------------------------------------
-def rot_x(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+rot_x, rot_y, rot_z = Cx, Cy, Cz
 
 
-def rot_y(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def rot_z(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+def _check_gimbal(cos_theta: float, theta: float) -> None:
+    if abs(cos_theta) < GIMBAL_EPS:
+        raise GimbalLockError(
+            f"gimbal lock: |cos(theta)| = {abs(cos_theta):.3e} < {GIMBAL_EPS:g} at theta = "
+            f"{np.degrees(theta):.4f} deg; Tait-Bryan roll and yaw are not separable, Euler rates undefined"
+        )
 
 
 def rot_zyx(phi: float, theta: float, psi: float) -> np.ndarray:
-    """``C_EB = Rz(psi) Ry(theta) Rx(phi)`` (seed §6)."""
-    return rot_z(psi) @ rot_y(theta) @ rot_x(phi)
+    """``C_EB = Rz(psi) Ry(theta) Rx(phi)`` (:func:`wbc.spatial.rotations.rpy_to_matrix`)."""
+    return rpy_to_matrix((phi, theta, psi))
 
 
 def euler_zyx_from_rot(R: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`rot_zyx`: returns ``(phi, theta, psi)``.
+    """Inverse of :func:`rot_zyx`: ``(phi, theta, psi)`` (:func:`wbc.spatial.rotations.matrix_to_rpy`).
 
-    Raises :class:`GimbalLockError` when ``|cos(theta)| < 1e-6`` (roll and
-    yaw are then not separable).
-    """
+    Raises :class:`GimbalLockError` when ``|cos(theta)| < 1e-6``."""
     R = np.asarray(R, dtype=float)
-    s_th = float(np.clip(-R[2, 0], -1.0, 1.0))
-    c_th = float(np.hypot(R[2, 1], R[2, 2]))
-    if c_th < GIMBAL_EPS:
-        raise GimbalLockError(
-            f"gimbal lock: |cos(theta)| = {c_th:.3e} < {GIMBAL_EPS:g}; "
-            "Tait-Bryan roll and yaw are not defined at theta = +-90 deg"
-        )
-    return np.array([np.arctan2(R[2, 1], R[2, 2]), np.arctan2(s_th, c_th),
-                     np.arctan2(R[1, 0], R[0, 0])])
+    _check_gimbal(float(np.hypot(R[2, 1], R[2, 2])), float(np.arcsin(np.clip(-R[2, 0], -1.0, 1.0))))
+    return matrix_to_rpy(R)
 
 
 def quat_to_rot(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a unit quaternion ``(w, x, y, z)``."""
-    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    """Rotation matrix of a quaternion ``(w, x, y, z)``, normalised first."""
+    return quat_to_matrix(quat_normalize(q))
 
 
 def rot_to_quat(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion ``(w, x, y, z)`` with ``w >= 0`` of a rotation matrix."""
-    R = np.asarray(R, dtype=float)
-    tr = np.trace(R)
-    if tr > 0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q = np.array([0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s,
-                      (R[1, 0] - R[0, 1]) / s])
-    else:
-        i = int(np.argmax(np.diag(R)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k])
-        q = np.empty(4)
-        q[0] = (R[k, j] - R[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (R[j, i] + R[i, j]) / s
-        q[1 + k] = (R[k, i] + R[i, k]) / s
-    q /= np.linalg.norm(q)
-    return q if q[0] >= 0 else -q
+    """Unit quaternion ``(w, x, y, z)`` with ``w >= 0`` of a rotation matrix
+    (:func:`wbc.spatial.rotations.matrix_to_quat`)."""
+    return matrix_to_quat(R)
 
 
 def quat_from_euler(phi: float, theta: float, psi: float) -> np.ndarray:
-    return rot_to_quat(rot_zyx(phi, theta, psi))
+    return matrix_to_quat(rot_zyx(phi, theta, psi))
 
 
 def euler_rates_matrix(phi: float, theta: float) -> np.ndarray:
-    """``J_r`` with ``B omega = J_r (phi_dot, theta_dot, psi_dot)``.
-
-    Derived (seed §6, corrected (3,3) entry, see module docstring)::
-
-        J_r = [[1,  0,        -sin(theta)          ],
-               [0,  cos(phi),  sin(phi) cos(theta) ],
-               [0, -sin(phi),  cos(phi) cos(theta) ]]
-
-    ``det(J_r) = cos(theta)``: singular at theta = +-90 deg (gimbal lock).
-    """
-    cf, sf = np.cos(phi), np.sin(phi)
-    ct, st = np.cos(theta), np.sin(theta)
-    return np.array([[1.0, 0.0, -st], [0.0, cf, sf * ct], [0.0, -sf, cf * ct]])
+    """``J_r`` with ``B omega = J_r (phi_dot, theta_dot, psi_dot)``
+    (:func:`wbc.spatial.rotations.body_rates_Jr`); ``det(J_r) = cos(theta)``."""
+    return body_rates_Jr((phi, theta, 0.0))
 
 
 def euler_rates_from_body_rates(phi: float, theta: float, omega: np.ndarray) -> np.ndarray:
-    """``chi_dot = J_r^{-1} B omega`` (seed §7, rotation kinematics).
+    """``chi_dot = J_r^{-1} B omega`` (:func:`wbc.spatial.rotations.body_rates_Jr_inv`).
 
-    Raises :class:`GimbalLockError` if ``|cos(theta)| < 1e-6``; never divides
-    by a smaller cosine.
+    Raises :class:`GimbalLockError` if ``|cos(theta)| < 1e-6``; never divides by a smaller cosine.
     """
-    ct = np.cos(theta)
-    if abs(ct) < GIMBAL_EPS:
-        raise GimbalLockError(
-            f"gimbal lock: |cos(theta)| = {abs(ct):.3e} < {GIMBAL_EPS:g} at "
-            f"theta = {np.degrees(theta):.4f} deg; J_r is singular, Euler rates undefined"
-        )
-    p, q, r = np.asarray(omega, dtype=float)
-    cf, sf, tt = np.cos(phi), np.sin(phi), np.tan(theta)
-    return np.array([p + q * sf * tt + r * cf * tt, q * cf - r * sf, (q * sf + r * cf) / ct])
+    _check_gimbal(float(np.cos(theta)), float(theta))
+    return body_rates_Jr_inv((phi, theta, 0.0), tol=GIMBAL_EPS) @ np.asarray(omega, dtype=float)
 
 
 def _wrap(a):
@@ -201,7 +155,7 @@ def hover_power(m: float, rho: float, A: float, g: float = GRAVITY) -> float:
     """Ideal (momentum-theory) hover power ``P = (m g)^{3/2} / sqrt(2 rho A)``.
 
     ``A`` is the *total* disk area of all rotors (equal thrust sharing among
-    n rotors of area A/n gives the same value), seed §6.
+    n rotors of area A/n gives the same value), docs/theory.md §11.1.
     """
     if m <= 0 or rho <= 0 or A <= 0:
         raise ValueError("hover_power needs m > 0, rho > 0, A > 0")
@@ -209,7 +163,7 @@ def hover_power(m: float, rho: float, A: float, g: float = GRAVITY) -> float:
 
 
 def figure_of_merit(ideal: float, actual: float) -> float:
-    """``FM = ideal power / actual power`` (seed §6).  Must be in (0, 1].
+    """``FM = ideal power / actual power`` (docs/theory.md §11.1).  Must be in (0, 1].
 
     Raises ``ValueError`` for non-positive powers or ``actual < ideal``
     (a propeller cannot beat momentum theory).
@@ -289,7 +243,7 @@ class Multirotor:
 
     @classmethod
     def plus_quad(cls, mass, inertia, l, b, d, w_max, name="quad+", g=GRAVITY) -> "Multirotor":
-        """Seed §6 "+" quad: rotors 1..4 at front, right, rear, left; spin (+,-,+,-)."""
+        """docs/theory.md §11.1 "+" quad: rotors 1..4 at front, right, rear, left; spin (+,-,+,-)."""
         pos = l * np.array([[1.0, 0, 0], [0, 1.0, 0], [-1.0, 0, 0], [0, -1.0, 0]])
         return cls(mass, inertia, pos, np.array([1.0, -1.0, 1.0, -1.0]), b, d, w_max,
                    g=g, name=name, arm_length=float(l))
@@ -354,7 +308,7 @@ class Multirotor:
 
             U1 = b (w1^2 + w2^2 + w3^2 + w4^2)
             U2 = l b (w4^2 - w2^2)
-            U3 = l b (w1^2 - w3^2)        (seed's U3 sign fixed)
+            U3 = l b (w1^2 - w3^2)        (the textbook U3 sign fixed)
             U4 = d (-w1^2 + w2^2 - w3^2 + w4^2)
         """
         P = self.rotor_positions
@@ -463,7 +417,7 @@ class Multirotor:
                                np.asarray(v_body, float), np.asarray(omega, float)])
 
     def dynamics_virtual(self, x: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """State derivative under virtual inputs (seed §6 body dynamics)::
+        """State derivative under virtual inputs (docs/theory.md §11.1 body dynamics)::
 
             m (v_dot + omega x v) = C_EB^T [0,0,m g] + [0,0,-U1]
             I omega_dot + omega x I omega = [U2, U3, U4]
@@ -509,11 +463,11 @@ class Multirotor:
 
 
 # --------------------------------------------------------------------------
-# controllers (seed §6 "3 separate control loops", altitude and position control)
+# controllers (docs/theory.md §11.1 "3 separate control loops", altitude and position control)
 # --------------------------------------------------------------------------
 @dataclass
 class AttitudePD:
-    """Seed §6 attitude PD on Tait-Bryan angles::
+    """docs/theory.md §11.1 attitude PD on Tait-Bryan angles::
 
         U2 = kp_roll (phi_d - phi)   - kd_roll phi_dot
         U3 = kp_pitch(theta_d-theta) - kd_pitch theta_dot
@@ -565,7 +519,7 @@ class AltitudePD:
 
 @dataclass
 class PositionController:
-    """Cascaded position control (seed §6 "full position control").
+    """Cascaded position control (docs/theory.md §11.1).
 
     position error -> desired world acceleration (PD, critically damped by
     default) -> desired thrust vector ``f = m (a_des - g e_z)`` (NED) ->

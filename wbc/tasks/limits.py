@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._validate import boolean, real, robot_model, scalar
+from ..errors import InputError
 from ..model.robot import RobotModel
 from .base import Constraint
 
@@ -24,17 +26,41 @@ class JointLimits(Constraint):
 
     def __init__(self, robot: RobotModel, *, name: str = "joint_limits", gain: float = 0.5,
                  velocity: bool = True, a_max: float | None = None, margin: float = 0.0):
+        """``gain`` in (0, 1] (the fraction of the distance to a limit closed per step), ``a_max`` > 0
+        (rad/s^2, the braking deceleration of the viability bound, default 50), ``margin`` >= 0 (rad | m,
+        kept from each limit; it must leave every limited joint a non-empty range), ``velocity``: also
+        bound |qdot| by the model's velocity limits. Bad values raise :class:`InputError` naming the task."""
         super().__init__(name)
-        lo, hi = robot.q_lower + margin, robot.q_upper - margin
-        self.idx = np.flatnonzero(np.isfinite(lo) & np.isfinite(hi) & (hi - lo < 1e3))
-        self.lo, self.hi = lo[self.idx], hi[self.idx]
-        self.vmax = np.where(np.isfinite(robot.v_limit[self.idx]), robot.v_limit[self.idx], 1e3) \
+        who = f"constraint {name!r}"
+        self.robot = robot_model(robot, who)
+        gain = scalar(gain, f"{who} gain", positive=True)
+        if gain > 1.0:
+            raise InputError(f"{who}: gain must be in (0, 1] (a fraction of the distance to the limit), got {gain}")
+        margin = scalar(margin, f"{who} margin", nonnegative=True)
+        a_max = 50.0 if a_max is None else scalar(a_max, f"{who} a_max", positive=True)
+        velocity = boolean(velocity, f"{who} velocity", error=InputError)
+        self._qoff = 7 if robot.floating_base else 0
+        # one-coordinate joints (revolute, prismatic): joint coordinate index (into q past the base)
+        # and velocity index (into the joint velocities); an unbounded revolute joint (cos, sin) has
+        # no position limit, and shifts every later coordinate by one against its velocity
+        first = 2 if robot.floating_base else 1
+        pairs = np.array([(jm.idx_q - self._qoff, jm.idx_v - robot.nb) for jm in robot.model.joints[first:]
+                          if jm.nq == 1 and jm.nv == 1], dtype=int).reshape(-1, 2)
+        lo, hi = robot.q_lower[pairs[:, 0]] + margin, robot.q_upper[pairs[:, 0]] - margin
+        keep = np.isfinite(lo) & np.isfinite(hi) & (hi - lo < 1e3)
+        self.idx = pairs[keep, 0]   # joint coordinates (q past the base)
+        self.vidx = pairs[keep, 1]  # joint velocities (v past the base)
+        self.lo, self.hi = lo[keep], hi[keep]
+        empty = self.vidx[self.lo > self.hi]
+        if empty.size:
+            raise InputError(f"{who}: margin {margin} leaves no room between the limits of joints "
+                             f"{[robot.joint_names[i] for i in empty]}")
+        self.vmax = np.where(np.isfinite(robot.v_limit[self.vidx]), robot.v_limit[self.vidx], 1e3) \
             if velocity else np.full(self.idx.size, 1e3)
         self.gain = gain
-        self.a_max = a_max if a_max is not None else 50.0
+        self.a_max = a_max
         self.C = np.zeros((self.idx.size, robot.nv))
-        self.C[np.arange(self.idx.size), robot.nb + self.idx] = 1.0
-        self._qoff = 7 if robot.floating_base else 0
+        self.C[np.arange(self.idx.size), robot.nb + self.vidx] = 1.0
 
     def velocity_bounds(self, robot: RobotModel, dt: float):
         q = robot.q[self._qoff + self.idx]
@@ -44,7 +70,7 @@ class JointLimits(Constraint):
 
     def acceleration_bounds(self, robot: RobotModel, dt: float):
         q = robot.q[self._qoff + self.idx]
-        v = robot.v[robot.nb + self.idx]
+        v = robot.v[robot.nb + self.vidx]
         # position after the step
         hi_p = 2.0 * (self.hi - q - v * dt) / dt**2
         lo_p = 2.0 * (self.lo - q - v * dt) / dt**2
@@ -64,8 +90,22 @@ class JointVelocityLimits(Constraint):
     """|qdot_j| <= v_max (velocity level) / |v + a dt| <= v_max (acceleration level)."""
 
     def __init__(self, robot: RobotModel, *, name: str = "joint_velocity_limits", v_max=None):
+        """``v_max``: > 0 (rad/s | m/s), one value or one per actuated joint, inf = no limit; default the
+        model's velocity limits. Bad values raise :class:`InputError` naming the constraint."""
         super().__init__(name)
-        vmax = robot.v_limit if v_max is None else np.broadcast_to(np.asarray(v_max, float), (robot.na,))
+        who = f"constraint {name!r}"
+        self.robot = robot_model(robot, who)
+        if v_max is None:
+            vmax = robot.v_limit
+        else:
+            vmax = real(v_max, f"{who} v_max")
+            if vmax.ndim == 0:
+                vmax = np.full(robot.na, float(vmax))
+            if vmax.shape != (robot.na,):
+                raise InputError(f"{who}: v_max must be one value or {robot.na} (one per actuated joint), "
+                                 f"got shape {vmax.shape}")
+            if np.any(np.isnan(vmax)) or np.any(vmax <= 0):
+                raise InputError(f"{who}: v_max must be > 0 (inf: no limit), got {vmax.tolist()}")
         self.idx = np.flatnonzero(np.isfinite(vmax))
         self.vmax = np.asarray(vmax, float)[self.idx]
         self.C = np.zeros((self.idx.size, robot.nv))

@@ -4,16 +4,25 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import vector
+from .._validate import robot_model, task_options, vector
+from ..errors import InputError
 from ..model.robot import RobotModel
-from .base import Task
+from .base import Task, read_only
 
 
 class PostureTask(Task):
     def __init__(self, robot: RobotModel, *, joints: list[str] | None = None, name: str = "posture",
                  target=None, **kw):
-        idx = np.arange(robot.na) if joints is None else np.array([robot.joint_index(j) for j in joints])
-        super().__init__(name, int(idx.size), **kw)
+        self.robot = robot_model(robot, f"task {name!r}")
+        if joints is None:
+            idx = np.arange(robot.na)
+        else:
+            if isinstance(joints, str) or not all(isinstance(j, str) for j in joints) or not len(joints):
+                raise InputError(f"task {name!r}: joints must be a non-empty list of joint names, got {joints!r}")
+            idx = np.array([robot.joint_index(j) for j in joints])
+            if np.unique(idx).size != idx.size:
+                raise InputError(f"task {name!r}: joints lists a joint more than once: {list(joints)}")
+        super().__init__(name, int(idx.size), **task_options(name, int(idx.size), kw))
         self.joint_idx = idx
         self.v_idx = robot.nb + idx  # columns in the velocity vector
         self.J = np.zeros((idx.size, robot.nv))
@@ -21,17 +30,18 @@ class PostureTask(Task):
         self._drift = np.zeros(idx.size)
         self._e = np.zeros(idx.size)
         self._qoff = 7 if robot.floating_base else 0
-        self.target = robot.joint_positions(robot.q0)[idx].copy()
+        self._target = robot.joint_positions(robot.q0)[idx].copy()
+        self.target = read_only(self._target)
         if target is not None:
             self.set_target(target)
 
     def set_target(self, joints, velocity=None, acceleration=None) -> None:
-        self.target[:] = vector(joints, self.full_dim, f"task {self.name!r} target")
+        self._target[:] = vector(joints, self.full_dim, f"task {self.name!r} target")
         self.set_reference_derivatives(velocity, acceleration)
 
     def set_target_from_robot(self, robot: RobotModel) -> None:
-        self.target[:] = robot.q[self._qoff + self.joint_idx]
-        self._touch_target()
+        self._target[:] = robot.q[self._qoff + self.joint_idx]
+        self.target_changed()
 
     def linear_target(self) -> np.ndarray:
         return self.target
