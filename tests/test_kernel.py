@@ -392,3 +392,24 @@ def test_wbc_kernel_env_selects_the_path(monkeypatch):
     assert kernel.enabled() and IKSolver(robot, stack).ensure_plan(1e-3).kernel is not None
     monkeypatch.delenv("WBC_KERNEL")
     assert kernel.enabled()  # built: the default
+
+
+def test_property_suite_through_the_kernel(monkeypatch):
+    """The reliability issue's property-based suite (tests/test_properties.py), with the kernel required:
+    no NaN, an answer within the watchdog, statuses consistent with the recomputed residuals, the
+    priority property and DAQP/ProxSuite agreement hold on the compiled fill as on the Python one."""
+    import test_properties as props  # tests/ is on sys.path (pytest's rootdir insertion)
+
+    monkeypatch.setenv("WBC_KERNEL", "1")
+    props.test_arm_idk()
+    for name in ("solo12", "talos"):
+        props.test_legged_inverse_dynamics(name=name)
+
+
+def test_default_path_is_the_kernel_when_built(monkeypatch):
+    """With WBC_KERNEL unset the plans use the kernel, so every other test runs through it too."""
+    monkeypatch.delenv("WBC_KERNEL", raising=False)
+    robot = robot_of("solo12")
+    robot.update(robot.standing_configuration(), np.zeros(robot.nv))
+    form = InverseDynamics(robot, Stack([[ComTask(robot)]]), [PointContact(f, robot) for f in robot.profile.feet])
+    assert form.ensure_plan(form.dt).kernel is not None
