@@ -413,3 +413,38 @@ def test_default_path_is_the_kernel_when_built(monkeypatch):
     robot.update(robot.standing_configuration(), np.zeros(robot.nv))
     form = InverseDynamics(robot, Stack([[ComTask(robot)]]), [PointContact(f, robot) for f in robot.profile.feet])
     assert form.ensure_plan(form.dt).kernel is not None
+
+
+# ---------------------------------------------------------------------------------- the model update
+@pytest.mark.parametrize("name", ROBOTS)
+def test_model_update_equals_python_update(name, monkeypatch):
+    """RobotModel.update's compiled pass writes what its Python pass writes (M, nle, g, b, com and the
+    Data the frame queries read), and rejects the same states with the same named InputError."""
+    monkeypatch.setenv("WBC_KERNEL", "0")
+    ref = wbc.load_robot(name)
+    assert ref._kernel_update is None
+    ker = robot_of(name)
+    assert ker._kernel_update is not None
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        q, v = random_state(ker, rng)
+        ref.update(q, v)
+        ker.update(q, v)
+        for a, b in ((ker.M, ref.M), (ker.nle, ref.nle), (ker.g, ref.g), (ker.b, ref.b), (ker.com, ref.com),
+                     (ker.q, ref.q), (ker.v, ref.v), (ker.data.Jcom, ref.data.Jcom), (ker.data.Ag, ref.data.Ag)):
+            assert np.max(np.abs(a - b) / np.maximum(1.0, np.abs(b))) <= TOL
+        fid = ker.model.nframes - 1
+        assert np.max(np.abs(ker.frame_jacobian(fid) - ref.frame_jacobian(fid))) <= TOL
+    ker.update(q.tolist(), v.tolist())  # array-likes take the Python checks, then the same pass
+    assert np.array_equal(ker.q, q)
+    bad = [(np.full(ker.nq, np.nan), v), (q, np.full(ker.nv, np.inf)), (q[:-1], v), (q, 1e5 * np.ones(ker.nv))]
+    if ker.floating_base:
+        q2 = q.copy()
+        q2[3:7] *= 1.1
+        bad.append((q2, v))
+    for qb, vb in bad:
+        with pytest.raises(InputError) as e_ref:
+            ref.update(qb, vb)
+        with pytest.raises(InputError) as e_ker:
+            ker.update(qb, vb)
+        assert str(e_ker.value) == str(e_ref.value)

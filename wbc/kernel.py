@@ -6,6 +6,9 @@ posture) and of the physics (contact motion, force Jacobian, dynamics, torque li
 force regularisation), in the same order of floating-point operations as the Python fill, which
 stays the reference (``WBC_KERNEL=0`` selects it, see :func:`enabled`).
 
+:func:`model_update` gives RobotModel.update its one-call pass (the state checks, ``computeAllTerms``
+and the copies of M, nle, g, b and the CoM).
+
 :func:`gather` runs, in one C++ call on Pinocchio's own ``Model``/``Data``,
 
 * ``computeAllTerms(q, v)`` (M symmetrised from its upper triangle, as the Python binding does) and
@@ -36,7 +39,6 @@ import numpy as np
 import pinocchio as pin  # loads libpinocchio_default and Boost.Python, which wbc._kernel links
 
 from .errors import InputError
-from .tasks.limits import JointLimits, JointVelocityLimits
 
 try:
     from . import _kernel
@@ -56,6 +58,12 @@ def enabled() -> bool:
     if flag == "1" and _kernel is None:
         raise ImportError(_IMPORT_ERROR)
     return _kernel is not None
+
+
+def model_update():
+    """``wbc._kernel.update_model`` when the kernel is enabled (RobotModel.update's one-call pass: the
+    state checks, computeAllTerms, M symmetrised, nle, g, b, com), else None. Read when a robot is built."""
+    return _kernel.update_model if enabled() else None
 
 
 def _require() -> None:
@@ -133,6 +141,8 @@ class PlanKernel:
         self._bind(plan, robot)
 
     def _bind(self, plan, robot) -> None:
+        from .tasks.limits import JointLimits, JointVelocityLimits  # (wbc.model imports this module)
+
         acc = plan.level_kind == "acceleration"
         self._ori = [e for e in plan.t_entries if e[4] is not None]  # frame tasks with orientation rows
         ori = np.zeros((len(self._ori), 6), dtype=np.int64)
@@ -198,7 +208,7 @@ class PlanKernel:
     def _limits_rebound(self) -> bool:
         """Whether a joint-limit constraint's arrays were replaced since binding (then rebind)."""
         for (cn, _), arrays in zip(self._limits, self._lim_arrays):
-            now = (cn.idx, cn.vmax) + ((cn.lo, cn.hi) if type(cn) is JointLimits else ())
+            now = (cn.idx, cn.vmax) + ((cn.lo, cn.hi) if len(arrays) == 4 else ())
             if any(a is not b for a, b in zip(now, arrays)):
                 return True
         return False
@@ -222,8 +232,8 @@ class PlanKernel:
                     ref[3 * i:3 * i + 3] = c.f_ref.reshape(-1, 3).sum(axis=0)
         if self._limits:
             par = self.lim_par
-            for i, (cn, _) in enumerate(self._limits):
-                if type(cn) is JointLimits:
+            for i, ((cn, _), arrays) in enumerate(zip(self._limits, self._lim_arrays)):
+                if len(arrays) == 4:  # a JointLimits (a JointVelocityLimits has no gain)
                     par[i, 0], par[i, 1] = cn.gain, cn.a_max
         try:
             _kernel.fill_plan(self._handle, robot.tau_limit, dt)

@@ -14,6 +14,7 @@
 #include <boost/python/extract.hpp>
 #include <boost/python/object.hpp>
 
+#include <cmath>
 #include <exception>
 
 #include "pinobj.hpp"
@@ -140,6 +141,71 @@ PyObject* gather(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
   Py_RETURN_NONE;
 }
 
+const char update_doc[] =
+    "update_model(model, data, q, v, q_buf, v_buf, M, nle, g, b, com, mass, gravity, q_max, v_max, floating)"
+    " -> int\n\n"
+    "RobotModel.update's pass in one call: when q (nq) and v (nv) are float64 arrays with |q_i| <= q_max,\n"
+    "|v_i| <= v_max (NaN fails) and, for a floating base, |q[3:7].q[3:7] - 1| <= 2e-6, copy them into\n"
+    "q_buf / v_buf, run computeAllTerms, symmetrise M, and write M, nle, g = J_com^T (-mass gravity),\n"
+    "b = nle - g and com. Returns 0, 2 when sum(nle) + sum(M) is not finite (the caller names it), or 1\n"
+    "without touching anything when the state fails a check (the caller's checks then name it).";
+
+PyObject* update_model(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+  if (nargs != 16) {
+    PyErr_Format(PyExc_TypeError, "update_model takes 16 arguments, got %zd", nargs);
+    return nullptr;
+  }
+  Model* model = as_model(args[0]);
+  if (!model) return nullptr;
+  Data* data = as_data(args[1], *model);
+  if (!data) return nullptr;
+  const Py_ssize_t nq = model->nq, nv = model->nv;
+  const Py_ssize_t s_q[] = {nq}, s_v[] = {nv}, s_M[] = {nv, nv}, s_3[] = {3};
+  const double mass = PyFloat_AsDouble(args[11]), q_max = PyFloat_AsDouble(args[13]),
+               v_max = PyFloat_AsDouble(args[14]);
+  const int floating = PyObject_IsTrue(args[15]);
+  if (PyErr_Occurred() || floating < 0) return nullptr;
+  View q, v;
+  if (!q.open(args[2], "q", Kind::f64, 1, s_q, false) || !v.open(args[3], "v", Kind::f64, 1, s_v, false)) {
+    PyErr_Clear();  // not float64 arrays of the right size: the caller's checks convert or name them
+    return PyLong_FromLong(1);
+  }
+  const double* qp = q.f64();
+  const double* vp = v.f64();
+  for (Py_ssize_t i = 0; i < nq; ++i)
+    if (!(std::abs(qp[i]) <= q_max)) return PyLong_FromLong(1);
+  for (Py_ssize_t i = 0; i < nv; ++i)
+    if (!(std::abs(vp[i]) <= v_max)) return PyLong_FromLong(1);
+  if (floating && nq >= 7) {
+    const double n2 = qp[3] * qp[3] + qp[4] * qp[4] + qp[5] * qp[5] + qp[6] * qp[6];
+    if (!(std::abs(n2 - 1.0) <= 2e-6)) return PyLong_FromLong(1);
+  }
+  View qb, vb, M, nle, g, b, com, grav;
+  if (!qb.open(args[4], "q_buf", Kind::f64, 1, s_q, true) || !vb.open(args[5], "v_buf", Kind::f64, 1, s_v, true) ||
+      !M.open(args[6], "M", Kind::f64, 2, s_M, true) || !nle.open(args[7], "nle", Kind::f64, 1, s_v, true) ||
+      !g.open(args[8], "g", Kind::f64, 1, s_v, true) || !b.open(args[9], "b", Kind::f64, 1, s_v, true) ||
+      !com.open(args[10], "com", Kind::f64, 1, s_3, true) || !grav.open(args[12], "gravity", Kind::f64, 1, s_3, false))
+    return nullptr;
+  bool finite = true;
+  try {
+    qb.vec() = CVecMap(qp, nq);
+    vb.vec() = CVecMap(vp, nv);
+    pinocchio::computeAllTerms(*model, *data, CVecMap(qb.f64(), nq), CVecMap(vb.f64(), nv));
+    data->M.triangularView<Eigen::StrictlyLower>() = data->M.transpose().triangularView<Eigen::StrictlyLower>();
+    M.rows(nv, nv) = data->M;
+    nle.vec() = data->nle;
+    finite = std::isfinite(data->nle.sum() + data->M.sum());
+    const Eigen::Vector3d mg0 = -mass * Eigen::Map<const Eigen::Vector3d>(grav.f64());
+    g.vec().noalias() = data->Jcom.transpose() * mg0;
+    b.vec() = nle.vec() - g.vec();
+    VecMap(com.f64(), 3) = data->com[0];
+  } catch (const std::exception& e) {
+    PyErr_Format(PyExc_RuntimeError, "pinocchio: %s", e.what());
+    return nullptr;
+  }
+  return PyLong_FromLong(finite ? 0 : 2);
+}
+
 const char capsule_name[] = "wbc._kernel.PlanFill";
 
 void capsule_release(PyObject* capsule) {
@@ -183,6 +249,8 @@ PyObject* fill(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
 }
 
 PyMethodDef methods[] = {
+    {"update_model", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(update_model)), METH_FASTCALL,
+     update_doc},
     {"bind_plan", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(bind)), METH_FASTCALL, bind_doc},
     {"fill_plan", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(fill)), METH_FASTCALL, fill_doc},
     {"gather", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(gather)), METH_FASTCALL, gather_doc},

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from .. import kernel
 from .._validate import vector
 from ..errors import InputError, ModelError, UnknownFrameError
 from ..profiles import RobotProfile
@@ -129,6 +130,9 @@ class RobotModel:
         self._qabs = np.zeros(self.nq)  # check_state's scratch buffers
         self._vabs = np.zeros(self.nv)
         self._ones, self._ones2 = np.ones(self.nv), np.ones(self.nv * self.nv)  # sum(nle) + sum(M) as two dots
+        # update()'s compiled pass (wbc/kernel.py; None with WBC_KERNEL=0): the checks, the Pinocchio pass
+        # and the copies below in one call (solo12: 7 us instead of 18 us)
+        self._kernel_update = kernel.model_update()
         self._stamp = 0
         self._drift_stamp = -1
         self._frames: dict[int, _FrameCache] = {}
@@ -205,6 +209,17 @@ class RobotModel:
         ``check``: validate (q, v) first (:meth:`check_state`) and, after the pass, that M and nle are
         finite (sum(nle) + sum(M), as two dot products); a NaN/inf there raises :class:`InputError`.
         """
+        fast = self._kernel_update
+        if fast is not None:  # the same pass in C++; 1: a state check failed, the Python path names it
+            code = fast(self.model, self.data, q, v, self._q, self._v, self._M, self._nle, self._g, self._b,
+                        self._com, self.mass, self.gravity, self.Q_ABS_MAX if check else math.inf,
+                        self.V_ABS_MAX if check else math.inf, self.floating_base and check)
+            if code != 1:
+                if code == 2 and check:
+                    self._check_terms()
+                self._stamp += 1
+                self._updated = True
+                return
         if check:
             q, v = self.check_state(q, v)
         self._q[:] = q
