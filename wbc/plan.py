@@ -50,6 +50,9 @@ VELOCITY, ACCELERATION = "velocity", "acceleration"
 # row-block codes (what fills a block of rows; see fill())
 PY_TASK, PY_CONSTRAINT, FRAME_TASK, COM_TASK, POSTURE_TASK, CONTACT_MOTION, DYNAMICS, TORQUE_LIMITS, \
     FRICTION, FORCE_REG = range(10)
+#: tie-break weight of every contact force variable (1/N^2): fixes a sole's internal corner forces,
+#: which no row determines, at a cost 1e-5 of the force regularisation's default weight
+FORCE_TIEBREAK = 1e-10
 BIG = 1e20  # bound magnitude standing for "no bound" (the QP back ends take finite bounds)
 BUILTIN_TASKS = (FramePoseTask, FramePositionTask, FrameOrientationTask, ComTask, PostureTask)
 
@@ -166,6 +169,9 @@ class Plan:
     fmax_buf: np.ndarray
     fmin_buf: np.ndarray
     cw_share: np.ndarray  # (n contacts) work buffer
+    tiebreak: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (n,) Hessian diagonal tie-break
+    contact_names: tuple = ()
+    contact_slices: list = field(default_factory=list)
     eq_idx: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))  # equality rows
     eq_buf: np.ndarray = field(default_factory=lambda: np.zeros(0))
     views: dict = field(default_factory=dict)  # preallocated views of the buffers (see _views)
@@ -416,6 +422,10 @@ def compile_plan(robot: RobotModel, levels: list[LevelSpec], contacts: list[Cont
         cw_share=np.zeros(len(contacts) if acc else 0),
     )
     plan.views = _views(plan, robot)
+    plan.tiebreak = np.zeros(n)
+    plan.tiebreak[nv:nv + nF] = FORCE_TIEBREAK
+    plan.contact_names = tuple(c.name for c in plan.contacts)
+    plan.contact_slices = [blocks[c.name] for c in plan.contacts]
     plan.eq_idx = np.flatnonzero(sense == 5)
     plan.eq_buf = np.zeros(plan.eq_idx.size)
     plan.kernel = PlanKernel(plan, robot) if kernel_enabled() else None

@@ -126,11 +126,12 @@ class Formulation(ABC):
         x, status, message, it, snap = self.solver.solve(plan)
         t2 = time.perf_counter()
         return Solution(x, self.values(x), status, message, time_us=(t2 - t0) * 1e6,
-                        method=self.solver.backend, iterations=it, contact_names=self._contact_names(),
+                        method=self.solver.last_method, iterations=it, contact_names=self._contact_names(),
                         fill_us=(t1 - t0) * 1e6, solve_us=(t2 - t1) * 1e6, _snap=snap)
 
     def _contact_names(self) -> tuple[str, ...]:
-        return tuple(c.name for c in self.contacts_for_plan())
+        plan = self.plan
+        return plan.contact_names if plan is not None else ()
 
     def n_variables(self) -> int:
         return self.ensure_plan(self.dt).n
