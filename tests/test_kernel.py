@@ -326,6 +326,9 @@ def test_kernel_fill_equals_python_fill(name, level, options, monkeypatch):
                 if isinstance(c, PointContact) else c.anchor
             if options.get("force_reference") == "contact":
                 c.f_ref[:] = rng.standard_normal(c.nf) * 20.0
+            if isinstance(c, Contact6D):  # the Python fill reads a sole's friction and size every tick
+                c.mu, c.f_max = float(rng.uniform(0.3, 0.9)), float(rng.uniform(100, 1e4))
+                c.corners *= rng.uniform(0.9, 1.1)
         p_ref, p_ker = ref.ensure_plan(ref.dt), ker.ensure_plan(ker.dt)
         assert p_ref.kernel is None and p_ker.kernel is not None
         gain, a_max = float(rng.uniform(0.1, 1.0)), float(rng.uniform(5, 100))

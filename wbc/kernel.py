@@ -154,11 +154,13 @@ class PlanKernel:
         contacts = plan.contacts
         index = {id(c): i for i, c in enumerate(contacts)}
         sixd = np.array([(s, f0) for _, s, f0 in plan.sixd], dtype=np.int64).reshape(-1, 2)
-        corners = np.array([c.corners for c, _, _ in plan.sixd], dtype=float).reshape(-1, 4, 3)
+        # the soles' corners and friction parameters: copied from the contacts every tick (fill), as
+        # the Python fill reads them every tick
+        self.corners = np.zeros((len(plan.sixd), 4, 3))
         fr6d = np.array([(s, sl.start, sl.stop, f0, index[id(c)]) for c, s, sl, f0 in plan.fr6d],
                         dtype=np.int64).reshape(-1, 5)
-        fr6d_par = np.array([(c.mu, c.n_faces, c.f_min, c.f_max) for c, _, _, _ in plan.fr6d],
-                            dtype=float).reshape(-1, 4)
+        self.fr6d_par = np.array([(c.mu, c.n_faces, c.f_min, c.f_max) for c, _, _, _ in plan.fr6d],
+                                 dtype=float).reshape(-1, 4)
         self.reg_fref = np.zeros(plan.reg_sw.shape[0])
         self._own_fref = plan.force_reference != "weight_share"
         self._physics = acc and bool(contacts)
@@ -194,9 +196,9 @@ class PlanKernel:
             t_rhs=plan.t_rhs, ori=ori, ori_target=self.ori_target,
             c_src=_i64(plan.c_src), c_dst=_i64(plan.c_dst), c_kd=plan.c_kd, c_kp=plan.c_kp,
             c_anchor=plan.c_anchor, c_rhs=plan.c_rhs, c_J=plan.c_J, jf_src=_i64(plan.jf_src), Jf=plan.Jf,
-            sixd=sixd, sixd_corners=corners, fr_normal_rows=_i64(plan.fr_normal_rows),
+            sixd=sixd, sixd_corners=self.corners, fr_normal_rows=_i64(plan.fr_normal_rows),
             fr_point_fmax=plan.fr_point_fmax, fr_point_fmin=plan.fr_point_fmin,
-            fr_point_contact=_i64(plan.fr_point_contact), fr6d=fr6d, fr6d_par=fr6d_par,
+            fr_point_contact=_i64(plan.fr_point_contact), fr6d=fr6d, fr6d_par=self.fr6d_par,
             reg_contact=_i64(plan.reg_contact), reg_coef=plan.reg_coef, reg_sw=plan.reg_sw,
             reg_fref=self.reg_fref, cweights=plan.cweights, cw_share=plan.cw_share, **lim,
         )
@@ -226,6 +228,13 @@ class PlanKernel:
             w[:] = [c.weight for c in plan.contacts]
             for c, sl in plan.c_anchor_entries:
                 plan.c_anchor[sl] = c.anchor
+            for i, (c, _, _) in enumerate(plan.sixd):
+                np.copyto(self.corners[i], c.corners)
+            par = self.fr6d_par
+            for i, (c, _, _, _) in enumerate(plan.fr6d):
+                if c.n_faces != par[i, 1]:
+                    raise InputError(f"contact {c.name!r}: n_faces changed after its plan was compiled")
+                par[i, 0], par[i, 2], par[i, 3] = c.mu, c.f_min, c.f_max
             if self._own_fref:
                 ref = self.reg_fref
                 for i, c in enumerate(plan.contacts):
