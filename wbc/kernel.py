@@ -40,6 +40,7 @@ import pinocchio as pin  # loads libpinocchio_default and Boost.Python, which wb
 
 from .errors import InputError
 
+_IMPORT_ERROR = ""  # why wbc._kernel cannot be imported (empty when it can)
 try:
     from . import _kernel
 except ImportError as exc:  # a source checkout that was never built, or a broken build
@@ -62,7 +63,8 @@ def enabled() -> bool:
 
 def model_update():
     """``wbc._kernel.update_model`` when the kernel is enabled (RobotModel.update's one-call pass: the
-    state checks, computeAllTerms, M symmetrised, nle, g, b, com), else None. Read when a robot is built."""
+    state checks, computeAllTerms, M symmetrised, nle, g, b, com), else None. Read when a robot is built
+    (so ``WBC_KERNEL`` selects the model pass per robot and the fill per compiled plan)."""
     return _kernel.update_model if enabled() else None
 
 
