@@ -35,6 +35,8 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InputError
+from .kernel import PlanKernel
+from .kernel import enabled as kernel_enabled
 from .model.robot import RobotModel
 from .tasks.base import Constraint, Task
 from .tasks.com import ComTask
@@ -173,6 +175,7 @@ class Plan:
     eq_idx: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))  # equality rows
     eq_buf: np.ndarray = field(default_factory=lambda: np.zeros(0))
     views: dict = field(default_factory=dict)  # preallocated views of the buffers (see _views)
+    kernel: PlanKernel | None = None  # the compiled fill (wbc/kernel.py); None: the Python fill below
 
     @property
     def n_levels(self) -> int:
@@ -441,6 +444,7 @@ def compile_plan(robot: RobotModel, levels: list[LevelSpec], contacts: list[Cont
     plan.contact_slices = [blocks[c.name] for c in plan.contacts]
     plan.eq_idx = np.flatnonzero(sense == 5)
     plan.eq_buf = np.zeros(plan.eq_idx.size)
+    plan.kernel = PlanKernel(plan, robot) if kernel_enabled() else None
     return plan
 
 
@@ -546,18 +550,53 @@ def gather(plan: Plan, robot: RobotModel) -> None:
 def fill(plan: Plan, robot: RobotModel, dt: float) -> None:
     """Write this tick's rows into the plan's buffers (robot.update(q, v) must have run)."""
     acc = plan.level_kind == ACCELERATION
-    gather(plan, robot)
-    nv = plan.nv
+    for entry in plan.t_entries:  # built-in tasks' changed gains, weights, targets -> their plan rows
+        t = entry[0]
+        if entry[5] != t._pver or entry[6] != t._rver:
+            _sync_task(plan, entry)
+    for t, r0, r1, axes in plan.t_pose:
+        plan.t_tgt[r0:r1] = t.target.translation[axes]
+    if plan.kernel is not None:  # the compiled twin of _fill_builtin and of the joint limits (wbc/kernel.py)
+        plan.kernel.fill(plan, robot, dt)
+        py_constraints = plan.kernel.py_constraints
+    else:
+        _fill_builtin(plan, robot)
+        py_constraints = plan.py_constraints
+    # ---- user tasks (python entries)
     G, lo, hi = plan.G, plan.lo, plan.hi
+    for t, sl in plan.py_tasks:
+        J, b = t.acceleration_rows(robot, dt) if acc else t.velocity_rows(robot, dt)
+        sw = np.sqrt(t.row_weights())
+        G[sl, :J.shape[1]] = J * sw[:, None]
+        lo[sl] = b * sw
+        hi[sl] = lo[sl]
+    for cn, sl in py_constraints:
+        C, l, u = cn.acceleration_bounds(robot, dt) if acc else cn.velocity_bounds(robot, dt)
+        k, d = l.shape[0], sl.stop - sl.start
+        if k == d:
+            G[sl, :C.shape[1]] = C
+            np.clip(l, -BIG, BIG, out=lo[sl])
+            np.clip(u, -BIG, BIG, out=hi[sl])
+        elif cn.max_rows is not None and k < d:  # the unused reserved rows: 0 in (-BIG, BIG)
+            a = sl.start
+            G[a:a + k, :C.shape[1]] = C
+            np.clip(l, -BIG, BIG, out=lo[a:a + k])
+            np.clip(u, -BIG, BIG, out=hi[a:a + k])
+            G[a + k:sl.stop] = 0.0
+            lo[a + k:sl.stop] = -BIG
+            hi[a + k:sl.stop] = BIG
+        else:
+            raise InputError(f"constraint {cn.name!r} gave {k} rows where its plan has {d}: a constraint "
+                             "whose row count varies sets max_rows")
+
+
+def _fill_builtin(plan: Plan, robot: RobotModel) -> None:
+    """The Python fill of the built-in rows (the reference of the kernel): gather, tasks, physics."""
+    acc = plan.level_kind == ACCELERATION
+    gather(plan, robot)
     # ---- built-in tasks (rows pre-multiplied by sqrt(w)):
     #      acceleration  a_ref + Kp e + Kd (v_ref - J v) - Jdot v ;  velocity  v_ref + K e
     if plan.t_dst.size:
-        for entry in plan.t_entries:
-            t = entry[0]
-            if entry[5] != t._pver or entry[6] != t._rver:
-                _sync_task(plan, entry)
-        for t, r0, r1, axes in plan.t_pose:
-            plan.t_tgt[r0:r1] = t.target.translation[axes]
         src, e, rhs, tmp = plan.t_src, plan.t_e, plan.t_rhs, plan.t_tmp
         plan.val.take(src, out=e)
         np.subtract(plan.t_tgt, e, out=e)
@@ -586,31 +625,6 @@ def fill(plan: Plan, robot: RobotModel, dt: float) -> None:
             np.copyto(Gv, Jv)
             np.copyto(lov, rv)
             np.copyto(hiv, rv)
-    # ---- user tasks (python entries)
-    for t, sl in plan.py_tasks:
-        J, b = t.acceleration_rows(robot, dt) if acc else t.velocity_rows(robot, dt)
-        sw = np.sqrt(t.row_weights())
-        G[sl, :J.shape[1]] = J * sw[:, None]
-        lo[sl] = b * sw
-        hi[sl] = lo[sl]
-    for cn, sl in plan.py_constraints:
-        C, l, u = cn.acceleration_bounds(robot, dt) if acc else cn.velocity_bounds(robot, dt)
-        k, d = l.shape[0], sl.stop - sl.start
-        if k == d:
-            G[sl, :C.shape[1]] = C
-            np.clip(l, -BIG, BIG, out=lo[sl])
-            np.clip(u, -BIG, BIG, out=hi[sl])
-        elif cn.max_rows is not None and k < d:  # the unused reserved rows: 0 in (-BIG, BIG)
-            a = sl.start
-            G[a:a + k, :C.shape[1]] = C
-            np.clip(l, -BIG, BIG, out=lo[a:a + k])
-            np.clip(u, -BIG, BIG, out=hi[a:a + k])
-            G[a + k:sl.stop] = 0.0
-            lo[a + k:sl.stop] = -BIG
-            hi[a + k:sl.stop] = BIG
-        else:
-            raise InputError(f"constraint {cn.name!r} gave {k} rows where its plan has {d}: a constraint "
-                             "whose row count varies sets max_rows")
     if acc and plan.contacts:
         _fill_physics(plan, robot)
 

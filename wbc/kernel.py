@@ -1,0 +1,252 @@
+"""The compiled kernel ``wbc._kernel``: the plan's fill in C++, and a one-call model pass.
+
+:class:`PlanKernel` executes a compiled plan's fill (wbc/plan.py) in one C++ call per tick: the
+gather of the frames and the rows of the built-in tasks (frame pose, position, orientation, CoM,
+posture) and of the physics (contact motion, force Jacobian, dynamics, torque limits, friction,
+force regularisation), in the same order of floating-point operations as the Python fill, which
+stays the reference (``WBC_KERNEL=0`` selects it, see :func:`enabled`).
+
+:func:`model_update` gives RobotModel.update its one-call pass (the state checks, ``computeAllTerms``
+and the copies of M, nle, g, b and the CoM).
+
+:func:`gather` runs, in one C++ call on Pinocchio's own ``Model``/``Data``,
+
+* ``computeAllTerms(q, v)`` (M symmetrised from its upper triangle, as the Python binding does) and
+  ``updateFramePlacements``;
+* for each frame id f_i of ``frame_ids``:
+
+  - ``J[6i:6i+6] = J_f`` (6 x nv), the LOCAL_WORLD_ALIGNED frame Jacobian [linear; angular]:
+    the frame origin's velocity in world axes is ``J_f v``;
+  - ``pose[i] = (R[0,:], R[1,:], R[2,:], p)``, the world placement oMf (12 numbers, m);
+  - ``acc[i] = J-dot_f v`` in LOCAL_WORLD_ALIGNED, the *classical* acceleration of the frame origin
+    at zero generalized acceleration (``pin.getFrameClassicalAcceleration``: the spatial drift plus
+    ``omega x v``), [linear (m/s^2); angular (rad/s^2)];
+
+* ``M`` (nv x nv, full), ``nle = b + g`` (nv), ``com = c`` (3, m) and ``Jcom`` (3 x nv).
+
+Every output is a preallocated float64 C-ordered array written in place. Every argument is checked at
+the C++ boundary before any pointer is used (wbc/csrc/views.hpp: types, dtypes, dimensions, extents,
+contiguity, writability, finiteness of q and v, frame ids in range, ``data`` created by ``model``);
+the wrapper here raises what it reports as :class:`wbc.errors.InputError`.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin  # loads libpinocchio_default and Boost.Python, which wbc._kernel links
+
+from .errors import InputError
+
+_IMPORT_ERROR = ""  # why wbc._kernel cannot be imported (empty when it can)
+try:
+    from . import _kernel
+except ImportError as exc:  # a source checkout that was never built, or a broken build
+    _kernel = None
+    _IMPORT_ERROR = f"wbc._kernel (the compiled kernel) cannot be imported ({exc}); build it with " \
+                    "`pip install .` (or `pip install -e .`) from the repository root"
+
+
+def enabled() -> bool:
+    """Whether compiled plans use the kernel: ``WBC_KERNEL=0`` selects the Python fill (the reference),
+    ``WBC_KERNEL=1`` requires the kernel (ImportError when it is not built); unset, the kernel is used
+    when it is built. Read when a plan is compiled."""
+    flag = os.environ.get("WBC_KERNEL", "").strip()
+    if flag == "0":
+        return False
+    if flag == "1" and _kernel is None:
+        raise ImportError(_IMPORT_ERROR)
+    return _kernel is not None
+
+
+def model_update():
+    """``wbc._kernel.update_model`` when the kernel is enabled (RobotModel.update's one-call pass: the
+    state checks, computeAllTerms, M symmetrised, nle, g, b, com), else None. Read when a robot is built
+    (so ``WBC_KERNEL`` selects the model pass per robot and the fill per compiled plan)."""
+    return _kernel.update_model if enabled() else None
+
+
+def _require() -> None:
+    if _kernel is None:
+        raise ImportError(_IMPORT_ERROR)
+
+
+@dataclass(frozen=True)
+class GatherBuffers:
+    """The outputs of :func:`gather` for ``k`` frames of a model with ``nv`` velocity coordinates."""
+
+    J: np.ndarray  # (6k, nv) LOCAL_WORLD_ALIGNED frame Jacobians, frame i in rows 6i..6i+5
+    pose: np.ndarray  # (k, 12) R row-major, then p
+    acc: np.ndarray  # (k, 6) classical acceleration at zero generalized acceleration [lin; ang]
+    M: np.ndarray  # (nv, nv)
+    nle: np.ndarray  # (nv,)
+    com: np.ndarray  # (3,)
+    Jcom: np.ndarray  # (3, nv)
+
+    @classmethod
+    def allocate(cls, nv: int, k: int) -> GatherBuffers:
+        return cls(np.zeros((6 * k, nv)), np.zeros((k, 12)), np.zeros((k, 6)), np.zeros((nv, nv)),
+                   np.zeros(nv), np.zeros(3), np.zeros((3, nv)))
+
+
+def gather(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, frame_ids: np.ndarray,
+           J: np.ndarray, pose: np.ndarray, acc: np.ndarray, M: np.ndarray, nle: np.ndarray,
+           com: np.ndarray, Jcom: np.ndarray) -> None:
+    """One Pinocchio pass at (q, v) and the per-frame terms, written into the given arrays.
+
+    ``q`` (nq) and ``v`` (nv) are float64 arrays, ``frame_ids`` an int32 array of frame indices, the
+    outputs preallocated float64 C-ordered arrays of the shapes in the module docstring (see
+    :class:`GatherBuffers`). ``data`` is left as ``pin.computeAllTerms`` + ``pin.updateFramePlacements``
+    leave it, so Python code that reads ``data`` afterwards sees the same state as on the Python path.
+
+    The checks run in C++ before any pointer is used (they cost well under a microsecond, where the
+    same checks in numpy would cost more than the pass itself); their error, naming the argument and
+    what is wrong with it, is raised here as :class:`InputError`.
+    """
+    _require()
+    try:
+        _kernel.gather(model, data, q, v, frame_ids, J, pose, acc, M, nle, com, Jcom)
+    except (TypeError, ValueError) as e:
+        raise InputError(f"kernel.gather: {e}") from None
+
+
+def gather_into(model: pin.Model, data: pin.Data, q, v, frame_ids, out: GatherBuffers) -> None:
+    """:func:`gather` into the arrays of a :class:`GatherBuffers`."""
+    gather(model, data, q, v, frame_ids, out.J, out.pose, out.acc, out.M, out.nle, out.com, out.Jcom)
+
+
+def _i64(a: np.ndarray) -> np.ndarray:
+    """An index array as the C-contiguous int64 the kernel reads (a view when it already is one)."""
+    return np.ascontiguousarray(a, dtype=np.int64)
+
+
+class PlanKernel:
+    """The compiled fill of one plan (wbc/plan.py): ``fill`` is the twin of the Python path's
+    ``gather`` + built-in task rows + ``_fill_physics`` + the rows of the joint limits
+    (:class:`~wbc.tasks.limits.JointLimits`, :class:`~wbc.tasks.limits.JointVelocityLimits`), in one
+    C++ call.
+
+    Binding converts what the plan keeps as Python objects into arrays once (orientation rows, 6D
+    soles, friction blocks, joint-limit blocks) and hands every buffer to C++, which checks each
+    shape and each index against what it indexes. Each tick, :meth:`fill` copies what lives on the
+    task, contact and limit objects (target rotations, ramp weights, Baumgarte anchors, force
+    references, limit gains) into those arrays, then makes the one call. The caller syncs the tasks'
+    gains and targets first (plan._sync_task) and fills the remaining Python entries
+    (:attr:`py_constraints` and the plan's ``py_tasks``: a user's own tasks and constraints).
+    """
+
+    def __init__(self, plan, robot) -> None:
+        _require()
+        self._robot = robot
+        self._bind(plan, robot)
+
+    def _bind(self, plan, robot) -> None:
+        from .tasks.limits import JointLimits, JointVelocityLimits  # (wbc.model imports this module)
+
+        acc = plan.level_kind == "acceleration"
+        self._ori = [e for e in plan.t_entries if e[4] is not None]  # frame tasks with orientation rows
+        ori = np.zeros((len(self._ori), 6), dtype=np.int64)
+        for i, e in enumerate(self._ori):
+            e0, e1, axes = e[4]
+            ori[i, :3] = e0, e1, e[3]
+            ori[i, 3:3 + e1 - e0] = np.arange(3) if axes is None else axes
+        self.ori_target = np.zeros((len(self._ori), 3, 3))
+        contacts = plan.contacts
+        index = {id(c): i for i, c in enumerate(contacts)}
+        sixd = np.array([(s, f0) for _, s, f0 in plan.sixd], dtype=np.int64).reshape(-1, 2)
+        # the soles' corners and friction parameters: copied from the contacts every tick (fill), as
+        # the Python fill reads them every tick
+        self.corners = np.zeros((len(plan.sixd), 4, 3))
+        fr6d = np.array([(s, sl.start, sl.stop, f0, index[id(c)]) for c, s, sl, f0 in plan.fr6d],
+                        dtype=np.int64).reshape(-1, 5)
+        self.fr6d_par = np.array([(c.mu, c.n_faces, c.f_min, c.f_max) for c, _, _, _ in plan.fr6d],
+                                 dtype=float).reshape(-1, 4)
+        self.reg_fref = np.zeros(plan.reg_sw.shape[0])
+        self._own_fref = plan.force_reference != "weight_share"
+        self._physics = acc and bool(contacts)
+        # joint limits (the built-in constraint classes, exactly, with their fixed row count) run in
+        # C++ on their own arrays; every other constraint stays a Python entry
+        compiled = [(type(cn) is JointLimits or type(cn) is JointVelocityLimits) and cn.max_rows is None
+                    for cn, _ in plan.py_constraints]
+        self._limits = [e for e, c in zip(plan.py_constraints, compiled) if c]
+        self.py_constraints = [e for e, c in zip(plan.py_constraints, compiled) if not c]
+        self.lim_par = np.zeros((len(self._limits), 2))
+        lim = {"lim_head": np.array([(0 if type(cn) is JointLimits else 1, sl.start, sl.stop - sl.start)
+                                     for cn, sl in self._limits], dtype=np.int64).reshape(-1, 3),
+               "lim_par": self.lim_par}
+        self._lim_arrays = []
+        for i, (cn, sl) in enumerate(self._limits):
+            arrays = (cn.idx, cn.vmax) + ((cn.lo, cn.hi) if type(cn) is JointLimits else ())
+            self._lim_arrays.append(arrays)
+            lim[f"lim{i}_idx"], lim[f"lim{i}_vmax"] = arrays[0], arrays[1]
+            if type(cn) is JointLimits:
+                lim[f"lim{i}_lo"], lim[f"lim{i}_hi"] = arrays[2], arrays[3]
+        dr, tl, rg = plan.dyn_rows, plan.tl_rows, plan.reg_rows
+        spec = dict(
+            acc=int(acc), physics=int(self._physics), eliminate_tau=int(plan.eliminate_tau),
+            c_has_kd=int(plan.c_has_kd), c_has_kp=int(bool(plan.c_anchor_entries)), jf_is_cJ=int(plan.jf_is_cJ),
+            weight_share=int(not self._own_fref), floating=int(robot.floating_base), nb=plan.nb, nF=plan.nF,
+            com_row=plan.com_row, joint_row=plan.joint_row, dyn0=dr.start, dyn1=dr.stop, tl0=tl.start,
+            tl1=tl.stop, reg0=rg.start, reg1=rg.stop, mass=robot.mass, weight_mg=plan.weight_mg,
+            frame_ids=_i64(plan.frame_ids), need_pose=plan.need_pose, Jfeat=plan.Jfeat, drift=plan.drift,
+            val=plan.val, Jv=plan.Jv, rot=plan.rot, joint_q=_i64(plan.joint_q), q=robot.q, v=robot.v,
+            gravity=robot.gravity, G=plan.G, lo=plan.lo, hi=plan.hi,
+            t_src=_i64(plan.t_src), t_dst=_i64(plan.t_dst), t_sw=plan.t_sw, t_skp=plan.t_skp, t_skd=plan.t_skd,
+            t_sgain=plan.t_sgain, t_tgt=plan.t_tgt, t_c0=plan.t_c0, t_J=plan.t_J, t_e=plan.t_e,
+            t_rhs=plan.t_rhs, ori=ori, ori_target=self.ori_target,
+            c_src=_i64(plan.c_src), c_dst=_i64(plan.c_dst), c_kd=plan.c_kd, c_kp=plan.c_kp,
+            c_anchor=plan.c_anchor, c_rhs=plan.c_rhs, c_J=plan.c_J, jf_src=_i64(plan.jf_src), Jf=plan.Jf,
+            sixd=sixd, sixd_corners=self.corners, fr_normal_rows=_i64(plan.fr_normal_rows),
+            fr_point_fmax=plan.fr_point_fmax, fr_point_fmin=plan.fr_point_fmin,
+            fr_point_contact=_i64(plan.fr_point_contact), fr6d=fr6d, fr6d_par=self.fr6d_par,
+            reg_contact=_i64(plan.reg_contact), reg_coef=plan.reg_coef, reg_sw=plan.reg_sw,
+            reg_fref=self.reg_fref, cweights=plan.cweights, cw_share=plan.cw_share, **lim,
+        )
+        try:
+            self._handle = _kernel.bind_plan(spec, robot.model, robot.data)
+        except (KeyError, TypeError, ValueError) as e:
+            raise InputError(f"kernel: cannot bind the plan: {e}") from None
+
+    def _limits_rebound(self) -> bool:
+        """Whether a joint-limit constraint's arrays were replaced since binding (then rebind)."""
+        for (cn, _), arrays in zip(self._limits, self._lim_arrays):
+            now = (cn.idx, cn.vmax) + ((cn.lo, cn.hi) if len(arrays) == 4 else ())
+            if any(a is not b for a, b in zip(now, arrays)):
+                return True
+        return False
+
+    def fill(self, plan, robot, dt: float) -> None:
+        """This tick's built-in rows (``robot.update(q, v)`` has run; the tasks are synced)."""
+        if robot is not self._robot:
+            raise InputError("kernel: this plan was bound to another robot")
+        if self._limits and self._limits_rebound():
+            self._bind(plan, robot)
+        for i, e in enumerate(self._ori):
+            np.copyto(self.ori_target[i], e[0].target_rotation())
+        if self._physics:
+            w = plan.cweights
+            w[:] = [c.weight for c in plan.contacts]
+            for c, sl in plan.c_anchor_entries:
+                plan.c_anchor[sl] = c.anchor
+            for i, (c, _, _) in enumerate(plan.sixd):
+                np.copyto(self.corners[i], c.corners)
+            par = self.fr6d_par
+            for i, (c, _, _, _) in enumerate(plan.fr6d):
+                if c.n_faces != par[i, 1]:
+                    raise InputError(f"contact {c.name!r}: n_faces changed after its plan was compiled")
+                par[i, 0], par[i, 2], par[i, 3] = c.mu, c.f_min, c.f_max
+            if self._own_fref:
+                ref = self.reg_fref
+                for i, c in enumerate(plan.contacts):
+                    ref[3 * i:3 * i + 3] = c.f_ref.reshape(-1, 3).sum(axis=0)
+        if self._limits:
+            par = self.lim_par
+            for i, ((cn, _), arrays) in enumerate(zip(self._limits, self._lim_arrays)):
+                if len(arrays) == 4:  # a JointLimits (a JointVelocityLimits has no gain)
+                    par[i, 0], par[i, 1] = cn.gain, cn.a_max
+        try:
+            _kernel.fill_plan(self._handle, robot.tau_limit, dt)
+        except (TypeError, ValueError) as e:
+            raise InputError(f"kernel: {e}") from None
