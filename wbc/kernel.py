@@ -155,13 +155,13 @@ class PlanKernel:
         self.ori_target = np.zeros((len(self._ori), 3, 3))
         contacts = plan.contacts
         index = {id(c): i for i, c in enumerate(contacts)}
-        sixd = np.array([(s, f0) for _, s, f0 in plan.sixd], dtype=np.int64).reshape(-1, 2)
+        sixd = np.array([(s, f0) for _, s, f0, _ in plan.sixd], dtype=np.int64).reshape(-1, 2)
         # the soles' corners and friction parameters: copied from the contacts every tick (fill), as
         # the Python fill reads them every tick
         self.corners = np.zeros((len(plan.sixd), 4, 3))
-        fr6d = np.array([(s, sl.start, sl.stop, f0, index[id(c)]) for c, s, sl, f0 in plan.fr6d],
+        fr6d = np.array([(s, sl.start, sl.stop, f0, index[id(c)]) for c, s, sl, f0, *_ in plan.fr6d],
                         dtype=np.int64).reshape(-1, 5)
-        self.fr6d_par = np.array([(c.mu, c.n_faces, c.f_min, c.f_max) for c, _, _, _ in plan.fr6d],
+        self.fr6d_par = np.array([(c.mu, c.n_faces, c.f_min, c.f_max) for c, *_ in plan.fr6d],
                                  dtype=float).reshape(-1, 4)
         self.reg_fref = np.zeros(plan.reg_sw.shape[0])
         self._own_fref = plan.force_reference != "weight_share"
@@ -230,10 +230,10 @@ class PlanKernel:
             w[:] = [c.weight for c in plan.contacts]
             for c, sl in plan.c_anchor_entries:
                 plan.c_anchor[sl] = c.anchor
-            for i, (c, _, _) in enumerate(plan.sixd):
+            for i, (c, *_) in enumerate(plan.sixd):
                 np.copyto(self.corners[i], c.corners)
             par = self.fr6d_par
-            for i, (c, _, _, _) in enumerate(plan.fr6d):
+            for i, (c, *_) in enumerate(plan.fr6d):
                 if c.n_faces != par[i, 1]:
                     raise InputError(f"contact {c.name!r}: n_faces changed after its plan was compiled")
                 par[i, 0], par[i, 2], par[i, 3] = c.mu, c.f_min, c.f_max

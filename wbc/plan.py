@@ -156,7 +156,8 @@ class Plan:
     fr_point_fmax: np.ndarray  # f_max share of each such row (f_max, or f_max / 4 for 6D corners)
     fr_point_fmin: np.ndarray
     fr_point_contact: np.ndarray  # contact index of each such row
-    fr6d: list  # [(contact, frame slot, coef, basis buffer, block buffer, 4 corner views of G)]
+    fr6d: list  # [(contact, frame slot, rows, F offset, coef, basis buffer, block buffer, 4 corner views of G,
+    #               its 4 entries in the fr_point_* arrays, cos(pi / n_faces))]
     reg_rows: slice  # 3 rows per contact: its net force (a point's force, a sole's corner sum)
     reg_contact: np.ndarray  # contact index of each row
     reg_sw: np.ndarray  # sqrt of each row's regularisation weight
@@ -399,12 +400,14 @@ def compile_plan(robot: RobotModel, levels: list[LevelSpec], contacts: list[Cont
             coef[-1, 2] = 1.0
             blocks6 = [G[sl.start + j * m1:sl.start + (j + 1) * m1, f0 + 3 * j:f0 + 3 * j + 3] for j in range(4)]
             lo[sl], hi[sl] = -BIG, 0.0
+            fidx = np.arange(len(fr_normal), len(fr_normal) + 4)
             for j in range(4):  # the normal rows' bounds follow the ramp, like a point contact's
                 fr_normal.append(sl.start + j * m1 + c.n_faces)
                 fr_fmax.append(c.f_max / 4)
                 fr_fmin.append(c.f_min / 4)
                 fr_contact.append(ci)
-            fr6d.append((c, slots[c.frame_id], coef, np.zeros((3, 3)), np.zeros((m1, 3)), blocks6))
+            fr6d.append((c, slots[c.frame_id], sl, f0, coef, np.zeros((3, 3)), np.zeros((m1, 3)), blocks6,
+                         fidx, math.cos(math.pi / c.n_faces)))
 
     t_rows_a = np.array(t_rows, dtype=np.intp).reshape(-1, 2)
     R = t_rows_a.shape[0]
@@ -676,7 +679,12 @@ def _fill_physics(plan: Plan, robot: RobotModel) -> None:
         np.add(tmax, V["tl_h"], out=V["tl_lo"])
         np.negative(V["tl_lo"], out=V["tl_lo"])
         np.subtract(tmax, V["tl_h"], out=V["tl_hi"])
-    # friction: point contacts' normal-force rows follow the ramp weight; 6D rows follow the sole
+    # friction: the normal-force rows' bounds follow the ramp weight (a sole's mu and force bounds are
+    # read every tick, as its force_inequalities does); the 6D pyramid rows follow the sole's normal
+    for c, _, _, _, coef, _, _, _, fidx, cpn in plan.fr6d:
+        coef[:-1, 2] = -c.mu * cpn
+        plan.fr_point_fmax[fidx] = 0.25 * c.f_max
+        plan.fr_point_fmin[fidx] = 0.25 * c.f_min
     if plan.fr_normal_rows.size:
         fmax, fmin = plan.fmax_buf, plan.fmin_buf
         w.take(plan.fr_point_contact, out=fmax)
@@ -684,7 +692,7 @@ def _fill_physics(plan: Plan, robot: RobotModel) -> None:
         hi[plan.fr_normal_rows] = fmax
         np.minimum(plan.fr_point_fmin, fmax, out=fmin)
         lo[plan.fr_normal_rows] = fmin
-    for c, s, coef, B, Cc, blocks6 in plan.fr6d:  # pyramids about the sole normal n = R e_z
+    for c, s, _, _, coef, B, Cc, blocks6, _, _ in plan.fr6d:  # pyramids about the sole normal n = R e_z
         n = plan.rot[s][:, 2]
         nx, ny, nz = n.tolist()
         # t1 = n x e_x (or n x e_y near |n_x| = 1), t2 = n x t1: friction_pyramid's basis
