@@ -43,9 +43,13 @@ PEERS = {  # problem -> peer libraries
     "solo12_ik": ["pink"],
 }
 QUICK_PROBLEMS = ["solo12_balance", "solo12_balance_tau", "solo12_trot", "talos_balance", "ur5_ik", "solo12_ik"]
-DYN_VARIANTS = [("equal", "daqp"), ("priority", "daqp"), ("equal", "proxsuite"), ("priority", "proxsuite")]
-QUICK_DYN_VARIANTS = [("equal", "daqp"), ("priority", "daqp"), ("equal", "proxsuite")]
-IK_VARIANTS = [("equal", "daqp"), ("priority", "daqp")]
+# (mode, back end, fill): "kernel" is the compiled fill (wbc._kernel), "python" the reference fill
+# (WBC_KERNEL=0, read when the problem's robot and plan are built)
+DYN_VARIANTS = [("equal", "daqp", "kernel"), ("equal", "daqp", "python"), ("priority", "daqp", "kernel"),
+                ("priority", "daqp", "python"), ("equal", "proxsuite", "kernel"), ("priority", "proxsuite", "kernel")]
+QUICK_DYN_VARIANTS = [("equal", "daqp", "kernel"), ("equal", "daqp", "python"), ("priority", "daqp", "kernel"),
+                      ("priority", "daqp", "python"), ("equal", "proxsuite", "kernel")]
+IK_VARIANTS = [("equal", "daqp", "kernel"), ("equal", "daqp", "python"), ("priority", "daqp", "kernel")]
 
 
 def run_peer(lib, problem, out: Path, steps, warmup):
@@ -89,16 +93,28 @@ def machine() -> dict:
 
 
 def trot_tick(duration: float) -> list[str]:
-    """The `wbc run trot` tick (planning + model update + QP) from a closed-loop run in MuJoCo."""
+    """The `wbc run trot` tick (planning + model update + QP) from closed-loop runs in MuJoCo, with the
+    compiled fill and with the Python fill (WBC_KERNEL=0)."""
     from wbc.run import simulate
     from wbc.scenario import load_scenario
 
-    sm = simulate(load_scenario("trot"), duration=duration, progress=False, write_files=False)
-    st = sm["step_time_us"]
-    return ["## `wbc run trot` tick (solo12, MuJoCo, 1 kHz; planning + robot.update + QP)\n",
-            f"* {duration:g} s simulated, fell={sm['fell']}, mean vx {sm['mean_speed']['vx']:.3f} m/s: "
-            f"tick median {st['median']:.1f} us, p90 {st['p90']:.1f} us"
-            + (f", p99 {st['p99']:.1f} us" if "p99" in st else "") + f", max {st['max']:.1f} us\n"]
+    out = ["## `wbc run trot` tick (solo12, MuJoCo, 1 kHz; planning + robot.update + QP)\n",
+           "| fill | simulated | fell | mean vx (cmd 0.3) | median | p90 | p99 | max |",
+           "| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: |"]
+    saved = os.environ.get("WBC_KERNEL")
+    try:
+        for fill in ("kernel", "python"):
+            os.environ["WBC_KERNEL"] = "1" if fill == "kernel" else "0"
+            sm = simulate(load_scenario("trot"), duration=duration, progress=False, write_files=False)
+            st = sm["step_time_us"]
+            out.append(f"| {fill} | {duration:g} s | {sm['fell']} | {sm['mean_speed']['vx']:.3f} | "
+                       f"{st['median']:.1f} | {st['p90']:.1f} | {st.get('p99', float('nan')):.1f} | {st['max']:.1f} |")
+    finally:
+        if saved is None:
+            os.environ.pop("WBC_KERNEL", None)
+        else:
+            os.environ["WBC_KERNEL"] = saved
+    return out + [""]
 
 
 def main(argv=None):
@@ -128,9 +144,17 @@ def main(argv=None):
     for rnd in range(rounds):
         for prob in problems:
             variants = IK_VARIANTS if prob in WP.IK_PROBLEMS else dyn_variants
-            for mode, be in variants:
-                label = f"wbc {mode}/{be}"
-                d = WP.run_problem(prob, mode, be, steps, warmup)
+            for mode, be, fill in variants:
+                label = f"wbc {mode}/{be}" + ("" if fill == "kernel" else " (python fill)")
+                saved = os.environ.get("WBC_KERNEL")
+                os.environ["WBC_KERNEL"] = "1" if fill == "kernel" else "0"
+                try:
+                    d = WP.run_problem(prob, mode, be, steps, warmup)
+                finally:
+                    if saved is None:
+                        os.environ.pop("WBC_KERNEL", None)
+                    else:
+                        os.environ["WBC_KERNEL"] = saved
                 samples.setdefault((prob, label), []).extend(d["raw_ns"]["step"])
                 for k, v in d["levels_us"].items():
                     levels.setdefault((prob, label), {}).setdefault(k, []).append(v)
