@@ -168,7 +168,10 @@ class PlanKernel:
         self._physics = acc and bool(contacts)
         # joint limits (the built-in constraint classes, exactly, with their fixed row count) run in
         # C++ on their own arrays; every other constraint stays a Python entry
-        compiled = [(type(cn) is JointLimits or type(cn) is JointVelocityLimits) and cn.max_rows is None
+        # (a JointLimits whose joint coordinates are not its velocity indices, a robot with unbounded
+        # revolute (cos, sin) joints, stays a Python entry: the kernel indexes q and v alike)
+        compiled = [cn.max_rows is None and (type(cn) is JointVelocityLimits or
+                                             (type(cn) is JointLimits and np.array_equal(cn.idx, cn.vidx)))
                     for cn, _ in plan.py_constraints]
         self._limits = [e for e, c in zip(plan.py_constraints, compiled) if c]
         self.py_constraints = [e for e, c in zip(plan.py_constraints, compiled) if not c]
