@@ -692,16 +692,8 @@ def _fill_physics(plan: Plan, robot: RobotModel) -> None:
         hi[plan.fr_normal_rows] = fmax
         np.minimum(plan.fr_point_fmin, fmax, out=fmin)
         lo[plan.fr_normal_rows] = fmin
-    for c, s, _, _, coef, B, Cc, blocks6, _, _ in plan.fr6d:  # pyramids about the sole normal n = R e_z
-        n = plan.rot[s][:, 2]
-        nx, ny, nz = n.tolist()
-        # t1 = n x e_x (or n x e_y near |n_x| = 1), t2 = n x t1: friction_pyramid's basis
-        t1x, t1y, t1z = (0.0, nz, -ny) if abs(nx) < 0.9 else (-nz, 0.0, nx)
-        k = 1.0 / math.sqrt(t1x * t1x + t1y * t1y + t1z * t1z)
-        t1x, t1y, t1z = t1x * k, t1y * k, t1z * k
-        B[0] = t1x, t1y, t1z
-        B[1] = ny * t1z - nz * t1y, nz * t1x - nx * t1z, nx * t1y - ny * t1x
-        B[2] = n
+    for c, s, _, _, coef, B, Cc, blocks6, _, _ in plan.fr6d:  # pyramids about the sole's axes (R e_x, R e_y, R e_z)
+        np.copyto(B, plan.rot[s].T)  # rows t1, t2, n: the sole's own axes
         np.dot(coef, B, out=Cc)
         for blk in blocks6:
             np.copyto(blk, Cc)

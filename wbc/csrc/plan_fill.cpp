@@ -411,6 +411,17 @@ void pyramid(double mu, int n_faces, const Vec3& normal, Eigen::Ref<RowMatrix> o
   }
 }
 
+/// A sole's pyramid about its own axes (Contact6D.force_inequalities): faces along +-t1, +-t2.
+void pyramid_basis(double mu, int n_faces, const Vec3& t1, const Vec3& t2, const Vec3& nn,
+                   Eigen::Ref<RowMatrix> out) {
+  const double mu_in = mu * std::cos(M_PI / n_faces);
+  for (int a = 0; a < n_faces; ++a) {
+    const double ang = 2 * M_PI * a / n_faces;
+    const double ca = std::cos(ang), sa = std::sin(ang);
+    for (int j = 0; j < 3; ++j) out(a, j) = ca * t1[j] + sa * t2[j] - mu_in * nn[j];
+  }
+}
+
 /// Dynamics, contact motion, friction, torque limits and force regularisation (plan._fill_physics).
 void fill_physics(PlanFill& p, const double* tau_max) {
   const long nv = p.nv, nb = p.nb, nF = p.nF, K = p.K;
@@ -498,7 +509,7 @@ void fill_physics(PlanFill& p, const double* tau_max) {
     const Mat3 Rm = Eigen::Map<const Mat3>(p.rot.f64() + 9 * x[0]);
     const Vec3 nrm = Rm.col(2);
     RowMatrix pyr(nfaces, 3);
-    pyramid(par[0], nfaces, nrm, pyr);
+    pyramid_basis(par[0], nfaces, Rm.col(0), Rm.col(1), nrm, pyr);
     const double fmax = w[x[4]] * par[3] / 4;
     G.block(row0, f0, 4 * mrows, 12).setZero();
     for (long c = 0; c < 4; ++c) {

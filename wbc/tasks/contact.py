@@ -280,12 +280,15 @@ class Contact6D(Contact):
         return out
 
     def force_inequalities(self, rotation: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(C, lo, hi) on the 4 corner forces: each in its friction pyramid about the sole normal
-        (the z axis of ``rotation``, the sole's world rotation; identity when None), and
+        """(C, lo, hi) on the 4 corner forces: each in its friction pyramid about the sole's own axes
+        (``rotation``: the sole's world rotation, identity when None; faces along +-x, +-y of the sole,
+        |f_x|, |f_y| <= mu cos(pi/4) f_n with 4 faces, as TSID's sole pyramid), and
         f_min/4 <= n.f_corner <= w f_max / 4."""
         R = np.eye(3) if rotation is None else rotation
         n = R[:, 2]
-        G = friction_pyramid(self.mu, self.n_faces, n)
+        a = 2 * np.pi * np.arange(self.n_faces) / self.n_faces
+        G = (np.cos(a)[:, None] * R[:, 0] + np.sin(a)[:, None] * R[:, 1]
+             - self.mu * np.cos(np.pi / self.n_faces) * n[None, :])
         m = self.n_faces + 1
         C = np.zeros((4 * m, 12))
         lo = np.full(4 * m, -np.inf)
