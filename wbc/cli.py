@@ -79,14 +79,20 @@ def _duration(s: str) -> float:
     return d
 
 
-def _seed(s: str) -> int:
-    try:
-        n = int(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {s!r}") from None
-    if n < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {s!r}")
-    return n
+def int_arg(minimum: int, what: str):
+    """An argparse type: a whole number >= ``minimum`` (else one clear error naming ``what``)."""
+    def parse(s: str) -> int:
+        try:
+            n = int(s)
+        except ValueError:
+            n = None
+        if n is None or n < minimum:
+            raise argparse.ArgumentTypeError(f"{what} must be a whole number >= {minimum}, got {s!r}")
+        return n
+    return parse
+
+
+_seed = int_arg(0, "the seed")
 
 
 def _fail(msg: str, code: int = 2) -> int:

@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+from ..cli import int_arg
 from ..errors import WbcError
 
 INSTALL_HINT = ('wbc sweep needs Ray and pyarrow, the "sweep" extra: pip install ".[sweep]" '
@@ -37,16 +38,6 @@ examples:
 """
 
 
-def _workers(s: str) -> int:
-    try:
-        n = int(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a whole number of workers, got {s!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {n}")
-    return n
-
-
 def _address(s: str) -> str:
     host, sep, port = s.rpartition(":")
     if s != "auto" and not (sep and host and port.isdigit()):
@@ -59,7 +50,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("spec", type=Path, help="sweep spec (.toml; see sweeps/)")
     p.add_argument("--out", type=Path, help="output folder (default runs/sweep-<spec name>/)")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--workers", type=_workers, help=f"local Ray with N worker CPUs (default: {os.cpu_count()})")
+    g.add_argument("--workers", type=int_arg(1, "the number of workers"), help=f"local Ray with N worker CPUs (default: {os.cpu_count()})")
     g.add_argument("--address", type=_address, help="join a running Ray cluster: 'auto' or HOST:PORT")
     p.add_argument("--resume", action="store_true", help="continue the sweep in --out, skipping finished runs")
     p.add_argument("--retry-failed", action="store_true",

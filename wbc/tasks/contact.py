@@ -15,7 +15,6 @@ A contact contributes (docs/theory.md §5.2):
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 
 import numpy as np
@@ -62,6 +61,25 @@ def friction_pyramid(mu: float, n_faces: int, normal: np.ndarray) -> np.ndarray:
     return np.cos(a)[:, None] * t1 + np.sin(a)[:, None] * t2 - mu_in * n[None, :]
 
 
+class _PlanConstant:
+    """A contact parameter that is a constant of the compiled plan's rows: set through
+    :func:`wbc._validate.scalar` (finite, >= 0; InputError naming the contact) and bumping the
+    contact's structure version, so the formulation recompiles its plan."""
+
+    def __init__(self, doc: str):
+        self.__doc__ = doc
+
+    def __set_name__(self, owner, name: str) -> None:
+        self.name, self.slot = name, "_" + name
+
+    def __get__(self, obj, owner=None):
+        return self if obj is None else getattr(obj, self.slot)
+
+    def __set__(self, obj, value) -> None:
+        setattr(obj, self.slot, scalar(value, f"contact {obj.name!r} {self.name}", nonnegative=True))
+        obj._sver += 1
+
+
 class Contact(ABC):
     """A rigid contact of a robot frame with the environment (the explicit contact interface).
 
@@ -82,44 +100,9 @@ class Contact(ABC):
     #: weight or the Baumgarte gains change (they are constants of the plan's rows)
     _sver: int = 0
 
-    @property
-    def reg_weight(self) -> float:
-        """Weight of the force regularisation of this contact's net force (1/N^2 units)."""
-        return self._reg_weight
-
-    @reg_weight.setter
-    def reg_weight(self, value: float) -> None:
-        v = float(value)
-        if not (math.isfinite(v) and v >= 0):
-            raise InputError(f"contact {self.name!r}: reg_weight must be finite and >= 0, got {value}")
-        self._reg_weight = v
-        self._sver += 1
-
-    @property
-    def kp(self) -> float:
-        """Baumgarte stiffness of the contact motion rows (1/s^2)."""
-        return self._kp
-
-    @kp.setter
-    def kp(self, value: float) -> None:
-        v = float(value)
-        if not (math.isfinite(v) and v >= 0):
-            raise InputError(f"contact {self.name!r}: kp must be finite and >= 0, got {value}")
-        self._kp = v
-        self._sver += 1
-
-    @property
-    def kd(self) -> float:
-        """Baumgarte damping of the contact motion rows (1/s)."""
-        return self._kd
-
-    @kd.setter
-    def kd(self, value: float) -> None:
-        v = float(value)
-        if not (math.isfinite(v) and v >= 0):
-            raise InputError(f"contact {self.name!r}: kd must be finite and >= 0, got {value}")
-        self._kd = v
-        self._sver += 1
+    reg_weight = _PlanConstant("weight of the force regularisation of the contact's net force (1/N^2)")
+    kp = _PlanConstant("Baumgarte stiffness of the contact motion rows (1/s^2)")
+    kd = _PlanConstant("Baumgarte damping of the contact motion rows (1/s)")
 
     @abstractmethod
     def motion_rows(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
@@ -159,9 +142,7 @@ class PointContact(Contact):
             raise InputError(f"{who}: normal must be a non-zero vector, got {nrm.tolist()}")
         self.normal = nrm / length
         self.f_min, self.f_max = _force_bounds(f_min, f_max, who)
-        self.kp = scalar(kp, f"{who} kp", nonnegative=True)
-        self.kd = scalar(kd, f"{who} kd", nonnegative=True)
-        self.reg_weight = scalar(reg_weight, f"{who} reg_weight", nonnegative=True)
+        self.kp, self.kd, self.reg_weight = kp, kd, reg_weight  # (checked by _PlanConstant)
         self.weight = 1.0  # force ramp factor in [0, 1]
         self.anchor = np.zeros(3)
         self.f_ref = np.zeros(3)
@@ -238,8 +219,7 @@ class Contact6D(Contact):
         self.mu, self.n_faces = _friction(mu, n_faces, who)
         self.f_min, self.f_max = _force_bounds(f_min, f_max, who)
         self._kp = 0.0
-        self.kd = scalar(kd, f"{who} kd", nonnegative=True)
-        self.reg_weight = scalar(reg_weight, f"{who} reg_weight", nonnegative=True)
+        self.kd, self.reg_weight = kd, reg_weight  # (checked by _PlanConstant)
         self.weight = 1.0
         lxp, lxn, lyp, lyn = (scalar(x, f"{who} sole size {k} (m)", positive=True)
                               for k, x in (("lxp", lxp), ("lxn", lxn), ("lyp", lyp), ("lyn", lyn)))
