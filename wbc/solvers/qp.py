@@ -28,7 +28,8 @@ from ..solution import RowSnapshot, Solution
 
 BACKENDS = ("daqp", "proxsuite")
 HOLD = 1e-9  # relative band within which the cascade holds a solved level's rows
-CASCADE_PROX = 1e-10  # proximal weight toward the level above's solution (all levels but the last)
+CASCADE_PROX = 1e-10  # proximal weight toward the level above's solution (every level)
+RETRY_PROX = 1e-6  # the same, on a DAQP retry of a level it declared infeasible (degenerate held rows)
 
 
 class PlanSolver:
@@ -265,10 +266,13 @@ class PlanSolver:
                       values; their inequalities relaxed to include their achieved point;
                       lo_k <= C_k x - w <= hi_k (the level's own inequalities, slack w).
 
-        rho^2 = CASCADE_PROX (1e-8) on every level but the last: a level of a few rows leaves most of
-        x free, and this keeps its Hessian definite (DAQP without proximal iterations: on a Talos
-        3-level stack those took up to 2000 iterations per level) by staying near the level above's
-        solution, which shifts the level's optimum by ~1e-8 relative (the test tolerance is 1e-5).
+        rho^2 = CASCADE_PROX (1e-10) on every level: a level of a few rows leaves most of x free (the
+        last one too: a posture level leaves the floating base and the contact forces to the rows
+        above), and this keeps its Hessian definite (DAQP without proximal iterations: on a Talos
+        3-level stack those took up to 2000 iterations per level; on the G1 walk, with the posture
+        level semidefinite, the tick was 10 ms median and 1.0 ms with the term) by staying near the
+        level above's solution, which shifts the level's optimum by ~1e-10 / sigma^2 relative
+        (sigma: the level's smallest singular value; the test tolerance is 1e-5).
 
         The held rows of level k are the plan's rows G[:start_k] (a view): only their bounds change.
         (DAQP's native ``break_points`` hierarchy was measured first: on random equality-only
@@ -293,9 +297,9 @@ class PlanSolver:
             H += ws["eye_eps"]
             np.dot(Ge.T, hi[eqs], out=f)
             np.negative(f, out=f)
-            if k != last:  # stay near the level above's solution (definite H, see the docstring)
-                H += ws["eye_prox"]
-                f -= CASCADE_PROX * x
+            # stay near the level above's solution (a definite H, see the docstring)
+            H += ws["eye_prox"]
+            f -= CASCADE_PROX * x
             p = ins.stop - ins.start
             if p == 0:
                 A, l_, u_, sn = G[:s0], clo[:s0], chi[:s0], csense[:s0]
@@ -350,7 +354,22 @@ class PlanSolver:
             y, _, flag, info = daqp.solve(H, f, A, hi, lo, sense, primal_start=y0, **self._dkw())
             if flag == -5:  # only semidefinite: proximal iterations (exact, slower)
                 y, _, flag, info = daqp.solve(H, f, A, hi, lo, sense, primal_start=y0, **self._dkw(prox=True))
-            y, ok, it = np.asarray(y), flag == 1, int(info.get("iterations", 0))
+            it = int(info.get("iterations", 0))
+            if flag in (-1, -2):
+                # "infeasible" / cycling from a feasible start (y0 meets the held rows): a degenerate
+                # vertex (more active rows than variables, e.g. a G1 sole's corners at their bounds
+                # with saturated ankles) where the dual of a Hessian conditioned 1e10 misleads the
+                # active set; a 1e-6 proximal term conditions it (measured on 30 such G1 ticks: 25
+                # solved by the retry, against 6 minutes of ProxSuite / reference fallbacks per
+                # 10 s walk without it). It biases this level's optimum by ~1e-6 relative.
+                n = x.shape[0]
+                H2 = H.copy()
+                H2[np.diag_indices(n)] += RETRY_PROX
+                f2 = f.copy()
+                f2[:n] -= RETRY_PROX * x
+                y, _, flag, info = daqp.solve(H2, f2, A, hi, lo, sense, primal_start=y0, **self._dkw())
+                it += int(info.get("iterations", 0))
+            y, ok = np.asarray(y), flag == 1
         else:
             y0 = x if p == 0 else np.concatenate([x, np.zeros(p)])
             y, ok, it, _ = self._prox((id(plan), "lvl", k), plan, H, f, A, lo, hi, sense, y0)
