@@ -117,6 +117,40 @@ def trot_tick(duration: float) -> list[str]:
     return out + [""]
 
 
+def walk_tick(duration: float, quick: bool, tsid_talos: float | None) -> list[str]:
+    """The `wbc run walk` tick (footsteps + DCM + swing + robot.update + QP, strict levels) and the
+    run's wall time, from closed-loop humanoid runs in MuJoCo at 1 kHz; beside it TSID's Talos step
+    (the talos_balance problem above: a standing whole-body QP, TSID has no walking controller)."""
+    from wbc.run_humanoid import simulate_humanoid
+    from wbc.scenario import load_scenario
+
+    out = ["## `wbc run walk` tick (MuJoCo, 1 kHz; footsteps + DCM + swing + robot.update + QP)\n",
+           "| robot | fill | simulated | fell | mean vx (cmd) | median | p99 | max | wall time | "
+           "median / TSID talos_balance |",
+           "| --- | --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    runs = [("talos", "kernel", duration), ("talos", "python", 3.0 if quick else duration), ("g1", "kernel", duration)]
+    saved = os.environ.get("WBC_KERNEL")
+    try:
+        for robot, fill, dur in runs:
+            os.environ["WBC_KERNEL"] = "1" if fill == "kernel" else "0"
+            sm = simulate_humanoid(load_scenario("walk"), robot_name=robot, duration=dur, progress=False,
+                                   write_files=False)
+            st = sm["step_time_us"]
+            vx, cmd = sm["mean_speed"]["vx"], sm["commanded_speed"]["vx"]
+            ratio = f"{st['median'] / tsid_talos:.2f}" if tsid_talos else "-"
+            out.append(f"| {robot} | {fill} | {dur:g} s | {sm['fell']} | {vx:.3f} ({cmd:g}) | {st['median']:.0f} | "
+                       f"{st['p99']:.0f} | {st['max']:.0f} | "
+                       f"{sm['wall_time_s']:.1f} s | {ratio} |")
+    finally:
+        if saved is None:
+            os.environ.pop("WBC_KERNEL", None)
+        else:
+            os.environ["WBC_KERNEL"] = saved
+    if tsid_talos:
+        out.append(f"\nTSID talos_balance step (median, this run): {tsid_talos:.1f} us.")
+    return out + [""]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="few hundred steps, a subset of problems")
@@ -129,6 +163,7 @@ def main(argv=None):
     ap.add_argument("--results", default=str(HERE / "RESULTS.md"), help="markdown output ('' = none)")
     ap.add_argument("--out", default=str(HERE / "out" / "run"))
     ap.add_argument("--no-trot", action="store_true", help="skip the closed-loop `wbc run trot` tick")
+    ap.add_argument("--no-walk", action="store_true", help="skip the closed-loop `wbc run walk` tick")
     a = ap.parse_args(argv)
     steps = a.steps or (300 if a.quick else 2000)
     warmup = a.warmup if a.warmup is not None else (30 if a.quick else 200)
@@ -261,6 +296,12 @@ def main(argv=None):
         tr = trot_tick(2.0 if a.quick else 10.0)
         print("\n".join(tr))
         md += tr
+
+    if not a.no_walk:
+        ts = samples.get(("talos_balance", "tsid"))
+        wk = walk_tick(10.0, a.quick, stats(ts)["median"] if ts else None)
+        print("\n".join(wk))
+        md += wk
 
     if a.results:
         Path(a.results).write_text("\n".join(md) + "\n")

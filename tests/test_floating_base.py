@@ -299,11 +299,12 @@ def test_osc_matches_inverse_dynamics(solo, mode):
     F_osc = np.concatenate([r.forces[c.name] for c in contacts])
     dF = np.abs(F_id - F_osc).max()
     msg = f"{mode}: |udot_ID - udot_OSC| = {du:.2e}, |tau_ID - tau_OSC| = {dt:.2e}, |F| diff {dF:.2e}"
-    # (priority: the cascade's proximal term, 1e-10 toward the level above's solution, shifts udot
-    # by ~2e-6 where the closed form is exact)
+    # (priority: the cascade's proximal term, 1e-10 toward the level above's solution on every level,
+    # shifts udot by ~2e-6 and the forces by ~2e-6 N (1.7e-6 measured, of ~25 N) where the closed
+    # form is exact)
     assert du < 1e-5, msg
     assert dt < 1e-6, msg
-    assert dF < 1e-6, msg
+    assert dF < 1e-5, msg
 
 
 def test_bad_inputs(solo):

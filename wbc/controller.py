@@ -16,18 +16,28 @@ import numpy as np
 from .errors import InputError
 from .formulations.inverse_dynamics import InverseDynamics
 from .model.robot import RobotModel
-from .solution import LevelReport
+from .solution import LevelReport, Solution
 
 
 @dataclass
 class ControlOutput:
+    """One tick's command: ``tau`` (N m, within the limits), the accelerations and contact forces the
+    QP planned, ``status`` ("solved" | "degraded": clipped or a soft level uncertified | "failed": the
+    safe command), ``message`` (why, unless solved) and the QP's :class:`~wbc.solution.Solution`."""
+
     tau: np.ndarray
     udot: np.ndarray
     forces: dict[str, np.ndarray]
-    status: str  # "solved" | "degraded" (clipped / soft level uncertified) | "failed" (safe command)
-    levels: list[LevelReport] = field(default_factory=list)
+    status: str
     message: str = ""
     step_time_us: float = 0.0
+    solution: Solution | None = field(default=None, repr=False)
+
+    @property
+    def levels(self) -> list[LevelReport]:
+        """Per-level reports of the tick's QP, computed on first read (a tick that nobody inspects
+        does not pay for them: 60-150 us on Talos)."""
+        return [] if self.solution is None else self.solution.levels
 
 
 class WholeBodyController:
@@ -65,13 +75,13 @@ class WholeBodyController:
         if st not in ("solved", "degraded") or not np.all(np.isfinite(res.tau)):
             self.failures += 1
             why = res.message or res.culprit() or "no finite torque"
-            return ControlOutput(self.safe_command(q, v), np.zeros(r.nv), {}, "failed", res.levels,
-                                 message=f"QP {st}: {why}", step_time_us=(time.perf_counter() - t0) * 1e6)
+            return ControlOutput(self.safe_command(q, v), np.zeros(r.nv), {}, "failed", message=f"QP {st}: {why}",
+                                 step_time_us=(time.perf_counter() - t0) * 1e6, solution=res)
         tau = np.clip(res.tau, -r.tau_limit, r.tau_limit)
-        clipped = not np.allclose(tau, res.tau, atol=1e-3 * float(r.tau_limit.max()))
+        excess = float((np.abs(res.tau) - r.tau_limit).max())  # how far the clip moved a torque (N m)
+        clipped = excess > 1e-3 * float(r.tau_limit.max())
         status = "solved" if st == "solved" and not clipped else "degraded"
-        msg = "" if status == "solved" else (f"torques clipped to the limits by up to "
-                                             f"{float(np.abs(tau - res.tau).max()):.3g} Nm" if clipped
+        msg = "" if status == "solved" else (f"torques clipped to the limits by up to {excess:.3g} Nm" if clipped
                                              else res.message or "a soft level was not certified optimal")
-        return ControlOutput(tau, res.udot, res.forces, status, res.levels, message=msg,
-                             step_time_us=(time.perf_counter() - t0) * 1e6)
+        return ControlOutput(tau, res.udot, res.forces, status, message=msg,
+                             step_time_us=(time.perf_counter() - t0) * 1e6, solution=res)
