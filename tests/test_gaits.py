@@ -483,3 +483,33 @@ def test_check_feasible():
     # turning in place with the hips 0.3 m from the centre
     with pytest.raises(ValueError):
         check_feasible(0.0, 0.0, 6.0, "trot", leg_length=L, hip_offset=0.3)
+
+
+def test_project_to_polygon_is_the_nearest_point_of_the_shrunk_polygon():
+    """Against brute force: the shrunk polygon is {p : margin(p) >= m} (polygon_margin, the signed
+    distance to the edges), sampled on a 1 mm grid; the projection must lie in it and be no farther
+    from the point than the nearest grid point of it."""
+    from wbc.gaits.support import polygon_margin, project_to_polygon, support_polygon
+
+    rng = np.random.default_rng(5)
+    g = np.linspace(-0.4, 0.4, 801)
+    X, Y = np.meshgrid(g, g)
+    grid = np.c_[X.ravel(), Y.ravel()]
+    for _ in range(6):
+        sole = tuple(rng.uniform(0.04, 0.12, 4))
+        poses = [np.array([*rng.uniform(-0.1, 0.1, 2), rng.uniform(-1.0, 1.0)])
+                 for _ in range(int(rng.integers(1, 3)))]
+        poly = support_polygon(poses, sole)
+        E = np.roll(poly, -1, axis=0) - poly  # signed distances of the grid to every edge line
+        D = ((E[:, 0][None] * (grid[:, 1][:, None] - poly[:, 1][None])
+              - E[:, 1][None] * (grid[:, 0][:, None] - poly[:, 0][None])) / np.hypot(E[:, 0], E[:, 1])[None])
+        inside = D.min(axis=1)
+        for m in (0.0, 0.01, 0.03):
+            S = grid[inside >= m]
+            for _ in range(5):
+                x = rng.uniform(-0.35, 0.35, 2)
+                q = project_to_polygon(x, poly, m)
+                assert polygon_margin(q, poly) >= m - 1e-9
+                brute = np.hypot(*(S - x).T).min()
+                assert np.hypot(*(q - x)) <= brute + 1e-12
+                assert np.hypot(*(q - x)) >= brute - 1.5e-3  # within the grid's resolution

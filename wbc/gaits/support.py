@@ -9,15 +9,17 @@ inside and negative outside (the ZMP criterion of Vukobratovic: the ZMP must sta
 
 from __future__ import annotations
 
-import numpy as np
+import math
 
-from .footsteps import foot_point
+import numpy as np
 
 
 def sole_corners_world(pose, sole) -> np.ndarray:
     """4 x 2 world corners of a sole ``(lxp, lxn, lyp, lyn)`` of a foot at ``pose`` = (x, y, yaw)."""
     lxp, lxn, lyp, lyn = sole
-    return np.array([foot_point(pose, c) for c in ((lxp, lyp), (lxp, -lyn), (-lxn, -lyn), (-lxn, lyp))])
+    c, s = math.cos(float(pose[2])), math.sin(float(pose[2]))
+    C = np.array([[lxp, lyp], [lxp, -lyn], [-lxn, -lyn], [-lxn, lyp]], dtype=float)
+    return np.array([float(pose[0]), float(pose[1])]) + C @ np.array([[c, s], [-s, c]])
 
 
 def convex_hull(points) -> np.ndarray:
@@ -46,64 +48,84 @@ def support_polygon(poses, sole) -> np.ndarray:
     return convex_hull(np.vstack([sole_corners_world(p, sole) for p in poses]))
 
 
+def _inside_distance(x, P) -> float:
+    """Smallest signed distance of ``x`` to the edge lines of the CCW polygon ``P`` (> 0 inside)."""
+    n = len(P)
+    d = math.inf
+    for i in range(n):
+        ax, ay = P[i]
+        ex, ey = P[(i + 1) % n][0] - ax, P[(i + 1) % n][1] - ay
+        d = min(d, (ex * (x[1] - ay) - ey * (x[0] - ax)) / math.hypot(ex, ey))
+    return d
+
+
 def polygon_margin(point, poly) -> float:
     """Signed distance (m) from ``point`` to the boundary of the convex CCW polygon ``poly``:
     > 0 inside, < 0 outside (then minus the distance to the polygon)."""
     x = np.asarray(point, float)[:2]
-    n = len(poly)
-    inside_d = np.inf
+    P = np.asarray(poly, float).tolist()
+    d = _inside_distance(x.tolist(), P)
+    if d >= 0:
+        return float(d)
+    q = _nearest_on_boundary(x.tolist(), P)
+    return -math.hypot(x[0] - q[0], x[1] - q[1])
+
+
+def shrink_polygon(poly, margin: float) -> np.ndarray:
+    """The convex CCW polygon ``poly`` with every edge offset inward by ``margin`` (m): vertex i is
+    the intersection of the offset edges i-1 and i (valid while ``margin`` < the inradius)."""
+    return np.asarray(_shrink(np.asarray(poly, float).tolist(), float(margin)))
+
+
+def _shrink(P: list, margin: float) -> list:
+    n = len(P)
+    lines = []
     for i in range(n):
-        a, b = poly[i], poly[(i + 1) % n]
-        e = b - a
-        L = float(np.hypot(*e))
-        # left of the edge (inside for a CCW polygon) is positive
-        d = (e[0] * (x[1] - a[1]) - e[1] * (x[0] - a[0])) / L
-        inside_d = min(inside_d, d)
-    if inside_d >= 0:
-        return float(inside_d)
-    return -float(np.linalg.norm(x - project_to_polygon(x, poly)))
+        ax, ay = P[i]
+        ex, ey = P[(i + 1) % n][0] - ax, P[(i + 1) % n][1] - ay
+        L = math.hypot(ex, ey)
+        ex, ey = ex / L, ey / L
+        lines.append((ax - margin * ey, ay + margin * ex, ex, ey))  # a point of the offset edge, its direction
+    out = []
+    for i in range(n):
+        a1x, a1y, e1x, e1y = lines[i - 1]
+        a2x, a2y, e2x, e2y = lines[i]
+        dx, dy = a2x - a1x, a2y - a1y
+        s = (dx * e2y - dy * e2x) / (e1x * e2y - e1y * e2x)
+        out.append((a1x + s * e1x, a1y + s * e1y))
+    return out
+
+
+def _nearest_on_boundary(x, P) -> tuple[float, float]:
+    n = len(P)
+    best, bd = None, math.inf
+    for i in range(n):
+        ax, ay = P[i]
+        ex, ey = P[(i + 1) % n][0] - ax, P[(i + 1) % n][1] - ay
+        u = min(max((ex * (x[0] - ax) + ey * (x[1] - ay)) / (ex * ex + ey * ey), 0.0), 1.0)
+        qx, qy = ax + u * ex, ay + u * ey
+        d = math.hypot(x[0] - qx, x[1] - qy)
+        if d < bd:
+            best, bd = (qx, qy), d
+    return best
 
 
 def project_to_polygon(point, poly, margin: float = 0.0) -> np.ndarray:
     """The point of the convex CCW polygon ``poly`` shrunk by ``margin`` (m) nearest ``point``
-    (``point`` itself when inside). The shrunk polygon's edges are offset inward by ``margin``."""
+    (``point`` itself when inside). The shrunk polygon's edges are offset inward by ``margin``;
+    a margin beyond the inradius gives the centroid. (On Python floats: a polygon has at most 8
+    vertices, where numpy's per-call cost dominated: 140 -> 15 us on a double-support polygon.)"""
     x = np.asarray(point, float)[:2].copy()
-    P = np.asarray(poly, float)
+    Pa = np.asarray(poly, float)
+    P = Pa.tolist()
     if margin > 0:
-        c = P.mean(axis=0)
-        # offset each edge inward, intersect consecutive edges (valid while margin < the inradius)
-        n = len(P)
-        lines = []
-        for i in range(n):
-            a, b = P[i], P[(i + 1) % n]
-            e = (b - a) / np.linalg.norm(b - a)
-            nin = np.array([-e[1], e[0]])
-            lines.append((a + margin * nin, e))
-        Q = []
-        for i in range(n):
-            (a1, e1), (a2, e2) = lines[i - 1], lines[i]
-            A = np.array([e1, -e2]).T
-            s = np.linalg.solve(A, a2 - a1)
-            Q.append(a1 + s[0] * e1)
-        P = np.asarray(Q)
-        if polygon_margin(c, P) <= 0:  # margin beyond the inradius: the centroid
+        c = Pa.mean(axis=0)
+        P = _shrink(P, float(margin))
+        if _inside_distance(c.tolist(), P) <= 0:  # margin beyond the inradius: the centroid
             return c
+    xl = x.tolist()
     n = len(P)
-    inside = True
-    for i in range(n):
-        a, b = P[i], P[(i + 1) % n]
-        if (b[0] - a[0]) * (x[1] - a[1]) - (b[1] - a[1]) * (x[0] - a[0]) < 0:
-            inside = False
-            break
-    if inside:
+    if all((P[(i + 1) % n][0] - P[i][0]) * (xl[1] - P[i][1]) - (P[(i + 1) % n][1] - P[i][1]) * (xl[0] - P[i][0]) >= 0
+           for i in range(n)):
         return x
-    best, bd = None, np.inf
-    for i in range(n):
-        a, b = P[i], P[(i + 1) % n]
-        e = b - a
-        u = min(max(float(e @ (x - a)) / float(e @ e), 0.0), 1.0)
-        q = a + u * e
-        d = float(np.linalg.norm(x - q))
-        if d < bd:
-            best, bd = q, d
-    return best
+    return np.array(_nearest_on_boundary(xl, P))
