@@ -195,7 +195,7 @@ class HierarchicalQP:
 
     def __init__(self, backend: str = "daqp", *, damping: float = 0.0, closed_form: bool = True,
                  eps_abs: float = 1e-9, rank_tol: float = 1e-9, feas_tol: float = 1e-3, max_iter: int = 1000,
-                 eps_prox: float | None = None, qp_reg: float = 1e-10):
+                 eps_prox: float | None = None, qp_reg: float = 1e-10, time_limit: float | None = None):
         if not (backend in ("proxsuite", "daqp") or backend.startswith("qpsolvers:")):
             raise InputError(f"unknown QP back end {backend!r}: use 'proxsuite', 'daqp' or 'qpsolvers:<name>'")
         if backend.startswith("qpsolvers:"):
@@ -213,11 +213,18 @@ class HierarchicalQP:
         self.max_iter = max_iter
         self.eps_prox = eps_prox
         self.qp_reg = qp_reg
+        #: seconds one ``solve`` may take (None: no limit): DAQP calls get what is left, and no QP
+        #: starts once it is spent (that level then fails: "degraded", or "failed" for a hard one)
+        self.time_limit = time_limit
+        self._deadline: float | None = None
         self._qps: dict[int, tuple[tuple[int, int], object]] = {}
         self._x_prev: np.ndarray | None = None
 
     # ------------------------------------------------------------------ QP back ends
     def _solve_qp(self, k, H, g, C, lo, hi, y0, psd: bool = False) -> tuple[np.ndarray, int, bool]:
+        left = None if self._deadline is None else self._deadline - time.perf_counter()
+        if left is not None and left <= 0:
+            return y0, 0, False
         if self.backend == "proxsuite":
             return self._proxsuite(k, H, g, C, lo, hi, y0)
         if self.backend == "daqp":
@@ -233,6 +240,8 @@ class HierarchicalQP:
                 kw["eps_prox"] = 1e-6  # proximal-point iterations: exact on a semidefinite H
                 kw["eta_prox"] = 1e-12
             kw["primal_tol"] = self.eps_abs
+            if left is not None:
+                kw["time_limit"] = left
             y, _, flag, info = daqp.solve(H, g, C, hi_c, lo_c, sense, primal_start=y0, iter_limit=self.max_iter, **kw)
             return np.asarray(y), int(info.get("iterations", 0)), flag >= 1
         import qpsolvers
@@ -459,6 +468,7 @@ class HierarchicalQP:
 
     def solve(self, levels: list[LevelRows], n: int | None = None) -> HQPResult:
         t_start = time.perf_counter()
+        self._deadline = None if self.time_limit is None else t_start + self.time_limit
         if not levels:
             raise InputError("the stack has no level")
         n = levels[0].A.shape[1] if n is None else n
@@ -604,16 +614,12 @@ class HierarchicalQP:
         return HQPResult(x, reports, status, (perf() - t_start) * 1e6)
 
 
-_LAPACK = False
-
-
 def _lapack():
-    """scipy.linalg.lapack (scipy comes with qpsolvers), or None (then the SVD path is used)."""
-    global _LAPACK
-    if _LAPACK is False:
-        try:
-            from scipy.linalg import lapack
-        except ImportError:  # pragma: no cover
-            lapack = None
-        _LAPACK = lapack
-    return _LAPACK
+    """scipy.linalg.lapack (scipy comes with qpsolvers), or None (then the SVD path is used). The
+    first call imports scipy (~240 ms here): :class:`~wbc.solvers.qp.PlanSolver` makes it when it
+    is built, not at the first failing tick whose fallback needs it (measured: a 214 ms G1 tick)."""
+    try:
+        from scipy.linalg import lapack
+    except ImportError:  # pragma: no cover
+        return None
+    return lapack

@@ -11,9 +11,11 @@ Two problem shapes (docs/theory.md §7):
 Back ends: ``"daqp"`` (the default: measured fastest at equal accuracy, benchmarks/RESULTS.md) and
 ``"proxsuite"`` (persistent ``proxqp.dense.QP`` objects, updated and warm-started each tick). Every
 call has an iteration cap and (DAQP) a time cap. After the solve the hard rows are checked against
-the buffers (``G_h x`` against the bounds, to ``hard_tol``): a result that misses them is retried
-once with the other back end, then reported "infeasible" with the culprit named. The status is never
-better than this check.
+the buffers (``G_h x`` against the bounds, to ``hard_tol``). A result that misses them, or a level no
+back end solved: first the hard rows' least-violation point (one DAQP call) decides "infeasible"
+(with the culprit named); otherwise the reference hierarchy (:class:`~wbc.solvers.hqp.HierarchicalQP`,
+nested nullspaces) solves the same rows, then the other back end, all within one time budget. The
+status is never better than this check.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from ..solution import RowSnapshot, Solution
 BACKENDS = ("daqp", "proxsuite")
 HOLD = 1e-9  # relative band within which the cascade holds a solved level's rows
 CASCADE_PROX = 1e-10  # proximal weight toward the level above's solution (every level)
+WARM_ITER = 100  # iteration cap of a warm-started DAQP call (warm starts need 1-20; then a cold start)
 RETRY_PROX = 1e-6  # the same, on a DAQP retry of a level it declared infeasible (degenerate held rows)
 
 
@@ -71,6 +74,9 @@ class PlanSolver:
         self._ws: dict = {}
         self._wss: dict[int, dict] = {}  # workspaces of the plans seen (a formulation caches its plans)
         self._prox_qps: dict = {}
+        from .hqp import _lapack
+
+        _lapack()  # the reference fallback's LAPACK, imported now rather than on a failing tick
 
     # ------------------------------------------------------------------ workspace per plan
     def _setup(self, plan: Plan) -> dict:
@@ -122,38 +128,47 @@ class PlanSolver:
         self._deadline = time.perf_counter() + self.time_limit
         x, ok, it, method = self._call(self.backend, plan, ws)
         Gx, viol = self._hard_violation(plan, ws, x)
-        if (not ok or viol > self.hard_tol) and self._left() > 0:
-            other = "proxsuite" if self.backend == "daqp" else "daqp"
-            skipped = ws["skipped"]
-            ws["skipped"] = []
-            x2, ok2, it2, m2 = self._call(other, plan, ws)
-            Gx2, viol2 = self._hard_violation(plan, ws, x2)
-            if ok2 and (viol2 < viol or not ok):
-                x, ok, Gx, viol, method = x2, ok2, Gx2, viol2, f"{method}>{m2}"
-            else:
-                ws["skipped"] = skipped
-            it += it2
         infeasible = None
         if not ok or viol > self.hard_tol:
             # can the hard rows be met at all? their least-violation point (one DAQP call) names
-            # the culprit if not; this comes before the slow reference fallback below
+            # the culprit if not; this comes before the slower fallbacks below
             xr = self._least_violation(plan, ws)
             if xr is not None:
                 Gxr = plan.G @ xr
                 worst, wv = _worst_hard(plan, Gxr)
                 if wv > self.hard_tol:
                     infeasible = (xr, Gxr, worst, wv)
-        if infeasible is None and (ws["skipped"] or not ok) and self._left() > 0:
-            # degenerate held sets (dependent rows at an active vertex) that both active-set and
-            # ALM back ends miss: the nested-nullspace reference on the same rows (failure path)
-            xr = self._reference(plan)
-            if xr is not None:
+
+        def unfinished() -> bool:
+            return infeasible is None and bool(ws["skipped"] or not ok or viol > self.hard_tol) and self._left() > 0
+
+        # the fallbacks, cheapest first: after DAQP the nested-nullspace reference on the same rows
+        # (degenerate held sets, dependent rows at an active vertex, that the active set misses: on
+        # the 191 failing ticks of a Talos capture step ProxSuite failed every time after 6-7 ms and
+        # the reference solved every one in 2.6-6 ms), then ProxSuite; after ProxSuite, DAQP first
+        other = "proxsuite" if self.backend == "daqp" else "daqp"
+        for step in (("hqp", other) if self.backend == "daqp" else (other, "hqp")):
+            if not unfinished():
+                break
+            if step == "hqp":
+                xr, failed_levels = self._reference(plan)
+                if xr is None:
+                    method = f"{method}>hqp(failed)"
+                    continue
                 Gxr, vr = self._hard_violation(plan, ws, xr)
-                if vr <= self.hard_tol:
-                    x, ok, Gx, viol, method, ws["skipped"] = xr, True, Gxr, vr, f"{method}>hqp", []
+                if vr <= self.hard_tol and (len(failed_levels) < len(ws["skipped"]) or not ok or viol > self.hard_tol):
+                    x, ok, Gx, viol, method, ws["skipped"] = xr, True, Gxr, vr, f"{method}>hqp", failed_levels
+                continue
+            skipped = ws["skipped"]
+            ws["skipped"] = []
+            x2, ok2, it2, m2 = self._call(step, plan, ws)
+            Gx2, viol2 = self._hard_violation(plan, ws, x2)
+            it += it2
+            if ok2 and viol2 <= self.hard_tol and (len(ws["skipped"]) < len(skipped) or not ok or viol > self.hard_tol):
+                x, ok, Gx, viol, method = x2, ok2, Gx2, viol2, f"{method}>{m2}"
             else:
-                method = f"{method}>hqp(failed)"
-        self.last_method = method  # e.g. "daqp", "daqp>proxsuite" (a fallback), "daqp>hqp"
+                ws["skipped"] = skipped
+        self.last_method = method  # e.g. "daqp", "daqp>hqp" (a fallback), "daqp>hqp(failed)>proxsuite"
         snap = RowSnapshot(Gx, plan.lo.copy(), plan.hi.copy(), plan.level_names, plan.level_hard,
                            plan.level_start, plan.level_neq, plan.groups, self.hard_tol)
         if ok and viol <= self.hard_tol:
@@ -211,16 +226,8 @@ class PlanSolver:
         np.dot(Gs.T, plan.hi[s], out=f)
         np.negative(f, out=f)
         if backend == "daqp":
-            import daqp
-
-            start = self._start(ws, "one", mh, ws["x_prev"])
-            x, _, flag, info = daqp.solve(H, f, G[:mh], plan.hi[:mh], plan.lo[:mh], ws["sense_h"],
-                                          **start, **self._dkw())
-            if flag == -5:  # H only semidefinite (a stack that leaves joints free): proximal iterations
-                x, _, flag, info = daqp.solve(H, f, G[:mh], plan.hi[:mh], plan.lo[:mh], ws["sense_h"],
-                                              primal_start=ws["x_prev"], **self._dkw(prox=True))
-            self._keep_dual(ws, "one", flag, info)
-            return np.asarray(x), flag == 1, int(info.get("iterations", 0)), "daqp"
+            x, flag, it = self._daqp("one", H, f, G[:mh], plan.hi[:mh], plan.lo[:mh], ws["sense_h"], ws["x_prev"])
+            return x, flag == 1, it, "daqp"
         return self._prox((id(plan), "one"), plan, H, f, G[:mh], plan.lo[:mh], plan.hi[:mh], ws["sense_h"])
 
     def _prox(self, key, plan: Plan, H, f, A, lo, hi, sense, x0=None):
@@ -320,9 +327,9 @@ class PlanSolver:
                 fq = np.concatenate([f, np.zeros(p)])
             y, ok, it = self._level_qp(backend, plan, k, Hq, fq, A, l_, u_, sn, x, p)
             it_total += it
-            if not ok:  # the other back end on this level, then keep the levels above's optimum
-                y, ok, it = self._level_qp("proxsuite" if backend == "daqp" else "daqp", plan, k, Hq, fq,
-                                           A, l_, u_, sn, x, p)
+            if not ok and backend == "proxsuite":  # DAQP on this level (fast); a failing DAQP level
+                # goes to the reference hierarchy instead (see solve), then keeps the levels above's optimum
+                y, ok, it = self._level_qp("daqp", plan, k, Hq, fq, A, l_, u_, sn, x, p)
                 it_total += it
             if not ok:
                 if k == ws["soft"][0]:  # nothing above: no feasible point known yet
@@ -351,14 +358,10 @@ class PlanSolver:
         if backend == "daqp":
             import daqp
 
-            # start from the level above's solution (feasible for this level's held rows), or from
-            # this level's active set of the last tick
+            # start from this level's active set of the last tick, else from the level above's
+            # solution (feasible for this level's held rows)
             y0 = x if p == 0 else np.concatenate([x, np.zeros(p)])
-            y, _, flag, info = daqp.solve(H, f, A, hi, lo, sense, **self._start(self._ws, k, A.shape[0], y0),
-                                          **self._dkw())
-            if flag == -5:  # only semidefinite: proximal iterations (exact, slower)
-                y, _, flag, info = daqp.solve(H, f, A, hi, lo, sense, primal_start=y0, **self._dkw(prox=True))
-            it = int(info.get("iterations", 0))
+            y, flag, it = self._daqp(k, H, f, A, hi, lo, sense, y0)
             if flag in (-1, -2):
                 # "infeasible" / cycling although y0 meets the held rows: a degenerate vertex (more
                 # active rows than variables, e.g. a G1 sole's corners at their force bounds with
@@ -373,33 +376,47 @@ class PlanSolver:
                 f2[:n] -= RETRY_PROX * x
                 y, _, flag, info = daqp.solve(H2, f2, A, hi, lo, sense, primal_start=y0, **self._dkw())
                 it += int(info.get("iterations", 0))
-            self._keep_dual(self._ws, k, flag, info)
-            y, ok = np.asarray(y), flag == 1
+                y = np.asarray(y)
+            ok = flag == 1
         else:
             y0 = x if p == 0 else np.concatenate([x, np.zeros(p)])
             y, ok, it, _ = self._prox((id(plan), "lvl", k), plan, H, f, A, lo, hi, sense, y0)
         return y, bool(ok and np.all(np.isfinite(y))), it
 
-    @staticmethod
-    def _start(ws: dict, key, m: int, x0) -> dict:
-        """DAQP's warm start: the multipliers of this QP's last solve (their signs give the active
-        set it starts from) when it had the same rows, else the primal point ``x0``. Measured on a
-        10 s Talos walk (2 levels): iterations per level median 7-15 -> 1, tick p99 13.0 -> 5.0 ms;
-        the median barely moves (DAQP's time is mostly its factorisation, ~100 us per level)."""
-        lam = ws["lam"].get(key)
-        if lam is not None and lam.shape[0] == m:
-            return {"dual_start": lam}
-        return {"primal_start": x0}
+    def _daqp(self, key, H, f, A, hi, lo, sense, x0) -> tuple[np.ndarray, int, int]:
+        """One DAQP solve of the QP ``key`` of the current plan: (y, exit flag, iterations).
 
-    @staticmethod
-    def _keep_dual(ws: dict, key, flag: int, info: dict) -> None:
+        Warm start: the multipliers of this QP's last solve (their signs give the active set it
+        starts from), capped at WARM_ITER iterations; then (no warm start yet, or it failed) a cold
+        start from the primal point ``x0`` with the full caps, and proximal iterations if H is only
+        semidefinite (flag -5). Measured on a 10 s Talos walk (2 levels): iterations per level median
+        7-15 -> 1, tick p99 13.0 -> 5.0 ms; the median barely moves (DAQP's time is mostly its
+        factorisation, ~100 us per level). Without the cap, one G1 tick's warm start cycled through
+        the whole 50 ms budget (2000 iterations) and left no time for the fallbacks."""
+        import daqp
+
+        ws = self._ws
+        lam = ws["lam"].get(key)
+        it, flag, y = 0, 0, None
+        if lam is not None and lam.shape[0] == A.shape[0]:
+            kw = dict(self._dkw(), iter_limit=WARM_ITER)
+            y, _, flag, info = daqp.solve(H, f, A, hi, lo, sense, dual_start=lam, **kw)
+            it += int(info.get("iterations", 0))
+        if flag != 1:
+            y, _, flag, info = daqp.solve(H, f, A, hi, lo, sense, primal_start=x0, **self._dkw())
+            it += int(info.get("iterations", 0))
+            if flag == -5:  # H only semidefinite (a stack that leaves joints free): proximal iterations
+                y, _, flag, info = daqp.solve(H, f, A, hi, lo, sense, primal_start=x0, **self._dkw(prox=True))
+                it += int(info.get("iterations", 0))
         if flag == 1:
             ws["lam"][key] = np.asarray(info["lam"])
         else:  # a failed solve's active set is no start
             ws["lam"].pop(key, None)
+        return np.asarray(y), int(flag), it
 
-    def _reference(self, plan: Plan) -> np.ndarray | None:
-        """The plan's rows solved by the reference :class:`~wbc.solvers.hqp.HierarchicalQP`."""
+    def _reference(self, plan: Plan) -> tuple[np.ndarray | None, list[int]]:
+        """The plan's rows solved by the reference :class:`~wbc.solvers.hqp.HierarchicalQP` within
+        what is left of the time budget: (x or None, the soft levels it did not solve)."""
         from .hqp import HierarchicalQP, LevelRows
 
         levels = []
@@ -408,8 +425,10 @@ class PlanSolver:
             G = plan.G
             levels.append(LevelRows(name, G[eqs], plan.hi[eqs], np.ones(eqs.stop - eqs.start), G[ins],
                                     plan.lo[ins], plan.hi[ins], hard=bool(plan.level_hard[k])))
-        res = HierarchicalQP("daqp", max_iter=200).solve(levels, plan.n)
-        return res.x if res.status in ("solved", "degraded") and np.all(np.isfinite(res.x)) else None
+        res = HierarchicalQP("daqp", max_iter=200, time_limit=max(self._left(), 1e-4)).solve(levels, plan.n)
+        if res.status not in ("solved", "degraded") or not np.all(np.isfinite(res.x)):
+            return None, []
+        return res.x, [k for k, rep in enumerate(res.levels) if rep.status != "ok" and not plan.level_hard[k]]
 
     def _least_violation(self, plan: Plan, ws: dict) -> np.ndarray | None:
         """The point of least squared violation of the hard rows (equalities, then inequalities),
