@@ -150,6 +150,10 @@ class PlanSolver:
         for step in (("hqp", other) if self.backend == "daqp" else (other, "hqp")):
             if not unfinished():
                 break
+            if step == "proxsuite" and ok and viol <= self.hard_tol:
+                # only soft levels left unsolved: ProxSuite did not rescue one of them on those 191
+                # Talos ticks either (the level is kept at the levels above's optimum: "degraded")
+                break
             if step == "hqp":
                 xr, failed_levels = self._reference(plan)
                 if xr is None:
