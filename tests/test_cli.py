@@ -228,6 +228,29 @@ def test_robot_profile_path(tmp_path, capsys):
     assert rc == 2 and "nope.toml" in err and err.count("\n") == 1
 
 
+def test_humanoid_profile_path_and_a_run_without_single_support(tmp_path, capsys):
+    """--robot PATH.toml works for a humanoid too (renamed talos); a run too short for a step has no
+    single-support ZMP margin: summary null, the printout says so. A copy without soles: exit 2."""
+    from wbc.profiles import data_dir
+
+    text = (data_dir("robots") / "talos.toml").read_text()
+    assert 'name = "talos"' in text and "sole = " in text
+    prof = tmp_path / "my_talos.toml"
+    prof.write_text(text.replace('name = "talos"', 'name = "my_talos"'))
+    out = tmp_path / "run"
+    rc, stdout, err = _run_cli(capsys, "run", "walk", "--robot", str(prof), "--duration", "0.05", "--out", str(out),
+                               "--quiet")
+    assert rc == 0, err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["robot"] == "my_talos" and s["steps"] == 0 and s["zmp_margin_single_support_min_m"] is None
+    assert "no single support yet" in stdout
+    nosole = tmp_path / "flat.toml"
+    nosole.write_text("\n".join(line for line in text.replace('name = "talos"', 'name = "flat"').splitlines()
+                                if not line.startswith("sole")))
+    rc, _, err = _run_cli(capsys, "run", "walk", "--robot", str(nosole), "--duration", "0.05", "-q")
+    assert rc == 2 and "has no soles" in err and err.count("\n") == 1, err
+
+
 def test_quiet_and_verbose(tmp_path):
     """Default: a progress bar (tqdm) on stderr; -q: none, only results on stdout."""
     loud = _wbc("run", "trot", "--duration", "0.2", "--out", str(tmp_path / "a"))

@@ -174,8 +174,11 @@ def _print_biped(s: dict) -> None:
     print(f"  {'FELL at %.2f s' % s['fell_at_s'] if s['fell'] else 'ok'}: {s['duration_s']:.2f} s, "
           f"{s['steps']} steps, distance {s['distance_m']:.2f} m, mean speed vx {ms['vx']:.3f} (cmd "
           f"{cs['vx']:.3f}) vy {ms['vy']:.3f} (cmd {cs['vy']:.3f}) wz {ms['wz']:.3f} (cmd {cs['wz']:.3f})")
-    print(f"  smallest ZMP margin in single support {s['zmp_margin_single_support_min_m'] * 100:.1f} cm, "
-          f"foot slip max {s['foot_slip_max_m'] * 100:.2f} cm, solver failures {s['solver_failures']}, "
+    zm, slip = s["zmp_margin_single_support_min_m"], s["foot_slip_max_m"]
+    zm = "n/a (no single support yet)" if zm is None else f"{zm * 100:.1f} cm"
+    slip = "n/a" if slip is None else f"{slip * 100:.2f} cm"
+    print(f"  smallest ZMP margin in single support {zm}, "
+          f"foot slip max {slip}, solver failures {s['solver_failures']}, "
           f"max |tau|/limit {s['max_tau_over_limit']:.2f}")
     print(f"  control step median {st['median']:.0f} us, p99 {st.get('p99', float('nan')):.0f} us; "
           f"simulation wall {s['wall_time_s']:.1f} s")

@@ -14,7 +14,8 @@ The keys (units SI, per-joint lists in the model's actuated-joint order)::
 
     name, description         strings
     floating_base             true | false (optional: the loader decides)
-    base_frame, end_effector  frame names (checked against the model when it is loaded)
+    base_frame, end_effector, torso_frame  frame names (checked against the model when it is loaded;
+                              torso_frame: the frame a walking biped holds upright, wbc.walking)
     [source]                  example_robot_data = NAME | urdf = PATH; package_dirs = [PATH, ...]
     [feet]                    frames = [distinct frame names]; radius >= 0 (m);
                               sole = [lxp, lxn, lyp, lyn] (m, each > 0) for flat feet
@@ -61,8 +62,8 @@ GAIN_KEYS = frozenset({
     "pos_kp", "pos_kd", "alt_kp", "alt_kd", "att_wn", "yaw_wn", "att_zeta", "max_tilt_deg",
 })
 
-_TOP = {"name", "description", "source", "floating_base", "base_frame", "end_effector", "feet", "posture",
-        "limits", "contact", "dynamics", "gains", "actuation", "frames", "walk"}
+_TOP = {"name", "description", "source", "floating_base", "base_frame", "end_effector", "torso_frame", "feet",
+        "posture", "limits", "contact", "dynamics", "gains", "actuation", "frames", "walk"}
 #: [walk] (bipeds, wbc.walking): step width, single / double support durations, swing height (m, s),
 #: step limits (m, m, rad); every value > 0
 WALK_KEYS = frozenset({"step_width", "t_single", "t_double", "swing_height", "max_step_length",
@@ -95,6 +96,8 @@ class RobotProfile:
     floating_base: bool | None = None
     base_frame: str | None = None
     end_effector: str | None = None
+    #: the torso frame a walking biped keeps upright (wbc.walking; its base frame is the pelvis)
+    torso_frame: str | None = None
     feet: tuple[str, ...] = ()
     foot_radius: float = 0.02
     #: flat rectangular soles ``(lxp, lxn, lyp, lyn)`` (m, in each foot frame: x forward, z the sole
@@ -150,6 +153,8 @@ class RobotProfile:
             frame("base_frame", self.base_frame)
         if self.end_effector is not None:
             frame("end_effector", self.end_effector)
+        if self.torso_frame is not None:
+            frame("torso_frame", self.torso_frame)
         for i, f in enumerate(self.actuation.get("rotor_frames", [])):
             frame(f"[actuation] rotor_frames[{i}]", f)
         if "frame" in self.actuation:
@@ -346,6 +351,7 @@ def _parse(data: dict[str, Any], path: Path) -> RobotProfile:
         floating_base=opt(data, "floating_base", boolean, "floating_base"),
         base_frame=opt(data, "base_frame", string, "base_frame"),
         end_effector=opt(data, "end_effector", string, "end_effector"),
+        torso_frame=opt(data, "torso_frame", string, "torso_frame"),
         feet=frames,
         foot_radius=radius,
         sole=sole,

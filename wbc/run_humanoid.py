@@ -28,7 +28,6 @@ import pinocchio as pin
 
 from .errors import ConfigError
 from .gaits.support import polygon_margin, support_polygon
-from .model.loader import load_robot
 from .plants.mujoco_plant import MujocoPlant
 from .scenario import Scenario
 from .walking import WalkingController, WalkingGains
@@ -64,8 +63,10 @@ def simulate_humanoid(sc: Scenario, *, robot_name: str | None = None, duration: 
                       seed: int = 0, live: bool = False, progress: bool = True, write_files: bool = True,
                       dt: float = 1e-3) -> dict:
     """Run scenario ``sc`` on a humanoid; returns the summary dict (and writes the files)."""
+    from .run import resolve_robot  # (wbc.run dispatches here: imported at call time)
+
     robot_name = robot_name or sc.robot
-    robot = load_robot(robot_name)
+    robot = resolve_robot(robot_name)  # a profile name or a profile .toml path, as for the quadrupeds
     prof = robot.profile
     if prof is None or len(prof.feet) != 2 or not robot.floating_base:
         raise ConfigError(f"stack {sc.name!r} needs a humanoid profile (2 feet); {robot_name!r} is not one")
