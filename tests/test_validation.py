@@ -429,3 +429,15 @@ def test_non_finite_dynamics_after_the_pass_raise_and_leave_the_model_not_update
     r.model.inertias[j] = pin.Inertia(1e305, np.zeros(3), 1e305 * np.eye(3))
     raises(InputError, lambda: r.update(r.q0, np.full(r.nv, 1e3)), "ur5", "nle", "not finite")
     raises(ModelError, lambda: r.nle, "update")
+
+
+def test_profile_torso_frame_is_checked_against_the_model(tmp_path):
+    from wbc.model.loader import load_robot
+    from wbc.profiles import data_dir
+
+    text = (data_dir("robots") / "talos.toml").read_text()
+    assert 'torso_frame = "torso_2_link"' in text
+    p = tmp_path / "t.toml"
+    p.write_text(text.replace('torso_frame = "torso_2_link"', 'torso_frame = "torso_9_link"'))
+    raises(ConfigError, lambda: load_robot("talos", profile=p), "torso_frame", "torso_9_link")
+    assert load_robot("talos").profile.torso_frame == "torso_2_link"

@@ -58,9 +58,6 @@ from .tasks.contact import Contact6D
 from .tasks.frame import FrameOrientationTask, FramePoseTask
 from .tasks.posture import PostureTask
 
-#: torso frames of the shipped humanoids (the pelvis is the profile's base frame)
-TORSO_FRAMES = {"talos": "torso_2_link", "g1": "torso_link"}
-
 
 @dataclass
 class WalkingGains:
@@ -139,9 +136,10 @@ class WalkingController:
         self.com_height = float(robot.com[2]) - foot_z
         self.omega = lipm_omega(self.com_height, float(np.linalg.norm(robot.gravity)))
         self.base_frame = prof.base_frame
-        self.torso_frame = torso_frame or TORSO_FRAMES.get(robot.name)
+        self.torso_frame = torso_frame or prof.torso_frame
         if self.torso_frame is None:
-            raise ConfigError(f"robot {robot.name!r}: name its torso frame (torso_frame=)")
+            raise ConfigError(f"robot {robot.name!r}: name its torso frame (torso_frame = \"...\" in its "
+                              "profile, or torso_frame=)")
         # contacts and tasks (built once; the stack changes only by adding / removing the swing task)
         self.contacts = [Contact6D(f, robot, mu=prof.friction, lxp=lxp, lxn=lxn, lyp=lyp, lyn=lyn,
                                    f_max=2.0 * self.mass_g, reg_weight=g.force_reg) for f in self.feet]
