@@ -75,6 +75,11 @@ class WalkingGains:
     ori_weight: float = 10.0
     swing_weight: float = 100.0
     force_reg: float = 1e-5
+    #: angular-momentum feedforward: the CoM acceleration command is offset by the centroidal
+    #: angular-momentum rate of the previous tick's solution (low-passed, ``ldot_tau`` s) so the ZMP of
+    #: the whole body (not only of the LIPM) sits at the ZMP command; 0 turns it off
+    ldot_ff: float = 1.0
+    ldot_tau: float = 0.01
 
 
 def _wrap(a: float) -> float:
@@ -183,6 +188,7 @@ class WalkingController:
         self.xi = self.p_ref.copy()
         self.xi_ref = self.p_ref.copy()
         self.events: list[tuple[float, str, int]] = []  # (t, "lift" | "touch", foot)
+        self.ldot = np.zeros(3)   # filtered centroidal angular-momentum rate of the last solution
 
     # ------------------------------------------------------------------ helpers
     def _pose_of(self, frame) -> np.ndarray:
@@ -359,11 +365,14 @@ class WalkingController:
         xi_ref, _, p_ref = self.plan.evaluate(t)
         self.xi_ref, self.p_ref = xi_ref, p_ref
         p_cmd, acc = dcm_control(xi, xi_ref, p_ref, com[:2], w, self.g.dcm_k)
-        poses = [self.feet_pose[i] for i in range(2) if self.swinging != i]
-        poly = support_polygon(poses, self.sole)
-        p_cl = project_to_polygon(p_cmd, poly, self.zmp_margin)
+        p_cl = self._clamp_zmp(p_cmd, [c.weight if c in active else 0.0 for c in self.contacts])
         self.p_cmd = p_cl
         acc = w * w * (com[:2] - p_cl)
+        if self.g.ldot_ff:
+            # ZMP of the whole body: p = c - z c''/g + (-Ldot_y, Ldot_x) / (m g); the CoM acceleration
+            # that puts it at p_cl given the angular-momentum rate Ldot
+            mz = self.mass_g / (w * w)
+            acc = acc + self.g.ldot_ff * np.array([-self.ldot[1], self.ldot[0]]) / mz
         self.com.set_target([com[0], com[1], self.com_height], velocity=np.zeros(3),
                             acceleration=[acc[0], acc[1], 0.0])
         # ---- pelvis / torso yaw: the mean of the feet's yaw
@@ -372,8 +381,31 @@ class WalkingController:
         for task in (self.pelvis, self.torso):
             task.set_target(R, velocity=[0.0, 0.0, yd], acceleration=[0.0, 0.0, ydd])
         out = self.controller.compute(t, q, v, updated=True)
+        if self.g.ldot_ff and out.status != "failed" and out.udot is not None and np.all(np.isfinite(out.udot)):
+            ld = r.centroidal_matrix[3:6] @ out.udot + r.centroidal_drift[3:6]
+            a = dt / (self.g.ldot_tau + dt)
+            self.ldot += a * (ld - self.ldot)
         out.step_time_us = (time.perf_counter() - t_tick) * 1e6
         return out
+
+    def _clamp_zmp(self, p_cmd, weights) -> np.ndarray:
+        """``p_cmd`` kept inside the support polygon less ``zmp_margin``. While one sole's
+        normal-force bound is ramped (weight ``w < 1``: unloading before a lift-off, loading after a
+        touchdown) the polygon blends from the other sole's alone (the support after the lift-off,
+        before the touchdown) to the hull of both, ``p = p_strong + (w_weak / w_strong)(p_hull -
+        p_strong)``: the ZMP is not asked to sit near a sole that carries (almost) nothing, so it is
+        already inside the stance sole when the other lifts."""
+        feet = [i for i in range(2) if weights[i] > 0.0]
+        if len(feet) < 2:
+            poses = [self.feet_pose[i] for i in feet] or [self.feet_pose[i] for i in range(2) if self.swinging != i]
+            return project_to_polygon(p_cmd, support_polygon(poses, self.sole), self.zmp_margin)
+        p_hull = project_to_polygon(p_cmd, support_polygon(self.feet_pose, self.sole), self.zmp_margin)
+        strong = 0 if weights[0] >= weights[1] else 1
+        lam = min(1.0, weights[1 - strong] / max(weights[strong], 1e-9))
+        if lam >= 1.0:
+            return p_hull
+        p_st = project_to_polygon(p_cmd, support_polygon([self.feet_pose[strong]], self.sole), self.zmp_margin)
+        return p_st + lam * (p_hull - p_st)
 
     def _lift(self, i: int, step: Step, t: float) -> None:
         r, f = self.robot, self.feet[i]
