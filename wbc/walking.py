@@ -79,7 +79,7 @@ class WalkingGains:
     #: angular-momentum rate of the previous tick's solution (low-passed, ``ldot_tau`` s) so the ZMP of
     #: the whole body (not only of the LIPM) sits at the ZMP command; 0 turns it off
     ldot_ff: float = 1.0
-    ldot_tau: float = 0.01
+    ldot_tau: float = 0.003
 
 
 def _wrap(a: float) -> float:
@@ -148,6 +148,8 @@ class WalkingController:
         if self.torso_frame is None:
             raise ConfigError(f"robot {robot.name!r}: name its torso frame (torso_frame=)")
         # contacts and tasks (built once; the stack changes only by adding / removing the swing task)
+        #: the weak sole's share of the weight is at most its normal-force bound w f_max / (m g)
+        self._blend_gain = 2.0
         self.contacts = [Contact6D(f, robot, mu=prof.friction, lxp=lxp, lxn=lxn, lyp=lyp, lyn=lyn,
                                    f_max=2.0 * self.mass_g, reg_weight=g.force_reg) for f in self.feet]
         eq = mode == "equal"
@@ -392,8 +394,8 @@ class WalkingController:
         """``p_cmd`` kept inside the support polygon less ``zmp_margin``. While one sole's
         normal-force bound is ramped (weight ``w < 1``: unloading before a lift-off, loading after a
         touchdown) the polygon blends from the other sole's alone (the support after the lift-off,
-        before the touchdown) to the hull of both, ``p = p_strong + (w_weak / w_strong)(p_hull -
-        p_strong)``: the ZMP is not asked to sit near a sole that carries (almost) nothing, so it is
+        before the touchdown) to the hull of both, ``p = p_strong + lam (p_hull - p_strong)`` with
+        ``lam = min(1, w_weak f_max / (m g))`` (the most of the weight the weak sole may carry): the ZMP is not asked to sit near a sole that carries (almost) nothing, so it is
         already inside the stance sole when the other lifts."""
         feet = [i for i in range(2) if weights[i] > 0.0]
         if len(feet) < 2:
@@ -401,7 +403,7 @@ class WalkingController:
             return project_to_polygon(p_cmd, support_polygon(poses, self.sole), self.zmp_margin)
         p_hull = project_to_polygon(p_cmd, support_polygon(self.feet_pose, self.sole), self.zmp_margin)
         strong = 0 if weights[0] >= weights[1] else 1
-        lam = min(1.0, weights[1 - strong] / max(weights[strong], 1e-9))
+        lam = min(1.0, self._blend_gain * weights[1 - strong])
         if lam >= 1.0:
             return p_hull
         p_st = project_to_polygon(p_cmd, support_polygon([self.feet_pose[strong]], self.sole), self.zmp_margin)
