@@ -442,15 +442,49 @@ def test_humanoid_run_writes_files_and_playback_shows_the_robot(tmp_path):
     assert robot_px > 0.01 * area, (robot_px, empty_px)
 
 
+def test_g1_walks_at_0p3_short():
+    """G1 at 0.3 m/s, 4 s (about 6 steps of 0.15 m, step period 0.5 s). Without the
+    angular-momentum feedforward (WalkingGains.ldot_ff) the swing leg's angular-momentum rate put
+    the measured ZMP on the sole's toe / heel edge (ankle pitch at its 35 N m limit) and G1 fell at
+    1.4-2.2 s after 1-3 steps; with the 0.6 s step (0.45 + 0.15 s) it fell after 6 steps (4.5 s).
+    Measured with both fixes: no fall, vx 0.295, ZMP margin in single support >= 5 mm."""
+    s = _run("g1", "walk", 4.0, (0.3, 0.0, 0.0))
+    _check_walk(s, (0.3, 0.0, 0.0), min_steps=5, zmp_tol=5e-4)
+
+
+def test_walking_angular_momentum_feedforward_moves_the_com_command():
+    """The CoM acceleration command is the LIPM one plus the ZMP shift of the angular-momentum
+    rate: c'' = w^2 (c - p) + (-Ldot_y, Ldot_x) / (m z)."""
+    from wbc.walking import WalkingController
+
+    robot = wbc.load_robot("g1")
+    ctl = WalkingController(robot)
+    q, v = robot.standing_configuration(), np.zeros(robot.nv)
+    ctl.ldot[:] = 0.0
+    ctl.compute(0.0, q, v)
+    a0 = ctl.com._a_ref.copy()
+    ctl.ldot[:] = [2.0, -3.0, 0.0]
+    ctl.compute(0.001, q, v)
+    a1 = ctl.com._a_ref
+    mz = ctl.mass_g / ctl.omega ** 2
+    np.testing.assert_allclose(a1[:2] - a0[:2], np.array([3.0, 2.0]) / mz, rtol=1e-6, atol=1e-9)
+
+
 @pytest.mark.slow
 def test_g1_walks_10s_forward():
-    """G1 at 0.2 m/s (step period 0.6 s, 0.12 m steps). Its soles are 6 cm wide and its ankles
-    give 35 N m: the measured ZMP reaches the sole's edge in single support (measured: margin
-    +2.6 um, 15 steps, slip 3.2 mm); 0.5 mm of tolerance for MuJoCo's contact points (penetration
-    midpoints). At 0.3 m/s the HQP stalls on the second step (DAQP's proximal iterations hit the
-    iteration limit, then the ProxSuite retry does not return for minutes): reported to the lead."""
+    """G1 at 0.2 m/s (step period 0.5 s, 0.1 m steps). Its soles are 6 cm wide and its ankles
+    give 35 N m; 0.5 mm of tolerance for MuJoCo's contact points (penetration midpoints).
+    Measured: margin in single support +5.8 mm, 18 steps, slip 2.6 mm."""
     s = _run("g1", "walk", 10.0, (0.2, 0.0, 0.0))
     _check_walk(s, (0.2, 0.0, 0.0), min_steps=12, zmp_tol=5e-4)
+
+
+@pytest.mark.slow
+def test_g1_walks_10s_forward_at_0p3():
+    """G1 at 0.3 m/s for 10 s (measured: vx 0.300, 18 steps, ZMP margin in single support
+    +0.01 mm on one tick at the start, else > 2 mm; slip 5.3 mm)."""
+    s = _run("g1", "walk", 10.0, (0.3, 0.0, 0.0))
+    _check_walk(s, (0.3, 0.0, 0.0), min_steps=15, zmp_tol=5e-4)
 
 
 @pytest.mark.slow

@@ -8,8 +8,12 @@ Per tick (``compute(t, q, v, contact)``):
 2. the ZMP plan of those steps gives the DCM reference (:class:`~wbc.gaits.dcm.DCMPlan`,
    Englsberger et al. 2015); the measured DCM ``xi = c + c' / w`` is fed back into a ZMP command
    ``p_cmd = p_ref + (1 + k / w) (xi - xi_ref)``, kept inside the current support polygon (less
-   ``zmp_margin``), and the CoM task asks for the LIPM acceleration ``w^2 (c - p_cmd)``
-   horizontally and holds the CoM height;
+   ``zmp_margin``; while a sole's force bound is ramped the polygon blends toward the loaded sole,
+   :meth:`WalkingController._clamp_zmp`), and the CoM task asks for the LIPM acceleration
+   ``w^2 (c - p_cmd)`` horizontally plus the shift of the whole body's ZMP by the centroidal
+   angular-momentum rate, ``(-Ldot_y, Ldot_x) / (m z)`` (Ldot of the previous tick's solution,
+   low-passed; the swing leg's Ldot moved the measured ZMP of G1 by up to 8 cm, onto the sole's
+   edge, without it), and holds the CoM height;
 3. feet: stance soles are :class:`~wbc.tasks.contact.Contact6D` (corner forces in friction
    pyramids: CoP inside the sole, friction and yaw torque limits) whose normal-force bound
    ``weight * f_max`` ramps (smoothstep, over the double support) to zero before a lift-off and up
@@ -79,7 +83,7 @@ class WalkingGains:
     #: angular-momentum rate of the previous tick's solution (low-passed, ``ldot_tau`` s) so the ZMP of
     #: the whole body (not only of the LIPM) sits at the ZMP command; 0 turns it off
     ldot_ff: float = 1.0
-    ldot_tau: float = 0.003
+    ldot_tau: float = 0.01
 
 
 def _wrap(a: float) -> float:
