@@ -11,8 +11,8 @@ Per tick (``compute(t, q, v, contact)``):
    ``zmp_margin``; while a sole's force bound is ramped the polygon blends toward the loaded sole,
    :meth:`WalkingController._clamp_zmp`), and the CoM task asks for the LIPM acceleration
    ``w^2 (c - p_cmd)`` horizontally plus the shift of the whole body's ZMP by the centroidal
-   angular-momentum rate, ``(-Ldot_y, Ldot_x) / (m z)`` (Ldot of the previous tick's solution,
-   low-passed; the swing leg's Ldot moved the measured ZMP of G1 by up to 8 cm, onto the sole's
+   angular-momentum rate, ``(-Ldot_y, Ldot_x) / (m z)`` (Ldot of the swing leg's joint
+   accelerations in the previous tick's solution, low-passed; the swing leg's Ldot moved the measured ZMP of G1 by up to 8 cm, onto the sole's
    edge, without it), and holds the CoM height;
 3. feet: stance soles are :class:`~wbc.tasks.contact.Contact6D` (corner forces in friction
    pyramids: CoP inside the sole, friction and yaw torque limits) whose normal-force bound
@@ -79,9 +79,10 @@ class WalkingGains:
     ori_weight: float = 10.0
     swing_weight: float = 100.0
     force_reg: float = 1e-5
-    #: angular-momentum feedforward: the CoM acceleration command is offset by the centroidal
-    #: angular-momentum rate of the previous tick's solution (low-passed, ``ldot_tau`` s) so the ZMP of
-    #: the whole body (not only of the LIPM) sits at the ZMP command; 0 turns it off
+    #: angular-momentum feedforward: the CoM acceleration command is offset by the angular-momentum
+    #: rate of the swing leg's joint accelerations in the previous tick's solution (low-passed,
+    #: ``ldot_tau`` s) so the ZMP of the whole body (not only of the LIPM) sits at the ZMP command;
+    #: 0 turns it off
     ldot_ff: float = 1.0
     ldot_tau: float = 0.01
 
@@ -194,7 +195,17 @@ class WalkingController:
         self.xi = self.p_ref.copy()
         self.xi_ref = self.p_ref.copy()
         self.events: list[tuple[float, str, int]] = []  # (t, "lift" | "touch", foot)
-        self.ldot = np.zeros(3)   # filtered centroidal angular-momentum rate of the last solution
+        self.ldot = np.zeros(3)   # filtered angular-momentum rate of the swing leg (last solution)
+        # the velocity columns of each leg's joints (pelvis to sole): the swing leg's share of A_g
+        m = robot.model
+        self._leg_cols = []
+        for f in self.feet:
+            jid = m.frames[m.getFrameId(f)].parentJoint
+            cols = []
+            for j in m.supports[jid]:
+                if j > 1:  # not the universe (0) nor the floating base (1)
+                    cols.extend(range(m.joints[j].idx_v, m.joints[j].idx_v + m.joints[j].nv))
+            self._leg_cols.append(np.array(cols, dtype=int))
 
     # ------------------------------------------------------------------ helpers
     def _pose_of(self, frame) -> np.ndarray:
@@ -387,8 +398,15 @@ class WalkingController:
         for task in (self.pelvis, self.torso):
             task.set_target(R, velocity=[0.0, 0.0, yd], acceleration=[0.0, 0.0, ydd])
         out = self.controller.compute(t, q, v, updated=True)
-        if self.g.ldot_ff and out.status != "failed" and out.udot is not None and np.all(np.isfinite(out.udot)):
-            ld = r.centroidal_matrix[3:6] @ out.udot + r.centroidal_drift[3:6]
+        if self.g.ldot_ff:
+            # the swing leg's joint accelerations' share of the angular-momentum rate (A_g's leg
+            # columns; the base, stance leg and arms react to the CoM and orientation tasks, and
+            # after a push feeding their Ldot back made Talos fall); zero in double support
+            ld = np.zeros(3)
+            if (self.swinging is not None and out.status != "failed" and out.udot is not None
+                    and np.all(np.isfinite(out.udot))):
+                cols = self._leg_cols[self.swinging]
+                ld = r.centroidal_matrix[3:6, cols] @ np.asarray(out.udot)[cols]
             a = dt / (self.g.ldot_tau + dt)
             self.ldot += a * (ld - self.ldot)
         out.step_time_us = (time.perf_counter() - t_tick) * 1e6
