@@ -447,7 +447,7 @@ def test_g1_walks_at_0p3_short():
     angular-momentum feedforward (WalkingGains.ldot_ff) the swing leg's angular-momentum rate put
     the measured ZMP on the sole's toe / heel edge (ankle pitch at its 35 N m limit) and G1 fell at
     1.4-2.2 s after 1-3 steps; with the 0.6 s step (0.45 + 0.15 s) it fell after 6 steps (4.5 s).
-    Measured with both fixes: no fall, vx 0.295, ZMP margin in single support >= 5 mm."""
+    Measured with both fixes: no fall, vx 0.296, ZMP margin in single support +4.6 mm."""
     s = _run("g1", "walk", 4.0, (0.3, 0.0, 0.0))
     _check_walk(s, (0.3, 0.0, 0.0), min_steps=5, zmp_tol=5e-4)
 
@@ -474,15 +474,15 @@ def test_walking_angular_momentum_feedforward_moves_the_com_command():
 def test_g1_walks_10s_forward():
     """G1 at 0.2 m/s (step period 0.5 s, 0.1 m steps). Its soles are 6 cm wide and its ankles
     give 35 N m; 0.5 mm of tolerance for MuJoCo's contact points (penetration midpoints).
-    Measured: margin in single support +5.8 mm, 18 steps, slip 2.6 mm."""
+    Measured: margin in single support +9.4 mm, 18 steps, slip 2.3 mm."""
     s = _run("g1", "walk", 10.0, (0.2, 0.0, 0.0))
     _check_walk(s, (0.2, 0.0, 0.0), min_steps=12, zmp_tol=5e-4)
 
 
 @pytest.mark.slow
 def test_g1_walks_10s_forward_at_0p3():
-    """G1 at 0.3 m/s for 10 s (measured: vx 0.300, 18 steps, ZMP margin in single support
-    +0.01 mm on one tick at the start, else > 2 mm; slip 5.3 mm)."""
+    """G1 at 0.3 m/s for 10 s (measured: vx 0.299, 18 steps, ZMP margin in single support
+    +8.3 mm, none outside; slip 2.2 mm; torso roll / pitch within 0.006 rad)."""
     s = _run("g1", "walk", 10.0, (0.3, 0.0, 0.0))
     _check_walk(s, (0.3, 0.0, 0.0), min_steps=15, zmp_tol=5e-4)
 

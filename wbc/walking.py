@@ -84,7 +84,7 @@ class WalkingGains:
     #: ``ldot_tau`` s) so the ZMP of the whole body (not only of the LIPM) sits at the ZMP command;
     #: 0 turns it off
     ldot_ff: float = 1.0
-    ldot_tau: float = 0.003
+    ldot_tau: float = 0.005
 
 
 def _wrap(a: float) -> float:
