@@ -12,8 +12,9 @@ Per tick (``compute(t, q, v, contact)``):
    :meth:`WalkingController._clamp_zmp`), and the CoM task asks for the LIPM acceleration
    ``w^2 (c - p_cmd)`` horizontally plus the shift of the whole body's ZMP by the centroidal
    angular-momentum rate, ``(-Ldot_y, Ldot_x) / (m z)`` (Ldot of the swing leg's joint
-   accelerations in the previous tick's solution, low-passed; the swing leg's Ldot moved the measured ZMP of G1 by up to 8 cm, onto the sole's
-   edge, without it), and holds the CoM height;
+   accelerations in the previous tick's solution, low-passed; without it the swing leg's Ldot
+   moved the measured ZMP of G1 by up to 10 cm, onto the sole's toe or heel edge), and holds the
+   CoM height;
 3. feet: stance soles are :class:`~wbc.tasks.contact.Contact6D` (corner forces in friction
    pyramids: CoP inside the sole, friction and yaw torque limits) whose normal-force bound
    ``weight * f_max`` ramps (smoothstep, over the double support) to zero before a lift-off and up
@@ -153,10 +154,11 @@ class WalkingController:
         if self.torso_frame is None:
             raise ConfigError(f"robot {robot.name!r}: name its torso frame (torso_frame=)")
         # contacts and tasks (built once; the stack changes only by adding / removing the swing task)
+        f_max = 2.0  # the soles' normal-force bound, in body weights
         #: the weak sole's share of the weight is at most its normal-force bound w f_max / (m g)
-        self._blend_gain = 2.0
+        self._blend_gain = f_max
         self.contacts = [Contact6D(f, robot, mu=prof.friction, lxp=lxp, lxn=lxn, lyp=lyp, lyn=lyn,
-                                   f_max=2.0 * self.mass_g, reg_weight=g.force_reg) for f in self.feet]
+                                   f_max=f_max * self.mass_g, reg_weight=g.force_reg) for f in self.feet]
         eq = mode == "equal"
         self.com = ComTask(robot, kp=[0.0, 0.0, g.com_kp_z], kd=[0.0, 0.0, 2 * math.sqrt(g.com_kp_z)],
                            weight=g.com_weight if eq else 1.0)
@@ -417,11 +419,14 @@ class WalkingController:
         normal-force bound is ramped (weight ``w < 1``: unloading before a lift-off, loading after a
         touchdown) the polygon blends from the other sole's alone (the support after the lift-off,
         before the touchdown) to the hull of both, ``p = p_strong + lam (p_hull - p_strong)`` with
-        ``lam = min(1, w_weak f_max / (m g))`` (the most of the weight the weak sole may carry): the ZMP is not asked to sit near a sole that carries (almost) nothing, so it is
-        already inside the stance sole when the other lifts."""
+        ``lam = min(1, w_weak f_max / (m g))`` (the most of the weight the weak sole may carry): the
+        ZMP is not asked to sit near a sole that carries (almost) nothing, so it is already inside
+        the stance sole when the other lifts (measured on G1 without it: the ZMP on the stance
+        sole's inner edge for the first 20 ms of single support)."""
         feet = [i for i in range(2) if weights[i] > 0.0]
         if len(feet) < 2:
-            poses = [self.feet_pose[i] for i in feet] or [self.feet_pose[i] for i in range(2) if self.swinging != i]
+            poses = ([self.feet_pose[i] for i in feet]
+                     or [self.feet_pose[i] for i in range(2) if self.swinging != i])
             return project_to_polygon(p_cmd, support_polygon(poses, self.sole), self.zmp_margin)
         p_hull = project_to_polygon(p_cmd, support_polygon(self.feet_pose, self.sole), self.zmp_margin)
         strong = 0 if weights[0] >= weights[1] else 1
