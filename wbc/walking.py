@@ -110,7 +110,8 @@ class WalkingController:
                  t_double: float | None = None, swing_height: float | None = None, zmp_margin: float = 0.01,
                  touchdown_depth: float = 0.003, capture_margin: float = 0.05,
                  step_adjust_deadband: float = 0.02, torso_frame: str | None = None, damping: float = 0.0,
-                 capture_t_single: float | None = None, capture_unload: float = 0.05):
+                 capture_t_single: float | None = None, capture_unload: float = 0.05,
+                 min_sole_gap: float = 0.06):
         prof = robot.profile
         if prof is None or not robot.floating_base or len(prof.feet) != 2:
             raise ConfigError(f"robot {robot.name!r} is not a biped profile with 2 feet (a humanoid)")
@@ -143,6 +144,13 @@ class WalkingController:
         self.capture_t_single = (0.5 * self.planner.t_single if capture_t_single is None
                                  else float(capture_t_single))
         self.step_adjust_deadband = float(step_adjust_deadband)
+        #: the narrowest lateral distance of a walking step's touchdown moved by the DCM error from
+        #: the stance foot: the nominal width, or a sole's width plus ``min_sole_gap`` between the
+        #: soles when that is narrower (G1: 0.12 m for its 0.237 m width; after a lateral push toward
+        #: the stance side the swing foot lands under the DCM instead of a full width away). A
+        #: standing capture step keeps the nominal width (measured on G1's stand_push: held 2 of 2
+        #: with it, fell 3 of 3 with 0.12 m)
+        self.min_step_width = min(w["step_width"], (lyp + lyn) + float(min_sole_gap))
         q_stand = robot.standing_configuration()
         robot.update(q_stand, np.zeros(robot.nv))
         self.mass_g = robot.mass * float(np.linalg.norm(robot.gravity))
@@ -287,16 +295,17 @@ class WalkingController:
         self._rebuild_dcm(t)
         return True
 
-    def _clip_target(self, stance_pose, swing: int, xy) -> np.ndarray:
+    def _clip_target(self, stance_pose, swing: int, xy, min_width: float | None = None) -> np.ndarray:
         """A touchdown pose at ``xy`` (world) for ``swing``, clipped to the step limits around the
-        stance foot (forward +-max_length, lateral width .. width + max_lateral), yaw of the stance."""
+        stance foot (forward +-max_length, lateral ``min_width`` (default the step width) .. width +
+        max_lateral), yaw of the stance."""
         P = self.planner
         sigma = 1.0 if swing == LEFT else -1.0
         R = _rz(float(stance_pose[2]))[:2, :2]
         d = R.T @ (np.asarray(xy, float) - stance_pose[:2])
         d[0] = min(max(d[0], -P.limits.max_length), P.limits.max_length)
         lat = sigma * d[1]
-        lat = min(max(lat, P.width), P.width + P.limits.max_lateral)
+        lat = min(max(lat, P.width if min_width is None else min_width), P.width + P.limits.max_lateral)
         d[1] = sigma * lat
         p = stance_pose[:2] + R @ d
         return np.array([p[0], p[1], float(stance_pose[2])])
@@ -455,6 +464,13 @@ class WalkingController:
         self.swinging = None
         self.t_touchdown[i] = t
         self.feet_pose[i] = self._pose_of(self.feet[i])
+        if step.body is not None:
+            # the virtual body follows the landed foot (moved by a step adjustment after a push, or a
+            # touchdown off the plan): the next steps are planned around where the robot is, not
+            # back toward the path it was pushed off (measured on G1 in walk_push without it: the
+            # swing foot sent 0.5 m across from a stance foot that had caught the push)
+            step.body = step.body.copy()
+            step.body[:2] += self.feet_pose[i][:2] - step.target[:2]
         step.target = self.feet_pose[i].copy()
         self.events.append((t, "touch", i))
         self._rebuild_dcm(t)
@@ -483,7 +499,7 @@ class WalkingController:
                 shift = e * (1.0 - self.step_adjust_deadband / n)
                 st = self.feet_pose[step.stance]
                 nominal = step.target[:2]
-                tgt = self._clip_target(st, i, nominal + shift)
+                tgt = self._clip_target(st, i, nominal + shift, self.min_step_width)
                 tgt[2] = step.target[2]
                 if int(tin / 0.02) != int((tin - self.dt) / 0.02):
                     self.traj.retarget([tgt[0], tgt[1], -self.touchdown_depth], tin)
