@@ -8,8 +8,13 @@ Per tick (``compute(t, q, v, contact)``):
 2. the ZMP plan of those steps gives the DCM reference (:class:`~wbc.gaits.dcm.DCMPlan`,
    Englsberger et al. 2015); the measured DCM ``xi = c + c' / w`` is fed back into a ZMP command
    ``p_cmd = p_ref + (1 + k / w) (xi - xi_ref)``, kept inside the current support polygon (less
-   ``zmp_margin``), and the CoM task asks for the LIPM acceleration ``w^2 (c - p_cmd)``
-   horizontally and holds the CoM height;
+   ``zmp_margin``; while a sole's force bound is ramped the polygon blends toward the loaded sole,
+   :meth:`WalkingController._clamp_zmp`), and the CoM task asks for the LIPM acceleration
+   ``w^2 (c - p_cmd)`` horizontally plus the shift of the whole body's ZMP by the centroidal
+   angular-momentum rate, ``(-Ldot_y, Ldot_x) / (m z)`` (Ldot of the swing leg's joint
+   accelerations in the previous tick's solution, low-passed; without it the swing leg's Ldot
+   moved the measured ZMP of G1 by up to 10 cm, onto the sole's toe or heel edge), and holds the
+   CoM height;
 3. feet: stance soles are :class:`~wbc.tasks.contact.Contact6D` (corner forces in friction
    pyramids: CoP inside the sole, friction and yaw torque limits) whose normal-force bound
    ``weight * f_max`` ramps (smoothstep, over the double support) to zero before a lift-off and up
@@ -72,6 +77,12 @@ class WalkingGains:
     ori_weight: float = 10.0
     swing_weight: float = 100.0
     force_reg: float = 1e-5
+    #: angular-momentum feedforward: the CoM acceleration command is offset by the angular-momentum
+    #: rate of the swing leg's joint accelerations in the previous tick's solution (low-passed,
+    #: ``ldot_tau`` s) so the ZMP of the whole body (not only of the LIPM) sits at the ZMP command;
+    #: 0 turns it off
+    ldot_ff: float = 1.0
+    ldot_tau: float = 0.005
 
 
 def _wrap(a: float) -> float:
@@ -96,7 +107,8 @@ class WalkingController:
                  t_double: float | None = None, swing_height: float | None = None, zmp_margin: float = 0.01,
                  touchdown_depth: float = 0.003, capture_margin: float = 0.05,
                  step_adjust_deadband: float = 0.02, torso_frame: str | None = None, damping: float = 0.0,
-                 capture_t_single: float | None = None, capture_unload: float = 0.05):
+                 capture_t_single: float | None = None, capture_unload: float = 0.05,
+                 min_sole_gap: float = 0.06):
         prof = robot.profile
         if prof is None or not robot.floating_base or len(prof.feet) != 2:
             raise ConfigError(f"robot {robot.name!r} is not a biped profile with 2 feet (a humanoid)")
@@ -129,6 +141,13 @@ class WalkingController:
         self.capture_t_single = (0.5 * self.planner.t_single if capture_t_single is None
                                  else float(capture_t_single))
         self.step_adjust_deadband = float(step_adjust_deadband)
+        #: the narrowest lateral distance of a walking step's touchdown moved by the DCM error from
+        #: the stance foot: the nominal width, or a sole's width plus ``min_sole_gap`` between the
+        #: soles when that is narrower (G1: 0.12 m for its 0.237 m width; after a lateral push toward
+        #: the stance side the swing foot lands under the DCM instead of a full width away). A
+        #: standing capture step keeps the nominal width (measured on G1's stand_push: held 2 of 2
+        #: with it, fell 3 of 3 with 0.12 m)
+        self.min_step_width = min(w["step_width"], (lyp + lyn) + float(min_sole_gap))
         q_stand = robot.standing_configuration()
         robot.update(q_stand, np.zeros(robot.nv))
         self.mass_g = robot.mass * float(np.linalg.norm(robot.gravity))
@@ -141,8 +160,11 @@ class WalkingController:
             raise ConfigError(f"robot {robot.name!r}: name its torso frame (torso_frame = \"...\" in its "
                               "profile, or torso_frame=)")
         # contacts and tasks (built once; the stack changes only by adding / removing the swing task)
+        f_max = 2.0  # the soles' normal-force bound, in body weights
+        #: the weak sole's share of the weight is at most its normal-force bound w f_max / (m g)
+        self._blend_gain = f_max
         self.contacts = [Contact6D(f, robot, mu=prof.friction, lxp=lxp, lxn=lxn, lyp=lyp, lyn=lyn,
-                                   f_max=2.0 * self.mass_g, reg_weight=g.force_reg) for f in self.feet]
+                                   f_max=f_max * self.mass_g, reg_weight=g.force_reg) for f in self.feet]
         eq = mode == "equal"
         self.com = ComTask(robot, kp=[0.0, 0.0, g.com_kp_z], kd=[0.0, 0.0, 2 * math.sqrt(g.com_kp_z)],
                            weight=g.com_weight if eq else 1.0)
@@ -181,6 +203,17 @@ class WalkingController:
         self.xi = self.p_ref.copy()
         self.xi_ref = self.p_ref.copy()
         self.events: list[tuple[float, str, int]] = []  # (t, "lift" | "touch", foot)
+        self.ldot = np.zeros(3)   # filtered angular-momentum rate of the swing leg (last solution)
+        # the velocity columns of each leg's joints (pelvis to sole): the swing leg's share of A_g
+        m = robot.model
+        self._leg_cols = []
+        for f in self.feet:
+            jid = m.frames[m.getFrameId(f)].parentJoint
+            cols = []
+            for j in m.supports[jid]:
+                if j > 1:  # not the universe (0) nor the floating base (1)
+                    cols.extend(range(m.joints[j].idx_v, m.joints[j].idx_v + m.joints[j].nv))
+            self._leg_cols.append(np.array(cols, dtype=int))
 
     # ------------------------------------------------------------------ helpers
     def _pose_of(self, frame) -> np.ndarray:
@@ -260,16 +293,17 @@ class WalkingController:
         self._rebuild_dcm(t)
         return True
 
-    def _clip_target(self, stance_pose, swing: int, xy) -> np.ndarray:
+    def _clip_target(self, stance_pose, swing: int, xy, min_width: float | None = None) -> np.ndarray:
         """A touchdown pose at ``xy`` (world) for ``swing``, clipped to the step limits around the
-        stance foot (forward +-max_length, lateral width .. width + max_lateral), yaw of the stance."""
+        stance foot (forward +-max_length, lateral ``min_width`` (default the step width) .. width +
+        max_lateral), yaw of the stance."""
         P = self.planner
         sigma = 1.0 if swing == LEFT else -1.0
         R = _rz(float(stance_pose[2]))[:2, :2]
         d = R.T @ (np.asarray(xy, float) - stance_pose[:2])
         d[0] = min(max(d[0], -P.limits.max_length), P.limits.max_length)
         lat = sigma * d[1]
-        lat = min(max(lat, P.width), P.width + P.limits.max_lateral)
+        lat = min(max(lat, P.width if min_width is None else min_width), P.width + P.limits.max_lateral)
         d[1] = sigma * lat
         p = stance_pose[:2] + R @ d
         return np.array([p[0], p[1], float(stance_pose[2])])
@@ -357,11 +391,14 @@ class WalkingController:
         xi_ref, _, p_ref = self.plan.evaluate(t)
         self.xi_ref, self.p_ref = xi_ref, p_ref
         p_cmd, acc = dcm_control(xi, xi_ref, p_ref, com[:2], w, self.g.dcm_k)
-        poses = [self.feet_pose[i] for i in range(2) if self.swinging != i]
-        poly = support_polygon(poses, self.sole)
-        p_cl = project_to_polygon(p_cmd, poly, self.zmp_margin)
+        p_cl = self._clamp_zmp(p_cmd, [c.weight if c in active else 0.0 for c in self.contacts])
         self.p_cmd = p_cl
         acc = w * w * (com[:2] - p_cl)
+        if self.g.ldot_ff:
+            # ZMP of the whole body: p = c - z c''/g + (-Ldot_y, Ldot_x) / (m g); the CoM acceleration
+            # that puts it at p_cl given the angular-momentum rate Ldot
+            mz = self.mass_g / (w * w)
+            acc = acc + self.g.ldot_ff * np.array([-self.ldot[1], self.ldot[0]]) / mz
         self.com.set_target([com[0], com[1], self.com_height], velocity=np.zeros(3),
                             acceleration=[acc[0], acc[1], 0.0])
         # ---- pelvis / torso yaw: the mean of the feet's yaw
@@ -370,8 +407,41 @@ class WalkingController:
         for task in (self.pelvis, self.torso):
             task.set_target(R, velocity=[0.0, 0.0, yd], acceleration=[0.0, 0.0, ydd])
         out = self.controller.compute(t, q, v, updated=True)
+        if self.g.ldot_ff:
+            # the swing leg's joint accelerations' share of the angular-momentum rate (A_g's leg
+            # columns; the base, stance leg and arms react to the CoM and orientation tasks, and
+            # after a push feeding their Ldot back made Talos fall); zero in double support
+            ld = np.zeros(3)
+            if (self.swinging is not None and out.status != "failed" and out.udot is not None
+                    and np.all(np.isfinite(out.udot))):
+                cols = self._leg_cols[self.swinging]
+                ld = r.centroidal_matrix[3:6, cols] @ np.asarray(out.udot)[cols]
+            a = dt / (self.g.ldot_tau + dt)
+            self.ldot += a * (ld - self.ldot)
         out.step_time_us = (time.perf_counter() - t_tick) * 1e6
         return out
+
+    def _clamp_zmp(self, p_cmd, weights) -> np.ndarray:
+        """``p_cmd`` kept inside the support polygon less ``zmp_margin``. While one sole's
+        normal-force bound is ramped (weight ``w < 1``: unloading before a lift-off, loading after a
+        touchdown) the polygon blends from the other sole's alone (the support after the lift-off,
+        before the touchdown) to the hull of both, ``p = p_strong + lam (p_hull - p_strong)`` with
+        ``lam = min(1, w_weak f_max / (m g))`` (the most of the weight the weak sole may carry): the
+        ZMP is not asked to sit near a sole that carries (almost) nothing, so it is already inside
+        the stance sole when the other lifts (measured on G1 without it: the ZMP on the stance
+        sole's inner edge for the first 20 ms of single support)."""
+        feet = [i for i in range(2) if weights[i] > 0.0]
+        if len(feet) < 2:
+            poses = ([self.feet_pose[i] for i in feet]
+                     or [self.feet_pose[i] for i in range(2) if self.swinging != i])
+            return project_to_polygon(p_cmd, support_polygon(poses, self.sole), self.zmp_margin)
+        p_hull = project_to_polygon(p_cmd, support_polygon(self.feet_pose, self.sole), self.zmp_margin)
+        strong = 0 if weights[0] >= weights[1] else 1
+        lam = min(1.0, self._blend_gain * weights[1 - strong])
+        if lam >= 1.0:
+            return p_hull
+        p_st = project_to_polygon(p_cmd, support_polygon([self.feet_pose[strong]], self.sole), self.zmp_margin)
+        return p_st + lam * (p_hull - p_st)
 
     def _lift(self, i: int, step: Step, t: float) -> None:
         r, f = self.robot, self.feet[i]
@@ -392,6 +462,13 @@ class WalkingController:
         self.swinging = None
         self.t_touchdown[i] = t
         self.feet_pose[i] = self._pose_of(self.feet[i])
+        if step.body is not None:
+            # the virtual body follows the landed foot (moved by a step adjustment after a push, or a
+            # touchdown off the plan): the next steps are planned around where the robot is, not
+            # back toward the path it was pushed off (measured on G1 in walk_push without it: the
+            # swing foot sent 0.5 m across from a stance foot that had caught the push)
+            step.body = step.body.copy()
+            step.body[:2] += self.feet_pose[i][:2] - step.target[:2]
         step.target = self.feet_pose[i].copy()
         self.events.append((t, "touch", i))
         self._rebuild_dcm(t)
@@ -420,7 +497,7 @@ class WalkingController:
                 shift = e * (1.0 - self.step_adjust_deadband / n)
                 st = self.feet_pose[step.stance]
                 nominal = step.target[:2]
-                tgt = self._clip_target(st, i, nominal + shift)
+                tgt = self._clip_target(st, i, nominal + shift, self.min_step_width)
                 tgt[2] = step.target[2]
                 if int(tin / 0.02) != int((tin - self.dt) / 0.02):
                     self.traj.retarget([tgt[0], tgt[1], -self.touchdown_depth], tin)
