@@ -470,6 +470,22 @@ def test_walking_angular_momentum_feedforward_moves_the_com_command():
     np.testing.assert_allclose(a1[:2] - a0[:2], np.array([3.0, 2.0]) / mz, rtol=1e-6, atol=1e-9)
 
 
+def test_walking_zmp_clamp_blends_toward_the_loaded_sole():
+    """A ZMP command between the feet: on the hull of both soles when both carry weight, on the
+    loaded sole alone when the other's force bound is zero, and in between, by the share of the
+    weight the ramped sole may carry (w f_max / (m g), f_max = 2 m g), while it ramps."""
+    from wbc.gaits.support import project_to_polygon, support_polygon
+    from wbc.walking import WalkingController
+
+    ctl = WalkingController(wbc.load_robot("g1"))
+    mid = ctl._midpoint()
+    assert np.allclose(ctl._clamp_zmp(mid, [1.0, 1.0]), mid)
+    left = project_to_polygon(mid, support_polygon([ctl.feet_pose[0]], ctl.sole), ctl.zmp_margin)
+    assert np.allclose(ctl._clamp_zmp(mid, [1.0, 0.0]), left)
+    assert np.allclose(ctl._clamp_zmp(mid, [1.0, 0.25]), left + 0.5 * (mid - left))
+    assert np.allclose(ctl._clamp_zmp(mid, [0.6, 1.0]), mid)
+
+
 @pytest.mark.slow
 def test_g1_walks_10s_forward():
     """G1 at 0.2 m/s (step period 0.5 s, 0.1 m steps). Its soles are 6 cm wide and its ankles
