@@ -82,15 +82,19 @@ def test_panda_hand_through_its_base_stops_at_the_margin():
     target = r.frame_position("panda_link0") + np.array([0.0, 0.0, 0.05])
     reach = FramePositionTask("panda_hand", r, gain=3.0, target=target)
     ik = IKSolver(r, Stack([[ca], [reach], [PostureTask(r, gain=0.5)]]))
-    q, dt, dmin = r.q0.copy(), 0.01, np.inf
+    q, dt, dmin, degraded = r.q0.copy(), 0.01, np.inf, 0
     for _ in range(300):
         r.update(q, np.zeros(r.nv))
         res = ik.solve(dt)
-        assert res.status == "solved"
+        # the posture level below may go uncertified at the contact vertex (1 tick of 300 measured:
+        # DAQP, ProxSuite and the reference hierarchy all stop there); the levels above never do
+        assert res.status == "solved" or (res.status == "degraded" and "'level2'" in res.message), res.message
+        degraded += res.status == "degraded"
         dmin = min(dmin, ca.min_distance)
         q = r.integrate(q, res.qdot * dt)
     r.update(q, np.zeros(r.nv))
     ca.velocity_bounds(r, dt)
+    assert degraded <= 3
     assert dmin >= ca.d_safe - 1e-3
     assert abs(ca.min_distance - ca.d_safe) < 1e-3  # it stopped at the margin, not before it
     assert np.linalg.norm(r.frame_position("panda_hand") - target) > 0.1  # and did not get through

@@ -13,9 +13,9 @@ Back ends: ``"daqp"`` (the default: measured fastest at equal accuracy, benchmar
 call has an iteration cap and (DAQP) a time cap. After the solve the hard rows are checked against
 the buffers (``G_h x`` against the bounds, to ``hard_tol``). A result that misses them, or a level no
 back end solved: first the hard rows' least-violation point (one DAQP call) decides "infeasible"
-(with the culprit named); otherwise the reference hierarchy (:class:`~wbc.solvers.hqp.HierarchicalQP`,
-nested nullspaces) solves the same rows, then the other back end, all within one time budget. The
-status is never better than this check.
+(with the culprit named); otherwise the other back end, then the reference hierarchy
+(:class:`~wbc.solvers.hqp.HierarchicalQP`, nested nullspaces) solve the same rows, all within one
+time budget. The status is never better than this check.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from ..solution import RowSnapshot, Solution
 
 BACKENDS = ("daqp", "proxsuite")
 HOLD = 1e-9  # relative band within which the cascade holds a solved level's rows
-CASCADE_PROX = 1e-10  # proximal weight toward the level above's solution (every level)
+CASCADE_PROX = 1e-10  # proximal weight toward the level above's solution (see PlanSolver._cascade)
 WARM_ITER = 100  # iteration cap of a warm-started DAQP call (warm starts need 1-20; then a cold start)
 RETRY_PROX = 1e-6  # the same, on a DAQP retry of a level it declared infeasible (degenerate held rows)
 
@@ -142,17 +142,14 @@ class PlanSolver:
         def unfinished() -> bool:
             return infeasible is None and bool(ws["skipped"] or not ok or viol > self.hard_tol) and self._left() > 0
 
-        # the fallbacks, cheapest first: after DAQP the nested-nullspace reference on the same rows
-        # (degenerate held sets, dependent rows at an active vertex, that the active set misses: on
-        # the 191 failing ticks of a Talos capture step ProxSuite failed every time after 6-7 ms and
-        # the reference solved every one in 2.6-6 ms), then ProxSuite; after ProxSuite, DAQP first
+        # the fallbacks: the other back end, then the nested-nullspace reference on the same rows
+        # (degenerate held sets, dependent rows at an active vertex, that both active-set and ALM
+        # back ends miss). (The reference first was tried and measured: on 46 of 800 ticks of a
+        # mobile manipulator it held a hard equality to 4.6e-8 where ProxSuite holds it to 1e-9,
+        # and a panda collision stack ProxSuite solves stayed "degraded".)
         other = "proxsuite" if self.backend == "daqp" else "daqp"
-        for step in (("hqp", other) if self.backend == "daqp" else (other, "hqp")):
+        for step in (other, "hqp"):
             if not unfinished():
-                break
-            if step == "proxsuite" and ok and viol <= self.hard_tol:
-                # only soft levels left unsolved: ProxSuite did not rescue one of them on those 191
-                # Talos ticks either (the level is kept at the levels above's optimum: "degraded")
                 break
             if step == "hqp":
                 xr, failed_levels = self._reference(plan)
@@ -163,6 +160,8 @@ class PlanSolver:
                 if vr <= self.hard_tol and (len(failed_levels) < len(ws["skipped"]) or not ok or viol > self.hard_tol):
                     x, ok, Gx, viol, method, ws["skipped"] = xr, True, Gxr, vr, f"{method}>hqp", failed_levels
                 continue
+            if ok and viol <= self.hard_tol:
+                continue  # only skipped levels: the cascade already tried the other back end on them
             skipped = ws["skipped"]
             ws["skipped"] = []
             x2, ok2, it2, m2 = self._call(step, plan, ws)
@@ -172,7 +171,7 @@ class PlanSolver:
                 x, ok, Gx, viol, method = x2, ok2, Gx2, viol2, f"{method}>{m2}"
             else:
                 ws["skipped"] = skipped
-        self.last_method = method  # e.g. "daqp", "daqp>hqp" (a fallback), "daqp>hqp(failed)>proxsuite"
+        self.last_method = method  # e.g. "daqp", "daqp>proxsuite" (a fallback), "daqp>hqp"
         snap = RowSnapshot(Gx, plan.lo.copy(), plan.hi.copy(), plan.level_names, plan.level_hard,
                            plan.level_start, plan.level_neq, plan.groups, self.hard_tol)
         if ok and viol <= self.hard_tol:
@@ -279,13 +278,15 @@ class PlanSolver:
                       values; their inequalities relaxed to include their achieved point;
                       lo_k <= C_k x - w <= hi_k (the level's own inequalities, slack w).
 
-        rho^2 = CASCADE_PROX (1e-10) on every level: a level of a few rows leaves most of x free (the
-        last one too: a posture level leaves the floating base and the contact forces to the rows
-        above), and this keeps its Hessian definite (DAQP without proximal iterations: on a Talos
-        3-level stack those took up to 2000 iterations per level; on the G1 walk, with the posture
-        level semidefinite, the tick was 10 ms median and 1.0 ms with the term) by staying near the
-        level above's solution, which shifts the level's optimum by ~1e-10 / sigma^2 relative
-        (sigma: the level's smallest singular value; the test tolerance is 1e-5).
+        rho^2 = CASCADE_PROX (1e-10) on every level but the last, and on the last one when its rows
+        leave variables untouched (a posture level under a floating base): a level of a few rows
+        leaves most of x free, and this keeps its Hessian definite (DAQP without proximal
+        iterations: on a Talos 3-level stack those took up to 2000 iterations per level; on the G1
+        walk, whose posture level leaves the base free, the tick was 10 ms median and 0.7 ms with
+        the term) by staying near the level above's solution, which shifts the level's optimum by
+        ~1e-10 / sigma^2 relative (sigma: the level's smallest singular value; the test tolerance is
+        1e-5). (On every last level it cost accuracy elsewhere: a mobile manipulator's hard rolling
+        constraint held to 1.4e-8 instead of 1e-9.)
 
         The held rows of level k are the plan's rows G[:start_k] (a view): only their bounds change.
         (DAQP's native ``break_points`` hierarchy was measured first: on random equality-only
@@ -310,9 +311,10 @@ class PlanSolver:
             H += ws["eye_eps"]
             np.dot(Ge.T, hi[eqs], out=f)
             np.negative(f, out=f)
-            # stay near the level above's solution (a definite H, see the docstring)
-            H += ws["eye_prox"]
-            f -= CASCADE_PROX * x
+            if k != last or self._last_level_free(plan, ws, eqs):
+                # stay near the level above's solution (a definite H, see the docstring)
+                H += ws["eye_prox"]
+                f -= CASCADE_PROX * x
             p = ins.stop - ins.start
             if p == 0:
                 A, l_, u_, sn = G[:s0], clo[:s0], chi[:s0], csense[:s0]
@@ -331,9 +333,9 @@ class PlanSolver:
                 fq = np.concatenate([f, np.zeros(p)])
             y, ok, it = self._level_qp(backend, plan, k, Hq, fq, A, l_, u_, sn, x, p)
             it_total += it
-            if not ok and backend == "proxsuite":  # DAQP on this level (fast); a failing DAQP level
-                # goes to the reference hierarchy instead (see solve), then keeps the levels above's optimum
-                y, ok, it = self._level_qp("daqp", plan, k, Hq, fq, A, l_, u_, sn, x, p)
+            if not ok:  # the other back end on this level, then keep the levels above's optimum
+                y, ok, it = self._level_qp("proxsuite" if backend == "daqp" else "daqp", plan, k, Hq, fq,
+                                           A, l_, u_, sn, x, p)
                 it_total += it
             if not ok:
                 if k == ws["soft"][0]:  # nothing above: no feasible point known yet
@@ -356,6 +358,16 @@ class PlanSolver:
                 np.minimum(lo[ins], c - band, out=clo[ins])
                 np.maximum(hi[ins], c + band, out=chi[ins])
         return x, True, it_total, backend
+
+    def _last_level_free(self, plan: Plan, ws: dict, eqs: slice) -> bool:
+        """Whether the last level leaves variables that no row of it (nor the tie-break) touches,
+        i.e. its Hessian is only semidefinite (a posture level under a floating base): checked
+        once per plan, on the rows' nonzero pattern."""
+        free = ws.get("last_free")
+        if free is None:
+            touched = np.any(plan.G[eqs] != 0.0, axis=0) | (np.diag(ws["eye_eps"]) > 0)
+            free = ws["last_free"] = bool(not np.all(touched))
+        return free
 
     def _level_qp(self, backend: str, plan: Plan, k: int, H, f, A, lo, hi, sense, x, p: int):
         """One level's QP with one back end: (y, ok, iterations)."""
@@ -380,6 +392,16 @@ class PlanSolver:
                 f2[:n] -= RETRY_PROX * x
                 y, _, flag, info = daqp.solve(H2, f2, A, hi, lo, sense, primal_start=y0, **self._dkw())
                 it += int(info.get("iterations", 0))
+                if flag != 1:  # DAQP's own proximal-point iterations on the level without the
+                    # cascade's proximal term (exact; slower): a panda collision stack's posture
+                    # level and a mobile manipulator's needed them on 1 tick in 300 / 800
+                    H3 = H.copy()
+                    H3[np.diag_indices(n)] -= CASCADE_PROX
+                    f3 = f.copy()
+                    f3[:n] += CASCADE_PROX * x
+                    y, _, flag, info = daqp.solve(H3, f3, A, hi, lo, sense, primal_start=y0,
+                                                  **self._dkw(prox=True))
+                    it += int(info.get("iterations", 0))
                 y = np.asarray(y)
             ok = flag == 1
         else:
