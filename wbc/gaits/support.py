@@ -125,7 +125,6 @@ def project_to_polygon(point, poly, margin: float = 0.0) -> np.ndarray:
             return c
     xl = x.tolist()
     n = len(P)
-    if all((P[(i + 1) % n][0] - P[i][0]) * (xl[1] - P[i][1]) - (P[(i + 1) % n][1] - P[i][1]) * (xl[0] - P[i][0]) >= 0
-           for i in range(n)):
+    if _inside_distance(xl, P) >= 0:
         return x
     return np.array(_nearest_on_boundary(xl, P))

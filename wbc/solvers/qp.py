@@ -139,14 +139,16 @@ class PlanSolver:
                 if wv > self.hard_tol:
                     infeasible = (xr, Gxr, worst, wv)
 
+        def unsolved() -> bool:  # no x that meets the hard rows yet
+            return not ok or viol > self.hard_tol
+
         def unfinished() -> bool:
-            return infeasible is None and bool(ws["skipped"] or not ok or viol > self.hard_tol) and self._left() > 0
+            return infeasible is None and bool(ws["skipped"] or unsolved()) and self._left() > 0
 
         # the fallbacks: the other back end, then the nested-nullspace reference on the same rows
         # (degenerate held sets, dependent rows at an active vertex, that both active-set and ALM
         # back ends miss). (The reference first was tried and measured: on 46 of 800 ticks of a
-        # mobile manipulator it held a hard equality to 4.6e-8 where ProxSuite holds it to 1e-9,
-        # and a panda collision stack ProxSuite solves stayed "degraded".)
+        # mobile manipulator it held a hard equality to 4.6e-8 where ProxSuite holds it to 1e-9.)
         other = "proxsuite" if self.backend == "daqp" else "daqp"
         for step in (other, "hqp"):
             if not unfinished():
@@ -157,17 +159,17 @@ class PlanSolver:
                     method = f"{method}>hqp(failed)"
                     continue
                 Gxr, vr = self._hard_violation(plan, ws, xr)
-                if vr <= self.hard_tol and (len(failed_levels) < len(ws["skipped"]) or not ok or viol > self.hard_tol):
+                if vr <= self.hard_tol and (len(failed_levels) < len(ws["skipped"]) or unsolved()):
                     x, ok, Gx, viol, method, ws["skipped"] = xr, True, Gxr, vr, f"{method}>hqp", failed_levels
                 continue
-            if ok and viol <= self.hard_tol:
+            if not unsolved():
                 continue  # only skipped levels: the cascade already tried the other back end on them
             skipped = ws["skipped"]
             ws["skipped"] = []
             x2, ok2, it2, m2 = self._call(step, plan, ws)
             Gx2, viol2 = self._hard_violation(plan, ws, x2)
             it += it2
-            if ok2 and viol2 <= self.hard_tol and (len(ws["skipped"]) < len(skipped) or not ok or viol > self.hard_tol):
+            if ok2 and viol2 <= self.hard_tol and (len(ws["skipped"]) < len(skipped) or unsolved()):
                 x, ok, Gx, viol, method = x2, ok2, Gx2, viol2, f"{method}>{m2}"
             else:
                 ws["skipped"] = skipped
