@@ -108,7 +108,7 @@ class WalkingController:
                  touchdown_depth: float = 0.003, capture_margin: float = 0.05,
                  step_adjust_deadband: float = 0.02, torso_frame: str | None = None, damping: float = 0.0,
                  capture_t_single: float | None = None, capture_unload: float = 0.05,
-                 min_sole_gap: float = 0.06):
+                 min_sole_gap: float = 0.06, lift_gate_margin: float = 0.1, lift_gate_max_delay: float = 0.3):
         prof = robot.profile
         if prof is None or not robot.floating_base or len(prof.feet) != 2:
             raise ConfigError(f"robot {robot.name!r} is not a biped profile with 2 feet (a humanoid)")
@@ -148,6 +148,14 @@ class WalkingController:
         #: standing capture step keeps the nominal width (measured on G1's stand_push: held 2 of 2
         #: with it, fell 3 of 3 with 0.12 m)
         self.min_step_width = min(w["step_width"], (lyp + lyn) + float(min_sole_gap))
+        #: lift-off gate (step timing): the double support before a walking step's lift-off is held
+        #: while the DCM predicted at that step's touchdown (CoP on the stance sole's inner edge) lies
+        #: laterally beyond the farthest landing point (width + max_lateral from the stance foot) less
+        #: ``lift_gate_margin``, at most ``lift_gate_max_delay`` s per step (:meth:`_lift_gate`)
+        self.lift_gate_margin = float(lift_gate_margin)
+        self.lift_gate_max_delay = float(lift_gate_max_delay)
+        self._cop_inner = [lyp - self.zmp_margin, lyn - self.zmp_margin]  # CoP reach toward +y, -y
+        self.lift_delays = 0.0   # total seconds of lift-off delay (the gate)
         q_stand = robot.standing_configuration()
         robot.update(q_stand, np.zeros(robot.nv))
         self.mass_g = robot.mass * float(np.linalg.norm(robot.gravity))
@@ -350,6 +358,9 @@ class WalkingController:
             else:
                 self._replan(t, t, step.stance)
                 step = self.steps[0] if self.steps else None
+        if (step is not None and step.lifted and self.swinging is None and not step.final
+                and len(self.steps) > 1 and self.steps[1].body is not None):
+            self._lift_gate(t, step, xi)
         # ---- feet
         active = []
         for i, f in enumerate(self.feet):
@@ -420,6 +431,47 @@ class WalkingController:
             self.ldot += a * (ld - self.ldot)
         out.step_time_us = (time.perf_counter() - t_tick) * 1e6
         return out
+
+    def _lift_gate(self, t: float, step: Step, xi: np.ndarray) -> None:
+        """Step timing in the double support after ``step``'s touchdown: hold it (shift the end of
+        ``step`` and every later step by one tick) while the next swing could not land laterally
+        beyond the DCM. The DCM at the lift-off, ``p + (xi - p) e^{w tau}`` (``p`` the last ZMP
+        command, ``tau`` to the lift-off), then runs from the stance sole's CoP at its edge toward the
+        swing side over the single support, ``d_td = a + (d - a) e^{w T_ss}`` (lateral, from the
+        stance sole's centre toward the swing side; ``a`` the CoP's reach); the lift-off waits while
+        ``d_td`` exceeds the farthest landing (width + max_lateral) less ``lift_gate_margin``. In the
+        held double support the DCM feedback puts the ZMP command on the far sole's edge and the DCM
+        moves back over the stance foot (after a lateral push toward the old stance foot)."""
+        nxt = self.steps[1]
+        if getattr(step, "_gate_delay", 0.0) >= self.lift_gate_max_delay:
+            return
+        st = self.feet_pose[nxt.stance]
+        sigma = 1.0 if nxt.swing == LEFT else -1.0
+        w = self.omega
+        tau = max(nxt.t_lift - t, 0.0)
+        p = np.asarray(self.p_cmd, float)
+        xi_l = p + (xi - p) * math.exp(w * tau)
+        c = foot_point(st, self.sole_centre)
+        R = _rz(float(st[2]))[:2, :2]
+        d = sigma * float((R.T @ (xi_l - c))[1])
+        a = self._cop_inner[0 if sigma > 0 else 1]
+        d_td = a + (d - a) * math.exp(w * (nxt.t_touch - nxt.t_lift))
+        P = self.planner
+        if d_td <= P.width + P.limits.max_lateral - self.lift_gate_margin:
+            return
+        # held: the next swing foot's unloading ramp starts over (its full force bound back) and
+        # stays frozen while the gate holds
+        dt = max(self.dt, t + self.planner.t_double - nxt.t_lift)
+        step._gate_delay = getattr(step, "_gate_delay", 0.0) + dt
+        self.lift_delays += dt
+        step.t_end += dt
+        for s in self.steps[1:]:
+            s.t_lift += dt
+            s.t_touch += dt
+            s.t_end += dt
+            if s.t_unload is not None:
+                s.t_unload += dt
+        self._rebuild_dcm(t)
 
     def _clamp_zmp(self, p_cmd, weights) -> np.ndarray:
         """``p_cmd`` kept inside the support polygon less ``zmp_margin``. While one sole's
