@@ -486,6 +486,61 @@ def test_walking_zmp_clamp_blends_toward_the_loaded_sole():
     assert np.allclose(ctl._clamp_zmp(mid, [0.6, 1.0]), mid)
 
 
+def test_walking_lift_gate_holds_the_double_support_while_the_dcm_is_beyond_reach():
+    """Step timing: in the double support after a touchdown the next lift-off waits (this step's
+    end and the later steps shift by a tick) while the DCM predicted at the next touchdown, run
+    from the stance sole's inner CoP edge, lies laterally beyond the farthest landing (width +
+    max_lateral) less the gate margin; a DCM between the feet does not hold it."""
+    from wbc.walking import WalkingController
+
+    ctl = WalkingController(wbc.load_robot("g1"))
+    # the right foot just landed (stance of the next step, a left swing)
+    ctl.steps = ctl.planner.plan(0.5, ctl.feet_pose, ctl.body, RIGHT, [(0.2, 0.0, 0.0)] * 3)
+    step, nxt = ctl.steps[0], ctl.steps[1]
+    step.lifted = True
+    t = step.t_touch + 0.01
+    ends = (step.t_end, nxt.t_lift, nxt.t_touch, ctl.steps[2].t_lift)
+    right = foot_point(ctl.feet_pose[RIGHT], ctl.sole_centre)
+    # (the ZMP command at the DCM: it stays where it is until the lift-off)
+    ctl.p_cmd = right + [0.0, 0.03]
+    # between the feet, near the right sole: lifts on time
+    ctl._lift_gate(t, step, right + [0.0, 0.03])
+    assert (step.t_end, nxt.t_lift, nxt.t_touch, ctl.steps[2].t_lift) == ends and ctl.lift_delays == 0.0
+    # 10 cm toward the left foot (a push toward the old stance foot): e^{w 0.4} ~ 4.6 times that
+    # at the left touchdown, beyond the 0.387 m reach less 0.1 m: held, the left foot's unloading
+    # ramp starting over (the lift-off a full double support ahead, 0.01 s later), then a tick more
+    # per tick
+    ctl.p_cmd = right + [0.0, 0.10]
+    ctl._lift_gate(t, step, right + [0.0, 0.10])
+    d0 = t + ctl.planner.t_double - ends[1]
+    assert d0 == pytest.approx(0.01)
+    assert np.allclose((step.t_end, nxt.t_lift, nxt.t_touch, ctl.steps[2].t_lift), np.array(ends) + d0)
+    dt = ctl.dt
+    ctl._lift_gate(t + dt, step, right + [0.0, 0.10])
+    assert np.allclose((step.t_end, nxt.t_lift, nxt.t_touch, ctl.steps[2].t_lift), np.array(ends) + d0 + dt)
+    assert ctl.lift_delays == pytest.approx(d0 + dt)
+    # the hold is bounded per step
+    for _ in range(int(ctl.lift_gate_max_delay / dt) + 10):
+        ctl._lift_gate(t, step, right + [0.0, 0.10])
+    assert ctl.lift_delays == pytest.approx(ctl.lift_gate_max_delay, abs=2 * dt)
+
+
+@pytest.mark.slow
+def test_g1_survives_lateral_pushes_while_walking():
+    """G1 at 0.2 m/s, pushed +y by 0.2 m/s every 3 s (the first one at 2.5 s, at the start of a
+    left stance: the DCM goes 5.2 cm toward the stance foot's outer edge of a 6 cm wide sole; the
+    right foot lands inside, and the lift-off gate holds the double support until the left step can
+    land beyond the DCM). Measured: held 10 s, 3 pushes, 0.126 s of delay in all, all ticks
+    solved, slip 4.9 mm; without the gate it fell at 3.9-4.7 s."""
+    s = _run("g1", "walk_push", 10.0, (0.2, 0.0, 0.0),
+             pushes=({"start": 2.5, "every": 3.0, "velocity": [0.0, 0.2, 0.0]},))
+    assert len(s["pushes"]) == 3
+    assert not s["fell"] and s["status"]["failed"] == 0, s
+    assert max(abs(x) for x in s["torso_roll"] + s["torso_pitch"]) < 0.1, s
+    assert abs(s["mean_speed"]["vx"] - 0.2) <= 0.04, s
+    assert s["foot_slip_max_m"] < 0.01, s
+
+
 @pytest.mark.slow
 def test_g1_walks_10s_forward():
     """G1 at 0.2 m/s (step period 0.5 s, 0.1 m steps). Its soles are 6 cm wide and its ankles
