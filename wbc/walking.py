@@ -36,6 +36,17 @@ sagittal push), placing the new sole's centre where the DCM is predicted at touc
 saturated on the stance sole, ``xi_td = p + (xi - p) exp(w t_td)``, then closes the feet; while
 walking, the touchdown point of the swing foot is moved by the DCM error predicted at touchdown,
 ``(xi - xi_ref) exp(w t_left)`` (its part beyond ``step_adjust_deadband``), within the step limits.
+
+Step timing (lift-off gate, in the spirit of Khadiv et al. 2016 and Griffin et al. 2017): the step
+location alone cannot absorb a lateral push toward the stance side (G1, 6 cm wide soles: the DCM
+goes past the stance sole, the swing foot lands inside it, and the DCM then sits so far toward the
+next swing side that even the widest step lands under it, not beyond it). So in the double support
+after a touchdown the next lift-off waits while the DCM predicted at that step's touchdown, with
+the CoP on the stance sole's inner edge, ``a + (d - a) exp(w T_single)``, lies laterally beyond the
+farthest landing less ``lift_gate_margin`` (0.1 m); meanwhile the DCM feedback puts the ZMP on the
+far sole's edge and the DCM moves back over the stance foot. At most ``lift_gate_max_delay``
+(0.3 s) per step: the sagittal DCM keeps moving forward while the feet stand (measured on G1 with a
+1 s bound: it fell forward). Nominal walking never triggers it (G1 predicts 0.10 m against 0.29 m).
 """
 
 from __future__ import annotations
