@@ -45,8 +45,10 @@ after a touchdown the next lift-off waits while the DCM predicted at that step's
 the CoP on the stance sole's inner edge, ``a + (d - a) exp(w T_single)``, lies laterally beyond the
 farthest landing less ``lift_gate_margin`` (0.1 m); meanwhile the DCM feedback puts the ZMP on the
 far sole's edge and the DCM moves back over the stance foot. At most ``lift_gate_max_delay``
-(0.3 s) per step: the sagittal DCM keeps moving forward while the feet stand (measured on G1 with a
-1 s bound: it fell forward). Nominal walking never triggers it (G1 predicts 0.10 m against 0.29 m).
+(0.3 s) per step: the sagittal DCM keeps moving forward while the feet stand (a first version that
+froze the next swing foot's unloading ramp where it was, instead of starting it over, held 0.85 s
+with the ZMP near the stance sole and G1 fell forward; with the restart the hold after the first
+push of walk_push is 0.126 s). Nominal walking never triggers it (G1 predicts 0.10 m against 0.29 m).
 """
 
 from __future__ import annotations
