@@ -213,8 +213,9 @@ class HierarchicalQP:
         self.max_iter = max_iter
         self.eps_prox = eps_prox
         self.qp_reg = qp_reg
-        #: seconds one ``solve`` may take (None: no limit): DAQP calls get what is left, and no QP
-        #: starts once it is spent (that level then fails: "degraded", or "failed" for a hard one)
+        #: CPU seconds (``time.thread_time``) one ``solve`` may take (None: no limit): no QP starts once
+        #: it is spent (that level then fails: "degraded", or "failed" for a hard one); DAQP's own
+        #: wall-clock limit is 10 x it, a guard against a starved process only
         self.time_limit = time_limit
         self._deadline: float | None = None
         self._qps: dict[int, tuple[tuple[int, int], object]] = {}
@@ -222,7 +223,7 @@ class HierarchicalQP:
 
     # ------------------------------------------------------------------ QP back ends
     def _solve_qp(self, k, H, g, C, lo, hi, y0, psd: bool = False) -> tuple[np.ndarray, int, bool]:
-        left = None if self._deadline is None else self._deadline - time.perf_counter()
+        left = None if self._deadline is None else self._deadline - time.thread_time()
         if left is not None and left <= 0:
             return y0, 0, False
         if self.backend == "proxsuite":
@@ -241,7 +242,7 @@ class HierarchicalQP:
                 kw["eta_prox"] = 1e-12
             kw["primal_tol"] = self.eps_abs
             if left is not None:
-                kw["time_limit"] = left
+                kw["time_limit"] = 10 * self.time_limit
             y, _, flag, info = daqp.solve(H, g, C, hi_c, lo_c, sense, primal_start=y0, iter_limit=self.max_iter, **kw)
             return np.asarray(y), int(info.get("iterations", 0)), flag >= 1
         import qpsolvers
@@ -468,7 +469,7 @@ class HierarchicalQP:
 
     def solve(self, levels: list[LevelRows], n: int | None = None) -> HQPResult:
         t_start = time.perf_counter()
-        self._deadline = None if self.time_limit is None else t_start + self.time_limit
+        self._deadline = None if self.time_limit is None else time.thread_time() + self.time_limit
         if not levels:
             raise InputError("the stack has no level")
         n = levels[0].A.shape[1] if n is None else n

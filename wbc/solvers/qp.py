@@ -48,9 +48,13 @@ class PlanSolver:
     optimum). ProxSuite handles semidefinite Hessians with its proximal ALM. ``hard_tol``: the largest violation of
     a hard row (absolute, in the row's units) that still counts as "met". ``max_iter``: the
     iteration cap of each back-end call (ProxSuite: min(max_iter, 200) outer and 50 inner ones);
-    ``time_limit`` (s): the budget of one ``solve``, fallbacks included: DAQP calls get what is left of
-    it, and no fallback starts once it is spent, so a tick is bounded whatever the state (a failing
-    tick then returns "failed" and the controller its safe command).
+    ``time_limit`` (s): the budget of one ``solve``, fallbacks included, in CPU time of the calling
+    thread (``time.thread_time``): no fallback starts once it is spent, and every back-end call has
+    its iteration cap, so a tick is bounded whatever the state (a failing tick then returns "failed"
+    and the controller its safe command). CPU time, not wall time, so that one state gives one result
+    on a loaded machine too: with a wall-clock budget the same G1 push run fell at 3.93 s in one run
+    and 4.67 s in another, and G1 stand_push fell in 2 of 8 runs at load ~4. (DAQP's own wall-clock
+    limit is set to 10 x the budget, a guard against a starved process only.)
     """
 
     def __init__(self, backend: str = "daqp", *, regularization: float = 0.0, hard_tol: float = 1e-5,
@@ -67,7 +71,7 @@ class PlanSolver:
         self.primal_tol = float(primal_tol)
         self.last_method = ""
         self._deadline = 0.0
-        self._daqp_kw = dict(iter_limit=self.max_iter, time_limit=self.time_limit, primal_tol=self.primal_tol,
+        self._daqp_kw = dict(iter_limit=self.max_iter, time_limit=10 * self.time_limit, primal_tol=self.primal_tol,
                              eps_prox=0.0)
         self._daqp_prox_kw = dict(self._daqp_kw, eps_prox=1e-8, eta_prox=1e-14)
         self._key = None
@@ -125,7 +129,7 @@ class PlanSolver:
         """(x, status, message, iterations, snapshot) for the plan's current buffers."""
         ws = self._setup(plan)
         ws["skipped"] = []
-        self._deadline = time.perf_counter() + self.time_limit
+        self._deadline = time.thread_time() + self.time_limit
         x, ok, it, method = self._call(self.backend, plan, ws)
         Gx, viol = self._hard_violation(plan, ws, x)
         infeasible = None
@@ -194,14 +198,12 @@ class PlanSolver:
                              f"iterations / {self.time_limit:g} s"), it, snap
 
     def _left(self) -> float:
-        """Seconds left of this solve's time budget."""
-        return self._deadline - time.perf_counter()
+        """CPU seconds left of this solve's time budget."""
+        return self._deadline - time.thread_time()
 
     def _dkw(self, prox: bool = False) -> dict:
-        """DAQP settings for one call: the iteration cap and what is left of the time budget."""
-        kw = self._daqp_prox_kw if prox else self._daqp_kw
-        kw["time_limit"] = max(self._left(), 1e-4)
-        return kw
+        """DAQP settings for one call (the iteration cap; the wall-clock guard)."""
+        return self._daqp_prox_kw if prox else self._daqp_kw
 
     def _hard_violation(self, plan: Plan, ws: dict, x: np.ndarray) -> tuple[np.ndarray, float]:
         """(G x, the largest violation of a hard row): the check behind every "solved"."""
@@ -476,7 +478,7 @@ class PlanSolver:
         bp = np.array([b for b in (ne, mh) if b > 0] + [mh + plan.n], dtype=np.int32)
         bp = np.unique(bp)
         x, _, flag, _ = daqp.solve(None, None, A, np.minimum(hi, BIG), np.maximum(lo, -BIG), sense, bp,
-                                   iter_limit=self.max_iter, time_limit=max(self._left(), 5e-3))
+                                   iter_limit=self.max_iter, time_limit=10 * self.time_limit)
         x = np.asarray(x)
         return x if np.all(np.isfinite(x)) else None
 
