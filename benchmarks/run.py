@@ -15,6 +15,7 @@ agreement at step 0 (solo12_balance, equal mode) and writes RESULTS.md.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import json
 import math
@@ -92,6 +93,21 @@ def machine() -> dict:
             "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")}
 
 
+@contextlib.contextmanager
+def kernel_fill(fill: str):
+    """WBC_KERNEL for the duration of the block: "kernel" (the compiled fill) or "python" (the
+    reference fill); read when a problem's robot and plan are built."""
+    saved = os.environ.get("WBC_KERNEL")
+    os.environ["WBC_KERNEL"] = "1" if fill == "kernel" else "0"
+    try:
+        yield
+    finally:
+        if saved is None:
+            os.environ.pop("WBC_KERNEL", None)
+        else:
+            os.environ["WBC_KERNEL"] = saved
+
+
 def trot_tick(duration: float) -> list[str]:
     """The `wbc run trot` tick (planning + model update + QP) from closed-loop runs in MuJoCo, with the
     compiled fill and with the Python fill (WBC_KERNEL=0)."""
@@ -101,19 +117,12 @@ def trot_tick(duration: float) -> list[str]:
     out = ["## `wbc run trot` tick (solo12, MuJoCo, 1 kHz; planning + robot.update + QP)\n",
            "| fill | simulated | fell | mean vx (cmd 0.3) | median | p90 | p99 | max |",
            "| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: |"]
-    saved = os.environ.get("WBC_KERNEL")
-    try:
-        for fill in ("kernel", "python"):
-            os.environ["WBC_KERNEL"] = "1" if fill == "kernel" else "0"
+    for fill in ("kernel", "python"):
+        with kernel_fill(fill):
             sm = simulate(load_scenario("trot"), duration=duration, progress=False, write_files=False)
-            st = sm["step_time_us"]
-            out.append(f"| {fill} | {duration:g} s | {sm['fell']} | {sm['mean_speed']['vx']:.3f} | "
-                       f"{st['median']:.1f} | {st['p90']:.1f} | {st.get('p99', float('nan')):.1f} | {st['max']:.1f} |")
-    finally:
-        if saved is None:
-            os.environ.pop("WBC_KERNEL", None)
-        else:
-            os.environ["WBC_KERNEL"] = saved
+        st = sm["step_time_us"]
+        out.append(f"| {fill} | {duration:g} s | {sm['fell']} | {sm['mean_speed']['vx']:.3f} | "
+                   f"{st['median']:.1f} | {st['p90']:.1f} | {st.get('p99', float('nan')):.1f} | {st['max']:.1f} |")
     return out + [""]
 
 
@@ -129,23 +138,15 @@ def walk_tick(duration: float, quick: bool, tsid_talos: float | None) -> list[st
            "median / TSID talos_balance |",
            "| --- | --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
     runs = [("talos", "kernel", duration), ("talos", "python", 3.0 if quick else duration), ("g1", "kernel", duration)]
-    saved = os.environ.get("WBC_KERNEL")
-    try:
-        for robot, fill, dur in runs:
-            os.environ["WBC_KERNEL"] = "1" if fill == "kernel" else "0"
+    for robot, fill, dur in runs:
+        with kernel_fill(fill):
             sm = simulate_humanoid(load_scenario("walk"), robot_name=robot, duration=dur, progress=False,
                                    write_files=False)
-            st = sm["step_time_us"]
-            vx, cmd = sm["mean_speed"]["vx"], sm["commanded_speed"]["vx"]
-            ratio = f"{st['median'] / tsid_talos:.2f}" if tsid_talos else "-"
-            out.append(f"| {robot} | {fill} | {dur:g} s | {sm['fell']} | {vx:.3f} ({cmd:g}) | {st['median']:.0f} | "
-                       f"{st['p99']:.0f} | {st['max']:.0f} | "
-                       f"{sm['wall_time_s']:.1f} s | {ratio} |")
-    finally:
-        if saved is None:
-            os.environ.pop("WBC_KERNEL", None)
-        else:
-            os.environ["WBC_KERNEL"] = saved
+        st = sm["step_time_us"]
+        vx, cmd = sm["mean_speed"]["vx"], sm["commanded_speed"]["vx"]
+        ratio = f"{st['median'] / tsid_talos:.2f}" if tsid_talos else "-"
+        out.append(f"| {robot} | {fill} | {dur:g} s | {sm['fell']} | {vx:.3f} ({cmd:g}) | {st['median']:.0f} | "
+                   f"{st['p99']:.0f} | {st['max']:.0f} | {sm['wall_time_s']:.1f} s | {ratio} |")
     if tsid_talos:
         out.append(f"\nTSID talos_balance step (median, this run): {tsid_talos:.1f} us.")
     return out + [""]
@@ -181,15 +182,8 @@ def main(argv=None):
             variants = IK_VARIANTS if prob in WP.IK_PROBLEMS else dyn_variants
             for mode, be, fill in variants:
                 label = f"wbc {mode}/{be}" + ("" if fill == "kernel" else " (python fill)")
-                saved = os.environ.get("WBC_KERNEL")
-                os.environ["WBC_KERNEL"] = "1" if fill == "kernel" else "0"
-                try:
+                with kernel_fill(fill):
                     d = WP.run_problem(prob, mode, be, steps, warmup)
-                finally:
-                    if saved is None:
-                        os.environ.pop("WBC_KERNEL", None)
-                    else:
-                        os.environ["WBC_KERNEL"] = saved
                 samples.setdefault((prob, label), []).extend(d["raw_ns"]["step"])
                 for k, v in d["levels_us"].items():
                     levels.setdefault((prob, label), {}).setdefault(k, []).append(v)
