@@ -89,6 +89,16 @@ def _contacts(robot):
     return []
 
 
+def _standing(robot):
+    """The robot updated at its standing posture, at rest: (q, v, its contacts, a CoM task holding
+    the current CoM)."""
+    q, v = robot.standing_configuration(), np.zeros(robot.nv)
+    robot.update(q, v)
+    com = ComTask(robot, kp=50.0)
+    com.set_target_from_robot(robot)
+    return q, v, _contacts(robot), com
+
+
 @pytest.mark.parametrize("name", ["ur5", "solo12", "talos"])
 @pytest.mark.parametrize("level", ["velocity", "acceleration"])
 def test_plan_rows_equal_python_rows(robots, name, level):
@@ -252,11 +262,7 @@ def test_idk_priority_equals_reference(robots, backend):
 
 def test_steady_state_tick_allocates_no_problem_sized_array(robots):
     robot = robots["solo12"]
-    q, v = robot.standing_configuration(), np.zeros(robot.nv)
-    robot.update(q, v)
-    contacts = _contacts(robot)
-    com = ComTask(robot, kp=50.0)
-    com.set_target_from_robot(robot)
+    q, v, contacts, com = _standing(robot)
     stack = Stack([[com, PostureTask(robot, kp=10.0, weight=1e-3)]])
     idf = InverseDynamics(robot, stack, contacts)
     for _ in range(5):
@@ -341,11 +347,7 @@ def test_python_task_fills_its_rows(robots):
 
 def test_infeasible_hard_rows_are_named_not_solved(robots):
     robot = robots["solo12"]
-    q, v = robot.standing_configuration(), np.zeros(robot.nv)
-    robot.update(q, v)
-    contacts = _contacts(robot)
-    com = ComTask(robot, kp=50.0)
-    com.set_target_from_robot(robot)
+    q, v, contacts, com = _standing(robot)
     saved = robot.tau_limit.copy()
     try:
         robot.tau_limit[:] = 1e-3  # cannot hold the weight
@@ -362,11 +364,7 @@ def test_static_robot_carries_its_weight_under_equal_weights(robots):
     """The force reference is the weight share: a static robot carries m g to 1e-6 (issue 11)."""
     for name in ("solo12", "talos"):
         robot = robots[name]
-        q = robot.standing_configuration()
-        robot.update(q, np.zeros(robot.nv))
-        contacts = _contacts(robot)
-        com = ComTask(robot, kp=50.0)
-        com.set_target_from_robot(robot)
+        q, _, contacts, com = _standing(robot)
         post = PostureTask(robot, kp=10.0, weight=1e-3)
         post.set_target_from_robot(robot)
         res = InverseDynamics(robot, Stack([[com, post]]), contacts).solve()
