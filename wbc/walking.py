@@ -456,7 +456,7 @@ class WalkingController:
         held double support the DCM feedback puts the ZMP command on the far sole's edge and the DCM
         moves back over the stance foot (after a lateral push toward the old stance foot)."""
         nxt = self.steps[1]
-        if getattr(step, "_gate_delay", 0.0) >= self.lift_gate_max_delay:
+        if step.gate_delay >= self.lift_gate_max_delay:
             return
         st = self.feet_pose[nxt.stance]
         sigma = 1.0 if nxt.swing == LEFT else -1.0
@@ -475,7 +475,7 @@ class WalkingController:
         # held: the next swing foot's unloading ramp starts over (its full force bound back) and
         # stays frozen while the gate holds
         dt = max(self.dt, t + self.planner.t_double - nxt.t_lift)
-        step._gate_delay = getattr(step, "_gate_delay", 0.0) + dt
+        step.gate_delay += dt
         self.lift_delays += dt
         step.t_end += dt
         for s in self.steps[1:]:

@@ -72,6 +72,8 @@ class Step:
     #: start of the swing foot's unloading ramp (None: t_lift - the double support)
     t_unload: float | None = None
     lifted: bool = False
+    #: seconds the walking controller's lift-off gate held the next step after this one's touchdown
+    gate_delay: float = 0.0
 
     @property
     def stance(self) -> int:
