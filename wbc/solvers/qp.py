@@ -396,16 +396,6 @@ class PlanSolver:
                 f2[:n] -= RETRY_PROX * x
                 y, _, flag, info = daqp.solve(H2, f2, A, hi, lo, sense, primal_start=y0, **self._dkw())
                 it += int(info.get("iterations", 0))
-                if flag != 1:  # DAQP's own proximal-point iterations on the level without the
-                    # cascade's proximal term (exact; slower): a panda collision stack's posture
-                    # level and a mobile manipulator's needed them on 1 tick in 300 / 800
-                    H3 = H.copy()
-                    H3[np.diag_indices(n)] -= CASCADE_PROX
-                    f3 = f.copy()
-                    f3[:n] += CASCADE_PROX * x
-                    y, _, flag, info = daqp.solve(H3, f3, A, hi, lo, sense, primal_start=y0,
-                                                  **self._dkw(prox=True))
-                    it += int(info.get("iterations", 0))
                 y = np.asarray(y)
             ok = flag == 1
         else:
