@@ -387,13 +387,15 @@ def _task_workers(pid: int) -> list:
 
 @pytest.mark.slow
 def test_killed_worker_and_run_past_its_limit_are_recorded_and_the_rest_finish(tmp_path):
-    # runs 1 and 2 simulate 60 s (far more than the 30 s wall limit); runs 0 and 3 0.2 s. One of the
-    # long runs' workers is killed; the other long run is stopped at its limit.
+    # runs 1 and 2 simulate 600 s (the longest a run may be: at 0.1-0.3 ms of wall time per 1 ms tick
+    # that is 60-180 s, far more than the 30 s wall limit however fast the controller gets; 60 s runs
+    # once finished inside the limit); runs 0 and 3 0.2 s. One of the long runs' workers is killed; the
+    # other long run is stopped at its limit.
     spec = _spec(tmp_path, """
 scenario = "trot"
 time_limit = 30.0
 [axes.duration]
-values = [0.2, 60.0, 60.0, 0.2]
+values = [0.2, 600.0, 600.0, 0.2]
 """)
     out = tmp_path / "out"
     proc = _sweep_process(spec, out)
@@ -428,11 +430,13 @@ name = "resumable"
 scenario = "trot"
 time_limit = 300.0
 [axes.duration]
-values = [0.2, 0.2, 1.5, 1.5]
+values = [0.2, 0.2, 10.0, 10.0]
 """)
     out = tmp_path / "out"
     proc = _sweep_process(spec, out)
     try:
+        # the 10 s runs take several seconds of wall time (1.5 s runs could finish before the signal
+        # once the controller got faster), so the interrupt comes while they are in flight
         first = _wait_rows(out, 2, proc)
         # a second sweep into the same folder while the first runs: refused, nothing touched
         second = subprocess.run([sys.executable, "-m", "wbc.sweep", str(spec), "--out", str(out), "--resume"],
@@ -459,5 +463,5 @@ values = [0.2, 0.2, 1.5, 1.5]
         else:
             assert r["session"] == 2 and r["status"] == "ok"
     # another spec into the folder: refused even with --resume
-    other = _spec(tmp_path, spec.read_text().replace("1.5, 1.5", "1.5, 1.0"), "other.toml")
+    other = _spec(tmp_path, spec.read_text().replace("10.0, 10.0", "10.0, 1.0"), "other.toml")
     assert _sweep_cli(other, "--out", out, "--resume", "--quiet") == 2
