@@ -225,7 +225,10 @@ def test_planning_tick_allocates_nothing_in_steady_state():
     gc.disable()
     tracemalloc.start()
     try:
-        for k in range(1000, 2000):
+        # two passes over the same two gait periods (ticks k and k + 1000 are in the same phase):
+        # a tick's count is the smaller of its two, so that an allocation of another thread (the
+        # test runner's), which tracemalloc also counts, does not show as the planner's
+        for k in range(1000, 3000):
             t, c = tick(k)  # the model update (and the frame cache the QP reads) is not the planning tick
             n0 = ctl.contact_switches
             tracemalloc.reset_peak()
@@ -239,9 +242,10 @@ def test_planning_tick_allocates_nothing_in_steady_state():
     finally:
         tracemalloc.stop()
         gc.enable()
-    peaks, switch = np.array(peaks), np.array(switch)
+    peaks, switch = np.array(peaks).reshape(2, -1).min(axis=0), np.array(switch).reshape(2, -1).any(axis=0)
+    net //= 2
     msg = (f"transient bytes per planning tick: median {np.median(peaks):.0f}, max {peaks[~switch].max()} "
-           f"(no switch), {peaks[switch].max()} (switch ticks); net {net} B over {len(peaks)} ticks")
+           f"(no switch), {peaks[switch].max()} (switch ticks); net {net} B per 1000 ticks")
     assert switch.sum() >= 8, msg  # the window has lift-offs and touchdowns
     # a tick builds a few short-lived Python lists and tuples of floats and no arrays (a numpy (3,)
     # vector alone is 136 B; the tick before this change made about 7.7 kB of temporaries); every

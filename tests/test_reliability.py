@@ -4,6 +4,8 @@ and the controller's message is never empty unless it solved."""
 
 from __future__ import annotations
 
+import contextlib
+import math
 import multiprocessing as mp
 
 import numpy as np
@@ -116,14 +118,63 @@ def test_hard_infeasibility_after_a_soft_level_is_infeasible_not_degraded():
         robot.tau_limit[:] = 0.5
         stack = Stack([[com], [PostureTask(robot, kp=10, weight=1e-3)]])
         idf = InverseDynamics(robot, stack, contacts)
-        res = idf.solve()
+        with _counting_proxsuite_calls() as prox_calls:
+            res = idf.solve()
         assert res.status == "infeasible", res.status
+        # decided by the least-violation check before any other back end is tried
+        assert prox_calls == [], prox_calls
         assert res.message and res.culprit()
         out = WholeBodyController(robot, idf).compute(0.0, q, v)
         assert out.status == "failed" and out.message
         assert np.all(np.abs(out.tau) <= robot.tau_limit + 1e-12)
     finally:
         robot.tau_limit[:] = saved
+
+
+@contextlib.contextmanager
+def _counting_proxsuite_calls():
+    """The keys of the ProxSuite QPs PlanSolver solves inside the block."""
+    from wbc.solvers.qp import PlanSolver
+
+    calls, orig = [], PlanSolver._prox
+
+    def counted(self, key, *args, **kwargs):
+        calls.append(key[1:])
+        return orig(self, key, *args, **kwargs)
+
+    PlanSolver._prox = counted
+    try:
+        yield calls
+    finally:
+        PlanSolver._prox = orig
+
+
+@pytest.mark.slow
+def test_a_pushed_trot_through_failing_ticks_is_bit_identical_on_a_rerun():
+    """solo12 trotting, pushed 0.4 m/s toward the back left with sensor noise (push-recovery sweep
+    run 9): after the push, some ticks' hard rows cannot be met (friction against torque limits)
+    and others need the fallbacks. Under DAQP none of them reaches ProxSuite, whose results vary
+    with the heap layout at the rounding level, so a rerun in the same process, after other
+    allocations, gives the same torques bit for bit (the sweep's reproducibility)."""
+    from wbc.perturb import Perturbations, Push
+    from wbc.run import simulate
+    from wbc.scenario import load_scenario
+
+    a = math.radians(135.0)
+    perturb = Perturbations(pushes=(Push(time=1.0, velocity=(0.4 * math.cos(a), 0.4 * math.sin(a), 0.0)),),
+                            encoder_noise=0.001, imu_noise=0.002)
+    runs, junk = [], []
+    for rep in range(2):
+        junk.append([np.empty(int(n)) for n in np.random.default_rng(rep).integers(1, 4000, 40)])
+        with _counting_proxsuite_calls() as prox_calls:
+            s = simulate(load_scenario("trot"), robot_name="solo12", duration=1.4, seed=0, progress=False,
+                         write_files=False, perturb=perturb, record=True)
+        assert prox_calls == [], prox_calls
+        runs.append(s["log"])
+    status = runs[0]["status"]
+    assert (status == "failed").sum() >= 3 and status[-1] == "solved" and not s["fell"]  # the path was taken
+    assert np.array_equal(runs[0]["tau"], runs[1]["tau"]) and np.array_equal(runs[0]["q"], runs[1]["q"])
+    assert list(status) == list(runs[1]["status"])
 
 
 def test_a_contact_of_another_robot_is_refused():

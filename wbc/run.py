@@ -15,7 +15,10 @@ and ``commanded_speed``, ``base_height``, ``solver_failures`` (ticks with status
 ``max_tau_over_limit``, ``max_friction_cone_violation_N``, ``seed``, ``pushes`` (those applied),
 ``perturbations`` (the non-default fields), and the wall-clock fields :data:`TIMING_KEYS`
 (``step_time_us``, ``wall_time_s``, ``realtime_factor``): everything but those is bit-identical
-between two runs of one seed on one machine.
+between two runs of one seed on one machine, unless a tick needed the ProxSuite fallback (a
+DAQP result that misses the hard rows: ``status_counts`` cannot tell, the solver's
+``last_method`` can), whose results vary at the rounding level with the process's heap layout (3
+of the 120 push-recovery runs, each after a push that made it fall; see ``PlanSolver._cascade``).
 """
 
 from __future__ import annotations
@@ -278,8 +281,8 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
     ``seed`` seeds the run's random parts through :class:`numpy.random.SeedSequence` (two
     independent streams: the scenario's random pushes, and the measurement noise), so one seed gives
     one run and the summary, timing keys (:data:`TIMING_KEYS`) aside, is bit-identical between runs
-    on one machine. ``perturb``: plant and sensor perturbations (:mod:`wbc.perturb`; its pushes are
-    added to the scenario's). ``record``: the summary also gets ``"log"`` (numpy arrays, not written
+    on one machine (with the exception in the module docstring). ``perturb``: plant and sensor
+    perturbations (:mod:`wbc.perturb`; its pushes are added to the scenario's). ``record``: the summary also gets ``"log"`` (numpy arrays, not written
     to summary.json). ``gains``: :class:`LocomotionGains` fields overriding the scenario's."""
     perturb = Perturbations() if perturb is None else perturb
     if not isinstance(perturb, Perturbations):

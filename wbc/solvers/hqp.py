@@ -195,7 +195,8 @@ class HierarchicalQP:
 
     def __init__(self, backend: str = "daqp", *, damping: float = 0.0, closed_form: bool = True,
                  eps_abs: float = 1e-9, rank_tol: float = 1e-9, feas_tol: float = 1e-3, max_iter: int = 1000,
-                 eps_prox: float | None = None, qp_reg: float = 1e-10, time_limit: float | None = None):
+                 eps_prox: float | None = None, qp_reg: float = 1e-10, time_limit: float | None = None,
+                 retry_other: bool = True):
         if not (backend in ("proxsuite", "daqp") or backend.startswith("qpsolvers:")):
             raise InputError(f"unknown QP back end {backend!r}: use 'proxsuite', 'daqp' or 'qpsolvers:<name>'")
         if backend.startswith("qpsolvers:"):
@@ -217,6 +218,10 @@ class HierarchicalQP:
         #: it is spent (that level then fails: "degraded", or "failed" for a hard one); DAQP's own
         #: wall-clock limit is 10 x it, a guard against a starved process only
         self.time_limit = time_limit
+        #: retry a failed QP once with the other of DAQP / ProxSuite (off: the result depends on
+        #: DAQP alone, bit for bit; ProxSuite's results vary at the rounding level with the heap
+        #: layout of the process, see PlanSolver._cascade)
+        self.retry_other = bool(retry_other)
         self._deadline: float | None = None
         self._qps: dict[int, tuple[tuple[int, int], object]] = {}
         self._x_prev: np.ndarray | None = None
@@ -289,7 +294,7 @@ class HierarchicalQP:
         on failure. Returns (y, iterations, ok, method)."""
         y, it, ok = self._solve_qp(key, H, g, C, lo, hi, y0, psd)
         method = self.backend
-        if (not ok or not np.all(np.isfinite(y))) and self.backend in ("daqp", "proxsuite"):
+        if (not ok or not np.all(np.isfinite(y))) and self.retry_other and self.backend in ("daqp", "proxsuite"):
             # Each back end has failure modes the other does not: DAQP (primal active set) can
             # stall on degenerate bounds (lo == hi, a contact whose force ramp is at 0); ProxSuite's
             # ALM can stall on hard problems. Retry once with the other; the report says so.

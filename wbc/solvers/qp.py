@@ -13,9 +13,12 @@ Back ends: ``"daqp"`` (the default: measured fastest at equal accuracy, benchmar
 call has an iteration cap and (DAQP) a time cap. After the solve the hard rows are checked against
 the buffers (``G_h x`` against the bounds, to ``hard_tol``). A result that misses them, or a level no
 back end solved: first the hard rows' least-violation point (one DAQP call) decides "infeasible"
-(with the culprit named); otherwise the other back end, then the reference hierarchy
-(:class:`~wbc.solvers.hqp.HierarchicalQP`, nested nullspaces) solve the same rows, all within one
-time budget. The status is never better than this check.
+(with the culprit named); if they can be met to ``hard_tol`` but the first level failed, that level
+is solved again with the hard rows widened to include that point (an elastic mode); otherwise the
+other back end, then the reference hierarchy (:class:`~wbc.solvers.hqp.HierarchicalQP`, nested
+nullspaces) solve the same rows, all within one time budget. The status is never better than
+this check. Under DAQP a failed level is left to the reference, not retried with ProxSuite, whose
+results vary with the heap layout (so that a seeded run reruns bit for bit; see ``_cascade``).
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ BACKENDS = ("daqp", "proxsuite")
 HOLD = 1e-9  # relative band within which the cascade holds a solved level's rows
 CASCADE_PROX = 1e-10  # proximal weight toward the level above's solution (see PlanSolver._cascade)
 WARM_ITER = 100  # iteration cap of a warm-started DAQP call (warm starts need 1-20; then a cold start)
+ELASTIC = 1e-2  # the hard inequalities' widening, in units of hard_tol, when DAQP calls them infeasible
 RETRY_PROX = 1e-6  # the same, on a DAQP retry of a level it declared infeasible (degenerate held rows)
 
 
@@ -129,19 +133,11 @@ class PlanSolver:
         """(x, status, message, iterations, snapshot) for the plan's current buffers."""
         ws = self._setup(plan)
         ws["skipped"] = []
+        ws.pop("least_violating", None)
         self._deadline = time.thread_time() + self.time_limit
         x, ok, it, method = self._call(self.backend, plan, ws)
         Gx, viol = self._hard_violation(plan, ws, x)
-        infeasible = None
-        if not ok or viol > self.hard_tol:
-            # can the hard rows be met at all? their least-violation point (one DAQP call) names
-            # the culprit if not; this comes before the slower fallbacks below
-            xr = self._least_violation(plan, ws)
-            if xr is not None:
-                Gxr = plan.G @ xr
-                worst, wv = _worst_hard(plan, Gxr)
-                if wv > self.hard_tol:
-                    infeasible = (xr, Gxr, worst, wv)
+        infeasible = self._infeasible(plan, ws) if not ok or viol > self.hard_tol else None
 
         def unsolved() -> bool:  # no x that meets the hard rows yet
             return not ok or viol > self.hard_tol
@@ -167,7 +163,7 @@ class PlanSolver:
                     x, ok, Gx, viol, method, ws["skipped"] = xr, True, Gxr, vr, f"{method}>hqp", failed_levels
                 continue
             if not unsolved():
-                continue  # only skipped levels: the cascade already tried the other back end on them
+                continue  # only skipped levels: the reference below takes them (see _cascade)
             skipped = ws["skipped"]
             ws["skipped"] = []
             x2, ok2, it2, m2 = self._call(step, plan, ws)
@@ -196,6 +192,26 @@ class PlanSolver:
             x = np.zeros(plan.n)
         return x, "failed", (f"the QP back ends ({method}) found no solution within {self.max_iter} "
                              f"iterations / {self.time_limit:g} s"), it, snap
+
+    def _least_violating(self, plan: Plan, ws: dict) -> tuple[np.ndarray, np.ndarray, str, float] | None:
+        """The hard rows' least-violation point (one DAQP call), its ``G x``, the worst hard row
+        group and its violation (None if it could not be computed): at most once per solve."""
+        if "least_violating" not in ws:
+            res = None
+            xr = self._least_violation(plan, ws)
+            if xr is not None:
+                Gxr = plan.G @ xr
+                res = (xr, Gxr, *_worst_hard(plan, Gxr))
+            ws["least_violating"] = res
+        return ws["least_violating"]
+
+    def _infeasible(self, plan: Plan, ws: dict) -> tuple[np.ndarray, np.ndarray, str, float] | None:
+        """The least-violation point (see :meth:`_least_violating`) if the hard rows cannot be met
+        to ``hard_tol``, else None. Asked before any slower fallback: a hard infeasibility (a
+        pushed robot's friction cones against its torque limits) is the same for every back end,
+        and ProxSuite ran 600 iterations (~10 ms) on each such level before this check came first."""
+        lv = self._least_violating(plan, ws)
+        return lv if lv is not None and lv[3] > self.hard_tol else None
 
     def _left(self) -> float:
         """CPU seconds left of this solve's time budget."""
@@ -292,6 +308,19 @@ class PlanSolver:
         1e-5). (On every last level it cost accuracy elsewhere: a mobile manipulator's hard rolling
         constraint held to 1.4e-8 instead of 1e-9.)
 
+        A level the back end does not solve is skipped (kept at the levels above's optimum) and
+        left to the reference hierarchy in :meth:`solve`; under ProxSuite it is first retried with
+        DAQP. Under DAQP it is not retried with ProxSuite: ProxSuite's results vary at the rounding
+        level with the process's heap layout (the same QP, bit for bit, took 599 or 635 iterations
+        in fresh ``QP`` objects, 27 and 13 times in 40), so on the push-recovery sweep 66 of 120
+        seeded runs came out different on a rerun, each through a tick that reached ProxSuite.
+        With this rule, the elastic retry of :meth:`_widen_hard` and the infeasibility check
+        first, 117 of 120 are bit-identical on a rerun (benchmarks/RESULTS.md); the other 3 (two
+        fell both times, one fell once) have ticks where DAQP's result missed the hard rows (by
+        1.4e-5 on a friction row) and ProxSuite solved them in :meth:`solve`. A
+        push run's 1-2 ticks in 3000 that ProxSuite rescued here can be "degraded" instead (hard
+        rows held, the levels above optimal).
+
         The held rows of level k are the plan's rows G[:start_k] (a view): only their bounds change.
         (DAQP's native ``break_points`` hierarchy was measured first: on random equality-only
         stacks its level residuals were up to 17% off the lexicographic optimum, e.g. 3.997 against
@@ -337,9 +366,18 @@ class PlanSolver:
                 fq = np.concatenate([f, np.zeros(p)])
             y, ok, it = self._level_qp(backend, plan, k, Hq, fq, A, l_, u_, sn, x, p)
             it_total += it
-            if not ok:  # the other back end on this level, then keep the levels above's optimum
-                y, ok, it = self._level_qp("proxsuite" if backend == "daqp" else "daqp", plan, k, Hq, fq,
-                                           A, l_, u_, sn, x, p)
+            if not ok and k == ws["soft"][0]:  # its only constraints are the hard rows
+                if self._infeasible(plan, ws) is not None:
+                    return x, False, it_total, backend  # they cannot be met: no back end helps
+                xs = ws["least_violating"][0] if ws["least_violating"] is not None else None
+                if backend == "daqp" and xs is not None and self._widen_hard(plan, ws, xs):
+                    # (under ProxSuite a failed level is retried with DAQP below instead)
+                    if p:  # (the level's own bounds are copies of the held ones)
+                        l_[:s0], u_[:s0], sn[:s0] = clo[:s0], chi[:s0], csense[:s0]
+                    y, ok, it = self._level_qp(backend, plan, k, Hq, fq, A, l_, u_, sn, xs, p)
+                    it_total += it
+            if not ok and backend == "proxsuite":  # DAQP on this level (ProxSuite's ALM can stall)
+                y, ok, it = self._level_qp("daqp", plan, k, Hq, fq, A, l_, u_, sn, x, p)
                 it_total += it
             if not ok:
                 if k == ws["soft"][0]:  # nothing above: no feasible point known yet
@@ -363,6 +401,36 @@ class PlanSolver:
                 np.maximum(hi[ins], c + band, out=chi[ins])
         return x, True, it_total, backend
 
+    def _widen_hard(self, plan: Plan, ws: dict, xs: np.ndarray) -> bool:
+        """Widen the cascade's held hard rows (``ws["cas_lo"]``, ``"cas_hi"``, ``"cas_sense"``), for
+        this solve, to include the point ``xs``: every hard inequality, and every equality ``xs``
+        misses, to ``[min(lo, G xs), max(hi, G xs)]`` plus ``HOLD (1 + |G xs|)`` on each side, or
+        for an inequality ``ELASTIC hard_tol`` (1e-7 in the row's units by default) if larger: an
+        elastic mode (Nocedal & Wright 2006, §18.3) well inside the ``hard_tol`` the result is
+        checked against. (Equalities get the HOLD band only: a mobile manipulator's rolling
+        constraint is held to 2e-9, and a 1e-7 band showed as a 1e-7 sideways slip.)
+
+        Used on the cascade's first level, whose only constraints are the hard rows, with ``xs``
+        their least-violation point: DAQP, held to 1e-9, calls them infeasible at degenerate
+        vertices where that point meets them to well within ``hard_tol`` (a pushed solo12's
+        friction pyramids at their apex beside torque limits: least violation 3e-11 to 2e-8 in
+        the push-recovery sweep). ProxSuite used to be asked next; its result varies with the heap
+        layout, so such a seeded run differed from its rerun (see :meth:`_cascade`). Returns
+        whether a row was widened (then the level is solved again, from ``xs``)."""
+        mh = ws["mh"]
+        g = plan.G[:mh] @ xs
+        ineq = plan.sense[:mh] != 5
+        rows = (g < plan.lo[:mh]) | (g > plan.hi[:mh]) | ineq
+        if not rows.any():
+            return False
+        g = g[rows]
+        band = HOLD * (1.0 + np.abs(g))
+        np.maximum(band, ELASTIC * self.hard_tol, out=band, where=ineq[rows])
+        ws["cas_lo"][:mh][rows] = np.minimum(plan.lo[:mh][rows], g) - band
+        ws["cas_hi"][:mh][rows] = np.maximum(plan.hi[:mh][rows], g) + band
+        ws["cas_sense"][:mh][rows] = 0  # (an equality missed: the band between its target and x)
+        return True
+
     def _last_level_free(self, plan: Plan, ws: dict, eqs: slice) -> bool:
         """Whether the last level leaves variables that no row of it (nor the tie-break) touches,
         i.e. its Hessian is only semidefinite (a posture level under a floating base): checked
@@ -382,13 +450,15 @@ class PlanSolver:
             # solution (feasible for this level's held rows)
             y0 = x if p == 0 else np.concatenate([x, np.zeros(p)])
             y, flag, it = self._daqp(k, H, f, A, hi, lo, sense, y0)
-            if flag in (-1, -2):
+            if flag != 1 and self._left() > 0:
                 # "infeasible" / cycling although y0 meets the held rows: a degenerate vertex (more
                 # active rows than variables, e.g. a G1 sole's corners at their force bounds with
                 # saturated ankles) where the dual of a Hessian conditioned 1e10 misleads the active
                 # set; a 1e-6 proximal term conditions it (30 such ticks recorded on a G1 walk at
-                # 0.3 m/s: 25 solved by this retry, 0 without it; each miss costs a ProxSuite call,
-                # ~6 ms). It biases this level's optimum by ~1e-6 relative.
+                # 0.3 m/s: 25 solved by this retry, 0 without it; each miss cost a ProxSuite call,
+                # ~6 ms). It biases this level's optimum by ~1e-6 relative. (Also for DAQP's other
+                # failure flags: a pushed solo12's level ended with flag 4 after 122 iterations and
+                # was solved by this retry, push-recovery sweep run 31, tick 1324.)
                 n = x.shape[0]
                 H2 = H.copy()
                 H2[np.diag_indices(n)] += RETRY_PROX
@@ -445,7 +515,8 @@ class PlanSolver:
             G = plan.G
             levels.append(LevelRows(name, G[eqs], plan.hi[eqs], np.ones(eqs.stop - eqs.start), G[ins],
                                     plan.lo[ins], plan.hi[ins], hard=bool(plan.level_hard[k])))
-        res = HierarchicalQP("daqp", max_iter=200, time_limit=max(self._left(), 1e-4)).solve(levels, plan.n)
+        res = HierarchicalQP("daqp", max_iter=200, time_limit=max(self._left(), 1e-4),
+                             retry_other=self.backend != "daqp").solve(levels, plan.n)
         if res.status not in ("solved", "degraded") or not np.all(np.isfinite(res.x)):
             return None, []
         return res.x, [k for k, rep in enumerate(res.levels) if rep.status != "ok" and not plan.level_hard[k]]
