@@ -189,6 +189,7 @@ class HierarchicalQP:
     backend: "proxsuite" (default), "daqp", or "qpsolvers:<name>" for any qpsolvers solver.
     damping: lambda of the damped least squares at each level (0 for the exact hierarchy).
     closed_form: use the SVD least-squares path for levels with no inequality in play.
+    retry_other: retry a failed QP once with the other of DAQP / ProxSuite.
     qp_reg: kept for compatibility and unused: the reduced QPs are posed in well-scaled
     coordinates (see :meth:`_qp_level`) and solved exactly, with no Hessian regularisation.
     """
@@ -291,7 +292,7 @@ class HierarchicalQP:
 
     def _solve_qp_fb(self, key, H, g, C, lo, hi, y0, psd: bool):
         """One QP with the configured back end, retried once with the other of DAQP / ProxSuite
-        on failure. Returns (y, iterations, ok, method)."""
+        on failure (if ``retry_other``). Returns (y, iterations, ok, method)."""
         y, it, ok = self._solve_qp(key, H, g, C, lo, hi, y0, psd)
         method = self.backend
         if (not ok or not np.all(np.isfinite(y))) and self.retry_other and self.backend in ("daqp", "proxsuite"):

@@ -36,7 +36,7 @@ HOLD = 1e-9  # relative band within which the cascade holds a solved level's row
 CASCADE_PROX = 1e-10  # proximal weight toward the level above's solution (see PlanSolver._cascade)
 WARM_ITER = 100  # iteration cap of a warm-started DAQP call (warm starts need 1-20; then a cold start)
 ELASTIC = 1e-2  # the hard inequalities' widening, in units of hard_tol, when DAQP calls them infeasible
-RETRY_PROX = 1e-6  # the same, on a DAQP retry of a level it declared infeasible (degenerate held rows)
+RETRY_PROX = 1e-6  # the same, on a DAQP retry of a level it failed (degenerate held rows)
 
 
 class PlanSolver:
