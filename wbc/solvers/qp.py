@@ -24,6 +24,7 @@ results vary with the heap layout (so that a seeded run reruns bit for bit; see 
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -37,6 +38,15 @@ CASCADE_PROX = 1e-10  # proximal weight toward the level above's solution (see P
 WARM_ITER = 100  # iteration cap of a warm-started DAQP call (warm starts need 1-20; then a cold start)
 ELASTIC = 1e-2  # the hard inequalities' widening, in units of hard_tol, when DAQP calls them infeasible
 RETRY_PROX = 1e-6  # the same, on a DAQP retry of a level it failed (degenerate held rows)
+
+
+class LeastViolation(NamedTuple):
+    """The hard rows' point of least squared violation (equalities, then inequalities)."""
+
+    x: np.ndarray
+    Gx: np.ndarray  #: ``plan.G @ x``, all rows
+    worst: str  #: the hard row group it violates most
+    violation: float  #: by how much (in that group's units)
 
 
 class PlanSolver:
@@ -133,7 +143,7 @@ class PlanSolver:
         """(x, status, message, iterations, snapshot) for the plan's current buffers."""
         ws = self._setup(plan)
         ws["skipped"] = []
-        ws.pop("least_violating", None)
+        ws.pop("least_violation", None)  # (computed on a failure path, once per solve)
         self._deadline = time.thread_time() + self.time_limit
         x, ok, it, method = self._call(self.backend, plan, ws)
         Gx, viol = self._hard_violation(plan, ws, x)
@@ -184,34 +194,22 @@ class PlanSolver:
                                        "levels above there (hard rows hold)"), it, snap
             return x, "solved", "", it, snap
         if infeasible is not None:
-            xr, Gxr, worst, wv = infeasible
-            snap.Gx = Gxr
-            return xr, "infeasible", (f"the hard rows cannot be met ({method}): worst row group "
-                                      f"{worst!r} violated by {wv:.3g}"), it, snap
+            snap.Gx = infeasible.Gx
+            return infeasible.x, "infeasible", (
+                f"the hard rows cannot be met ({method}): worst row group {infeasible.worst!r} "
+                f"violated by {infeasible.violation:.3g}"), it, snap
         if not np.all(np.isfinite(x)):
             x = np.zeros(plan.n)
         return x, "failed", (f"the QP back ends ({method}) found no solution within {self.max_iter} "
                              f"iterations / {self.time_limit:g} s"), it, snap
 
-    def _least_violating(self, plan: Plan, ws: dict) -> tuple[np.ndarray, np.ndarray, str, float] | None:
-        """The hard rows' least-violation point (one DAQP call), its ``G x``, the worst hard row
-        group and its violation (None if it could not be computed): at most once per solve."""
-        if "least_violating" not in ws:
-            res = None
-            xr = self._least_violation(plan, ws)
-            if xr is not None:
-                Gxr = plan.G @ xr
-                res = (xr, Gxr, *_worst_hard(plan, Gxr))
-            ws["least_violating"] = res
-        return ws["least_violating"]
-
-    def _infeasible(self, plan: Plan, ws: dict) -> tuple[np.ndarray, np.ndarray, str, float] | None:
-        """The least-violation point (see :meth:`_least_violating`) if the hard rows cannot be met
-        to ``hard_tol``, else None. Asked before any slower fallback: a hard infeasibility (a
-        pushed robot's friction cones against its torque limits) is the same for every back end,
-        and ProxSuite ran 600 iterations (~10 ms) on each such level before this check came first."""
-        lv = self._least_violating(plan, ws)
-        return lv if lv is not None and lv[3] > self.hard_tol else None
+    def _infeasible(self, plan: Plan, ws: dict) -> LeastViolation | None:
+        """The least-violation point (:meth:`_least_violation`) if the hard rows cannot be met to
+        ``hard_tol``, else None. Asked before any slower fallback: a hard infeasibility (a pushed
+        robot's friction cones against its torque limits) is the same for every back end, and
+        ProxSuite ran 600 iterations (~10 ms) on each such level before this check came first."""
+        lv = self._least_violation(plan, ws)
+        return lv if lv is not None and lv.violation > self.hard_tol else None
 
     def _left(self) -> float:
         """CPU seconds left of this solve's time budget."""
@@ -367,14 +365,14 @@ class PlanSolver:
             y, ok, it = self._level_qp(backend, plan, k, Hq, fq, A, l_, u_, sn, x, p)
             it_total += it
             if not ok and k == ws["soft"][0]:  # its only constraints are the hard rows
-                if self._infeasible(plan, ws) is not None:
+                lv = self._least_violation(plan, ws)
+                if lv is not None and lv.violation > self.hard_tol:
                     return x, False, it_total, backend  # they cannot be met: no back end helps
-                xs = ws["least_violating"][0] if ws["least_violating"] is not None else None
-                if backend == "daqp" and xs is not None and self._widen_hard(plan, ws, xs):
+                if backend == "daqp" and lv is not None and self._widen_hard(plan, ws, lv.x):
                     # (under ProxSuite a failed level is retried with DAQP below instead)
                     if p:  # (the level's own bounds are copies of the held ones)
                         l_[:s0], u_[:s0], sn[:s0] = clo[:s0], chi[:s0], csense[:s0]
-                    y, ok, it = self._level_qp(backend, plan, k, Hq, fq, A, l_, u_, sn, xs, p)
+                    y, ok, it = self._level_qp(backend, plan, k, Hq, fq, A, l_, u_, sn, lv.x, p)
                     it_total += it
             if not ok and backend == "proxsuite":  # DAQP on this level (ProxSuite's ALM can stall)
                 y, ok, it = self._level_qp("daqp", plan, k, Hq, fq, A, l_, u_, sn, x, p)
@@ -521,27 +519,33 @@ class PlanSolver:
             return None, []
         return res.x, [k for k, rep in enumerate(res.levels) if rep.status != "ok" and not plan.level_hard[k]]
 
-    def _least_violation(self, plan: Plan, ws: dict) -> np.ndarray | None:
-        """The point of least squared violation of the hard rows (equalities, then inequalities),
-        used to name the culprit of an infeasible problem (failure path only)."""
+    def _least_violation(self, plan: Plan, ws: dict) -> LeastViolation | None:
+        """The hard rows' point of least squared violation (equalities, then inequalities; one
+        DAQP call), None if there are no hard rows or it did not converge: computed at most once
+        per solve (failure path only)."""
+        if "least_violation" in ws:
+            return ws["least_violation"]
         import daqp
 
+        res = None
         mh = ws["mh"]
-        if not mh:
-            return None
-        eq = plan.sense[:mh] == 5
-        rows = np.concatenate([np.flatnonzero(eq), np.flatnonzero(~eq)])
-        A = np.vstack([plan.G[:mh][rows], np.eye(plan.n) * self.regularization])
-        hi = np.concatenate([plan.hi[:mh][rows], np.zeros(plan.n)])
-        lo = np.concatenate([plan.lo[:mh][rows], np.zeros(plan.n)])
-        sense = np.concatenate([plan.sense[:mh][rows], np.full(plan.n, 5, dtype=np.int32)])
-        ne = int(eq.sum())
-        bp = np.array([b for b in (ne, mh) if b > 0] + [mh + plan.n], dtype=np.int32)
-        bp = np.unique(bp)
-        x, _, flag, _ = daqp.solve(None, None, A, np.minimum(hi, BIG), np.maximum(lo, -BIG), sense, bp,
-                                   iter_limit=self.max_iter, time_limit=10 * self.time_limit)
-        x = np.asarray(x)
-        return x if np.all(np.isfinite(x)) else None
+        if mh:
+            eq = plan.sense[:mh] == 5
+            rows = np.concatenate([np.flatnonzero(eq), np.flatnonzero(~eq)])
+            A = np.vstack([plan.G[:mh][rows], np.eye(plan.n) * self.regularization])
+            hi = np.concatenate([plan.hi[:mh][rows], np.zeros(plan.n)])
+            lo = np.concatenate([plan.lo[:mh][rows], np.zeros(plan.n)])
+            sense = np.concatenate([plan.sense[:mh][rows], np.full(plan.n, 5, dtype=np.int32)])
+            ne = int(eq.sum())
+            bp = np.unique(np.array([b for b in (ne, mh) if b > 0] + [mh + plan.n], dtype=np.int32))
+            x, _, _, _ = daqp.solve(None, None, A, np.minimum(hi, BIG), np.maximum(lo, -BIG), sense, bp,
+                                    iter_limit=self.max_iter, time_limit=10 * self.time_limit)
+            x = np.asarray(x)
+            if np.all(np.isfinite(x)):
+                Gx = plan.G @ x
+                res = LeastViolation(x, Gx, *_worst_hard(plan, Gx))
+        ws["least_violation"] = res
+        return res
 
 
 def _worst_hard(plan: Plan, Gx: np.ndarray) -> tuple[str, float]:
