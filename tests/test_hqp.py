@@ -175,7 +175,6 @@ def reference_level_optimum(levels, k, x_star):
     g = np.zeros(N)
     g[:n] = -2 * Aw.T @ (L.b * sw)
     E = [np.hstack([Lj.A, np.zeros((Lj.A.shape[0], p))]) for Lj in levels[:k] if Lj.A.shape[0]]
-    f = [Lj.A @ x_star for Lj in levels[:k] if Lj.A.shape[0]]
     Cs, ls, us = [], [], []
     for Lj in levels[:k]:
         if Lj.C.shape[0]:
@@ -189,38 +188,45 @@ def reference_level_optimum(levels, k, x_star):
         ls.append(L.lo)
         us.append(L.hi)
     Ae = np.vstack(E) if E else np.zeros((0, N))
-    be = np.concatenate(f) if f else np.zeros(0)
-    if Ae.shape[0]:  # an orthonormal basis of the equality rows (they may be redundant)
-        U, sv, Vt = np.linalg.svd(Ae, full_matrices=False)
-        keep = sv > 1e-9 * sv[0]
-        Ae, be = Vt[keep], (U[:, keep].T @ be) / sv[keep]
     Ci = np.vstack(Cs) if Cs else np.zeros((0, N))
     li = np.maximum(np.concatenate(ls), -1e20) if ls else np.zeros(0)
     ui = np.minimum(np.concatenate(us), 1e20) if us else np.zeros(0)
-    # DAQP with proximal-point iterations (exact for a semidefinite H), equalities as sense 5
-    A_all = np.vstack([Ae, Ci])
-    sense = np.concatenate([np.full(Ae.shape[0], 5), np.zeros(Ci.shape[0])]).astype(np.int32)
-    y, _, flag, _ = daqp.solve(H, g, A_all, np.concatenate([be, ui]), np.concatenate([be, li]), sense,
+    # the higher equalities A_j x = A_j x* eliminated: y = y* + Z z with Z an orthonormal basis of
+    # their nullspace (y* = (x*, 0) meets them exactly), so the reference QP has inequalities only
+    # (with the equalities kept as rows, DAQP cycled and ProxSuite reported primal infeasibility on
+    # an AMD EPYC for daqp-panda: rows consistent only to rounding)
+    y_star = np.concatenate([x_star, np.zeros(p)])
+    if Ae.shape[0]:
+        _, sv, Vt = np.linalg.svd(Ae)
+        rank = int(np.count_nonzero(sv > 1e-9 * sv[0]))
+        Z = Vt[rank:].T
+    else:
+        Z = np.eye(N)
+    Hz = Z.T @ H @ Z
+    Hz = 0.5 * (Hz + Hz.T)
+    gz = Z.T @ (g + H @ y_star)
+    Cz = Ci @ Z
+    c0 = Ci @ y_star
+    z, _, flag, _ = daqp.solve(Hz, gz, Cz, ui - c0, li - c0, np.zeros(Cz.shape[0], dtype=np.int32),
                                eps_prox=1e-6, primal_tol=1e-10, iter_limit=100000)
     if flag != 1:
-        # DAQP's active set can cycle on degenerate reference problems, and whether it does depends
-        # on the processor's rounding (exit flag -2 on an AMD machine, 1 on Intel, same problem):
-        # the reference then comes from ProxSuite's ALM, which has no active-set path to cycle on,
-        # certified below by its own KKT residuals
+        # DAQP's active set can cycle on degenerate reference problems (whether it does depends on the
+        # processor's rounding): the reference then comes from ProxSuite's ALM, which has no active-set
+        # path to cycle on, certified by its own KKT residuals
         import proxsuite
 
-        qp = proxsuite.proxqp.dense.QP(N, Ae.shape[0], Ci.shape[0])
+        qp = proxsuite.proxqp.dense.QP(Z.shape[1], 0, Cz.shape[0])
         qp.settings.eps_abs = 1e-11
         qp.settings.eps_rel = 0.0
         qp.settings.max_iter = 100000
         qp.settings.verbose = False
-        qp.init(H, g, Ae if Ae.shape[0] else None, be if Ae.shape[0] else None, Ci, li, ui)
+        qp.init(Hz, gz, None, None, Cz, li - c0, ui - c0)
         qp.solve()
         assert qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED, \
             f"reference: DAQP exit flag {flag} and ProxSuite {qp.results.info.status}"
         assert qp.results.info.pri_res < 1e-9 and qp.results.info.dua_res < 1e-9
-        y = qp.results.x.copy()
-    y = np.asarray(y)
+        z = qp.results.x.copy()
+    y = y_star + Z @ np.asarray(z)
     x = y[:n]
     e = sw * (L.A @ x - L.b)
     return float(e @ e + y[n:] @ y[n:]), x
