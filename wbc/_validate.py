@@ -19,23 +19,18 @@ Every check takes the ``name`` of what it checks (it leads the message: "task 'c
 from __future__ import annotations
 
 import difflib
+import sys
 from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
 
-from .errors import ConfigError, InputError, WbcError
+from .errors import ConfigError, InputError, WbcError, did_you_mean  # (did_you_mean: re-exported)
 
 __all__ = ["did_you_mean", "real", "scalar", "vector", "matrix", "finite", "per_axis", "mask", "task_options", "robot_model",
            "check_keys", "string", "boolean"]
 
 ErrorType = type[WbcError]
-
-
-def did_you_mean(name: str, candidates: Iterable[str], n: int = 3) -> str:
-    """``"; did you mean 'x', 'y'?"`` naming the closest of ``candidates`` (difflib), or ``""``."""
-    close = difflib.get_close_matches(str(name), [str(c) for c in candidates], n=n)
-    return f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
 
 
 def _kind_word(a: np.ndarray) -> str:
@@ -175,11 +170,22 @@ def task_options(name: str, dim: int, kw: dict[str, Any]) -> dict[str, Any]:
     return kw
 
 
-def robot_model(robot: Any, who: str, *, error: ErrorType = InputError) -> Any:
-    """``robot`` must be a :class:`~wbc.model.RobotModel` (``who`` names the object being built)."""
-    from .model.robot import RobotModel  # the model module imports this one
+#: the module and name of the robot class :func:`robot_model` checks for
+_ROBOT_CLASS = ("wbc.model.robot", "RobotModel")
 
-    if not isinstance(robot, RobotModel):
+
+def robot_model(robot: Any, who: str, *, error: ErrorType = InputError) -> Any:
+    """``robot`` must be a :class:`~wbc.model.RobotModel` (``who`` names the object being built).
+
+    The class is looked up among the loaded modules rather than imported (wbc.model.robot imports
+    this module, and imports run one way): while wbc.model.robot is not loaded no RobotModel exists,
+    so nothing can be one.
+
+    Raises:
+        ``error``: ``robot`` is not a RobotModel (its type is named).
+    """
+    cls = getattr(sys.modules.get(_ROBOT_CLASS[0]), _ROBOT_CLASS[1], None)
+    if cls is None or not isinstance(robot, cls):
         raise error(f"{who}: robot must be a wbc RobotModel (wbc.load_robot), got {type(robot).__name__}")
     return robot
 

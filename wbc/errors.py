@@ -2,6 +2,15 @@
 
 from __future__ import annotations
 
+import difflib
+from collections.abc import Iterable
+
+
+def did_you_mean(name: str, candidates: Iterable[str], n: int = 3) -> str:
+    """``"; did you mean 'x', 'y'?"`` naming the closest of ``candidates`` (difflib), or ``""``."""
+    close = difflib.get_close_matches(str(name), [str(c) for c in candidates], n=n)
+    return f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+
 
 class WbcError(Exception):
     """Base class of every error wbc raises on purpose."""
@@ -15,8 +24,6 @@ class UnknownFrameError(ModelError, KeyError):
     """A frame name that the robot model does not contain."""
 
     def __init__(self, name: str, robot: str, candidates: list[str]):
-        from ._validate import did_you_mean  # _validate imports this module
-
         super().__init__(f"robot {robot!r} has no frame {name!r}{did_you_mean(name, candidates, n=4)}")
         self.name = name
 

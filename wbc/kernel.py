@@ -117,6 +117,10 @@ def gather_into(model: pin.Model, data: pin.Data, q, v, frame_ids, out: GatherBu
     gather(model, data, q, v, frame_ids, out.J, out.pose, out.acc, out.M, out.nle, out.com, out.Jcom)
 
 
+#: the kernel's codes of a joint-limit block (wbc.plan.LimitBlock.kind; plan_fill.cpp's Limit::kind)
+JOINT_LIMITS, JOINT_VELOCITY_LIMITS = 0, 1
+
+
 def _i64(a: np.ndarray) -> np.ndarray:
     """An index array as the C-contiguous int64 the kernel reads (a view when it already is one)."""
     return np.ascontiguousarray(a, dtype=np.int64)
@@ -124,9 +128,9 @@ def _i64(a: np.ndarray) -> np.ndarray:
 
 class PlanKernel:
     """The compiled fill of one plan (wbc/plan.py): ``fill`` is the twin of the Python path's
-    ``gather`` + built-in task rows + ``_fill_physics`` + the rows of the joint limits
-    (:class:`~wbc.tasks.limits.JointLimits`, :class:`~wbc.tasks.limits.JointVelocityLimits`), in one
-    C++ call.
+    ``gather`` + built-in task rows + ``_fill_physics`` (when ``plan.physics.filled``: whatever the
+    contact set) + the rows of the joint limits (``plan.limit_blocks``: the plan decides which
+    constraints these are, so this module imports no task class), in one C++ call.
 
     Binding converts what the plan keeps as Python objects into arrays once (orientation rows, 6D
     soles, friction blocks, joint-limit blocks) and hands every buffer to C++, which checks each
@@ -143,8 +147,6 @@ class PlanKernel:
         self._bind(plan, robot)
 
     def _bind(self, plan, robot) -> None:
-        from .tasks.limits import JointLimits, JointVelocityLimits  # (wbc.model imports this module)
-
         acc = plan.level_kind == "acceleration"
         self._ori = [e for e in plan.t_entries if e[4] is not None]  # frame tasks with orientation rows
         ori = np.zeros((len(self._ori), 6), dtype=np.int64)
@@ -165,26 +167,22 @@ class PlanKernel:
                                  dtype=float).reshape(-1, 4)
         self.reg_fref = np.zeros(plan.reg_sw.shape[0])
         self._own_fref = plan.force_reference != "weight_share"
-        self._physics = acc and bool(contacts)
-        # joint limits (the built-in constraint classes, exactly, with their fixed row count) run in
-        # C++ on their own arrays; every other constraint stays a Python entry
-        # (a JointLimits whose joint coordinates are not its velocity indices, a robot with unbounded
-        # revolute (cos, sin) joints, stays a Python entry: the kernel indexes q and v alike)
-        compiled = [cn.max_rows is None and (type(cn) is JointVelocityLimits or
-                                             (type(cn) is JointLimits and np.array_equal(cn.idx, cn.vidx)))
-                    for cn, _ in plan.py_constraints]
-        self._limits = [e for e, c in zip(plan.py_constraints, compiled) if c]
-        self.py_constraints = [e for e, c in zip(plan.py_constraints, compiled) if not c]
+        self._physics = plan.physics.filled  # the plan's one decision (wbc.plan.PhysicsLayout)
+        # joint limits (plan.limit_blocks: the built-in constraint classes, exactly, with their fixed
+        # row count) run in C++ on their own arrays; every other constraint stays a Python entry
+        self._limits = plan.limit_blocks
+        native = {id(b.constraint) for b in self._limits}
+        self.py_constraints = [e for e in plan.py_constraints if id(e[0]) not in native]
         self.lim_par = np.zeros((len(self._limits), 2))
-        lim = {"lim_head": np.array([(0 if type(cn) is JointLimits else 1, sl.start, sl.stop - sl.start)
-                                     for cn, sl in self._limits], dtype=np.int64).reshape(-1, 3),
+        lim = {"lim_head": np.array([(b.kind, b.rows.start, b.rows.stop - b.rows.start) for b in self._limits],
+                                    dtype=np.int64).reshape(-1, 3),
                "lim_par": self.lim_par}
         self._lim_arrays = []
-        for i, (cn, sl) in enumerate(self._limits):
-            arrays = (cn.idx, cn.vmax) + ((cn.lo, cn.hi) if type(cn) is JointLimits else ())
+        for i, b in enumerate(self._limits):
+            arrays = self._arrays_of(b)
             self._lim_arrays.append(arrays)
             lim[f"lim{i}_idx"], lim[f"lim{i}_vmax"] = arrays[0], arrays[1]
-            if type(cn) is JointLimits:
+            if len(arrays) == 4:
                 lim[f"lim{i}_lo"], lim[f"lim{i}_hi"] = arrays[2], arrays[3]
         dr, tl, rg = plan.dyn_rows, plan.tl_rows, plan.reg_rows
         spec = dict(
@@ -212,11 +210,16 @@ class PlanKernel:
         except (KeyError, TypeError, ValueError) as e:
             raise InputError(f"kernel: cannot bind the plan: {e}") from None
 
+    @staticmethod
+    def _arrays_of(block) -> tuple:
+        """A limit block's arrays the kernel reads: (idx, vmax[, lo, hi]) (lo, hi: a JointLimits)."""
+        cn = block.constraint
+        return (cn.idx, cn.vmax) + ((cn.lo, cn.hi) if block.kind == JOINT_LIMITS else ())
+
     def _limits_rebound(self) -> bool:
         """Whether a joint-limit constraint's arrays were replaced since binding (then rebind)."""
-        for (cn, _), arrays in zip(self._limits, self._lim_arrays):
-            now = (cn.idx, cn.vmax) + ((cn.lo, cn.hi) if len(arrays) == 4 else ())
-            if any(a is not b for a, b in zip(now, arrays)):
+        for b, arrays in zip(self._limits, self._lim_arrays):
+            if any(x is not y for x, y in zip(self._arrays_of(b), arrays)):
                 return True
         return False
 
@@ -246,9 +249,9 @@ class PlanKernel:
                     ref[3 * i:3 * i + 3] = c.f_ref.reshape(-1, 3).sum(axis=0)
         if self._limits:
             par = self.lim_par
-            for i, ((cn, _), arrays) in enumerate(zip(self._limits, self._lim_arrays)):
-                if len(arrays) == 4:  # a JointLimits (a JointVelocityLimits has no gain)
-                    par[i, 0], par[i, 1] = cn.gain, cn.a_max
+            for i, b in enumerate(self._limits):
+                if b.kind == JOINT_LIMITS:  # a JointLimits (a JointVelocityLimits has no gain)
+                    par[i, 0], par[i, 1] = b.constraint.gain, b.constraint.a_max
         try:
             _kernel.fill_plan(self._handle, robot.tau_limit, dt)
         except (TypeError, ValueError) as e:

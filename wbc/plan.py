@@ -35,13 +35,14 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InputError
-from .kernel import PlanKernel
+from .kernel import JOINT_LIMITS, JOINT_VELOCITY_LIMITS, PlanKernel
 from .kernel import enabled as kernel_enabled
 from .model.robot import RobotModel
 from .tasks.base import Constraint, Task
 from .tasks.com import ComTask
 from .tasks.contact import Contact, Contact6D, PointContact
 from .tasks.frame import FrameOrientationTask, FramePoseTask, FramePositionTask
+from .tasks.limits import JointLimits, JointVelocityLimits
 from .tasks.posture import PostureTask
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -80,6 +81,70 @@ class LevelSpec:
     #: physics blocks of the inverse dynamics on this level: "dynamics", "contact_motion",
     #: "friction", "torque_limits", "force_reg"
     physics: list[str] = field(default_factory=list)
+
+
+@dataclass(frozen=True, eq=False)
+class LimitBlock:
+    """A built-in joint-limit constraint whose rows the compiled kernel fills on its own arrays
+    (wbc/tasks/limits.py: its ``idx``, ``vmax`` and, for a JointLimits, ``lo``, ``hi``, ``gain``,
+    ``a_max``), at ``rows`` of G; ``kind``: JOINT_LIMITS or JOINT_VELOCITY_LIMITS."""
+
+    constraint: Constraint
+    rows: slice
+    kind: int
+
+
+def _limit_blocks(py_constraints: list) -> list[LimitBlock]:
+    """The constraints that are exactly JointLimits or JointVelocityLimits with a fixed row count (a
+    JointLimits whose joint coordinates are not its velocity indices, on a robot with unbounded
+    revolute (cos, sin) joints, stays a Python entry: the kernel indexes q and v alike)."""
+    out = []
+    for cn, sl in py_constraints:
+        if cn.max_rows is not None:
+            continue
+        if type(cn) is JointVelocityLimits:
+            out.append(LimitBlock(cn, sl, JOINT_VELOCITY_LIMITS))
+        elif type(cn) is JointLimits and np.array_equal(cn.idx, cn.vidx):
+            out.append(LimitBlock(cn, sl, JOINT_LIMITS))
+    return out
+
+
+#: the physics blocks a level may ask for (LevelSpec.physics)
+PHYSICS_BLOCKS = ("dynamics", "contact_motion", "friction", "torque_limits", "force_reg")
+
+
+@dataclass(frozen=True)
+class PhysicsLayout:
+    """Which physics blocks of the inverse dynamics a structure has, by row count (0: none).
+
+    The one decision that :func:`compile_plan` (which rows exist), :func:`fill` (which rows it
+    writes) and the kernel's binding (wbc/kernel.py) all read, so that every compiled row is filled
+    whatever the contact set, zero contacts included (docs/theory.md §5-§6):
+
+    * ``dynamics``: the equations of motion ``M u-dot + h = S^T tau + J_f^T F``, their nb unactuated
+      rows (tau eliminated) or all nv rows (full form), on every acceleration-level plan that asks;
+    * ``contact_motion``: ``J_c u-dot = -J-dot_c v ...``, 3 rows per point contact, 6 per sole;
+    * ``friction``: the number of contacts whose pyramids and normal-force bounds exist (each has
+      its own row count, ``force_inequalities``);
+    * ``torque_limits``: na rows ``-tau_max <= tau <= tau_max`` (tau from the actuated rows when it is
+      eliminated, the tau block itself otherwise);
+    * ``force_reg``: 3 rows per contact (its net force toward its reference), only with forces;
+    * ``nF``: the number of contact force variables.
+    """
+
+    dynamics: int = 0
+    contact_motion: int = 0
+    friction: int = 0
+    torque_limits: int = 0
+    force_reg: int = 0
+    nF: int = 0
+
+    @property
+    def filled(self) -> bool:
+        """Whether a tick runs the physics fill: a physics row exists, or contact forces do (the
+        force Jacobian J_f that the solution's torques read)."""
+        return bool(self.dynamics or self.contact_motion or self.friction or self.torque_limits
+                    or self.force_reg or self.nF)
 
 
 @dataclass(eq=False)
@@ -170,6 +235,8 @@ class Plan:
     fmax_buf: np.ndarray
     fmin_buf: np.ndarray
     cw_share: np.ndarray  # (n contacts) work buffer
+    physics: PhysicsLayout = field(default_factory=PhysicsLayout)  # which physics blocks exist
+    limit_blocks: list = field(default_factory=list)  # [LimitBlock]: the joint limits a kernel fills natively
     tiebreak: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (n,) Hessian diagonal tie-break
     contact_names: tuple = ()
     contact_slices: list = field(default_factory=list)
@@ -199,246 +266,388 @@ def structure_key(levels: list[LevelSpec], contacts: list[Contact], extra: tuple
     return (tuple(items), tuple([(id(c), c.nf) for c in contacts]), extra)
 
 
+def physics_layout(levels: list[LevelSpec], contacts: list[Contact], *, acc: bool, nb: int, nv: int,
+                   eliminate_tau: bool, torque_limits: bool) -> PhysicsLayout:
+    """The physics blocks of a structure (see :class:`PhysicsLayout`); none at the velocity level.
+
+    Raises:
+        InputError: a level asks for a block that does not exist (a misspelt name would compile no row).
+    """
+    asked = {b for lv in levels for b in lv.physics}
+    unknown = sorted(asked.difference(PHYSICS_BLOCKS))
+    if unknown:
+        raise InputError(f"unknown physics blocks {unknown}; known: {list(PHYSICS_BLOCKS)}")
+    if not acc:
+        return PhysicsLayout()
+    nF = sum(c.nf for c in contacts)
+    return PhysicsLayout(
+        dynamics=(nb if eliminate_tau else nv) if "dynamics" in asked else 0,
+        contact_motion=sum(3 if isinstance(c, PointContact) else 6 for c in contacts)
+        if "contact_motion" in asked else 0,
+        friction=len(contacts) if "friction" in asked else 0,
+        torque_limits=nv - nb if ("torque_limits" in asked and torque_limits) else 0,
+        force_reg=3 * len(contacts) if ("force_reg" in asked and nF) else 0,
+        nF=nF)
+
+
 def compile_plan(robot: RobotModel, levels: list[LevelSpec], contacts: list[Contact], *, level_kind: str,
                  dt: float, eliminate_tau: bool = True, torque_limits: bool = True,
                  force_reference: str = "weight_share", key: tuple = ()) -> Plan:
-    """Build the plan of ``levels`` (its row layout, buffers and index arrays)."""
-    nv, nb, na = robot.nv, robot.nb, robot.na
+    """Build the plan of ``levels`` (its row layout, buffers and index arrays).
+
+    Args:
+        robot: the model, updated at the current state (a user's rows are evaluated once here).
+        levels: the formulation's levels, hard ones first.
+        contacts: the active contacts (acceleration level only; ignored at the velocity level).
+        level_kind: ``"velocity"`` (x = q-dot) or ``"acceleration"`` (x = (u-dot, F[, tau])).
+        dt: the control period (s) the constraints' bounds are evaluated with.
+        eliminate_tau: the reduced form (tau recovered from the actuated rows) or the full form.
+        torque_limits: whether the torque-limit rows exist.
+        force_reference: ``"weight_share"`` or ``"contact"`` (the force regularisation's reference).
+        key: the structure key the plan is cached under.
+
+    Returns:
+        The :class:`Plan`, its kernel bound when the compiled kernel is enabled.
+
+    Raises:
+        InputError: a user task's or constraint's rows do not have its declared shape
+            (:func:`check_user_rows`), or a level names an unknown physics block.
+    """
     acc = level_kind == ACCELERATION
-    nF = sum(c.nf for c in contacts) if acc else 0
-    n = nv + nF + (0 if (eliminate_tau or not acc) else na)
+    contacts = list(contacts) if acc else []
+    layout = physics_layout(levels, contacts, acc=acc, nb=robot.nb, nv=robot.nv, eliminate_tau=eliminate_tau,
+                            torque_limits=torque_limits)
+    n, blocks = _variables(robot, contacts, acc, eliminate_tau)
+    feat = _features(robot, levels, contacts)
+    rows = _Rows(feat.slots, feat.com_row, feat.joint_row)
+    for li, lv in enumerate(levels):
+        _level_rows(rows, robot, li, lv, contacts, layout, acc, dt)
+    check_user_rows(robot, rows.py_tasks, rows.py_constraints, acc, dt)
+    G, lo, hi = np.zeros((rows.m, n)), np.zeros(rows.m), np.zeros(rows.m)
+    sense = np.zeros(rows.m, dtype=np.int32)
+    for s, neq in zip(rows.level_start, rows.level_neq):
+        sense[s:s + neq] = 5
+    forces = _force_blocks(G, rows, robot, contacts, eliminate_tau)
+    fric = _friction_blocks(G, lo, hi, rows, contacts, blocks)
+    plan = _assemble(robot, levels, contacts, key=key, level_kind=level_kind, n=n, blocks=blocks, G=G, lo=lo,
+                     hi=hi, sense=sense, feat=feat, rows=rows, forces=forces, fric=fric, layout=layout,
+                     eliminate_tau=eliminate_tau, torque_limits=torque_limits, force_reference=force_reference)
+    plan.kernel = PlanKernel(plan, robot) if kernel_enabled() else None
+    return plan
+
+
+def _variables(robot: RobotModel, contacts: list[Contact], acc: bool, eliminate_tau: bool
+               ) -> tuple[int, dict[str, slice]]:
+    """The decision variables: (their count n, the named blocks: q-dot or u-dot, each contact's
+    forces, tau in the full form)."""
+    nv = robot.nv
+    nF = sum(c.nf for c in contacts)
+    n = nv + nF + (0 if (eliminate_tau or not acc) else robot.na)
     blocks = {("udot" if acc else "qdot"): slice(0, nv)}
     off = nv
-    for c in contacts if acc else []:
+    for c in contacts:
         blocks[c.name] = slice(off, off + c.nf)
         off += c.nf
     if acc and not eliminate_tau:
         blocks["tau"] = slice(nv + nF, n)
+    return n, blocks
 
-    # ---- frames to gather: built-in frame tasks and contacts
+
+@dataclass(eq=False)
+class _Features:
+    """The gathered features: frame slots (built-in frame tasks and contacts, 6 rows each), the CoM
+    (3 rows) and the actuated joints (1 row each), stacked in the feature Jacobian Jfeat (K x nv)."""
+
+    slots: dict[int, int]  # frame id -> slot
+    need_pose: list[bool]
+    com_row: int
+    joint_row: int
+    Jfeat: np.ndarray
+
+
+def _features(robot: RobotModel, levels: list[LevelSpec], contacts: list[Contact]) -> _Features:
     slots: dict[int, int] = {}
     need_pose: list[bool] = []
 
-    def slot(fid: int, pose: bool) -> int:
+    def slot(fid: int, pose: bool) -> None:
         if fid not in slots:
             slots[fid] = len(slots)
             need_pose.append(pose)
         elif pose:
             need_pose[slots[fid]] = True
-        return slots[fid]
 
     for lv in levels:
         for t in lv.tasks:
             if isinstance(t, (FramePoseTask, FramePositionTask, FrameOrientationTask)):
                 slot(t.frame_id, True)
-    for c in contacts if acc else []:
+    for c in contacts:
         slot(c.frame_id, isinstance(c, Contact6D) or c.kp != 0.0)
     k = len(slots)
     uses_com = any(isinstance(t, ComTask) for lv in levels for t in lv.tasks)
     com_row = 6 * k if uses_com else -1
     joint_row = 6 * k + (3 if uses_com else 0)
-    K = joint_row + na
-    Jfeat = np.zeros((K, nv))
-    Jfeat[np.arange(joint_row, K), nb + np.arange(na)] = 1.0
-    qoff = 7 if robot.floating_base else 0
+    K = joint_row + robot.na
+    Jfeat = np.zeros((K, robot.nv))
+    Jfeat[np.arange(joint_row, K), robot.nb + np.arange(robot.na)] = 1.0
+    return _Features(slots, need_pose, com_row, joint_row, Jfeat)
 
-    # ---- rows, level by level
-    m = 0
-    groups: list[RowGroup] = []
-    level_start, level_neq = [0], []
-    t_rows: list[tuple] = []  # (dst, src, kp, kd, gain, w) per built-in task row
-    t_entries, py_tasks, py_constraints = [], [], []
-    t_pose = []  # (pose task, t_tgt start, stop, translation axes)
-    c_dst, c_src, c_kd, c_kp = [], [], [], []
-    c_anchor_entries = []  # (contact, rows in c_dst) of point contacts with a Baumgarte Kp
-    fr_rows = []  # (contact index, friction rows of one contact)
-    dyn_rows = tl_rows = reg_rows = slice(0, 0)
-    nd = nb if eliminate_tau else nv
-    rows_of_eq: list[tuple] = []
 
-    def add(name, li, d, eq, code):
-        nonlocal m
-        groups.append(RowGroup(name, li, m, m + d, eq, code))
-        m += d
-        return slice(m - d, m)
+@dataclass(eq=False)
+class _Rows:
+    """The rows of a plan as :func:`compile_plan` lays them out, level by level (each level's
+    equality rows first); the lists become the plan's index arrays."""
 
-    for li, lv in enumerate(levels):
-        start = m
-        # equality rows
-        if "dynamics" in lv.physics and nd:
-            dyn_rows = add("dynamics", li, nd, True, DYNAMICS)
-        if "contact_motion" in lv.physics:
-            for c in contacts:
-                d = 3 if isinstance(c, PointContact) else 6
-                sl = add(c.name, li, d, True, CONTACT_MOTION)
-                s = slots[c.frame_id]
-                c_dst.extend(range(sl.start, sl.stop))
-                c_src.extend(range(6 * s, 6 * s + d))
-                c_kd.extend([c.kd] * d)
-                kp = c.kp if isinstance(c, PointContact) else 0.0
-                if kp:
-                    c_anchor_entries.append((c, slice(len(c_kp), len(c_kp) + d)))
-                c_kp.extend([kp] * d)
-        for t in lv.tasks:
-            if t.dim == 0:
-                continue
-            sl = add(t.name, li, t.dim, True, FRAME_TASK)
-            if isinstance(t, BUILTIN_TASKS):
-                groups[-1].code = (COM_TASK if isinstance(t, ComTask) else
-                                   POSTURE_TASK if isinstance(t, PostureTask) else FRAME_TASK)
-                r0 = len(t_rows)
-                if isinstance(t, ComTask):
-                    src = com_row + t._rows
-                    s = -1
-                elif isinstance(t, PostureTask):
-                    src = joint_row + t.joint_idx[t._rows]
-                    s = -1
-                else:
-                    s = slots[t.frame_id]
-                    feat = (np.arange(6) if isinstance(t, FramePoseTask) else
-                            np.arange(3) if isinstance(t, FramePositionTask) else np.arange(3, 6))
-                    src = 6 * s + feat[t._rows]
-                for j, (dst, sr) in enumerate(zip(range(sl.start, sl.stop), src)):
-                    t_rows.append((dst, int(sr)))
-                ori = None
-                if isinstance(t, (FramePoseTask, FrameOrientationTask)):
-                    # rows of e that hold orientation axes, and which axes of log3(R* R^T) they are
-                    o = 3 if isinstance(t, FramePoseTask) else 0
-                    js = [j for j, r in enumerate(t._rows) if r >= o]
-                    axes = np.array([int(t._rows[j]) - o for j in js], dtype=np.intp)
-                    if js:
-                        ori = (r0 + js[0], r0 + js[-1] + 1, None if axes.tolist() == [0, 1, 2] else axes)
-                if isinstance(t, FramePoseTask):  # its SE3 target may be edited in place: read every tick
-                    js = [j for j, r in enumerate(t._rows) if r < 3]
-                    if js:
-                        t_pose.append((t, r0 + js[0], r0 + js[-1] + 1,
-                                       np.array([int(t._rows[j]) for j in js], dtype=np.intp)))
-                t_entries.append([t, r0, r0 + t.dim, s, ori, -1, -1])
-            else:
-                groups[-1].code = PY_TASK
-                py_tasks.append((t, sl))
-        if "force_reg" in lv.physics and nF:
-            reg_rows = add("force_regularization", li, 3 * len(contacts), True, FORCE_REG)
-        level_neq.append(m - start)
-        # inequality rows
-        if "friction" in lv.physics:
-            for ci, c in enumerate(contacts):
-                C, _, _ = c.force_inequalities(np.eye(3))
-                sl = add(f"friction:{c.name}", li, C.shape[0], False, FRICTION)
-                fr_rows.append((ci, sl))
-        if "torque_limits" in lv.physics and torque_limits and na:
-            tl_rows = add("torque_limits", li, na, False, TORQUE_LIMITS)
-        for cn in lv.constraints:
-            if cn.max_rows is not None:
-                d = int(cn.max_rows)
-            else:
-                _, lo_, _ = (cn.acceleration_bounds(robot, dt) if acc else cn.velocity_bounds(robot, dt))
-                d = lo_.shape[0]
-            sl = add(cn.name, li, d, False, PY_CONSTRAINT)
-            py_constraints.append((cn, sl))
-        level_start.append(m)
+    slots: dict[int, int]
+    com_row: int
+    joint_row: int
+    m: int = 0
+    groups: list[RowGroup] = field(default_factory=list)
+    level_start: list[int] = field(default_factory=lambda: [0])
+    level_neq: list[int] = field(default_factory=list)
+    t_rows: list[tuple[int, int]] = field(default_factory=list)  # (G row, feature row) per built-in task row
+    t_entries: list = field(default_factory=list)
+    t_pose: list = field(default_factory=list)  # (pose task, t_tgt start, stop, translation axes)
+    py_tasks: list = field(default_factory=list)
+    py_constraints: list = field(default_factory=list)
+    c_dst: list[int] = field(default_factory=list)
+    c_src: list[int] = field(default_factory=list)
+    c_kd: list[float] = field(default_factory=list)
+    c_kp: list[float] = field(default_factory=list)
+    c_anchor_entries: list = field(default_factory=list)  # (point contact with a Baumgarte Kp, rows of c_dst)
+    fr_rows: list = field(default_factory=list)  # (contact index, friction rows of one contact)
+    dyn_rows: slice = field(default_factory=lambda: slice(0, 0))
+    tl_rows: slice = field(default_factory=lambda: slice(0, 0))
+    reg_rows: slice = field(default_factory=lambda: slice(0, 0))
 
-    G = np.zeros((m, n))
-    lo = np.zeros(m)
-    hi = np.zeros(m)
-    sense = np.zeros(m, dtype=np.int32)
-    for li in range(len(levels)):
-        s = level_start[li]
-        sense[s:s + level_neq[li]] = 5
+    def add(self, name: str, li: int, d: int, eq: bool, code: int) -> slice:
+        self.groups.append(RowGroup(name, li, self.m, self.m + d, eq, code))
+        self.m += d
+        return slice(self.m - d, self.m)
 
-    # constant blocks
-    if dyn_rows.stop > dyn_rows.start and not eliminate_tau:
-        G[dyn_rows, nv + nF:] = -robot.S.T
-    if tl_rows.stop > tl_rows.start and not eliminate_tau:
-        G[tl_rows, nv + nF:] = np.eye(na)
+
+def _level_rows(rows: _Rows, robot: RobotModel, li: int, lv: LevelSpec, contacts: list[Contact],
+                layout: PhysicsLayout, acc: bool, dt: float) -> None:
+    """Level ``li``'s rows: equality rows (dynamics, contact motion, tasks, force regularisation),
+    then inequality rows (friction, torque limits, constraints)."""
+    start = rows.m
+    if "dynamics" in lv.physics and layout.dynamics:
+        rows.dyn_rows = rows.add("dynamics", li, layout.dynamics, True, DYNAMICS)
+    if "contact_motion" in lv.physics:
+        for c in contacts:
+            _contact_motion_rows(rows, li, c)
+    for t in lv.tasks:
+        if t.dim == 0:
+            continue
+        sl = rows.add(t.name, li, t.dim, True, FRAME_TASK)
+        if isinstance(t, BUILTIN_TASKS):
+            _builtin_task_rows(rows, t, sl)
+        else:
+            rows.groups[-1].code = PY_TASK
+            rows.py_tasks.append((t, sl))
+    if "force_reg" in lv.physics and layout.force_reg:
+        rows.reg_rows = rows.add("force_regularization", li, layout.force_reg, True, FORCE_REG)
+    rows.level_neq.append(rows.m - start)
+    if "friction" in lv.physics:
+        for ci, c in enumerate(contacts):
+            C, _, _ = c.force_inequalities(np.eye(3))
+            rows.fr_rows.append((ci, rows.add(f"friction:{c.name}", li, C.shape[0], False, FRICTION)))
+    if "torque_limits" in lv.physics and layout.torque_limits:
+        rows.tl_rows = rows.add("torque_limits", li, layout.torque_limits, False, TORQUE_LIMITS)
+    for cn in lv.constraints:
+        if cn.max_rows is not None:
+            d = int(cn.max_rows)
+        else:
+            _, lo_, _ = (cn.acceleration_bounds(robot, dt) if acc else cn.velocity_bounds(robot, dt))
+            if _shape(lo_) is None or lo_.ndim != 1:
+                raise _shape_error("constraint", cn, "acceleration_bounds" if acc else "velocity_bounds",
+                                   "the lower bound l", ("k",), lo_)
+            d = lo_.shape[0]
+        rows.py_constraints.append((cn, rows.add(cn.name, li, d, False, PY_CONSTRAINT)))
+    rows.level_start.append(rows.m)
+
+
+def _contact_motion_rows(rows: _Rows, li: int, c: Contact) -> None:
+    """A contact's motion rows J_c u-dot = -J-dot_c v - Kd J_c v - Kp (r - r0): 3 (point) or 6 (sole)."""
+    d = 3 if isinstance(c, PointContact) else 6
+    sl = rows.add(c.name, li, d, True, CONTACT_MOTION)
+    s = rows.slots[c.frame_id]
+    rows.c_dst.extend(range(sl.start, sl.stop))
+    rows.c_src.extend(range(6 * s, 6 * s + d))
+    rows.c_kd.extend([c.kd] * d)
+    kp = c.kp if isinstance(c, PointContact) else 0.0
+    if kp:
+        rows.c_anchor_entries.append((c, slice(len(rows.c_kp), len(rows.c_kp) + d)))
+    rows.c_kp.extend([kp] * d)
+
+
+def _builtin_task_rows(rows: _Rows, t: Task, sl: slice) -> None:
+    """A built-in task's rows: G rows ``sl`` from its feature rows, its orientation and pose entries."""
+    rows.groups[-1].code = (COM_TASK if isinstance(t, ComTask) else
+                            POSTURE_TASK if isinstance(t, PostureTask) else FRAME_TASK)
+    r0 = len(rows.t_rows)
+    if isinstance(t, ComTask):
+        src = rows.com_row + t._rows
+        s = -1
+    elif isinstance(t, PostureTask):
+        src = rows.joint_row + t.joint_idx[t._rows]
+        s = -1
+    else:
+        s = rows.slots[t.frame_id]
+        feat = (np.arange(6) if isinstance(t, FramePoseTask) else
+                np.arange(3) if isinstance(t, FramePositionTask) else np.arange(3, 6))
+        src = 6 * s + feat[t._rows]
+    for dst, sr in zip(range(sl.start, sl.stop), src):
+        rows.t_rows.append((dst, int(sr)))
+    ori = None
+    if isinstance(t, (FramePoseTask, FrameOrientationTask)):
+        # rows of e that hold orientation axes, and which axes of log3(R* R^T) they are
+        o = 3 if isinstance(t, FramePoseTask) else 0
+        js = [j for j, r in enumerate(t._rows) if r >= o]
+        axes = np.array([int(t._rows[j]) - o for j in js], dtype=np.intp)
+        if js:
+            ori = (r0 + js[0], r0 + js[-1] + 1, None if axes.tolist() == [0, 1, 2] else axes)
+    if isinstance(t, FramePoseTask):  # its SE3 target may be edited in place: read every tick
+        js = [j for j, r in enumerate(t._rows) if r < 3]
+        if js:
+            rows.t_pose.append((t, r0 + js[0], r0 + js[-1] + 1,
+                                np.array([int(t._rows[j]) for j in js], dtype=np.intp)))
+    rows.t_entries.append([t, r0, r0 + t.dim, s, ori, -1, -1])
+
+
+@dataclass(eq=False)
+class _ForceBlocks:
+    """The contact forces' constant rows and index arrays: force regularisation (3 rows per
+    contact: its net force), the point contacts' force Jacobian sources, the soles' corner maps."""
+
+    reg_contact: np.ndarray
+    reg_sw: np.ndarray
+    reg_coef: np.ndarray
+    jf_src: np.ndarray
+    sixd: list
+
+
+def _force_blocks(G: np.ndarray, rows: _Rows, robot: RobotModel, contacts: list[Contact],
+                  eliminate_tau: bool) -> _ForceBlocks:
+    """Write the constant blocks of G (the full form's -S^T and tau columns, the force
+    regularisation's selection) and build the force index arrays."""
+    nv, na = robot.nv, robot.na
+    nF = sum(c.nf for c in contacts)
+    if rows.dyn_rows.stop > rows.dyn_rows.start and not eliminate_tau:
+        G[rows.dyn_rows, nv + nF:] = -robot.S.T
+    if rows.tl_rows.stop > rows.tl_rows.start and not eliminate_tau:
+        G[rows.tl_rows, nv + nF:] = np.eye(na)
     # force regularisation: sqrt(w_reg) (F_net - F_ref) per contact, F_net the contact's net force
     # (a sole's 4 corners summed: its centre of pressure stays free, so a static humanoid reaches
     # its equilibrium with udot = 0; regularising each corner toward a quarter of the share put the
     # CoP at the sole centre and cost Talos |udot| = 0.69 at half-sitting)
-    nc = len(contacts) if acc else 0
-    reg_contact = np.repeat(np.arange(nc), 3)
-    reg_sw = np.zeros(3 * nc)
-    reg_coef = np.zeros(3 * nc)
-    sixd = []
-    jf_src = np.full(nF, -1, dtype=np.intp)
+    nc = len(contacts)
+    out = _ForceBlocks(np.repeat(np.arange(nc), 3), np.zeros(3 * nc), np.zeros(3 * nc),
+                       np.full(nF, -1, dtype=np.intp), [])
+    rg = rows.reg_rows
     foff = 0
-    for ci, c in enumerate(contacts if acc else []):
-        s = slots[c.frame_id]
+    for ci, c in enumerate(contacts):
+        s = rows.slots[c.frame_id]
         if isinstance(c, PointContact):
-            jf_src[foff:foff + 3] = 6 * s + np.arange(3)
+            out.jf_src[foff:foff + 3] = 6 * s + np.arange(3)
         else:
             # J_corners (12 x nv) = W (12 x 6) J6 with W = [I, -[R c_j]x] per corner
             W = np.zeros((12, 6))
             W[np.arange(12), np.tile(np.arange(3), 4)] = 1.0
-            sixd.append((c, s, foff, W))
+            out.sixd.append((c, s, foff, W))
         sw = math.sqrt(c.reg_weight)
-        reg_sw[3 * ci:3 * ci + 3] = sw
-        reg_coef[3 * ci:3 * ci + 3] = sw * c.normal
-        if reg_rows.stop > reg_rows.start:
-            G[reg_rows.start + 3 * ci:reg_rows.start + 3 * ci + 3, nv + foff:nv + foff + c.nf] = \
+        out.reg_sw[3 * ci:3 * ci + 3] = sw
+        out.reg_coef[3 * ci:3 * ci + 3] = sw * c.normal
+        if rg.stop > rg.start:
+            G[rg.start + 3 * ci:rg.start + 3 * ci + 3, nv + foff:nv + foff + c.nf] = \
                 np.tile(sw * np.eye(3), (1, c.nf // 3))
         foff += c.nf
-    # point-contact friction rows are constant; their normal-force rows' bounds follow the ramp
-    fr_normal, fr_fmax, fr_fmin, fr_contact, fr6d = [], [], [], [], []
-    for ci, sl in fr_rows:
+    return out
+
+
+@dataclass(eq=False)
+class _FrictionBlocks:
+    """The friction rows' index arrays: the normal-force rows (whose bounds follow the contact's ramp
+    weight) and the soles' pyramid records (see Plan.fr6d)."""
+
+    normal: list[int] = field(default_factory=list)
+    fmax: list[float] = field(default_factory=list)
+    fmin: list[float] = field(default_factory=list)
+    contact: list[int] = field(default_factory=list)
+    fr6d: list = field(default_factory=list)
+
+
+def _friction_blocks(G: np.ndarray, lo: np.ndarray, hi: np.ndarray, rows: _Rows, contacts: list[Contact],
+                     blocks: dict[str, slice]) -> _FrictionBlocks:
+    """Point-contact friction rows are constant (written here); their normal-force rows' bounds follow
+    the ramp. A sole's rows follow its normal (each corner's [pyramid; normal] = coef @ [t1; t2; n])."""
+    out = _FrictionBlocks()
+    for ci, sl in rows.fr_rows:
         c = contacts[ci]
         f0 = blocks[c.name].start
         C, lo_c, hi_c = c.force_inequalities(np.eye(3))
         if isinstance(c, PointContact):
             G[sl, f0:f0 + c.nf] = C
             lo[sl], hi[sl] = np.maximum(lo_c, -BIG), np.minimum(hi_c, BIG)
-            fr_normal.append(sl.stop - 1)
-            fr_fmax.append(c.f_max)
-            fr_fmin.append(c.f_min)
-            fr_contact.append(ci)
-        else:
-            m1 = c.n_faces + 1
-            # each corner's [pyramid; normal] rows = coef @ [t1; t2; n] (the basis of the sole normal)
-            a = 2 * np.pi * np.arange(c.n_faces) / c.n_faces
-            coef = np.zeros((m1, 3))
-            coef[:-1, 0], coef[:-1, 1], coef[:-1, 2] = np.cos(a), np.sin(a), -c.mu * np.cos(np.pi / c.n_faces)
-            coef[-1, 2] = 1.0
-            blocks6 = [G[sl.start + j * m1:sl.start + (j + 1) * m1, f0 + 3 * j:f0 + 3 * j + 3] for j in range(4)]
-            lo[sl], hi[sl] = -BIG, 0.0
-            fidx = np.arange(len(fr_normal), len(fr_normal) + 4)
-            for j in range(4):  # the normal rows' bounds follow the ramp, like a point contact's
-                fr_normal.append(sl.start + j * m1 + c.n_faces)
-                fr_fmax.append(c.f_max / 4)
-                fr_fmin.append(c.f_min / 4)
-                fr_contact.append(ci)
-            fr6d.append((c, slots[c.frame_id], sl, f0, coef, np.zeros((3, 3)), np.zeros((m1, 3)), blocks6,
+            out.normal.append(sl.stop - 1)
+            out.fmax.append(c.f_max)
+            out.fmin.append(c.f_min)
+            out.contact.append(ci)
+            continue
+        m1 = c.n_faces + 1
+        a = 2 * np.pi * np.arange(c.n_faces) / c.n_faces
+        coef = np.zeros((m1, 3))
+        coef[:-1, 0], coef[:-1, 1], coef[:-1, 2] = np.cos(a), np.sin(a), -c.mu * np.cos(np.pi / c.n_faces)
+        coef[-1, 2] = 1.0
+        blocks6 = [G[sl.start + j * m1:sl.start + (j + 1) * m1, f0 + 3 * j:f0 + 3 * j + 3] for j in range(4)]
+        lo[sl], hi[sl] = -BIG, 0.0
+        fidx = np.arange(len(out.normal), len(out.normal) + 4)
+        for j in range(4):  # the normal rows' bounds follow the ramp, like a point contact's
+            out.normal.append(sl.start + j * m1 + c.n_faces)
+            out.fmax.append(c.f_max / 4)
+            out.fmin.append(c.f_min / 4)
+            out.contact.append(ci)
+        out.fr6d.append((c, rows.slots[c.frame_id], sl, f0, coef, np.zeros((3, 3)), np.zeros((m1, 3)), blocks6,
                          fidx, math.cos(math.pi / c.n_faces)))
+    return out
 
-    t_rows_a = np.array(t_rows, dtype=np.intp).reshape(-1, 2)
-    R = t_rows_a.shape[0]
+
+def _assemble(robot: RobotModel, levels: list[LevelSpec], contacts: list[Contact], *, key: tuple,
+              level_kind: str, n: int, blocks: dict[str, slice], G: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+              sense: np.ndarray, feat: _Features, rows: _Rows, forces: _ForceBlocks, fric: _FrictionBlocks,
+              layout: PhysicsLayout, eliminate_tau: bool, torque_limits: bool, force_reference: str) -> Plan:
+    """The :class:`Plan` of the laid-out rows: its arrays, work buffers and views (no kernel yet)."""
+    nv, nF, na = robot.nv, layout.nF, robot.na
+    k, K = len(feat.slots), feat.Jfeat.shape[0]
+    t_rows = np.array(rows.t_rows, dtype=np.intp).reshape(-1, 2)
+    R = t_rows.shape[0]
+    c_dst, c_src = np.array(rows.c_dst, dtype=np.intp), np.array(rows.c_src, dtype=np.intp)
     plan = Plan(
-        key=key, level_kind=level_kind, n=n, nv=nv, nb=nb, nF=nF, blocks=blocks, G=G, lo=lo, hi=hi,
+        key=key, level_kind=level_kind, n=n, nv=nv, nb=robot.nb, nF=nF, blocks=blocks, G=G, lo=lo, hi=hi,
         sense=sense, level_names=[lv.name for lv in levels],
         level_hard=np.array([lv.hard for lv in levels], dtype=bool),
-        level_start=np.array(level_start, dtype=np.intp), level_neq=np.array(level_neq, dtype=np.intp),
-        groups=groups, frame_ids=np.array(list(slots), dtype=np.intp),
-        need_pose=np.array(need_pose, dtype=bool), frame_list=list(zip(slots, need_pose)), pos=np.zeros((k, 3)), rot=np.zeros((k, 3, 3)),
-        Jfeat=Jfeat, drift=np.zeros(K), val=np.zeros(K), Jv=np.zeros(K), com_row=com_row,
-        joint_row=joint_row, joint_q=qoff + np.arange(na),
-        t_dst=t_rows_a[:, 0].copy(), t_runs=_runs(t_rows_a[:, 0]), t_src=t_rows_a[:, 1].copy(),
+        level_start=np.array(rows.level_start, dtype=np.intp), level_neq=np.array(rows.level_neq, dtype=np.intp),
+        groups=rows.groups, frame_ids=np.array(list(feat.slots), dtype=np.intp),
+        need_pose=np.array(feat.need_pose, dtype=bool), frame_list=list(zip(feat.slots, feat.need_pose)),
+        pos=np.zeros((k, 3)), rot=np.zeros((k, 3, 3)), Jfeat=feat.Jfeat, drift=np.zeros(K), val=np.zeros(K),
+        Jv=np.zeros(K), com_row=feat.com_row, joint_row=feat.joint_row,
+        joint_q=(7 if robot.floating_base else 0) + np.arange(na),
+        t_dst=t_rows[:, 0].copy(), t_runs=_runs(t_rows[:, 0]), t_src=t_rows[:, 1].copy(),
         t_sw=np.zeros(R), t_skp=np.zeros(R), t_skd=np.zeros(R), t_sgain=np.zeros(R), t_tgt=np.zeros(R),
-        t_c0=np.zeros(R), t_J=np.zeros((R, nv)),
-        t_e=np.zeros(R), t_rhs=np.zeros(R), t_tmp=np.zeros(R), t_entries=t_entries, t_pose=t_pose, py_tasks=py_tasks,
-        py_constraints=py_constraints, contacts=list(contacts) if acc else [],
-        c_dst=np.array(c_dst, dtype=np.intp), c_runs=_runs(np.array(c_dst, dtype=np.intp)),
-        c_src=np.array(c_src, dtype=np.intp), c_J=np.zeros((len(c_dst), nv)), c_has_kd=any(c_kd),
-        c_kd=np.array(c_kd, float), c_kp=np.array(c_kp, float), c_anchor=np.zeros(len(c_dst)),
-        c_rhs=np.zeros(len(c_dst)), c_anchor_entries=c_anchor_entries, jf_src=jf_src,
-        jf_is_cJ=bool(nF) and len(c_src) == nF and np.array_equal(np.array(c_src), jf_src),
-        jf_points=np.flatnonzero(jf_src >= 0), Jf=np.zeros((nF, nv)), sixd=sixd, dyn_rows=dyn_rows,
-        tl_rows=tl_rows, fr_normal_rows=np.array(fr_normal, dtype=np.intp),
-        fr_point_fmax=np.array(fr_fmax, float), fr_point_fmin=np.array(fr_fmin, float),
-        fr_point_contact=np.array(fr_contact, dtype=np.intp), fr6d=fr6d, reg_rows=reg_rows,
-        reg_contact=reg_contact, reg_sw=reg_sw, reg_coef=reg_coef, force_reference=force_reference,
-        weight_mg=float(robot.mass * np.linalg.norm(robot.gravity)), eliminate_tau=eliminate_tau,
-        torque_limits=torque_limits, cweights=np.zeros(len(contacts) if acc else 0),
-        fmax_buf=np.zeros(len(fr_normal)), fmin_buf=np.zeros(len(fr_normal)),
-        cw_share=np.zeros(len(contacts) if acc else 0),
+        t_c0=np.zeros(R), t_J=np.zeros((R, nv)), t_e=np.zeros(R), t_rhs=np.zeros(R), t_tmp=np.zeros(R),
+        t_entries=rows.t_entries, t_pose=rows.t_pose, py_tasks=rows.py_tasks, py_constraints=rows.py_constraints,
+        contacts=contacts, c_dst=c_dst, c_runs=_runs(c_dst), c_src=c_src, c_J=np.zeros((len(c_dst), nv)),
+        c_has_kd=any(rows.c_kd), c_kd=np.array(rows.c_kd, float), c_kp=np.array(rows.c_kp, float),
+        c_anchor=np.zeros(len(c_dst)), c_rhs=np.zeros(len(c_dst)), c_anchor_entries=rows.c_anchor_entries,
+        jf_src=forces.jf_src, jf_is_cJ=bool(nF) and len(c_src) == nF and np.array_equal(c_src, forces.jf_src),
+        jf_points=np.flatnonzero(forces.jf_src >= 0), Jf=np.zeros((nF, nv)), sixd=forces.sixd,
+        dyn_rows=rows.dyn_rows, tl_rows=rows.tl_rows, fr_normal_rows=np.array(fric.normal, dtype=np.intp),
+        fr_point_fmax=np.array(fric.fmax, float), fr_point_fmin=np.array(fric.fmin, float),
+        fr_point_contact=np.array(fric.contact, dtype=np.intp), fr6d=fric.fr6d, reg_rows=rows.reg_rows,
+        reg_contact=forces.reg_contact, reg_sw=forces.reg_sw, reg_coef=forces.reg_coef,
+        force_reference=force_reference, weight_mg=float(robot.mass * np.linalg.norm(robot.gravity)),
+        eliminate_tau=eliminate_tau, torque_limits=torque_limits, cweights=np.zeros(len(contacts)),
+        fmax_buf=np.zeros(len(fric.normal)), fmin_buf=np.zeros(len(fric.normal)),
+        cw_share=np.zeros(len(contacts)), physics=layout, limit_blocks=_limit_blocks(rows.py_constraints),
     )
     plan.views = _views(plan, robot)
     plan.tiebreak = np.zeros(n)
@@ -447,7 +656,6 @@ def compile_plan(robot: RobotModel, levels: list[LevelSpec], contacts: list[Cont
     plan.contact_slices = [blocks[c.name] for c in plan.contacts]
     plan.eq_idx = np.flatnonzero(sense == 5)
     plan.eq_buf = np.zeros(plan.eq_idx.size)
-    plan.kernel = PlanKernel(plan, robot) if kernel_enabled() else None
     return plan
 
 
@@ -475,17 +683,14 @@ def _views(plan: Plan, robot: RobotModel) -> dict[str, np.ndarray]:
         V.update(com_J=Jft[c:c + 3], com_val=val[c:c + 3], com_drift=dr[c:c + 3])
     V["joint_val"] = val[j:]
     d, tl = plan.dyn_rows, plan.tl_rows
-    if d.stop > d.start and plan.contacts:
-        rows = slice(0, nb) if plan.eliminate_tau else slice(0, nv)
+    if plan.physics.dynamics:  # (whatever the contact set: J_f has nF = 0 rows without contacts)
+        rows = slice(0, plan.physics.dynamics)  # nb (tau eliminated) or nv (full form)
         V.update(dyn_GM=G[d, :nv], dyn_M=M[rows], dyn_GF=G[d, nv:nv + nF], dyn_JfT=Jf[:, rows].T,
                  dyn_h=h[rows], dyn_lo=lo[d], dyn_hi=hi[d])
-    if tl.stop > tl.start and plan.contacts:
+    if plan.physics.torque_limits:
+        V.update(tl_lo=lo[tl], tl_hi=hi[tl])
         if plan.eliminate_tau:
-            V.update(tl_GM=G[tl, :nv], tl_M=M[nb:], tl_GF=G[tl, nv:nv + nF], tl_JfT=Jf[:, nb:].T,
-                     tl_h=h[nb:], tl_lo=lo[tl], tl_hi=hi[tl])
-        else:  # constant rows: tau itself within the limits
-            lo[tl] = -robot.tau_limit
-            hi[tl] = robot.tau_limit
+            V.update(tl_GM=G[tl, :nv], tl_M=M[nb:], tl_GF=G[tl, nv:nv + nF], tl_JfT=Jf[:, nb:].T, tl_h=h[nb:])
     return V
 
 
@@ -506,6 +711,69 @@ def _runs(dst: np.ndarray) -> list[tuple[int, int, int, int]]:
             out.append((int(dst[r0]), int(dst[i - 1]) + 1, r0, i))
             r0 = i
     return out
+
+
+# ------------------------------------------------------------------------------ user rows
+def _shape(x) -> tuple | None:
+    """The shape of an array (None for what is not one: a list, a scalar, None)."""
+    return x.shape if isinstance(x, np.ndarray) else None
+
+
+def _shape_error(kind: str, item, method: str, what: str, expected: tuple, got) -> InputError:
+    """The error of a user row of the wrong shape: names the item, the method, the expected and the
+    received shapes."""
+    seen = f"shape {got.shape}" if isinstance(got, np.ndarray) else f"a {type(got).__name__}, not an array"
+    return InputError(f"{kind} {item.name!r}: {method}() returned {what} of {seen}, expected shape {expected}")
+
+
+def _expect(kind: str, item, method: str, what: str, x, expected: tuple) -> None:
+    if _shape(x) != expected:
+        raise _shape_error(kind, item, method, what, expected, x)
+
+
+def check_user_rows(robot: RobotModel, py_tasks: list, py_constraints: list, acc: bool, dt: float) -> None:
+    """The rows of a user's own tasks and constraints (the plan's Python entries) against their
+    declared sizes, once when their plan is compiled (the fill repeats the cheap shape compare of the
+    rows every tick):
+
+    * a task of ``full_dim`` rows (``dim`` selected by its mask): ``compute_error`` (full_dim,),
+      ``compute_jacobian`` (full_dim, nv), at the acceleration level ``compute_drift`` (full_dim,);
+      its rows (``velocity_rows`` / ``acceleration_rows``) (dim, nv) and (dim,), ``row_weights`` (dim,);
+    * a constraint: ``C`` (k, nv), ``l`` and ``u`` (k,), k <= ``max_rows`` where it is set.
+
+    Raises:
+        InputError: naming the task or constraint, the method, the expected and the received shapes.
+    """
+    nv = robot.nv
+    for t, _ in py_tasks:
+        f, d = t.full_dim, t.dim
+        _expect("task", t, "compute_error", "the error e", t.compute_error(robot), (f,))
+        _expect("task", t, "compute_jacobian", "the Jacobian J", t.compute_jacobian(robot), (f, nv))
+        if acc:
+            _expect("task", t, "compute_drift", "the drift J-dot v", t.compute_drift(robot), (f,))
+        method = "acceleration_rows" if acc else "velocity_rows"
+        J, b = t.acceleration_rows(robot, dt) if acc else t.velocity_rows(robot, dt)
+        _expect("task", t, method, "J", J, (d, nv))
+        _expect("task", t, method, "b", b, (d,))
+        _expect("task", t, "row_weights", "the weights", t.row_weights(), (d,))
+    for cn, sl in py_constraints:
+        method = "acceleration_bounds" if acc else "velocity_bounds"
+        C, lo, hi = cn.acceleration_bounds(robot, dt) if acc else cn.velocity_bounds(robot, dt)
+        _check_bounds(cn, method, C, lo, hi, nv, sl.stop - sl.start)
+
+
+def _check_bounds(cn, method: str, C, lo, hi, nv: int, rows: int) -> int:
+    """A constraint's (C, l, u): l of shape (k,), C (k, nv), u (k,), k <= the rows its plan holds
+    (equal unless it sets max_rows). Returns k."""
+    k = lo.shape[0] if _shape(lo) is not None and lo.ndim == 1 else -1
+    if k < 0:
+        raise _shape_error("constraint", cn, method, "the lower bound l", ("k",), lo)
+    _expect("constraint", cn, method, "C", C, (k, nv))
+    _expect("constraint", cn, method, "the upper bound u", hi, (k,))
+    if k != rows and not (cn.max_rows is not None and k < rows):
+        raise InputError(f"constraint {cn.name!r} gave {k} rows where its plan has {rows}: a constraint "
+                         "whose row count varies sets max_rows")
+    return k
 
 
 # ---------------------------------------------------------------------------------------- fill
@@ -566,31 +834,34 @@ def fill(plan: Plan, robot: RobotModel, dt: float) -> None:
         _fill_builtin(plan, robot)
         py_constraints = plan.py_constraints
     # ---- user tasks (python entries)
-    G, lo, hi = plan.G, plan.lo, plan.hi
-    for t, sl in plan.py_tasks:
+    G, lo, hi, nv = plan.G, plan.lo, plan.hi, plan.nv
+    for t, sl in plan.py_tasks:  # (shapes compared every tick: a wrong one is named, never broadcast)
         J, b = t.acceleration_rows(robot, dt) if acc else t.velocity_rows(robot, dt)
+        d = sl.stop - sl.start
+        if _shape(J) != (d, nv) or _shape(b) != (d,):
+            method = "acceleration_rows" if acc else "velocity_rows"
+            _expect("task", t, method, "J", J, (d, nv))
+            _expect("task", t, method, "b", b, (d,))
         sw = np.sqrt(t.row_weights())
-        G[sl, :J.shape[1]] = J * sw[:, None]
+        G[sl, :nv] = J * sw[:, None]
         lo[sl] = b * sw
         hi[sl] = lo[sl]
     for cn, sl in py_constraints:
         C, l, u = cn.acceleration_bounds(robot, dt) if acc else cn.velocity_bounds(robot, dt)
-        k, d = l.shape[0], sl.stop - sl.start
+        d = sl.stop - sl.start
+        k = _check_bounds(cn, "acceleration_bounds" if acc else "velocity_bounds", C, l, u, nv, d)
         if k == d:
-            G[sl, :C.shape[1]] = C
+            G[sl, :nv] = C
             np.clip(l, -BIG, BIG, out=lo[sl])
             np.clip(u, -BIG, BIG, out=hi[sl])
-        elif cn.max_rows is not None and k < d:  # the unused reserved rows: 0 in (-BIG, BIG)
+        else:  # (max_rows) the unused reserved rows: 0 in (-BIG, BIG)
             a = sl.start
-            G[a:a + k, :C.shape[1]] = C
+            G[a:a + k, :nv] = C
             np.clip(l, -BIG, BIG, out=lo[a:a + k])
             np.clip(u, -BIG, BIG, out=hi[a:a + k])
             G[a + k:sl.stop] = 0.0
             lo[a + k:sl.stop] = -BIG
             hi[a + k:sl.stop] = BIG
-        else:
-            raise InputError(f"constraint {cn.name!r} gave {k} rows where its plan has {d}: a constraint "
-                             "whose row count varies sets max_rows")
 
 
 def _fill_builtin(plan: Plan, robot: RobotModel) -> None:
@@ -628,7 +899,7 @@ def _fill_builtin(plan: Plan, robot: RobotModel) -> None:
             np.copyto(Gv, Jv)
             np.copyto(lov, rv)
             np.copyto(hiv, rv)
-    if acc and plan.contacts:
+    if plan.physics.filled:
         _fill_physics(plan, robot)
 
 
@@ -679,6 +950,9 @@ def _fill_physics(plan: Plan, robot: RobotModel) -> None:
         np.add(tmax, V["tl_h"], out=V["tl_lo"])
         np.negative(V["tl_lo"], out=V["tl_lo"])
         np.subtract(tmax, V["tl_h"], out=V["tl_hi"])
+    elif "tl_lo" in V:  # full form: the tau block itself within +-tau_max (the limit read every tick)
+        np.negative(robot.tau_limit, out=V["tl_lo"])
+        np.copyto(V["tl_hi"], robot.tau_limit)
     # friction: the normal-force rows' bounds follow the ramp weight (a sole's mu and force bounds are
     # read every tick, as its force_inequalities does); the 6D pyramid rows follow the sole's normal
     for c, _, _, _, coef, _, _, _, fidx, cpn in plan.fr6d:

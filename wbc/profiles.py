@@ -41,7 +41,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable
+from typing import Any, Callable, Protocol
 
 import numpy as np
 
@@ -49,8 +49,17 @@ from ._toml import data_dir, find_data_file, list_data_files, read_toml
 from ._validate import boolean, check_keys, did_you_mean, per_axis, real, scalar, string
 from .errors import ConfigError
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .model.robot import RobotModel
+
+class ModelSizes(Protocol):
+    """What :meth:`RobotProfile.for_model` reads of a :class:`~wbc.model.RobotModel` (typed by what it
+    reads, not imported: wbc.model.robot imports this module)."""
+
+    name: str
+    nq: int
+    na: int
+    floating_base: bool
+    frame_names: list[str]
+
 
 __all__ = ["RobotProfile", "load_profile", "list_profiles", "find_profile", "data_dir", "GAIN_KEYS"]
 
@@ -135,7 +144,7 @@ class RobotProfile:
         """The file this profile came from (for messages), or its name."""
         return str(self.path) if self.path is not None else f"profile {self.name!r}"
 
-    def for_model(self, robot: "RobotModel") -> "RobotProfile":
+    def for_model(self, robot: ModelSizes) -> "RobotProfile":
         """This profile checked against a loaded model: every named frame exists, feet are distinct,
         per-joint values have one entry per actuated joint. Returns a copy whose per-joint values are
         float arrays of size ``robot.na``; raises :class:`ConfigError` naming the file and the key."""

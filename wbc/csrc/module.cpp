@@ -232,7 +232,7 @@ PyObject* bind(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
 const char fill_doc[] =
     "fill_plan(handle, tau_limit, dt) -> None\n\n"
     "One tick of the bound plan: gather the frames from the Data of robot.update(q, v), write the\n"
-    "built-in task rows, (acceleration level with contacts) the physics rows and the joint-limit rows\n"
+    "built-in task rows, the physics rows the plan has (any contact set) and the joint-limit rows\n"
     "in place; dt (s) is the control period of the joint limits' one-step bounds.";
 
 PyObject* fill(PyObject*, PyObject* const* args, Py_ssize_t nargs) {

@@ -8,7 +8,8 @@
 //   with e = target - value for linear features and e = log3(R* R^T) for orientation rows;
 //   contact motion             J_c u-dot = -J-dot_c v - Kd J_c v - Kp (r - r0)
 //   dynamics                   [M_u  -J_f,u^T] (u-dot, F) = -h_u           (tau eliminated; full M otherwise)
-//   torque limits              -tau_max - h_a <= M_a u-dot - J_f,a^T F <= tau_max - h_a
+//   torque limits              -tau_max - h_a <= M_a u-dot - J_f,a^T F <= tau_max - h_a  (full form: -tau_max <= tau <= tau_max)
+//   (the physics rows are filled whenever the plan has them, zero contacts included: wbc.plan.PhysicsLayout)
 //   friction                   pyramid rows C f <= 0, f_min <= n.f <= w f_max (6D: per corner, n the sole's z axis)
 //   force regularisation       sqrt(w_reg) F = sqrt(w_reg) F_ref
 //   joint limits               wbc/tasks/limits.py (JointLimits, JointVelocityLimits), both levels
@@ -492,6 +493,11 @@ void fill_physics(PlanFill& p, const double* tau_max) {
     for (long r = 0; r < na; ++r) {
       lo[p.tl0 + r] = -(tau_max[r] + h[nb + r]);
       hi[p.tl0 + r] = tau_max[r] - h[nb + r];
+    }
+  } else if (p.tl1 > p.tl0) {  // full form: the tau block itself within +-tau_max
+    for (long r = 0; r < p.na; ++r) {
+      lo[p.tl0 + r] = -tau_max[r];
+      hi[p.tl0 + r] = tau_max[r];
     }
   }
   // friction: point contacts' normal-force rows follow the ramp; 6D rows follow the sole

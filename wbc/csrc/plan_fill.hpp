@@ -17,8 +17,8 @@ PlanFill* bind_plan(PyObject* spec, PyObject* model, PyObject* data);
 void release_plan(PlanFill* plan);
 
 /// One tick: gather the frames from the Data that robot.update(q, v) left, then write the rows of
-/// the built-in tasks, at the acceleration level with contacts those of the physics blocks, and the
-/// rows of the bound joint limits.
+/// the built-in tasks, those of the physics blocks the plan has (spec `physics`: wbc.plan.PhysicsLayout,
+/// whatever the contact set), and the rows of the bound joint limits.
 /// `tau_limit` (na) is the robot's current torque limit, `dt` the control period (s) of the joint
 /// limits' one-step bounds. False with an error set on failure.
 bool fill_plan(PlanFill* plan, PyObject* tau_limit, double dt);
