@@ -290,7 +290,11 @@ FILL_CASES = [("ur5", "velocity", {}), ("ur5", "acceleration", {}),
               ("solo12", "acceleration", {}), ("solo12", "acceleration", dict(force_reference="contact")),
               ("solo12", "acceleration", dict(eliminate_tau=False, joint_limits=True)),
               ("talos", "acceleration", {}), ("talos", "acceleration", dict(force_reference="contact")),
-              ("talos", "acceleration", dict(eliminate_tau=False, joint_limits=True))]
+              ("talos", "acceleration", dict(eliminate_tau=False, joint_limits=True)),
+              # no contacts: the physics rows are filled all the same (wbc.plan.PhysicsLayout)
+              ("ur5", "acceleration", dict(eliminate_tau=False, joint_limits=True)),
+              ("solo12", "acceleration", dict(contacts=False)),
+              ("talos", "acceleration", dict(contacts=False, eliminate_tau=False))]
 
 
 @pytest.mark.parametrize("name,level,options", FILL_CASES,
@@ -302,12 +306,13 @@ def test_kernel_fill_equals_python_fill(name, level, options, monkeypatch):
     robot.update(q, v)
     tasks = _tasks(robot, rng)
     stack = Stack([tasks[:2], tasks[2:]])
-    contacts = _contacts(robot, rng) if level == "acceleration" else []
+    kw = {k: o for k, o in options.items() if k != "contacts"}
+    contacts = _contacts(robot, rng) if level == "acceleration" and options.get("contacts", True) else []
 
     def formulation():
         if level == "velocity":
             return IKSolver(robot, stack, dt=1e-2)
-        return InverseDynamics(robot, stack, contacts, dt=1e-3, **options)
+        return InverseDynamics(robot, stack, contacts, dt=1e-3, **kw)
 
     monkeypatch.setenv("WBC_KERNEL", "0")  # read when a plan is compiled
     ref = formulation()
@@ -342,6 +347,49 @@ def test_kernel_fill_equals_python_fill(name, level, options, monkeypatch):
         plan_fill(p_ker, robot, ker.dt)
         worst = max(worst, _compare(p_ref, p_ker))
     print(f"{name} {level} {options}: worst relative difference {worst:.3g}")
+
+
+@pytest.mark.parametrize("kernel_on", ["0", "1"])
+@pytest.mark.parametrize("name,eliminate_tau", [("solo12", True), ("solo12", False), ("ur5", True), ("ur5", False)])
+def test_no_contact_physics_rows_against_pinocchio(name, eliminate_tau, kernel_on, monkeypatch):
+    """Without contacts the physics rows hold M and h all the same (issue 19 item 1: on main a6e6e06
+    they stayed zero on both paths): the dynamics rows [M_u | -S_u^T] = -h_u (tau eliminated: the nb
+    base rows; full form: all nv rows), the torque-limit rows M_a u-dot within -tau_max - h_a ..
+    tau_max - h_a (full form: the tau block within +-tau_max), against pin.crba and pin.rnea here."""
+    monkeypatch.setenv("WBC_KERNEL", kernel_on)
+    robot = robot_of(name)
+    rng = np.random.default_rng(9)
+    q, v = _state(robot, rng)
+    robot.update(q, v)
+    form = InverseDynamics(robot, Stack([[PostureTask(robot, kp=10.0)]]), [], eliminate_tau=eliminate_tau)
+    plan = form.ensure_plan(form.dt)
+    assert (plan.kernel is not None) == (kernel_on == "1")
+    plan_fill(plan, robot, form.dt)
+    d = robot.model.createData()
+    M = pin.crba(robot.model, d, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    h = pin.rnea(robot.model, d, q, v, np.zeros(robot.nv))
+    nv, nb, tmax = robot.nv, robot.nb, robot.tau_limit
+    groups = {g.name: slice(g.start, g.stop) for g in plan.groups}
+    scale = max(1.0, np.abs(M).max(), np.abs(h).max())
+    nd = nb if eliminate_tau else nv
+    if nd:
+        dr = groups["dynamics"]
+        assert plan.G[dr, :nv].shape == (nd, nv)
+        assert np.abs(plan.G[dr, :nv] - M[:nd]).max() <= 1e-12 * scale
+        assert np.abs(plan.lo[dr] + h[:nd]).max() <= 1e-12 * scale and np.array_equal(plan.lo[dr], plan.hi[dr])
+        if not eliminate_tau:  # -S^T tau: the actuated rows of the tau block
+            assert np.array_equal(plan.G[dr, nv:], -np.vstack([np.zeros((nb, robot.na)), np.eye(robot.na)]))
+    else:
+        assert "dynamics" not in groups
+    tl = groups["torque_limits"]
+    if eliminate_tau:
+        assert np.abs(plan.G[tl, :nv] - M[nb:]).max() <= 1e-12 * scale
+        assert np.abs(plan.lo[tl] - (-tmax - h[nb:])).max() <= 1e-12 * scale
+        assert np.abs(plan.hi[tl] - (tmax - h[nb:])).max() <= 1e-12 * scale
+    else:
+        assert np.array_equal(plan.G[tl], np.hstack([np.zeros((robot.na, nv)), np.eye(robot.na)]))
+        assert np.array_equal(plan.lo[tl], -tmax) and np.array_equal(plan.hi[tl], tmax)
 
 
 def test_kernel_solution_equals_python_solution(monkeypatch):
