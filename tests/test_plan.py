@@ -3,8 +3,10 @@
 * the plan's vectorised rows equal the tasks' own Python rows (``acceleration_rows`` /
   ``velocity_rows``, the contacts' ``motion_rows`` / ``force_jacobian``) to 1e-12, on an arm, a
   quadruped and a humanoid at random states, targets, gains, weights and masks;
-* the solution equals the nested-nullspace reference (``HierarchicalQP`` over rows assembled
-  independently of the plan) for equal weights and strict levels, with DAQP and ProxSuite;
+* the solution equals an independent optimum: the rows built from Pinocchio and the task
+  definitions in the test, solved by nested least squares (numpy) and certified by its KKT
+  conditions (scipy), for equal weights and strict levels, both inverse-dynamics forms, DAQP and
+  ProxSuite;
 * the steady-state tick allocates no problem-sized array (tracemalloc);
 * targets, gains and weights changed between ticks reach the rows without a recompile; a
   structural change recompiles; a known structure reuses its cached plan.
@@ -18,11 +20,12 @@ import tracemalloc
 import numpy as np
 import pinocchio as pin
 import pytest
+from scipy.optimize import lsq_linear
 
 import wbc
-from wbc.formulations.idk import IKSolver, assemble_level
+from wbc.formulations.idk import IKSolver
 from wbc.formulations.inverse_dynamics import InverseDynamics
-from wbc.solvers.hqp import HierarchicalQP, LevelRows
+from wbc.solvers.qp import CASCADE_PROX
 from wbc.stack import Stack
 from wbc.tasks import ComTask, FrameOrientationTask, FramePoseTask, FramePositionTask, PostureTask
 from wbc.tasks.contact import Contact6D, PointContact
@@ -145,60 +148,226 @@ def test_plan_rows_equal_python_rows(robots, name, level):
             assert np.abs(plan.hi[g.start:g.stop] + h[:robot.nb]).max() < 1e-9
 
 
-def _reference_id_levels(robot, stack, contacts, dt):
-    """The inverse-dynamics hierarchy assembled row by row from Pinocchio and the tasks' and contacts'
-    own methods (not the plan): [physics], [limits], user levels (force regularisation on the last)."""
-    nv, nb, na = robot.nv, robot.nb, robot.na
-    nF = sum(c.nf for c in contacts)
+# ------------------------------------------------------------------ an independent reference solve
+# The optimum these tests compare with is computed here, from Pinocchio called on a fresh Data and the
+# task and contact definitions of docs/theory.md §3, §5-§6 (never from the plan's rows or wbc's own
+# solvers): the rows are built by hand and the hierarchy solved by nested least squares (numpy's SVD
+# lstsq, each level in the nullspace of those above). With inequalities (inverse dynamics: friction
+# pyramids, normal-force and torque bounds) the rows active at the plan's answer are held as
+# equalities, and the reference is then *certified* optimal on its own: it meets every inequality,
+# and each level's KKT conditions hold at it with multipliers of the right sign (scipy's bounded
+# least squares, lsq_linear), which for a convex problem is necessary and sufficient.
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+class _Pin:
+    """Pinocchio's terms at (q, v), on fresh Data: M (symmetric), h = rnea(q, v, 0), LWA frame
+    Jacobians and classical drifts, the CoM, its Jacobian and drift."""
+
+    def __init__(self, robot, q, v):
+        model = self.model = robot.model
+        self.q, self.v, self.robot = q, v, robot
+        self.data = d = model.createData()
+        M = pin.crba(model, d, q)
+        self.M = np.triu(M) + np.triu(M, 1).T
+        self.h = pin.rnea(model, d, q, v, np.zeros(model.nv))
+        self.acc = model.createData()  # the drifts: forward kinematics at u-dot = 0
+        pin.forwardKinematics(model, self.acc, q, v, np.zeros(model.nv))
+        pin.updateFramePlacements(model, self.acc)
+        pin.centerOfMass(model, self.acc, q, v, np.zeros(model.nv))
+        self.Jcom = pin.jacobianCenterOfMass(model, model.createData(), q)
+
+    def frame(self, fid):
+        """(J (6 x nv), drift J-dot v (6), placement) of a frame, LOCAL_WORLD_ALIGNED."""
+        J = pin.computeFrameJacobian(self.model, self.model.createData(), self.q, fid, LWA)
+        return J, pin.getFrameClassicalAcceleration(self.model, self.acc, fid, LWA).vector, self.acc.oMf[fid]
+
+
+def _task_terms(P, t):
+    """(J, e, drift), all rows, of a built-in task by its definition (docs/theory.md §3.4, §6)."""
+    if isinstance(t, ComTask):
+        return P.Jcom, t.target - P.acc.com[0], P.acc.acom[0]
+    if isinstance(t, PostureTask):
+        r = P.robot
+        J = np.zeros((t.full_dim, r.nv))
+        J[np.arange(t.full_dim), r.nb + t.joint_idx] = 1.0
+        return J, t.target - P.q[(7 if r.floating_base else 0) + t.joint_idx], np.zeros(t.full_dim)
+    J, a, T = P.frame(t.frame_id)
+    if isinstance(t, FramePositionTask):
+        return J[:3], t.target - T.translation, a[:3]
+    if isinstance(t, FrameOrientationTask):
+        return J[3:], pin.log3(t.target @ T.rotation.T), a[3:]
+    e = np.concatenate([t.target.translation - T.translation, pin.log3(t.target.rotation @ T.rotation.T)])
+    return J, e, a
+
+
+def _task_rows(P, t, level):
+    """sqrt(w) (J, b) of a task's selected rows: velocity b = v_ref + K e; acceleration
+    b = a_ref + Kp e + Kd (v_ref - J v) - J-dot v."""
+    J, e, drift = _task_terms(P, t)
+    if level == "velocity":
+        b = t.v_ref + t.gain * e
+    else:
+        b = t.a_ref + t.kp * e + t.kd * (t.v_ref - J @ P.v) - drift
+    sw = np.sqrt(t.weight)[t.mask]
+    return sw[:, None] * J[t.mask], sw * b[t.mask]
+
+
+def _force_jacobian(P, c):
+    """The rows mapping v to the velocities of the points a contact's forces act at: a point's origin
+    (linear rows), a sole's corners (v + w x r_j = J_lin - [r_j]x J_ang, r_j in world axes)."""
+    J, a, T = P.frame(c.frame_id)
+    if isinstance(c, PointContact):
+        return J[:3]
+    return np.vstack([J[:3] - pin.skew(T.rotation @ corner) @ J[3:] for corner in c.corners])
+
+
+def _lexicographic(levels, n, rcond=1e-10):
+    """The lexicographic least-squares optimum of [(A, b)] (level 0 first): each level solved by
+    minimum-norm least squares in the nullspace of the levels above (SVD)."""
+    x, N = np.zeros(n), np.eye(n)
+    for A, b in levels:
+        if N.shape[1] == 0:
+            break
+        AN = A @ N
+        z = np.linalg.lstsq(AN, b - A @ x, rcond=rcond)[0]
+        x = x + N @ z
+        _, s, Vt = np.linalg.svd(AN)
+        rank = int(np.sum(s > rcond * s[0])) if s.size and s[0] > 0 else 0
+        N = N @ Vt[rank:].T
+    return x
+
+
+def _cascade_bound(levels, x, k, rcond=1e-10):
+    """How far the plan's cascade may move level k's residual from the lexicographic optimum x: its
+    proximal term rho^2 ||x - x_(k-1)||^2 (rho^2 = CASCADE_PROX, wbc/solvers/qp.py) shifts a level's
+    solution by ~rho^2 / sigma^2 |x| (sigma: the level's smallest nonzero singular value in the
+    nullspace of the levels above), and a level is held where those above left it, so the bound is
+    rho^2 / sigma_j^2 |A_k| |x| maxed over the levels j <= k."""
+    N = np.eye(x.size)
+    worst = 0.0
+    for A, _ in levels[:k + 1]:
+        if N.shape[1] == 0:
+            break
+        _, s, Vt = np.linalg.svd(A @ N)
+        rank = int(np.sum(s > rcond * s[0])) if s.size and s[0] > 0 else 0
+        if rank:
+            worst = max(worst, CASCADE_PROX / s[rank - 1] ** 2 * np.linalg.norm(levels[k][0], 2) * np.linalg.norm(x))
+        N = N @ Vt[rank:].T
+    return worst
+
+
+def _kkt_residual(x, E, C_up, C_lo, levels):
+    """The largest relative KKT residual over the levels at x: level k's gradient
+    A_k^T (A_k x - b_k) must be -(E; the levels above; C_up; -C_lo)^T y with y >= 0 on the active
+    inequality rows (scipy's lsq_linear finds the best such y). 0: x is lexicographically optimal.
+    (Relative to |A| (|A x| + |b|), the gradient's scale: a level met exactly has g ~ 0.)"""
+    worst = 0.0
+    for k, (A, b) in enumerate(levels):
+        g = A.T @ (A @ x - b)
+        scale = np.linalg.norm(A) * (np.linalg.norm(A @ x) + np.linalg.norm(b))
+        free = np.vstack([E] + [Aj for Aj, _ in levels[:k]])
+        B = np.vstack([free, C_up, -C_lo]).T
+        lb = np.r_[np.full(free.shape[0], -np.inf), np.zeros(C_up.shape[0] + C_lo.shape[0])]
+        y = lsq_linear(B, -g, bounds=(lb, np.inf), method="bvls", tol=1e-14).x
+        worst = max(worst, np.linalg.norm(B @ y + g) / scale)
+    return worst
+
+
+def _id_reference(robot, q, v, stack, contacts, x_hat):
+    """The inverse-dynamics optimum in (u-dot, F), certified (see the section's comment).
+
+    Hard: the unactuated rows of M u-dot + h = S^T tau + J_f^T F, the contact motion rows
+    J_c u-dot = -J-dot_c v - Kd J_c v, and the inequalities active at ``x_hat`` held at their bounds;
+    the user levels, the last with each contact's net force regularised toward its weight share of
+    m g along its normal (sqrt(reg_weight) rows). Returns (x, [(name, A, b)] of the user levels, tau of
+    x, its smallest inequality margin, its largest relative KKT residual)."""
+    P = _Pin(robot, q, v)
+    nv, nb = robot.nv, robot.nb
+    Jf = np.vstack([_force_jacobian(P, c) for c in contacts])
+    nF = Jf.shape[0]
     n = nv + nF
-    Jf = np.vstack([c.force_jacobian(robot) for c in contacts])
-    M, h = robot.M, robot.nle
-    A_dyn = np.hstack([M[:nb], -Jf[:, :nb].T])
-    mot = [c.motion_rows(robot) for c in contacts]
-    A_mot = np.hstack([np.vstack([J for J, _ in mot]), np.zeros((sum(b.size for _, b in mot), nF))])
-    A0 = np.vstack([A_dyn, A_mot])
-    b0 = np.concatenate([-h[:nb]] + [b for _, b in mot])
-    z = np.zeros((0, n))
-    e = np.zeros(0)
-    physics = LevelRows("physics", A0, b0, np.ones(A0.shape[0]), z, e, e, hard=True)
-    C, lo, hi = [], [], []
-    off = nv
+    E = [np.hstack([P.M[:nb], -Jf[:, :nb].T])]
+    e = [-P.h[:nb]]
     for c in contacts:
-        R = robot.frame_placement(c.frame_id).rotation
-        Cc, l, u = c.force_inequalities(R)
-        blk = np.zeros((Cc.shape[0], n))
-        blk[:, off:off + c.nf] = Cc
-        C.append(blk)
-        lo.append(l)
-        hi.append(u)
-        off += c.nf
-    C.append(np.hstack([M[nb:], -Jf[:, nb:].T]))
-    lo.append(-robot.tau_limit - h[nb:])
-    hi.append(robot.tau_limit - h[nb:])
-    limits = LevelRows("limits", z, e, e, np.vstack(C), np.concatenate(lo), np.concatenate(hi), hard=True)
-    out = [physics, limits]
+        J, a, _ = P.frame(c.frame_id)
+        J, a = (J[:3], a[:3]) if isinstance(c, PointContact) else (J, a)
+        E.append(np.hstack([J, np.zeros((J.shape[0], nF))]))
+        e.append(-a - c.kd * (J @ v))
+    E, e = np.vstack(E), np.concatenate(e)
+    C, lo, hi = _id_inequalities(robot, P, contacts, Jf)
+    Cx = C @ x_hat
+    up, dn = Cx >= hi - 1e-6, Cx <= lo + 1e-6  # the rows active at the plan's answer (N, N m)
+    user = _user_levels(robot, P, stack, contacts, n)
+    levels = [(A, b) for _, A, b in user]
+    x = _lexicographic([(np.vstack([E, C[up], C[dn]]), np.concatenate([e, hi[up], lo[dn]]))] + levels, n)
+    tau = P.M[nb:] @ x[:nv] + P.h[nb:] - Jf[:, nb:].T @ x[nv:]
+    margin = float(min(np.min(C @ x - lo), np.min(hi - C @ x)))
+    return x, user, tau, margin, _kkt_residual(x, E, C[up], C[dn], levels)
+
+
+def _user_levels(robot, P, stack, contacts, n):
+    """[(name, A, b)] of the user levels over x = (u-dot, F), the force regularisation on the last."""
+    nv = robot.nv
     mg = robot.mass * np.linalg.norm(robot.gravity)
     wsum = sum(c.weight for c in contacts)
+    out = []
     for k, lv in enumerate(stack.levels):
-        L = assemble_level(lv.name, lv.tasks, lv.constraints, robot, dt, "acceleration", n)
-        if k == len(stack.levels) - 1:  # each contact's net force toward its share of m g
-            fref = np.concatenate([c.normal * mg * c.weight / wsum for c in contacts])
-            A = np.zeros((3 * len(contacts), n))
+        rows = [_task_rows(P, t, "acceleration") for t in lv.tasks]
+        A = [np.hstack([J, np.zeros((J.shape[0], n - nv))]) for J, _ in rows]
+        b = [b for _, b in rows]
+        if k == len(stack.levels) - 1:
             off = nv
-            for i, c in enumerate(contacts):
-                A[3 * i:3 * i + 3, off:off + c.nf] = np.tile(np.eye(3), (1, c.nf // 3))
+            for c in contacts:
+                sw = np.sqrt(c.reg_weight)
+                R = np.zeros((3, n))
+                R[:, off:off + c.nf] = sw * np.tile(np.eye(3), (1, c.nf // 3))
+                A.append(R)
+                b.append(sw * c.normal * mg * c.weight / wsum)
                 off += c.nf
-            w = np.concatenate([np.full(3, c.reg_weight) for c in contacts])
-            L = LevelRows(L.name, np.vstack([L.A, A]), np.concatenate([L.b, fref]), np.concatenate([L.w, w]),
-                          L.C, L.lo, L.hi)
-        out.append(L)
-    return out, n
+        out.append((lv.name, np.vstack(A), np.concatenate(b)))
+    return out
+
+
+def _id_inequalities(robot, P, contacts, Jf):
+    """(C, lo, hi) over x = (u-dot, F): each force inside the square pyramid inscribed in its
+    friction cone (faces +-t1, +-t2 about the normal n, slope mu cos(pi/4); a point contact's
+    t1 = n x e_x, t2 = n x t1, a sole's its own x and y axes), f_min <= n.f <= w f_max (a sole: per
+    corner, a quarter), and -tau_max <= M_a u-dot + h_a - J_f,a^T F <= tau_max."""
+    nv, nb, nF = robot.nv, robot.nb, Jf.shape[0]
+    rows, lo, hi = [], [], []
+    off = nv
+    for c in contacts:
+        if isinstance(c, PointContact):
+            nrm = c.normal
+            t1 = np.cross(nrm, [1.0, 0.0, 0.0])
+            t1 /= np.linalg.norm(t1)
+            t2, fmin, fmax = np.cross(nrm, t1), c.f_min, c.f_max
+        else:
+            R = P.frame(c.frame_id)[2].rotation
+            nrm, t1, t2, fmin, fmax = R[:, 2], R[:, 0], R[:, 1], c.f_min / 4, c.f_max / 4
+        mu = c.mu * np.cos(np.pi / 4)
+        for j in range(c.nf // 3):
+            for d in (t1, -t1, t2, -t2, nrm):
+                r = np.zeros(nv + nF)
+                r[off + 3 * j:off + 3 * j + 3] = d - (mu * nrm if d is not nrm else 0.0)
+                rows.append(r)
+            lo += [-np.inf] * 4 + [fmin]
+            hi += [0.0] * 4 + [c.weight * fmax]
+        off += c.nf
+    C = np.vstack(rows + [np.hstack([P.M[nb:], -Jf[:, nb:].T])])
+    tmax = robot.tau_limit
+    return C, np.r_[lo, -tmax - P.h[nb:]], np.r_[hi, tmax - P.h[nb:]]
 
 
 @pytest.mark.parametrize("backend", ["daqp", "proxsuite"])
 @pytest.mark.parametrize("mode", ["equal", "priority"])
 @pytest.mark.parametrize("name", ["solo12", "talos"])
-def test_id_solution_equals_reference_hierarchy(robots, name, mode, backend):
+@pytest.mark.parametrize("eliminate_tau", [True, False], ids=["reduced", "full"])
+def test_id_solution_equals_independent_optimum(robots, name, mode, backend, eliminate_tau):
+    """Inverse dynamics, both forms, against the optimum built from Pinocchio and solved by nested
+    least squares here (see the section's comment): each user level's residual, the solution itself
+    where it is unique (one strictly convex level), and the equations of motion on all nv rows."""
     robot = robots[name]
     rng = np.random.default_rng(3)
     q = robot.standing_configuration()
@@ -212,52 +381,55 @@ def test_id_solution_equals_reference_hierarchy(robots, name, mode, backend):
         base.set_target_from_robot(robot)
         post = PostureTask(robot, kp=10.0, weight=1e-3)
         stack = Stack([[com, base, post]] if mode == "equal" else [[com], [base], [post]])
-        idf = InverseDynamics(robot, stack, contacts, backend=backend)
-        res = idf.solve()
+        res = InverseDynamics(robot, stack, contacts, backend=backend, eliminate_tau=eliminate_tau).solve()
         assert res.status == "solved", res.message
-        levels, n = _reference_id_levels(robot, stack, contacts, idf.dt)
-        ref = HierarchicalQP("daqp").solve(levels, n)
-        assert ref.status == "solved"
-        # lexicographic optimum: each level's residual is the reference's, to the back ends'
-        # accuracy and the plan's force tie-break (1e-10 / N^2 on the contact forces, which moves a
-        # level's residual by ~1e-6 at most: 1.4e-6 m/s^2 on Talos's CoM level, measured)
-        tol = 1e-5
-        for L in levels[2:]:
-            sw = np.sqrt(L.w)
-            r_plan = np.linalg.norm(sw * (L.A @ res.x - L.b))
-            r_ref = np.linalg.norm(sw * (L.A @ ref.x - L.b))
-            assert abs(r_plan - r_ref) <= tol * max(1.0, r_ref), (L.name, r_plan, r_ref)
+        x = np.concatenate([res.udot] + [res.forces[c.name] for c in contacts])
+        x_ref, user, tau_ref, margin, kkt = _id_reference(robot, q, v, stack, contacts, x)
+        # the reference meets every inequality and is certified optimal (measured: margin >= -5.5e-13,
+        # KKT residual <= 1.4e-13 relative, rounding)
+        assert margin >= -1e-10 and kkt <= 1e-11, (margin, kkt)
+        # lexicographic optimum: each level's residual is the reference's, to the back ends' accuracy
+        # and the plan's force tie-break (1e-10 / N^2 on the contact forces in every level's QP, which
+        # moves a level's residual by ~1e-6): measured at most 3.8e-6 relative (talos, priority)
+        for lv_name, A, b in user:
+            r_plan, r_ref = np.linalg.norm(A @ x - b), np.linalg.norm(A @ x_ref - b)
+            assert abs(r_plan - r_ref) <= 1e-5 * max(1.0, r_ref), (lv_name, r_plan, r_ref)
         if mode == "equal":  # one strictly convex level: the solution itself is unique
-            assert np.abs(res.udot - ref.x[:robot.nv]).max() < 1e-5 * max(1.0, np.abs(ref.x).max())
-        # the physics holds: M udot + h = S^T tau + J_f^T F
-        Jf = np.vstack([c.force_jacobian(robot) for c in contacts])
-        F = np.concatenate([res.forces[c.name] for c in contacts])
-        resid = robot.M @ res.udot + robot.nle - np.concatenate([np.zeros(robot.nb), res.tau]) - Jf.T @ F
-        assert np.abs(resid).max() < 1e-6
+            # measured at most 4.9e-8 relative on u-dot; tau 7.9e-6 (the tie-break is 1e-5 of the
+            # force regularisation's weight, so the forces, and tau through J_f^T F, move by ~1e-5)
+            assert np.abs(res.udot - x_ref[:robot.nv]).max() <= 5e-7 * max(1.0, np.abs(x_ref).max())
+            assert np.abs(res.tau - tau_ref).max() <= 3e-5 * max(1.0, np.abs(tau_ref).max())
+        # the physics holds on all nv rows: rnea(q, v, u-dot) = S^T tau + J_f^T F (pin.rnea, here)
+        P = _Pin(robot, q, v)
+        Jf = np.vstack([_force_jacobian(P, c) for c in contacts])
+        rhs = np.concatenate([np.zeros(robot.nb), res.tau]) + Jf.T @ x[robot.nv:]
+        resid = pin.rnea(robot.model, robot.model.createData(), q, v, res.udot) - rhs
+        assert np.abs(resid).max() < 1e-11 * max(1.0, np.abs(P.h).max())  # measured 6.0e-13 relative
 
 
 @pytest.mark.parametrize("backend", ["daqp", "proxsuite"])
-def test_idk_priority_equals_reference(robots, backend):
+def test_idk_priority_equals_independent_optimum(robots, backend):
+    """IDK with one task per level (strict priorities, no limits) against the nested least-squares
+    optimum of the tasks' rows built from Pinocchio here, level by level."""
     robot = robots["ur5"]
     rng = np.random.default_rng(11)
     for trial in range(5):
         q, _ = _state(robot, rng)
         robot.update(q, np.zeros(robot.nv))
         tasks = _random_tasks(robot, rng, FRAMES["ur5"])
-        stack = Stack([[t] for t in tasks])
-        ik = IKSolver(robot, stack, backend=backend, limits=False)
-        res = ik.solve(1e-2)
+        res = IKSolver(robot, Stack([[t] for t in tasks]), backend=backend, limits=False).solve(1e-2)
         assert res.status == "solved"
-        levels = [assemble_level(lv.name, lv.tasks, [], robot, 1e-2, "velocity", robot.nv) for lv in stack.levels]
-        ref = HierarchicalQP("daqp", damping=0.0).solve(levels, robot.nv)
-        # strict priority: level by level, the plan's residual is the reference's (lexicographic optimum)
-        for L in levels:
-            sw = np.sqrt(L.w)
-            r1 = np.linalg.norm(sw * (L.A @ res.qdot - L.b))
-            r0 = np.linalg.norm(sw * (L.A @ ref.x - L.b))
-            # (the cascade's proximal term, 1e-10 toward the level above, and its 1e-9 hold band let a
-            # lower level move by ~1e-5 relative: 1.02e-5 was measured once on level 1 of a random stack)
-            assert abs(r1 - r0) <= 1e-4 * max(1.0, r0), (L.name, r1, r0)
+        P = _Pin(robot, q, np.zeros(robot.nv))
+        levels = [_task_rows(P, t, "velocity") for t in tasks]
+        x_ref = _lexicographic(levels, robot.nv)
+        for k, (t, (A, b)) in enumerate(zip(tasks, levels)):
+            r1, r0 = np.linalg.norm(A @ res.qdot - b), np.linalg.norm(A @ x_ref - b)
+            # the cascade's proximal term moves a level by up to _cascade_bound (measured at most 1.3x
+            # it, 1.3e-5 on the posture level below a near-singular pose task; elsewhere <= 4.5e-8
+            # where the bound is below 1e-8: the back end's accuracy): the 1e-4 that replaced 1e-5
+            # after a failure covered one near-singular stack, this bound says why and by how much
+            tol = 1e-7 * max(1.0, r0) + 10 * _cascade_bound(levels, x_ref, k)
+            assert abs(r1 - r0) <= tol, (t.name, r1, r0, tol)
 
 
 def test_steady_state_tick_allocates_no_problem_sized_array(robots):
