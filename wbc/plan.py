@@ -838,7 +838,7 @@ def fill(plan: Plan, robot: RobotModel, dt: float) -> None:
     for t, sl in plan.py_tasks:  # (shapes compared every tick: a wrong one is named, never broadcast)
         J, b = t.acceleration_rows(robot, dt) if acc else t.velocity_rows(robot, dt)
         d = sl.stop - sl.start
-        if _shape(J) != (d, nv) or _shape(b) != (d,):
+        if getattr(J, "shape", None) != (d, nv) or getattr(b, "shape", None) != (d,):
             method = "acceleration_rows" if acc else "velocity_rows"
             _expect("task", t, method, "J", J, (d, nv))
             _expect("task", t, method, "b", b, (d,))
@@ -849,7 +849,10 @@ def fill(plan: Plan, robot: RobotModel, dt: float) -> None:
     for cn, sl in py_constraints:
         C, l, u = cn.acceleration_bounds(robot, dt) if acc else cn.velocity_bounds(robot, dt)
         d = sl.stop - sl.start
-        k = _check_bounds(cn, "acceleration_bounds" if acc else "velocity_bounds", C, l, u, nv, d)
+        if getattr(C, "shape", None) == (d, nv) and getattr(l, "shape", None) == (d,) == getattr(u, "shape", None):
+            k = d  # (the common case, a shape compare; otherwise the checks that name what is wrong)
+        else:
+            k = _check_bounds(cn, "acceleration_bounds" if acc else "velocity_bounds", C, l, u, nv, d)
         if k == d:
             G[sl, :nv] = C
             np.clip(l, -BIG, BIG, out=lo[sl])
@@ -904,12 +907,9 @@ def _fill_builtin(plan: Plan, robot: RobotModel) -> None:
 
 
 def _fill_physics(plan: Plan, robot: RobotModel) -> None:
-    """Dynamics, contact motion, friction, torque limits and force regularisation rows."""
-    nv, nb, nF = plan.nv, plan.nb, plan.nF
-    G, lo, hi = plan.G, plan.lo, plan.hi
-    contacts = plan.contacts
-    w = plan.cweights
-    w[:] = [c.weight for c in contacts]
+    """Contact motion and force Jacobian rows, then the dynamics (:func:`_fill_dynamics`) and the
+    rows on the forces (:func:`_fill_forces`): every physics block the plan has (PhysicsLayout)."""
+    plan.cweights[:] = [c.weight for c in plan.contacts]
     # contact motion:  J_c udot = -Jdot_c v - Kd J_c v - Kp (r - r0)
     src = plan.c_src
     cJ = plan.Jf if plan.jf_is_cJ else plan.c_J
@@ -937,6 +937,12 @@ def _fill_physics(plan: Plan, robot: RobotModel) -> None:
             # -[r]x in each corner's rows, columns 3:6 (v_corner = v + w x r = v - [r]x w)
             W[_SK_ROWS, _SK_COLS] = r[:, _SK_AXIS].ravel() * _SK_SIGN
             np.dot(W, plan.Jfeat[6 * s:6 * s + 6], out=Jf[f0:f0 + 12])
+    _fill_dynamics(plan, robot)
+    _fill_forces(plan)
+
+
+def _fill_dynamics(plan: Plan, robot: RobotModel) -> None:
+    """The equations of motion's rows and the torque limits' (M, h and J_f of this tick)."""
     V = plan.views
     if "dyn_GM" in V:  # eliminated tau: [M_u  -J_f,u^T] x = -h_u ; full: [M  -J_f^T  -S^T] x = -h
         np.copyto(V["dyn_GM"], V["dyn_M"])
@@ -953,6 +959,12 @@ def _fill_physics(plan: Plan, robot: RobotModel) -> None:
     elif "tl_lo" in V:  # full form: the tau block itself within +-tau_max (the limit read every tick)
         np.negative(robot.tau_limit, out=V["tl_lo"])
         np.copyto(V["tl_hi"], robot.tau_limit)
+
+
+def _fill_forces(plan: Plan) -> None:
+    """The rows on the contact forces: friction (bounds and the soles' pyramids), force
+    regularisation toward the weight share or the contacts' own references."""
+    lo, hi, w, contacts = plan.lo, plan.hi, plan.cweights, plan.contacts
     # friction: the normal-force rows' bounds follow the ramp weight (a sole's mu and force bounds are
     # read every tick, as its force_inequalities does); the 6D pyramid rows follow the sole's normal
     for c, _, _, _, coef, _, _, _, fidx, cpn in plan.fr6d:
