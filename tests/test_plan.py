@@ -25,7 +25,7 @@ from scipy.optimize import lsq_linear
 import wbc
 from wbc.formulations.idk import IKSolver
 from wbc.formulations.inverse_dynamics import InverseDynamics
-from wbc.solvers.qp import CASCADE_PROX
+from wbc.solvers.qp import CASCADE_PROX, HOLD
 from wbc.stack import Stack
 from wbc.tasks import ComTask, FrameOrientationTask, FramePoseTask, FramePositionTask, PostureTask
 from wbc.tasks.contact import Contact6D, PointContact
@@ -37,9 +37,11 @@ def robots():
 
 
 def _state(robot, rng, scale=0.3):
-    q = pin.randomConfiguration(robot.model, robot.model.lowerPositionLimit.clip(-3, 3),
-                                robot.model.upperPositionLimit.clip(-3, 3)) if not robot.floating_base else None
-    if robot.floating_base:
+    """A state drawn from ``rng`` alone (pin.randomConfiguration draws from Pinocchio's global C++
+    generator, whose state depends on whatever ran before in the process)."""
+    if not robot.floating_base:  # (ur5: revolute joints, q within the range clipped to +-3 rad)
+        q = rng.uniform(robot.model.lowerPositionLimit.clip(-3, 3), robot.model.upperPositionLimit.clip(-3, 3))
+    else:
         q = robot.standing_configuration() if robot.profile and robot.profile.feet else robot.q0.copy()
         q[7:] += scale * rng.standard_normal(robot.na)
         q[:3] += 0.05 * rng.standard_normal(3)
@@ -239,20 +241,30 @@ def _lexicographic(levels, n, rcond=1e-10):
 
 
 def _cascade_bound(levels, x, k, rcond=1e-10):
-    """How far the plan's cascade may move level k's residual from the lexicographic optimum x: its
-    proximal term rho^2 ||x - x_(k-1)||^2 (rho^2 = CASCADE_PROX, wbc/solvers/qp.py) shifts a level's
-    solution by ~rho^2 / sigma^2 |x| (sigma: the level's smallest nonzero singular value in the
-    nullspace of the levels above), and a level is held where those above left it, so the bound is
-    rho^2 / sigma_j^2 |A_k| |x| maxed over the levels j <= k."""
+    """How far the plan's cascade (wbc/solvers/qp.py) may move level k's residual from the
+    lexicographic optimum x, from its two departures from exact priorities:
+
+    * the proximal term rho^2 ||x - x_(j-1)||^2 (rho^2 = CASCADE_PROX) shifts level j's solution by
+      ~rho^2 / sigma_j^2 |x|;
+    * level j is held within a band HOLD (1 + |A_j x|) per row, inside which the levels below may
+      move x by ~HOLD (1 + |A_j x|) sqrt(m_j) / sigma_j;
+
+    (sigma_j: level j's smallest nonzero singular value in the nullspace of the levels above, m_j its
+    rows); either moves level k's residual by at most |A_k| times the shift, maxed over j <= k."""
     N = np.eye(x.size)
     worst = 0.0
-    for A, _ in levels[:k + 1]:
+    Ak = np.linalg.norm(levels[k][0], 2)
+    for j, (A, _) in enumerate(levels[:k + 1]):
         if N.shape[1] == 0:
             break
         _, s, Vt = np.linalg.svd(A @ N)
         rank = int(np.sum(s > rcond * s[0])) if s.size and s[0] > 0 else 0
         if rank:
-            worst = max(worst, CASCADE_PROX / s[rank - 1] ** 2 * np.linalg.norm(levels[k][0], 2) * np.linalg.norm(x))
+            sig = s[rank - 1]
+            shift = CASCADE_PROX / sig ** 2 * np.linalg.norm(x)
+            if j < k:
+                shift += HOLD * (1.0 + np.abs(A @ x).max()) * np.sqrt(A.shape[0]) / sig
+            worst = max(worst, shift * Ak)
         N = N @ Vt[rank:].T
     return worst
 
@@ -424,10 +436,13 @@ def test_idk_priority_equals_independent_optimum(robots, backend):
         x_ref = _lexicographic(levels, robot.nv)
         for k, (t, (A, b)) in enumerate(zip(tasks, levels)):
             r1, r0 = np.linalg.norm(A @ res.qdot - b), np.linalg.norm(A @ x_ref - b)
-            # the cascade's proximal term moves a level by up to _cascade_bound (measured at most 1.3x
-            # it, 1.3e-5 on the posture level below a near-singular pose task; elsewhere <= 4.5e-8
-            # where the bound is below 1e-8: the back end's accuracy): the 1e-4 that replaced 1e-5
-            # after a failure covered one near-singular stack, this bound says why and by how much
+            # the cascade may move a level by up to _cascade_bound (its proximal term and hold band):
+            # over 300 random stacks x both back ends at most 1.03x it (the largest, 7.0e-2 on a
+            # posture level of residual 906 below a near-singular pose task), but for one stack at
+            # 6.8x (3.3e-6 on a posture level, DAQP: the level above it solved 1.7e-5 off along the
+            # pose task's null direction, where its residual is flat). The fixed 1e-4 that had
+            # replaced 1e-5 after a failure covered one near-singular stack; this scales with the
+            # conditioning that causes it
             tol = 1e-7 * max(1.0, r0) + 10 * _cascade_bound(levels, x_ref, k)
             assert abs(r1 - r0) <= tol, (t.name, r1, r0, tol)
 
