@@ -16,7 +16,9 @@ structure of preallocated buffers and index arrays:
 * the *built-in task rows*: ``t_dst`` (rows of G), ``t_src`` (feature rows), per-row gains,
   weights, targets and reference derivatives (copied from the task objects only when they change);
 * the physics index arrays of the inverse dynamics (contact features, force Jacobian sources,
-  friction bound rows, force regularisation rows).
+  friction bound rows, force regularisation rows), laid out by one :class:`PhysicsLayout` that the
+  compile, this module's fill and the kernel's binding all read: every compiled row is filled,
+  whatever the contact set (zero contacts included).
 
 :func:`fill` executes the plan for the current model state: one gather of the frames, then a fixed
 number of vectorised numpy operations (no per-row Python loop, no allocation of problem-sized
@@ -78,8 +80,9 @@ class LevelSpec:
     hard: bool = False
     tasks: list[Task] = field(default_factory=list)
     constraints: list[Constraint] = field(default_factory=list)
-    #: physics blocks of the inverse dynamics on this level: "dynamics", "contact_motion",
-    #: "friction", "torque_limits", "force_reg"
+    #: physics blocks of the inverse dynamics on this level (PHYSICS_BLOCKS: "dynamics",
+    #: "contact_motion", "friction", "torque_limits", "force_reg"; which of them have rows for a given
+    #: contact set and options: physics_layout)
     physics: list[str] = field(default_factory=list)
 
 
@@ -266,6 +269,11 @@ def structure_key(levels: list[LevelSpec], contacts: list[Contact], extra: tuple
     return (tuple(items), tuple([(id(c), c.nf) for c in contacts]), extra)
 
 
+def _motion_rows(c: Contact) -> int:
+    """A contact's motion rows: 3 (a point's linear acceleration), 6 (a sole's whole frame)."""
+    return 3 if isinstance(c, PointContact) else 6
+
+
 def physics_layout(levels: list[LevelSpec], contacts: list[Contact], *, acc: bool, nb: int, nv: int,
                    eliminate_tau: bool, torque_limits: bool) -> PhysicsLayout:
     """The physics blocks of a structure (see :class:`PhysicsLayout`); none at the velocity level.
@@ -282,8 +290,7 @@ def physics_layout(levels: list[LevelSpec], contacts: list[Contact], *, acc: boo
     nF = sum(c.nf for c in contacts)
     return PhysicsLayout(
         dynamics=(nb if eliminate_tau else nv) if "dynamics" in asked else 0,
-        contact_motion=sum(3 if isinstance(c, PointContact) else 6 for c in contacts)
-        if "contact_motion" in asked else 0,
+        contact_motion=sum(_motion_rows(c) for c in contacts) if "contact_motion" in asked else 0,
         friction=len(contacts) if "friction" in asked else 0,
         torque_limits=nv - nb if ("torque_limits" in asked and torque_limits) else 0,
         force_reg=3 * len(contacts) if ("force_reg" in asked and nF) else 0,
@@ -468,7 +475,7 @@ def _level_rows(rows: _Rows, robot: RobotModel, li: int, lv: LevelSpec, contacts
 
 def _contact_motion_rows(rows: _Rows, li: int, c: Contact) -> None:
     """A contact's motion rows J_c u-dot = -J-dot_c v - Kd J_c v - Kp (r - r0): 3 (point) or 6 (sole)."""
-    d = 3 if isinstance(c, PointContact) else 6
+    d = _motion_rows(c)
     sl = rows.add(c.name, li, d, True, CONTACT_MOTION)
     s = rows.slots[c.frame_id]
     rows.c_dst.extend(range(sl.start, sl.stop))
