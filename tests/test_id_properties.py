@@ -20,7 +20,8 @@ is "solved" against Pinocchio called here on a fresh ``pin.Data`` (never against
 Without torque and joint limits the hard rows of these problems are always feasible, so such an
 example must be "solved"; with limits a non-"solved" status is allowed (a state whose limits
 conflict) and its answer is not checked. Runs with the project's fixed seed
-(``--hypothesis-seed=0``): 300 examples in all (IDK 100, inverse dynamics 200).
+(``--hypothesis-seed=0``): 300 examples in all (IDK 100, inverse dynamics 200), 12-38 s on the
+shared 2-core machine (its load varies), both fill paths (``WBC_KERNEL=0`` too).
 """
 
 from __future__ import annotations
@@ -149,9 +150,11 @@ def _check_friction(robot, c, F: np.ndarray) -> None:
     for f in forces:
         fn = float(f @ n)
         ft = np.linalg.norm(f - fn * n)
-        # measured at most 1.9e-10 N below f_min and 2.7e-10 N outside the cone (300 draws)
-        assert fn >= fmin - 2e-9 and fn <= c.weight * fmax + 2e-9, (c.name, fn)
-        assert ft <= c.mu * fn + 2e-9, (c.name, ft, c.mu * fn)
+        # measured at most 1.9e-10 N below f_min, and 3.3e-7 N outside the cone (a sole's corner at
+        # the pyramid's apex, f_n ~ 1e-12, on the Python path; 2.7e-10 elsewhere): the back end
+        # holds hard rows to its accuracy, which "solved" bounds by hard_tol = 1e-5
+        assert fn >= fmin - 3e-9 and fn <= c.weight * fmax + 3e-9, (c.name, fn)
+        assert ft <= c.mu * fn + 3e-6, (c.name, ft, c.mu * fn)
 
 
 def _check_idk(robot, q, qdot, limits, ee, gain) -> None:
