@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .certificate import Certificate
+
 #: statuses, best first: "solved" (every level optimal, the hard rows hold to the stated tolerance),
 #: "degraded" (the hard rows hold, a soft level's optimum could not be certified), "infeasible"
 #: (a hard row cannot be met: the culprit is named), "failed" (the back end gave no usable answer)
@@ -104,6 +106,9 @@ class Solution:
     info: dict = field(default_factory=dict)  # formulation-specific diagnostics
     fill_us: float = 0.0  # the plan's fill (including the frame gather)
     solve_us: float = 0.0  # the solver call(s) and the hard-row check
+    #: the answer checked against the model (wbc/certificate.py), None where the formulation has none
+    certificate: Certificate | None = None
+    certify_us: float = 0.0  # the named blocks and the certificate
     _snap: RowSnapshot | None = field(default=None, repr=False)
     _levels: list[LevelReport] | None = field(default=None, repr=False)
 

@@ -17,6 +17,7 @@
 #include <cmath>
 #include <exception>
 
+#include "certificate.hpp"
 #include "pinobj.hpp"
 #include "plan_fill.hpp"
 #include "views.hpp"
@@ -254,6 +255,10 @@ PyMethodDef methods[] = {
     {"bind_plan", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(bind)), METH_FASTCALL, bind_doc},
     {"fill_plan", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(fill)), METH_FASTCALL, fill_doc},
     {"gather", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(gather)), METH_FASTCALL, gather_doc},
+    {"bind_certificate", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(bind_certificate)),
+     METH_FASTCALL, "bind_certificate(spec, model, data) -> handle (wbc/certificate.py)"},
+    {"certify", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(certify)), METH_FASTCALL,
+     "certify(handle, x, tau, tau_limit, dt) -> int: the certificate of a solution (wbc/certificate.py)"},
     {nullptr, nullptr, 0, nullptr}};
 
 PyModuleDef module_def = {PyModuleDef_HEAD_INIT, "wbc._kernel",

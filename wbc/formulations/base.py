@@ -8,8 +8,10 @@ Every formulation follows the same convention:
    (wbc/solvers/qp.py) and returns a :class:`~wbc.solution.Solution` with the named blocks, the
    status and the per-level diagnostics.
 
-Subclasses say what their levels are (:meth:`level_specs`) and what the named blocks of the
-solution are (:meth:`values`).
+Subclasses say what their levels are (:meth:`level_specs`), what the named blocks of the
+solution are (:meth:`values`) and how an answer is certified against the model
+(:meth:`make_certifier`, wbc/certificate.py): a "solved" or "degraded" answer whose certificate
+does not hold is returned as "failed", its message naming the check that broke.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
+from ..certificate import Certificate
 from ..errors import InputError
 from ..model.robot import RobotModel
 from ..plan import LevelSpec, Plan, check_finite, compile_plan, fill, structure_key
@@ -46,6 +49,7 @@ class Formulation(ABC):
         #: tasks: each is compiled once, then reused at every switch)
         self._plans: dict[tuple, Plan] = {}
         self._version = 0  # bumped by changes of the formulation's own structure (contacts, options)
+        self._certifiers: dict[int, tuple[Plan, object]] = {}  # per compiled plan (wbc/certificate.py)
         for lv in stack.levels:
             for it in (*lv.tasks, *lv.constraints):
                 self._check_item(it)
@@ -61,6 +65,23 @@ class Formulation(ABC):
 
     def contacts_for_plan(self) -> list[Contact]:
         return []
+
+    def make_certifier(self, plan: Plan):
+        """The certifier of this structure's answers (wbc/certificate.py), or None (no certificate)."""
+        return None
+
+    def certify(self, plan: Plan, x: np.ndarray, values: dict[str, np.ndarray], dt: float) -> Certificate | None:
+        """The certificate of the answer ``x`` (its named blocks ``values``) against the model."""
+        return None
+
+    def _certifier(self, plan: Plan):
+        """The plan's certifier, built once per compiled plan."""
+        entry = self._certifiers.get(id(plan))
+        if entry is None or entry[0] is not plan:
+            if len(self._certifiers) >= 64:
+                self._certifiers.pop(next(iter(self._certifiers)))
+            entry = self._certifiers[id(plan)] = (plan, self.make_certifier(plan))
+        return entry[1]
 
     def compile_options(self) -> dict:
         return {}
@@ -125,9 +146,15 @@ class Formulation(ABC):
                             (time.perf_counter() - t0) * 1e6, contact_names=self._contact_names())
         x, status, message, it, snap = self.solver.solve(plan)
         t2 = time.perf_counter()
-        return Solution(x, self.values(x), status, message, time_us=(t2 - t0) * 1e6,
+        values = self.values(x)
+        cert = self.certify(plan, x, values, dt)
+        if cert is not None and status in ("solved", "degraded") and not cert.holds:
+            status, message = "failed", cert.message()
+        t3 = time.perf_counter()
+        return Solution(x, values, status, message, time_us=(t3 - t0) * 1e6,
                         method=self.solver.last_method, iterations=it, contact_names=self._contact_names(),
-                        fill_us=(t1 - t0) * 1e6, solve_us=(t2 - t1) * 1e6, _snap=snap)
+                        fill_us=(t1 - t0) * 1e6, solve_us=(t2 - t1) * 1e6, certificate=cert,
+                        certify_us=(t3 - t2) * 1e6, _snap=snap)
 
     def _contact_names(self) -> tuple[str, ...]:
         plan = self.plan

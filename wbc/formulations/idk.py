@@ -11,9 +11,10 @@ from __future__ import annotations
 import math
 import numpy as np
 
+from ..certificate import Certificate, KinematicsCertifier
 from ..errors import InfeasibleError, InputError
 from ..model.robot import RobotModel
-from ..plan import LevelSpec
+from ..plan import LevelSpec, Plan
 from ..solvers.hqp import LevelRows
 from ..stack import Stack
 from ..tasks.limits import JointLimits, JointVelocityLimits
@@ -115,6 +116,13 @@ class IKSolver(Formulation):
         for lv in self.stack.levels:
             out.append(LevelSpec(lv.name, tasks=list(lv.tasks), constraints=list(lv.constraints)))
         return out
+
+    def make_certifier(self, plan: Plan) -> KinematicsCertifier:
+        """The joint-limit and velocity-limit margins of q + qdot dt (wbc/certificate.py)."""
+        return KinematicsCertifier(self.robot, self.hard, atol=self.solver.hard_tol)
+
+    def certify(self, plan: Plan, x: np.ndarray, values: dict[str, np.ndarray], dt: float) -> Certificate:
+        return self._certifier(plan).certify(x, dt)
 
     def values(self, x: np.ndarray) -> dict[str, np.ndarray]:
         return {"qdot": x}

@@ -26,9 +26,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..certificate import Certificate, DynamicsCertifier
 from ..errors import InputError
 from ..model.robot import RobotModel
-from ..plan import LevelSpec
+from ..plan import LevelSpec, Plan
 from ..stack import Stack
 from ..tasks.contact import Contact
 from ..tasks.limits import JointLimits
@@ -118,6 +119,15 @@ class InverseDynamics(Formulation):
         if not user:
             out.append(LevelSpec("force_reg", physics=["force_reg"]))
         return out
+
+    def make_certifier(self, plan: Plan) -> DynamicsCertifier:
+        """The equations of motion, contact accelerations, friction, normal-force, torque- and
+        joint-limit checks of wbc/certificate.py for this plan's contacts and options."""
+        return DynamicsCertifier(self.robot, plan.contacts, torque_limits=self.torque_limits,
+                                 joint_limits=self.joint_limits, atol=self.solver.hard_tol)
+
+    def certify(self, plan: Plan, x: np.ndarray, values: dict[str, np.ndarray], dt: float) -> Certificate:
+        return self._certifier(plan).certify(x, values["tau"], dt)
 
     def values(self, x: np.ndarray) -> dict[str, np.ndarray]:
         r = self.robot
