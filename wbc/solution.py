@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .certificate import Certificate
+from .plan import FORCE_REG
 
 #: statuses, best first: "solved" (every level optimal, the hard rows hold to the stated tolerance),
 #: "degraded" (the hard rows hold, a soft level's optimum could not be certified), "infeasible"
@@ -22,21 +23,45 @@ STATUSES = ("solved", "degraded", "infeasible", "failed")
 
 class LevelReport:
     """Per-level diagnostics: weighted residual of the equality rows, worst inequality violation,
-    active inequalities, the row group with the largest error (``worst``)."""
+    active inequalities, the row group with the largest error (``worst``), the back end that solved
+    the level (``method``).
+
+    ``met``: the level holds, not only optimally: its task residual (the weighted equality rows,
+    without the force regularisation, which is a preference and never "met") is within
+    ``tol (1 + max |target|)`` and its inequality violation within ``tol`` (the solver's ``hard_tol``,
+    in the rows' own units). A soft level in conflict with the levels above is solved to its
+    optimum ("ok", the solution "solved") and not met: ``state`` says "optimal, not met".
+    """
 
     __slots__ = ("name", "hard", "n_eq", "n_in", "residual", "violation", "active", "worst", "status",
-                 "method", "iterations", "time_us")
+                 "method", "iterations", "time_us", "met", "task_residual")
 
     def __init__(self, name: str, hard: bool, n_eq: int, n_in: int, residual: float, violation: float,
                  active: int, worst: str, status: str, method: str = "", iterations: int = 0,
-                 time_us: float = 0.0):
+                 time_us: float = 0.0, met: bool | None = None, task_residual: float | None = None):
         self.name, self.hard, self.n_eq, self.n_in = name, hard, n_eq, n_in
         self.residual, self.violation, self.active, self.worst = residual, violation, active, worst
         self.status, self.method, self.iterations, self.time_us = status, method, iterations, time_us
+        self.task_residual = residual if task_residual is None else task_residual
+        self.met = (status == "ok") if met is None else bool(met)
+
+    @property
+    def state(self) -> str:
+        """"met", "optimal, not met" (a soft level solved to its optimum that does not hold), or the
+        status ("infeasible", "failed", "degraded")."""
+        if self.status != "ok":
+            return self.status
+        return "met" if self.met else "optimal, not met"
 
     def __repr__(self) -> str:
         return (f"LevelReport({self.name!r}, residual={self.residual:.3g}, violation={self.violation:.3g}, "
-                f"n_eq={self.n_eq}, n_in={self.n_in}, active={self.active}, status={self.status!r})")
+                f"n_eq={self.n_eq}, n_in={self.n_in}, active={self.active}, status={self.status!r}, "
+                f"state={self.state!r}, method={self.method!r})")
+
+
+#: the met tolerance of a reference-hierarchy level (its rows are not kept: absolute, the solvers'
+#: default hard_tol)
+HQP_MET_TOL = 1e-5
 
 
 @dataclass(eq=False)
@@ -52,6 +77,8 @@ class RowSnapshot:
     level_neq: np.ndarray
     groups: list  # plan.RowGroup (constant per structure)
     tol: float
+    #: the back end that produced each level's answer (None: the solution's method for all)
+    level_methods: list[str] | None = None
 
 
 def _levels(s: RowSnapshot, status: str, method: str, iterations: int) -> list[LevelReport]:
@@ -61,6 +88,17 @@ def _levels(s: RowSnapshot, status: str, method: str, iterations: int) -> list[L
         q = a + int(s.level_neq[k])
         r = s.Gx[a:q] - s.hi[a:q]
         res = math.sqrt(float(r @ r)) if r.size else 0.0
+        tres, tmax = res, 0.0  # the task rows' residual, without the force regularisation (a preference)
+        for g in s.groups:
+            if g.level == k and g.code == FORCE_REG and g.stop > g.start:
+                rg = r[g.start - a:g.stop - a]
+                tres = math.sqrt(max(tres * tres - float(rg @ rg), 0.0))
+        if q > a:
+            tg = s.hi[a:q].copy()
+            for g in s.groups:
+                if g.level == k and g.code == FORCE_REG:
+                    tg[g.start - a:g.stop - a] = 0.0
+            tmax = float(np.abs(tg).max())
         dlo = s.lo[q:e] - s.Gx[q:e]
         dhi = s.Gx[q:e] - s.hi[q:e]
         viol = np.maximum(dlo, dhi)
@@ -82,7 +120,10 @@ def _levels(s: RowSnapshot, status: str, method: str, iterations: int) -> list[L
             st = "ok" if max(v, float(np.abs(r).max()) if r.size else 0.0) <= s.tol else "infeasible"
         else:
             st = "ok" if status in ("solved", "degraded") else status
-        out.append(LevelReport(name, hard, q - a, e - q, res, v, act, worst, st, method, iterations))
+        met = st == "ok" and v <= s.tol and tres <= s.tol * (1.0 + tmax)
+        lm = s.level_methods[k] if s.level_methods is not None and k < len(s.level_methods) else method
+        out.append(LevelReport(name, hard, q - a, e - q, res, v, act, worst, st, lm or method, iterations,
+                               met=met, task_residual=tres))
     return out
 
 
@@ -123,13 +164,27 @@ class Solution:
                                                                  self.iterations)
         return self._levels
 
+    @property
+    def unmet_levels(self) -> list[str]:
+        """The soft levels solved to their optimum that do not hold (:attr:`LevelReport.met`): a
+        best-effort lower level, in conflict with the levels above, as opposed to one that holds."""
+        return [rep.name for rep in self.levels if not rep.hard and rep.status == "ok" and not rep.met]
+
     def culprit(self) -> str:
-        """The first level that is not ok and its worst row group ("" when all are ok)."""
+        """The first level that is not ok and its worst row group; on a solved answer, the first
+        soft level that is only optimal ("optimal, not met", with its residual and violation);
+        "" when every level holds."""
         for rep in self.levels:
             if rep.status != "ok":
                 return (f"level {rep.name!r}: {rep.status}, worst row group {rep.worst!r} "
                         f"(residual {rep.residual:.3g}, violation {rep.violation:.3g})")
-        return self.message if self.status != "solved" else ""
+        if self.status != "solved":
+            return self.message
+        for rep in self.levels:
+            if not rep.hard and not rep.met:
+                return (f"level {rep.name!r}: optimal, not met, worst row group {rep.worst!r} "
+                        f"(task residual {rep.task_residual:.3g}, violation {rep.violation:.3g})")
+        return ""
 
     # named blocks
     @property
@@ -153,6 +208,8 @@ class Solution:
         """The Solution of a formulation solved by the reference :class:`~wbc.solvers.hqp.HierarchicalQP`
         (its per-level reports converted)."""
         reps = [LevelReport(r.name, False, r.n_eq, r.n_in, r.residual, r.violation, r.active, r.worst,
-                            r.status, r.method, r.iterations, r.time_us) for r in res.levels]
+                            r.status, r.method, r.iterations, r.time_us,
+                            met=r.status == "ok" and r.violation <= HQP_MET_TOL and r.residual <= HQP_MET_TOL)
+                for r in res.levels]
         msg = "" if res.status == "solved" else (res.culprit() or res.status)
         return cls(res.x, values, res.status, msg, res.time_us, "hqp", 0, contact_names, _levels=reps)

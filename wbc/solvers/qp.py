@@ -84,6 +84,7 @@ class PlanSolver:
         self.time_limit = float(time_limit)
         self.primal_tol = float(primal_tol)
         self.last_method = ""
+        self.last_level_methods: list[str] | None = None  # the back end of each level of the last answer
         self._deadline = 0.0
         self._daqp_kw = dict(iter_limit=self.max_iter, time_limit=10 * self.time_limit, primal_tol=self.primal_tol,
                              eps_prox=0.0)
@@ -146,6 +147,7 @@ class PlanSolver:
         ws.pop("least_violation", None)  # (computed on a failure path, once per solve)
         self._deadline = time.thread_time() + self.time_limit
         x, ok, it, method = self._call(self.backend, plan, ws)
+        lm = ws["lm"]  # the back end behind each level of the answer kept (see _cascade)
         Gx, viol = self._hard_violation(plan, ws, x)
         infeasible = self._infeasible(plan, ws) if not ok or viol > self.hard_tol else None
 
@@ -171,6 +173,7 @@ class PlanSolver:
                 Gxr, vr = self._hard_violation(plan, ws, xr)
                 if vr <= self.hard_tol and (len(failed_levels) < len(ws["skipped"]) or unsolved()):
                     x, ok, Gx, viol, method, ws["skipped"] = xr, True, Gxr, vr, f"{method}>hqp", failed_levels
+                    lm = {k: "hqp" for k in ws["soft"]}
                 continue
             if not unsolved():
                 continue  # only skipped levels: the reference below takes them (see _cascade)
@@ -180,12 +183,15 @@ class PlanSolver:
             Gx2, viol2 = self._hard_violation(plan, ws, x2)
             it += it2
             if ok2 and viol2 <= self.hard_tol and (len(ws["skipped"]) < len(skipped) or unsolved()):
-                x, ok, Gx, viol, method = x2, ok2, Gx2, viol2, f"{method}>{m2}"
+                x, ok, Gx, viol, method, lm = x2, ok2, Gx2, viol2, f"{method}>{m2}", ws["lm"]
             else:
                 ws["skipped"] = skipped
-        self.last_method = method  # e.g. "daqp", "daqp>proxsuite" (a fallback), "daqp>hqp"
+        # e.g. "daqp", "proxsuite+daqp" (a level ProxSuite failed was solved by DAQP), "daqp>proxsuite"
+        # (a fallback of the whole solve), "daqp>hqp"; per level: self.last_level_methods
+        self.last_method = method
+        self.last_level_methods = [lm.get(k, "") for k in range(plan.n_levels)] if lm else None
         snap = RowSnapshot(Gx, plan.lo.copy(), plan.hi.copy(), plan.level_names, plan.level_hard,
-                           plan.level_start, plan.level_neq, plan.groups, self.hard_tol)
+                           plan.level_start, plan.level_neq, plan.groups, self.hard_tol, self.last_level_methods)
         if ok and viol <= self.hard_tol:
             ws["x_prev"] = x
             if ws["skipped"]:
@@ -233,7 +239,10 @@ class PlanSolver:
         return Gx, v if v == v else np.inf
 
     def _call(self, backend: str, plan: Plan, ws: dict):
+        """One back end on the plan: (x, ok, iterations, method); ``ws["lm"]``: the back end behind
+        each soft level of x (the cascade retries a level ProxSuite failed with DAQP)."""
         if ws["one"]:
+            ws["lm"] = {}  # (one QP: the method is the back end's for every level)
             return self._one_qp(backend, plan, ws)
         return self._cascade(backend, plan, ws)
 
@@ -334,6 +343,7 @@ class PlanSolver:
         x = np.zeros(n)
         it_total = 0
         last = ws["soft"][-1]
+        used = ws["lm"] = {}  # level -> the back end that solved it ("skipped": none did)
         for k in ws["soft"]:
             s0 = int(plan.level_start[k])
             eqs, ins = plan.level_rows(k)
@@ -364,10 +374,11 @@ class PlanSolver:
                 fq = np.concatenate([f, np.zeros(p)])
             y, ok, it = self._level_qp(backend, plan, k, Hq, fq, A, l_, u_, sn, x, p)
             it_total += it
+            used[k] = backend
             if not ok and k == ws["soft"][0]:  # its only constraints are the hard rows
                 lv = self._least_violation(plan, ws)
                 if lv is not None and lv.violation > self.hard_tol:
-                    return x, False, it_total, backend  # they cannot be met: no back end helps
+                    return x, False, it_total, _methods(used, backend)  # they cannot be met: no back end helps
                 if backend == "daqp" and lv is not None and self._widen_hard(plan, ws, lv.x):
                     # (under ProxSuite a failed level is retried with DAQP below instead)
                     if p:  # (the level's own bounds are copies of the held ones)
@@ -377,9 +388,11 @@ class PlanSolver:
             if not ok and backend == "proxsuite":  # DAQP on this level (ProxSuite's ALM can stall)
                 y, ok, it = self._level_qp("daqp", plan, k, Hq, fq, A, l_, u_, sn, x, p)
                 it_total += it
+                used[k] = "daqp"
             if not ok:
+                used[k] = "skipped"
                 if k == ws["soft"][0]:  # nothing above: no feasible point known yet
-                    return x, False, it_total, backend
+                    return x, False, it_total, _methods(used, backend)
                 ws["skipped"].append(k)
                 y = np.concatenate([x, np.zeros(p)]) if p else x
             x = y[:n]
@@ -397,7 +410,7 @@ class PlanSolver:
                 band = HOLD * (1.0 + np.abs(c))
                 np.minimum(lo[ins], c - band, out=clo[ins])
                 np.maximum(hi[ins], c + band, out=chi[ins])
-        return x, True, it_total, backend
+        return x, True, it_total, _methods(used, backend)
 
     def _widen_hard(self, plan: Plan, ws: dict, xs: np.ndarray) -> bool:
         """Widen the cascade's held hard rows (``ws["cas_lo"]``, ``"cas_hi"``, ``"cas_sense"``), for
@@ -546,6 +559,16 @@ class PlanSolver:
                 res = LeastViolation(x, Gx, *_worst_hard(plan, Gx))
         ws["least_violation"] = res
         return res
+
+
+def _methods(used: dict[int, str], backend: str) -> str:
+    """The back ends that solved a cascade's levels, in order of first use: "proxsuite",
+    "proxsuite+daqp" (some levels by ProxSuite, the ones it failed by DAQP), "daqp"."""
+    names = []
+    for m in used.values():
+        if m != "skipped" and m not in names:
+            names.append(m)
+    return "+".join(names) or backend
 
 
 def _worst_hard(plan: Plan, Gx: np.ndarray) -> tuple[str, float]:
