@@ -6,7 +6,9 @@ arm (ur5, IDK), a quadruped (solo12, inverse dynamics) and a humanoid (talos, in
   the limits for IDK): "solved" means the hard rows hold;
 * the priority property with inequalities: removing the lower levels does not change level 0's
   residual;
-* DAQP and ProxSuite give the same level residuals within their tolerances.
+* DAQP and ProxSuite give the same level residuals within their tolerances, compared only where
+  ProxSuite produced the answer (its reported method "proxsuite"; a level it fails is solved by DAQP
+  and reported "proxsuite+daqp"); a fixed-seed test counts how many answers are ProxSuite's own.
 
 Runs with a fixed seed in CI (``--hypothesis-seed=0`` in pyproject's addopts); pass another
 ``--hypothesis-seed`` (and ``--hypothesis-profile=explore``) to explore further.
@@ -149,9 +151,29 @@ def _dyn_check(r, contacts, res):
     return float(np.abs(resid).max()) / max(1.0, float(np.abs(r.nle).max()))
 
 
-@pytest.mark.parametrize("name", ["solo12", "talos"])
-@given(seed=st.integers(0, 2**31 - 1), n_levels=st.integers(1, 3))
-def test_legged_inverse_dynamics(name, seed, n_levels):
+def _rnea_check(r, q, v, contacts, res) -> float:
+    """max |M u-dot + h - S^T tau - J_f^T F| / max(1, |h|) with M u-dot + h from ``pin.rnea`` and the
+    force Jacobians from ``pin.getFrameJacobian`` on a Data of the test's own (not wbc's cache)."""
+    d = r.model.createData()
+    resid = pin.rnea(r.model, d, q, v, res.udot) - np.concatenate([np.zeros(r.nb), res.tau])
+    pin.computeJointJacobians(r.model, d, q)
+    pin.updateFramePlacements(r.model, d)
+    for c in contacts:
+        J = pin.getFrameJacobian(r.model, d, c.frame_id, pin.LOCAL_WORLD_ALIGNED)
+        F = res.forces[c.name]
+        if isinstance(c, Contact6D):
+            R = d.oMf[c.frame_id].rotation
+            for k, corner in enumerate(c.corners):
+                resid -= (J[:3] - pin.skew(R @ corner) @ J[3:]).T @ F[3 * k:3 * k + 3]
+        else:
+            resid -= J[:3].T @ F
+    h = pin.rnea(r.model, d, q, v, np.zeros(r.nv))
+    return float(np.abs(resid).max()) / max(1.0, float(np.abs(h).max()))
+
+
+def _legged_example(name, seed, n_levels):
+    """A random legged inverse-dynamics problem solved with DAQP and with ProxSuite:
+    (robot, q, v, stack, contacts, {backend: Solution})."""
     r = robot(name)
     rng = np.random.default_rng(seed)
     q = r.standing_configuration()
@@ -172,11 +194,27 @@ def test_legged_inverse_dynamics(name, seed, n_levels):
     out = {}
     for backend in ("daqp", "proxsuite"):
         with _Watchdog():
-            res = InverseDynamics(r, stack, contacts, backend=backend).solve()
+            out[backend] = InverseDynamics(r, stack, contacts, backend=backend).solve()
+    return r, q, v, stack, contacts, out
+
+
+def _same_optimum(stack, r, a, b) -> bool:
+    """Level 0's residual (from the tasks' own rows) agrees between two answers."""
+    ra = _residuals(stack, r, a.x, "acceleration", 1e-3)
+    rb = _residuals(stack, r, b.x, "acceleration", 1e-3)
+    return abs(ra[0] - rb[0]) <= 1e-4 * max(1.0, rb[0])
+
+
+@pytest.mark.parametrize("name", ["solo12", "talos"])
+@given(seed=st.integers(0, 2**31 - 1), n_levels=st.integers(1, 3))
+def test_legged_inverse_dynamics(name, seed, n_levels):
+    r, q, v, stack, contacts, out = _legged_example(name, seed, n_levels)
+    for backend, res in out.items():
         vals = np.concatenate([res.udot, res.tau] + list(res.forces.values()))
         assert np.all(np.isfinite(vals))
         if res.status in ("solved", "degraded"):
             assert _dyn_check(r, contacts, res) < 1e-6
+            assert _rnea_check(r, q, v, contacts, res) < 1e-6
             assert np.all(np.abs(res.tau) <= r.tau_limit * (1 + 1e-6) + 1e-6)
             for c in contacts:  # normal forces within their (ramped) bounds
                 f = res.forces[c.name].reshape(-1, 3)
@@ -184,9 +222,62 @@ def test_legged_inverse_dynamics(name, seed, n_levels):
                 assert np.all(fn >= -1e-5)
         else:
             assert res.message
-        out[backend] = res
     a, b = out["daqp"], out["proxsuite"]
-    if a.status == b.status == "solved":
-        ra = _residuals(stack, r, a.x, "acceleration", 1e-3)
-        rb = _residuals(stack, r, b.x, "acceleration", 1e-3)
-        assert abs(ra[0] - rb[0]) <= 1e-4 * max(1.0, rb[0]), (ra, rb)
+    # compare DAQP with ProxSuite only where ProxSuite produced the answer: a level it fails is
+    # solved by DAQP ("proxsuite+daqp"), a failed solve falls back ("proxsuite>daqp")
+    if a.status == b.status == "solved" and a.method == "daqp" and b.method == "proxsuite":
+        assert _same_optimum(stack, r, a, b), (a.levels, b.levels)
+
+
+# examples per robot of the counting test below, and how many of them ProxSuite answered itself
+# (measured on 20 fixed seeds: solo12 17, talos 5; the rest were "proxsuite+daqp", "daqp+proxsuite",
+# "daqp" or "proxsuite>daqp")
+PROX_EXAMPLES = 20
+PROX_OWN_MIN = {"solo12": 12, "talos": 3}
+
+
+@pytest.mark.parametrize("name", ["solo12", "talos"])
+def test_proxsuite_answers_are_its_own_and_agree_with_daqp(name):
+    """The method a Solution reports is the one that produced it: an answer reported "proxsuite" is
+    ProxSuite's on every level (it differs from DAQP's by the back ends' tolerances, not bit for bit),
+    it meets the equations of motion against ``pin.rnea``, and it has DAQP's level-0 optimum. At least
+    PROX_OWN_MIN of the fixed examples are ProxSuite's own (so the comparison compares two solvers)."""
+    own = 0
+    for seed in range(PROX_EXAMPLES):
+        r, q, v, stack, contacts, out = _legged_example(name, seed, 1 + seed % 3)
+        a, b = out["daqp"], out["proxsuite"]
+        assert b.method.split(">")[0] in ("proxsuite", "daqp", "proxsuite+daqp", "daqp+proxsuite"), b.method
+        if b.status != "solved" or b.method != "proxsuite":
+            continue
+        assert all(rep.method == "proxsuite" for rep in b.levels), [rep.method for rep in b.levels]
+        own += 1
+        assert _rnea_check(r, q, v, contacts, b) < 1e-6
+        if a.status == "solved":
+            assert _same_optimum(stack, r, a, b), (seed, a.levels, b.levels)
+    assert own >= PROX_OWN_MIN[name], f"ProxSuite answered {own} of {PROX_EXAMPLES} {name} examples itself"
+
+
+def test_method_names_the_back_end_that_solved_each_level(monkeypatch):
+    """ProxSuite made to fail the last level of a 2-level solo12 cascade: DAQP solves that level and
+    the Solution says so ("proxsuite+daqp", that level "daqp", the others "proxsuite"); on main
+    a6e6e06 it said "proxsuite" for all."""
+    from wbc.solvers.qp import PlanSolver
+
+    r, q, v, stack, contacts, out = _legged_example("solo12", 1, 2)
+    assert len(stack.levels) == 2 and out["proxsuite"].method == "proxsuite"
+    real = PlanSolver._prox
+    form = InverseDynamics(r, stack, contacts, backend="proxsuite")
+    last = len(form.level_specs()) - 1
+
+    def prox(self, key, plan, *args, **kw):
+        x, ok, it, m = real(self, key, plan, *args, **kw)
+        return x, ok and key[1:] != ("lvl", last), it, m
+
+    monkeypatch.setattr(PlanSolver, "_prox", prox)
+    r.update(q, v)
+    res = form.solve()
+    assert res.status == "solved"
+    assert res.method == "proxsuite+daqp", res.method
+    methods = [rep.method for rep in res.levels]
+    assert methods[last] == "daqp" and set(methods[2:last]) == {"proxsuite"}, methods
+    assert _same_optimum(stack, r, out["daqp"], res)
