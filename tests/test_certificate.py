@@ -326,3 +326,65 @@ def test_levels_that_hold_are_met():
     assert res.status == "solved"
     assert res.unmet_levels == [] and res.culprit() == ""
     assert all(rep.met for rep in res.levels)
+
+
+# ------------------------------------------------------------------------------ the other formulations
+@pytest.mark.parametrize("nfeet", [4, 2])
+def test_floating_base_osc_certified_against_rnea(nfeet):
+    """FloatingBaseOSC enforces no inequality; its (u-dot, tau, F) must still meet the equations of
+    motion. With 2 point feet a CoM acceleration is not reachable (torque_residual 1.97): on main
+    a6e6e06 that answer was "solved" with the base rows off by ~1.9 N; now it is "failed", named."""
+    from wbc.formulations.floating_base import FloatingBaseOSC
+
+    r = robot("solo12")
+    q, v = r.standing_configuration(), 0.2 * np.ones(r.nv)
+    r.update(q, v)
+    cs = [PointContact(f, r) for f in r.profile.feet[:nfeet]]
+    com = ComTask(r, kp=50.0)
+    com.set_target(r.com + np.array([0.02, 0.0, 0.0]))
+    res = FloatingBaseOSC(r, cs, [[com], [PostureTask(r, kp=10.0)]], mode="priority").compute()
+    resid = _rnea_residual(r, q, v, res, cs)
+    assert abs(res.certificate["equations_of_motion_base"] - float(np.abs(resid[:6]).max())) <= 1e-9
+    if nfeet == 4:
+        assert res.status == "solved" and float(np.abs(resid).max()) <= 1e-8  # (measured 1e-14)
+    else:
+        assert float(np.abs(resid[:6]).max()) > 0.5  # (measured 1.75 N)
+        assert res.status == "failed" and "equations of motion on the base rows" in res.message
+
+
+def test_multi_objective_osc_certificate_is_rnea():
+    from wbc.formulations.osc import MultiObjectiveOSC
+
+    r = robot("ur5")
+    q, v = r.q0.copy(), 0.3 * np.ones(r.nv)
+    r.update(q, v)
+    t = FramePoseTask("tool0", r, kp=100.0)
+    t.set_target(r.frame_placement("tool0"))
+    for mode in ("priority", "equal"):
+        res = MultiObjectiveOSC(r, Stack([[t], [PostureTask(r, kp=5.0)]]), mode).solve()
+        resid = pin.rnea(r.model, r.model.createData(), q, v, res.udot) - res.tau
+        assert res.status == "solved" and res.certificate.holds
+        assert float(np.abs(resid).max()) <= 1e-9 and res.certificate["equations_of_motion_joints"] <= 1e-9
+        assert "torque_limit" in res.certificate  # reported (the controller clips), not required
+
+
+def test_mobile_manipulator_certifies_its_rolling_constraint():
+    from wbc.systems.mobile_manipulator import MobileManipulatorIK, build_mobile_manipulator
+
+    r = build_mobile_manipulator("3link")
+    r.update(r.q0, np.zeros(r.nv))
+    from wbc.tasks import FramePositionTask
+
+    ee = FramePositionTask(r.ee_frame, r, gain=2.0, target=r.frame_position(r.ee_frame) + np.array([0.0, 1.5, 0.0]))
+    ik = MobileManipulatorIK(r, Stack([[ee]]))
+    res = ik.solve(0.01)
+    th = float(r.q[2])
+    lateral = -np.sin(th) * res.qdot[0] + np.cos(th) * res.qdot[1]  # by hand: the wheels' sideways speed
+    assert res.status == "solved" and res.certificate.holds
+    assert abs(res.certificate["rolling_constraint"] - abs(lateral)) <= 1e-15
+    assert abs(lateral) <= 2e-9  # (measured 0: the sideways target is reached by the arm and a turn)
+    # a slipping answer fails by name
+    bad = res.qdot.copy()
+    bad[1] += 0.1
+    cert = ik._certifier(ik.plan).certify(bad, 0.01)
+    assert cert.failed() == ["rolling_constraint"]

@@ -78,7 +78,7 @@ RTOL = 1e-9  #: relative part of every tolerance (see the module docstring)
 
 # check codes (the order of a certificate's entries; shared with wbc/csrc/certificate.cpp)
 EOM_BASE, EOM_JOINTS, CONTACT_ACC, FRICTION, NORMAL, TORQUE, JOINT_POS, JOINT_VEL, JOINT_POS_V, \
-    JOINT_VEL_V = range(10)
+    JOINT_VEL_V, ROLLING, INPUT_BOUNDS = range(12)  # (the last two: Python only)
 RESIDUAL, MARGIN = "residual", "margin"
 
 
@@ -105,6 +105,8 @@ _CHECKS = {
     JOINT_VEL: ("joint_velocity_limit", "joint velocity limits (one step ahead)", MARGIN, "rad/s"),
     JOINT_POS_V: ("joint_limit", "joint position limits of q + qdot dt", MARGIN, "rad"),
     JOINT_VEL_V: ("joint_velocity_limit", "joint velocity limits", MARGIN, "rad/s"),
+    ROLLING: ("rolling_constraint", "rolling (no-slip) constraint of the base", RESIDUAL, "m/s"),
+    INPUT_BOUNDS: ("input_bounds", "input bounds", MARGIN, "input units"),
 }
 
 
@@ -204,8 +206,13 @@ class DynamicsCertifier:
 
     def __init__(self, robot: RobotModel, contacts: list[Contact], *, torque_limits: bool,
                  joint_limits: JointLimits | None, atol: float, rtol: float = RTOL,
-                 use_kernel: bool | None = None):
+                 use_kernel: bool | None = None, forces_bounded: bool = True, sole_wrench: bool = False):
+        """``forces_bounded``: the formulation bounds its contact forces (friction, normal force);
+        False reports those margins without requiring them (a closed-form OSC enforces no
+        inequality). ``sole_wrench``: a 6D contact's force is its 6-wrench at the frame (J_f = its
+        frame Jacobian; the floating-base OSC), not 4 corner forces (Python only)."""
         self.robot, self.contacts = robot, list(contacts)
+        self.sole_wrench = bool(sole_wrench)
         self.torque_limits, self.joint_limits = bool(torque_limits), joint_limits
         self.atol, self.rtol = float(atol), float(rtol)
         nv, nb = robot.nv, robot.nb
@@ -216,7 +223,7 @@ class DynamicsCertifier:
             codes.append(TORQUE)
         if joint_limits is not None and joint_limits.idx.size:
             codes += [JOINT_POS, JOINT_VEL]
-        self.checks = tuple(check(c) for c in codes)
+        self.checks = tuple(check(c, required=forces_bounded or c not in (FRICTION, NORMAL)) for c in codes)
         self.rows = [6 if isinstance(c, Contact6D) else 3 for c in self.contacts]
         # constants of the compiled structure (a change of kd / kp recompiles the plan and this certifier)
         self._gains = [(float(c.kd), float(c.kp)) for c in self.contacts]
@@ -225,12 +232,13 @@ class DynamicsCertifier:
         # built with the contact); a sole's are read every tick, as its plan rows are
         self._bounds = [None if isinstance(c, Contact6D) else (float(c.mu), float(c.f_min), float(c.f_max))
                         for c in self.contacts]
-        self.nF = sum(c.nf for c in self.contacts)
+        self.nF = sum(6 if (self.sole_wrench and d == 6) else c.nf for c, d in zip(self.contacts, self.rows))
         self.Jc = np.zeros((sum(self.rows), nv))  # contact motion Jacobians (point: linear rows)
         self.Jf = np.zeros((self.nF, nv))  # force Jacobians (a sole: its 4 corners)
         self.ac = np.zeros(sum(self.rows))  # J-dot_c v + Kd J_c v + Kp e
         self.out = np.zeros(2 * len(codes))  # values, then tolerances (the kernel's output)
-        use = kernel_enabled() if use_kernel is None else use_kernel
+        self._all_required = all(c.required for c in self.checks)
+        use = (kernel_enabled() if use_kernel is None else use_kernel) and not self.sole_wrench
         self._handle = self._bind() if use and _kernel is not None else None
 
     def _bind(self):
@@ -260,7 +268,7 @@ class DynamicsCertifier:
             first = _kernel.certify(self._handle, x, tau, self.robot.tau_limit, dt)
         except (TypeError, ValueError) as e:
             raise InputError(f"certificate kernel: {e}") from None
-        return Certificate(self.checks, self.out.copy(), first)
+        return Certificate(self.checks, self.out.copy(), first if self._all_required else -2)
 
     # -------------------------------------------------------------- the Python reference
     def _contact_terms(self) -> None:
@@ -278,6 +286,11 @@ class DynamicsCertifier:
                 ac += kd * (J[:d] @ v)
             if kp:
                 ac[:3] += kp * (data.oMf[c.frame_id].translation - c.anchor)
+            if d == 6 and self.sole_wrench:
+                self.Jf[f:f + 6] = J
+                f += 6
+                i += d
+                continue
             if d == 6:
                 R = data.oMf[c.frame_id].rotation
                 for k, corner in enumerate(geo):
@@ -343,6 +356,16 @@ class DynamicsCertifier:
         f0 = 0
         for c, geo, bounds in zip(self.contacts, self._geometry, self._bounds):
             six = bounds is None
+            if six and self.sole_wrench:  # (its linear part as one force)
+                f = F[f0:f0 + 3]
+                n = data.oMf[c.frame_id].rotation[:, 2]
+                fn = float(n @ f)
+                ft = f - fn * n
+                fr = min(fr, c.mu * fn - math.sqrt(float(ft @ ft)))
+                nm = min(nm, fn - min(c.f_min, c.weight * c.f_max), c.weight * c.f_max - fn)
+                fmax_n = max(fmax_n, abs(fn))
+                f0 += 6
+                continue
             n = data.oMf[c.frame_id].rotation[:, 2] if six else geo
             mu, f_min, f_max = (c.mu, c.f_min, c.f_max) if six else bounds
             share = 0.25 if six else 1.0

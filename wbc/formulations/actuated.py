@@ -35,6 +35,7 @@ from typing import Callable
 import numpy as np
 import pinocchio as pin
 
+from ..certificate import EOM_BASE, EOM_JOINTS, INPUT_BOUNDS, RTOL, Certificate, check, model_certificate
 from ..errors import InfeasibleError, InputError
 from ..model.robot import RobotModel
 from ..solution import Solution
@@ -297,5 +298,27 @@ class ActuatedInverseDynamics:
         if res.status == "failed":
             raise InfeasibleError(f"actuated inverse dynamics: {res.culprit()}")
         x = res.x
-        u = np.clip(x[self.robot.nv:] * self.u_scale, self.u_lo, self.u_hi)
-        return Solution.from_hqp(res, {"udot": x[:self.robot.nv].copy(), "u": u})
+        u_qp = x[self.robot.nv:] * self.u_scale
+        u = np.clip(u_qp, self.u_lo, self.u_hi)
+        sol = Solution.from_hqp(res, {"udot": x[:self.robot.nv].copy(), "u": u})
+        sol.certificate = self.certificate(sol.udot, u_qp)
+        if sol.status in ("solved", "degraded") and not sol.certificate.holds:
+            sol.status, sol.message = "failed", sol.certificate.message()
+        return sol
+
+    def certificate(self, udot: np.ndarray, u: np.ndarray) -> Certificate:
+        """The answer against the model (wbc/certificate.py): ``M u-dot + h - B(q) u`` on the base and
+        the joint rows (N, N m; within ``1e-5 + 1e-9 (|M u-dot| + |h| + |B u|)``, B the map of this
+        tick) and the input-bound margin ``min(u - u_lo, u_hi - u)`` of the QP's inputs before the
+        clip (within ``1e-5 max(1, |u|)``: w^2 ~ 1e5..1e6 is solved scaled by u_scale)."""
+        r, B = self.robot, self.last_B
+        Mu, Bu = r.M @ udot, B @ u
+        res = Mu + r.nle - Bu
+        s = float(np.abs(Mu).max() + np.abs(r.nle).max() + (np.abs(Bu).max() if Bu.size else 0.0))
+        tol = 1e-5 + RTOL * s
+        inf = lambda a: float(np.abs(a).max()) if a.size else 0.0  # noqa: E731
+        checks = ([(check(EOM_BASE), inf(res[:r.nb]), tol)] if r.nb else []) + \
+            ([(check(EOM_JOINTS), inf(res[r.nb:]), tol)] if r.na else [])
+        m = np.minimum(u - self.u_lo, self.u_hi - u)
+        checks.append((check(INPUT_BOUNDS), float(m.min()) if m.size else np.inf, 1e-5 * max(1.0, inf(u))))
+        return model_certificate(checks)

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..certificate import DynamicsCertifier
 from ..errors import ConfigError, InputError
 from ..model.robot import RobotModel
 from ..solvers.closed_form import pinv
@@ -431,9 +432,24 @@ class FloatingBaseOSC:
                 res[t.name] = float(np.linalg.norm(np.sqrt(t.row_weights()) * (J @ udot - a)))
         cres = float(np.linalg.norm(Jc @ udot - bc)) if Jc.shape[0] else 0.0
         values = {"udot": udot, "tau": sc.tau, **forces}
-        self.last = Solution(udot, values, "solved", contact_names=tuple(forces),
+        cert = self.certificate(udot, sc.forces, sc.tau)
+        status, msg = ("solved", "") if cert.holds else ("failed", cert.message())
+        self.last = Solution(udot, values, status, msg, contact_names=tuple(forces), certificate=cert,
                              info={"residuals": res, "contact_residual": cres, "torque_residual": sc.residual})
         return self.last
+
+    def certificate(self, udot: np.ndarray, forces: np.ndarray, tau: np.ndarray):
+        """The answer against the model (wbc/certificate.py): the equations of motion on all nv rows
+        and the contact accelerations (required: an unreachable u-dot, ``torque_residual`` > 0, fails
+        them), the friction and normal-force margins (reported: nothing here bounds the forces; a
+        sole's force is its 6-wrench)."""
+        key = tuple(id(c) for c in self.contacts)
+        cached = getattr(self, "_cert", None)
+        if cached is None or cached[0] != key:
+            cached = self._cert = (key, DynamicsCertifier(self.robot, self.contacts, torque_limits=False,
+                                                          joint_limits=None, atol=1e-5, forces_bounded=False,
+                                                          sole_wrench=True, use_kernel=False))
+        return cached[1].certify(np.concatenate([udot, forces]), tau, self.dt)
 
     def solve(self, dt: float | None = None) -> Solution:
         """The one formulation interface: solve at the robot's current (updated) state."""

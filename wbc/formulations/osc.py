@@ -55,6 +55,7 @@ import pinocchio as pin
 from .._validate import per_axis
 from .joint_control import clip_torque
 from .._validate import matrix, vector
+from ..certificate import EOM_JOINTS, RTOL, TORQUE, Certificate, check, model_certificate
 from ..errors import ConfigError, InputError, ModelError
 from ..model.robot import RobotModel
 from ..solution import Solution
@@ -321,6 +322,23 @@ class HybridForceMotion(OperationalSpaceController):
 
 
 # ---------------------------------------------------------------------- multiple objectives
+CERT_ATOL = 1e-5  # the certificate's absolute tolerance (N m; the solvers' default hard_tol)
+
+
+def _joint_certificate(robot: RobotModel, udot: np.ndarray, tau: np.ndarray) -> Certificate:
+    """The fixed-base equations of motion ``M q-ddot + nle - tau`` (N m, within ``1e-5 + 1e-9
+    (|M q-ddot| + |nle| + |tau|)``) and the torque-limit margin ``min(tau_max - |tau|)``, reported,
+    not required (the controller clips; :mod:`wbc.certificate`)."""
+    Mu = robot.M @ udot
+    res = Mu + robot.nle - tau
+    s = float(np.abs(Mu).max() + np.abs(robot.nle).max() + np.abs(tau).max()) if tau.size else 0.0
+    lim = robot.tau_limit
+    fin = np.abs(lim[np.isfinite(lim)])
+    return model_certificate([
+        (check(EOM_JOINTS), float(np.abs(res).max()) if res.size else 0.0, CERT_ATOL + RTOL * s),
+        (check(TORQUE, required=False), float((lim - np.abs(tau)).min()) if tau.size else np.inf,
+         CERT_ATOL + RTOL * (float(fin.max()) if fin.size else 0.0)),
+    ])
 class MultiObjectiveOSC:
     """Joint torques from a stack of acceleration tasks (docs/theory.md §6.6).
 
@@ -372,6 +390,7 @@ class MultiObjectiveOSC:
                 raise ModelError(f"MultiObjectiveOSC: the hierarchy was not solved: {res.culprit()}")
             udot = res.x.copy()
             self.last = Solution.from_hqp(res, {"udot": udot, "tau": r.M @ udot + r.nle})
+            self.last.certificate = _joint_certificate(r, udot, self.last.tau)
         else:
             if any(L.C.shape[0] for L in levels):
                 raise ConfigError("mode='equal' is the closed-form stacked pseudo-inverse: it takes no "
@@ -384,7 +403,12 @@ class MultiObjectiveOSC:
             lam2 = self.damping**2
             inv = s / (s * s + lam2) if lam2 > 0 else np.where(s > 1e-9 * max(1.0, s.max(initial=0)), 1 / np.where(s > 0, s, 1), 0)
             udot = Vt.T @ (inv * (U.T @ bw))
-            self.last = Solution(udot, {"udot": udot, "tau": r.M @ udot + r.nle}, "solved", method="pinv")
+            tau = r.M @ udot + r.nle
+            self.last = Solution(udot, {"udot": udot, "tau": tau}, "solved", method="pinv",
+                                 certificate=_joint_certificate(r, udot, tau))
+        cert = self.last.certificate
+        if self.last.status in ("solved", "degraded") and not cert.holds:
+            self.last.status, self.last.message = "failed", cert.message()
         return self.last
 
     def compute(self, q=None, v=None, dt: float = 1e-3) -> np.ndarray:

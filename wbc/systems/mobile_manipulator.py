@@ -18,10 +18,11 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from ..certificate import ROLLING, RTOL, KinematicsCertifier, check
 from ..errors import InfeasibleError, InputError
 from ..formulations.idk import IKSolver
 from ..model.robot import RobotModel
-from ..plan import LevelSpec
+from ..plan import LevelSpec, Plan
 from ..stack import Stack
 from ..tasks.base import Task
 from .wheeled import KanayamaController, Unicycle, nonholonomic_rows, planar_base_layout
@@ -207,6 +208,19 @@ class MobileManipulatorIK(IKSolver):
         if self.base_ref is not None:
             specs.insert(1, LevelSpec("base_tracking", tasks=[self._tracking]))
         return specs
+
+    def make_certifier(self, plan: Plan) -> KinematicsCertifier:
+        """IDK's joint and velocity-limit margins and the rolling constraint: the base's sideways
+        velocity ``-sin(theta) x-dot + cos(theta) y-dot`` (m/s, :func:`lateral_velocity_of`, the
+        model of the wheels, not the plan's no-slip rows), within ``hard_tol + 1e-9 |base velocity|``."""
+        atol = self.solver.hard_tol
+        ix, iy, _ = self.robot.base_v_indices
+
+        def rolling(x: np.ndarray, dt: float) -> tuple[float, float]:
+            lat = abs(lateral_velocity_of(self.robot, self.robot.q, x))
+            return lat, atol + RTOL * max(abs(float(x[ix])), abs(float(x[iy])))
+
+        return KinematicsCertifier(self.robot, self.hard, atol=atol, extra=[(check(ROLLING), rolling)])
 
     def step(self, dt: float) -> np.ndarray:
         res = self.solve(dt)
