@@ -124,11 +124,20 @@ class Certificate:
     ``cert["equations_of_motion_base"]`` reads a value by name.
     """
 
-    __slots__ = ("checks", "data", "_first")
+    __slots__ = ("checks", "_raw", "_data", "_first")
 
-    def __init__(self, checks: tuple[Check, ...], data: np.ndarray, first: int = -2):
-        self.checks, self.data = checks, data  # data: the values, then the tolerances
+    def __init__(self, checks: tuple[Check, ...], data, first: int = -2):
+        # data: the values, then the tolerances (an array, or the kernel's bytes, read on first use)
+        self.checks, self._raw, self._data = checks, data, None
         self._first = first  # index of the first failing required check (-1: none; -2: not computed)
+
+    @property
+    def data(self) -> np.ndarray:
+        """The values, then the tolerances (float64, 2 per check)."""
+        if self._data is None:
+            raw = self._raw
+            self._data = np.frombuffer(raw, dtype=np.float64) if isinstance(raw, bytes) else raw
+        return self._data
 
     @classmethod
     def of(cls, checks: tuple[Check, ...], values, tols) -> "Certificate":
@@ -143,7 +152,8 @@ class Certificate:
         return self.data[len(self.checks):]
 
     def _fails(self, i: int) -> bool:
-        c, v, t = self.checks[i], float(self.data[i]), float(self.data[len(self.checks) + i])
+        d = self.data
+        c, v, t = self.checks[i], float(d[i]), float(d[len(self.checks) + i])
         return not (v <= t if c.kind == RESIDUAL else v >= -t)  # (NaN fails)
 
     @property
@@ -233,9 +243,11 @@ class DynamicsCertifier:
         self._bounds = [None if isinstance(c, Contact6D) else (float(c.mu), float(c.f_min), float(c.f_max))
                         for c in self.contacts]
         self.nF = sum(6 if (self.sole_wrench and d == 6) else c.nf for c, d in zip(self.contacts, self.rows))
-        self.Jc = np.zeros((sum(self.rows), nv))  # contact motion Jacobians (point: linear rows)
+        # contact motion Jacobians, 6 rows per contact (a point contact's last 3 stay 0), and the drift
+        # terms J-dot_c v + Kd J_c v + Kp e (kernel: getFrameJacobian writes into these rows in place)
+        self.Jc = np.zeros((6 * len(self.contacts), nv))
         self.Jf = np.zeros((self.nF, nv))  # force Jacobians (a sole: its 4 corners)
-        self.ac = np.zeros(sum(self.rows))  # J-dot_c v + Kd J_c v + Kp e
+        self.ac = np.zeros(6 * len(self.contacts))
         self.out = np.zeros(2 * len(codes))  # values, then tolerances (the kernel's output)
         self._all_required = all(c.required for c in self.checks)
         use = (kernel_enabled() if use_kernel is None else use_kernel) and not self.sole_wrench
@@ -265,10 +277,10 @@ class DynamicsCertifier:
         if self._handle is None:
             return self.certify_py(x, tau, dt)
         try:
-            first = _kernel.certify(self._handle, x, tau, self.robot.tau_limit, dt)
+            first, raw = _kernel.certify(self._handle, x, tau, self.robot.tau_limit, dt)
         except (TypeError, ValueError) as e:
             raise InputError(f"certificate kernel: {e}") from None
-        return Certificate(self.checks, self.out.copy(), first if self._all_required else -2)
+        return Certificate(self.checks, raw, first if self._all_required else -2)
 
     # -------------------------------------------------------------- the Python reference
     def _contact_terms(self) -> None:
@@ -289,7 +301,7 @@ class DynamicsCertifier:
             if d == 6 and self.sole_wrench:
                 self.Jf[f:f + 6] = J
                 f += 6
-                i += d
+                i += 6
                 continue
             if d == 6:
                 R = data.oMf[c.frame_id].rotation
@@ -298,7 +310,7 @@ class DynamicsCertifier:
                     self.Jf[f + 3 * k:f + 3 * k + 3] = J[:3] - _skew(p) @ J[3:]
             else:
                 self.Jf[f:f + 3] = J[:3]
-            i += d
+            i += 6
             f += c.nf
 
     def certify_py(self, x: np.ndarray, tau: np.ndarray, dt: float) -> Certificate:
@@ -428,7 +440,7 @@ class KinematicsCertifier:
         if self._handle is None:
             return self.certify_py(x, dt)
         try:
-            _kernel.certify(self._handle, x, x, x, dt)
+            first, raw = _kernel.certify(self._handle, x, x, x, dt)
         except (TypeError, ValueError) as e:
             raise InputError(f"certificate kernel: {e}") from None
         k = self._k
@@ -436,7 +448,7 @@ class KinematicsCertifier:
             ev = [fn(x, dt) for _, fn in self.extra]
             return Certificate.of(self.checks, np.r_[self.out[:k], [a for a, _ in ev]],
                                   np.r_[self.out[k:], [b for _, b in ev]])
-        return Certificate(self.checks, self.out.copy())
+        return Certificate(self.checks, raw, first)
 
     def certify_py(self, x: np.ndarray, dt: float) -> Certificate:
         """:meth:`certify` in Python (the reference of the kernel)."""

@@ -56,7 +56,6 @@ struct CertBind {
          *out = nullptr;
   std::vector<std::int64_t> jl_q, jl_v, vl_v;
   std::vector<double> jl_lo, jl_hi, jl_vmax, vl_vmax;
-  RowMatrix J6;
   Eigen::VectorXd Mu, JfF, res, Ju;
   PyObject *s_weight = nullptr, *s_mu = nullptr, *s_fmin = nullptr, *s_fmax = nullptr, *s_anchor = nullptr;
 };
@@ -193,7 +192,7 @@ bool bind_contacts(CertBind* b, PyObject* spec) {
                !attr_double(p.obj, b->s_fmin, p.fmin) || !attr_double(p.obj, b->s_fmax, p.fmax)) {
       return false;
     }
-    b->nrows += p.sixd ? 6 : 3;
+    b->nrows += 6;
     b->nF += p.sixd ? 12 : 3;
   }
   return true;
@@ -264,7 +263,6 @@ CertBind* bind(PyObject* spec, PyObject* model_obj, PyObject* data_obj) {
         !(b->Jf = open_f64(b.get(), spec, "Jf", 2, s_Jf, true)) ||
         !(b->ac = open_f64(b.get(), spec, "ac", 1, s_ac, true)))
       return nullptr;
-    b->J6 = RowMatrix::Zero(6, b->nv);
     b->Mu.resize(b->nv);
     b->JfF.resize(b->nv);
     b->res.resize(b->nv);
@@ -291,7 +289,10 @@ Eigen::Matrix3d skew(const Eigen::Vector3d& p) {
   return S;
 }
 
-/// J_c, J_f and J-dot_c v + Kd J_c v + Kp e of every contact, from the Data of this tick.
+/// J_c, J_f and J-dot_c v + Kd J_c v + Kp e of every contact, from the Data of this tick. Each
+/// contact owns 6 rows of J_c (a point contact uses its 3 linear ones), written in place by
+/// getFrameJacobian: it writes the frame's supporting columns only, the others stay the zeros of
+/// the bound buffer (a frame's support does not change), so no per-tick clearing.
 bool contact_terms(CertBind* b) {
   const pinocchio::Model& model = *b->model;
   pinocchio::Data& data = *b->data;
@@ -302,14 +303,13 @@ bool contact_terms(CertBind* b) {
   Py_ssize_t i = 0, f = 0;
   for (ContactPar& c : b->contacts) {
     const int d = c.sixd ? 6 : 3;
-    b->J6.setZero();
+    auto J6 = Jc.middleRows(i, 6);
     pinocchio::getFrameJacobian(model, data, static_cast<pinocchio::FrameIndex>(c.fid), pinocchio::LOCAL_WORLD_ALIGNED,
-                                b->J6);
+                                J6);
     const Eigen::Matrix<double, 6, 1> a = pinocchio::getFrameClassicalAcceleration(
         model, data, static_cast<pinocchio::FrameIndex>(c.fid), pinocchio::LOCAL_WORLD_ALIGNED).toVector();
-    Jc.middleRows(i, d) = b->J6.topRows(d);
     ac.segment(i, d) = a.head(d);
-    if (c.kd != 0.0) ac.segment(i, d) += c.kd * (b->J6.topRows(d) * v);
+    if (c.kd != 0.0) ac.segment(i, d).noalias() += c.kd * (J6.topRows(d) * v);
     const pinocchio::SE3& oMf = data.oMf[static_cast<std::size_t>(c.fid)];
     if (c.kp != 0.0) {
       Eigen::Vector3d anchor;
@@ -319,12 +319,12 @@ bool contact_terms(CertBind* b) {
     if (c.sixd) {
       for (int k = 0; k < 4; ++k) {
         const Eigen::Vector3d p = oMf.rotation() * c.corners.row(k).transpose();
-        Jf.middleRows(f + 3 * k, 3) = b->J6.topRows(3) - skew(p) * b->J6.bottomRows(3);
+        Jf.middleRows(f + 3 * k, 3) = J6.topRows(3) - skew(p) * J6.bottomRows(3);
       }
     } else {
-      Jf.middleRows(f, 3) = b->J6.topRows(3);
+      Jf.middleRows(f, 3) = J6.topRows(3);
     }
-    i += d;
+    i += 6;
     f += c.sixd ? 12 : 3;
   }
   return true;
@@ -380,7 +380,13 @@ bool certify_dynamics(CertBind* b, const double* x, const double* tau, const dou
       case EOM_JOINTS: val = inf_norm(b->res.tail(na)); tol = atol + rtol * s_eom; break;
       case CONTACT_ACC: {
         CVecMap ac(b->ac, b->nrows);
-        b->Ju.noalias() = Jc * udot;
+        b->Ju.setZero();  // (a point contact's rows 3..5 of J_c hold its angular Jacobian: not used)
+        Py_ssize_t i = 0;
+        for (const ContactPar& c : b->contacts) {
+          const int d = c.sixd ? 6 : 3;
+          b->Ju.segment(i, d).noalias() = Jc.middleRows(i, d) * udot;
+          i += 6;
+        }
         tol = atol + rtol * (inf_norm(b->Ju) + inf_norm(ac));
         b->Ju += ac;
         val = inf_norm(b->Ju);
@@ -506,13 +512,27 @@ PyObject* certify(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
     return nullptr;
   }
   const Py_ssize_t K = static_cast<Py_ssize_t>(b->codes.size());
-  for (Py_ssize_t k = 0; k < K; ++k) {
+  Py_ssize_t first = -1;
+  for (Py_ssize_t k = 0; k < K && first < 0; ++k) {
     const int c = b->codes[k];
     const bool residual = c == EOM_BASE || c == EOM_JOINTS || c == CONTACT_ACC;
     const double val = b->out[k], tol = b->out[K + k];
-    if (!(residual ? val <= tol : val >= -tol)) return PyLong_FromSsize_t(k);
+    if (!(residual ? val <= tol : val >= -tol)) first = k;
   }
-  return PyLong_FromLong(-1);
+  // (first failing check, this tick's values and tolerances as an immutable copy: the Certificate
+  // keeps it, the bound buffer is reused next tick)
+  PyObject* raw = PyBytes_FromStringAndSize(reinterpret_cast<const char*>(b->out),
+                                            static_cast<Py_ssize_t>(2 * K * sizeof(double)));
+  if (!raw) return nullptr;
+  PyObject* idx = PyLong_FromSsize_t(first);
+  if (!idx) {
+    Py_DECREF(raw);
+    return nullptr;
+  }
+  PyObject* out = PyTuple_Pack(2, idx, raw);
+  Py_DECREF(idx);
+  Py_DECREF(raw);
+  return out;
 }
 
 }  // namespace wbc_kernel

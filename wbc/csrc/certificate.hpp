@@ -12,8 +12,9 @@ struct CertBind;
 /// wbc/certificate.py) once, every index checked.
 PyObject* bind_certificate(PyObject*, PyObject* const* args, Py_ssize_t nargs);
 
-/// certify(handle, x, tau, tau_limit, dt) -> int: this tick's values and tolerances into the bound
-/// output buffer; the index of the first check that fails, -1 when all hold.
+/// certify(handle, x, tau, tau_limit, dt) -> (int, bytes): this tick's values and tolerances into the
+/// bound output buffer; the index of the first check that fails (-1 when all hold) and a copy of
+/// the buffer (float64 values, then tolerances).
 PyObject* certify(PyObject*, PyObject* const* args, Py_ssize_t nargs);
 
 }  // namespace wbc_kernel

@@ -258,7 +258,7 @@ PyMethodDef methods[] = {
     {"bind_certificate", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(bind_certificate)),
      METH_FASTCALL, "bind_certificate(spec, model, data) -> handle (wbc/certificate.py)"},
     {"certify", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(certify)), METH_FASTCALL,
-     "certify(handle, x, tau, tau_limit, dt) -> int: the certificate of a solution (wbc/certificate.py)"},
+     "certify(handle, x, tau, tau_limit, dt) -> (first failing check, bytes of values and tolerances)"},
     {nullptr, nullptr, 0, nullptr}};
 
 PyModuleDef module_def = {PyModuleDef_HEAD_INIT, "wbc._kernel",
