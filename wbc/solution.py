@@ -17,7 +17,8 @@ from .plan import FORCE_REG
 
 #: statuses, best first: "solved" (every level optimal, the hard rows hold to the stated tolerance),
 #: "degraded" (the hard rows hold, a soft level's optimum could not be certified), "infeasible"
-#: (a hard row cannot be met: the culprit is named), "failed" (the back end gave no usable answer)
+#: (a hard row cannot be met: the culprit is named), "failed" (the back end gave no usable answer,
+#: or its answer fails the model's certificate, wbc/certificate.py: the message names the check)
 STATUSES = ("solved", "degraded", "infeasible", "failed")
 
 
@@ -133,7 +134,11 @@ class Solution:
 
     ``x``: the variables; ``values``: its named blocks and derived quantities ("qdot" for IDK;
     "udot", "tau" and one entry per contact for inverse dynamics); ``status`` (see STATUSES) and
-    ``message`` (never empty unless solved); ``levels``: per-level reports, computed on first read.
+    ``message`` (never empty unless solved); ``levels``: per-level reports, computed on first read;
+    ``unmet_levels``: the soft levels only optimal, not met; ``certificate``: the answer checked
+    against the model (:class:`~wbc.certificate.Certificate`: named residuals and margins), None
+    where the formulation has none; ``method``: the back end(s) that produced the answer
+    ("proxsuite+daqp": DAQP solved the levels ProxSuite failed; "daqp>hqp": a fallback).
     """
 
     x: np.ndarray
