@@ -51,7 +51,10 @@ certificate it requires is not "solved": its status becomes "failed" and its mes
 check, e.g. ``certificate: equations of motion on the base rows off by 37 (N | N m; tolerance 1e-05)``.
 
 The Python computation here is the reference; with the kernel built (``WBC_KERNEL`` not 0) the same
-checks run in C++ (wbc/csrc/certificate.cpp, one call, no allocation), tested to agree to 1e-9.
+checks run in C++ (wbc/csrc/certificate.cpp: one call into preallocated buffers, returning a bytes
+copy of the 2 x (number of checks) values), tested to agree to 1e-9. Measured per tick (median of
+20000 calls, a machine at load ~10 on 2 cores): solo12 balance 2.9 us for the kernel call, 3.8 us
+with the record; talos standing 5.5 / 6.3 us; the Python reference 290 / 520 us.
 """
 
 from __future__ import annotations
@@ -243,8 +246,9 @@ class DynamicsCertifier:
         self._bounds = [None if isinstance(c, Contact6D) else (float(c.mu), float(c.f_min), float(c.f_max))
                         for c in self.contacts]
         self.nF = sum(6 if (self.sole_wrench and d == 6) else c.nf for c, d in zip(self.contacts, self.rows))
-        # contact motion Jacobians, 6 rows per contact (a point contact's last 3 stay 0), and the drift
-        # terms J-dot_c v + Kd J_c v + Kp e (kernel: getFrameJacobian writes into these rows in place)
+        # contact motion Jacobians, 6 rows per contact (a point contact uses its first 3; the kernel's
+        # getFrameJacobian writes all 6 in place, the Python reference leaves the others 0), and the
+        # drift terms J-dot_c v + Kd J_c v + Kp e
         self.Jc = np.zeros((6 * len(self.contacts), nv))
         self.Jf = np.zeros((self.nF, nv))  # force Jacobians (a sole: its 4 corners)
         self.ac = np.zeros(6 * len(self.contacts))
