@@ -388,3 +388,24 @@ def test_mobile_manipulator_certifies_its_rolling_constraint():
     bad[1] += 0.1
     cert = ik._certifier(ik.plan).certify(bad, 0.01)
     assert cert.failed() == ["rolling_constraint"]
+
+
+def test_actuated_inverse_dynamics_certificate_is_rnea():
+    """ActuatedInverseDynamics with B = S^T on ur5: its (u-dot, u) meet M u-dot + h = B u against
+    ``pin.rnea`` and the input bounds; a u pushed past its bound fails by name."""
+    from wbc.formulations.actuated import ActuatedInverseDynamics, joint_map
+
+    r = robot("ur5")
+    q, v = r.q0.copy(), 0.2 * np.ones(r.nv)
+    r.update(q, v)
+    t = FramePoseTask("tool0", r, kp=50.0)
+    t.set_target(r.frame_placement("tool0"))
+    aid = ActuatedInverseDynamics(r, Stack([[t]]), joint_map(r), -r.tau_limit, r.tau_limit)
+    res = aid.solve(1e-3)
+    resid = pin.rnea(r.model, r.model.createData(), q, v, res.udot) - res.values["u"]
+    assert res.status == "solved" and res.certificate.holds, res.message
+    assert float(np.abs(resid).max()) <= 1e-11  # (measured 1.7e-13)
+    assert abs(res.certificate["equations_of_motion_joints"] - float(np.abs(resid).max())) <= 1e-9
+    u = res.values["u"].copy()
+    u[0] = 2 * r.tau_limit[0]
+    assert "input_bounds" in aid.certificate(res.udot, u).failed()
