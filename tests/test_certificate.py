@@ -80,7 +80,7 @@ def test_airborne_solo12_is_certified_against_rnea(eliminate_tau):
     assert cert is not None and "equations_of_motion_base" in cert
     # the certificate's residual is the model's: it equals the one from pin.rnea (rounding, measured 4e-15)
     assert abs(cert["equations_of_motion_base"] - float(np.abs(resid[:6]).max())) <= 1e-9
-    if res.status == "solved":
+    if res.status == "solved":  # (the certificate's own tolerance: hard_tol + 1e-9 scale)
         assert float(np.abs(resid).max()) <= 1e-5 * (1.0 + float(np.abs(r.nle).max()))
     else:  # the plan's rows are not the model's: refused, naming the broken equation
         assert not cert.holds
@@ -130,7 +130,8 @@ def test_stance_solution_holds_its_certificate_against_rnea():
     res = idf.solve()
     assert res.status == "solved", res.message
     resid = _rnea_residual(r, q, v, res, cs)
-    assert float(np.abs(resid).max()) <= 1e-8  # (measured 2.5e-14)
+    # rounding (the cascade holds the physics rows to DAQP's 1e-9): measured 2.5e-14 N
+    assert float(np.abs(resid).max()) <= 1e-12 * (1.0 + float(np.abs(r.nle).max()))
     cert = res.certificate
     # a foot at zero force sits on the cone's apex: margin 0 to rounding (measured -8.9e-15 N)
     assert cert.holds and cert["friction_cone"] >= -1e-12 and cert["torque_limit"] > 0
@@ -346,7 +347,8 @@ def test_floating_base_osc_certified_against_rnea(nfeet):
     resid = _rnea_residual(r, q, v, res, cs)
     assert abs(res.certificate["equations_of_motion_base"] - float(np.abs(resid[:6]).max())) <= 1e-9
     if nfeet == 4:
-        assert res.status == "solved" and float(np.abs(resid).max()) <= 1e-8  # (measured 1e-14)
+        # rounding: measured 1.2e-14 N
+        assert res.status == "solved" and float(np.abs(resid).max()) <= 1e-12 * (1.0 + float(np.abs(r.nle).max()))
     else:
         assert float(np.abs(resid[:6]).max()) > 0.5  # (measured 1.75 N)
         assert res.status == "failed" and "equations of motion on the base rows" in res.message
@@ -364,7 +366,8 @@ def test_multi_objective_osc_certificate_is_rnea():
         res = MultiObjectiveOSC(r, Stack([[t], [PostureTask(r, kp=5.0)]]), mode).solve()
         resid = pin.rnea(r.model, r.model.createData(), q, v, res.udot) - res.tau
         assert res.status == "solved" and res.certificate.holds
-        assert float(np.abs(resid).max()) <= 1e-9 and res.certificate["equations_of_motion_joints"] <= 1e-9
+        bound = 1e-12 * (1.0 + float(np.abs(r.nle).max()))  # rounding (tau = M u-dot + nle)
+        assert float(np.abs(resid).max()) <= bound and res.certificate["equations_of_motion_joints"] <= bound
         assert "torque_limit" in res.certificate  # reported (the controller clips), not required
 
 
