@@ -17,12 +17,18 @@ serves all of them. ``mask`` selects rows (axes), ``weight`` weights them inside
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 
 import numpy as np
 
 from .._validate import per_axis, vector
 from ..errors import InputError
+from ..model.robot import RobotModel
+
+F64 = np.dtype(np.float64)  # (the cheap checks compare dtypes by identity: 30 ns)
+_isfinite = math.isfinite
+_MAX = 1.7976931348623157e308  # the largest finite float64
 
 
 def read_only(a: np.ndarray) -> np.ndarray:
@@ -30,9 +36,6 @@ def read_only(a: np.ndarray) -> np.ndarray:
     v = a.view()
     v.flags.writeable = False
     return v
-from ..model.robot import RobotModel
-
-
 
 
 class Task(ABC):
@@ -76,9 +79,28 @@ class Task(ABC):
 
     # --------------------------------------------------------------- gains and weights
     def _param(self, value, what: str) -> np.ndarray:
+        """A gain or weight as a new float64 array of ``full_dim`` entries, each finite and >= 0.
+
+        The cheap path (1.5 us for a scalar, 3 us for a vector, against 33-41 us for the full check;
+        CPU time on a shared 2-core machine, benchmarks/target_setters.py): a Python float or int or
+        a numpy float64 in [0, max float], or a float64 ndarray of ``(full_dim,)`` whose entries
+        are >= 0 and finite. Anything else gets the full check (:func:`wbc._validate.per_axis`),
+        which converts it or raises an :class:`~wbc.errors.InputError` naming the task and the
+        setter. A new array each time (not a write into the old one): an array read from the
+        property before keeps its values."""
+        t = type(value)
+        if t is float or t is int or t is np.float64:
+            if 0.0 <= value <= _MAX:  # (False for NaN)
+                a = np.empty(self.full_dim)
+                a.fill(value)
+                self._pver += 1
+                return a
+        elif t is np.ndarray and value.dtype is F64 and value.shape == (self.full_dim,):
+            v = value.tolist()
+            if _isfinite(sum(v)) and min(v) >= 0.0:
+                self._pver += 1
+                return value.copy()
         a = per_axis(value, self.full_dim, f"task {self.name!r} {what}")
-        if np.any(a < 0):
-            raise InputError(f"task {self.name!r}: {what} must be >= 0, got {value}")
         self._pver += 1
         return a
 
@@ -169,12 +191,54 @@ class Task(ABC):
         self._pver += 1
         self._rver += 1
 
+    def _checked(self, x, buf: np.ndarray, what: str):
+        """``x`` ready to be copied into ``buf`` (a reference buffer of the task's, 1-D).
+
+        The cheap check: a float64 ``np.ndarray`` of ``buf``'s shape whose entries are finite
+        passes as it is. Finite entries: their Python-float sum is finite (a NaN or an inf makes the
+        sum NaN or inf; a finite vector whose sum overflows goes on to the full check, which
+        accepts it). ``x.tolist()`` and ``sum`` cost 0.55 us on a 3-vector, ``np.isfinite(x).all()``
+        2-10 us (numpy 2.4 on this machine: a ufunc call and a reduction). Anything else gets the
+        full check (:func:`wbc._validate.vector`): converted (a list), or an
+        :class:`~wbc.errors.InputError` naming the task, ``what`` (the setter and its argument),
+        the expected size and what was received."""
+        if type(x) is np.ndarray and x.dtype is F64 and x.shape == buf.shape and _isfinite(sum(x.tolist())):
+            return x
+        return vector(x, buf.shape[0], f"task {self.name!r} {what}")
+
     def set_reference_derivatives(self, velocity=None, acceleration=None) -> None:
-        """Feed-forward velocity and acceleration of the reference (full_dim each)."""
-        if velocity is not None:
-            self._v_ref[:] = vector(velocity, self.full_dim, f"task {self.name!r} reference velocity")
-        if acceleration is not None:
-            self._a_ref[:] = vector(acceleration, self.full_dim, f"task {self.name!r} reference acceleration")
+        """Feed-forward velocity and acceleration of the reference (``full_dim`` each; None keeps
+        the current one).
+
+        Raises:
+            InputError: a value that is not ``full_dim`` finite real numbers (the task is left
+                unchanged).
+        """
+        self._set_refs(velocity, acceleration, "set_reference_derivatives")
+
+    def _set_vector_target(self, x, velocity, acceleration, what: str) -> None:
+        """``set_target`` of a task whose target is the 1-D buffer ``_target``: check ``x`` and the
+        derivatives, then copy them and mark the references changed (a refused value changes
+        nothing). 1-2 us for float64 ndarrays of the right size (:meth:`_checked`)."""
+        buf = self._target
+        # (the cheap check of _checked, inlined: a Python call is 0.1-0.2 us of the 2 us)
+        if not (type(x) is np.ndarray and x.dtype is F64 and x.shape == buf.shape and _isfinite(sum(x.tolist()))):
+            x = vector(x, buf.shape[0], f"task {self.name!r} {what}")
+        if velocity is None and acceleration is None:
+            self._rver += 1
+        else:
+            self._set_refs(velocity, acceleration, "set_target")
+        buf[...] = x  # (0.5 us; np.copyto 0.75 us on a 3-vector)
+
+    def _set_refs(self, velocity, acceleration, method: str) -> None:
+        """Check both derivatives, then copy them (a refused one changes neither) and mark the
+        references changed (the plan copies them on its next fill)."""
+        v = None if velocity is None else self._checked(velocity, self._v_ref, f"{method}(velocity)")
+        a = None if acceleration is None else self._checked(acceleration, self._a_ref, f"{method}(acceleration)")
+        if v is not None:
+            self._v_ref[...] = v
+        if a is not None:
+            self._a_ref[...] = a
         self._rver += 1
 
     def velocity_rows(self, robot: RobotModel, dt: float) -> tuple[np.ndarray, np.ndarray]:

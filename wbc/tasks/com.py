@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from .._validate import robot_model, task_options, vector
+from .._validate import robot_model, task_options
 from ..model.robot import RobotModel
 from .base import Task, read_only
 
@@ -24,8 +24,14 @@ class ComTask(Task):
             self.set_target(target)
 
     def set_target(self, position, velocity=None, acceleration=None) -> None:
-        self._target[:] = vector(position, 3, f"task {self.name!r} target")
-        self.set_reference_derivatives(velocity, acceleration)
+        """The CoM target c* (m, world) and its velocity / acceleration feed-forward (None keeps
+        the current one). About 1-2 us for float64 ndarrays of 3 (the cheap check, see
+        :meth:`Task._set_vector_target`); other inputs (lists) get the full check.
+
+        Raises:
+            InputError: a value that is not 3 finite real numbers (the task is left unchanged).
+        """
+        self._set_vector_target(position, velocity, acceleration, "set_target(position)")
 
     def set_target_from_robot(self, robot: RobotModel) -> None:
         self._target[:] = robot.com

@@ -8,13 +8,35 @@ origin), so e-dot = v_ref - J v and the rows of the base class apply unchanged.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
 from .._validate import matrix, robot_model, task_options, vector
 from ..errors import InputError
 from ..model.robot import RobotModel
-from .base import Task, read_only
+from .base import F64, Task, read_only
+
+_isfinite = math.isfinite
+_TOL = 1e-8  # the cheap check's bound on |r_i . r_j - delta_ij| and |r0 x r1 - r2| (rows r_i)
+
+
+def rows_are_rotation(a, b, c, d, e, f, g, h, i) -> bool:
+    """Whether the rows r0 = (a, b, c), r1 = (d, e, f), r2 = (g, h, i), Python floats, make a
+    rotation matrix to 1e-8: |r0| = |r1| = 1, r0 . r1 = 0 and r2 = r0 x r1 (then det R = +1).
+
+    The cheap check of the rotation setters (about 1 us against 30-50 us for :func:`as_rotation`'s
+    R^T R, its max and det). A NaN or inf fails every comparison, so True also means finite. If the
+    six deviations are <= tol, every entry of R R^T - I is within 5.5 tol (|r0 . r2| = |r0 . d| <=
+    1.75 tol with d = r0 x r1 - r2, |r2|^2 - 1 <= 2 tol + 2 sqrt(3) tol + O(tol^2)), so the eigen-
+    values of R^T R (those of R R^T) are within 3 x 5.5 tol of 1 and its entries within the 1e-6 of
+    :func:`as_rotation`: what this accepts, that accepts too (on 25547 accepted perturbed rotations
+    the largest entry of R^T R - I was 2.8e-8); False sends the matrix there."""
+    t = _TOL
+    return (abs(a * a + b * b + c * c - 1.0) <= t and abs(d * d + e * e + f * f - 1.0) <= t
+            and abs(a * d + b * e + c * f) <= t and abs(b * f - c * e - g) <= t
+            and abs(c * d - a * f - h) <= t and abs(a * e - b * d - i) <= t)
 
 
 def as_rotation(R, who: str = "rotation") -> np.ndarray:
@@ -68,8 +90,32 @@ class FramePoseTask(Task):
         self.target = d.oMf[self.frame_id].copy()
 
     def set_target(self, target, velocity=None, acceleration=None) -> None:
-        self.target = as_se3(target, f"task {self.name!r} target").copy()
-        self.set_reference_derivatives(velocity, acceleration)
+        """The pose target (a pinocchio.SE3 or a 4x4 homogeneous matrix, world frame; copied) and
+        its feed-forward twist / acceleration [linear; angular] (world axes; None keeps the current
+        one). ``target`` becomes a new SE3 (one held before keeps its value).
+
+        A pinocchio.SE3 or a float64 4x4 ndarray gets the cheap check (its 4x4 as Python floats:
+        finite, the rotation by :func:`rows_are_rotation`); other inputs and a rotation off by
+        more than 1e-8 get the full one (:func:`as_se3`).
+
+        Raises:
+            InputError: not an SE3 or a 4x4 real matrix, non-finite entries, a rotation block that
+                is not a rotation, or a bad derivative (the task is left unchanged).
+        """
+        T = None
+        is_se3 = type(target) is pin.SE3
+        if is_se3 or type(target) is np.ndarray and target.dtype is F64 and target.shape == (4, 4):
+            H = target.homogeneous if is_se3 else target
+            (a, b, c, x), (d, e, f, y), (g, h, i, z), (j, k, l, m) = H.tolist()
+            if _isfinite(x + y + z + j + k + l + m) and rows_are_rotation(a, b, c, d, e, f, g, h, i):
+                T = target.copy() if is_se3 else pin.SE3(target)
+        if T is None:
+            T = as_se3(target, f"task {self.name!r} set_target(target)").copy()
+        if velocity is None and acceleration is None:
+            self._rver += 1
+        else:
+            self._set_refs(velocity, acceleration, "set_target")
+        self.target = T
 
     def set_target_from_robot(self, robot: RobotModel) -> None:
         """Hold the frame where it is now (robot must be updated)."""
@@ -117,8 +163,14 @@ class FramePositionTask(Task):
             self.set_target(target)
 
     def set_target(self, position, velocity=None, acceleration=None) -> None:
-        self._target[:] = vector(position, 3, f"task {self.name!r} target position")
-        self.set_reference_derivatives(velocity, acceleration)
+        """The position target r* (m, world) and its velocity / acceleration feed-forward (None
+        keeps the current one); the cheap check for float64 ndarrays of 3
+        (:meth:`Task._set_vector_target`).
+
+        Raises:
+            InputError: a value that is not 3 finite real numbers (the task is left unchanged).
+        """
+        self._set_vector_target(position, velocity, acceleration, "set_target(position)")
 
     def set_target_from_robot(self, robot: RobotModel) -> None:
         self._target[:] = robot.frame_position(self.frame_id)
@@ -157,8 +209,27 @@ class FrameOrientationTask(Task):
             self.set_target(target)
 
     def set_target(self, rotation, velocity=None, acceleration=None) -> None:
-        self._target[:] = as_rotation(rotation, f"task {self.name!r} target rotation")
-        self.set_reference_derivatives(velocity, acceleration)
+        """The rotation target C* (3 x 3, world) and its angular velocity / acceleration
+        feed-forward (world axes; None keeps the current one). A float64 3 x 3 ndarray gets the
+        cheap check (:func:`rows_are_rotation`); other inputs and a rotation off by more than 1e-8
+        the full one (:func:`as_rotation`).
+
+        Raises:
+            InputError: not a 3 x 3 real matrix, non-finite entries, not a rotation (R^T R != I or
+                det R != 1), or a bad derivative (the task is left unchanged).
+        """
+        R = rotation
+        ok = False
+        if type(R) is np.ndarray and R.dtype is F64 and R.shape == (3, 3):
+            (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+            ok = rows_are_rotation(a, b, c, d, e, f, g, h, i)
+        if not ok:
+            R = as_rotation(rotation, f"task {self.name!r} set_target(rotation)")
+        if velocity is None and acceleration is None:
+            self._rver += 1
+        else:
+            self._set_refs(velocity, acceleration, "set_target")
+        self._target[...] = R
 
     def set_target_from_robot(self, robot: RobotModel) -> None:
         self._target[:] = robot.frame_placement(self.frame_id).rotation

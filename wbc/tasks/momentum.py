@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import robot_model, task_options, vector
+from .._validate import robot_model, task_options
 from ..model.robot import RobotModel
 from .base import Task
 
@@ -24,9 +24,18 @@ class MomentumTask(Task):
         self._zero = np.zeros(6)
 
     def set_target(self, momentum, rate=None) -> None:
-        self.target[:] = vector(momentum, 6, f"task {self.name!r} target momentum")
+        """The momentum target h* = [linear (kg m/s); angular (kg m^2/s)] at the CoM, world axes,
+        and its rate h-dot* (None keeps the current one). The cheap check for float64 ndarrays of
+        6 (:meth:`Task._checked`), written in place into ``target`` / ``target_rate``.
+
+        Raises:
+            InputError: a value that is not 6 finite real numbers (the task is left unchanged).
+        """
+        h = self._checked(momentum, self.target, "set_target(momentum)")
         if rate is not None:
-            self.target_rate[:] = vector(rate, 6, f"task {self.name!r} target rate")
+            self.target_rate[...] = self._checked(rate, self.target_rate, "set_target(rate)")
+        self.target[...] = h
+        self._rver += 1
 
     def compute_error(self, robot: RobotModel) -> np.ndarray:
         return self._zero

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import robot_model, task_options, vector
+from .._validate import robot_model, task_options
 from ..errors import InputError
 from ..model.robot import RobotModel
 from .base import Task, read_only
@@ -36,8 +36,15 @@ class PostureTask(Task):
             self.set_target(target)
 
     def set_target(self, joints, velocity=None, acceleration=None) -> None:
-        self._target[:] = vector(joints, self.full_dim, f"task {self.name!r} target")
-        self.set_reference_derivatives(velocity, acceleration)
+        """The joint targets q*_j (rad or m, the task's joints in order) and their velocity /
+        acceleration feed-forward (None keeps the current one); the cheap check for float64
+        ndarrays of the task's size (:meth:`Task._set_vector_target`).
+
+        Raises:
+            InputError: a value that is not ``full_dim`` finite real numbers (the task is left
+                unchanged).
+        """
+        self._set_vector_target(joints, velocity, acceleration, "set_target(joints)")
 
     def set_target_from_robot(self, robot: RobotModel) -> None:
         self._target[:] = robot.q[self._qoff + self.joint_idx]
