@@ -79,6 +79,7 @@ class FramePoseTask(Task):
         self.frame_id = robot.frame_id(frame)
         self.target = pin.SE3.Identity()
         self._e = np.zeros(6)
+        self._lin = np.zeros(6)
         if target is not None:
             self.set_target(target)
         else:
@@ -123,8 +124,13 @@ class FramePoseTask(Task):
         self.target_changed()
 
     def linear_target(self) -> np.ndarray:
-        """The target of the linear rows (position; the orientation rows' entries are unused)."""
-        return np.concatenate([self.target.translation, np.zeros(3)])
+        """The target of the linear rows (position; the orientation rows' entries are unused, 0).
+
+        The task's own buffer, rewritten at each call (the plan reads it when the task changed:
+        1.5 us, np.concatenate with np.zeros 3.5 us)."""
+        lin = self._lin
+        lin[:3] = self.target.translation
+        return lin
 
     def _writable_target(self) -> pin.SE3:
         return self.target  # (an SE3: edit_references hands it out; the plan reads it every tick)
