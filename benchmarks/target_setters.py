@@ -8,7 +8,8 @@ tasks were built for (ndarrays of float64, a pinocchio.SE3): the steady state of
 
 Run it against any tree (``PYTHONPATH=<tree> python benchmarks/target_setters.py``); ``--against
 <other tree>`` runs both trees in alternating child processes (``--rounds`` each) and prints one
-table, so that the two are measured on the same machine at the same time.
+table, so that the two are measured on the same machine at the same time (per tree and case, the
+smaller of the rounds' medians and of their p90s).
 """
 
 from __future__ import annotations
