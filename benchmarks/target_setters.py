@@ -3,8 +3,9 @@
 Each case is timed with :func:`timeit.repeat` (``--repeat`` batches of ``--number`` calls; the
 default 100 x 1000 is 10^5 calls); the figures are the median and the 90th percentile of the
 batches' per-call means, in microseconds of the thread's CPU time (``time.thread_time``: on a
-machine shared with other jobs, wall time counts the time the process waits for a core). The setters are called with the shapes and types the
-tasks were built for (ndarrays of float64, a pinocchio.SE3): the steady state of a control loop.
+machine shared with other jobs, wall time counts the time the process waits for a core). The
+setters are called with the shapes and types the tasks were built for (ndarrays of float64, a
+pinocchio.SE3): the steady state of a control loop.
 
 Run it against any tree (``PYTHONPATH=<tree> python benchmarks/target_setters.py``); ``--against
 <other tree>`` runs both trees in alternating child processes (``--rounds`` each) and prints one
