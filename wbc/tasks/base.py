@@ -233,12 +233,18 @@ class Task(ABC):
     def _set_refs(self, velocity, acceleration, method: str) -> None:
         """Check both derivatives, then copy them (a refused one changes neither) and mark the
         references changed (the plan copies them on its next fill)."""
-        v = None if velocity is None else self._checked(velocity, self._v_ref, f"{method}(velocity)")
-        a = None if acceleration is None else self._checked(acceleration, self._a_ref, f"{method}(acceleration)")
+        v, a, vb, ab = velocity, acceleration, self._v_ref, self._a_ref
+        # (the cheap check of _checked, inlined: 0.15 us a call saved on each)
+        if v is not None and not (type(v) is np.ndarray and v.dtype is F64 and v.shape == vb.shape
+                                  and _isfinite(sum(v.tolist()))):
+            v = vector(v, vb.shape[0], f"task {self.name!r} {method}(velocity)")
+        if a is not None and not (type(a) is np.ndarray and a.dtype is F64 and a.shape == ab.shape
+                                  and _isfinite(sum(a.tolist()))):
+            a = vector(a, ab.shape[0], f"task {self.name!r} {method}(acceleration)")
         if v is not None:
-            self._v_ref[...] = v
+            vb[...] = v
         if a is not None:
-            self._a_ref[...] = a
+            ab[...] = a
         self._rver += 1
 
     def velocity_rows(self, robot: RobotModel, dt: float) -> tuple[np.ndarray, np.ndarray]:
