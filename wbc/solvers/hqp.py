@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InputError
+from .backends import NATIVE, QPBackend, QPSettings, check_backend, make_backend
 
 _INF = 1e20
 
@@ -186,7 +187,8 @@ def _group_worst(values: np.ndarray, names: list[tuple[str, slice]]) -> str:
 class HierarchicalQP:
     """Lexicographic solver over a list of :class:`LevelRows` (see the module docstring).
 
-    backend: "proxsuite" (default), "daqp", or "qpsolvers:<name>" for any qpsolvers solver.
+    backend: "daqp" (default), "proxsuite", or "qpsolvers:<name>" for any solver qpsolvers finds
+    installed (one back-end layer, :mod:`wbc.solvers.backends`, shared with the plan's solver).
     damping: lambda of the damped least squares at each level (0 for the exact hierarchy).
     closed_form: use the SVD least-squares path for levels with no inequality in play.
     retry_other: retry a failed QP once with the other of DAQP / ProxSuite.
@@ -198,14 +200,7 @@ class HierarchicalQP:
                  eps_abs: float = 1e-9, rank_tol: float = 1e-9, feas_tol: float = 1e-3, max_iter: int = 1000,
                  eps_prox: float | None = None, qp_reg: float = 1e-10, time_limit: float | None = None,
                  retry_other: bool = True):
-        if not (backend in ("proxsuite", "daqp") or backend.startswith("qpsolvers:")):
-            raise InputError(f"unknown QP back end {backend!r}: use 'proxsuite', 'daqp' or 'qpsolvers:<name>'")
-        if backend.startswith("qpsolvers:"):
-            import qpsolvers
-
-            name = backend.split(":", 1)[1]
-            if name not in qpsolvers.available_solvers:
-                raise InputError(f"qpsolvers has no solver {name!r}; available: {qpsolvers.available_solvers}")
+        check_backend(backend)
         self.backend = backend
         self.damping = float(damping)
         self.closed_form = closed_form
@@ -224,90 +219,46 @@ class HierarchicalQP:
         #: layout of the process, see PlanSolver._cascade)
         self.retry_other = bool(retry_other)
         self._deadline: float | None = None
-        self._qps: dict[int, tuple[tuple[int, int], object]] = {}
+        # one settings record for every back end (ProxSuite: bounded inner loops, its 1500 default
+        # ran for seconds; dual infeasibility at 1e-3: the reduced QPs are bounded by their slacks)
+        self._settings = QPSettings(max_iter=max_iter, eps_abs=eps_abs, eps_prox=eps_prox, max_iter_in=100,
+                                    eps_primal_inf=1e-6, eps_dual_inf=1e-3, psd_reg=max(qp_reg, 1e-12),
+                                    time_limit=None if time_limit is None else 10 * time_limit)
+        self._backends: dict[str, QPBackend] = {}
+        self._qp(backend)  # (a qpsolvers solver that is not installed: an InputError now)
         self._x_prev: np.ndarray | None = None
 
     # ------------------------------------------------------------------ QP back ends
-    def _solve_qp(self, k, H, g, C, lo, hi, y0, psd: bool = False) -> tuple[np.ndarray, int, bool]:
-        left = None if self._deadline is None else self._deadline - time.thread_time()
-        if left is not None and left <= 0:
+    def _qp(self, name: str) -> QPBackend:
+        """The back end ``name`` with this solver's settings (made once)."""
+        b = self._backends.get(name)
+        if b is None:
+            b = self._backends[name] = make_backend(name, self._settings)
+        return b
+
+    def _solve_qp(self, name: str, k, H, g, C, lo, hi, y0, psd: bool = False) -> tuple[np.ndarray, int, bool]:
+        """One QP ``lo <= C y <= hi`` (all inequalities) with the back end ``name``, unless the
+        time budget is spent: (y, iterations, ok)."""
+        if self._deadline is not None and self._deadline - time.thread_time() <= 0:
             return y0, 0, False
-        if self.backend == "proxsuite":
-            return self._proxsuite(k, H, g, C, lo, hi, y0)
-        if self.backend == "daqp":
-            import daqp
-
-            lo_c = np.maximum(lo, -_INF)
-            hi_c = np.minimum(hi, _INF)
-            sense = np.zeros(C.shape[0], dtype=np.int32)
-            kw = {}
-            if self.eps_prox is not None:
-                kw["eps_prox"] = self.eps_prox
-            elif psd:
-                kw["eps_prox"] = 1e-6  # proximal-point iterations: exact on a semidefinite H
-                kw["eta_prox"] = 1e-12
-            kw["primal_tol"] = self.eps_abs
-            if left is not None:
-                kw["time_limit"] = 10 * self.time_limit
-            y, _, flag, info = daqp.solve(H, g, C, hi_c, lo_c, sense, primal_start=y0, iter_limit=self.max_iter, **kw)
-            return np.asarray(y), int(info.get("iterations", 0)), flag >= 1
-        import qpsolvers
-
-        name = self.backend.split(":", 1)[1]
-        if psd:  # generic solvers may need a definite H (a small, documented bias in c only)
-            H = H + max(self.qp_reg, 1e-12) * np.diag((np.diag(H) == 0.0).astype(float))
-        fin_hi, fin_lo = hi < _INF / 2, lo > -_INF / 2
-        G = np.vstack([C[fin_hi], -C[fin_lo]])
-        h = np.concatenate([hi[fin_hi], -lo[fin_lo]])
-        y = qpsolvers.solve_qp(H, g, G if G.size else None, h if h.size else None, solver=name, initvals=y0)
-        if y is None:
+        r = self._qp(name).solve(H, g, C, np.maximum(lo, -_INF), np.minimum(hi, _INF), x0=y0, key=k, psd=psd)
+        if name.startswith("qpsolvers:") and not r.ok:
             return y0, 0, False
-        return np.asarray(y), 0, True
-
-    def _proxsuite(self, k, H, g, C, lo, hi, y0):
-        import proxsuite
-
-        dims = (H.shape[0], C.shape[0])
-        entry = self._qps.get(k)
-        lo_c, hi_c = np.maximum(lo, -_INF), np.minimum(hi, _INF)
-        if entry is None or entry[0] != dims:
-            qp = proxsuite.proxqp.dense.QP(dims[0], 0, dims[1])
-            qp.settings.eps_abs = self.eps_abs
-            qp.settings.eps_rel = 0.0
-            qp.settings.max_iter = self.max_iter
-            qp.settings.max_iter_in = 100  # (bounded inner loops: ProxSuite's 1500 default ran for seconds)
-            qp.settings.eps_dual_inf = 1e-3  # the reduced QPs are bounded (slacks, regularisation)
-            qp.settings.eps_primal_inf = 1e-6
-            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START
-            qp.settings.verbose = False
-            qp.init(H, g, None, None, C, lo_c, hi_c)
-            self._qps[k] = (dims, qp)
-        else:
-            qp = entry[1]
-            qp.update(H, g, None, None, C, lo_c, hi_c)
-        qp.solve(y0, None, None)
-        info = qp.results.info
-        ok = info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
-        return qp.results.x.copy(), int(info.iter), ok
+        return r.x, r.iterations, r.ok or r.flag >= 1
 
     def _solve_qp_fb(self, key, H, g, C, lo, hi, y0, psd: bool):
         """One QP with the configured back end, retried once with the other of DAQP / ProxSuite
         on failure (if ``retry_other``). Returns (y, iterations, ok, method)."""
-        y, it, ok = self._solve_qp(key, H, g, C, lo, hi, y0, psd)
+        y, it, ok = self._solve_qp(self.backend, key, H, g, C, lo, hi, y0, psd)
         method = self.backend
-        if (not ok or not np.all(np.isfinite(y))) and self.retry_other and self.backend in ("daqp", "proxsuite"):
+        if (not ok or not np.all(np.isfinite(y))) and self.retry_other and self.backend in NATIVE:
             # Each back end has failure modes the other does not: DAQP (primal active set) can
             # stall on degenerate bounds (lo == hi, a contact whose force ramp is at 0); ProxSuite's
             # ALM can stall on hard problems. Retry once with the other; the report says so.
             other = "proxsuite" if self.backend == "daqp" else "daqp"
-            saved = self.backend
-            self.backend = other
-            try:
-                y, it2, ok = self._solve_qp(key, H, g, C, lo, hi, y0, psd)
-            finally:
-                self.backend = saved
+            y, it2, ok = self._solve_qp(other, key, H, g, C, lo, hi, y0, psd)
             it += it2
-            method = f"{saved}>{other}"
+            method = f"{self.backend}>{other}"
         return y, it, bool(ok and np.all(np.isfinite(y))), method
 
     def _qp_level(self, k, L, AZ, res, Z, x, x_prev, acc_C, acc_lo, acc_hi, lam2):

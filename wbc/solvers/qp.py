@@ -8,8 +8,10 @@ Two problem shapes (docs/theory.md §7):
   level's equalities then held at their achieved values, its inequalities relaxed by their
   optimal slack; Kanoun et al. 2011), with DAQP calls or persistent ProxSuite objects.
 
-Back ends: ``"daqp"`` (the default: measured fastest at equal accuracy, benchmarks/RESULTS.md) and
-``"proxsuite"`` (persistent ``proxqp.dense.QP`` objects, updated and warm-started each tick). Every
+Back ends (one layer, :mod:`wbc.solvers.backends`): ``"daqp"`` (the default: measured fastest at
+equal accuracy, benchmarks/RESULTS.md), ``"proxsuite"`` (persistent ``proxqp.dense.QP`` objects,
+updated and warm-started each tick) and ``"qpsolvers:<name>"`` (any solver qpsolvers finds
+installed; a failed cascade level is retried with DAQP, as under ProxSuite). Every
 call has an iteration cap and (DAQP) a time cap. After the solve the hard rows are checked against
 the buffers (``G_h x`` against the bounds, to ``hard_tol``). A result that misses them, or a level no
 back end solved: first the hard rows' least-violation point (one DAQP call) decides "infeasible"
@@ -31,8 +33,9 @@ import numpy as np
 from ..errors import InputError
 from ..plan import BIG, Plan
 from ..solution import RowSnapshot, Solution
+from .backends import NATIVE, QPBackend, QPSettings, check_backend, make_backend
 
-BACKENDS = ("daqp", "proxsuite")
+BACKENDS = NATIVE  # (and "qpsolvers:<name>", see wbc.solvers.backends)
 HOLD = 1e-9  # relative band within which the cascade holds a solved level's rows
 CASCADE_PROX = 1e-10  # proximal weight toward the level above's solution (see PlanSolver._cascade)
 WARM_ITER = 100  # iteration cap of a warm-started DAQP call (warm starts need 1-20; then a cold start)
@@ -73,8 +76,7 @@ class PlanSolver:
 
     def __init__(self, backend: str = "daqp", *, regularization: float = 0.0, hard_tol: float = 1e-5,
                  max_iter: int = 2000, time_limit: float = 0.05, primal_tol: float = 1e-9):
-        if backend not in BACKENDS:
-            raise InputError(f"unknown QP back end {backend!r}: use one of {BACKENDS}")
+        check_backend(backend)
         if not (regularization >= 0 and hard_tol > 0 and max_iter > 0 and time_limit > 0):
             raise InputError("hard_tol, max_iter and time_limit must be positive, regularization >= 0")
         self.backend = backend
@@ -85,13 +87,18 @@ class PlanSolver:
         self.primal_tol = float(primal_tol)
         self.last_method = ""
         self._deadline = 0.0
-        self._daqp_kw = dict(iter_limit=self.max_iter, time_limit=10 * self.time_limit, primal_tol=self.primal_tol,
-                             eps_prox=0.0)
-        self._daqp_prox_kw = dict(self._daqp_kw, eps_prox=1e-8, eta_prox=1e-14)
+        # one settings record for every back end (DAQP: no proximal iterations unless asked, its
+        # wall-clock limit a guard at 10 x the budget; ProxSuite: min(max_iter, 200) outer and 50
+        # inner iterations: with the default 1500 inner ones an absurd problem ran for minutes)
+        self._settings = QPSettings(max_iter=self.max_iter, eps_abs=self.primal_tol, time_limit=10 * self.time_limit,
+                                    eps_prox=0.0, max_iter_alm=min(self.max_iter, 200), max_iter_in=50,
+                                    eps_primal_inf=1e-8, eps_dual_inf=1e-8)
+        self._backends: dict[str, QPBackend] = {}
+        self._qp_daqp = self._backend("daqp")  # (the least-violation check and the fallbacks use DAQP)
+        self._backend(backend)  # (a qpsolvers solver that is not installed: an InputError now)
         self._key = None
         self._ws: dict = {}
         self._wss: dict[int, dict] = {}  # workspaces of the plans seen (a formulation caches its plans)
-        self._prox_qps: dict = {}
         from .hqp import _lapack
 
         _lapack()  # the reference fallback's LAPACK, imported now rather than on a failing tick
@@ -215,9 +222,12 @@ class PlanSolver:
         """CPU seconds left of this solve's time budget."""
         return self._deadline - time.thread_time()
 
-    def _dkw(self, prox: bool = False) -> dict:
-        """DAQP settings for one call (the iteration cap; the wall-clock guard)."""
-        return self._daqp_prox_kw if prox else self._daqp_kw
+    def _backend(self, name: str) -> QPBackend:
+        """The back end ``name`` of this solver (made once, with this solver's settings)."""
+        b = self._backends.get(name)
+        if b is None:
+            b = self._backends[name] = make_backend(name, self._settings)
+        return b
 
     def _hard_violation(self, plan: Plan, ws: dict, x: np.ndarray) -> tuple[np.ndarray, float]:
         """(G x, the largest violation of a hard row): the check behind every "solved"."""
@@ -247,45 +257,11 @@ class PlanSolver:
         np.dot(Gs.T, plan.hi[s], out=f)
         np.negative(f, out=f)
         if backend == "daqp":
-            x, flag, it = self._daqp("one", H, f, G[:mh], plan.hi[:mh], plan.lo[:mh], ws["sense_h"], ws["x_prev"])
+            x, flag, it = self._daqp("one", H, f, G[:mh], plan.lo[:mh], plan.hi[:mh], ws["sense_h"], ws["x_prev"])
             return x, flag == 1, it, "daqp"
-        return self._prox((id(plan), "one"), plan, H, f, G[:mh], plan.lo[:mh], plan.hi[:mh], ws["sense_h"])
-
-    def _prox(self, key, plan: Plan, H, f, A, lo, hi, sense, x0=None):
-        """A persistent ProxSuite QP: equality rows (sense 5) as A x = b, the others as l <= C x <= u."""
-        import proxsuite
-
-        eq = sense == 5
-        n = H.shape[0]
-        neq, nin = int(eq.sum()), int((~eq).sum())
-        Ae, be = A[eq], hi[eq]
-        C, l, u = A[~eq], lo[~eq], hi[~eq]
-        entry = self._prox_qps.get(key)
-        if entry is None or entry[0] != (n, neq, nin):
-            qp = proxsuite.proxqp.dense.QP(n, neq, nin)
-            st = qp.settings
-            st.eps_abs = 1e-9
-            st.eps_rel = 0.0
-            st.max_iter = min(self.max_iter, 200)
-            st.max_iter_in = 50  # (inner iterations per outer one: with the default 1500 an absurd
-            #                       problem ran for minutes inside max_iter)
-            st.eps_primal_inf = 1e-8
-            st.eps_dual_inf = 1e-8
-            st.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START
-            st.verbose = False
-            qp.init(H, f, Ae if neq else None, be if neq else None, C if nin else None,
-                    l if nin else None, u if nin else None)
-            self._prox_qps[key] = ((n, neq, nin), qp)
-        else:
-            qp = entry[1]
-            qp.update(H, f, Ae if neq else None, be if neq else None, C if nin else None,
-                      l if nin else None, u if nin else None)
-        if x0 is None:
-            x0 = qp.results.x if entry is not None else np.zeros(n)
-        qp.solve(x0, None, None)  # primal warm start: the level above's solution, else the last tick's
-        info = qp.results.info
-        ok = info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
-        return qp.results.x.copy(), ok, int(info.iter), "proxsuite"
+        # (ProxSuite: warm-started from its own last solution of this plan's QP)
+        r = self._backend(backend).solve(H, f, G[:mh], plan.lo[:mh], plan.hi[:mh], ws["sense_h"], key=(id(plan), "one"))
+        return r.x, r.ok, r.iterations, r.method
 
     # ------------------------------------------------------------------ strict levels
     def _cascade(self, backend: str, plan: Plan, ws: dict):
@@ -374,7 +350,7 @@ class PlanSolver:
                         l_[:s0], u_[:s0], sn[:s0] = clo[:s0], chi[:s0], csense[:s0]
                     y, ok, it = self._level_qp(backend, plan, k, Hq, fq, A, l_, u_, sn, lv.x, p)
                     it_total += it
-            if not ok and backend == "proxsuite":  # DAQP on this level (ProxSuite's ALM can stall)
+            if not ok and backend != "daqp":  # DAQP on this level (ProxSuite's ALM can stall)
                 y, ok, it = self._level_qp("daqp", plan, k, Hq, fq, A, l_, u_, sn, x, p)
                 it_total += it
             if not ok:
@@ -442,12 +418,10 @@ class PlanSolver:
     def _level_qp(self, backend: str, plan: Plan, k: int, H, f, A, lo, hi, sense, x, p: int):
         """One level's QP with one back end: (y, ok, iterations)."""
         if backend == "daqp":
-            import daqp
-
             # start from this level's active set of the last tick, else from the level above's
             # solution (feasible for this level's held rows)
             y0 = x if p == 0 else np.concatenate([x, np.zeros(p)])
-            y, flag, it = self._daqp(k, H, f, A, hi, lo, sense, y0)
+            y, flag, it = self._daqp(k, H, f, A, lo, hi, sense, y0)
             if flag != 1 and self._left() > 0:
                 # "infeasible" / cycling although y0 meets the held rows: a degenerate vertex (more
                 # active rows than variables, e.g. a G1 sole's corners at their force bounds with
@@ -462,16 +436,17 @@ class PlanSolver:
                 H2[np.diag_indices(n)] += RETRY_PROX
                 f2 = f.copy()
                 f2[:n] -= RETRY_PROX * x
-                y, _, flag, info = daqp.solve(H2, f2, A, hi, lo, sense, primal_start=y0, **self._dkw())
-                it += int(info.get("iterations", 0))
-                y = np.asarray(y)
+                r = self._qp_daqp.solve(H2, f2, A, lo, hi, sense, x0=y0)
+                y, flag = r.x, r.flag
+                it += r.iterations
             ok = flag == 1
         else:
             y0 = x if p == 0 else np.concatenate([x, np.zeros(p)])
-            y, ok, it, _ = self._prox((id(plan), "lvl", k), plan, H, f, A, lo, hi, sense, y0)
+            r = self._backend(backend).solve(H, f, A, lo, hi, sense, x0=y0, key=(id(plan), "lvl", k))
+            y, ok, it = r.x, r.ok, r.iterations
         return y, bool(ok and np.all(np.isfinite(y))), it
 
-    def _daqp(self, key, H, f, A, hi, lo, sense, x0) -> tuple[np.ndarray, int, int]:
+    def _daqp(self, key, H, f, A, lo, hi, sense, x0) -> tuple[np.ndarray, int, int]:
         """One DAQP solve of the QP ``key`` of the current plan: (y, exit flag, iterations).
 
         Warm start: the multipliers of this QP's last solve (their signs give the active set it
@@ -481,26 +456,24 @@ class PlanSolver:
         7-15 -> 1, tick p99 13.0 -> 5.0 ms; the median barely moves (DAQP's time is mostly its
         factorisation, ~100 us per level). Without the cap, one G1 tick's warm start cycled through
         the whole 50 ms budget (2000 iterations) and left no time for the fallbacks."""
-        import daqp
-
+        qp = self._qp_daqp
         ws = self._ws
         lam = ws["lam"].get(key)
-        it, flag, y = 0, 0, None
+        r = None
         if lam is not None and lam.shape[0] == A.shape[0]:
-            kw = dict(self._dkw(), iter_limit=WARM_ITER)
-            y, _, flag, info = daqp.solve(H, f, A, hi, lo, sense, dual_start=lam, **kw)
-            it += int(info.get("iterations", 0))
-        if flag != 1:
-            y, _, flag, info = daqp.solve(H, f, A, hi, lo, sense, primal_start=x0, **self._dkw())
-            it += int(info.get("iterations", 0))
-            if flag == -5:  # H only semidefinite (a stack that leaves joints free): proximal iterations
-                y, _, flag, info = daqp.solve(H, f, A, hi, lo, sense, primal_start=x0, **self._dkw(prox=True))
-                it += int(info.get("iterations", 0))
-        if flag == 1:
-            ws["lam"][key] = np.asarray(info["lam"])
+            r = qp.solve(H, f, A, lo, hi, sense, dual0=lam, iter_limit=WARM_ITER)
+        it = 0 if r is None else r.iterations
+        if r is None or r.flag != 1:
+            r = qp.solve(H, f, A, lo, hi, sense, x0=x0)
+            it += r.iterations
+            if r.flag == -5:  # H only semidefinite (a stack that leaves joints free): proximal iterations
+                r = qp.solve(H, f, A, lo, hi, sense, x0=x0, prox=(1e-8, 1e-14))
+                it += r.iterations
+        if r.flag == 1:
+            ws["lam"][key] = r.lam
         else:  # a failed solve's active set is no start
             ws["lam"].pop(key, None)
-        return np.asarray(y), int(flag), it
+        return r.x, r.flag, it
 
     def _reference(self, plan: Plan) -> tuple[np.ndarray | None, list[int]]:
         """The plan's rows solved by the reference :class:`~wbc.solvers.hqp.HierarchicalQP` within
@@ -525,8 +498,6 @@ class PlanSolver:
         per solve (failure path only)."""
         if "least_violation" in ws:
             return ws["least_violation"]
-        import daqp
-
         res = None
         mh = ws["mh"]
         if mh:
@@ -538,9 +509,7 @@ class PlanSolver:
             sense = np.concatenate([plan.sense[:mh][rows], np.full(plan.n, 5, dtype=np.int32)])
             ne = int(eq.sum())
             bp = np.unique(np.array([b for b in (ne, mh) if b > 0] + [mh + plan.n], dtype=np.int32))
-            x, _, _, _ = daqp.solve(None, None, A, np.minimum(hi, BIG), np.maximum(lo, -BIG), sense, bp,
-                                    iter_limit=self.max_iter, time_limit=10 * self.time_limit)
-            x = np.asarray(x)
+            x = self._qp_daqp.least_squares(A, np.maximum(lo, -BIG), np.minimum(hi, BIG), sense, bp)
             if np.all(np.isfinite(x)):
                 Gx = plan.G @ x
                 res = LeastViolation(x, Gx, *_worst_hard(plan, Gx))
