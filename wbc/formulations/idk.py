@@ -120,14 +120,31 @@ class IKSolver(Formulation):
         return {"qdot": x}
 
 
-def solve_ik(robot: RobotModel, tasks, dt: float, *, backend: str = "daqp", damping: float = 1e-6,
-             limits: bool = True, solver: IKSolver | None = None) -> np.ndarray:
+def solve_ik(robot: RobotModel, tasks, dt: float, *, backend: str | None = None, damping: float | None = None,
+             limits: bool | None = None, solver: IKSolver | None = None) -> np.ndarray:
     """One IDK step for users coming from Pink / mink: qdot for the updated ``robot``.
 
-    ``tasks``: a :class:`Stack`, a list of tasks (one weighted level) or a list of lists of tasks
-    (strict levels, highest first). Call ``robot.update(q, v)`` first. Raises
-    :class:`InfeasibleError` naming the culprit if the hard constraints cannot be met. For a control
-    loop, keep an :class:`IKSolver` (its plan is compiled once) and pass it as ``solver``.
+    Args:
+        robot: the robot, after ``robot.update(q, v)``.
+        tasks: a :class:`Stack`, a list of tasks (one weighted level) or a list of lists of tasks
+            (strict levels, highest first). With ``solver``: None, or that solver's own stack
+            (``solver.stack``, or the same tasks in the same levels).
+        dt: the step (s); a task's ``gain`` (1/s) removes the fraction ``gain * dt`` of its error
+            per step (docs/coming_from.md).
+        backend, damping, limits: of the :class:`IKSolver` built for this call (defaults "daqp",
+            1e-6, True); not with ``solver``, which has its own.
+        solver: an :class:`IKSolver` kept by a control loop: its plan is compiled once, so
+            ``solve_ik(robot, None, dt, solver=ik)`` (or ``ik.solve(dt).qdot``) builds no stack
+            and compiles nothing per call (the allocation-free path).
+
+    Returns:
+        qdot (nv).
+
+    Raises:
+        InfeasibleError: the hard constraints cannot be met (naming the culprit).
+        InputError: ``tasks`` is not a stack or list of tasks; or ``solver`` is given with other
+            tasks than its own, another robot, or its own ``backend`` / ``damping`` / ``limits``
+            (the solver would silently ignore them).
     """
     if solver is None:
         if isinstance(tasks, Stack):
@@ -138,8 +155,41 @@ def solve_ik(robot: RobotModel, tasks, dt: float, *, backend: str = "daqp", damp
             stack = Stack([list(tasks)])
         else:
             raise InputError("solve_ik takes a Stack, a list of tasks or a list of levels (lists of tasks)")
-        solver = IKSolver(robot, stack, backend=backend, damping=damping, limits=limits)
+        solver = IKSolver(robot, stack, backend="daqp" if backend is None else backend,
+                          damping=1e-6 if damping is None else damping, limits=True if limits is None else limits)
+    else:
+        _check_kept_solver(robot, tasks, solver, backend=backend, damping=damping, limits=limits)
     res = solver.solve(dt)
     if res.status in ("infeasible", "failed"):
         raise InfeasibleError(res.culprit() or res.message)
     return res.qdot
+
+
+def _check_kept_solver(robot: RobotModel, tasks, solver: IKSolver, **options) -> None:
+    """InputError unless ``solver`` solves what solve_ik was asked: ``tasks`` None or its own stack
+    (the same task objects, level by level), the same robot, no options of its own."""
+    if not isinstance(solver, IKSolver):
+        raise InputError(f"solve_ik: solver must be a wbc.formulations.idk.IKSolver, got {type(solver).__name__}")
+    if solver.robot is not robot:
+        raise InputError(f"solve_ik: the solver was built for robot {solver.robot.name!r}, not this "
+                         f"robot {robot.name!r}")
+    given = [k for k, v in options.items() if v is not None]
+    if given:
+        raise InputError(f"solve_ik: {', '.join(given)} given with solver=: the solver has its own; "
+                         "set them on IKSolver(...) instead")
+    if tasks is None or tasks is solver.stack:
+        return
+    own = [[id(t) for t in lv.tasks] for lv in solver.stack.levels]
+    if isinstance(tasks, Stack):
+        asked = [[id(t) for t in lv.tasks] for lv in tasks.levels]
+    elif isinstance(tasks, (list, tuple)) and tasks and all(isinstance(t, (list, tuple)) for t in tasks):
+        asked = [[id(t) for t in lv] for lv in tasks]
+    elif isinstance(tasks, (list, tuple)):
+        asked = [[id(t) for t in tasks]]
+    else:
+        raise InputError("solve_ik takes a Stack, a list of tasks or a list of levels (lists of tasks)")
+    if asked != own:
+        mine = [[t.name for t in lv.tasks] for lv in solver.stack.levels]
+        raise InputError(f"solve_ik: solver= solves its own stack {mine}, not the tasks given; pass "
+                         "tasks=None (or solver.stack) to step the kept solver, or leave solver out to "
+                         "solve these tasks")
