@@ -1,5 +1,5 @@
-"""docs/tutorial.md runs: every ```python block is executed, in order, in one namespace (the
-tutorial's own asserts check what its text claims). docs/theory.md has the sections the code cites."""
+"""docs/tutorial.md and docs/coming_from.md run: every ```python block is executed, in order, in one
+namespace (the docs' own asserts check what their text claims). docs/theory.md has the sections the code cites."""
 
 from __future__ import annotations
 
@@ -35,6 +35,31 @@ def test_tutorial_code_blocks_run_in_order(capsys):
             raise AssertionError(f"docs/tutorial.md block {i + 1} failed: {exc!r}") from exc
     out = capsys.readouterr().out
     assert "reach error after 2 s" in out and "after 1.0 s: base at" in out
+
+
+def test_coming_from_mappings_run_and_hold():
+    """docs/coming_from.md's blocks run in order, in one namespace: each asserts a mapping from Pink,
+    mink or TSID by its definition against Pinocchio (Pink's gain is a fraction per step: wbc gain =
+    pink_gain / dt; a cost weighs the residual: weight = cost**2; limit gains are fractions per step
+    in both; body-frame errors are R^T times wbc's world-aligned ones; TSID's Kp / Kd)."""
+    blocks = _blocks("coming_from.md")
+    text = "\n".join(blocks)
+    for needle in ("pink_gain / dt", "cost_a**2", "JointLimits(robot, gain=g)", "pin.log6", "kp * ("):
+        assert needle in text, needle
+    ns: dict = {"__name__": "coming_from"}
+    for i, code in enumerate(blocks):
+        try:
+            exec(compile(code, f"docs/coming_from.md block {i + 1}", "exec"), ns)
+        except Exception as exc:  # name the block in the failure
+            raise AssertionError(f"docs/coming_from.md block {i + 1} failed: {exc!r}") from exc
+
+
+def test_coming_from_maps_gains_by_their_units():
+    """The tables say ``gain=pink_gain / dt`` (Pink's and mink's gains are fractions per step, wbc's in
+    1/s), not a one-to-one gain (on main: "the task's `gain=`")."""
+    text = (DOCS / "coming_from.md").read_text()
+    assert "gain=pink_gain / dt" in text and "gain=mink_gain / dt" in text
+    assert "weight=cost**2" in text
 
 
 def _sections(text: str) -> set[str]:
