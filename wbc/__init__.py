@@ -9,6 +9,9 @@ The data path of one control step::
     solution (qdot or tau)        # wbc/solution.py - named blocks, status, levels
 """
 
+import logging as _logging
+
+from ._log import ROOT as _ROOT
 from .errors import ConfigError, InfeasibleError, InputError, ModelError, UnknownFrameError, WbcError
 from .model import LOCAL, LWA, WORLD, RobotModel, load_robot
 from .profiles import RobotProfile, list_profiles, load_profile
@@ -16,6 +19,8 @@ from .formulations.idk import solve_ik
 from .solution import Solution
 
 __version__ = "0.1.0"
+
+_logging.getLogger(_ROOT).addHandler(_logging.NullHandler())  # (records print once the application configures logging)
 
 __all__ = [
     "RobotModel", "load_robot", "RobotProfile", "load_profile", "list_profiles",

@@ -8,11 +8,13 @@ process do not interfere. When the QP fails or the state is bad, it returns a *s
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._log import TickLog
 from .errors import InputError
 from .formulations.inverse_dynamics import InverseDynamics
 from .model.robot import RobotModel
@@ -49,6 +51,7 @@ class WholeBodyController:
         kd = robot.profile.gain("joint_kd", 1.0) if robot.profile else 1.0
         self.safe_damping = kd if safe_damping is None else safe_damping
         self.failures = 0
+        self._log = TickLog("wbc.controller")  # (refused states, clipped torques, rate-limited)
 
     def safe_command(self, q=None, v=None) -> np.ndarray:
         """Joint damping (+ joint gravity compensation when the state is usable), within limits."""
@@ -68,6 +71,7 @@ class WholeBodyController:
                 r.update(q, v)
         except InputError as exc:
             self.failures += 1
+            self._log.record(logging.WARNING, "state", "bad state refused, safe command sent: %s", exc)
             return ControlOutput(self.safe_command(None, v), np.zeros(r.nv), {}, "failed",
                                  message=f"bad state: {exc}", step_time_us=(time.perf_counter() - t0) * 1e6)
         res = self.formulation.solve()
@@ -81,6 +85,8 @@ class WholeBodyController:
         excess = float((np.abs(res.tau) - r.tau_limit).max())  # how far the clip moved a torque (N m)
         clipped = excess > 1e-3 * float(r.tau_limit.max())
         status = "solved" if st == "solved" and not clipped else "degraded"
+        if clipped:
+            self._log.record(logging.DEBUG, "clip", "torques clipped to the limits by up to %.3g N m", excess)
         msg = "" if status == "solved" else (f"torques clipped to the limits by up to {excess:.3g} Nm" if clipped
                                              else res.message or "a soft level was not certified optimal")
         return ControlOutput(tau, res.udot, res.forces, status, message=msg,

@@ -5,7 +5,9 @@ and feet frames, the foot radius used for contact, the nominal posture, the limi
 does not carry (or carries wrongly: solo12's URDF says 1000 N m), the friction coefficient, the
 joint friction and rotor inertia, and the default gains. Profiles ship inside the wheel
 (``wbc/_data/robots``) and are also read from the source tree (``robots/``) so an editable checkout
-and a plain ``pip install .`` behave the same.
+and a plain ``pip install .`` behave the same. A user's own profile is loaded by path
+(``load_robot("path/to/my_robot.toml")``) or, from ``robots/`` under the working directory, by
+name (``load_robot("my_robot")``).
 
 One schema (:data:`SCHEMA`) checks every key at every depth: an unknown key raises
 :class:`~wbc.errors.ConfigError` naming the file, the section and the key with the closest known
@@ -52,7 +54,7 @@ from .errors import ConfigError
 if TYPE_CHECKING:  # pragma: no cover
     from .model.robot import RobotModel
 
-__all__ = ["RobotProfile", "load_profile", "list_profiles", "find_profile", "data_dir", "GAIN_KEYS"]
+__all__ = ["RobotProfile", "load_profile", "list_profiles", "find_profile", "data_dir", "GAIN_KEYS", "LOCAL_DIR"]
 
 #: gains a profile may set, and who reads them: joint_kp/joint_kd (joint PD, wbc.controller),
 #: com_kp, base_kp, posture_kp, swing_kp, task_kp (task gains: locomotion and arm examples),
@@ -370,22 +372,51 @@ def _parse(data: dict[str, Any], path: Path) -> RobotProfile:
     )
 
 
+#: the folder, relative to the working directory, where a user's own profiles are found by name
+#: (``robots/my_robot.toml`` -> ``load_robot("my_robot")``), after the shipped ones
+LOCAL_DIR = "robots"
+
+
+def _local_profile(name: str | Path) -> Path | None:
+    """``./robots/<name>.toml`` (the working directory's), if ``name`` is a plain name and it exists."""
+    n = str(name)
+    if not n or Path(n).suffix == ".toml" or "/" in n or "\\" in n:
+        return None
+    p = Path.cwd() / LOCAL_DIR / f"{n}.toml"
+    return p if p.is_file() else None
+
+
 def load_profile(name_or_path: str | Path) -> RobotProfile:
-    """Load a profile by name (``"solo12"``) or by path to a TOML file."""
-    path = find_data_file(name_or_path, "robots")
+    """Load a profile.
+
+    Args:
+        name_or_path: a shipped profile's name (``"solo12"``), the name of a user's profile in
+            ``robots/`` under the working directory (``"my_robot"`` for ``robots/my_robot.toml``;
+            a shipped name wins), or the path of a TOML file.
+
+    Returns:
+        The profile as the file says it (see :meth:`RobotProfile.for_model` for the checked copy).
+
+    Raises:
+        ConfigError: no such profile (naming the known ones) or a bad key or value in the file.
+    """
+    path = find_data_file(name_or_path, "robots") or _local_profile(name_or_path)
     if path is None:
         hint = f"; {name_or_path} does not exist" if Path(name_or_path).suffix == ".toml" else ""
         raise ConfigError(f"unknown robot profile {str(name_or_path)!r}{hint}"
-                          f"{did_you_mean(str(name_or_path), list_profiles())}; known: {list_profiles()}")
+                          f"{did_you_mean(str(name_or_path), list_profiles())}; known: {list_profiles()} "
+                          f"(and the .toml files in ./{LOCAL_DIR}/)")
     return _parse(read_toml(path), path)
 
 
 def list_profiles() -> list[str]:
+    """The shipped profiles' names, sorted."""
     return [p.stem for p in list_data_files("robots")]
 
 
 def find_profile(name: str) -> RobotProfile | None:
-    """The shipped profile whose file or example-robot-data name is ``name``, if any."""
-    if name in list_profiles():
+    """The profile named ``name`` (shipped, or ``robots/<name>.toml`` under the working directory),
+    if any."""
+    if name in list_profiles() or _local_profile(name) is not None:
         return load_profile(name)
     return None

@@ -14,11 +14,13 @@ solution are (:meth:`values`).
 
 from __future__ import annotations
 
+import logging
 import time
 from abc import ABC, abstractmethod
 
 import numpy as np
 
+from .._log import TickLog
 from ..errors import InputError
 from ..model.robot import RobotModel
 from ..plan import LevelSpec, Plan, check_finite, compile_plan, fill, structure_key
@@ -40,6 +42,7 @@ class Formulation(ABC):
         self.stack = stack
         self.dt = _check_dt(dt)
         self.solver = PlanSolver(backend, **solver_kw)
+        self._log = TickLog("wbc.solver")  # (fallbacks, degraded, infeasible and failed ticks, rate-limited)
         self.plan: Plan | None = None
         self._plan_key = None
         #: compiled plans by structure (a trot alternates between a few contact sets and swing
@@ -121,10 +124,13 @@ class Formulation(ABC):
         try:
             check_finite(plan)
         except InputError as exc:
+            self._log.record(logging.WARNING, "refused", "input refused: %s", exc)
             return Solution(np.zeros(plan.n), self.values(np.zeros(plan.n)), "failed", str(exc),
                             (time.perf_counter() - t0) * 1e6, contact_names=self._contact_names())
         x, status, message, it, snap = self.solver.solve(plan)
         t2 = time.perf_counter()
+        if status != "solved" or ">" in self.solver.last_method:
+            self._log.solution(status, self.solver.last_method, message)
         return Solution(x, self.values(x), status, message, time_us=(t2 - t0) * 1e6,
                         method=self.solver.last_method, iterations=it, contact_names=self._contact_names(),
                         fill_us=(t1 - t0) * 1e6, solve_us=(t2 - t1) * 1e6, _snap=snap)

@@ -2,7 +2,8 @@
 
 :func:`load_robot` accepts
 
-* a profile name from ``robots/`` ("solo12", "go2", "ur5", ...): the profile names the model source;
+* a profile name from ``robots/`` ("solo12", "go2", "ur5", ...; also a user's ``robots/NAME.toml``
+  under the working directory) or a profile file path (``.toml``): the profile names the model source;
 * any example-robot-data name (``example_robot_data.ROBOTS``: "talos", "tiago", "xarm7", ...);
 * a URDF path (``.urdf``), meshes found under ``package_dirs`` (default: the file's folder and its
   parent);
@@ -32,6 +33,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import io
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +52,7 @@ MJCF_SUFFIXES = (".xml", ".mjcf")
 DEFAULT_PROFILE_DESCRIPTION = "default profile: limits from the model, reference posture, no feet"
 
 _FREE_FLYER = "JointModelFreeFlyer"
+log = logging.getLogger("wbc.model")
 
 
 # ---------------------------------------------------------------------------- example-robot-data
@@ -150,8 +153,8 @@ def require_feet(robot: RobotModel, count: int, what: str) -> RobotProfile:
         f"Write a profile, e.g. robots/my_robot.toml with name = \"my_robot\", floating_base = true, "
         f"base_frame = \"...\", [source] {source}, "
         f"[feet] frames = [{count} foot frame names] and radius = ..., [posture] joints = [...] "
-        f"(see robots/solo12.toml), and load it by name: load_robot(\"my_robot\") or "
-        f"load_robot(..., profile=\"path/to/my_robot.toml\")"
+        f"(see wbc.load_profile(\"solo12\").path), and load it by name from the folder above robots/: "
+        f"load_robot(\"my_robot\"), or by path: load_robot(\"path/to/my_robot.toml\")"
     )
 
 
@@ -286,6 +289,11 @@ def load_robot(
             raise ModelError("visual_model / collision_model go with a pinocchio.Model source only")
         key = str(source)
         suffix = Path(key).suffix.lower()
+        if suffix == ".toml":  # a profile file: its [source] names the model
+            if prof is not None:
+                raise ModelError(f"load_robot({key!r}) is a profile file: give profile= only with a model source")
+            prof = load_profile(key)
+            key, suffix = prof.name, ""
         is_file = suffix in URDF_SUFFIXES + MJCF_SUFFIXES + (".sdf",) or "/" in key or Path(key).is_file()
         if is_file:
             rname = name or (prof.name if prof else Path(key).stem)
@@ -335,6 +343,7 @@ def load_robot(
 
     if prof is None:
         prof = default_profile(rname, fb)
+        log.info("robot %r has no profile: %s (load_robot(..., profile=...) gives one)", rname, DEFAULT_PROFILE_DESCRIPTION)
         _unset_placeholder_limits(model)
         q0 = _clip_posture(model, q0 if q0 is not None else pin.neutral(model))
     if locked_joints:
