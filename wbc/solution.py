@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .contact_forces import ContactForces
+
 #: statuses, best first: "solved" (every level optimal, the hard rows hold to the stated tolerance),
 #: "degraded" (the hard rows hold, a soft level's optimum could not be certified), "infeasible"
 #: (a hard row cannot be met: the culprit is named), "failed" (the back end gave no usable answer)
@@ -140,8 +142,12 @@ class Solution:
         return self.values["tau"]
 
     @property
-    def forces(self) -> dict[str, np.ndarray]:
-        return {name: self.values[name] for name in self.contact_names}
+    def forces(self) -> ContactForces:
+        """Contact forces keyed by frame as the plant and the profile name them (``"FL_FOOT"``; a
+        contact given a name keeps it); the old ``"contact:FL_FOOT"`` keys are aliases for one
+        release; a missing key raises :class:`~wbc.contact_forces.UnknownContactError` naming the
+        keys that exist."""
+        return ContactForces(self.values, self.contact_names)
 
     @classmethod
     def from_hqp(cls, res, values: dict[str, np.ndarray], contact_names: tuple[str, ...] = ()) -> "Solution":
