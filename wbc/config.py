@@ -69,6 +69,7 @@ from ._toml import STACK_KIND, find_data_file, is_stack_file, list_data_files, r
 from ._validate import boolean, check_keys, did_you_mean, finite, real, scalar, string, vector
 from .errors import ConfigError, InputError, ModelError, UnknownFrameError
 from .model.robot import RobotModel
+from .scenario import profile_frame
 from .spatial.rotations import rpy_to_matrix
 from .stack import Stack
 from .tasks import (
@@ -193,6 +194,7 @@ def list_stacks() -> list[str]:
 def _frame(robot: RobotModel, name, key: str, where: str) -> str:
     if not isinstance(name, str):
         raise ConfigError(f"{where}: {key} must be a frame name (string), got {name!r}")
+    name = profile_frame(robot, name, f"{where}: {key}")  # ("@end_effector": the profile's frame)
     try:
         robot.frame_id(name)
     except UnknownFrameError as exc:

@@ -8,13 +8,20 @@ world-frame jump of the base's linear velocity) and ``random`` (default false): 
 ``random = true`` the run's ``--seed`` draws each push's time (jitter ``U(-every/4, every/4)``),
 direction (a uniform azimuth for the horizontal part) and size (``U(0.75, 1.25)`` times the
 nominal), see :func:`wbc.perturb.scenario_pushes`.
+
+Frames in a stack file may be named by their role in the robot's profile, so one file serves every
+robot whose profile gives that role (:func:`profile_frame`): ``frame = "@end_effector"``,
+``"@base_frame"``, ``"@torso_frame"``, ``"@feet[i]"`` (the i-th of ``[feet] frames``). A robot
+whose profile does not give the role is refused with a :class:`~wbc.errors.ConfigError` naming
+the role, the robot and its profile.
 """
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,6 +29,9 @@ from ._toml import STACK_KIND, data_dir, find_data_file, read_toml, tomllib  # n
 from ._toml import is_stack_file as _is_ik_stack
 from .errors import ConfigError
 from .perturb import scenario_pushes
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .model.robot import RobotModel
 
 _KEYS = {"name", "description", "robot", "duration", "mode", "gait", "command", "push", "motion", "gains"}
 _GAIT_KEYS = {"name", "period", "duty", "swing_height"}
@@ -57,6 +67,51 @@ class Scenario:
 
     def command_for(self, robot: str) -> tuple[float, float, float]:
         return self.command_per_robot.get(robot, self.command)
+
+
+#: the profile roles a stack file's frame may name as ``"@ROLE"`` (``feet[i]``: the i-th foot)
+PROFILE_ROLES = ("end_effector", "base_frame", "torso_frame", "feet[i]")
+_FOOT = re.compile(r"feet\[(\d+)\]")
+
+
+def profile_frame(robot: "RobotModel", name: str, where: str) -> str:
+    """The frame that a stack file's ``name`` stands for on ``robot``.
+
+    Args:
+        robot: the loaded robot (its ``profile`` gives the roles).
+        name: a frame name, returned as it is, or ``"@ROLE"`` with ROLE one of
+            :data:`PROFILE_ROLES`.
+        where: the file, level and key, for the message.
+
+    Returns:
+        The frame name.
+
+    Raises:
+        ConfigError: an unknown role, or a profile that does not give the role (naming the robot,
+            its profile and what to write there).
+    """
+    if not name.startswith("@"):
+        return name
+    role = name[1:]
+    prof = robot.profile
+    src = "the default profile (no robots/*.toml names it)" if prof is None or prof.path is None else str(prof.path)
+    m = _FOOT.fullmatch(role)
+    if m:
+        feet = prof.feet if prof is not None else ()
+        i = int(m.group(1))
+        if i < len(feet):
+            return feet[i]
+        raise ConfigError(f"{where}: frame {name!r}: robot {robot.name!r} has {len(feet)} feet in {src} "
+                          f"([feet] frames = {list(feet)}); this stack needs at least {i + 1}")
+    if role not in PROFILE_ROLES:
+        raise ConfigError(f"{where}: frame {name!r}: unknown profile role {role!r}; use one of "
+                          f"{', '.join('@' + r for r in PROFILE_ROLES)} or a frame name")
+    frame = getattr(prof, role, None) if prof is not None else None
+    if frame is None:
+        raise ConfigError(f"{where}: frame {name!r}: robot {robot.name!r} has no {role} in {src}; give "
+                          f"{role} = \"FRAME\" in its profile (load_robot(..., profile=...)) or use a robot whose "
+                          f"profile has one")
+    return frame
 
 
 def list_scenarios() -> list[str]:
