@@ -11,7 +11,7 @@ prefixed names, as aliases, for one release. A key that is neither raises
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -53,7 +53,7 @@ class ContactForces(Mapping):
 
     __slots__ = ("_d", "_alias")
 
-    def __init__(self, values: Mapping[str, np.ndarray], names):
+    def __init__(self, values: Mapping[str, np.ndarray], names: Sequence[str]):
         keys = [frame_key(n) for n in names]
         clash = {k for k in keys if keys.count(k) > 1}
         self._d: dict[str, np.ndarray] = {}

@@ -120,7 +120,7 @@ class IKSolver(Formulation):
         return {"qdot": x}
 
 
-def solve_ik(robot: RobotModel, tasks, dt: float, *, backend: str | None = None, damping: float | None = None,
+def solve_ik(robot: RobotModel, tasks: Stack | list | None, dt: float, *, backend: str | None = None, damping: float | None = None,
              limits: bool | None = None, solver: IKSolver | None = None) -> np.ndarray:
     """One IDK step for users coming from Pink / mink: qdot for the updated ``robot``.
 
@@ -131,8 +131,10 @@ def solve_ik(robot: RobotModel, tasks, dt: float, *, backend: str | None = None,
             (``solver.stack``, or the same tasks in the same levels).
         dt: the step (s); a task's ``gain`` (1/s) removes the fraction ``gain * dt`` of its error
             per step (docs/coming_from.md).
-        backend, damping, limits: of the :class:`IKSolver` built for this call (defaults "daqp",
-            1e-6, True); not with ``solver``, which has its own.
+        backend: the QP back end of the :class:`IKSolver` built for this call (default "daqp");
+            not with ``solver``, which has its own (so have ``damping`` and ``limits``).
+        damping: its tie-break (default 1e-6).
+        limits: its joint limits at the hard level (default True).
         solver: an :class:`IKSolver` kept by a control loop: its plan is compiled once, so
             ``solve_ik(robot, None, dt, solver=ik)`` (or ``ik.solve(dt).qdot``) builds no stack
             and compiles nothing per call (the allocation-free path).
