@@ -69,3 +69,20 @@ def test_a_profile_file_is_loaded_by_path(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     with pytest.raises(ConfigError, match=r"\./robots/"):  # the error says where names are looked up
         wbc.load_profile("no_such_robot")
+
+
+@pytest.mark.slow
+def test_the_cli_runs_a_scenario_on_a_profile_written_by_the_advice(tmp_path, monkeypatch, capsys):
+    """The same advice, then ``wbc run trot --robot my_robot`` from that folder (13 s)."""
+    from wbc.cli import main
+
+    hyq = wbc.load_robot("hyq")
+    with pytest.raises(ConfigError) as ei:
+        LocomotionController(hyq)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "robots").mkdir()
+    (tmp_path / "robots" / "my_robot.toml").write_text(_hyq_profile(str(ei.value), hyq))
+    assert "my_robot" in wbc.list_profiles()
+    rc = main(["run", "trot", "--robot", "my_robot", "--duration", "0.05", "--out", str(tmp_path / "out"), "-q"])
+    out = capsys.readouterr()
+    assert rc == 0 and "ok: 0.05 s" in out.out, (rc, out.out, out.err)

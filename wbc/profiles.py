@@ -410,13 +410,16 @@ def load_profile(name_or_path: str | Path) -> RobotProfile:
 
 
 def list_profiles() -> list[str]:
-    """The shipped profiles' names, sorted."""
-    return [p.stem for p in list_data_files("robots")]
+    """The names of the shipped profiles and of the user's in ``./robots/`` (under the working
+    directory), sorted."""
+    local = Path.cwd() / LOCAL_DIR
+    mine = [p.stem for p in local.glob("*.toml")] if local.is_dir() else []
+    return sorted({p.stem for p in list_data_files("robots")} | set(mine))
 
 
 def find_profile(name: str) -> RobotProfile | None:
     """The profile named ``name`` (shipped, or ``robots/<name>.toml`` under the working directory),
     if any."""
-    if name in list_profiles() or _local_profile(name) is not None:
+    if name in list_profiles():
         return load_profile(name)
     return None
