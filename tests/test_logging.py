@@ -120,3 +120,19 @@ def test_nothing_is_counted_or_formatted_when_the_level_is_off(caplog):
     assert not log.record(logging.DEBUG, "k", "never %s", "shown")
     assert log._held == {} and log._last == {}
     assert log.record(logging.WARNING, "k", "shown")
+
+
+def test_the_cli_shows_the_records_by_verbosity(capsys):
+    """``wbc info hyq``: the default chosen for a robot without a profile is an INFO record,
+    shown by default and hidden by ``-q`` (warnings only)."""
+    from wbc.cli import main
+
+    assert main(["info", "hyq"]) == 0
+    err = capsys.readouterr().err
+    assert "robot 'hyq' has no profile" in err, err
+    assert main(["info", "hyq", "-q"]) == 0
+    assert "has no profile" not in capsys.readouterr().err
+    root = logging.getLogger("wbc")  # (undo the CLI's logging set-up for the tests that follow)
+    for h in [h for h in root.handlers if not isinstance(h, logging.NullHandler)]:
+        root.removeHandler(h)
+    root.propagate, root.level = True, logging.NOTSET
