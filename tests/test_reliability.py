@@ -133,20 +133,20 @@ def test_hard_infeasibility_after_a_soft_level_is_infeasible_not_degraded():
 
 @contextlib.contextmanager
 def _counting_proxsuite_calls():
-    """The keys of the ProxSuite QPs PlanSolver solves inside the block."""
-    from wbc.solvers.qp import PlanSolver
+    """The keys of the ProxSuite QPs solved inside the block (the one back-end layer's ProxSuite)."""
+    from wbc.solvers.backends import ProxsuiteBackend
 
-    calls, orig = [], PlanSolver._prox
+    calls, orig = [], ProxsuiteBackend.solve
 
-    def counted(self, key, *args, **kwargs):
-        calls.append(key[1:])
-        return orig(self, key, *args, **kwargs)
+    def counted(self, *args, key=None, **kwargs):
+        calls.append(key[1:] if isinstance(key, tuple) else key)
+        return orig(self, *args, key=key, **kwargs)
 
-    PlanSolver._prox = counted
+    ProxsuiteBackend.solve = counted
     try:
         yield calls
     finally:
-        PlanSolver._prox = orig
+        ProxsuiteBackend.solve = orig
 
 
 @pytest.mark.slow

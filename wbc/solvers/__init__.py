@@ -1,5 +1,9 @@
-"""Solvers: the strict-priority hierarchical QP and closed-form equality-only solvers."""
+"""Solvers: the plan's solver (wbc.solvers.qp), the strict-priority reference hierarchy
+(wbc.solvers.hqp), the one QP back-end layer both use (wbc.solvers.backends) and closed-form
+equality-only solvers."""
 
+from .backends import QPBackend, QPResult, QPSettings, backend_names, make_backend
 from .hqp import HierarchicalQP, HQPResult, LevelReport, LevelRows
 
-__all__ = ["HierarchicalQP", "HQPResult", "LevelReport", "LevelRows"]
+__all__ = ["HierarchicalQP", "HQPResult", "LevelReport", "LevelRows", "QPBackend", "QPResult", "QPSettings",
+           "backend_names", "make_backend"]
