@@ -20,7 +20,8 @@ from .solution import Solution
 
 __version__ = "0.1.0"
 
-_logging.getLogger(_ROOT).addHandler(_logging.NullHandler())  # (records print once the application configures logging)
+# (wbc's records print once the application configures logging: README, "Logging")
+_logging.getLogger(_ROOT).addHandler(_logging.NullHandler())
 
 __all__ = [
     "RobotModel", "load_robot", "RobotProfile", "load_profile", "list_profiles",

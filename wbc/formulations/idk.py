@@ -120,8 +120,8 @@ class IKSolver(Formulation):
         return {"qdot": x}
 
 
-def solve_ik(robot: RobotModel, tasks: Stack | list | None, dt: float, *, backend: str | None = None, damping: float | None = None,
-             limits: bool | None = None, solver: IKSolver | None = None) -> np.ndarray:
+def solve_ik(robot: RobotModel, tasks: Stack | list | None, dt: float, *, backend: str | None = None,
+             damping: float | None = None, limits: bool | None = None, solver: IKSolver | None = None) -> np.ndarray:
     """One IDK step for users coming from Pink / mink: qdot for the updated ``robot``.
 
     Args:

@@ -343,7 +343,8 @@ def load_robot(
 
     if prof is None:
         prof = default_profile(rname, fb)
-        log.info("robot %r has no profile: %s (load_robot(..., profile=...) gives one)", rname, DEFAULT_PROFILE_DESCRIPTION)
+        log.info("robot %r has no profile: %s (load_robot(..., profile=...) gives one)", rname,
+                 DEFAULT_PROFILE_DESCRIPTION)
         _unset_placeholder_limits(model)
         q0 = _clip_posture(model, q0 if q0 is not None else pin.neutral(model))
     if locked_joints:
