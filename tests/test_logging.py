@@ -136,3 +136,22 @@ def test_the_cli_shows_the_records_by_verbosity(capsys):
     for h in [h for h in root.handlers if not isinstance(h, logging.NullHandler)]:
         root.removeHandler(h)
     root.propagate, root.level = True, logging.NOTSET
+
+
+def test_a_tick_solved_by_a_fallback_is_logged_at_debug(caplog):
+    """quadprog needs a definite Hessian; a 3-row task on the 6-joint ur5 with no tie-break gives a
+    semidefinite one: the plan's solver falls back to DAQP, and says so."""
+    from wbc.formulations.idk import IKSolver
+    from wbc.tasks import FramePositionTask
+
+    r = wbc.load_robot("ur5")
+    r.update(r.q0, np.zeros(r.nv))
+    t = FramePositionTask("tool0", r, gain=2.0)
+    t.set_target(r.frame_position("tool0") + np.array([0.01, 0.0, 0.0]))
+    ik = IKSolver(r, Stack([[t]]), backend="qpsolvers:quadprog", damping=0.0, limits=False)
+    caplog.set_level(logging.DEBUG, logger="wbc")
+    res = ik.solve(0.01)
+    assert res.status == "solved" and res.method == "qpsolvers:quadprog>daqp"
+    recs = [x for x in _wbc_records(caplog) if x.name == "wbc.solver"]
+    assert len(recs) == 1 and recs[0].levelno == logging.DEBUG, [x.getMessage() for x in recs]
+    assert "by a fallback (qpsolvers:quadprog>daqp)" in recs[0].getMessage()
