@@ -16,11 +16,13 @@ does not hold is returned as "failed", its message naming the check that broke.
 
 from __future__ import annotations
 
+import logging
 import time
 from abc import ABC, abstractmethod
 
 import numpy as np
 
+from .._log import TickLog
 from ..certificate import Certificate
 from ..errors import InputError
 from ..model.robot import RobotModel
@@ -43,6 +45,7 @@ class Formulation(ABC):
         self.stack = stack
         self.dt = _check_dt(dt)
         self.solver = PlanSolver(backend, **solver_kw)
+        self._log = TickLog("wbc.solver")  # (fallbacks, degraded, infeasible and failed ticks, rate-limited)
         self.plan: Plan | None = None
         self._plan_key = None
         #: compiled plans by structure (a trot alternates between a few contact sets and swing
@@ -142,6 +145,7 @@ class Formulation(ABC):
         try:
             check_finite(plan)
         except InputError as exc:
+            self._log.record(logging.WARNING, "refused", "input refused: %s", exc)
             return Solution(np.zeros(plan.n), self.values(np.zeros(plan.n)), "failed", str(exc),
                             (time.perf_counter() - t0) * 1e6, contact_names=self._contact_names())
         x, status, message, it, snap = self.solver.solve(plan)
@@ -151,6 +155,8 @@ class Formulation(ABC):
         if cert is not None and status in ("solved", "degraded") and not cert.holds:
             status, message = "failed", cert.message()
         t3 = time.perf_counter()
+        if status != "solved" or ">" in self.solver.last_method:
+            self._log.solution(status, self.solver.last_method, message)
         return Solution(x, values, status, message, time_us=(t3 - t0) * 1e6,
                         method=self.solver.last_method, iterations=it, contact_names=self._contact_names(),
                         fill_us=(t1 - t0) * 1e6, solve_us=(t2 - t1) * 1e6, certificate=cert,
