@@ -138,7 +138,13 @@ def test_ik_stack_with_every_backend_matches_daqp(panda, backend, levels):
     ref = IKSolver(panda, _ik_stack(panda, levels)).solve(0.01)
     ik = IKSolver(panda, _ik_stack(panda, levels), backend=backend)
     res = ik.solve(0.01)
-    assert res.status == "solved" and ik.solver.last_method == backend, (res.status, ik.solver.last_method)
+    # the method reported is the one that produced each level (wbc/solvers/qp.py): osqp ends the 3-level
+    # stack's orientation level (the box active) 'solved inaccurate' after its iteration cap and DAQP
+    # solves that level (measured: levels ['', osqp, daqp, osqp]); every other back end solves all
+    rescued = backend == "qpsolvers:osqp" and levels == 3
+    assert res.status == "solved", res.status
+    assert ik.solver.last_method == (f"{backend}+daqp" if rescued else backend), ik.solver.last_method
+    assert ik.solver.last_level_methods is None or backend in ik.solver.last_level_methods
     if levels == 3:
         assert abs(ref.qdot[0] - 0.05) < 1e-8  # the box is active (measured 1.2e-9 outside: the hold band)
     # measured: <= 1.3e-9 (proxsuite, osqp, proxqp: their 1e-9 tolerance), 1e-15 (quadprog, daqp)
@@ -189,7 +195,10 @@ def test_inverse_dynamics_balance_with_every_backend_matches_daqp(solo12, backen
     form = _balance(solo12, backend, levels)
     res = form.solve()
     assert ref.status == "solved" and res.status == "solved", (ref.message, res.message)
-    assert form.solver.last_method == backend
+    # osqp ends the posture level 'solved inaccurate' at its iteration cap and DAQP solves that level
+    # (measured levels ['', '', osqp, daqp]); the method says so (wbc/solvers/qp.py)
+    rescued = backend == "qpsolvers:osqp" and levels == 2
+    assert form.solver.last_method == (f"{backend}+daqp" if rescued else backend), form.solver.last_method
     tol = _TAU_TOL.get(backend, 5e-6) if levels == 2 else 1e-9  # one QP: measured 1.6e-11
     assert np.abs(res.tau - ref.tau).max() < tol, np.abs(res.tau - ref.tau).max()
     for k in ref.forces:
