@@ -261,19 +261,21 @@ def test_method_names_the_back_end_that_solved_each_level(monkeypatch):
     """ProxSuite made to fail the last level of a 2-level solo12 cascade: DAQP solves that level and
     the Solution says so ("proxsuite+daqp", that level "daqp", the others "proxsuite"); on main
     a6e6e06 it said "proxsuite" for all."""
-    from wbc.solvers.qp import PlanSolver
+    from wbc.solvers.backends import ProxsuiteBackend
 
     r, q, v, stack, contacts, out = _legged_example("solo12", 1, 2)
     assert len(stack.levels) == 2 and out["proxsuite"].method == "proxsuite"
-    real = PlanSolver._prox
+    real = ProxsuiteBackend.solve
     form = InverseDynamics(r, stack, contacts, backend="proxsuite")
     last = len(form.level_specs()) - 1
 
-    def prox(self, key, plan, *args, **kw):
-        x, ok, it, m = real(self, key, plan, *args, **kw)
-        return x, ok and key[1:] != ("lvl", last), it, m
+    def prox(self, *args, key=None, **kw):
+        res = real(self, *args, key=key, **kw)
+        if key is not None and key[1:] == ("lvl", last):
+            return res._replace(ok=False, status="made to fail by the test")
+        return res
 
-    monkeypatch.setattr(PlanSolver, "_prox", prox)
+    monkeypatch.setattr(ProxsuiteBackend, "solve", prox)
     r.update(q, v)
     res = form.solve()
     assert res.status == "solved"
