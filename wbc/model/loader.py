@@ -6,8 +6,10 @@
 * any example-robot-data name (``example_robot_data.ROBOTS``: "talos", "tiago", "xarm7", ...);
 * a URDF path (``.urdf``), meshes found under ``package_dirs`` (default: the file's folder and its
   parent);
-* an MJCF path (``.xml`` / ``.mjcf``), parsed by ``pinocchio.buildModelFromMJCF``; the base floats
-  where the file gives the root body a ``<freejoint/>``. The :class:`~wbc.plants.MujocoPlant` of
+* an MJCF path (``.xml`` / ``.mjcf``), parsed by ``pinocchio.buildModelFromMJCF`` and checked
+  against MuJoCo's compilation of the same file (:mod:`wbc.model.mjcf`: the pose of a jointless
+  root body is restored, the actuators' ``ctrlrange`` / ``forcerange`` become torque limits); the
+  base floats where the file gives the root body a ``<freejoint/>``. The :class:`~wbc.plants.MujocoPlant` of
   such a robot is compiled from that same file (``robot.mjcf``);
 * a ``pinocchio.Model`` (with optional visual / collision ``GeometryModel``); the base floats where
   its first joint is a free flyer.
@@ -40,6 +42,7 @@ import pinocchio as pin
 from ..errors import ConfigError, ModelError
 from ..profiles import RobotProfile, find_profile, list_profiles, load_profile
 from .friction import profile_armature
+from .mjcf import reconcile_mjcf
 from .robot import RobotModel
 
 #: file suffixes read as URDF and as MJCF
@@ -105,7 +108,9 @@ def _load_urdf(path: str, package_dirs, floating_base: bool):
 
 
 def _load_mjcf(path: str):
-    """Model, visual and collision geometry, and the ``qpos0`` posture of an MJCF file."""
+    """Model, visual and collision geometry, and the ``qpos0`` posture of an MJCF file, reconciled with
+    MuJoCo's compilation of it (:func:`wbc.model.mjcf.reconcile_mjcf`: the root body's pose that
+    Pinocchio 4.1 drops, the actuators' torque limits; a ModelError where they cannot agree)."""
     p = Path(path)
     if not p.is_file():
         raise ModelError(f"MJCF file not found: {path}")
@@ -118,6 +123,7 @@ def _load_mjcf(path: str):
         collision = pin.buildGeomFromMJCF(model, str(p), pin.GeometryType.COLLISION)
     except Exception as exc:
         raise ModelError(f"MJCF {path}: could not build its geometry (meshes?): {exc}") from exc
+    reconcile_mjcf(model, [visual, collision], p)
     q0 = model.referenceConfigurations["qpos0"].copy() if "qpos0" in model.referenceConfigurations else None
     return model, visual, collision, q0
 

@@ -59,6 +59,15 @@ class RobotModel:
     Build one with :func:`wbc.load_robot`. Call :meth:`update` once per control step; the
     properties (``M``, ``nle``, ``g``, ``b``, ``com``, ...) and the frame queries then read the
     cache without another Pinocchio pass.
+
+    Limit attributes (shapes; nq, nv, na = nv - nb as on the instance):
+
+    * ``q_lower``, ``q_upper``: ``(nq - 7,)`` on a floating base, ``(nq,)`` on a fixed one: the
+      position limits of the joint configuration coordinates, ``q[7:]`` or ``q`` (rad | m). An
+      unbounded revolute joint has two coordinates (cos, sin; kinova, tiago), so there they are
+      longer than the na joint velocities; index them with ``model.joints[j].idx_q`` (minus 7 on a
+      floating base), not with a velocity index.
+    * ``v_limit`` (rad/s | m/s), ``tau_limit`` (N m | N): ``(na,)``, one per joint velocity.
     """
 
     def __init__(
@@ -96,6 +105,7 @@ class RobotModel:
         self.gravity = model.gravity.linear.copy()
 
         # Limits: URDF first, the profile overrides (solo12's URDF says 1000 N m).
+        # shapes: see the class docstring (q_lower / q_upper follow q's joint coordinates, not v)
         nb_q = 7 if floating_base else 0
         self.q_lower = model.lowerPositionLimit[nb_q:].copy()
         self.q_upper = model.upperPositionLimit[nb_q:].copy()
@@ -449,13 +459,47 @@ class RobotModel:
         return q
 
     def random_configuration(self, rng: np.random.Generator, scale: float = 1.0) -> np.ndarray:
-        """A random configuration: joints uniform inside (finite) limits, random base pose."""
+        """A random configuration q (size nq) around the middle of the joint ranges.
+
+        With u_i uniform in [-1, 1], one per joint velocity (na draws, then the base's):
+
+        * a one-coordinate joint (revolute, prismatic) with limits [lo, hi] (each clipped to
+          [-pi, pi]; an infinite bound reads as -pi / pi): q = mid + scale * u * (hi - lo) / 2;
+        * an unbounded revolute joint (two coordinates, q = (cos theta, sin theta), nq != nv):
+          theta = scale * pi * u;
+        * any other joint kind (spherical, planar, ...): ``pinocchio.randomConfiguration`` of that
+          joint inside its limits (the bounds of ``[-1, 1]`` where the model's are infinite);
+        * a floating base: position uniform in [-1, 1]^3 m, orientation a normalised Gaussian
+          quaternion (uniform on SO(3)).
+
+        Args:
+            rng: the random generator (the draws are reproducible from its seed).
+            scale: the fraction of each range sampled (1: all of it).
+        Returns:
+            q, shape (nq,), Pinocchio's convention (base quaternion xyzw).
+        """
         q = self.q0.copy()
-        lo = np.where(np.isfinite(self.q_lower), self.q_lower, -np.pi)
-        hi = np.where(np.isfinite(self.q_upper), self.q_upper, np.pi)
-        lo, hi = np.maximum(lo, -np.pi), np.minimum(hi, np.pi)
-        mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo) * scale
-        q[(7 if self.floating_base else 0):] = mid + half * rng.uniform(-1, 1, self.na)
+        pm, nb = self.model, self.nb
+        u = rng.uniform(-1, 1, self.na)
+        first = 2 if self.floating_base else 1
+        other = []
+        for jm in pm.joints[first:]:
+            iq, iv = jm.idx_q, jm.idx_v - nb
+            if jm.nq == 1 and jm.nv == 1:
+                lo = max(pm.lowerPositionLimit[iq], -np.pi) if np.isfinite(pm.lowerPositionLimit[iq]) else -np.pi
+                hi = min(pm.upperPositionLimit[iq], np.pi) if np.isfinite(pm.upperPositionLimit[iq]) else np.pi
+                q[iq] = 0.5 * (lo + hi) + 0.5 * (hi - lo) * scale * u[iv]
+            elif jm.nq == 2 and jm.nv == 1:  # unbounded revolute: (cos, sin)
+                theta = scale * np.pi * u[iv]
+                q[iq], q[iq + 1] = np.cos(theta), np.sin(theta)
+            else:
+                other.append(jm)
+        if other:
+            lo = np.where(np.isfinite(pm.lowerPositionLimit), pm.lowerPositionLimit, -1.0)
+            hi = np.where(np.isfinite(pm.upperPositionLimit), pm.upperPositionLimit, 1.0)
+            qr = pin.randomConfiguration(pm, lo, hi)
+            for jm in other:
+                q[jm.idx_q:jm.idx_q + jm.nq] = qr[jm.idx_q:jm.idx_q + jm.nq]
         if self.floating_base:
             q[:3] = rng.uniform(-1, 1, 3)
             quat = rng.standard_normal(4)

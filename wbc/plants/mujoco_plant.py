@@ -91,6 +91,7 @@ from .._validate import vector
 from ..errors import InputError, ModelError
 from ..model.friction import JointFriction, profile_friction
 from ..model.robot import RobotModel
+from .agreement import check_agreement
 
 DEFAULT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
 DEFAULT_TIMECONST = 0.005
@@ -209,6 +210,7 @@ class MujocoPlant:
         self._build()
         self._model = self.spec.compile()
         self._data = mujoco.MjData(self._model)
+        check_agreement(self)  # the plant simulates the robot the controller models, or a ModelError
         self._foot_geom_ids = [self._model.geom(f"foot_{f}").id for f in self.feet]
         self._geom_to_foot = {g: f for g, f in zip(self._foot_geom_ids, self.feet)}
         self._geom_to_foot_id = {f: g for g, f in self._geom_to_foot.items()}
