@@ -327,3 +327,86 @@ def test_rows_below_the_reach_task_yield_to_it(ur5):
     ca.velocity_bounds(ur5, dt)
     assert np.linalg.norm(ur5.frame_position("tool0") - target) < 1e-4
     assert ca.distances[0] < 0.0  # the tool ball is inside the obstacle: the lower level yielded
+
+
+def _mesh_distance_probe(robot, obstacle: Shape):
+    """An independent measure: coal's distance from the robot's own collision meshes (as loaded, not
+    the convex hulls the rows use) to ``obstacle``, at a configuration q."""
+    import coal
+
+    gm = robot.collision_model.copy()
+    gm.removeAllCollisionPairs()
+    oid = gm.addGeometryObject(pin.GeometryObject(obstacle.name, 0, 0, obstacle.placement(), obstacle.geometry()))
+    for g in range(oid):
+        if gm.geometryObjects[g].parentJoint != 0:
+            gm.addCollisionPair(pin.CollisionPair(g, oid))
+    gd, data = pin.GeometryData(gm), robot.model.createData()
+    assert isinstance(obstacle.geometry(), coal.CollisionGeometry)
+
+    def distance(q):
+        pin.updateGeometryPlacements(robot.model, data, gm, gd, q)
+        pin.computeDistances(gm, gd)
+        return min(r.min_distance for r in gd.distanceResults)
+
+    return distance
+
+
+def _id_mujoco_sweep(robot, frame, offset, sweep, n, **id_kw):
+    """Inverse dynamics with collision rows on top, a reach below, in the MuJoCo plant (1 kHz): the
+    frame's target sweeps ``sweep`` (m, along y) in 1 s past a 5 cm sphere at ``offset`` from the
+    frame's start. Returns the smallest mesh distance over the states MuJoCo visited and the
+    statuses."""
+    from wbc.plants.mujoco_plant import MujocoPlant
+
+    robot.update(robot.q0, np.zeros(robot.nv))
+    p0 = robot.frame_position(frame).copy()
+    ball = Shape.sphere("ball", 0.05, p0 + np.asarray(offset))
+    ca = CollisionAvoidance(robot, obstacles=[ball], d_safe=0.03, d_influence=0.12, xi=0.3)
+    reach = FramePositionTask(frame, robot, kp=100.0)
+    idyn = InverseDynamics(robot, Stack([[ca], [reach], [PostureTask(robot, kp=10.0)]]), [], dt=1e-3, **id_kw)
+    plant = MujocoPlant(robot, obstacles=[ball])  # one scene for both (the plant's sphere: MuJoCo geom "ball")
+    plant.reset(robot.q0)
+    distance = _mesh_distance_probe(robot, ball)
+    q, v = plant.state()
+    dmin, statuses = np.inf, set()
+    for k in range(n):
+        reach.set_target(p0 + np.array([0.0, sweep * min(k / 1000, 1.0), 0.0]))
+        robot.update(q, v)
+        res = idyn.solve()
+        statuses.add(res.status)
+        plant.step(res.tau)
+        q, v = plant.state()
+        dmin = min(dmin, distance(q))
+    return dmin, statuses
+
+
+_UR5_CLIPS = ("the plant clips 1054 (tick, joint) torques: inverse dynamics without contacts has no torque-limit "
+              "rows yet (issue 19 item 1); with an unclipped plant the ur5 keeps 29.4 mm")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, frame", [
+    ("panda", "panda_hand"),
+    pytest.param("ur5", "tool0", marks=pytest.mark.xfail(strict=True, reason=_UR5_CLIPS)),
+])
+def test_inverse_dynamics_in_mujoco_keeps_the_robot_out_of_a_sphere(name, frame):
+    """issue 19 item 4: by default (joint limits on for a fixed-base arm with finite ranges) the
+    robot's own collision meshes stay >= d_safe - 2 mm from a 5 cm sphere in the hand's path, in
+    MuJoCo (1.5 s; the target sweeps 0.5 m in 1 s through a sphere 0.3 m away). Measured: panda
+    37.97 mm; ur5 27.41 mm (see _UR5_CLIPS). With joint_limits=False (main's default) the panda's
+    QP meets the rows by driving the fingers past their 4 cm range, MuJoCo stops them there, and the
+    hand ends 17.8 mm inside the sphere while every tick says "solved"."""
+    robot = wbc.load_robot(name)
+    dmin, statuses = _id_mujoco_sweep(robot, frame, (0.0, 0.3, 0.0), 0.5, 1500)
+    assert dmin >= 0.03 - 2e-3, f"{name}: min distance {dmin * 1e3:.2f} mm"
+    assert dmin < 0.03 + 0.015  # the sweep pressed the robot against the margin (panda: 8 mm above it)
+
+
+@pytest.mark.slow
+def test_ur5_rows_hold_in_mujoco_when_the_plant_applies_the_torques():
+    """The ur5 scene above with torque limits lifted in the model and the plant (the plant applies what
+    the QP asks): the rows and the joint-limit default keep 29.39 mm >= d_safe - 2 mm."""
+    robot = wbc.load_robot("ur5")
+    robot.tau_limit[:] = 1e6
+    dmin, _ = _id_mujoco_sweep(robot, "tool0", (0.0, 0.3, 0.0), 0.5, 1500)
+    assert dmin >= 0.03 - 2e-3, f"min distance {dmin * 1e3:.2f} mm"

@@ -91,6 +91,7 @@ from .._validate import vector
 from ..errors import InputError, ModelError
 from ..model.friction import JointFriction, profile_friction
 from ..model.robot import RobotModel
+from ..tasks.collision import Shape
 from .agreement import check_agreement
 
 DEFAULT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
@@ -102,6 +103,44 @@ _AXES = {"X": np.array([1.0, 0.0, 0.0]), "Y": np.array([0.0, 1.0, 0.0]), "Z": np
 def _quat_wxyz(R: np.ndarray) -> np.ndarray:
     c = pin.Quaternion(R).coeffs()  # x y z w
     return np.array([c[3], c[0], c[1], c[2]])
+
+
+def _shape_geom(s: Shape) -> dict:
+    """MuJoCo geom type, size, pos and quat (wxyz) of a :class:`wbc.tasks.Shape` in its parent's frame:
+    sphere [r]; box [hx, hy, hz] (half extents, as the Shape's); capsule [r, half length] along local
+    z (coal's Capsule(r, 2 half length) is also along z); plane: MuJoCo's infinite plane (size
+    [0, 0, 1]) through the Shape's point with its local z along the normal (the solid side behind)."""
+    if s.kind == "plane":
+        n = np.asarray(s.normal, dtype=float)
+        R = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), n).toRotationMatrix()
+        return {"type": mujoco.mjtGeom.mjGEOM_PLANE, "size": np.array([0.0, 0.0, 1.0]),
+                "pos": np.asarray(s.position, dtype=float), "quat": _quat_wxyz(R)}
+    kind = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "box": mujoco.mjtGeom.mjGEOM_BOX,
+            "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE}[s.kind]
+    size = np.zeros(3)
+    size[:len(s.size)] = s.size
+    return {"type": kind, "size": size, "pos": np.asarray(s.position, dtype=float),
+            "quat": _quat_wxyz(np.asarray(s.rotation, dtype=float))}
+
+
+def leaf_frames(robot: RobotModel, tol: float = 0.02) -> list[str]:
+    """The likely feet of a legged robot: on every leaf joint (a joint no other joint hangs from), its
+    lowest frame at ``robot.q0``; those within ``tol`` (m) of the lowest of them, in joint order."""
+    pm = robot.model
+    d = pm.createData()
+    pin.framesForwardKinematics(pm, d, robot.q0)
+    parents = set(pm.parents[j] for j in range(1, pm.njoints))
+    best: list[tuple[float, str]] = []
+    for j in range(1, pm.njoints):
+        if j in parents:
+            continue
+        on = [(float(d.oMf[i].translation[2]), f.name) for i, f in enumerate(pm.frames) if f.parentJoint == j]
+        if on:
+            best.append(min(on))
+    if not best:
+        return []
+    zmin = min(z for z, _ in best)
+    return [n for z, n in best if z <= zmin + tol]
 
 
 def _joint_kind(jm) -> tuple[str, np.ndarray | None]:
@@ -149,6 +188,8 @@ class MujocoPlant:
         sole=None,
         sole_thickness: float = 0.01,
         joint_friction: JointFriction | None = None,
+        attached: list | None = None,
+        feet: list[str] | None = None,
     ):
         if not (np.isfinite(dt) and dt > 0):
             raise InputError(f"dt must be a positive number, got {dt}")
@@ -159,7 +200,7 @@ class MujocoPlant:
         prof = robot.profile
         self.mu = float(floor_friction if floor_friction is not None else (prof.friction if prof else 0.8))
         self.foot_radius = float(foot_radius if foot_radius is not None else (prof.foot_radius if prof else 0.02))
-        self.feet: list[str] = list(prof.feet) if prof is not None else []
+        self.feet: list[str] = self._feet(feet)
         # foot geometry: sole boxes (sole = (lxp, lxn, lyp, lyn)) or spheres (sole None)
         if sole is None:
             sole = prof.sole if prof is not None else None
@@ -189,6 +230,11 @@ class MujocoPlant:
         self.torque_clips = 0
         self.last_clipped = np.zeros(robot.na, dtype=bool)
         self.obstacles = [self._obstacle(o) for o in (obstacles or [])]
+        self.attached = [self._attached(s) for s in (attached or [])]
+        names = [o["name"] for o in self.obstacles] + [a.name for a in self.attached] + ["floor"]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise InputError(f"MujocoPlant: geometry names {dup} are used twice (obstacles, attached, 'floor')")
         self.ee_spheres: dict[str, float] = {}
         for f, rad in (ee_spheres or {}).items():
             robot.frame_id(f)  # raises UnknownFrameError
@@ -218,6 +264,7 @@ class MujocoPlant:
         for f in self.feet:
             self._frame_geom.setdefault(f, self._model.geom(f"foot_{f}").id)
         self._floor_id = self._model.geom("floor").id
+        self._require_contact_geometry(feet)
         self._Mbuf = np.zeros((self._model.nv, self._model.nv))
         self._cf = np.zeros(6)
         self.reset(self.standing_configuration())
@@ -423,9 +470,21 @@ class MujocoPlant:
                 contype=1, conaffinity=0, condim=3, friction=[self.mu, 0.005, 0.0001],
                 solref=list(self.solref), solimp=list(self.solimp), mass=0.0,
             )
+        for s in self.attached:
+            fr = pm.frames[robot.frame_id(s.frame)]
+            if fr.parentJoint == 0:
+                raise ModelError(f"MujocoPlant: attached shape {s.name!r} is on frame {s.frame!r}, which is fixed to "
+                                 "the world (give it as an obstacle)")
+            P = self._joint_in_body.get(fr.parentJoint, pin.SE3.Identity()) * fr.placement * s.placement()
+            g = _shape_geom(s)
+            bodies[fr.parentJoint].add_geom(
+                name=s.name, type=g["type"], size=g["size"], pos=P.translation.copy(), quat=_quat_wxyz(P.rotation),
+                contype=1, conaffinity=0, condim=3, friction=[self.mu, 0.005, 0.0001],
+                solref=list(self.solref), solimp=list(self.solimp), mass=0.0,
+            )
         for ob in self.obstacles:
             spec.worldbody.add_geom(
-                name=ob["name"], type=mujoco.mjtGeom.mjGEOM_BOX, size=ob["size"], pos=ob["pos"],
+                name=ob["name"], type=ob["type"], size=ob["size"], pos=ob["pos"],
                 quat=ob["quat"], contype=0, conaffinity=1, condim=3, priority=1,
                 friction=[ob["friction"], 0.005, 0.0001],
                 solref=ob["solref"], solimp=ob["solimp"],
@@ -464,7 +523,52 @@ class MujocoPlant:
             act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
             act.ctrlrange = [0.0, float(th.w_max) ** 2]
 
+    def _feet(self, feet) -> list[str]:
+        """The foot frames: ``feet`` (distinct frame names) where given, else the profile's."""
+        if feet is None:
+            return list(self.robot.profile.feet) if self.robot.profile is not None else []
+        if isinstance(feet, str) or not all(isinstance(f, str) for f in feet):
+            raise InputError(f"MujocoPlant: feet must be a list of frame names, got {feet!r}")
+        feet = list(feet)
+        for f in feet:
+            self.robot.frame_id(f)  # raises UnknownFrameError naming the frame
+        if len(set(feet)) != len(feet):
+            raise InputError(f"MujocoPlant: feet lists a frame twice: {feet}")
+        return feet
+
+    def _attached(self, s) -> Shape:
+        if not isinstance(s, Shape) or s.frame is None or s.kind == "plane":
+            raise InputError(f"MujocoPlant: attached= takes wbc.tasks.Shape spheres, boxes and capsules on a robot "
+                             f"frame (frame='...'), got {s!r}")
+        self.robot.frame_id(s.frame)  # raises UnknownFrameError
+        return s
+
+    def _require_contact_geometry(self, feet) -> None:
+        """A floating-base robot with nothing that touches the floor would fall through it: raise
+        :class:`ModelError` naming the likely feet, unless ``feet=[]`` was given on purpose (free
+        flight) or the robot has thrusters."""
+        r = self.robot
+        if not r.floating_base or feet is not None or self.thrusters is not None:
+            return
+        m, floor = self._model, self._floor_id
+        touch = (m.geom_contype & m.geom_conaffinity[floor]) | (m.geom_conaffinity & m.geom_contype[floor])
+        moving = m.body_weldid[m.geom_bodyid] != 0
+        if np.any((touch != 0) & moving):
+            return
+        cands = leaf_frames(r)
+        raise ModelError(
+            f"MujocoPlant: robot {r.name!r} has a floating base and no contact geometry (its profile names no "
+            f"feet), so it would fall through the floor. Name the foot frames, e.g. the lowest leaf frames at "
+            f"robot.q0: MujocoPlant(robot, feet={cands!r}) (spheres of foot_radius={self.foot_radius:g} m), "
+            "or pass feet=[] for a robot that is not meant to touch the floor")
+
     def _obstacle(self, o) -> dict:
+        if isinstance(o, Shape):
+            if o.frame is not None:
+                raise InputError(f"MujocoPlant: obstacle {o.name!r} is on frame {o.frame!r}: pass it in attached=")
+            g = _shape_geom(o)
+            return {"name": o.name, "friction": self.mu, "solref": list(self.solref),
+                    "solimp": (list(self.solimp) + list(DEFAULT_SOLIMP[len(self.solimp):]))[:5], **g}
         if isinstance(o, dict):
             d = dict(o)
         else:
@@ -488,7 +592,8 @@ class MujocoPlant:
         if len(solref) != 2 or not 3 <= len(solimp) <= 5:
             raise InputError(f"obstacle {d['name']!r}: solref needs 2 numbers, solimp 3 to 5")
         solimp = (solimp + list(DEFAULT_SOLIMP[len(solimp):]))[:5]
-        return {"name": str(d["name"]), "size": size.copy(), "pos": vector(d["pos"], 3, "pos").copy(),
+        return {"name": str(d["name"]), "type": mujoco.mjtGeom.mjGEOM_BOX, "size": size.copy(),
+                "pos": vector(d["pos"], 3, "pos").copy(),
                 "friction": fr, "quat": quat / np.linalg.norm(quat), "solref": solref, "solimp": solimp}
 
     # ------------------------------------------------------------------ properties
