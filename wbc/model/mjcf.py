@@ -6,10 +6,11 @@ it matters for control:
 * it drops the ``pos`` / ``quat`` of a root body without a joint (upstream pinocchio issue 2782): an
   arm on a pedestal at ``pos="0.1 0 0.1"`` is modelled at the origin, 10 cm off the simulator;
 * it keeps only the first root body that carries joints: the joints of a second root body are
-  missing from the model;
+  missing from the model; it drops the sites of a jointless root body;
 * it reads no actuator: the motors' ``ctrlrange`` / ``forcerange`` become no torque limit.
 
-:func:`reconcile_mjcf` corrects the first and the last in place and refuses the second, then checks
+:func:`reconcile_mjcf` corrects the pose, the sites (operational frames on the universe) and the
+limits in place and refuses the missing joints, then checks
 the result against MuJoCo's own kinematics (``mj_kinematics``): joint anchors and axes, body and
 site frames at ``qpos0`` and three more configurations, and the mass of every rigid group. Each
 disagreement that is left raises :class:`~wbc.errors.ModelError` naming the body or joint.
@@ -131,6 +132,19 @@ def _apply(model: pin.Model, geoms, corr: dict[int, pin.SE3]) -> dict[str, float
     return moved
 
 
+def _add_static_sites(model: pin.Model, ref: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """The sites of bodies fixed to the world, which Pinocchio 4.1 drops on a jointless root body, as
+    operational frames on the universe at MuJoCo's world pose (they do not move)."""
+    for i in range(ref.nsite):
+        name, body = ref.site(i).name, int(ref.site_bodyid[i])
+        if not name or model.existFrame(name) or ref.body_weldid[body] != 0:
+            continue
+        bname = ref.body(body).name
+        parent = model.getFrameId(bname) if bname and model.existFrame(bname) else _UNIVERSE
+        model.addFrame(pin.Frame(name, _UNIVERSE, parent, _se3(data.site_xpos[i], data.site_xmat[i]),
+                                 pin.FrameType.OP_FRAME))
+
+
 def _symmetric(lo: float, hi: float, what: str, path: Path) -> float:
     if lo > 0 or hi < 0:
         raise ModelError(f"MJCF {path}: {what} [{lo:g}, {hi:g}] cannot push both ways; wbc's torque limits "
@@ -194,6 +208,7 @@ def reconcile_mjcf(model: pin.Model, geoms, path: str | Path) -> MjcfReport:
     data = mujoco.MjData(ref)
     mujoco.mj_kinematics(ref, data)  # at qpos0
     moved = _apply(model, [g for g in geoms if g is not None], _root_corrections(model, ref, data, path))
+    _add_static_sites(model, ref, data)
     limits = _torque_limits(model, ref, path)
     _set_torque_limits(model, limits)
     check_kinematics(model, ref, path)
@@ -223,7 +238,7 @@ def _configurations(model: pin.Model, ref: mujoco.MjModel) -> list[np.ndarray]:
     for k in (1, 2, 3):
         qpos = ref.qpos0.copy()
         for i in range(ref.njnt):
-            if ref.jnt_type[i] in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+            if int(ref.jnt_type[i]) in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
                 a = int(ref.jnt_qposadr[i])
                 lo, hi = ref.jnt_range[i] if ref.jnt_limited[i] else (-1.0, 1.0)
                 qpos[a] = lo + (hi - lo) * ((0.37 * k + 0.23 * i) % 1.0)

@@ -32,6 +32,8 @@ from ..errors import ModelError
 POSE_TOL = 1e-9
 #: relative: MuJoCo stores masses and inertias in double precision, as Pinocchio does
 MASS_RTOL = 1e-8
+#: MuJoCo's joint types as ints (a numpy int is not ``in`` a tuple of the pybind enums)
+_HINGE_SLIDE = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 
 
 def _who(plant) -> str:
@@ -89,7 +91,7 @@ def _check_ranges(plant, m: mujoco.MjModel) -> None:
     r, pm = plant.robot, plant.robot.model
     for j in range(1, pm.njoints):
         jm, jid = pm.joints[j], j - 1
-        if m.jnt_type[jid] not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE) or jm.nq != 1:
+        if int(m.jnt_type[jid]) not in _HINGE_SLIDE or jm.nq != 1:
             continue
         lo, hi = float(pm.lowerPositionLimit[jm.idx_q]), float(pm.upperPositionLimit[jm.idx_q])
         finite = np.isfinite(lo) and np.isfinite(hi) and lo < hi
