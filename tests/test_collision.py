@@ -86,15 +86,22 @@ def test_panda_hand_through_its_base_stops_at_the_margin():
     for _ in range(300):
         r.update(q, np.zeros(r.nv))
         res = ik.solve(dt)
-        # the posture level below may go uncertified at the contact vertex (1 tick of 300 measured:
-        # DAQP, ProxSuite and the reference hierarchy all stop there); the levels above never do
+        # "degraded" is accepted on the lowest level only, and only because it is true: at the
+        # contact vertex (tick 72 of 300, 4 collision rows and 4 joint-limit rows active) both DAQP
+        # and ProxSuite fail the posture level's QP (measured with backend="daqp" and "proxsuite":
+        # the same tick, the same message), and the answer then keeps the levels above. What that
+        # answer must still do is checked independently of the solver's report: the next state is
+        # inside the model's joint ranges, and its coal distance (dmin, read at the next tick) keeps
+        # d_safe.
         assert res.status == "solved" or (res.status == "degraded" and "'level2'" in res.message), res.message
         degraded += res.status == "degraded"
         dmin = min(dmin, ca.min_distance)
         q = r.integrate(q, res.qdot * dt)
+        if res.status == "degraded":
+            assert np.all(q >= r.q_lower - 1e-9) and np.all(q <= r.q_upper + 1e-9)
     r.update(q, np.zeros(r.nv))
     ca.velocity_bounds(r, dt)
-    assert degraded <= 3
+    assert degraded <= 3  # measured 1
     assert dmin >= ca.d_safe - 1e-3
     assert abs(ca.min_distance - ca.d_safe) < 1e-3  # it stopped at the margin, not before it
     assert np.linalg.norm(r.frame_position("panda_hand") - target) > 0.1  # and did not get through

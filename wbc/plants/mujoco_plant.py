@@ -40,9 +40,18 @@ from ``robot.model`` with ``mujoco.MjSpec`` (no MJCF file, no meshes):
   geometry (the ``foot_radius`` spheres, or the sole boxes) touches z = 0; :meth:`reset` starts
   there. (``RobotModel.standing_configuration`` uses the profile's radius, which differs when
   ``foot_radius=`` overrides it.)
-* optional (for arms in contact): ``obstacles`` = boxes fixed in the world (``{"name", "size"
-  (half extents), "pos", "friction"}`` dicts or ``(name, size, pos, friction)`` tuples, optional
-  ``"quat"`` wxyz, ``"solref"``, ``"solimp"``), and ``ee_spheres = {frame: radius}``: a massless
+* the model is checked against the plant after compiling (:mod:`wbc.plants.agreement`: body poses,
+  masses, mass matrix, joint ranges, motor limits); a disagreement is a :class:`ModelError`.
+* feet: the profile's ``[feet] frames``, or ``feet=[...]`` (frame names). A floating-base robot
+  with nothing that can touch the floor (no feet, spheres, attached shapes, MJCF geoms or
+  thrusters) is refused with a :class:`ModelError` that names its lowest leaf frames
+  (:func:`leaf_frames`) as ``feet=[...]``; ``feet=[]`` says so on purpose (free flight).
+* optional (for arms in contact): ``obstacles`` fixed in the world: the :class:`wbc.tasks.Shape`
+  objects collision avoidance takes (sphere, box, capsule, plane; :func:`_shape_geom`), so one
+  scene serves both, or boxes as ``{"name", "size" (half extents), "pos", "friction"}`` dicts or
+  ``(name, size, pos, friction)`` tuples, optional ``"quat"`` wxyz, ``"solref"``, ``"solimp"``;
+  ``attached`` Shapes on robot frames (massless geoms in the frame's body, colliding like
+  ``ee_spheres``); and ``ee_spheres = {frame: radius}``: a massless
   sphere at each frame (in the body of its parent joint). Spheres collide with the floor and the
   obstacles only (spheres like feet: contype 1 conaffinity 0; obstacles like the floor: contype 0
   conaffinity 1). Obstacles have geom priority 1, so a sphere-obstacle contact takes the
@@ -560,7 +569,7 @@ class MujocoPlant:
             f"MujocoPlant: robot {r.name!r} has a floating base and no contact geometry (its profile names no "
             f"feet), so it would fall through the floor. Name the foot frames, e.g. the lowest leaf frames at "
             f"robot.q0: MujocoPlant(robot, feet={cands!r}) (spheres of foot_radius={self.foot_radius:g} m), "
-            "or pass feet=[] for a robot that is not meant to touch the floor")
+            "or pass feet=[] for a robot that is not meant to touch the floor (a multirotor: thrusters=...)")
 
     def _obstacle(self, o) -> dict:
         if isinstance(o, Shape):
