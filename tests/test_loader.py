@@ -264,8 +264,17 @@ def test_mjcf_floating_base(tmp_path):
     assert robot.floating_base and robot.nq == 9 and robot.nv == 8 and robot.na == 2
     # degrees in the file, radians in the model
     np.testing.assert_allclose(robot.q_lower, np.radians([-60, -120]))
-    # the posture is the file's qpos0: the torso where the file puts it
-    np.testing.assert_allclose(robot.q0[:3], [0, 0, 0.8])
+    # the posture is the file's qpos0: the torso where MuJoCo puts it (main: 22 cm off and rotated,
+    # Pinocchio 4.1 copies the free joint's qpos into q past a joint placement of its own)
+    import mujoco
+
+    ref = mujoco.MjModel.from_xml_path(str(path))
+    d = mujoco.MjData(ref)
+    mujoco.mj_kinematics(ref, d)
+    robot.update(robot.q0, np.zeros(robot.nv))
+    np.testing.assert_allclose(robot.frame_position("torso"), d.xpos[ref.body("torso").id], atol=1e-9)
+    np.testing.assert_allclose(robot.frame_placement("torso").rotation, d.xmat[ref.body("torso").id].reshape(3, 3),
+                               atol=1e-9)
     plant = MujocoPlant(robot)
     np.testing.assert_allclose(plant.model.body_mass.sum(), robot.mass)
     rng = np.random.default_rng(1)

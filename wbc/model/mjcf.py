@@ -7,7 +7,9 @@ it matters for control:
   arm on a pedestal at ``pos="0.1 0 0.1"`` is modelled at the origin, 10 cm off the simulator;
 * it keeps only the first root body that carries joints: the joints of a second root body are
   missing from the model; it drops the sites of a jointless root body;
-* it reads no actuator: the motors' ``ctrlrange`` / ``forcerange`` become no torque limit.
+* it reads no actuator: the motors' ``ctrlrange`` / ``forcerange`` become no torque limit;
+* joint ranges are taken as MuJoCo compiles them (``limited`` / ``autolimits``), so the model's and
+  the simulator's agree by construction.
 
 :func:`reconcile_mjcf` corrects the pose, the sites (operational frames on the universe) and the
 limits in place and refuses the missing joints, then checks
@@ -185,6 +187,19 @@ def _set_torque_limits(model: pin.Model, limits: dict[str, float]) -> None:
     model.effortLimit = effort
 
 
+def _set_ranges(model: pin.Model, ref: mujoco.MjModel) -> None:
+    """The position range of every hinge / slide joint as MuJoCo compiles it: ``jnt_range`` (radians,
+    whatever the file's ``compiler angle``) where the joint is limited (``limited``, or ``autolimits``
+    with a ``range``), (-inf, inf) where it is not; unbounded hinges (cos, sin) keep theirs."""
+    lo, hi = np.array(model.lowerPositionLimit), np.array(model.upperPositionLimit)
+    for j in range(1, model.njoints):
+        jm, i = model.joints[j], j - 1
+        if jm.nq != 1 or int(ref.jnt_type[i]) not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
+            continue
+        lo[jm.idx_q], hi[jm.idx_q] = ref.jnt_range[i] if ref.jnt_limited[i] else (-np.inf, np.inf)
+    model.lowerPositionLimit, model.upperPositionLimit = lo, hi
+
+
 def reconcile_mjcf(model: pin.Model, geoms, path: str | Path) -> MjcfReport:
     """Correct ``model`` (and the ``geoms`` GeometryModels) in place to MuJoCo's compilation of the
     MJCF file ``path`` and check the result (module docstring).
@@ -211,6 +226,10 @@ def reconcile_mjcf(model: pin.Model, geoms, path: str | Path) -> MjcfReport:
     _add_static_sites(model, ref, data)
     limits = _torque_limits(model, ref, path)
     _set_torque_limits(model, limits)
+    _set_ranges(model, ref)
+    # the posture qpos0 in Pinocchio's coordinates: Pinocchio 4.1 copies MuJoCo's free-joint qpos
+    # (the body's pose) into q although its free flyer moves after a joint placement of its own
+    model.referenceConfigurations["qpos0"] = _qpos_to_q(model, ref, ref.qpos0)
     check_kinematics(model, ref, path)
     return MjcfReport(moved_roots=moved, torque_limits=limits)
 
