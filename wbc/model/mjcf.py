@@ -52,6 +52,8 @@ KINEMATIC_TOL = 1e-9
 MASS_RTOL = 1e-9
 
 _UNIVERSE = 0
+#: MuJoCo's hinge and slide joint types as ints (a numpy int is not ``in`` a tuple of the pybind enums)
+_HINGE_SLIDE = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 
 
 @dataclass(frozen=True)
@@ -165,7 +167,8 @@ def _torque_limits(model: pin.Model, ref: mujoco.MjModel, path: Path) -> dict[st
         lim = np.inf
         if ref.actuator_forcelimited[i]:
             lim = _symmetric(*ref.actuator_forcerange[i], f"{what} forcerange", path)
-        motor = ref.actuator_gaintype[i] == mujoco.mjtGain.mjGAIN_FIXED and ref.actuator_biastype[i] == mujoco.mjtBias.mjBIAS_NONE
+        motor = (ref.actuator_gaintype[i] == mujoco.mjtGain.mjGAIN_FIXED
+                 and ref.actuator_biastype[i] == mujoco.mjtBias.mjBIAS_NONE)  # force = gain ctrl
         if motor and ref.actuator_ctrllimited[i]:
             lim = min(lim, abs(float(ref.actuator_gainprm[i, 0])) * _symmetric(*ref.actuator_ctrlrange[i],
                                                                                   f"{what} ctrlrange", path))
@@ -173,7 +176,8 @@ def _torque_limits(model: pin.Model, ref: mujoco.MjModel, path: Path) -> dict[st
     out = {}
     for jid, lim in per_joint.items():
         if ref.jnt_actfrclimited[jid]:
-            lim = min(lim, _symmetric(*ref.jnt_actfrcrange[jid], f"joint {ref.joint(jid).name!r} actuatorfrcrange", path))
+            what = f"joint {ref.joint(jid).name!r} actuatorfrcrange"
+            lim = min(lim, _symmetric(*ref.jnt_actfrcrange[jid], what, path))
         if np.isfinite(lim):
             out[ref.joint(jid).name] = float(lim)
     return out
@@ -194,7 +198,7 @@ def _set_ranges(model: pin.Model, ref: mujoco.MjModel) -> None:
     lo, hi = np.array(model.lowerPositionLimit), np.array(model.upperPositionLimit)
     for j in range(1, model.njoints):
         jm, i = model.joints[j], j - 1
-        if jm.nq != 1 or int(ref.jnt_type[i]) not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
+        if jm.nq != 1 or int(ref.jnt_type[i]) not in _HINGE_SLIDE:
             continue
         lo[jm.idx_q], hi[jm.idx_q] = ref.jnt_range[i] if ref.jnt_limited[i] else (-np.inf, np.inf)
     model.lowerPositionLimit, model.upperPositionLimit = lo, hi
@@ -257,12 +261,28 @@ def _configurations(model: pin.Model, ref: mujoco.MjModel) -> list[np.ndarray]:
     for k in (1, 2, 3):
         qpos = ref.qpos0.copy()
         for i in range(ref.njnt):
-            if int(ref.jnt_type[i]) in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
+            if int(ref.jnt_type[i]) in _HINGE_SLIDE:
                 a = int(ref.jnt_qposadr[i])
                 lo, hi = ref.jnt_range[i] if ref.jnt_limited[i] else (-1.0, 1.0)
                 qpos[a] = lo + (hi - lo) * ((0.37 * k + 0.23 * i) % 1.0)
         out.append(qpos)
     return out
+
+
+#: the MuJoCo object a Pinocchio frame of each type comes from (bodies and sites)
+_MJ_OBJECT = {pin.FrameType.BODY: mujoco.mjtObj.mjOBJ_BODY, pin.FrameType.OP_FRAME: mujoco.mjtObj.mjOBJ_SITE}
+
+
+def _local_axis(jm) -> np.ndarray | None:
+    """The unit axis of a one-axis joint in its own frame (None for a free flyer or other kinds)."""
+    s = jm.shortname()
+    for pre in ("JointModelRUB", "JointModelR", "JointModelP"):
+        if s in (pre + "X", pre + "Y", pre + "Z"):
+            return np.eye(3)["XYZ".index(s[-1])]
+    if s in ("JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned", "JointModelRevoluteUnboundedUnaligned"):
+        a = np.asarray(jm.extract().axis, dtype=float)
+        return a / np.linalg.norm(a)
+    return None
 
 
 def check_kinematics(model: pin.Model, ref: mujoco.MjModel, path: str | Path) -> None:
@@ -279,14 +299,21 @@ def check_kinematics(model: pin.Model, ref: mujoco.MjModel, path: str | Path) ->
             err = float(np.linalg.norm(pd.oMi[j].translation - data.xanchor[j - 1]))
             if err > KINEMATIC_TOL:
                 raise ModelError(f"MJCF {path}: joint {model.names[j]!r} is at {pd.oMi[j].translation.round(6)} in "
-                                 f"Pinocchio's model, at {data.xanchor[j - 1].round(6)} in MuJoCo's ({err * 1e3:.3g} mm "
-                                 "apart)")
+                                 f"Pinocchio's model, at {data.xanchor[j - 1].round(6)} in MuJoCo's "
+                                 f"({err * 1e3:.3g} mm apart)")
+            axis = _local_axis(model.joints[j])
+            if axis is not None:
+                w = pd.oMi[j].rotation @ axis
+                if float(np.linalg.norm(w - data.xaxis[j - 1])) > KINEMATIC_TOL:
+                    raise ModelError(f"MJCF {path}: joint {model.names[j]!r} turns about {w.round(6)} in Pinocchio's "
+                                     f"model, about {data.xaxis[j - 1].round(6)} in MuJoCo's")
         for fid, f in enumerate(model.frames):
-            kind = {pin.FrameType.BODY: mujoco.mjtObj.mjOBJ_BODY, pin.FrameType.OP_FRAME: mujoco.mjtObj.mjOBJ_SITE}.get(f.type)
+            kind = _MJ_OBJECT.get(f.type)
             i = mujoco.mj_name2id(ref, kind, f.name) if kind is not None and fid else -1
             if i < 0:
                 continue
-            xpos, xmat = (data.xpos[i], data.xmat[i]) if kind == mujoco.mjtObj.mjOBJ_BODY else (data.site_xpos[i], data.site_xmat[i])
+            body = kind == mujoco.mjtObj.mjOBJ_BODY
+            xpos, xmat = (data.xpos[i], data.xmat[i]) if body else (data.site_xpos[i], data.site_xmat[i])
             M = pd.oMf[fid]
             err = max(float(np.linalg.norm(M.translation - xpos)), float(np.abs(M.rotation - xmat.reshape(3, 3)).max()))
             if err > KINEMATIC_TOL:
