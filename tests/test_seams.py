@@ -187,11 +187,16 @@ def _advice(err: str) -> list[str]:
     return ast.literal_eval(m.group(1))
 
 
-def test_legged_robot_without_profile_is_refused_and_the_advice_works():
+@pytest.fixture(scope="module")
+def b1():
+    return wbc.load_robot("b1")  # no profile; ~5-15 s to load (meshes), so once
+
+
+def test_legged_robot_without_profile_is_refused_and_the_advice_works(b1):
     """b1 without a profile: main's plant has no contact geometry and the robot falls to z = -4.3 m.
     Now the plant refuses with a ModelError that names the feet; following it literally gives a
     robot that stands on the floor under a PD posture hold (MuJoCo's contact, 0.5 s)."""
-    robot = wbc.load_robot("b1")
+    robot = b1
     assert robot.profile.feet == ()
     with pytest.raises(ModelError, match="no contact geometry") as ei:
         MujocoPlant(robot)
@@ -213,8 +218,8 @@ def test_legged_robot_without_profile_is_refused_and_the_advice_works():
     assert all(plant.foot_in_contact().values())
 
 
-def test_feet_argument_is_checked_and_free_flight_is_explicit():
-    robot = wbc.load_robot("b1")
+def test_feet_argument_is_checked_and_free_flight_is_explicit(b1):
+    robot = b1
     with pytest.raises(wbc.UnknownFrameError, match="FR_fot"):
         MujocoPlant(robot, feet=["FR_fot"])
     with pytest.raises(InputError, match="twice"):
