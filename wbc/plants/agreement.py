@@ -16,8 +16,8 @@ first disagreement, with both values:
   joint with finite model limits is limited in MuJoCo;
 * torque limits: the motor of every actuated joint clamps at the robot's ``tau_limit``.
 
-Cost: three kinematics passes and one mass matrix of each model (a fraction of a millisecond on
-an arm, ~2 ms on Talos), once per plant.
+Cost: three kinematics passes and one mass matrix of each model, once per plant (measured on a
+busy 2-core machine: 3.6 ms for the ur5, 11 ms for Talos; a plant takes seconds to build).
 """
 
 from __future__ import annotations
