@@ -5,9 +5,13 @@ force regularisation; 4 point contacts with mu = robot.profile.friction and a 4-
 Scenarios: (a) lateral CoM sway +-3 cm at 0.5 Hz, (b) base roll / pitch +-0.2 rad sinusoids, (c) lift
 one foot (CoM over the support triangle, contact weight ramped to 0, contact removed, foot raised
 5 cm, 3 s on three legs), (d) lateral push (base velocity +0.5 m/s), (e) bad input.
-Throughout: no fall, no solver failure, no NaN, |tau| <= limits, and the plant's contact forces inside
-the Coulomb cone of coefficient mu; the stance feet's sliding (the ground point of each foot sphere,
-not its centre, which moves when the sphere rolls) is reported, and bounded (5 mm) except after the push. Measured numbers are in the assertion messages.
+Throughout: no fall, no solver failure, no NaN; the QP's torques *before the controller's clip*
+within the torque limits read from the robot's profile file (tests/_reference.py), no tick clipped,
+no tick "degraded"; the QP's contact forces inside the Coulomb cone of coefficient mu about the
+floor's normal (computed here), and the plant's contact forces inside MuJoCo's cone. The stance
+feet's sliding (the ground point of each foot sphere, not its centre, which moves when the sphere
+rolls) is reported, and bounded except after the push. Measured numbers are in the assertion
+messages, the values seen when the bounds were set in comments next to them.
 """
 
 from __future__ import annotations
@@ -27,8 +31,12 @@ from wbc.stack import Stack
 from wbc.tasks import ComTask, FrameOrientationTask, FramePositionTask, PostureTask
 from wbc.tasks.contact import PointContact
 
+from _reference import cone_excess, torque_limits
+
 DT = 1e-3
 ROBOTS = ["solo12", "go2"]
+FLOOR_NORMAL = np.array([0.0, 0.0, 1.0])
+HARD_TOL = 1e-5  # the solver's hard-row tolerance (PlanSolver.hard_tol, N m and N): what "solved" promises
 
 
 class Rig:
@@ -55,8 +63,10 @@ class Rig:
         self.ctl = WholeBodyController(r, self.id)
         self.h0 = float(self.q0[2])
         self.t = 0.0
-        self.log = dict(status={"solved": 0, "degraded": 0, "failed": 0}, tau_ratio=0.0, cone=0.0,
-                        cone_ratio=0.0, nan=False, fell=None, messages=[], slip=0.0)
+        self.limit = torque_limits(r)  # read from robots/<name>.toml, not from robot.tau_limit
+        self.log = dict(status={"solved": 0, "degraded": 0, "failed": 0}, tau_ratio=0.0, tau_excess=-np.inf,
+                        clipped=0, cone=0.0, cone_ratio=0.0, qp_cone=-np.inf, nan=False, fell=None, messages=[],
+                        slip=0.0)
         self.slip = {f: 0.0 for f in self.feet}  # accumulated sliding of the sphere's ground point
         self.stance = set(self.feet)
         self.radius = self.plant.foot_radius
@@ -67,11 +77,18 @@ class Rig:
         q, v = p.state()
         out = self.ctl.compute(self.t, q, v)
         lg["status"][out.status] += 1
-        if out.status == "failed" and len(lg["messages"]) < 3:
-            lg["messages"].append(f"t={self.t:.3f}: {out.message}")
+        if out.status != "solved" and len(lg["messages"]) < 3:
+            lg["messages"].append(f"t={self.t:.3f}: {out.status}: {out.message}")
         if not (np.all(np.isfinite(out.tau)) and np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
             lg["nan"] = True
-        lg["tau_ratio"] = max(lg["tau_ratio"], float(np.max(np.abs(out.tau) / r.tau_limit)))
+        # the QP's torques before the clip, against the profile's limits (not the clipped out.tau)
+        lg["tau_ratio"] = max(lg["tau_ratio"], float(np.max(np.abs(out.tau_qp) / self.limit)))
+        lg["tau_excess"] = max(lg["tau_excess"], float(np.max(np.abs(out.tau_qp) - self.limit)))
+        lg["clipped"] += out.n_clipped > 0
+        for c in self.contacts:  # the QP's forces in the cone about the floor normal
+            if c.name in out.forces:
+                lg["qp_cone"] = max(lg["qp_cone"], cone_excess(out.forces[c.name], FLOOR_NORMAL, self.mu),
+                                    -float(out.forces[c.name] @ FLOOR_NORMAL))
         for f in p.contact_forces().values():
             fn, ft = f[2], math.hypot(f[0], f[1])
             lg["cone"] = max(lg["cone"], ft - self.mu * fn, -fn)
@@ -96,16 +113,20 @@ class Rig:
 
     def summary(self) -> str:
         lg = self.log
-        return (f"{self.robot.name}: status {lg['status']}, max |tau|/limit {lg['tau_ratio']:.3f}, "
-                f"max cone excess {lg['cone']:.2e} N (max |f_t|/f_n {lg['cone_ratio']:.3f}, mu {self.mu}), "
+        return (f"{self.robot.name}: status {lg['status']}, QP's max |tau|/limit {lg['tau_ratio']:.3f} (max "
+                f"|tau| - limit {lg['tau_excess']:.2e} N m), clipped ticks {lg['clipped']}, max cone excess of the "
+                f"QP's forces {lg['qp_cone']:.2e} N, of the plant's {lg['cone']:.2e} N (max |f_t|/f_n "
+                f"{lg['cone_ratio']:.3f}, mu {self.mu}), "
                 f"max stance-foot sliding {lg['slip'] * 1e3:.2f} mm, fell at {lg['fell']}, NaN {lg['nan']}, failures {lg['messages']}")
 
     def check_invariants(self, msg: str) -> None:
         lg = self.log
         assert lg["fell"] is None, msg
         assert not lg["nan"], msg
-        assert lg["status"]["failed"] == 0, msg
-        assert lg["tau_ratio"] <= 1.0 + 1e-12, msg
+        assert lg["status"]["failed"] == 0 and lg["status"]["degraded"] == 0, msg
+        assert lg["clipped"] == 0, msg
+        assert lg["tau_excess"] <= HARD_TOL, msg  # the QP's own torques, before any clip
+        assert lg["qp_cone"] <= HARD_TOL, msg  # the QP's forces in the Coulomb cone (inscribed pyramid)
         assert lg["cone"] <= 1e-6, msg
 
 
@@ -135,9 +156,10 @@ def test_com_lateral_sway(name):
     rms_y = _rms(e[:, 1])
     msg = (f"{rig.summary()}; CoM sway +-{A * 100:.0f} cm at {f} Hz: RMS error {rms * 1e3:.3f} mm "
            f"(lateral {rms_y * 1e3:.3f} mm, max {np.abs(e).max() * 1e3:.3f} mm) after 1 s")
+    print(msg)
     rig.check_invariants(msg)
-    assert rms < 5e-3, msg
-    assert rig.log["slip"] < 5e-3, msg
+    assert rms < 5e-4, msg  # seen solo12 0.062 mm, go2 0.052 mm
+    assert rig.log["slip"] < 5e-3, msg  # seen solo12 0.90 mm, go2 1.19 mm
 
 
 # ------------------------------------------------------------------------------------------- (b)
@@ -163,11 +185,12 @@ def test_base_roll_pitch(name, axis):
             err.append(np.linalg.norm(e))
             err_axis.append(float(e @ ax_w))
     rms, rms_ax = _rms(err), _rms(err_axis)
-    msg = (f"{rig.summary()}; base {axis} +-{A} rad at {f} Hz: RMS orientation error {rms:.4f} rad "
-           f"(about the {axis} axis {rms_ax:.4f} rad, max {max(err):.4f} rad) after 1 s")
+    msg = (f"{rig.summary()}; base {axis} +-{A} rad at {f} Hz: RMS orientation error {rms:.2e} rad "
+           f"(about the {axis} axis {rms_ax:.2e} rad, max {max(err):.2e} rad) after 1 s")
+    print(msg)
     rig.check_invariants(msg)
-    assert rms < 0.03, msg
-    assert rig.log["slip"] < 5e-3, msg
+    assert rms < 1e-3, msg  # seen 1.0e-4 rad (solo12 and go2, roll and pitch)
+    assert rig.log["slip"] < 3e-3, msg  # seen 0.10-0.44 mm
 
 
 # ------------------------------------------------------------------------------------------- (c)
@@ -235,10 +258,11 @@ def test_lift_one_foot(name):
            f"{int(np.sum(lifted_contact[int(T_lift / DT):]))} ticks, final CoM-centroid distance "
            f"{com_xy_err * 1e3:.2f} mm, plant force on the foot at the end of the weight ramp "
            f"{np.round(f_lift, 3)} N (f_max {2.5 * r.mass * 9.81:.1f} N, robot weight {r.mass * 9.81:.1f} N)")
+    print(msg)
     rig.check_invariants(msg)
     assert f_lift[2] < 0.05 * r.mass * 9.81, msg  # the ramp unloaded the foot before the contact went
-    assert max(rig.h0 - hmin, hmax - rig.h0) < 0.02, msg
-    assert rig.log["slip"] < 5e-3, msg
+    assert max(rig.h0 - hmin, hmax - rig.h0) < 0.02, msg  # seen solo12 1.1 mm, go2 2.6 mm
+    assert rig.log["slip"] < 3e-3, msg  # seen solo12 0.31 mm, go2 0.42 mm
     assert np.all(np.abs(hold - 0.05) < 0.01), msg
     assert not any(lifted_contact[int(T_lift / DT):]), msg
 
@@ -261,6 +285,7 @@ def test_lateral_push_recovery(name):
     err = float(np.linalg.norm(rig.robot.com - rig.com.target))
     msg = (f"{rig.summary()}; push +0.5 m/s lateral: peak CoM deviation {peak * 100:.2f} cm, "
            f"{T_after} s after the push {err * 1e3:.2f} mm, base at {np.round(q[:3], 4)}")
+    print(msg)
     rig.check_invariants(msg)
     assert peak > 1e-3, msg  # the push did move the robot
     assert err < 0.02, msg
@@ -277,14 +302,22 @@ def test_unknown_contact_frame():
 
 @pytest.mark.parametrize("which", ["q", "v"])
 def test_nan_state_gives_safe_command(which):
+    """A NaN in q: the safe command is the joint damping -kd v_j, clipped to the profile's limits
+    (v = 20 rad/s on one joint saturates it: 20 kd > 2.7 N m); a NaN in v: zero torque."""
     rig = Rig("solo12")
     q, v = rig.plant.state()
-    q, v = q.copy(), v.copy()
+    q, v = q.copy(), np.zeros(rig.robot.nv)
+    v[6:] = np.linspace(-0.5, 0.5, rig.robot.na)
+    v[9] = 20.0
     (q if which == "q" else v)[8] = np.nan
     out = rig.ctl.compute(0.0, q, v)
-    msg = f"status {out.status!r}, message {out.message!r}, tau {out.tau}"
+    raw = -rig.ctl.safe_damping * v[6:] if which == "q" else np.zeros(rig.robot.na)
+    expect = np.clip(raw, -rig.limit, rig.limit)
+    msg = f"status {out.status!r}, message {out.message!r}, tau {out.tau}, expected {expect}"
     assert out.status == "failed", msg
-    assert np.all(np.isfinite(out.tau)) and np.all(np.abs(out.tau) <= rig.robot.tau_limit), msg
+    np.testing.assert_array_equal(out.tau, expect, err_msg=msg)
+    np.testing.assert_array_equal(out.tau_qp, raw, err_msg=msg)
+    assert out.n_clipped == (1 if which == "q" else 0), msg
     # the controller recovers on the next good state
     q, v = rig.plant.state()
     assert rig.ctl.compute(0.001, q, v).status == "solved"
@@ -308,7 +341,9 @@ def test_infeasible_hard_limits_give_safe_command():
     assert res.status in ("infeasible", "failed"), msg
     assert out.status == "failed", msg
     assert np.all(np.isfinite(out.tau)) and np.all(np.abs(out.tau) <= 1e-6), msg
-    # keep running the loop for 50 ticks: every tick reports failure with a finite, limited command
+    # keep running the loop for 50 ticks: every tick reports failure with the damping command
+    # clip(-kd v_j, +-1e-6 N m) computed here
     for _ in range(50):
         q, v, o = rig.step()
-        assert o.status == "failed" and np.all(np.isfinite(o.tau)), o.message
+        assert o.status == "failed", o.message
+        np.testing.assert_array_equal(o.tau, np.clip(-rig.ctl.safe_damping * v[6:], -1e-6, 1e-6))

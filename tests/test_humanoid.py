@@ -15,6 +15,7 @@ force in the Coulomb cone and the torques inside the limits, with no failed tick
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 import wbc
@@ -24,6 +25,8 @@ from wbc.formulations.inverse_dynamics import InverseDynamics
 from wbc.stack import Stack
 from wbc.tasks import ComTask, FrameOrientationTask, PostureTask
 from wbc.tasks.contact import Contact6D, friction_pyramid
+
+from _reference import cone_excess, torque_limits
 
 FEET = ("left_sole_link", "right_sole_link")
 SOLE = dict(lxp=0.1, lxn=0.11, lyp=0.069, lyn=0.069)
@@ -306,6 +309,10 @@ def test_talos_balance_closed_loop_mujoco(talos):
     status = {"solved": 0, "degraded": 0, "failed": 0}
     err, fz, cop_margin, fn_foot_min = [], [], np.inf, np.inf
     tau_ratio = cone = cone_ratio = foot_ratio = 0.0
+    limit = torque_limits(talos)  # the URDF's effort limits, read from the Pinocchio model
+    clipped, qp_cone = 0, -np.inf
+    pm, pd = talos.model, talos.model.createData()  # the soles' normals by forward kinematics here
+    sole_ids = {c.name: pm.getFrameId(c.frame) for c in contacts}
     fell = None
     lxp, lxn, lyp, lyn = plant.sole
     for k in range(int(round(T / DT))):
@@ -317,7 +324,13 @@ def test_talos_balance_closed_loop_mujoco(talos):
         out = wbcc.compute(t, q, v)  # runs talos.update(q, v)
         status[out.status] += 1
         assert np.all(np.isfinite(out.tau))
-        tau_ratio = max(tau_ratio, float(np.max(np.abs(out.tau) / talos.tau_limit)))
+        tau_ratio = max(tau_ratio, float(np.max(np.abs(out.tau_qp) / limit)))  # before the clip
+        clipped += out.n_clipped > 0
+        pin.framesForwardKinematics(pm, pd, q)
+        for name, fid in sole_ids.items():  # each corner force of the QP in the cone about the sole normal
+            n = pd.oMf[fid].rotation[:, 2]
+            for f in out.forces[name].reshape(4, 3):
+                qp_cone = max(qp_cone, cone_excess(f, n, MU), -float(f @ n))
         err.append(talos.com - target)
         for _, _, f in plant.contact_points():  # every corner contact in MuJoCo's (elliptic) cone
             ft = np.hypot(f[0], f[1])
@@ -345,7 +358,8 @@ def test_talos_balance_closed_loop_mujoco(talos):
     slide = max(float(np.linalg.norm((talos.frame_position(f) - anchors[f])[:2])) for f in FEET)
     mg = talos.mass * np.linalg.norm(talos.gravity)
     fz = np.asarray(fz)
-    msg = (f"status {status}, fell at {fell}, max |tau|/limit {tau_ratio:.3f}, clips {plant.torque_clips}, "
+    msg = (f"status {status}, fell at {fell}, QP's max |tau|/limit {tau_ratio:.3f}, clipped ticks {clipped}, "
+           f"plant clips {plant.torque_clips}, QP's cone excess {qp_cone:.2e} N, "
            f"cone excess {cone:.2e} N (max |f_t|/f_n of a corner {cone_ratio:.3f}, of a foot after 50 ms "
            f"{foot_ratio:.3f}, mu {MU}), CoM error RMS "
            f"{rms * 1e3:.3f} mm (after 1 s {rms_late * 1e3:.3f} mm, max {emax * 1e3:.3f} mm), "
@@ -354,8 +368,9 @@ def test_talos_balance_closed_loop_mujoco(talos):
            f"sole sliding {slide * 1e3:.3f} mm")
     print(msg)
     assert fell is None, msg
-    assert status["failed"] == 0, msg
-    assert tau_ratio <= 1.0 + 1e-12 and plant.torque_clips == 0, msg
+    assert status["failed"] == 0 and status["degraded"] == 0, msg
+    assert tau_ratio <= 1.0 and clipped == 0, msg  # seen 0.28 of the limits
+    assert qp_cone <= 1e-5, msg  # the solver's hard-row tolerance (N)
     assert cone <= 1e-6, msg
     assert foot_ratio < 0.5 * MU, msg  # the soles' net forces keep well inside the cone
     assert rms < 2e-3 and emax < 5e-3, msg

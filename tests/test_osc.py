@@ -23,8 +23,15 @@ from wbc.stack import Stack
 from wbc.tasks.frame import FramePositionTask
 from wbc.tasks.posture import PostureTask
 
+from _reference import torque_limits
+
 DT = 1e-3
 EE = {"ur5": "tool0", "panda": "panda_hand_tcp"}
+# OSC circle tracking, measured by forward kinematics of the plant's state (bounds ~5-10x of it)
+RMS_CIRCLE = {"ur5": 5e-4, "panda": 2e-3}  # m; seen ur5 0.0486 mm, panda 0.216 mm
+MAX_CIRCLE = {"ur5": 5e-4, "panda": 3e-3}  # m; seen ur5 0.0567 mm, panda 0.379 mm
+ROT_CIRCLE = {"ur5": 1e-5, "panda": 1e-2}  # rad; seen ur5 0.9 urad, panda 1.43 mrad
+HYBRID_FORCE = {"ur5": 0.04, "panda": 0.10}  # max relative normal-force error; seen ur5 0.39 %, panda 4.52 %
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +79,7 @@ def test_joint_impedance_holds_and_sags_without_gravity_compensation(ur5):
         results[gc] = q - robot.q0
     err_gc = np.abs(results[True]).max()
     print(f"joint impedance hold error {err_gc:.2e} rad")
-    assert err_gc < 1e-4, f"PD + g holds q0 to {err_gc:.2e} rad after 2 s"  # seen 1.4e-10
+    assert err_gc < 1e-9, f"PD + g holds q0 to {err_gc:.2e} rad after 2 s"  # seen 1.44e-10
     # without g: equilibrium Kp e = -g(q) (docs/theory.md §6.1), checked at the reached q
     q_sag = robot.q0 + results[False]
     robot.update(q_sag, np.zeros(robot.nv))
@@ -81,7 +88,8 @@ def test_joint_impedance_holds_and_sags_without_gravity_compensation(ur5):
     rel = np.linalg.norm(sag - pred) / np.linalg.norm(pred)
     print(f"no-g sag {np.linalg.norm(sag):.3e} rad, vs Kp^-1 g rel. error {rel:.2e}")
     assert np.linalg.norm(sag) > 1e-3, f"no-g sag {np.linalg.norm(sag):.3g} rad"
-    assert rel < 0.02, f"sag {sag} vs Kp^-1 g {pred}: rel. error {rel:.2e}"  # seen 9.9e-10
+    # the residual is the 2 s transient's (a decaying exponential), not rounding's: seen 9.86e-10
+    assert rel < 1e-8, f"sag {sag} vs Kp^-1 g {pred}: rel. error {rel:.2e}"
 
 
 def test_computed_torque_tracks_joint_trajectory_better_than_impedance(ur5):
@@ -89,25 +97,30 @@ def test_computed_torque_tracks_joint_trajectory_better_than_impedance(ur5):
     robot.update(robot.q0, np.zeros(robot.nv))
     m = np.diag(robot.M).copy()
     kp_ct, kd_ct = gains_from_frequency(20.0, 1.0)
-    ct = ComputedTorque(robot, kp_ct, kd_ct)
-    imp = JointImpedance(robot, kp_ct * m, kd_ct * m)
+    # unclipped: the plant gets the laws' own torques, checked against the profile's limits here
+    ct = ComputedTorque(robot, kp_ct, kd_ct, clip=False)
+    imp = JointImpedance(robot, kp_ct * m, kd_ct * m, clip=False)
+    limit = torque_limits(robot)
     plant = MujocoPlant(robot, dt=DT)
-    errs = {}
+    errs, ratio = {}, {}
     for name, ctl in (("ct", ct), ("imp", imp)):
         q_ref, v_ref, _ = _sine(robot, 0.0)
         plant.reset(q_ref, v_ref)
-        e = []
+        e, ratio[name] = [], 0.0
         for k in range(2500):
             t = k * DT
             q_ref, v_ref, a_ref = _sine(robot, t)
             q, v = plant.state()
             if t >= 0.5:
                 e.append(np.abs(q - q_ref).max())
-            plant.step(ctl.compute(q, v, q_ref, v_ref, a_ref))
+            tau = ctl.compute(q, v, q_ref, v_ref, a_ref)
+            ratio[name] = max(ratio[name], float(np.max(np.abs(tau) / limit)))
+            plant.step(tau)
         errs[name] = max(e)
-        assert plant.torque_clips == 0, f"{name}: {plant.torque_clips} clipped torques"
+        assert ratio[name] <= 1.0 and plant.torque_clips == 0, f"{name}: max |tau|/limit {ratio[name]:.3f}"
+    print(f"max |tau|/limit: {ratio}")
     print(f"max joint tracking error: computed torque {errs['ct']:.2e} rad, impedance {errs['imp']:.2e} rad")
-    assert errs["ct"] < 1e-3, f"computed torque max tracking error {errs['ct']:.2e} rad"  # seen 9.6e-05 (impedance 1.5e-02)
+    assert errs["ct"] < 5e-4, f"computed torque max tracking error {errs['ct']:.2e} rad"  # seen 9.63e-05 (impedance 1.46e-02)
     assert errs["imp"] > 5 * errs["ct"], f"impedance {errs['imp']:.2e} vs computed torque {errs['ct']:.2e}"
 
 
@@ -194,13 +207,15 @@ def test_osc_tracks_circle(name):
     T0 = _ee_start(robot, frame)
     plant = MujocoPlant(robot, dt=DT)
     plant.reset(robot.q0)
-    osc = OperationalSpaceController(robot, frame, kp=400.0, posture_kp=25.0)
+    osc = OperationalSpaceController(robot, frame, kp=400.0, posture_kp=25.0, clip=False)
+    limit = torque_limits(robot)
+    pm, pd, fid = robot.model, robot.model.createData(), robot.model.getFrameId(frame)
     R, f = 0.10, 0.5
     w = 2 * np.pi * f
     e1, e2 = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])  # vertical circle (y-z)
     c = T0.translation - R * e1
     settle, period = 0.5, 1.0 / f
-    pos_err, rot_err = [], []
+    pos_err, rot_err, ratio = [], [], 0.0
     for k in range(int((settle + period) / DT)):
         t = k * DT
         th = w * t
@@ -208,19 +223,22 @@ def test_osc_tracks_circle(name):
         dp = R * w * (-np.sin(th) * e1 + np.cos(th) * e2)
         ddp = -R * w * w * (np.cos(th) * e1 + np.sin(th) * e2)
         q, v = plant.state()
+        if t >= settle:  # the plant's pose by Pinocchio's forward kinematics here, not osc.error
+            pin.framesForwardKinematics(pm, pd, q)
+            pos_err.append(np.linalg.norm(pd.oMf[fid].translation - p))
+            rot_err.append(np.linalg.norm(pin.log3(T0.rotation.T @ pd.oMf[fid].rotation)))
         tau = osc.compute(pin.SE3(T0.rotation, p), np.r_[dp, 0, 0, 0], np.r_[ddp, 0, 0, 0], q=q, v=v)
-        if t >= settle:
-            pos_err.append(np.linalg.norm(osc.error[:3]))
-            rot_err.append(np.linalg.norm(osc.error[3:]))
+        ratio = max(ratio, float(np.max(np.abs(tau) / limit)))  # the law's torques (unclipped)
         plant.step(tau)
     rms = float(np.sqrt(np.mean(np.square(pos_err))))
-    msg = (f"{name}: circle r = 10 cm at 0.5 Hz, RMS position error {rms * 1e3:.3f} mm, max "
-           f"{max(pos_err) * 1e3:.3f} mm, max orientation error {max(rot_err) * 1e3:.3f} mrad, "
-           f"clipped torques {plant.torque_clips}")
+    msg = (f"{name}: circle r = 10 cm at 0.5 Hz, RMS position error {rms * 1e3:.4f} mm, max "
+           f"{max(pos_err) * 1e3:.4f} mm, max orientation error {max(rot_err) * 1e3:.4f} mrad, "
+           f"max |tau|/limit {ratio:.3f}, clipped torques {plant.torque_clips}")
     print(msg)
-    assert rms < 5e-3, msg  # seen ur5 0.049 mm, panda 0.216 mm
-    assert max(rot_err) < 0.02, msg  # seen ur5 0.001 mrad, panda 1.4 mrad
-    assert plant.torque_clips == 0, msg
+    assert rms < RMS_CIRCLE[name], msg
+    assert max(pos_err) < MAX_CIRCLE[name], msg
+    assert max(rot_err) < ROT_CIRCLE[name], msg
+    assert ratio <= 1.0 and plant.torque_clips == 0, msg
 
 
 # ---------------------------------------------------------------------- hybrid motion / force
@@ -236,7 +254,9 @@ def test_hybrid_force_motion_on_table(name):
     plant = MujocoPlant(robot, dt=DT, obstacles=[table], ee_spheres={frame: rad})
     plant.reset(robot.q0)
     ctl = HybridForceMotion(robot, frame, kp=400.0, posture_kp=25.0, sigma_p=(1, 1, 0),
-                            force_kp=0.5, force_ki=5.0, force_damping=20.0)
+                            force_kp=0.5, force_ki=5.0, force_damping=20.0, clip=False)
+    limit = torque_limits(robot)
+    ratio = 0.0
     Fn, L, Tm, settle = 10.0, 0.08, 2.0, 0.5
     d = np.array([0.0, 1.0, 0.0])
     fz, y = [], []
@@ -251,6 +271,7 @@ def test_hybrid_force_motion_on_table(name):
         tau = ctl.compute(pin.SE3(T0.rotation, T0.translation + L * sh * d), np.r_[L * dsh * d, 0, 0, 0],
                           np.r_[L * ddsh * d, 0, 0, 0], force_ref=[0, 0, -Fn], force_measured=-f_env,
                           dt=DT, q=q, v=v)
+        ratio = max(ratio, float(np.max(np.abs(tau) / limit)))  # the law's torques (unclipped)
         plant.step(tau)
         if t >= settle:
             fz.append(f_env[2])
@@ -263,11 +284,12 @@ def test_hybrid_force_motion_on_table(name):
     rel = np.abs(fz - Fn).max() / Fn
     msg = (f"{name}: normal force mean {fz.mean():.3f} N, min {fz.min():.3f}, max {fz.max():.3f}, max rel. "
            f"error {rel * 100:.2f} %, RMS error {np.sqrt(np.mean((fz - Fn) ** 2)):.3f} N, slide "
-           f"{slide * 100:.2f} cm, final penetration {pen * 1e3:.3f} mm, clips {plant.torque_clips}")
+           f"{slide * 100:.2f} cm, final penetration {pen * 1e3:.3f} mm, max |tau|/limit {ratio:.3f}, "
+           f"clips {plant.torque_clips}")
     print(msg)
-    assert rel < 0.10, msg  # seen ur5 0.4 %, panda 4.5 %
+    assert rel < HYBRID_FORCE[name], msg
     assert 0.05 <= slide <= 0.10, msg  # seen ur5 7.93 cm, panda 7.38 cm
-    assert plant.torque_clips == 0, msg
+    assert ratio <= 1.0 and plant.torque_clips == 0, msg
 
 
 def test_selection_matrices_in_rotated_contact_frame():

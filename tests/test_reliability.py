@@ -20,6 +20,8 @@ from wbc.stack import Stack
 from wbc.tasks import ComTask, FrameOrientationTask, FramePoseTask, PostureTask
 from wbc.tasks.contact import Contact6D, PointContact
 
+from _reference import torque_limits
+
 WATCHDOG_S = 10.0
 
 
@@ -62,14 +64,20 @@ def test_absurd_velocities_answer_failed_with_a_safe_command(speed):
     def run():
         robot, q, ctl = _solo_controller()
         out = ctl.compute(0.0, q, np.full(robot.nv, speed))
-        return out.status, out.message, out.tau, robot.tau_limit
+        return out.status, out.message, out.tau, out.tau_qp, ctl.safe_damping, torque_limits(robot)
 
     kind, val = under_watchdog(run)
     assert kind == "ok", val
-    status, message, tau, lim = val
-    assert np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= lim + 1e-12)
+    status, message, tau, tau_qp, kd, lim = val
+    msg = f"status {status!r}, message {message!r}, tau {tau}, before the clip {tau_qp}"
+    assert np.all(np.isfinite(tau)), msg
     if status != "solved":
         assert message, "a status other than solved needs a message"
+    if status == "failed":  # the safe command: clip(-kd v_j, +-limits), computed here
+        np.testing.assert_array_equal(tau, np.clip(np.full(len(lim), -kd * speed), -lim, lim), err_msg=msg)
+    else:  # the QP's own torques (before the clip) hold the limits, or the status says they did not
+        over = np.abs(tau_qp) > lim + 1e-5
+        assert not over.any() or (status == "degraded" and "clipped" in message), msg
     if speed >= 1e5:
         assert status == "failed"
 
@@ -124,9 +132,11 @@ def test_hard_infeasibility_after_a_soft_level_is_infeasible_not_degraded():
         # decided by the least-violation check before any other back end is tried
         assert prox_calls == [], prox_calls
         assert res.message and res.culprit()
-        out = WholeBodyController(robot, idf).compute(0.0, q, v)
+        ctl = WholeBodyController(robot, idf)
+        out = ctl.compute(0.0, q, v)
         assert out.status == "failed" and out.message
-        assert np.all(np.abs(out.tau) <= robot.tau_limit + 1e-12)
+        # the safe command: joint damping clipped to the 0.5 N m set above, computed here
+        np.testing.assert_array_equal(out.tau, np.clip(-ctl.safe_damping * v[6:], -0.5, 0.5))
     finally:
         robot.tau_limit[:] = saved
 
