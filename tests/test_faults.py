@@ -6,8 +6,16 @@ Each case either HOLDS (no fall, and the mean planar speed within 20 % of the co
 wrong before the end (a tick whose status is not "solved"), its message says what, and the
 commanded torques stay finite and within the torque limits; a fall must be flagged within the
 second before it. A case that does neither (a fall, or a speed off by more than 20 %, while every
-tick said "solved"; a NaN torque; a torque beyond its limit) fails the test. The test records which of the two happened; the table is printed at the
-end of the module (``pytest -rA tests/test_faults.py`` or ``-s`` shows it).
+tick said "solved"; a NaN torque; a torque beyond its limit) fails the test. The test records which of
+the two happened; the table is printed at the end of the module (``pytest -rA tests/test_faults.py``
+or ``-s`` shows it).
+
+The cases measured to hold must hold (``must_hold``): all but the friction patch (measured with the
+solver of a6e6e06: every push, noise, latency, step and hole run held with its speed within 2 % of
+the command; the mu 0.2 patch makes solo12 fall at 2.0 s, after 12 failed and 3 degraded ticks from
+the friction rows of the foot on the patch). Torques are checked before the controller's clip
+(the QP's own, recorded from every WholeBodyController output): a tick whose QP torques exceed the
+limits of the robot's profile file (read in tests/_reference.py) must not say "solved".
 
 The sizes, chosen as those of real sensors and pushes:
 
@@ -37,7 +45,9 @@ from wbc.perturb import Perturbations, random_pushes
 from wbc.run import simulate
 from wbc.scenario import load_scenario
 
-SPEED_TOL = 0.2
+from _reference import tape, torque_limits
+
+SPEED_TOL = 0.2         # measured: 0.5-1.6 % on every run that holds
 PUSH_SPEED = 0.3
 ENCODER_NOISE = 1e-3      # rad (and ENCODER_VELOCITY_NOISE * this = 0.05 rad/s)
 IMU_ATTITUDE_NOISE = 2e-3  # rad
@@ -60,23 +70,31 @@ def _table(request):
         print("\n".join(lines))
 
 
-def _run(robot: str, case: str, duration: float, perturb: Perturbations) -> str:
-    """Run the trot, classify the outcome (asserting it is one of the two) and record it."""
-    s = simulate(load_scenario("trot"), robot_name=robot, duration=duration, perturb=perturb, seed=SEED,
-                 progress=False, write_files=False, record=True)
+def _run(robot: str, case: str, duration: float, perturb: Perturbations, must_hold: bool = True) -> str:
+    """Run the trot, classify the outcome (asserting it is one of the two, and "held" where
+    ``must_hold``) and record it."""
+    with tape() as tp:
+        s = simulate(load_scenario("trot"), robot_name=robot, duration=duration, perturb=perturb, seed=SEED,
+                     progress=False, write_files=False, record=True)
     L = s["log"]
-    limit = load_robot(robot).tau_limit
+    limit = torque_limits(load_robot(robot))
     finite = bool(np.all(np.isfinite(L["tau"])))
     within = finite and bool(np.all(np.abs(L["tau"]) <= limit * (1 + 1e-9)))
+    assert len(tp.status) == len(L["status"]) and list(tp.status) == list(L["status"])
+    # the QP's torques beyond the limits (by more than the solvers' 1e-5 N m) on a "solved" tick: a hidden clip
+    hidden = sum(bool(np.any(np.abs(t) > limit + 1e-5)) and st == "solved" for t, st in zip(tp.tau_qp, tp.status))
     cmd = np.array([s["commanded_speed"]["vx"], s["commanded_speed"]["vy"]])
     got = np.array([s["mean_speed"]["vx"], s["mean_speed"]["vy"]])
     speed_err = float(np.linalg.norm(got - cmd) / np.linalg.norm(cmd))
     bad = np.flatnonzero(L["status"] != "solved")
     detail = (f"{s['duration_s']:.2f} s, speed error {100 * speed_err:.0f}%, min base height "
               f"{s['base_height']['min']:.3f} m, |tau|/limit {s['max_tau_over_limit']:.2f}, "
-              f"{len(bad)} non-solved ticks {dict((k, v) for k, v in s['status_counts'].items() if k != 'solved')}")
+              f"{len(bad)} non-solved ticks {dict((k, v) for k, v in s['status_counts'].items() if k != 'solved')}, "
+              f"QP's |tau|/limit before the clip {tp.tau_qp_ratio(limit):.3f}, {tp.clipped_ticks} clipped ticks")
     assert finite, f"{robot} {case}: a non-finite torque"
     assert within, f"{robot} {case}: a torque beyond its limit ({s['max_tau_over_limit']:.3f} of it)"
+    assert hidden == 0, f"{robot} {case}: {hidden} ticks said 'solved' with the QP's torques beyond the limits ({detail})"
+    assert not must_hold or (not s["fell"] and speed_err <= SPEED_TOL), f"{robot} {case} must hold: {detail}"
     if not s["fell"] and speed_err <= SPEED_TOL:
         outcome = "held"
     else:
@@ -128,7 +146,9 @@ def test_control_latency(ticks):
 
 
 def test_low_friction_patch_under_one_foot():
-    _run("solo12", "mu 0.2 patch under FL_FOOT", 3.0, Perturbations(friction_patch=("FL_FOOT", 0.2)))
+    # measured: falls at 2.0 s (fails safe: 12 failed, 3 degraded ticks before it)
+    _run("solo12", "mu 0.2 patch under FL_FOOT", 3.0, Perturbations(friction_patch=("FL_FOOT", 0.2)),
+         must_hold=False)
 
 
 @pytest.mark.parametrize("height", [0.03, -0.03], ids=["step", "hole"])

@@ -302,9 +302,12 @@ def test_osc_matches_inverse_dynamics(solo, mode):
     # (priority: the cascade's proximal term, 1e-10 toward the level above's solution on every level,
     # shifts udot by ~2e-6 and the forces by ~2e-6 N (1.7e-6 measured, of ~25 N) where the closed
     # form is exact)
-    assert du < 1e-5, msg
-    assert dt < 1e-6, msg
-    assert dF < 1e-5, msg
+    # equal: one weighted least-squares level, no cascade: 5.62e-09, 2.44e-10, 2.44e-09 measured
+    # priority: 1.81e-06, 3.71e-07, 1.71e-06 measured
+    bound = {"priority": (1e-5, 2e-6, 1e-5), "equal": (5e-8, 2.5e-9, 2.5e-8)}[mode]
+    assert du < bound[0], msg
+    assert dt < bound[1], msg
+    assert dF < bound[2], msg
 
 
 def test_bad_inputs(solo):

@@ -108,13 +108,18 @@ def test_friction_feedforward_cuts_ur5_tracking_error(ur5, friction_velocity):
     comp = ComputedTorque.from_frequency(ur5, 20.0, 1.0, friction=fr, friction_velocity=friction_velocity)
     rms0, max0 = _track(ur5, plain, plant)
     rms1, max1 = _track(ur5, comp, plant)
-    assert rms0 > 1e-2  # friction matters: the uncompensated error is not small
-    assert 3.0 * rms1 <= rms0, (rms0, rms1)
-    if friction_velocity == "reference":  # measured: the last wrist joint still sticks at reversals
-        assert 3.0 * max1 <= max0, (max0, max1)
+    rms_free, max_free = _track(ur5, plain, MujocoPlant(ur5))
+    msg = (f"{friction_velocity}: RMS (max) without the feed-forward {rms0:.3g} rad ({max0:.3g}), with it "
+           f"{rms1:.3g} ({max1:.3g}): {rms0 / rms1:.1f}x ({max0 / max1:.1f}x); no friction in the plant "
+           f"{rms_free:.3g} ({max_free:.3g})")
+    print(msg)
+    assert rms0 > 1e-2, msg  # friction matters: the uncompensated error is not small (seen 0.0831 rad)
+    if friction_velocity == "reference":  # seen 345x (RMS), 172x (max)
+        assert 50.0 * rms1 <= rms0 and 30.0 * max1 <= max0, msg
+    else:  # measured: the last wrist joint still sticks at reversals: seen 5.0x (RMS)
+        assert 3.0 * rms1 <= rms0, msg
     # without friction in the plant the controller tracks: compensation removes what friction adds
-    rms_free, _ = _track(ur5, plain, MujocoPlant(ur5))
-    assert rms_free < rms0 / 10
+    assert rms_free < 1e-3, msg  # seen 1.2e-4 rad
 
 
 def test_impedance_controller_takes_the_feedforward(ur5):

@@ -225,16 +225,28 @@ def test_trajectory_tracking_follows_a_circle(robots):
         v = rad * w * np.array([np.cos(w * t), -np.sin(w * t), 0.0])
         return pin.SE3(T0.rotation, p), np.concatenate([v, np.zeros(3)])
 
+    def measured(ts, qs):
+        """Max position / orientation error of the tool by forward kinematics here (not the
+        tracker's own error)."""
+        pe = re = 0.0
+        for t, q in zip(ts, qs):
+            T, Tr = _fk(robot, q, "tool0"), reference(t)[0]
+            pe = max(pe, float(np.linalg.norm(T.translation - Tr.translation)))
+            re = max(re, float(np.linalg.norm(pin.log3(Tr.rotation.T @ T.rotation))))
+        return pe, re
+
     tr = TrajectoryTracker(robot, "tool0", reference, kp=20.0)
-    ts, qs, errs = tr.run(robot.q0, 0.0, 2.0, 1e-3)
-    pos_err = np.linalg.norm(errs[:, :3], axis=1).max()
-    rot_err = np.linalg.norm(errs[:, 3:], axis=1).max()
-    print(f"circle tracking: max position error {pos_err:.2e} m, orientation {rot_err:.2e} rad")
-    assert pos_err < 1e-3 and rot_err < 1e-3
+    ts, qs, _ = tr.run(robot.q0, 0.0, 2.0, 1e-3)
+    pos_err, rot_err = measured(ts, qs)
     # without feed-forward the lag is much larger: the v*(t) term matters
     tr0 = TrajectoryTracker(robot, "tool0", lambda t: (reference(t)[0], np.zeros(6)), kp=20.0)
-    _, _, errs0 = tr0.run(robot.q0, 0.0, 2.0, 1e-3)
-    assert np.linalg.norm(errs0[:, :3], axis=1).max() > 5 * pos_err
+    ts0, qs0, _ = tr0.run(robot.q0, 0.0, 2.0, 1e-3)
+    pos0, _ = measured(ts0, qs0)
+    msg = (f"circle tracking: max position error {pos_err:.3e} m, orientation {rot_err:.3e} rad; without the "
+           f"feed-forward {pos0:.3e} m")
+    print(msg)
+    assert pos_err < 3e-4 and rot_err < 5e-6, msg  # seen 3.04e-05 m, 6.73e-07 rad
+    assert pos0 > 50 * pos_err, msg  # seen 1.55e-02 m, 510x
     with pytest.raises(InputError):
         TrajectoryTracker(robot, "tool0", "not callable")
 

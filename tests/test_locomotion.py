@@ -18,6 +18,8 @@ from wbc.errors import ConfigError
 from wbc.locomotion import LocomotionController
 from wbc.plants import MujocoPlant
 
+from _reference import tape, torque_limits
+
 DT = 1e-3
 
 
@@ -135,7 +137,15 @@ def _scenario(name, robot=None, **motion):
 
     sc = load_scenario(name)
     sc.motion = {**sc.motion, **motion}
-    return simulate(sc, robot_name=robot, progress=False, write_files=False)
+    with tape() as tp:
+        s = simulate(sc, robot_name=robot, progress=False, write_files=False)
+    # the QP's torques before the controller's clip, against the profile file's limits (tests/_reference.py)
+    limit = torque_limits(wbc.load_robot(s["robot"]))
+    s["qp_tau_over_limit"] = tp.tau_qp_ratio(limit)
+    s["qp_ticks_over_limit"] = sum(bool(np.any(np.abs(t) > limit + 1e-5)) for t, st in zip(tp.tau_qp, tp.status)
+                                   if st != "failed")
+    s["clipped_ticks"] = tp.clipped_ticks
+    return s
 
 
 @pytest.mark.slow
@@ -143,7 +153,9 @@ def _scenario(name, robot=None, **motion):
 def test_three_legs_lift_hold_and_place(robot, foot):
     s = _scenario("three_legs", robot, foot=foot)
     m = s["motion"]
-    msg = f"{robot}: {m}, base height {s['base_height']}, failures {s['solver_failures']}"
+    msg = (f"{robot}: {m}, base height {s['base_height']}, failures {s['solver_failures']}, statuses "
+           f"{s['status_counts']}, QP's |tau|/limit {s['qp_tau_over_limit']:.3f} ({s['qp_ticks_over_limit']} ticks "
+           f"over), {s['clipped_ticks']} clipped ticks")
     assert not s["fell"] and s["solver_failures"] == 0, msg
     assert m["completed"] and m["held_s"] >= 2.9, msg
     # held ~5 cm up the whole hold, carrying no force in the plant
@@ -151,7 +163,9 @@ def test_three_legs_lift_hold_and_place(robot, foot):
     assert m["lifted_force_max_N"] < 1e-6, msg
     assert s["contact_switches"] == 2, msg  # one lift-off, one touchdown
     assert s["base_height"]["max"] - s["base_height"]["min"] < 0.01, msg
-    assert s["distance_m"] < 0.02 and s["max_tau_over_limit"] <= 1.0 + 1e-9, msg
+    assert s["distance_m"] < 0.02, msg
+    assert s["qp_ticks_over_limit"] == 0 and s["clipped_ticks"] == 0, msg
+    assert s["status_counts"].get("degraded", 0) == 0, msg
 
 
 def test_three_legs_api_errors():

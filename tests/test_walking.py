@@ -19,6 +19,8 @@ from wbc.gaits.dcm import DCMPlan, ZmpSegment, dcm_control, lipm_flow, lipm_omeg
 from wbc.gaits.footsteps import LEFT, RIGHT, FootstepPlanner, StepLimits, foot_point, zmp_segments
 from wbc.gaits.support import convex_hull, polygon_margin, project_to_polygon, support_polygon
 
+from _reference import tape, torque_limits
+
 G = 9.81
 
 
@@ -369,17 +371,28 @@ def _run(robot, name, duration, cmd=None, pushes=(), gait="walk", out_dir=None):
     if key not in _RUNS:
         sc = Scenario(name=name, robot=robot, duration=duration, gait=gait, command=cmd or (0.0, 0.0, 0.0),
                       pushes=list(pushes))
-        _RUNS[key] = simulate_humanoid(sc, progress=False, write_files=out_dir is not None, out_dir=out_dir)
+        with tape() as tp:
+            s = simulate_humanoid(sc, progress=False, write_files=out_dir is not None, out_dir=out_dir)
+        # the QP's torques before the controller's clip, against the limits of the Pinocchio model /
+        # profile file (tests/_reference.py): ticks beyond them (by more than the solvers' 1e-5 N m)
+        limit = torque_limits(wbc.load_robot(robot))
+        s["qp_tau_over_limit"] = tp.tau_qp_ratio(limit)
+        s["qp_ticks_over_limit"] = sum(bool(np.any(np.abs(t) > limit + 1e-5)) for t, st in zip(tp.tau_qp, tp.status)
+                                       if st != "failed")
+        s["clipped_ticks"] = tp.clipped_ticks
+        _RUNS[key] = s
     return _RUNS[key]
 
 
 def _check_walk(s, v_cmd, *, min_steps, rel=0.2, zmp_tol=0.0):
     msg = {k: s[k] for k in ("fell_at_s", "mean_speed", "steps", "zmp_margin_single_support_min_m",
-                             "foot_slip_max_m", "torso_roll", "torso_pitch", "status", "torque_clips")}
+                             "foot_slip_max_m", "torso_roll", "torso_pitch", "status", "torque_clips",
+                             "qp_tau_over_limit", "qp_ticks_over_limit", "clipped_ticks")}
     print(msg)
     assert not s["fell"], msg
-    assert s["status"]["failed"] == 0, msg
-    assert s["torque_clips"] == 0 and s["max_tau_over_limit"] <= 1.0 + 1e-9, msg
+    assert s["status"]["failed"] == 0 and s["status"]["degraded"] == 0, msg
+    # the QP's own torques (before the clip) within the limits, so nothing clipped, in the plant either
+    assert s["qp_ticks_over_limit"] == 0 and s["clipped_ticks"] == 0 and s["torque_clips"] == 0, msg
     assert s["steps"] >= min_steps, msg
     for k, v in zip(("vx", "vy", "wz"), v_cmd):
         if v != 0.0:
