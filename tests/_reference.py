@@ -66,10 +66,11 @@ class ControllerTape:
         r = [float(np.max(np.abs(t) / limit)) for t, s in zip(self.tau_qp, self.status) if s != "failed"]
         return max(r, default=0.0)
 
-    def unflagged_over_limit(self, limit: np.ndarray, rel: float = 1e-9) -> int:
-        """Ticks whose QP torques exceed ``limit`` by more than ``rel`` (relative) and whose status
-        says "solved": each such tick hid a clip."""
-        return sum(bool(np.any(np.abs(t) > limit * (1 + rel))) and s == "solved"
+    def over_limit(self, limit: np.ndarray, *, solved_only: bool = False, tol: float = 1e-5) -> int:
+        """Ticks that commanded the QP's torques with one beyond ``limit`` by more than ``tol`` (N m,
+        the solvers' hard-row tolerance); ``solved_only``: only those whose status says "solved"
+        (each such tick hid a clip)."""
+        return sum(bool(np.any(np.abs(t) > limit + tol)) and (s == "solved" if solved_only else s != "failed")
                    for t, s in zip(self.tau_qp, self.status))
 
 

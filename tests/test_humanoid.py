@@ -373,8 +373,8 @@ def test_talos_balance_closed_loop_mujoco(talos):
     assert qp_cone <= 1e-5, msg  # the solver's hard-row tolerance (N)
     assert cone <= 1e-6, msg
     assert foot_ratio < 0.5 * MU, msg  # the soles' net forces keep well inside the cone
-    assert rms < 2e-3 and emax < 5e-3, msg
+    assert rms < 3e-4 and emax < 6e-4, msg  # seen RMS 0.030 mm, max 0.067 mm
     assert fn_foot_min > 0.1 * mg, msg  # both feet stay loaded (no lift-off of a whole foot)
     assert cop_margin > -1e-3, msg  # CoPs inside the soles (1 mm: penetration-midpoint contacts)
-    assert np.all(np.abs(fz[100:] / mg - 1) < 0.02), msg
-    assert slide < 1e-3, msg
+    assert np.all(np.abs(fz[100:] / mg - 1) < 2e-3), msg  # seen [0.9998, 1.0001]
+    assert slide < 1e-3, msg  # seen 0.078 mm

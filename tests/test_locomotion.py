@@ -142,8 +142,7 @@ def _scenario(name, robot=None, **motion):
     # the QP's torques before the controller's clip, against the profile file's limits (tests/_reference.py)
     limit = torque_limits(wbc.load_robot(s["robot"]))
     s["qp_tau_over_limit"] = tp.tau_qp_ratio(limit)
-    s["qp_ticks_over_limit"] = sum(bool(np.any(np.abs(t) > limit + 1e-5)) for t, st in zip(tp.tau_qp, tp.status)
-                                   if st != "failed")
+    s["qp_ticks_over_limit"] = tp.over_limit(limit)
     s["clipped_ticks"] = tp.clipped_ticks
     return s
 
