@@ -189,7 +189,7 @@ def test_base_roll_pitch(name, axis):
            f"(about the {axis} axis {rms_ax:.2e} rad, max {max(err):.2e} rad) after 1 s")
     print(msg)
     rig.check_invariants(msg)
-    assert rms < 1e-3, msg  # seen 1.0e-4 rad (solo12 and go2, roll and pitch)
+    assert rms < 1e-3, msg  # seen 8.7e-5 to 1.07e-4 rad (solo12 and go2, roll and pitch)
     assert rig.log["slip"] < 3e-3, msg  # seen 0.10-0.44 mm
 
 
@@ -284,11 +284,11 @@ def test_lateral_push_recovery(name):
     rig.robot.update(q, v)
     err = float(np.linalg.norm(rig.robot.com - rig.com.target))
     msg = (f"{rig.summary()}; push +0.5 m/s lateral: peak CoM deviation {peak * 100:.2f} cm, "
-           f"{T_after} s after the push {err * 1e3:.2f} mm, base at {np.round(q[:3], 4)}")
+           f"{T_after} s after the push {err * 1e3:.2e} mm, base at {np.round(q[:3], 4)}")
     print(msg)
     rig.check_invariants(msg)
-    assert peak > 1e-3, msg  # the push did move the robot
-    assert err < 0.02, msg
+    assert peak > 1e-2, msg  # the push did move the robot: seen solo12 2.29 cm, go2 2.45 cm
+    assert err < 2e-7, msg  # seen solo12 1.1e-10 m, go2 1.6e-8 m
 
 
 # ------------------------------------------------------------------------------------------- (e)

@@ -545,7 +545,7 @@ def test_walking_lift_gate_holds_the_double_support_while_the_dcm_is_beyond_reac
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("start, torso_band", [(2.5, 0.1), (2.8, 0.2)])
+@pytest.mark.parametrize("start, torso_band", [(2.5, 0.1), (2.8, 0.15)])
 def test_g1_survives_lateral_pushes_while_walking(start, torso_band):
     """G1 at 0.2 m/s, pushed +y by 0.2 m/s every 3 s (walk_push: the first one at 2.5 s, at the
     start of a left stance: the DCM goes 5.2 cm toward the stance foot's outer edge of a 6 cm wide
@@ -553,13 +553,18 @@ def test_g1_survives_lateral_pushes_while_walking(start, torso_band):
     step can land beyond the DCM; 2.8 s: late in the left stance). Measured: held 10 s, 3 pushes,
     0.126 s (2.5) / 0.458 s (2.8) of delay in all, slip 4.9 / 5.2 mm, torso roll / pitch within
     0.006 / 0.133 rad (2.8: a roll of -0.133 rad, the pitch within 0.04); without the gate it fell at 3.9-4.7 s / 3.75 s.
-    (2.8, since a level DAQP fails is no longer retried with ProxSuite: 4 ticks of 10000 "degraded"
-    instead, a roll of -0.151 rad, slip 8.1 mm, vx 0.193; the band is 0.2 rad, the push's, not the
-    walk's 0.1.)"""
+    (2.8, since a level DAQP fails is no longer retried with ProxSuite, d8753d8: 4 ticks of 10000
+    "degraded" instead, a roll of -0.151 rad, slip 8.1 mm, vx 0.193, and the band was widened to 0.2;
+    at a6e6e06: 4 degraded ticks ("no back end solved level(s) 'level1'", t = 1.861, 5.176, 6.176,
+    6.433 s), a roll of -0.118 rad, the pitch within 0.026, slip 5.1 mm, vx 0.189: the band is back
+    at 0.15 rad, the push's, not the walk's 0.1.) No torque beyond the limits before the clip, no
+    tick clipped."""
     s = _run("g1", "walk_push", 10.0, (0.2, 0.0, 0.0),
              pushes=({"start": start, "every": 3.0, "velocity": [0.0, 0.2, 0.0]},))
     assert len(s["pushes"]) == 3
     assert not s["fell"] and s["status"]["failed"] == 0, s
+    assert s["status"]["degraded"] <= 12, s  # seen 4 of 10000 (start 2.8)
+    assert s["qp_ticks_over_limit"] == 0 and s["clipped_ticks"] == 0, s
     assert max(abs(x) for x in s["torso_roll"] + s["torso_pitch"]) < torso_band, s
     assert abs(s["mean_speed"]["vx"] - 0.2) <= 0.04, s
     assert s["foot_slip_max_m"] < 0.01, s
