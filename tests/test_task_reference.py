@@ -9,8 +9,9 @@ solves against the momentum rate pin.computeCentroidalMomentumTimeVariation give
 solution; and one IDK solve whose achieved momentum Pinocchio computes.
 
 Finite differences: central, step h = 1e-6 (truncation O(h^2) ~ 1e-12, rounding ~1e-16 / h ~ 1e-10
-of the quantities' scale); the bounds are 1e-6 relative, measured 1e-9 to 1e-10 (the values are
-in the comments next to each bound).
+of the quantities' scale); the finite-difference bounds are 1e-6 relative, measured 0.9e-10 to
+4e-10: the truncation and rounding of the differences, not of the tasks, limit them (the values are
+in the comments next to each bound; comparisons with a Pinocchio call are at rounding, ~1e-16).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from wbc.stack import Stack
 from wbc.tasks import MomentumTask, PostureTask, RelativeFrameTask
 
 H = 1e-6
-FD_TOL = 1e-6  # relative to max(1, scale): measured <= 2e-9 (see each assertion's message)
+FD_TOL = 1e-6  # relative to max(1, scale): measured <= 4e-10 (see each assertion's comment)
 
 # (robot, frame A, frame B): a floating quadruped (two feet), a fixed arm (base -> tool), a humanoid
 # (left hand relative to the right: both move with the torso)
@@ -85,8 +86,9 @@ def test_relative_frame_error_against_pinocchio_placements(robots, name, fa, fb)
         # B's desired world orientation R_A R* = R_B exp(dw) (R* = R_A^T R_B exp(dw)): the error is
         # the world-axes rotation from R_B to it, R_B dw (a rotation vector in B's axes mapped to world)
         worst = max(worst, float(np.abs(e[:3] - dp).max()), float(np.abs(e[3:] - Tb.rotation @ dw).max()))
-    assert worst0 < 1e-12, f"{name}: error at the robot's own relative pose {worst0:.1e}"  # seen 0
-    assert worst < 1e-12, f"{name}: error vs the placements {worst:.1e}"  # seen ~1e-16
+    msg = f"{name}: error at the robot's own relative pose {worst0:.1e}, vs the placements {worst:.1e}"
+    print(msg)
+    assert worst0 < 1e-12 and worst < 1e-12, msg  # seen 1.6e-16 to 4.4e-16 (rounding)
 
 
 @pytest.mark.parametrize("name, fa, fb", PAIRS)
@@ -124,9 +126,9 @@ def test_relative_frame_jacobian_and_drift_by_finite_differences(robots, name, f
         ed = max(ed, float(np.abs(drift - fd).max()) / max(1.0, float(np.abs(fd).max())))
     msg = f"{name}: J vs Pinocchio {ej:.1e}, J v vs d/dt relative pose {ev:.1e}, drift vs d/dt (J v) {ed:.1e}"
     print(msg)
-    assert ej < 1e-12, msg  # seen 0
-    assert ev < FD_TOL, msg  # seen <= 1e-9
-    assert ed < FD_TOL, msg  # seen <= 1e-9
+    assert ej < 1e-12, msg  # seen 1.1e-16 to 2.8e-16
+    assert ev < FD_TOL, msg  # seen 1.2e-10 to 1.8e-10
+    assert ed < FD_TOL, msg  # seen 8.7e-11 to 1.7e-10
 
 
 def _centroidal(robot, q, v):
@@ -179,10 +181,10 @@ def test_momentum_jacobian_drift_and_rows_against_pinocchio(robots, name):
     msg = (f"{name}: A_g {ej:.1e}, h_g {eh:.1e}, drift vs dAg v {ed:.1e}, vs finite differences {efd:.1e}, "
            f"momentum rate of the rows' solution {er:.1e}")
     print(msg)
-    assert ej < 1e-12 and eh < 1e-12, msg  # seen 0, ~1e-16
-    assert ed < 1e-10, msg  # seen ~1e-16
-    assert efd < FD_TOL, msg  # seen ~1e-9
-    assert er < 1e-9, msg  # seen ~1e-13
+    assert ej < 1e-12 and eh < 1e-12, msg  # seen 0 and 5.8e-16 to 7.9e-16
+    assert ed < 1e-10, msg  # seen 1.4e-15 to 5.7e-15 (rounding)
+    assert efd < FD_TOL, msg  # seen 1.3e-10 to 4.0e-10
+    assert er < 1e-9, msg  # seen 0 to 2.6e-14 (rounding)
 
 
 def test_momentum_task_in_idk_reaches_its_momentum():
@@ -199,4 +201,5 @@ def test_momentum_task_in_idk_reaches_its_momentum():
     assert res.status == "solved", res.message
     h = _centroidal(robot, q, res.qdot)
     err = float(np.abs(h - target).max())
-    assert err < 1e-7, f"momentum {h} vs target {target}: {err:.1e}"  # seen ~1e-10 (the solver's tolerance)
+    print(f"IDK momentum error {err:.1e}")
+    assert err < 3e-8, f"momentum {h} vs target {target}: {err:.1e}"  # seen 3.5e-9 (the solver's tolerance)
