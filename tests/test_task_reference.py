@@ -9,7 +9,7 @@ solves against the momentum rate pin.computeCentroidalMomentumTimeVariation give
 solution; and one IDK solve whose achieved momentum Pinocchio computes.
 
 Finite differences: central, step h = 1e-6 (truncation O(h^2) ~ 1e-12, rounding ~1e-16 / h ~ 1e-10
-of the quantities' scale); the finite-difference bounds are 1e-6 relative, measured 0.9e-10 to
+of the quantities' scale); the finite-difference bounds are 5e-9 relative, measured 0.9e-10 to
 4e-10: the truncation and rounding of the differences, not of the tasks, limit them (the values are
 in the comments next to each bound; comparisons with a Pinocchio call are at rounding, ~1e-16).
 """
@@ -26,7 +26,7 @@ from wbc.stack import Stack
 from wbc.tasks import MomentumTask, PostureTask, RelativeFrameTask
 
 H = 1e-6
-FD_TOL = 1e-6  # relative to max(1, scale): measured <= 4e-10 (see each assertion's comment)
+FD_TOL = 5e-9  # relative to max(1, scale): measured <= 4e-10 (see each assertion's comment)
 
 # (robot, frame A, frame B): a floating quadruped (two feet), a fixed arm (base -> tool), a humanoid
 # (left hand relative to the right: both move with the torso)
