@@ -19,6 +19,8 @@ from wbc.gaits.dcm import DCMPlan, ZmpSegment, dcm_control, lipm_flow, lipm_omeg
 from wbc.gaits.footsteps import LEFT, RIGHT, FootstepPlanner, StepLimits, foot_point, zmp_segments
 from wbc.gaits.support import convex_hull, polygon_margin, project_to_polygon, support_polygon
 
+from _reference import tape, torque_limits
+
 G = 9.81
 
 
@@ -369,17 +371,31 @@ def _run(robot, name, duration, cmd=None, pushes=(), gait="walk", out_dir=None):
     if key not in _RUNS:
         sc = Scenario(name=name, robot=robot, duration=duration, gait=gait, command=cmd or (0.0, 0.0, 0.0),
                       pushes=list(pushes))
-        _RUNS[key] = simulate_humanoid(sc, progress=False, write_files=out_dir is not None, out_dir=out_dir)
+        with tape() as tp:
+            s = simulate_humanoid(sc, progress=False, write_files=out_dir is not None, out_dir=out_dir)
+        # the QP's torques before the controller's clip, against the limits of the Pinocchio model /
+        # profile file (tests/_reference.py): ticks beyond them (by more than the solvers' 1e-5 N m)
+        limit = torque_limits(wbc.load_robot(robot))
+        s["qp_tau_over_limit"] = tp.tau_qp_ratio(limit)
+        s["qp_ticks_over_limit"] = tp.over_limit(limit)
+        s["clipped_ticks"] = tp.clipped_ticks
+        s["not_solved"] = [(k, st, m) for k, (st, m) in enumerate(zip(tp.status, tp.message)) if st != "solved"][:3]
+        _RUNS[key] = s
     return _RUNS[key]
 
 
-def _check_walk(s, v_cmd, *, min_steps, rel=0.2, zmp_tol=0.0):
+def _check_walk(s, v_cmd, *, min_steps, rel=0.2, zmp_tol=0.0, max_degraded=0):
+    """The walk's claims: no fall, no failed tick, at most ``max_degraded`` degraded ones (0 unless a
+    run measured some: the count is in the caller's comment), no torque beyond the limits before
+    the clip, the speed, the torso band, the ZMP in the sole, the slip."""
     msg = {k: s[k] for k in ("fell_at_s", "mean_speed", "steps", "zmp_margin_single_support_min_m",
-                             "foot_slip_max_m", "torso_roll", "torso_pitch", "status", "torque_clips")}
+                             "foot_slip_max_m", "torso_roll", "torso_pitch", "status", "torque_clips",
+                             "qp_tau_over_limit", "qp_ticks_over_limit", "clipped_ticks", "not_solved")}
     print(msg)
     assert not s["fell"], msg
-    assert s["status"]["failed"] == 0, msg
-    assert s["torque_clips"] == 0 and s["max_tau_over_limit"] <= 1.0 + 1e-9, msg
+    assert s["status"]["failed"] == 0 and s["status"]["degraded"] <= max_degraded, msg
+    # the QP's own torques (before the clip) within the limits, so nothing clipped, in the plant either
+    assert s["qp_ticks_over_limit"] == 0 and s["clipped_ticks"] == 0 and s["torque_clips"] == 0, msg
     assert s["steps"] >= min_steps, msg
     for k, v in zip(("vx", "vy", "wz"), v_cmd):
         if v != 0.0:
@@ -449,7 +465,10 @@ def test_g1_walks_at_0p3_short():
     1.4-2.2 s after 1-3 steps; with the 0.6 s step (0.45 + 0.15 s) it fell after 6 steps (4.5 s).
     Measured with both fixes: no fall, vx 0.296, ZMP margin in single support +4.6 mm."""
     s = _run("g1", "walk", 4.0, (0.3, 0.0, 0.0))
-    _check_walk(s, (0.3, 0.0, 0.0), min_steps=5, zmp_tol=5e-4)
+    # seen 1 degraded tick of 4000 (t = 2.861 s: "no back end solved level(s) 'level1': kept the
+    # optimum of the levels above there (hard rows hold)"; since DAQP's failed levels are no longer
+    # retried with ProxSuite, d8753d8)
+    _check_walk(s, (0.3, 0.0, 0.0), min_steps=5, zmp_tol=5e-4, max_degraded=3)
 
 
 def test_walking_angular_momentum_feedforward_moves_the_com_command():
@@ -526,7 +545,7 @@ def test_walking_lift_gate_holds_the_double_support_while_the_dcm_is_beyond_reac
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("start, torso_band", [(2.5, 0.1), (2.8, 0.2)])
+@pytest.mark.parametrize("start, torso_band", [(2.5, 0.1), (2.8, 0.15)])
 def test_g1_survives_lateral_pushes_while_walking(start, torso_band):
     """G1 at 0.2 m/s, pushed +y by 0.2 m/s every 3 s (walk_push: the first one at 2.5 s, at the
     start of a left stance: the DCM goes 5.2 cm toward the stance foot's outer edge of a 6 cm wide
@@ -534,13 +553,18 @@ def test_g1_survives_lateral_pushes_while_walking(start, torso_band):
     step can land beyond the DCM; 2.8 s: late in the left stance). Measured: held 10 s, 3 pushes,
     0.126 s (2.5) / 0.458 s (2.8) of delay in all, slip 4.9 / 5.2 mm, torso roll / pitch within
     0.006 / 0.133 rad (2.8: a roll of -0.133 rad, the pitch within 0.04); without the gate it fell at 3.9-4.7 s / 3.75 s.
-    (2.8, since a level DAQP fails is no longer retried with ProxSuite: 4 ticks of 10000 "degraded"
-    instead, a roll of -0.151 rad, slip 8.1 mm, vx 0.193; the band is 0.2 rad, the push's, not the
-    walk's 0.1.)"""
+    (2.8, since a level DAQP fails is no longer retried with ProxSuite, d8753d8: 4 ticks of 10000
+    "degraded" instead, a roll of -0.151 rad, slip 8.1 mm, vx 0.193, and the band was widened to 0.2;
+    at a6e6e06: 4 degraded ticks ("no back end solved level(s) 'level1'", t = 1.861, 5.176, 6.176,
+    6.433 s), a roll of -0.118 rad, the pitch within 0.026, slip 5.1 mm, vx 0.189: the band is back
+    at 0.15 rad, the push's, not the walk's 0.1.) No torque beyond the limits before the clip, no
+    tick clipped."""
     s = _run("g1", "walk_push", 10.0, (0.2, 0.0, 0.0),
              pushes=({"start": start, "every": 3.0, "velocity": [0.0, 0.2, 0.0]},))
     assert len(s["pushes"]) == 3
     assert not s["fell"] and s["status"]["failed"] == 0, s
+    assert s["status"]["degraded"] <= 12, s  # seen 4 of 10000 (start 2.8)
+    assert s["qp_ticks_over_limit"] == 0 and s["clipped_ticks"] == 0, s
     assert max(abs(x) for x in s["torso_roll"] + s["torso_pitch"]) < torso_band, s
     assert abs(s["mean_speed"]["vx"] - 0.2) <= 0.04, s
     assert s["foot_slip_max_m"] < 0.01, s
@@ -552,7 +576,9 @@ def test_g1_walks_10s_forward():
     give 35 N m; 0.5 mm of tolerance for MuJoCo's contact points (penetration midpoints).
     Measured: margin in single support +9.4 mm, 18 steps, slip 2.3 mm."""
     s = _run("g1", "walk", 10.0, (0.2, 0.0, 0.0))
-    _check_walk(s, (0.2, 0.0, 0.0), min_steps=12, zmp_tol=5e-4)
+    # seen 3 degraded ticks of 10000 (t = 1.861, 7.361, 7.861 s: "no back end solved level(s)
+    # 'level1'", hard rows held)
+    _check_walk(s, (0.2, 0.0, 0.0), min_steps=12, zmp_tol=5e-4, max_degraded=12)
 
 
 @pytest.mark.slow
@@ -560,7 +586,8 @@ def test_g1_walks_10s_forward_at_0p3():
     """G1 at 0.3 m/s for 10 s (measured: vx 0.299, 18 steps, ZMP margin in single support
     +8.3 mm, none outside; slip 2.2 mm; torso roll / pitch within 0.006 rad)."""
     s = _run("g1", "walk", 10.0, (0.3, 0.0, 0.0))
-    _check_walk(s, (0.3, 0.0, 0.0), min_steps=15, zmp_tol=5e-4)
+    # seen 4 degraded ticks of 10000 (DAQP solved no level 'level1' there, hard rows held)
+    _check_walk(s, (0.3, 0.0, 0.0), min_steps=15, zmp_tol=5e-4, max_degraded=12)
 
 
 @pytest.mark.slow
