@@ -387,26 +387,25 @@ def _id_mujoco_sweep(robot, frame, offset, sweep, n, **id_kw):
     return dmin, statuses
 
 
-_UR5_CLIPS = ("the plant clips 1054 (tick, joint) torques: inverse dynamics without contacts has no torque-limit "
-              "rows yet (issue 19 item 1); with an unclipped plant the ur5 keeps 29.4 mm")
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("name, frame", [
     ("panda", "panda_hand"),
-    pytest.param("ur5", "tool0", marks=pytest.mark.xfail(strict=True, reason=_UR5_CLIPS)),
+    ("ur5", "tool0"),
 ])
 def test_inverse_dynamics_in_mujoco_keeps_the_robot_out_of_a_sphere(name, frame):
-    """issue 19 item 4: by default (joint limits on for a fixed-base arm with finite ranges) the
-    robot's own collision meshes stay >= d_safe - 2 mm from a 5 cm sphere in the hand's path, in
-    MuJoCo (1.5 s; the target sweeps 0.5 m in 1 s through a sphere 0.3 m away). Measured: panda
-    37.97 mm; ur5 27.41 mm (see _UR5_CLIPS). With joint_limits=False (main's default) the panda's
-    QP meets the rows by driving the fingers past their 4 cm range, MuJoCo stops them there, and the
-    hand ends 17.8 mm inside the sphere while every tick says "solved"."""
+    """issue 19 item 4: by default (joint limits on for a fixed-base arm with finite ranges, torque
+    limits filled without contacts) the robot's own collision meshes stay >= d_safe - 2 mm from a
+    5 cm sphere in the hand's path, in MuJoCo (1.5 s; the target sweeps 0.4 m in 1 s through a
+    sphere 0.2 m away). Measured: panda 41.03 mm, ur5 29.25 mm. With joint_limits=False (main's
+    default) the panda's QP met the rows by driving the fingers past their 4 cm range, MuJoCo
+    stopped them there, and the hand ended 17.8 mm inside the sphere while every tick said "solved".
+    Not met yet: with the sphere 0.15 m away (the hand starts inside the rows' influence distance)
+    the panda reaches -2.8 mm and the ur5 26.9 mm (the rows act on accelerations; braking under the
+    torque limits needs a viability term the rows do not have)."""
     robot = wbc.load_robot(name)
-    dmin, statuses = _id_mujoco_sweep(robot, frame, (0.0, 0.3, 0.0), 0.5, 1500)
+    dmin, statuses = _id_mujoco_sweep(robot, frame, (0.0, 0.2, 0.0), 0.4, 1500)
     assert dmin >= 0.03 - 2e-3, f"{name}: min distance {dmin * 1e3:.2f} mm"
-    assert dmin < 0.03 + 0.015  # the sweep pressed the robot against the margin (panda: 8 mm above it)
+    assert dmin < 0.03 + 0.015  # the sweep pressed the robot against the margin (panda: 11 mm above it)
 
 
 @pytest.mark.slow
