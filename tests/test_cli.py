@@ -252,11 +252,13 @@ def test_humanoid_profile_path_and_a_run_without_single_support(tmp_path, capsys
 
 
 def test_quiet_and_verbose(tmp_path):
-    """Default: a progress bar (tqdm) on stderr; -q: none, only results on stdout."""
+    """Default: the progress on stderr (a pipe here: four whole lines at 25/50/75/100 %, no ``\\r``
+    redraws); -q: none, only results on stdout."""
     loud = _wbc("run", "trot", "--duration", "0.2", "--out", str(tmp_path / "a"))
     quiet = _wbc("run", "trot", "--duration", "0.2", "--out", str(tmp_path / "b"), "-q")
     assert loud.returncode == 0 and quiet.returncode == 0, loud.stderr + quiet.stderr
     assert "simulating" in loud.stderr and "200/200" in loud.stderr.replace(" ", ""), loud.stderr
+    assert "\r" not in loud.stderr and loud.stderr.count("simulating") == 4, repr(loud.stderr)
     assert quiet.stderr == "", quiet.stderr
     assert "wbc run trot" in loud.stdout and "wbc run trot" not in quiet.stdout
     assert "wrote" in quiet.stdout

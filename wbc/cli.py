@@ -15,6 +15,7 @@ import os
 import sys
 from pathlib import Path
 
+from .argtypes import int_arg
 from .errors import WbcError
 
 log = logging.getLogger("wbc")
@@ -64,7 +65,7 @@ def _command(s: str) -> tuple[float, float, float]:
 
 
 def _duration(s: str) -> float:
-    from .run import MAX_DURATION_S
+    from .dispatch import MAX_DURATION_S
 
     try:
         d = float(s)
@@ -79,19 +80,6 @@ def _duration(s: str) -> float:
     return d
 
 
-def int_arg(minimum: int, what: str):
-    """An argparse type: a whole number >= ``minimum`` (else one clear error naming ``what``)."""
-    def parse(s: str) -> int:
-        try:
-            n = int(s)
-        except ValueError:
-            n = None
-        if n is None or n < minimum:
-            raise argparse.ArgumentTypeError(f"{what} must be a whole number >= {minimum}, got {s!r}")
-        return n
-    return parse
-
-
 _seed = int_arg(0, "the seed")
 
 
@@ -99,29 +87,6 @@ def _fail(msg: str, code: int = 2) -> int:
     """One ``wbc: error: ...`` line on stderr (a message over several lines is joined)."""
     print(f"wbc: error: {' '.join(str(msg).split())}", file=sys.stderr)
     return code
-
-
-def check_robot_for_scenario(name: str, stack: str) -> str | None:
-    """None if ``name`` can run a legged scenario, else the message why not."""
-    from .profiles import list_profiles, load_profile
-
-    profiles = list_profiles()
-    quads = [n for n in profiles if len(load_profile(n).feet) == 4]
-    p = Path(name)
-    if p.suffix == ".toml" and p.is_file():
-        prof = load_profile(p)
-    elif name in profiles:
-        prof = load_profile(name)
-    else:
-        return (f"unknown robot {name!r}: `wbc run` needs a robot profile; quadruped profiles: "
-                f"{', '.join(quads)} (all profiles: {', '.join(profiles)}; `wbc robots` describes them)")
-    if len(prof.feet) == 2 and prof.floating_base:
-        return None  # a biped: wbc.run_humanoid checks its soles and the scenario's gait
-    if len(prof.feet) != 4 or prof.floating_base is False:
-        what = prof.description or name
-        return (f"stack {stack!r} is a legged stack but robot {name!r} ({what}) has "
-                f"{len(prof.feet)} feet; use a quadruped ({', '.join(quads)}) or a biped (talos, g1)")
-    return None
 
 
 def _check_out(out: Path, default: bool = False) -> str | None:
@@ -208,7 +173,7 @@ def _print_legged(s: dict) -> None:
 
 
 def _run(args) -> int:
-    from .run import check_legged_options, run_stack, stack_kind
+    from .dispatch import check_legged_options, check_robot_for_scenario, run_stack, stack_kind
 
     kind = stack_kind(args.stack, args.robot)
     check_legged_options(args.stack, kind, command=args.command, live=args.live)
@@ -278,7 +243,7 @@ def _configure_logging(verbose: int, quiet: bool) -> None:
 
 
 def _parser() -> _Parser:
-    from .run import MAX_DURATION_S
+    from .dispatch import MAX_DURATION_S
 
     ap = _Parser(prog="wbc", description="Whole-body control for legged robots and arms")
     _verbosity(ap, None)
@@ -352,7 +317,7 @@ def main(argv: list[str] | None = None) -> int:
 
             return run_sweep(args)
         if args.cmd == "info":
-            from .run import resolve_robot
+            from .dispatch import resolve_robot
 
             print(resolve_robot(args.robot).summary())
             return 0

@@ -34,6 +34,7 @@ Noise draws come from the run's seeded generator, so one seed gives one run.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -152,6 +153,13 @@ class Perturbations:
     def rate_noise(self) -> float:
         """The std of the measured base angular rate's noise (rad/s)."""
         return self.imu_noise if self.imu_rate_noise is None else self.imu_rate_noise
+
+    def non_default(self) -> dict:
+        """The fields that differ from their defaults, by name (tuples as lists: the summary's
+        ``perturbations``; the pushes are left out, a run's summary lists those it applied)."""
+        d, default = dataclasses.asdict(self), dataclasses.asdict(Perturbations())
+        return {k: list(val) if isinstance(val, tuple) else val
+                for k, val in d.items() if k != "pushes" and val != default[k]}
 
     @property
     def noisy(self) -> bool:

@@ -17,19 +17,19 @@ Measured per tick and summarised:
 
 from __future__ import annotations
 
-import json
 import math
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
+from .closed_loop import (LoopOptions, LoopResult, Record, build_plant, check_duration, check_perturbations,
+                          check_seed, pushes_summary, resolve_robot, run_loop, step_time_summary)
 from .errors import ConfigError
 from .gaits.support import polygon_margin, support_polygon
-from .plants.mujoco_plant import MujocoPlant
+from .perturb import Perturbations, scenario_pushes
 from .scenario import Scenario
+from .viewer.output import write_run
 from .walking import WalkingController, WalkingGains
 
 #: gaits a humanoid scenario may name (a quadruped gait such as "trot" is a ConfigError)
@@ -58,15 +58,71 @@ def _zmp(W: dict, origins: dict) -> tuple[np.ndarray, float]:
     return np.array([-tau[1] / f[2], tau[0] / f[2]]) if f[2] > 1e-6 else np.full(2, np.nan), float(f[2])
 
 
-def simulate_humanoid(sc: Scenario, *, robot_name: str | None = None, duration: float | None = None,
-                      command: tuple[float, float, float] | None = None, out_dir: Path | None = None,
-                      seed: int = 0, live: bool = False, progress: bool = True, write_files: bool = True,
-                      dt: float = 1e-3) -> dict:
-    """Run scenario ``sc`` on a humanoid; returns the summary dict (and writes the files)."""
-    from .run import resolve_robot  # (wbc.run dispatches here: imported at call time)
+class _Humanoid:
+    """The humanoid family of :func:`wbc.closed_loop.run_loop`: the :class:`WalkingController`, its
+    CoM, DCM and ZMP references, the measured ZMP and its support-polygon margin, the feet and the
+    torso per tick, and the fall test (base 0.25 CoM heights below its start, or the torso tilted
+    beyond 0.5 rad)."""
 
-    robot_name = robot_name or sc.robot
-    robot = resolve_robot(robot_name)  # a profile name or a profile .toml path, as for the quadrupeds
+    def __init__(self, robot, ctl: WalkingController, h0: float):
+        self.robot, self.ctl, self.h0 = robot, ctl, h0
+        self.feet = list(robot.profile.feet)
+        self.torso_up = 1.0  # the torso's z axis' world z component at the last tick
+
+    def start(self, rec: Record) -> None:
+        self.log = {k: rec.add(k, (2,), fill=np.nan) for k in ("com", "xi", "xi_ref", "p_ref", "p_cmd", "zmp")}
+        self.com_z, self.margin = rec.add("com_z"), rec.add("margin", fill=np.nan)
+        self.single, self.swing = rec.add("single", (), bool), rec.add("swing_foot", (), int, -1)
+        self.forces, self.foot_xy = rec.add("forces", (2, 3)), rec.add("foot_xy", (2, 2))
+        self.foot_yaw, self.torso_rp = rec.add("foot_yaw", (2,)), rec.add("torso_rp", (2,))
+        self.vel, self.cmd = rec.add("vel", (3,)), rec.add("command", (3,))
+
+    def control(self, t, q, v, contact):
+        return self.ctl.compute(t, q, v, contact)
+
+    def record(self, k, q, v, out, plant) -> None:
+        robot, ctl, log = self.robot, self.ctl, self.log
+        log["com"][k] = robot.com[:2]  # the state the controller saw (robot updated with q, v)
+        self.com_z[k] = robot.com[2]
+        log["xi"][k], log["xi_ref"][k], log["p_ref"][k], log["p_cmd"][k] = ctl.xi, ctl.xi_ref, ctl.p_ref, ctl.p_cmd
+        Rt = robot.frame_placement(ctl.torso_frame).rotation
+        self.torso_up = Rt[2, 2]
+        self.torso_rp[k] = pin.rpy.matrixToRpy(Rt)[:2]
+        Rb = pin.Quaternion(np.asarray(q[3:7])).toRotationMatrix()
+        vw = Rb @ v[:3]
+        yaw = math.atan2(Rb[1, 0], Rb[0, 0])
+        c, s = math.cos(yaw), math.sin(yaw)
+        self.vel[k] = (c * vw[0] + s * vw[1], -s * vw[0] + c * vw[1], (Rb @ v[3:6])[2])
+        self.cmd[k] = ctl.command.value
+        for i, f in enumerate(self.feet):
+            self.foot_xy[k, i] = robot.frame_position(f)[:2]
+            Rf = robot.frame_placement(f).rotation
+            self.foot_yaw[k, i] = math.atan2(Rf[1, 0], Rf[0, 0])
+        self.swing[k] = -1 if ctl.swinging is None else ctl.swinging
+        self._record_zmp(k, plant)
+
+    def _record_zmp(self, k: int, plant) -> None:
+        """The measured ZMP of the plant step just made, its margin and the support phase."""
+        robot, ctl, feet = self.robot, self.ctl, self.feet
+        origins = {f: robot.frame_position(f).copy() for f in feet}
+        W = plant.foot_wrenches()
+        zmp, _ = _zmp(W, origins)
+        self.log["zmp"][k] = zmp
+        for i, f in enumerate(feet):
+            self.forces[k, i] = W[f][:3]
+        # support: the soles in contact with the floor in the plant
+        incontact = [i for i, f in enumerate(feet) if W[f][2] > 1e-3 * ctl.mass_g]
+        self.single[k] = len(incontact) == 1 and ctl.swinging is not None
+        if incontact and np.all(np.isfinite(zmp)):
+            poses = [ctl._pose_of(feet[i]) for i in incontact]
+            self.margin[k] = polygon_margin(zmp, support_polygon(poses, robot.profile.sole))
+
+    def fell(self, q) -> bool:
+        return bool(q[2] < self.h0 - 0.25 * self.ctl.com_height or self.torso_up < math.cos(0.5))
+
+
+def _controller(sc: Scenario, robot, robot_name: str, cmd, dt: float) -> WalkingController:
+    """The scenario's walking controller on ``robot`` (checked: soles, a biped gait, the command)."""
     prof = robot.profile
     if prof is None or len(prof.feet) != 2 or not robot.floating_base:
         raise ConfigError(f"stack {sc.name!r} needs a humanoid profile (2 feet); {robot_name!r} is not one")
@@ -76,10 +132,6 @@ def simulate_humanoid(sc: Scenario, *, robot_name: str | None = None, duration: 
     if sc.gait not in HUMANOID_GAITS:
         raise ConfigError(f"stack {sc.name!r}: gait {sc.gait!r} is a quadruped gait; a humanoid takes "
                           f"{', '.join(map(repr, HUMANOID_GAITS))}")
-    duration = sc.duration if duration is None else duration
-    if not (math.isfinite(duration) and duration >= dt):
-        raise ConfigError(f"duration must be at least one control step ({dt:g} s), got {duration}")
-    cmd = command if command is not None else sc.command_for(robot.name)
     gains = WalkingGains(**{k: v for k, v in sc.gains.items() if hasattr(WalkingGains, k)})
     t_single = None
     t_double = None
@@ -89,121 +141,49 @@ def simulate_humanoid(sc: Scenario, *, robot_name: str | None = None, duration: 
     ctl = WalkingController(robot, mode=sc.mode, dt=dt, gains=gains, t_single=t_single, t_double=t_double,
                             swing_height=sc.swing_height)
     ctl.planner.check_command(*cmd)
-    plant = MujocoPlant(robot, dt=dt)
-    q0 = plant.standing_configuration()
-    plant.reset(q0)
     if sc.gait == "stand" and any(cmd):
         raise ConfigError(f"stack {sc.name!r}: gait 'stand' takes no velocity command, got {cmd}")
     ctl.set_command(*cmd)
-    feet = list(prof.feet)
-    torso = ctl.torso_frame
-    n = int(round(duration / dt))
-    T = np.zeros(n)
-    Q = np.zeros((n, robot.nq))
-    log = {k: np.full((n, 2), np.nan) for k in ("com", "xi", "xi_ref", "p_ref", "p_cmd", "zmp")}
-    com_z = np.zeros(n)
-    margin = np.full(n, np.nan)
-    single = np.zeros(n, dtype=bool)
-    swing_foot = np.full(n, -1)
-    forces = np.zeros((n, 2, 3))
-    foot_xy = np.zeros((n, 2, 2))
-    foot_yaw = np.zeros((n, 2))
-    torso_rp = np.zeros((n, 2))
-    taus = np.zeros((n, robot.na))
-    tick_us = np.zeros(n)
-    vel = np.zeros((n, 3))
-    vel_cmd = np.zeros((n, 3))
-    status = {"solved": 0, "degraded": 0, "failed": 0}
-    pushes = [(float(p.get("start", 2.0)), float(p.get("every", 0.0)), np.asarray(p["velocity"], float))
-              for p in sc.pushes]
-    next_push = [p[0] for p in pushes]
-    push_log = []
-    h0 = float(q0[2])
-    fell = None
-    viewer = None
-    if live:
-        from .viewer.playback import LiveViewer
+    return ctl
 
-        try:
-            viewer = LiveViewer(robot.model, robot.visual_model)
-        except Exception as exc:  # noqa: BLE001 - the run goes on without it
-            print(f"wbc: warning: live viewer unavailable ({type(exc).__name__}: {exc}); running without it",
-                  file=sys.stderr, flush=True)
-    bar_last = -1
-    wall0 = time.perf_counter()
-    k_end = n
-    for k in range(n):
-        t = k * dt
-        for i, (start, every, dv) in enumerate(pushes):
-            if next_push[i] is not None and t >= next_push[i]:
-                plant.apply_base_impulse(dv)
-                push_log.append((t, dv.tolist()))
-                next_push[i] = next_push[i] + every if every > 0 else None
-        q, v = plant.state()
-        cf = plant.foot_in_contact()
-        out = ctl.compute(t, q, v, [cf[f] for f in feet])
-        status[out.status] += 1
-        # logs at the state the controller saw (robot updated with q, v)
-        T[k], Q[k] = t, q
-        log["com"][k] = robot.com[:2]
-        com_z[k] = robot.com[2]
-        log["xi"][k], log["xi_ref"][k], log["p_ref"][k], log["p_cmd"][k] = ctl.xi, ctl.xi_ref, ctl.p_ref, ctl.p_cmd
-        Rt = robot.frame_placement(torso).rotation
-        rpy = pin.rpy.matrixToRpy(Rt)
-        torso_rp[k] = rpy[:2]
-        Rb = pin.Quaternion(np.asarray(q[3:7])).toRotationMatrix()
-        vw = Rb @ v[:3]
-        yaw = math.atan2(Rb[1, 0], Rb[0, 0])
-        c, s = math.cos(yaw), math.sin(yaw)
-        vel[k] = (c * vw[0] + s * vw[1], -s * vw[0] + c * vw[1], (Rb @ v[3:6])[2])
-        vel_cmd[k] = ctl.command.value
-        for i, f in enumerate(feet):
-            foot_xy[k, i] = robot.frame_position(f)[:2]
-            Rf = robot.frame_placement(f).rotation
-            foot_yaw[k, i] = math.atan2(Rf[1, 0], Rf[0, 0])
-        swing_foot[k] = -1 if ctl.swinging is None else ctl.swinging
-        taus[k] = out.tau
-        tick_us[k] = out.step_time_us
-        origins = {f: robot.frame_position(f).copy() for f in feet}
-        plant.step(out.tau)
-        # measured ZMP after the step (the contact forces of the torques just applied)
-        W = plant.foot_wrenches()
-        zmp, fz = _zmp(W, origins)
-        log["zmp"][k] = zmp
-        for i, f in enumerate(feet):
-            forces[k, i] = W[f][:3]
-        # support: the soles in contact with the floor in the plant
-        incontact = [i for i, f in enumerate(feet) if W[f][2] > 1e-3 * ctl.mass_g]
-        single[k] = len(incontact) == 1 and ctl.swinging is not None
-        if incontact and np.all(np.isfinite(zmp)):
-            poses = [ctl._pose_of(feet[i]) for i in incontact]
-            margin[k] = polygon_margin(zmp, support_polygon(poses, prof.sole))
-        if viewer is not None and k % 33 == 0:
-            viewer.display(q)
-        if progress and n > 0:
-            pct = int(100 * (k + 1) / n)
-            if pct != bar_last:
-                bar_last = pct
-                sys.stderr.write(f"\r  simulating [{'#' * (pct // 4)}{'-' * (25 - pct // 4)}] {pct:3d}%")
-                if pct == 100:
-                    sys.stderr.write("\n")
-                sys.stderr.flush()
-        if q[2] < h0 - 0.25 * ctl.com_height or Rt[2, 2] < math.cos(0.5):
-            fell = t
-            k_end = k + 1
-            break
-    wall = time.perf_counter() - wall0
-    if viewer is not None:
-        viewer.close()
-    sl = slice(0, k_end)
-    T, Q = T[sl], Q[sl]
-    for key in log:
-        log[key] = log[key][sl]
-    com_z, margin, single, swing_foot = com_z[sl], margin[sl], single[sl], swing_foot[sl]
-    forces, foot_xy, foot_yaw, torso_rp, taus, tick_us, vel, vel_cmd = (
-        a[sl] for a in (forces, foot_xy, foot_yaw, torso_rp, taus, tick_us, vel, vel_cmd))
-    dur = float(T[-1] + dt)
-    # foot slip: per stance interval (touchdown + 20 ms .. lift-off) of each foot
+
+def simulate_humanoid(sc: Scenario, *, robot_name: str | None = None, duration: float | None = None,
+                      command: tuple[float, float, float] | None = None, out_dir: Path | None = None,
+                      seed: int = 0, live: bool = False, progress: bool = True, write_files: bool = True,
+                      dt: float = 1e-3, perturb: Perturbations | None = None, record: bool = False) -> dict:
+    """Run scenario ``sc`` on a humanoid; return the summary dict (and write the files).
+
+    The arguments are those of :func:`wbc.run.simulate` (``perturb``: pushes, plant perturbations,
+    sensor noise and latency of :mod:`wbc.perturb`; ``record``: the summary also gets ``"log"``).
+
+    Raises:
+        ConfigError: a robot without two soles, a quadruped gait, a bad duration, seed, command or
+            perturbation."""
+    seed = check_seed(seed)
+    robot_name = robot_name or sc.robot
+    robot = resolve_robot(robot_name)  # a profile name or a profile .toml path, as for the quadrupeds
+    duration = check_duration(sc.duration if duration is None else duration, dt)
+    cmd = command if command is not None else sc.command_for(robot.name)
+    ctl = _controller(sc, robot, robot_name, cmd, dt)
+    perturb = check_perturbations(perturb, robot)
+    push_rng, noise_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
+    pushes = sorted([p for d in sc.pushes for p in scenario_pushes(d, duration, push_rng)] + list(perturb.pushes),
+                    key=lambda p: p.time)
+    plant, q0 = build_plant(robot, perturb, None, dt)
+    fam = _Humanoid(robot, ctl, float(q0[2]))
+    res = run_loop(fam, plant, LoopOptions(duration, dt, tuple(pushes), perturb, noise_rng, record=record,
+                                           progress=progress, live=live))
+    summary = _summary(sc, fam, plant, res, cmd, dt) | {"seed": seed, "perturbations": perturb.non_default()}
+    if write_files and out_dir is not None:
+        _write_files(out_dir, summary, sc, robot, res.arrays, dt)
+    if record:
+        summary["log"] = {k: res.arrays[k] for k in ("t", "q", "v", "tau", "command", "contact", "status")}
+    return summary
+
+
+def _foot_slips(ctl: WalkingController, T: np.ndarray, foot_xy: np.ndarray, dur: float) -> list[float]:
+    """The largest horizontal sole displacement (m) of every stance interval of each foot (from
+    20 ms after its touchdown, when the contact has settled, to its next lift-off)."""
     slips = []
     lifts = [(te, i) for te, kind, i in ctl.events if kind == "lift"]
     touches = [(te, i) for te, kind, i in ctl.events if kind == "touch"]
@@ -216,12 +196,18 @@ def simulate_humanoid(sc: Scenario, *, robot_name: str | None = None, duration: 
             if m.sum() > 1:
                 d = foot_xy[m, i] - foot_xy[m, i][0]
                 slips.append(float(np.linalg.norm(d, axis=1).max()))
-    first_lift = lifts[0][0] if lifts else None
-    moving = T >= (first_lift if first_lift is not None else min(1.0, 0.2 * dur))
+    return slips
+
+
+def _mean_velocity(ctl: WalkingController, T: np.ndarray, Q: np.ndarray, vel: np.ndarray, dur: float) -> np.ndarray:
+    """The mean ``(vx, vy, wz)`` after the first lift-off: the least-squares slope of the pelvis
+    position (in the start heading), which averages out the lateral sway, and of the unwrapped
+    heading; while turning (|wz| > 0.05 rad/s) the mean heading-frame velocity (whole steps
+    average the sway)."""
+    lifts = [te for te, kind, _ in ctl.events if kind == "lift"]
+    moving = T >= (lifts[0] if lifts else min(1.0, 0.2 * dur))
     mean_v = vel[moving].mean(axis=0) if moving.any() else vel.mean(axis=0)
     if moving.sum() > 10:
-        # mean velocity: least-squares slope of the pelvis position (in the start heading), which
-        # averages out the lateral sway; the yaw rate from the unwrapped heading
         i0 = int(np.argmax(moving))
         Tm = T[moving]
         yaw_u = np.unwrap([math.atan2(R[1, 0], R[0, 0]) for R in
@@ -232,13 +218,24 @@ def simulate_humanoid(sc: Scenario, *, robot_name: str | None = None, duration: 
         mean_v[0] = np.linalg.lstsq(A, c * d[:, 0] + s * d[:, 1], rcond=None)[0][0]
         mean_v[1] = np.linalg.lstsq(A, -s * d[:, 0] + c * d[:, 1], rcond=None)[0][0]
         mean_v[2] = np.linalg.lstsq(A, yaw_u, rcond=None)[0][0]
-        if abs(mean_v[2]) > 0.05:  # turning: the mean heading-frame velocity (whole steps average the sway)
+        if abs(mean_v[2]) > 0.05:
             mean_v[:2] = vel[moving, :2].mean(axis=0)
-    ss = single & np.isfinite(margin)
-    summary = {
+    return mean_v
+
+
+def _summary(sc: Scenario, fam: _Humanoid, plant, res: LoopResult, cmd, dt: float) -> dict:
+    """The run's summary (see the module docstring)."""
+    a, robot, ctl = res.arrays, fam.robot, fam.ctl
+    T, Q, margin, torso_rp, com_z = a["t"], a["q"], a["margin"], a["torso_rp"], a["com_z"]
+    dur = float(T[-1] + dt)
+    slips = _foot_slips(ctl, T, a["foot_xy"], dur)
+    mean_v = _mean_velocity(ctl, T, Q, a["vel"], dur)
+    ss = a["single"] & np.isfinite(margin)
+    status = {k: res.tally.counts.get(k, 0) for k in ("solved", "degraded", "failed")}
+    return {
         "robot": robot.name, "stack": sc.name, "gait": "biped", "mode": sc.mode, "controller": "dcm",
-        "duration_s": dur, "control_dt": dt, "sim_dt": plant.dt, "fell": fell is not None, "fell_at_s": fell,
-        "distance_m": float(np.linalg.norm(Q[-1, :2] - Q[0, :2])),
+        "duration_s": dur, "control_dt": dt, "sim_dt": plant.dt, "fell": res.fell_at is not None,
+        "fell_at_s": res.fell_at, "distance_m": float(np.linalg.norm(Q[-1, :2] - Q[0, :2])),
         "mean_speed": {"vx": float(mean_v[0]), "vy": float(mean_v[1]), "wz": float(mean_v[2])},
         "commanded_speed": {"vx": cmd[0], "vy": cmd[1], "wz": cmd[2]},
         "steps": ctl.step_count, "capture_steps": ctl.capture_steps,
@@ -252,28 +249,25 @@ def simulate_humanoid(sc: Scenario, *, robot_name: str | None = None, duration: 
         "torso_roll": [float(torso_rp[:, 0].min()), float(torso_rp[:, 0].max())],
         "torso_pitch": [float(torso_rp[:, 1].min()), float(torso_rp[:, 1].max())],
         "com_height": [float(com_z.min()), float(com_z.max())],
-        "dcm_error_max_m": float(np.nanmax(np.linalg.norm(log["xi"] - log["xi_ref"], axis=1))),
-        "max_tau_over_limit": float(np.max(np.abs(taus) / robot.tau_limit)), "torque_clips": plant.torque_clips,
-        "status": status, "solver_failures": status["failed"],
-        "pushes": push_log,
-        "step_time_us": {"median": float(np.median(tick_us)), "p99": float(np.percentile(tick_us, 99)),
-                         "max": float(tick_us.max())},
-        "wall_time_s": wall, "realtime_factor": dur / wall if wall > 0 else float("inf"),
+        "dcm_error_max_m": float(np.nanmax(np.linalg.norm(a["xi"] - a["xi_ref"], axis=1))),
+        "max_tau_over_limit": float(np.max(np.abs(a["tau"]) / robot.tau_limit)), "torque_clips": plant.torque_clips,
+        "status": status, "solver_failures": res.tally.failures, "pushes": pushes_summary(res.pushes),
+        "step_time_us": step_time_summary(a["step_us"]),
+        "wall_time_s": res.wall_s, "realtime_factor": dur / res.wall_s if res.wall_s > 0 else float("inf"),
     }
-    if write_files and out_dir is not None:
-        out_dir = Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        from .viewer.playback import write_playback
 
-        write_playback(out_dir / "playback.html", robot.model, robot.visual_model, Q, dt,
-                       title=f"wbc {sc.name} {robot.name}")
-        from .viewer.biped_plots import plot_biped
 
-        stance = np.stack([swing_foot != 0, swing_foot != 1], axis=1)
-        plot_biped(out_dir / "plots.png", t=T, com=log["com"], zmp=log["zmp"], zmp_ref=log["p_ref"],
-                   dcm=log["xi"], dcm_ref=log["xi_ref"], foot_xy=foot_xy, stance=stance, sole=prof.sole,
-                   foot_yaw=foot_yaw, base_vel=vel, base_vel_cmd=vel_cmd, torso_rp=torso_rp, margin=margin,
-                   single=single, contact_forces=forces, foot_names=feet, tau=taus, tau_limit=robot.tau_limit,
-                   tick_us=tick_us, title=f"wbc {sc.name} {robot.name}")
-        (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    return summary
+def _write_files(out_dir, summary: dict, sc: Scenario, robot, a: dict, dt: float) -> None:
+    """playback.html, plots.png and summary.json of a humanoid run."""
+    from .viewer.biped_plots import plot_biped
+
+    prof, swing = robot.profile, a["swing_foot"]
+    stance = np.stack([swing != 0, swing != 1], axis=1)
+    title = f"wbc {sc.name} {robot.name}"
+    write_run(out_dir, summary, model=robot.model, visual_model=robot.visual_model, qs=a["q"], dt=dt, title=title,
+              plot=lambda path: plot_biped(
+                  path, t=a["t"], com=a["com"], zmp=a["zmp"], zmp_ref=a["p_ref"], dcm=a["xi"], dcm_ref=a["xi_ref"],
+                  foot_xy=a["foot_xy"], stance=stance, sole=prof.sole, foot_yaw=a["foot_yaw"], base_vel=a["vel"],
+                  base_vel_cmd=a["command"], torso_rp=a["torso_rp"], margin=a["margin"], single=a["single"],
+                  contact_forces=a["forces"], foot_names=list(prof.feet), tau=a["tau"], tau_limit=robot.tau_limit,
+                  tick_us=a["step_us"], title=title))

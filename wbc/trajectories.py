@@ -78,9 +78,9 @@ def _pos_scalar(x, name: str) -> float:
     try:
         v = float(np.asarray(x, dtype=float))
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a real scalar") from exc
+        raise InputError(f"{name} must be a real scalar") from exc
     if not np.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be finite and > 0, got {v}")
+        raise InputError(f"{name} must be finite and > 0, got {v}")
     return v
 
 
@@ -88,9 +88,9 @@ def _finite_scalar(x, name: str) -> float:
     try:
         a = np.asarray(x, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a real scalar") from exc
+        raise InputError(f"{name} must be a real scalar") from exc
     if a.shape != () or not np.isfinite(a):
-        raise ValueError(f"{name} must be a finite scalar, got {x!r}")
+        raise InputError(f"{name} must be a finite scalar, got {x!r}")
     return float(a)
 
 
@@ -98,11 +98,11 @@ def _values(x, name: str) -> np.ndarray:
     try:
         a = np.asarray(x, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be numeric (scalar or 1-D array)") from exc
+        raise InputError(f"{name} must be numeric (scalar or 1-D array)") from exc
     if a.ndim > 1:
-        raise ValueError(f"{name} must be a scalar or 1-D array, got shape {a.shape}")
+        raise InputError(f"{name} must be a scalar or 1-D array, got shape {a.shape}")
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} contains non-finite values")
+        raise InputError(f"{name} contains non-finite values")
     return a
 
 
@@ -110,11 +110,11 @@ def _times(t) -> tuple:
     try:
         a = np.asarray(t, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ValueError("t must be a real scalar or 1-D array") from exc
+        raise InputError("t must be a real scalar or 1-D array") from exc
     if a.ndim > 1:
-        raise ValueError(f"t must be a scalar or 1-D array, got shape {a.shape}")
+        raise InputError(f"t must be a scalar or 1-D array, got shape {a.shape}")
     if not np.all(np.isfinite(a)):
-        raise ValueError("t contains non-finite values")
+        raise InputError("t contains non-finite values")
     return np.atleast_1d(a), a.ndim == 0
 
 
@@ -131,7 +131,7 @@ class _PTP:
         try:
             np.broadcast_shapes(self.qi.shape, self.qf.shape)
         except ValueError as exc:
-            raise ValueError(f"qi {self.qi.shape} and qf {self.qf.shape} shapes differ") from exc
+            raise InputError(f"qi {self.qi.shape} and qf {self.qf.shape} shapes differ") from exc
         shape = np.broadcast_shapes(self.qi.shape, self.qf.shape)
         self.qi = np.broadcast_to(self.qi, shape).copy()
         self.qf = np.broadcast_to(self.qf, shape).copy()
@@ -235,7 +235,7 @@ class TrapezoidalPTP(_PTP):
     def __init__(self, qi, qf, tf, qdd_c=None, qd_c=None, t0=0.0):
         super().__init__(qi, qf, tf, t0)
         if (qdd_c is None) == (qd_c is None):
-            raise ValueError("give exactly one of qdd_c (acceleration) or qd_c (cruise velocity)")
+            raise InputError("give exactly one of qdd_c (acceleration) or qd_c (cruise velocity)")
         D = self.qf - self.qi
         aD = np.abs(D)
         sgn = np.sign(D)
@@ -247,7 +247,7 @@ class TrapezoidalPTP(_PTP):
             amin = 4.0 * aD / T**2
             bad = moving & (acc < amin * (1.0 - rtol))
             if np.any(bad):
-                raise ValueError(
+                raise InputError(
                     "infeasible 2-1-2 profile: need |qdd_c| >= 4|qf - qi|/tf^2 "
                     f"(|qdd_c| = {acc[bad] if acc.ndim else acc}, bound = {amin[bad] if amin.ndim else amin})"
                 )
@@ -259,7 +259,7 @@ class TrapezoidalPTP(_PTP):
             vmin, vmax = aD / T, 2.0 * aD / T
             bad = moving & ((vel <= vmin) | (vel > vmax * (1.0 + rtol)))
             if np.any(bad):
-                raise ValueError(
+                raise InputError(
                     "infeasible 2-1-2 profile: need |qf - qi|/tf < |qd_c| <= 2|qf - qi|/tf "
                     f"(|qd_c| = {vel[bad] if vel.ndim else vel}, bounds = "
                     f"({vmin[bad] if vmin.ndim else vmin}, {vmax[bad] if vmax.ndim else vmax}])"
@@ -406,19 +406,19 @@ def make_timing(length, tf, profile: str = "cubic", qdd_c=None, qd_c=None, t0: f
         return TrapezoidalPTP(0.0, length, tf, qdd_c=qdd_c, qd_c=qd_c, t0=t0)
     if p in ("quintic", "minimum_jerk", "min_jerk"):
         return QuinticPTP(0.0, length, tf, t0=t0)
-    raise ValueError(f"profile must be 'cubic', 'trapezoidal' or 'quintic', got {profile!r}")
+    raise InputError(f"profile must be 'cubic', 'trapezoidal' or 'quintic', got {profile!r}")
 
 
 def _check_timing(timing, name="timing", length=None):
     if not hasattr(timing, "sample"):
-        raise ValueError(f"{name} must have a .sample(t) -> (s, sdot, sddot) method")
+        raise InputError(f"{name} must have a .sample(t) -> (s, sdot, sddot) method")
     if length is not None and hasattr(timing, "start") and hasattr(timing, "end"):
         s0, s1 = np.asarray(timing.start, float), np.asarray(timing.end, float)
         if s0.shape != () or s1.shape != ():
-            raise ValueError(f"{name} must be a scalar timing law s(t)")
+            raise InputError(f"{name} must be a scalar timing law s(t)")
         tol = 1e-9 * max(1.0, abs(length))
         if abs(float(s0)) > tol or abs(float(s1) - length) > tol:
-            raise ValueError(f"{name} must run from s = 0 to s = {length:.6g}, got {float(s0):.6g} -> {float(s1):.6g}")
+            raise InputError(f"{name} must run from s = 0 to s = {length:.6g}, got {float(s0):.6g} -> {float(s1):.6g}")
     return timing
 
 
@@ -477,7 +477,7 @@ class CircularPath:
         self.radius = _pos_scalar(radius, "radius")
         self.rotation = np.eye(3) if rotation is None else _as_rotation(rotation, "rotation")
         if timing is None:
-            raise ValueError("timing must be given (e.g. make_timing(arc_length, tf))")
+            raise InputError("timing must be given (e.g. make_timing(arc_length, tf))")
         self.timing = _check_timing(timing)
 
     @classmethod

@@ -42,6 +42,8 @@ from typing import Sequence
 import numpy as np
 import pinocchio as pin
 
+from ..errors import InputError
+
 __all__ = ["dh_transform", "dh_forward", "dh_jacobian", "dh_model", "parse_dh_table", "parse_joint_types"]
 
 #: default link mass [kg] when ``masses`` is not given
@@ -59,9 +61,9 @@ def _scalar(x, name: str) -> float:
     try:
         v = float(np.asarray(x, dtype=float))
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a real scalar") from exc
+        raise InputError(f"{name} must be a real scalar") from exc
     if not np.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {v}")
+        raise InputError(f"{name} must be finite, got {v}")
     return v
 
 
@@ -70,11 +72,11 @@ def parse_dh_table(table) -> np.ndarray:
     try:
         T = np.asarray(table, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ValueError("table must be a numeric (n, 4) array of rows (a, alpha, d, theta_offset)") from exc
+        raise InputError("table must be a numeric (n, 4) array of rows (a, alpha, d, theta_offset)") from exc
     if T.ndim != 2 or T.shape[1] != 4 or T.shape[0] < 1:
-        raise ValueError(f"table must have shape (n, 4) with n >= 1 (rows a, alpha, d, theta), got {T.shape}")
+        raise InputError(f"table must have shape (n, 4) with n >= 1 (rows a, alpha, d, theta), got {T.shape}")
     if not np.all(np.isfinite(T)):
-        raise ValueError("table contains non-finite values")
+        raise InputError("table contains non-finite values")
     return T
 
 
@@ -85,10 +87,10 @@ def parse_joint_types(joint_types, n: int) -> list:
         return ["R"] * n
     types = [str(t).upper() for t in joint_types]
     if len(types) != n:
-        raise ValueError(f"joint_types must have {n} entries (one per DH row), got {len(types)}")
+        raise InputError(f"joint_types must have {n} entries (one per DH row), got {len(types)}")
     bad = [t for t in types if t not in ("R", "P")]
     if bad:
-        raise ValueError(f"joint_types entries must be 'R' (revolute) or 'P' (prismatic), got {bad}")
+        raise InputError(f"joint_types entries must be 'R' (revolute) or 'P' (prismatic), got {bad}")
     return types
 
 
@@ -120,11 +122,11 @@ def _as_q(q, n: int) -> np.ndarray:
     try:
         qv = np.asarray(q, dtype=float).reshape(-1)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"q must be a numeric vector of length {n}") from exc
+        raise InputError(f"q must be a numeric vector of length {n}") from exc
     if qv.shape != (n,):
-        raise ValueError(f"q must have {n} entries, got {qv.shape}")
+        raise InputError(f"q must have {n} entries, got {qv.shape}")
     if not np.all(np.isfinite(qv)):
-        raise ValueError("q contains non-finite values")
+        raise InputError("q contains non-finite values")
     return qv
 
 
@@ -172,6 +174,20 @@ def _link_inertia(mass: float, com: np.ndarray) -> pin.Inertia:
     return pin.Inertia(mass, com, I)
 
 
+def _link_masses(masses, n: int) -> np.ndarray:
+    """The ``n`` link masses (kg): ``DEFAULT_LINK_MASS`` each for None, else ``masses`` (a scalar or
+    ``n`` entries, finite and > 0; InputError otherwise)."""
+    if masses is None:
+        return np.full(n, DEFAULT_LINK_MASS)
+    try:
+        m = np.broadcast_to(np.asarray(masses, dtype=float), (n,)).copy()
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"masses must be a scalar or have {n} entries") from exc
+    if not np.all(np.isfinite(m)) or np.any(m <= 0):
+        raise InputError(f"masses must be finite and > 0, got {m}")
+    return m
+
+
 def dh_model(
     table,
     joint_types: Sequence[str] | str | None = None,
@@ -208,17 +224,9 @@ def dh_model(
     T = parse_dh_table(table)
     n = T.shape[0]
     types = parse_joint_types(joint_types, n)
-    if masses is None:
-        m = np.full(n, DEFAULT_LINK_MASS)
-    else:
-        try:
-            m = np.broadcast_to(np.asarray(masses, dtype=float), (n,)).copy()
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"masses must be a scalar or have {n} entries") from exc
-        if not np.all(np.isfinite(m)) or np.any(m <= 0):
-            raise ValueError(f"masses must be finite and > 0, got {m}")
+    m = _link_masses(masses, n)
     if not isinstance(name, str):
-        raise ValueError("name must be a string")
+        raise InputError("name must be a string")
 
     model = pin.Model()
     model.name = name

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InputError
 from .rotations import SINGULAR_TOL, SingularityError, _as_vector
 
 __all__ = [
@@ -158,7 +159,7 @@ def E_P_spherical_inv(chi, tol: float = SINGULAR_TOL) -> np.ndarray:
 
 def _kind(kind: str) -> str:
     if not isinstance(kind, str) or kind.lower() not in POSITION_KINDS:
-        raise ValueError(f"kind must be one of {POSITION_KINDS}, got {kind!r}")
+        raise InputError(f"kind must be one of {POSITION_KINDS}, got {kind!r}")
     return kind.lower()
 
 

@@ -55,6 +55,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = [
     "SingularityError",
     "EULER_CONVENTIONS",
@@ -112,7 +114,7 @@ SINGULAR_TOL = 1e-9
 EULER_CONVENTIONS = ("ZYZ", "ZXZ", "ZYX", "XYZ")
 
 
-class SingularityError(ValueError):
+class SingularityError(InputError):
     """Raised when a parametrization map is evaluated at (or numerically too
     close to) one of its singular configurations, e.g. ZYX pitch = +-90 deg,
     ZYZ theta = 0 or a spherical-coordinate radius r = 0.  The message names
@@ -126,11 +128,11 @@ def _as_vector(x, n: int, name: str) -> np.ndarray:
     try:
         a = np.asarray(x, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a numeric array of shape ({n},)") from exc
+        raise InputError(f"{name} must be a numeric array of shape ({n},)") from exc
     if a.shape != (n,):
-        raise ValueError(f"{name} must have shape ({n},), got {a.shape}")
+        raise InputError(f"{name} must have shape ({n},), got {a.shape}")
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} contains non-finite values: {a}")
+        raise InputError(f"{name} contains non-finite values: {a}")
     return a
 
 
@@ -138,11 +140,11 @@ def _as_matrix(x, shape: tuple, name: str) -> np.ndarray:
     try:
         a = np.asarray(x, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a numeric array of shape {shape}") from exc
+        raise InputError(f"{name} must be a numeric array of shape {shape}") from exc
     if a.shape != tuple(shape):
-        raise ValueError(f"{name} must have shape {tuple(shape)}, got {a.shape}")
+        raise InputError(f"{name} must have shape {tuple(shape)}, got {a.shape}")
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} contains non-finite values")
+        raise InputError(f"{name} contains non-finite values")
     return a
 
 
@@ -150,25 +152,25 @@ def _as_scalar(x, name: str) -> float:
     try:
         a = np.asarray(x, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a real scalar") from exc
+        raise InputError(f"{name} must be a real scalar") from exc
     if a.shape != ():
-        raise ValueError(f"{name} must be a scalar, got shape {a.shape}")
+        raise InputError(f"{name} must be a scalar, got shape {a.shape}")
     v = float(a)
     if not np.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {v}")
+        raise InputError(f"{name} must be finite, got {v}")
     return v
 
 
 def _as_rotation(C, name: str = "C", tol: float = 1e-6) -> np.ndarray:
     C = _as_matrix(C, (3, 3), name)
     if not is_rotation_matrix(C, tol):
-        raise ValueError(f"{name} is not a rotation matrix (C^T C != I or det != 1, tol={tol})")
+        raise InputError(f"{name} is not a rotation matrix (C^T C != I or det != 1, tol={tol})")
     return C
 
 
 def _conv(convention: str) -> str:
     if not isinstance(convention, str) or convention.upper() not in EULER_CONVENTIONS:
-        raise ValueError(f"convention must be one of {EULER_CONVENTIONS}, got {convention!r}")
+        raise InputError(f"convention must be one of {EULER_CONVENTIONS}, got {convention!r}")
     return convention.upper()
 
 
@@ -506,7 +508,7 @@ def angle_axis_to_matrix(theta, n) -> np.ndarray:
     n = _as_vector(n, 3, "n")
     nn = np.linalg.norm(n)
     if nn < 1e-12:
-        raise ValueError("n (rotation axis) must be non-zero")
+        raise InputError("n (rotation axis) must be non-zero")
     K = skew(n / nn)
     return np.eye(3) + np.sin(theta) * K + (1.0 - np.cos(theta)) * (K @ K)
 
@@ -629,7 +631,7 @@ def _as_quat(q, name: str = "q", tol: float = 1e-6) -> np.ndarray:
     q = _as_vector(q, 4, name)
     nq = np.linalg.norm(q)
     if abs(nq - 1.0) > tol:
-        raise ValueError(f"{name} must be a unit quaternion [w, x, y, z], |{name}| = {nq:.6g}")
+        raise InputError(f"{name} must be a unit quaternion [w, x, y, z], |{name}| = {nq:.6g}")
     return q / nq
 
 
@@ -638,7 +640,7 @@ def quat_normalize(q) -> np.ndarray:
     q = _as_vector(q, 4, "q")
     nq = np.linalg.norm(q)
     if nq < 1e-12:
-        raise ValueError("q must be non-zero to be normalized")
+        raise InputError("q must be non-zero to be normalized")
     return q / nq
 
 
@@ -678,7 +680,7 @@ def quat_inverse(q) -> np.ndarray:
     q = _as_vector(q, 4, "q")
     n2 = float(q @ q)
     if n2 < 1e-24:
-        raise ValueError("q must be non-zero to be inverted")
+        raise InputError("q must be non-zero to be inverted")
     return quat_conjugate(q) / n2
 
 
@@ -740,7 +742,7 @@ def quat_from_angle_axis(theta, n) -> np.ndarray:
     n = _as_vector(n, 3, "n")
     nn = np.linalg.norm(n)
     if nn < 1e-12:
-        raise ValueError("n (rotation axis) must be non-zero")
+        raise InputError("n (rotation axis) must be non-zero")
     return np.concatenate([[np.cos(0.5 * theta)], np.sin(0.5 * theta) * n / nn])
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InputError
 from .rotations import _as_matrix, _as_rotation, _as_vector
 
 __all__ = [
@@ -33,7 +34,7 @@ __all__ = [
 def _as_transform(T, name: str = "T", tol: float = 1e-6) -> np.ndarray:
     T = _as_matrix(T, (4, 4), name)
     if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=tol):
-        raise ValueError(f"{name} last row must be [0, 0, 0, 1], got {T[3]}")
+        raise InputError(f"{name} last row must be [0, 0, 0, 1], got {T[3]}")
     _as_rotation(T[:3, :3], f"{name}[:3, :3]", tol)
     return T
 
@@ -84,9 +85,9 @@ def transform_point(T, p) -> np.ndarray:
         P = _as_vector(P, 3, "p")
         return T[:3, :3] @ P + T[:3, 3]
     if P.ndim != 2 or P.shape[1] != 3:
-        raise ValueError(f"p must have shape (3,) or (N, 3), got {P.shape}")
+        raise InputError(f"p must have shape (3,) or (N, 3), got {P.shape}")
     if not np.all(np.isfinite(P)):
-        raise ValueError("p contains non-finite values")
+        raise InputError("p contains non-finite values")
     return P @ T[:3, :3].T + T[:3, 3]
 
 

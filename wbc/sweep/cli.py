@@ -13,8 +13,9 @@ import sys
 import time
 from pathlib import Path
 
-from ..cli import int_arg
+from ..argtypes import int_arg
 from ..errors import WbcError
+from ..progress import Progress
 
 INSTALL_HINT = ('wbc sweep needs Ray and pyarrow, the "sweep" extra: pip install ".[sweep]" '
                 '(from a wbc checkout), or pip install "ray[default]>=2.9" "pyarrow>=14"')
@@ -75,18 +76,16 @@ def _fail(msg: str, code: int = 2) -> int:
 
 
 class _Progress:
-    """tqdm bar over the runs with the counts of done, failed and fallen in its postfix."""
+    """The sweep's :class:`wbc.progress.Progress` over the runs, with the counts of done, failed and
+    fallen after the count."""
 
     def __init__(self, total: int, enabled: bool):
-        from tqdm import tqdm
-
         self.done = self.failed = self.fallen = 0
-        self.bar = tqdm(total=total, unit="run", desc="sweep", disable=not enabled, dynamic_ncols=True,
-                        file=sys.stderr)
+        self.bar = Progress(total, enabled, desc="sweep", unit="run")
         self._post()
 
     def _post(self) -> None:
-        self.bar.set_postfix_str(f"done {self.done}, failed {self.failed}, fallen {self.fallen}")
+        self.bar.postfix(f"done {self.done}, failed {self.failed}, fallen {self.fallen}")
 
     def update(self, status: str, fell: bool | None) -> None:
         self.done += 1
@@ -152,8 +151,7 @@ def _sweep(args: argparse.Namespace) -> int:
                     store.add(o)
                     bar.update(o.status, o.summary.get("fell"))
                     if o.status != "ok":
-                        bar.bar.write(f"  run {o.run.index}: {o.status}: {o.error.splitlines()[0] if o.error else ''}",
-                                      file=sys.stderr)
+                        bar.bar.write(f"  run {o.run.index}: {o.status}: {o.error.splitlines()[0] if o.error else ''}")
 
                 try:
                     interrupted = not run_all(spec.scenario, todo, slots=slots, time_limit=spec.time_limit,

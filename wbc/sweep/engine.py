@@ -65,7 +65,7 @@ def execute_run(sc: Scenario, params: dict[str, Any], record: bool) -> dict[str,
     """
     from ..profiles import load_profile
     from ..run import simulate
-    from .results import flatten_summary
+    from .summary import flatten_summary
 
     t0 = time.perf_counter()
     worker = f"{socket.gethostname()}:{os.getpid()}"

@@ -227,7 +227,7 @@ def _value(where: _Where, name: str, v: Any, kind: str, *, axis: str | None, key
 def _upper() -> dict[str, float]:
     """Upper bounds of |value| that the runner enforces (wbc.perturb, wbc.run)."""
     from ..perturb import MAX_LATENCY_TICKS, MAX_TERRAIN_STEP
-    from ..run import MAX_DURATION_S
+    from ..closed_loop import MAX_DURATION_S
 
     return {"terrain_step": MAX_TERRAIN_STEP, "latency_ticks": MAX_LATENCY_TICKS, "duration": MAX_DURATION_S}
 
@@ -339,8 +339,7 @@ def _flatten_base(where: _Where, base: Any) -> list[tuple[str, Any]]:
 
 def check_robot(robot: str, scenario: Scenario) -> str | None:
     """None if ``robot`` can run the legged ``scenario`` (a quadruped profile), else why not."""
-    from ..cli import check_robot_for_scenario
-    from ..systems.runner import is_system_robot
+    from ..dispatch import check_robot_for_scenario, is_system_robot
 
     if is_system_robot(robot):
         return (f"robot {robot!r} is a system (multirotor / mobile manipulator) robot; a sweep runs the "

@@ -49,6 +49,8 @@ from math import factorial
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = [
     "DCMotor",
     "UnstableDesignError",
@@ -65,7 +67,7 @@ __all__ = [
 ]
 
 
-class UnstableDesignError(ValueError):
+class UnstableDesignError(InputError):
     """Requested decentralized-loop parameters give an unstable closed loop."""
 
 
@@ -89,7 +91,7 @@ class DCMotor:
 
     def __post_init__(self):
         if self.mode not in ("voltage", "current"):
-            raise ValueError("mode must be 'voltage' or 'current'")
+            raise InputError("mode must be 'voltage' or 'current'")
 
     # ---------------- parameters
     def reflected_inertia(self) -> float:
@@ -192,7 +194,7 @@ def step_response_from_tf(num, den, t, amplitude: float = 1.0) -> np.ndarray:
     den = np.trim_zeros(np.atleast_1d(np.asarray(den, float)), "f")
     D = np.polymul(den, [1.0, 0.0])
     if len(num) >= len(D):
-        raise ValueError("transfer function must be strictly proper once the step is added")
+        raise InputError("transfer function must be strictly proper once the step is added")
     lead = D[0]
     num = num / lead
     D = D / lead
@@ -272,10 +274,10 @@ def design_position_loop(k_m: float, T_m: float, bandwidth: float | None = None,
       marginal).
     """
     if k_m <= 0 or T_m <= 0:
-        raise ValueError("k_m and T_m must be positive")
+        raise InputError("k_m and T_m must be positive")
     if T_p is not None or K_p is not None:
         if T_p is None or K_p is None:
-            raise ValueError("give both T_p and K_p, or a bandwidth")
+            raise InputError("give both T_p and K_p, or a bandwidth")
         num, den = position_feedback_closed_loop(k_m, T_m, K_p, T_p)
         poles = np.roots(den)
         if T_p <= T_m or K_p <= 0:
@@ -284,7 +286,7 @@ def design_position_loop(k_m: float, T_m: float, bandwidth: float | None = None,
                 f"k_m K_p T_p > k_m K_p T_m violated, closed-loop poles {poles}")
         return LoopDesign(K_p, T_p, num, den, poles, is_hurwitz(den))
     if bandwidth is None:
-        raise ValueError("give a bandwidth or (T_p, K_p)")
+        raise InputError("give a bandwidth or (T_p, K_p)")
     wn, z = float(bandwidth), float(damping)
     a = 1.0 / T_m - 2 * z * wn
     if a <= 0:
@@ -377,16 +379,16 @@ class JointMotors:
                  i_max=np.inf, current_bandwidth: float = 2000.0, dt_electrical: float = 5e-5,
                  friction_compensation: bool = False):
         if mode not in ("voltage", "torque"):
-            raise ValueError("JointMotors mode must be 'voltage' or 'torque'")
+            raise InputError("JointMotors mode must be 'voltage' or 'torque'")
         if isinstance(motors, DCMotor):
             if n is None:
-                raise ValueError("give n (number of joints) with a single DCMotor")
+                raise InputError("give n (number of joints) with a single DCMotor")
             motors = [motors] * int(n)
         motors = list(motors)
         if not motors or not all(isinstance(m, DCMotor) for m in motors):
-            raise ValueError("motors must be a DCMotor or a non-empty list of DCMotor")
+            raise InputError("motors must be a DCMotor or a non-empty list of DCMotor")
         if n is not None and len(motors) != n:
-            raise ValueError(f"{len(motors)} motors for n = {n} joints")
+            raise InputError(f"{len(motors)} motors for n = {n} joints")
         self.motors = motors
         self.n = len(motors)
         self.mode = mode
@@ -394,14 +396,14 @@ class JointMotors:
         self.k_t, self.k_v, self.R_a, self.K_r = a("k_t"), a("k_v"), a("R_a"), a("K_r")
         self.I_m, self.F_m, self.L_a, self.G_v = a("I_m"), a("F_m"), a("L_a"), a("G_v")
         if np.any(self.k_t <= 0) or np.any(self.R_a <= 0) or np.any(self.K_r <= 0) or np.any(self.L_a < 0):
-            raise ValueError("k_t, R_a, K_r must be positive and L_a >= 0")
+            raise InputError("k_t, R_a, K_r must be positive and L_a >= 0")
         self.V_max = np.broadcast_to(np.asarray(V_max, float), (self.n,)).copy()
         self.i_max = np.broadcast_to(np.asarray(i_max, float), (self.n,)).copy()
         if np.any(self.V_max <= 0) or np.any(self.i_max <= 0):
-            raise ValueError("V_max and i_max must be positive")
+            raise InputError("V_max and i_max must be positive")
         self.current_bandwidth = float(current_bandwidth)
         if not self.current_bandwidth > 0:
-            raise ValueError("current_bandwidth must be positive")
+            raise InputError("current_bandwidth must be positive")
         self.dt_electrical = float(dt_electrical)
         self.friction_compensation = bool(friction_compensation)
         self.reset()
@@ -437,7 +439,7 @@ class JointMotors:
         old = np.array(arm, float).copy()
         nb = robot.nb
         if robot.na != self.n:
-            raise ValueError(f"robot has {robot.na} actuated joints, JointMotors has {self.n}")
+            raise InputError(f"robot has {robot.na} actuated joints, JointMotors has {self.n}")
         new = old.copy()
         new[nb:nb + self.n] = (old[nb:nb + self.n] if add else 0.0) + self.reflected_inertia
         robot.model.armature = new
@@ -454,7 +456,7 @@ class JointMotors:
         cmd = np.asarray(cmd, float)
         qdot = np.asarray(qdot, float)
         if cmd.shape != (self.n,) or qdot.shape != (self.n,):
-            raise ValueError(f"JointMotors: cmd and qdot must have {self.n} entries")
+            raise InputError(f"JointMotors: cmd and qdot must have {self.n} entries")
         dt = float(dt)
         n_sub = max(1, int(np.ceil(dt / self.dt_electrical - 1e-9)))
         h = dt / n_sub

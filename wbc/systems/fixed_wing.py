@@ -41,6 +41,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..errors import InfeasibleError, InputError
 from .multirotor import (GRAVITY, GimbalLockError, euler_rates_from_body_rates,
                          euler_zyx_from_rot, rot_x, rot_y, rot_z, rot_zyx)
 
@@ -66,7 +67,7 @@ __all__ = [
 IDX = dict(u=0, v=1, w=2, p=3, q=4, r=5, phi=6, theta=7, psi=8, N=9, E=10, D=11)
 
 
-class TrimError(RuntimeError):
+class TrimError(InfeasibleError):
     """Trim did not converge or needs controls / alpha outside their limits."""
 
 
@@ -132,7 +133,7 @@ def air_data(state, wind=(0.0, 0.0, 0.0)):
     vr = x[0:3] - R.T @ np.asarray(wind, float)
     V = float(np.linalg.norm(vr))
     if V < 1e-6:
-        raise ValueError("airspeed ~ 0: aerodynamic angles undefined")
+        raise InputError("airspeed ~ 0: aerodynamic angles undefined")
     alpha = float(np.arctan2(vr[2], vr[0]))
     beta = float(np.arcsin(np.clip(vr[1] / V, -1.0, 1.0)))
     return V, alpha, beta, vr
@@ -223,7 +224,7 @@ def min_speed(phi: float = 0.0, ac: Aircraft | None = None) -> float:
     ac = ac or Aircraft()
     c = np.cos(phi)
     if c <= 0:
-        raise ValueError("bank angle must satisfy |phi| < 90 deg")
+        raise InputError("bank angle must satisfy |phi| < 90 deg")
     V0 = np.sqrt(2 * ac.mass * ac.g / (ac.rho * ac.S * ac.CL_max))
     return float(V0 * np.sqrt(1.0 / c))
 

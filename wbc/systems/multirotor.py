@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import InputError
 from ..spatial.rotations import (Cx, Cy, Cz, SingularityError, body_rates_Jr, body_rates_Jr_inv, matrix_to_quat,
                                  matrix_to_rpy, quat_normalize, quat_to_matrix, rpy_to_matrix)
 
@@ -75,7 +76,7 @@ class GimbalLockError(SingularityError):
     """Raised when the Tait-Bryan rate map is evaluated at |cos(theta)| < 1e-6."""
 
 
-class InfeasibleAllocationError(ValueError):
+class InfeasibleAllocationError(InputError):
     """Raised when a virtual-input demand needs rotor speeds outside [0, w_max]."""
 
 
@@ -158,7 +159,7 @@ def hover_power(m: float, rho: float, A: float, g: float = GRAVITY) -> float:
     n rotors of area A/n gives the same value), docs/theory.md §11.1.
     """
     if m <= 0 or rho <= 0 or A <= 0:
-        raise ValueError("hover_power needs m > 0, rho > 0, A > 0")
+        raise InputError("hover_power needs m > 0, rho > 0, A > 0")
     return float((m * g) ** 1.5 / np.sqrt(2.0 * rho * A))
 
 
@@ -169,10 +170,10 @@ def figure_of_merit(ideal: float, actual: float) -> float:
     (a propeller cannot beat momentum theory).
     """
     if ideal <= 0 or actual <= 0:
-        raise ValueError("powers must be positive")
+        raise InputError("powers must be positive")
     fm = ideal / actual
     if fm > 1.0 + 1e-12:
-        raise ValueError(f"actual power {actual} below ideal {ideal}: FM = {fm:.3f} > 1 is unphysical")
+        raise InputError(f"actual power {actual} below ideal {ideal}: FM = {fm:.3f} > 1 is unphysical")
     return float(fm)
 
 
@@ -224,9 +225,9 @@ class Multirotor:
         self.rotor_positions = np.array(self.rotor_positions, dtype=float).reshape(-1, 3)
         self.spin = np.array(self.spin, dtype=float).reshape(-1)
         if self.spin.shape[0] != self.rotor_positions.shape[0]:
-            raise ValueError("spin and rotor_positions must have the same length")
+            raise InputError("spin and rotor_positions must have the same length")
         if not np.all(np.isin(self.spin, (-1.0, 1.0))):
-            raise ValueError("spin entries must be +1 or -1")
+            raise InputError("spin entries must be +1 or -1")
         if np.isnan(self.arm_length):
             self.arm_length = float(np.mean(np.linalg.norm(self.rotor_positions[:, :2], axis=1)))
         self._A = self.allocation_matrix()
@@ -269,7 +270,7 @@ class Multirotor:
         robot = erd.load(key)
         model = robot.model
         if model.njoints < 2 or model.joints[1].shortname() != "JointModelFreeFlyer":
-            raise ValueError(f"{name}: root joint is not a free flyer")
+            raise InputError(f"{name}: root joint is not a free flyer")
         Y = model.inertias[1]
         mass = float(pin.computeTotalMass(model))
         inertia = _FLU_TO_FRD @ np.asarray(Y.inertia) @ _FLU_TO_FRD.T
@@ -296,7 +297,7 @@ class Multirotor:
                 mr = cls(mass, inertia, mr.rotor_positions, spin, b, d, w_max, name=key, arm_length=l)
             return mr
         if spin is None:
-            raise ValueError("give spin directions together with rotor_positions")
+            raise InputError("give spin directions together with rotor_positions")
         return cls(mass, inertia, rotor_positions, spin, b, d, w_max, name=key)
 
     # ---------------- allocation
@@ -349,7 +350,7 @@ class Multirotor:
                 "reduce the demand or use mode='clip'"
             )
         if mode != "clip":
-            raise ValueError("mode must be 'raise' or 'clip'")
+            raise InputError("mode must be 'raise' or 'clip'")
         if self.n_rotors == 4:
             x_q = self._yaw_last(U)
             if x_q is not None:

@@ -41,13 +41,14 @@ flyer, world z up: ``(x, y, z) = (N, -E, h)``, body ``(x, y, z) = (forward, left
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import ConfigError
 from ..progress import Progress
-from ..run import check_duration, resolve_robot
+from ..closed_loop import check_duration, resolve_robot
 from ..viewer.output import write_run
 from ..viewer.plots import plot_tracking
 
@@ -298,11 +299,21 @@ def _aircraft_q(x) -> np.ndarray:
     return Q
 
 
-def _fixed_wing(sc, robot_name, duration, out_dir, gains, bar):
-    from .fixed_wing import (Aircraft, TrimError, TurnAutopilot, air_data, fit_circle, rk4_step, trim_level,
-                             turn_radius, turn_rate)
-    from .multirotor import rot_zyx
+@dataclass(frozen=True)
+class _TurnSettings:
+    """A fixed-wing stack's ``[gains]``: airspeed ``V`` (m/s), ``bank`` (rad), altitude ``h_c`` (m),
+    ``roll_in`` and ``fit_after`` (s), and the :class:`TurnAutopilot` gains."""
 
+    V: float
+    bank: float
+    h_c: float
+    roll_in: float
+    fit_after: float
+    autopilot: dict
+
+
+def _turn_settings(gains: dict, duration: float) -> _TurnSettings:
+    """The fixed-wing settings of ``gains`` (ConfigError naming the key on a bad one)."""
     bad = [k for k in gains if k not in _FW_KEYS | _FW_AUTOPILOT_KEYS]
     if bad:
         raise ConfigError(f"unknown [gains] keys {bad} for a fixed-wing stack; "
@@ -318,7 +329,6 @@ def _fixed_wing(sc, robot_name, duration, out_dir, gains, bar):
             raise ConfigError(f"[gains] {key} must be finite, got {v}")
         return v
 
-    ac = Aircraft()
     V = num("airspeed", 25.0)
     bank = np.radians(num("bank_deg", 30.0))
     h_c = num("altitude", 100.0)
@@ -330,18 +340,25 @@ def _fixed_wing(sc, robot_name, duration, out_dir, gains, bar):
         raise ConfigError(f"roll_in = {roll_in:g} s must lie in [0, duration = {duration:g} s)")
     if not roll_in <= fit_after < duration:
         raise ConfigError(f"fit_after = {fit_after:g} s must lie in [roll_in, duration = {duration:g} s)")
-    ap_gains = {k: num(k, 0.0) for k in gains if k in _FW_AUTOPILOT_KEYS}
+    return _TurnSettings(V, bank, h_c, roll_in, fit_after, {k: num(k, 0.0) for k in gains if k in _FW_AUTOPILOT_KEYS})
+
+
+def _fly_turn(ac, st: _TurnSettings, duration: float, dt: float, bar: Progress):
+    """Trim straight and level, fly ``duration`` s with RK4 steps of ``dt``, the turn commanded from
+    ``roll_in``. Returns ``(X (n+1, 12), bank_cmd (n+1,), step_us (n,), trim_turning, wall_s)``."""
+    from .fixed_wing import TrimError, TurnAutopilot, rk4_step, trim_level
+
     try:
-        x = trim_level(V, ac).state.copy()
-        ap = TurnAutopilot(ac, V_c=V, bank_c=0.0, h_c=h_c, **ap_gains)
+        x = trim_level(st.V, ac).state.copy()
+        ap = TurnAutopilot(ac, V_c=st.V, bank_c=0.0, h_c=st.h_c, **st.autopilot)
         trim_straight = ap.trim
-        ap.set_turn(V, bank, h_c)       # checks the turn trims before flying
+        ap.set_turn(st.V, st.bank, st.h_c)       # checks the turn trims before flying
         trim_turning = ap.trim
         ap.trim = trim_straight
     except TrimError as e:
-        raise ConfigError(f"cannot trim the aircraft at V = {V:g} m/s, bank {np.degrees(bank):g} deg: {e}") from None
-    x[11] = -h_c
-    dt = 0.01
+        raise ConfigError(f"cannot trim the aircraft at V = {st.V:g} m/s, bank {np.degrees(st.bank):g} deg: "
+                          f"{e}") from None
+    x[11] = -st.h_c
     n = int(round(duration / dt))
     X = np.empty((n + 1, 12))
     X[0] = x
@@ -351,9 +368,9 @@ def _fixed_wing(sc, robot_name, duration, out_dir, gains, bar):
     turning = False
     for k in range(n):
         t = k * dt
-        if not turning and t >= roll_in - 1e-12:
+        if not turning and t >= st.roll_in - 1e-12:
             ap.trim = trim_turning
-            ap.bank_c = bank
+            ap.bank_c = st.bank
             turning = True
         bank_cmd[k] = ap.trim.phi
         c0 = time.perf_counter()
@@ -366,13 +383,24 @@ def _fixed_wing(sc, robot_name, duration, out_dir, gains, bar):
             bar.fraction((k + 1) / n)
     bank_cmd[n] = ap.trim.phi
     bar.fraction(1.0)
-    wall = time.perf_counter() - wall0
-    t = np.arange(n + 1) * dt
+    return X, bank_cmd, step_us, trim_turning, time.perf_counter() - wall0
+
+
+def _fixed_wing(sc, robot_name, duration, out_dir, gains, bar):
+    from .fixed_wing import Aircraft, air_data, fit_circle, turn_radius, turn_rate
+    from .multirotor import rot_zyx
+
+    st = _turn_settings(gains, duration)
+    ac = Aircraft()
+    V, bank, h_c = st.V, st.bank, st.h_c
+    dt = 0.01
+    X, bank_cmd, step_us, trim_turning, wall = _fly_turn(ac, st, duration, dt, bar)
+    t = np.arange(len(X)) * dt
     air = np.array([air_data(xk)[:3] for xk in X])      # V, alpha, beta
     h = -X[:, 11]
     vel = np.array([rot_zyx(*xk[6:9]) @ xk[0:3] for xk in X])
     chi = np.unwrap(np.arctan2(vel[:, 1], vel[:, 0]))
-    sel = t >= fit_after
+    sel = t >= st.fit_after
     center, R = fit_circle(X[sel][:, 9:11])
     rate = float(np.polyfit(t[sel], chi[sel], 1)[0])
     R_cf, rate_cf = turn_radius(V, abs(bank), ac.g), turn_rate(V, abs(bank), ac.g)
@@ -380,7 +408,7 @@ def _fixed_wing(sc, robot_name, duration, out_dir, gains, bar):
         "robot": robot_name, "stack": sc.get("name", ""), "system": "fixed_wing", "controller": "TurnAutopilot",
         "duration_s": float(duration), "control_dt": dt,
         "airspeed_cmd_m_s": V, "bank_cmd_deg": float(np.degrees(bank)), "altitude_cmd_m": h_c,
-        "roll_in_s": roll_in, "fit_window_s": [float(fit_after), float(duration)],
+        "roll_in_s": st.roll_in, "fit_window_s": [float(st.fit_after), float(duration)],
         "trim": {"alpha_deg": float(np.degrees(trim_turning.alpha)), "phi_deg": float(np.degrees(trim_turning.phi)),
                  "theta_deg": float(np.degrees(trim_turning.theta)),
                  "controls": [float(c) for c in trim_turning.controls],

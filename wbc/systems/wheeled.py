@@ -39,6 +39,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = [
     "wrap_angle",
     "Unicycle",
@@ -138,7 +140,7 @@ class Bicycle:
         elif self.drive == "rear":
             c1 = [np.cos(th), np.sin(th), np.tan(ph) / self.L, 0.0]
         else:
-            raise ValueError("drive must be 'front' or 'rear'")
+            raise InputError("drive must be 'front' or 'rear'")
         return np.column_stack([c1, [0.0, 0.0, 0.0, 1.0]])
 
     def qdot(self, q, u) -> np.ndarray:
@@ -234,7 +236,7 @@ def nonholonomic_rows(q_base, v_indices, nv: int, frame: str = "world", steer_in
         rows.append(r)
         if steer_index is not None:
             if wheelbase is None:
-                raise ValueError("wheelbase is required for the front-wheel row")
+                raise InputError("wheelbase is required for the front-wheel row")
             r2 = np.zeros(nv)
             r2[ix], r2[iy] = np.sin(th + steer), -np.cos(th + steer)
             r2[ith] = -wheelbase * np.cos(steer)
@@ -246,7 +248,7 @@ def nonholonomic_rows(q_base, v_indices, nv: int, frame: str = "world", steer_in
         r[iy] = -1.0
         rows.append(r)
     else:
-        raise ValueError("frame must be 'world' or 'local'")
+        raise InputError("frame must be 'world' or 'local'")
     A = np.vstack(rows)
     return A, np.zeros(A.shape[0])
 
@@ -287,4 +289,4 @@ def planar_base_layout(model, q=None):
         js = [model.joints[idx[k]] for k in ("PX", "PY", "RZ")]
         th = None if q is None else float(q[js[2].idx_q])
         return tuple(j.idx_v for j in js), "world", th
-    raise ValueError("no planar base (JointModelPlanar or PX/PY/RZ chain) in the model")
+    raise InputError("no planar base (JointModelPlanar or PX/PY/RZ chain) in the model")

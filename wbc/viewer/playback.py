@@ -33,6 +33,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from ..errors import InputError
+
 __all__ = ["write_playback", "LiveViewer", "ROBOT_NODE"]
 
 #: meshcat node under which the robot geometry is loaded (``/meshcat/<ROBOT_NODE>``)
@@ -266,11 +268,11 @@ def _resolve_follow(model, follow_frame):
         return None
     if isinstance(follow_frame, str):
         if not model.existFrame(follow_frame):
-            raise ValueError(f"unknown frame {follow_frame!r}")
+            raise InputError(f"unknown frame {follow_frame!r}")
         return model.getFrameId(follow_frame)
     fid = int(follow_frame)
     if not 0 <= fid < model.nframes:
-        raise ValueError(f"frame id {fid} out of range (model has {model.nframes} frames)")
+        raise InputError(f"frame id {fid} out of range (model has {model.nframes} frames)")
     return fid
 
 
@@ -323,11 +325,11 @@ def _check_qs(model, qs):
     if qs.ndim == 1:
         qs = qs[None, :]
     if qs.ndim != 2 or qs.shape[1] != model.nq:
-        raise ValueError(f"qs must be (T, nq={model.nq}), got {qs.shape}")
+        raise InputError(f"qs must be (T, nq={model.nq}), got {qs.shape}")
     if len(qs) == 0:
-        raise ValueError("qs is empty")
+        raise InputError("qs is empty")
     if not np.all(np.isfinite(qs)):
-        raise ValueError("qs contains non-finite values")
+        raise InputError("qs contains non-finite values")
     return qs
 
 
@@ -379,10 +381,10 @@ def write_playback(
     qs = _check_qs(model, qs)
     dt = float(dt)
     if not dt > 0:
-        raise ValueError("dt must be > 0")
+        raise InputError("dt must be > 0")
     fps = float(fps)
     if not fps > 0:
-        raise ValueError("fps must be > 0")
+        raise InputError("fps must be > 0")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
 
@@ -516,7 +518,7 @@ class LiveViewer:
         """Show configuration ``q`` (nq,); moves the camera target with the base."""
         q = np.asarray(q, dtype=float).reshape(-1)
         if q.shape[0] != self.model.nq:
-            raise ValueError(f"q must have nq={self.model.nq} entries, got {q.shape[0]}")
+            raise InputError(f"q must have nq={self.model.nq} entries, got {q.shape[0]}")
         self.viz.display(q)
         if self._fid is not None:
             pin.framesForwardKinematics(self.model, self._data, q)

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = ["plot_run", "plot_tracking", "stance_intervals"]
 
 _DPI = 100
@@ -38,7 +40,7 @@ def _as(name, x, shape):
     """Validate and convert ``x`` to float array of ``shape`` (None = any)."""
     a = np.asarray(x, dtype=float)
     if a.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, a.shape)):
-        raise ValueError(f"{name}: expected shape {shape}, got {a.shape}")
+        raise InputError(f"{name}: expected shape {shape}, got {a.shape}")
     return a
 
 
@@ -102,14 +104,14 @@ def plot_run(
     nf = f.shape[1]
     sched = np.asarray(contact_schedule, dtype=bool)
     if sched.shape != (T, nf):
-        raise ValueError(f"contact_schedule: expected shape {(T, nf)}, got {sched.shape}")
+        raise InputError(f"contact_schedule: expected shape {(T, nf)}, got {sched.shape}")
     tau = _as("tau", tau, (T, None))
     na = tau.shape[1]
     lim = np.broadcast_to(np.asarray(tau_limit, dtype=float), (na,))
     st = _as("solve_time_us", solve_time_us, (T,))
     names = list(foot_names) if foot_names is not None else [f"foot {i}" for i in range(nf)]
     if len(names) != nf:
-        raise ValueError(f"foot_names: expected {nf} names, got {len(names)}")
+        raise InputError(f"foot_names: expected {nf} names, got {len(names)}")
 
     foot_rows = (nf + 1) // 2
     nrows = 2 + foot_rows + 1
@@ -215,11 +217,11 @@ def plot_tracking(path, t, reference, measured, labels, *, title=None, units="")
     if meas.ndim == 1:
         meas = meas[:, None]
     if ref.shape != meas.shape or ref.shape[0] != T:
-        raise ValueError(f"reference {ref.shape} and measured {meas.shape} must both be (T={T}, n)")
+        raise InputError(f"reference {ref.shape} and measured {meas.shape} must both be (T={T}, n)")
     n = ref.shape[1]
     labels = list(labels)
     if len(labels) != n:
-        raise ValueError(f"labels: expected {n}, got {len(labels)}")
+        raise InputError(f"labels: expected {n}, got {len(labels)}")
 
     npanels = n + 1
     nrows = int(np.ceil(npanels / 3)) if n >= 3 else npanels
