@@ -1,7 +1,7 @@
-"""The closed loop of every legged run: a controller on a robot in MuJoCo, one tick per control step.
+"""The closed loop of every MuJoCo run: a controller on a robot in MuJoCo, one tick per control step.
 
-:func:`run_loop` is written once for the quadrupeds (:mod:`wbc.run`) and the humanoids
-(:mod:`wbc.run_humanoid`); a :class:`Family` supplies only its controller step, its recorder fields,
+:func:`run_loop` is written once for the quadrupeds (:mod:`wbc.run`), the humanoids
+(:mod:`wbc.run_humanoid`) and the multirotors (:func:`wbc.systems.aerial.fly`); a :class:`Family` supplies only its controller step, its recorder fields,
 its fall test and (in its own module) its summary. Per tick ``k`` (``t = k dt``):
 
 1. the pushes that are due (``t >= Push.time``) change the base's world-frame velocity
@@ -9,7 +9,8 @@ its fall test and (in its own module) its summary. Per tick ``k`` (``t = k dt``)
 2. the plant's state ``(q, v)`` and the measurement ``(q_m, v_m)``: the state with the
    perturbations' encoder and IMU noise (:class:`Sensors`, :mod:`wbc.perturb`);
 3. the controller: ``Family.control(t, q_m, v_m, contact)`` with the plant's foot contact flags;
-4. the plant step with ``motor_strength`` times the torque of ``latency_ticks`` ticks ago;
+4. the plant step with ``motor_strength`` times the joint torque (and the rotor thrusts, unscaled,
+   of a multirotor's output's ``thrust``) of ``latency_ticks`` ticks ago;
 5. the recording (time, state, torque, tick time; the family's fields), the live viewer (every
    33rd tick), the progress (:class:`wbc.progress.Progress`) and the fall test (the run stops at
    the first tick that fell).
@@ -92,9 +93,10 @@ def check_perturbations(perturb: Perturbations | None, robot) -> Perturbations:
     perturb = Perturbations() if perturb is None else perturb
     if not isinstance(perturb, Perturbations):
         raise ConfigError(f"perturb must be a wbc.perturb.Perturbations, got {type(perturb).__name__}")
-    if perturb.friction_patch is not None and perturb.friction_patch[0] not in robot.profile.feet:
+    feet = robot.profile.feet if robot.profile is not None else ()
+    if perturb.friction_patch is not None and perturb.friction_patch[0] not in feet:
         raise ConfigError(f"perturbation friction_patch: {robot.name} has no foot {perturb.friction_patch[0]!r}; "
-                          f"feet: {', '.join(robot.profile.feet)}")
+                          f"feet: {', '.join(feet) or 'none'}")
     return perturb
 
 
@@ -122,22 +124,30 @@ class Sensors:
         return pin.integrate(self.model, q, self.sq * n[0]), v + self.sv * n[1]
 
 
-def build_plant(robot, perturb: Perturbations, q0: np.ndarray | None, dt: float) -> tuple[MujocoPlant, np.ndarray]:
+def build_plant(robot, perturb: Perturbations, q0: np.ndarray | None, dt: float,
+                **plant_options) -> tuple[MujocoPlant, np.ndarray]:
     """The MuJoCo plant with the perturbations' terrain, friction and masses, and the start state.
 
     ``q0``: the start configuration; None: the plant's own standing configuration (the one for its
     foot geometry: flat soles stand lower than the profile's spheres). With a friction patch the
     robot starts ``PATCH_HEIGHT`` higher (the patched foot on the patch, the others 1 mm above the
-    floor). Returns ``(plant, q0)``, the plant reset to ``q0`` at rest."""
+    floor). ``plant_options`` go to :class:`MujocoPlant` (e.g. ``thrusters``). Returns
+    ``(plant, q0)``, the plant reset to ``q0`` at rest."""
     q_feet = robot.standing_configuration() if q0 is None else q0
     robot.update(q_feet, np.zeros(robot.nv))
-    foot_xy = {f: robot.frame_position(f)[:2].copy() for f in robot.profile.feet}
-    mu = perturb.ground_friction if perturb.ground_friction is not None else robot.profile.friction
-    boxes, floor_z = terrain_boxes(foot_xy, perturb.terrain_step, mu)
+    feet = robot.profile.feet if robot.profile is not None else ()
+    foot_xy = {f: robot.frame_position(f)[:2].copy() for f in feet}
+    boxes, floor_z = [], 0.0
+    if perturb.terrain_step != 0.0:
+        if not foot_xy:
+            raise ConfigError(f"perturbation terrain_step: {robot.name} has no feet to place the step ahead of")
+        mu = perturb.ground_friction if perturb.ground_friction is not None else robot.profile.friction
+        boxes, floor_z = terrain_boxes(foot_xy, perturb.terrain_step, mu)
     if perturb.friction_patch is not None:
         foot, pmu = perturb.friction_patch
         boxes.append(friction_patch_box(foot_xy, foot, pmu))
-    plant = MujocoPlant(robot, dt=dt, floor_friction=perturb.ground_friction, obstacles=boxes or None)
+    plant = MujocoPlant(robot, dt=dt, floor_friction=perturb.ground_friction, obstacles=boxes or None,
+                        **plant_options)
     q0 = (plant.standing_configuration() if q0 is None else q0).copy()
     if perturb.friction_patch is not None:
         q0[2] += PATCH_HEIGHT
@@ -262,12 +272,13 @@ def run_loop(fam: Family, plant: MujocoPlant, opt: LoopOptions) -> LoopResult:
     rec = Record(n)
     T, Q = rec.add("t"), rec.add("q", (robot.nq,))
     taus, step_us = rec.add("tau", (robot.na,)), rec.add("step_us")
+    feet = list(robot.profile.feet) if robot.profile is not None else []
     if opt.record:
-        V, contact_log, status_log = rec.add("v", (robot.nv,)), rec.add("contact", (len(robot.profile.feet),), bool), []
+        V, contact_log, status_log = rec.add("v", (robot.nv,)), rec.add("contact", (len(feet),), bool), []
     fam.start(rec)
-    feet = list(robot.profile.feet)
     sensors = Sensors(robot, opt.perturb, opt.noise_rng)
-    latency = collections.deque([np.zeros(robot.na)] * opt.perturb.latency_ticks)
+    rest = (np.zeros(robot.na), None if plant.thrusters is None else np.zeros(len(plant.thrusters.positions)))
+    latency = collections.deque([rest] * opt.perturb.latency_ticks)  # (tau, thrust) of the ticks before
     strength = opt.perturb.motor_strength
     pushes, ipush, tally, fell_at, k_end = opt.pushes, 0, StatusTally(), None, n
     viewer = open_viewer(robot, opt.live)
@@ -285,8 +296,9 @@ def run_loop(fam: Family, plant: MujocoPlant, opt: LoopOptions) -> LoopResult:
             flags = [cf[f] for f in feet]
             out = fam.control(t, qm, vm, flags)
             tally.add(out.status, out.message)
-            latency.append(out.tau)
-            plant.step(strength * latency.popleft())
+            latency.append((out.tau, getattr(out, "thrust", None)))
+            tau, thrust = latency.popleft()
+            plant.step(strength * tau, thrust=thrust)
             T[k], Q[k], taus[k], step_us[k] = t, q, out.tau, out.step_time_us
             if opt.record:
                 V[k], contact_log[k] = v, flags

@@ -18,14 +18,17 @@ yaw angle about +z (counter-clockwise).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import time
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
+from ..closed_loop import LoopOptions, build_plant, check_perturbations, check_seed, run_loop
 from ..errors import InputError
 from ..formulations.actuated import ActuatedInverseDynamics, Thrusters, actuation_map, thrusters_from_profile
 from ..model.robot import RobotModel
+from ..perturb import Perturbations
 from ..stack import Stack
 from ..tasks.frame import FramePoseTask
 from ..tasks.posture import PostureTask
@@ -245,50 +248,88 @@ def _rise(t, s):
         return float("inf")
 
 
+@dataclass
+class FlightCommand:
+    """One tick's command of a flight controller: joint torques ``tau`` (N m) and rotor squared
+    speeds ``thrust`` (rad^2/s^2), with the fields :func:`wbc.closed_loop.run_loop` reads."""
+
+    tau: np.ndarray
+    thrust: np.ndarray
+    step_time_us: float
+    status: str = "solved"
+    message: str = ""
+
+
+class _Flight:
+    """The multirotor family of :func:`wbc.closed_loop.run_loop`: ``controller(q, v, p_des, yaw_des)``
+    toward ``setpoint(t)`` every ``control_every`` ticks (the command held between), the set-point
+    and the rotor speeds per tick; a multirotor does not fall (the run goes to its end)."""
+
+    def __init__(self, robot, controller, setpoint, control_every: int):
+        self.robot, self.controller, self.setpoint, self.every = robot, controller, setpoint, control_every
+        self.k = 0
+        self.out = FlightCommand(np.zeros(robot.na), np.zeros(controller.th.n), 0.0)
+
+    def start(self, rec) -> None:
+        self.p_des, self.yaw_des = rec.add("p_des", (3,)), rec.add("yaw_des")
+        self.w2 = rec.add("w2", (self.controller.th.n,))
+
+    def control(self, t, q, v, contact) -> FlightCommand:
+        self.p_now, self.yaw_now = self.setpoint(t)
+        if self.k % self.every == 0:
+            t0 = time.perf_counter()
+            w2, tau = self.controller(q, v, self.p_now, self.yaw_now)
+            self.out = FlightCommand(tau, w2, (time.perf_counter() - t0) * 1e6)
+        self.k += 1
+        return self.out
+
+    def record(self, k, q, v, out, plant) -> None:
+        self.p_des[k], self.yaw_des[k] = self.p_now, self.yaw_now
+        self.w2[k] = out.thrust
+
+    def fell(self, q) -> bool:
+        return False
+
+
 def fly(robot: RobotModel, controller, setpoint, duration: float, *, dt: float = 1e-3, q0=None,
-        control_every: int = 1, plant=None, log_every: int = 1) -> dict:
-    """Closed loop in MuJoCo. ``setpoint(t) -> (p_des (3, z-up world), yaw_des)``. Returns logs:
-    t, q, p (base position), yaw, rpy, w2 (rotor squared speeds), p_des, yaw_des, step_us."""
-    import time
+        control_every: int = 1, plant=None, log_every: int = 1, perturb: Perturbations | None = None,
+        seed: int = 0, progress: bool = False) -> dict:
+    """Closed loop in MuJoCo through :func:`wbc.closed_loop.run_loop`.
 
-    from ..plants.mujoco_plant import MujocoPlant
+    Args:
+        setpoint: ``setpoint(t) -> (p_des (3, z-up world), yaw_des)``.
+        q0: the start configuration (default ``robot.q0`` at ``setpoint(0)``'s position).
+        control_every: ticks between controller calls (the command held between).
+        plant: a plant with the controller's thrusters (default a new one with ``perturb``).
+        log_every: keep every this many ticks in the logs.
+        perturb, seed: pushes, sensor noise, latency and plant perturbations (:mod:`wbc.perturb`),
+            the seed of the noise.
 
+    Returns:
+        Logs: t, q, p (base position), rpy (yaw unwrapped), w2 (rotor squared speeds), p_des,
+        yaw_des, step_us; thrust_clips and dt (of the logs).
+
+    Raises:
+        InputError: a duration that is not positive."""
     if not duration > 0:
         raise InputError(f"duration must be positive, got {duration}")
-    th = controller.th
-    plant = plant or MujocoPlant(robot, dt=dt, thrusters=th)
+    perturb = check_perturbations(perturb, robot)
     if q0 is None:
         p0, _ = setpoint(0.0)
         q0 = robot.q0.copy()
         q0[:3] = p0
-    plant.reset(q0)
-    n = int(round(duration / dt))
-    m = n // log_every + 1
-    L = {k: [] for k in ("t", "q", "p", "rpy", "w2", "p_des", "yaw_des", "step_us")}
-    w2 = np.zeros(th.n)
-    tau = np.zeros(robot.na)
-    for k in range(n):
-        t = k * dt
-        q, v = plant.state()
-        p_des, yaw_des = setpoint(t)
-        if k % control_every == 0:
-            t0 = time.perf_counter()
-            w2, tau = controller(q, v, p_des, yaw_des)
-            us = (time.perf_counter() - t0) * 1e6
-        if k % log_every == 0:
-            R = pin.Quaternion(q[3:7]).normalized().toRotationMatrix()
-            L["t"].append(t)
-            L["q"].append(q.copy())
-            L["p"].append(q[:3].copy())
-            L["rpy"].append(pin.rpy.matrixToRpy(R))
-            L["w2"].append(np.asarray(w2, float).copy())
-            L["p_des"].append(np.asarray(p_des, float).copy())
-            L["yaw_des"].append(float(yaw_des))
-            L["step_us"].append(us)
-        plant.step(tau, thrust=w2)
-    out = {k: np.asarray(v) for k, v in L.items()}
+    if plant is None:
+        plant, q0 = build_plant(robot, perturb, q0, dt, thrusters=controller.th)
+    else:
+        plant.reset(q0)
+    noise_rng = np.random.default_rng(np.random.SeedSequence(check_seed(seed)).spawn(2)[1])
+    fam = _Flight(robot, controller, setpoint, control_every)
+    res = run_loop(fam, plant, LoopOptions(duration, dt, perturb.pushes, perturb, noise_rng, progress=progress))
+    a = {k: v[::log_every] for k, v in res.arrays.items()}
+    R = [pin.Quaternion(qk[3:7]).normalized().toRotationMatrix() for qk in a["q"]]
+    out = {"t": a["t"], "q": a["q"], "p": a["q"][:, :3].copy(), "rpy": np.array([pin.rpy.matrixToRpy(r) for r in R]),
+           "w2": a["w2"], "p_des": a["p_des"], "yaw_des": a["yaw_des"], "step_us": a["step_us"]}
     out["rpy"][:, 2] = np.unwrap(out["rpy"][:, 2])
     out["thrust_clips"] = plant.thrust_clips
     out["dt"] = dt * log_every
-    del m
     return out

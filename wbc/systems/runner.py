@@ -105,12 +105,13 @@ def simulate_system(scenario: dict, robot_name: str | None = None, duration: flo
         raise ConfigError("no robot: give robot_name or a 'robot' key in the scenario")
     duration = check_duration(scenario.get("duration", 5.0) if duration is None else duration, 1e-3)
     gains = dict(scenario.get("gains", {}))
-    with Progress(100, progress, unit="%") as bar:
-        return _dispatch(scenario, str(robot_name), duration, out_dir, gains, bar)
+    return _dispatch(scenario, str(robot_name), duration, out_dir, gains, progress)
 
 
-def _dispatch(scenario: dict, robot_name: str, duration: float, out_dir, gains: dict, bar: Progress) -> dict:
-    """The system's simulation of ``robot_name`` (``bar`` advances by fractions of the run)."""
+def _dispatch(scenario: dict, robot_name: str, duration: float, out_dir, gains: dict, progress: bool) -> dict:
+    """The system's simulation of ``robot_name`` (a multirotor in the closed loop of
+    :mod:`wbc.closed_loop`; the kinematic mobile manipulator and the fixed wing's rigid-body
+    integrator with a progress bar in percent)."""
     system = gains.get("system")
     if str(robot_name) in FIXED_WING_ROBOTS or system == "fixed_wing":
         if str(robot_name) not in FIXED_WING_ROBOTS:
@@ -120,10 +121,12 @@ def _dispatch(scenario: dict, robot_name: str, duration: float, out_dir, gains: 
         if system not in (None, "fixed_wing"):
             raise ConfigError(f"robot {robot_name!r} is a fixed-wing aircraft, but the stack says "
                               f"system = {system!r}")
-        return _fixed_wing(scenario, str(robot_name), duration, out_dir, gains, bar)
+        with Progress(100, progress, unit="%") as bar:
+            return _fixed_wing(scenario, str(robot_name), duration, out_dir, gains, bar)
     if str(robot_name).startswith("mobile_"):
-        return _mobile(scenario, robot_name, duration, out_dir, gains, bar)
-    return _aerial(scenario, robot_name, duration, out_dir, gains, bar)
+        with Progress(100, progress, unit="%") as bar:
+            return _mobile(scenario, robot_name, duration, out_dir, gains, bar)
+    return _aerial(scenario, robot_name, duration, out_dir, gains, progress)
 
 
 def _write(out_dir, robot, Q, dt, title, t, ref, meas, labels, units, summary):
@@ -133,7 +136,7 @@ def _write(out_dir, robot, Q, dt, title, t, ref, meas, labels, units, summary):
               plot=lambda path: plot_tracking(path, t, ref, meas, labels, title=title, units=units))
 
 
-def _aerial(sc, robot_name, duration, out_dir, gains, bar):
+def _aerial(sc, robot_name, duration, out_dir, gains, progress: bool):
     from .aerial import CascadedFlightController, FlightGains, WholeBodyFlightController, fly, step_metrics
 
     robot = resolve_robot(robot_name)
@@ -158,15 +161,7 @@ def _aerial(sc, robot_name, duration, out_dir, gains, bar):
     sp, wps = _setpoint_fn(start, gains.get("waypoints", []))
     dt = 1e-3
     wall0 = time.perf_counter()
-    n = int(round(duration / dt))
-
-    def sp_bar(t, _n=n):
-        k = int(round(t / dt))
-        if k % 50 == 0 or k == _n - 1:
-            bar.fraction((k + 1) / _n)
-        return sp(t)
-    L = fly(robot, ctl, sp_bar, duration, dt=dt)
-    bar.fraction(1.0)
+    L = fly(robot, ctl, sp, duration, dt=dt, progress=progress)
     wall = time.perf_counter() - wall0
     t = L["t"]
     meas = np.column_stack([L["p"], L["rpy"][:, 2]])
