@@ -25,7 +25,6 @@ from __future__ import annotations
 import base64
 import html as _html
 import io
-import os
 import sys
 import time
 from pathlib import Path
@@ -336,6 +335,71 @@ def _check_qs(model, qs):
 # --------------------------------------------------------------------------- #
 # static html playback
 # --------------------------------------------------------------------------- #
+def _camera_targets(model, data, qs, idx, fid) -> np.ndarray:
+    """The point the camera looks at in each animation frame (``idx``: the samples shown): frame
+    ``fid``'s position (None: the centre of the first pose's frames, fixed), at the first frame's
+    height throughout."""
+    targets = []
+    for i in idx:
+        if fid is None:
+            targets.append(np.zeros(3))
+        else:
+            pin.framesForwardKinematics(model, data, qs[i])
+            targets.append(data.oMf[fid].translation.copy())
+    targets = np.asarray(targets)
+    if fid is None:
+        pin.framesForwardKinematics(model, data, qs[0])
+        pts = np.array([data.oMf[k].translation for k in range(model.nframes)])
+        center = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+        target_z = float(center[2])
+        targets[:, :2] = center[:2]
+    else:
+        target_z = float(targets[0, 2])
+    targets[:, 2] = target_z
+    return targets
+
+
+def _add_floor(vis, model, data, qs, idx, targets, grid_spacing: float) -> None:
+    """The world axes and a floor grid covering everything the robot visits (meshcat's own grid
+    and axes hidden)."""
+    import meshcat.geometry as mg
+
+    pad = max(1.5, 2.0 * _robot_extent(model, data, qs[0]))
+    bases = [targets]
+    if model.njoints > 1:
+        for i in np.unique(idx):
+            pin.forwardKinematics(model, data, qs[i])
+            bases.append(data.oMi[1].translation[None, :].copy())
+    bases = np.concatenate(bases, axis=0)
+    vis[_DEFAULT_GRID].set_property("visible", False)
+    vis[_DEFAULT_AXES].set_property("visible", False)
+    vis[_WORLD_AXES_NODE].set_object(mg.triad(0.3))
+    vis[_FLOOR_NODE].set_object(
+        _floor_grid(
+            bases[:, 0].min() - pad,
+            bases[:, 0].max() + pad,
+            bases[:, 1].min() - pad,
+            bases[:, 1].max() + pad,
+            grid_spacing,
+        )
+    )
+
+
+def _animate(vis, viz, qs, idx, targets, fps: float, play: bool, repetitions) -> None:
+    """The animation: frame ``k`` shows sample ``idx[k]`` (poses rounded to 1e-5), the scene moved
+    so that ``targets[k]`` stays in view (None: a static camera)."""
+    from meshcat.animation import Animation
+
+    anim = Animation(default_framerate=fps)
+    for k, i in enumerate(idx):
+        with anim.at_frame(vis, k) as frame:
+            for name, T in _geometry_transforms(viz, qs[i]).items():
+                frame[name].set_transform(np.round(T, 5))
+            if targets is not None:
+                frame.set_transform(_translation(-np.round(targets[k], 5)))
+    vis.set_animation(anim, play=play, repetitions=repetitions)
+
+
 def write_playback(
     path,
     model,
@@ -375,8 +439,6 @@ def write_playback(
     viewer bundle, the meshes and the animation are inlined.
     """
     import meshcat
-    import meshcat.geometry as mg
-    from meshcat.animation import Animation
 
     qs = _check_qs(model, qs)
     dt = float(dt)
@@ -399,44 +461,8 @@ def write_playback(
 
     fid = _resolve_follow(model, follow_frame)
     data = model.createData()
-    targets = []
-    for i in idx:
-        if fid is None:
-            targets.append(np.zeros(3))
-        else:
-            pin.framesForwardKinematics(model, data, qs[i])
-            targets.append(data.oMf[fid].translation.copy())
-    targets = np.asarray(targets)
-    if fid is None:
-        pin.framesForwardKinematics(model, data, qs[0])
-        pts = np.array([data.oMf[k].translation for k in range(model.nframes)])
-        center = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
-        target_z = float(center[2])
-        targets[:, :2] = center[:2]
-    else:
-        target_z = float(targets[0, 2])
-    targets[:, 2] = target_z
-
-    # floor grid covering everything the robot visits
-    pad = max(1.5, 2.0 * _robot_extent(model, data, qs[0]))
-    bases = [targets]
-    if model.njoints > 1:
-        for i in np.unique(idx):
-            pin.forwardKinematics(model, data, qs[i])
-            bases.append(data.oMi[1].translation[None, :].copy())
-    bases = np.concatenate(bases, axis=0)
-    vis[_DEFAULT_GRID].set_property("visible", False)
-    vis[_DEFAULT_AXES].set_property("visible", False)
-    vis[_WORLD_AXES_NODE].set_object(mg.triad(0.3))
-    vis[_FLOOR_NODE].set_object(
-        _floor_grid(
-            bases[:, 0].min() - pad,
-            bases[:, 0].max() + pad,
-            bases[:, 1].min() - pad,
-            bases[:, 1].max() + pad,
-            float(grid_spacing),
-        )
-    )
+    targets = _camera_targets(model, data, qs, idx, fid)
+    _add_floor(vis, model, data, qs, idx, targets, float(grid_spacing))
 
     # initial pose (shown before / without the animation)
     for name, T in _geometry_transforms(viz, qs[idx[0]]).items():
@@ -449,14 +475,7 @@ def write_playback(
     _set_camera_offset(vis, offset)
     vis.set_transform(_translation(-targets[0]))  # node /meshcat: the scene
 
-    anim = Animation(default_framerate=fps)
-    for k, i in enumerate(idx):
-        with anim.at_frame(vis, k) as frame:
-            for name, T in _geometry_transforms(viz, qs[i]).items():
-                frame[name].set_transform(np.round(T, 5))
-            if fid is not None:
-                frame.set_transform(_translation(-np.round(targets[k], 5)))
-    vis.set_animation(anim, play=play, repetitions=repetitions)
+    _animate(vis, viz, qs, idx, targets if fid is not None else None, fps, play, repetitions)
 
     path.write_text(window.get_scene(title=title), encoding="utf-8")
     return path

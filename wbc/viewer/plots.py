@@ -63,6 +63,87 @@ def stance_intervals(t, mask):
     return out
 
 
+def _velocity_row(_ax, t, v, vc) -> None:
+    """Row 0: the base velocity (vx, vy, wz) against the command."""
+    T = len(t)
+    for j, (lbl, unit) in enumerate([("vx", "m/s"), ("vy", "m/s"), ("wz", "rad/s")]):
+        ax = _ax(0, 2 * j, 2 * j + 2)
+        ax.plot(t, v[:, j], "C0", lw=1.0, label="measured")
+        ax.plot(t, vc[:, j], "k--", lw=1.2, label="command", zorder=3)
+        rms = float(np.sqrt(np.nanmean((v[:, j] - vc[:, j]) ** 2))) if T else float("nan")
+        ax.set_title(f"base {lbl} [{unit}]  (rms err {rms:.3f})", fontsize=9)
+        if j == 0:
+            ax.legend(fontsize=7, loc="best")
+
+
+def _state_row(_ax, t, h, rpy, st) -> None:
+    """Row 1: the base height, the base attitude and the solve time."""
+    ax = _ax(1, 0, 2)
+    ax.plot(t, h, "C2", lw=1.0)
+    ax.set_title("base height [m]", fontsize=9)
+    ax = _ax(1, 2, 4)
+    for j, lbl in enumerate(["roll", "pitch", "yaw"]):
+        ax.plot(t, np.degrees(rpy[:, j]), f"C{j}", lw=1.0, label=lbl)
+    ax.set_title("base attitude [deg]", fontsize=9)
+    ax.legend(fontsize=7, loc="best", ncol=3)
+    ax = _ax(1, 4, 6)
+    ax.plot(t, st, "C4", lw=0.8)
+    finite = st[np.isfinite(st)]
+    if finite.size:
+        ax.axhline(np.median(finite), color="k", ls=":", lw=0.8)
+        ax.set_title(
+            f"solve time [us]  (median {np.median(finite):.0f}, "
+            f"p99 {np.percentile(finite, 99):.0f}, max {finite.max():.0f})",
+            fontsize=9,
+        )
+    else:
+        ax.set_title("solve time [us]", fontsize=9)
+
+
+def _foot_rows(_ax, t, f, sched, names) -> None:
+    """One panel per foot (two per row from row 2): the normal force and the force magnitude over
+    the shaded scheduled-stance intervals."""
+    T, nf = f.shape[0], f.shape[1]
+    fz = f[:, :, 2]
+    fmag = np.linalg.norm(f, axis=2)
+    fmax = float(np.nanmax(fmag)) if np.isfinite(fmag).any() else 1.0
+    for i in range(nf):
+        r, c = 2 + i // 2, (i % 2) * 3
+        ax = _ax(r, c, c + 3)
+        for a, b in stance_intervals(t, sched[:, i]):
+            ax.axvspan(a, b, color="0.85", lw=0, zorder=0)
+        ax.plot(t, fmag[:, i], "C1", lw=2.2, alpha=0.6, label="|f|")
+        ax.plot(t, fz[:, i], "C0", lw=1.0, label="f normal (z)")
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.set_ylim(min(-0.05 * fmax, float(np.nanmin(fz)) if np.isfinite(fz).any() else 0.0),
+                    1.1 * max(fmax, 1e-9))
+        frac = float(sched[:, i].mean()) if T else 0.0
+        ax.set_title(f"contact force {names[i]} [N]  (shaded: scheduled stance, "
+                     f"duty {frac:.2f})", fontsize=9)
+        if i == 0:
+            ax.legend(fontsize=7, loc="upper right")
+
+
+def _torque_row(ax, t, tau, lim) -> None:
+    """The last row: |tau| / limit per joint, their max and the limit line at 1."""
+    T, na = tau.shape
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.abs(tau) / np.where(lim > 0, lim, np.nan)
+    for j in range(na):
+        ax.plot(t, ratio[:, j], lw=0.5, alpha=0.6)
+    if na:
+        rmax = np.nanmax(ratio, axis=1) if np.isfinite(ratio).any() else np.zeros(T)
+        ax.plot(t, rmax, "k", lw=1.3, label="max over joints")
+        peak = float(np.nanmax(rmax)) if np.isfinite(rmax).any() else float("nan")
+    else:
+        peak = float("nan")
+    ax.axhline(1.0, color="r", ls="--", lw=1.2, label="limit")
+    ax.set_ylim(0.0, max(1.15, 1.05 * peak if np.isfinite(peak) else 1.15))
+    ax.set_title(f"|tau| / tau_limit per joint  (peak {peak:.2f})", fontsize=9)
+    ax.set_xlabel("t [s]", fontsize=8)
+    ax.legend(fontsize=7, loc="upper right")
+
+
 def plot_run(
     path,
     *,
@@ -128,76 +209,10 @@ def plot_run(
         ax.tick_params(labelsize=8)
         return ax
 
-    # row 0: base velocity vs command
-    for j, (lbl, unit) in enumerate([("vx", "m/s"), ("vy", "m/s"), ("wz", "rad/s")]):
-        ax = _ax(0, 2 * j, 2 * j + 2)
-        ax.plot(t, v[:, j], "C0", lw=1.0, label="measured")
-        ax.plot(t, vc[:, j], "k--", lw=1.2, label="command", zorder=3)
-        rms = float(np.sqrt(np.nanmean((v[:, j] - vc[:, j]) ** 2))) if T else float("nan")
-        ax.set_title(f"base {lbl} [{unit}]  (rms err {rms:.3f})", fontsize=9)
-        if j == 0:
-            ax.legend(fontsize=7, loc="best")
-
-    # row 1: height, attitude, solve time
-    ax = _ax(1, 0, 2)
-    ax.plot(t, h, "C2", lw=1.0)
-    ax.set_title("base height [m]", fontsize=9)
-    ax = _ax(1, 2, 4)
-    for j, lbl in enumerate(["roll", "pitch", "yaw"]):
-        ax.plot(t, np.degrees(rpy[:, j]), f"C{j}", lw=1.0, label=lbl)
-    ax.set_title("base attitude [deg]", fontsize=9)
-    ax.legend(fontsize=7, loc="best", ncol=3)
-    ax = _ax(1, 4, 6)
-    ax.plot(t, st, "C4", lw=0.8)
-    finite = st[np.isfinite(st)]
-    if finite.size:
-        ax.axhline(np.median(finite), color="k", ls=":", lw=0.8)
-        ax.set_title(
-            f"solve time [us]  (median {np.median(finite):.0f}, "
-            f"p99 {np.percentile(finite, 99):.0f}, max {finite.max():.0f})",
-            fontsize=9,
-        )
-    else:
-        ax.set_title("solve time [us]", fontsize=9)
-
-    # foot rows: normal force and magnitude over scheduled stance
-    fz = f[:, :, 2]
-    fmag = np.linalg.norm(f, axis=2)
-    fmax = float(np.nanmax(fmag)) if np.isfinite(fmag).any() else 1.0
-    for i in range(nf):
-        r, c = 2 + i // 2, (i % 2) * 3
-        ax = _ax(r, c, c + 3)
-        for a, b in stance_intervals(t, sched[:, i]):
-            ax.axvspan(a, b, color="0.85", lw=0, zorder=0)
-        ax.plot(t, fmag[:, i], "C1", lw=2.2, alpha=0.6, label="|f|")
-        ax.plot(t, fz[:, i], "C0", lw=1.0, label="f normal (z)")
-        ax.axhline(0.0, color="k", lw=0.5)
-        ax.set_ylim(min(-0.05 * fmax, float(np.nanmin(fz)) if np.isfinite(fz).any() else 0.0),
-                    1.1 * max(fmax, 1e-9))
-        frac = float(sched[:, i].mean()) if T else 0.0
-        ax.set_title(f"contact force {names[i]} [N]  (shaded: scheduled stance, "
-                     f"duty {frac:.2f})", fontsize=9)
-        if i == 0:
-            ax.legend(fontsize=7, loc="upper right")
-
-    # last row: torque usage
-    ax = _ax(nrows - 1, 0, 6)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.abs(tau) / np.where(lim > 0, lim, np.nan)
-    for j in range(na):
-        ax.plot(t, ratio[:, j], lw=0.5, alpha=0.6)
-    if na:
-        rmax = np.nanmax(ratio, axis=1) if np.isfinite(ratio).any() else np.zeros(T)
-        ax.plot(t, rmax, "k", lw=1.3, label="max over joints")
-        peak = float(np.nanmax(rmax)) if np.isfinite(rmax).any() else float("nan")
-    else:
-        peak = float("nan")
-    ax.axhline(1.0, color="r", ls="--", lw=1.2, label="limit")
-    ax.set_ylim(0.0, max(1.15, 1.05 * peak if np.isfinite(peak) else 1.15))
-    ax.set_title(f"|tau| / tau_limit per joint  (peak {peak:.2f})", fontsize=9)
-    ax.set_xlabel("t [s]", fontsize=8)
-    ax.legend(fontsize=7, loc="upper right")
-
+    _velocity_row(_ax, t, v, vc)
+    _state_row(_ax, t, h, rpy, st)
+    _foot_rows(_ax, t, f, sched, names)
+    _torque_row(_ax(nrows - 1, 0, 6), t, tau, lim)
     return _save(fig, path)
 
 
