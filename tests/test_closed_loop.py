@@ -62,3 +62,16 @@ def test_humanoid_random_push_is_drawn_from_the_seed(tmp_path):
         assert 0.15 <= math.hypot(*p["velocity"][:2]) <= 0.25 and p["velocity"][2] == 0.0
     assert pushes[1] != pushes[2]
     assert pushes[1]["velocity"] != [0.2, 0.0, 0.0]  # not the nominal push
+
+
+def test_humanoid_unknown_gain_is_named(tmp_path):
+    """A misspelt ``[gains]`` key was dropped silently by the humanoid runner; now a ConfigError with
+    the close match, as for the quadrupeds; an override by field name reaches the controller."""
+    toml = tmp_path / "stand_gains.toml"
+    toml.write_text('name = "stand_gains"\nrobot = "talos"\nduration = 0.01\nmode = "priority"\n'
+                    '[gains]\ndcm_kk = 2.0\n[gait]\nname = "stand"\n')
+    with pytest.raises(ConfigError, match="unknown walking gain 'dcm_kk'; did you mean 'dcm_k'"):
+        simulate_humanoid(load_scenario(str(toml)), progress=False, write_files=False)
+    with pytest.raises(ConfigError, match="walking gain dcm_k must be a finite number"):
+        simulate_humanoid(load_scenario("stand_push"), duration=0.01, progress=False, write_files=False,
+                          gains={"dcm_k": float("nan")})

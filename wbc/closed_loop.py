@@ -1,8 +1,9 @@
 """The closed loop of every MuJoCo run: a controller on a robot in MuJoCo, one tick per control step.
 
 :func:`run_loop` is written once for the quadrupeds (:mod:`wbc.run`), the humanoids
-(:mod:`wbc.run_humanoid`) and the multirotors (:func:`wbc.systems.aerial.fly`); a :class:`Family` supplies only its controller step, its recorder fields,
-its fall test and (in its own module) its summary. Per tick ``k`` (``t = k dt``):
+(:mod:`wbc.run_humanoid`) and the multirotors (:func:`wbc.systems.aerial.fly`); a :class:`Family`
+supplies only its controller step, its recorder fields, its fall test and (in its own module) its
+summary. Per tick ``k`` (``t = k dt``):
 
 1. the pushes that are due (``t >= Push.time``) change the base's world-frame velocity
    (:meth:`MujocoPlant.apply_base_impulse`);
@@ -23,6 +24,8 @@ inputs are checked here too: :func:`check_duration` (at most :data:`MAX_DURATION
 from __future__ import annotations
 
 import collections
+import dataclasses
+import difflib
 import logging
 import math
 import time
@@ -86,6 +89,26 @@ def resolve_robot(name_or_path: str):
         prof = load_profile(p)
         return load_robot(prof.name, profile=prof)
     return load_robot(name_or_path)
+
+
+def merge_gains(cls, scenario_gains: dict, overrides: dict | None, what: str):
+    """A ``cls`` (a gains dataclass) from the scenario's ``[gains]`` with ``overrides`` on top, by
+    field name.
+
+    Raises:
+        ConfigError: an unknown name (with the close matches; ``what`` names the kind, e.g.
+            "locomotion gain") or a value that is neither None nor a finite number."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    merged = {**scenario_gains, **(overrides or {})}
+    for k, val in merged.items():
+        if k not in names:
+            close = difflib.get_close_matches(k, sorted(names), n=2)
+            hint = f"; did you mean {', '.join(map(repr, close))}?" if close else ""
+            raise ConfigError(f"unknown {what} {k!r}{hint} (known: {', '.join(sorted(names))})")
+        if val is not None and (isinstance(val, bool) or not isinstance(val, (int, float))
+                                or not math.isfinite(val)):
+            raise ConfigError(f"{what} {k} must be a finite number, got {val!r}")
+    return cls(**merged)
 
 
 def check_perturbations(perturb: Perturbations | None, robot) -> Perturbations:

@@ -22,8 +22,6 @@ reproducibility").
 
 from __future__ import annotations
 
-import dataclasses
-import difflib
 import math
 from pathlib import Path
 
@@ -31,7 +29,7 @@ import numpy as np
 import pinocchio as pin
 
 from .closed_loop import (TIMING_KEYS, LoopOptions, LoopResult, Record, build_plant, check_duration,  # noqa: F401
-                          check_perturbations, check_seed, pushes_summary, resolve_robot, run_loop,
+                          check_perturbations, check_seed, merge_gains, pushes_summary, resolve_robot, run_loop,
                           step_time_summary)
 from .errors import ConfigError
 from .gaits.command import check_feasible
@@ -171,17 +169,7 @@ def locomotion_gains(scenario_gains: dict, overrides: dict | None) -> Locomotion
 
     Raises:
         ConfigError: an unknown name (with the close matches) or a non-number."""
-    names = {f.name for f in dataclasses.fields(LocomotionGains)}
-    merged = {**scenario_gains, **(overrides or {})}
-    for k, val in merged.items():
-        if k not in names:
-            close = difflib.get_close_matches(k, sorted(names), n=2)
-            hint = f"; did you mean {', '.join(map(repr, close))}?" if close else ""
-            raise ConfigError(f"unknown locomotion gain {k!r}{hint} (known: {', '.join(sorted(names))})")
-        if val is not None and (isinstance(val, bool) or not isinstance(val, (int, float))
-                                or not math.isfinite(val)):
-            raise ConfigError(f"locomotion gain {k} must be a finite number, got {val!r}")
-    return LocomotionGains(**merged)
+    return merge_gains(LocomotionGains, scenario_gains, overrides, "locomotion gain")
 
 
 class _Quadruped:

@@ -24,7 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from .closed_loop import (LoopOptions, LoopResult, Record, build_plant, check_duration, check_perturbations,
-                          check_seed, pushes_summary, resolve_robot, run_loop, step_time_summary)
+                          check_seed, merge_gains, pushes_summary, resolve_robot, run_loop, step_time_summary)
 from .errors import ConfigError
 from .gaits.support import polygon_margin, support_polygon
 from .perturb import Perturbations, scenario_pushes
@@ -121,8 +121,9 @@ class _Humanoid:
         return bool(q[2] < self.h0 - 0.25 * self.ctl.com_height or self.torso_up < math.cos(0.5))
 
 
-def _controller(sc: Scenario, robot, robot_name: str, cmd, dt: float) -> WalkingController:
-    """The scenario's walking controller on ``robot`` (checked: soles, a biped gait, the command)."""
+def _controller(sc: Scenario, robot, robot_name: str, cmd, dt: float, gains: dict | None) -> WalkingController:
+    """The scenario's walking controller on ``robot`` with the scenario's ``[gains]`` and ``gains`` on
+    top (:class:`WalkingGains` fields; checked: soles, a biped gait, the gains, the command)."""
     prof = robot.profile
     if prof is None or len(prof.feet) != 2 or not robot.floating_base:
         raise ConfigError(f"stack {sc.name!r} needs a humanoid profile (2 feet); {robot_name!r} is not one")
@@ -132,7 +133,7 @@ def _controller(sc: Scenario, robot, robot_name: str, cmd, dt: float) -> Walking
     if sc.gait not in HUMANOID_GAITS:
         raise ConfigError(f"stack {sc.name!r}: gait {sc.gait!r} is a quadruped gait; a humanoid takes "
                           f"{', '.join(map(repr, HUMANOID_GAITS))}")
-    gains = WalkingGains(**{k: v for k, v in sc.gains.items() if hasattr(WalkingGains, k)})
+    gains = merge_gains(WalkingGains, sc.gains, gains, "walking gain")
     t_single = None
     t_double = None
     if sc.period is not None:  # [gait] period = step period, duty = single-support fraction
@@ -150,21 +151,23 @@ def _controller(sc: Scenario, robot, robot_name: str, cmd, dt: float) -> Walking
 def simulate_humanoid(sc: Scenario, *, robot_name: str | None = None, duration: float | None = None,
                       command: tuple[float, float, float] | None = None, out_dir: Path | None = None,
                       seed: int = 0, live: bool = False, progress: bool = True, write_files: bool = True,
-                      dt: float = 1e-3, perturb: Perturbations | None = None, record: bool = False) -> dict:
+                      dt: float = 1e-3, perturb: Perturbations | None = None, record: bool = False,
+                      gains: dict | None = None) -> dict:
     """Run scenario ``sc`` on a humanoid; return the summary dict (and write the files).
 
     The arguments are those of :func:`wbc.run.simulate` (``perturb``: pushes, plant perturbations,
-    sensor noise and latency of :mod:`wbc.perturb`; ``record``: the summary also gets ``"log"``).
+    sensor noise and latency of :mod:`wbc.perturb`; ``record``: the summary also gets ``"log"``;
+    ``gains``: :class:`WalkingGains` fields overriding the scenario's ``[gains]``).
 
     Raises:
-        ConfigError: a robot without two soles, a quadruped gait, a bad duration, seed, command or
-            perturbation."""
+        ConfigError: a robot without two soles, a quadruped gait, a bad duration, seed, command,
+            gain (an unknown name too) or perturbation."""
     seed = check_seed(seed)
     robot_name = robot_name or sc.robot
     robot = resolve_robot(robot_name)  # a profile name or a profile .toml path, as for the quadrupeds
     duration = check_duration(sc.duration if duration is None else duration, dt)
     cmd = command if command is not None else sc.command_for(robot.name)
-    ctl = _controller(sc, robot, robot_name, cmd, dt)
+    ctl = _controller(sc, robot, robot_name, cmd, dt, gains)
     perturb = check_perturbations(perturb, robot)
     push_rng, noise_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
     pushes = sorted([p for d in sc.pushes for p in scenario_pushes(d, duration, push_rng)] + list(perturb.pushes),
