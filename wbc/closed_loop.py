@@ -260,9 +260,10 @@ class LoopResult:
 
 @dataclass(frozen=True)
 class LoopOptions:
-    """How :func:`run_loop` runs: ``duration`` and ``dt`` (s), the ``pushes`` (sorted by time), the
-    ``perturb`` ations, the measurement noise generator, ``record`` (also keep ``v``, the contact
-    flags and the statuses), ``progress`` and ``live`` (a meshcat viewer)."""
+    """How :func:`run_loop` runs: ``duration`` and ``dt`` (s), the ``pushes`` (sorted by time),
+    ``perturb`` (the plant's and the sensors' perturbations), ``noise_rng`` (the measurement noise's
+    generator), ``record`` (also keep ``v``, the contact flags and the statuses), ``progress`` and
+    ``live`` (a meshcat viewer)."""
 
     duration: float
     dt: float
