@@ -95,9 +95,22 @@ def _setpoint_fn(start, waypoints):
 
 def simulate_system(scenario: dict, robot_name: str | None = None, duration: float | None = None,
                     out_dir: Path | str | None = None, progress: bool = True) -> dict:
-    """Run ``scenario`` (a dict as parsed from TOML) on ``robot_name`` (default ``scenario["robot"]``)
-    for ``duration`` s (default ``scenario["duration"]``); write playback.html, plots.png and
-    summary.json into ``out_dir`` (if given); return the summary."""
+    """Run a system scenario: a multirotor through the closed loop of :mod:`wbc.closed_loop`
+    (:func:`wbc.systems.aerial.fly`), the kinematic mobile manipulator, the fixed wing's rigid-body
+    integrator (see the module docstring).
+
+    Args:
+        scenario: the stack as a dict (parsed TOML; the system settings in ``[gains]``).
+        robot_name: default ``scenario["robot"]``.
+        duration: simulated seconds (default ``scenario["duration"]``, at most ``MAX_DURATION_S``).
+        out_dir: where playback.html, plots.png and summary.json go (None: nowhere).
+        progress: the progress on stderr.
+
+    Returns:
+        The summary.
+
+    Raises:
+        ConfigError: no robot, a robot that is no system, a bad duration or ``[gains]`` key."""
     if not isinstance(scenario, dict):
         raise ConfigError("simulate_system needs the scenario as a dict (parsed TOML)")
     robot_name = robot_name or scenario.get("robot")
