@@ -1,7 +1,10 @@
 """Closed-loop humanoid runs: a walking scenario on a biped in MuJoCo, with playback, plots and a summary.
 
 ``simulate_humanoid(...)`` has the signature of :func:`wbc.run.simulate` (``wbc run`` dispatches a
-scenario to it when the robot's profile has two flat soles). Control and simulation run at 1 kHz.
+scenario to it when the robot's profile has two flat soles, :mod:`wbc.dispatch`) and runs through
+the same closed loop (:func:`wbc.closed_loop.run_loop`: pushes, sensor noise, latency, plant
+perturbations, progress, viewer); this module supplies the :class:`WalkingController`, the
+humanoid's per-tick fields and its summary. Control and simulation run at 1 kHz.
 
 Measured per tick and summarised:
 
