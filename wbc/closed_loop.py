@@ -38,7 +38,8 @@ import pinocchio as pin
 
 from .errors import ConfigError
 from .model.loader import load_robot
-from .perturb import ENCODER_VELOCITY_NOISE, PATCH_HEIGHT, Perturbations, Push, friction_patch_box, terrain_boxes
+from .perturb import (ENCODER_VELOCITY_NOISE, PATCH_HEIGHT, Perturbations, Push, friction_patch_box, scenario_pushes,
+                      terrain_boxes)
 from .plants.mujoco_plant import MujocoPlant
 from .profiles import load_profile
 from .progress import Progress
@@ -121,6 +122,20 @@ def check_perturbations(perturb: Perturbations | None, robot) -> Perturbations:
         raise ConfigError(f"perturbation friction_patch: {robot.name} has no foot {perturb.friction_patch[0]!r}; "
                           f"feet: {', '.join(feet) or 'none'}")
     return perturb
+
+
+def seeded_pushes(tables: list[dict], perturb: Perturbations, duration: float,
+                  seed: int) -> tuple[tuple[Push, ...], np.random.Generator]:
+    """A run's pushes and its measurement noise generator from one seed.
+
+    ``seed`` spawns two independent streams (:class:`numpy.random.SeedSequence`): the first draws
+    the scenario's random pushes (``tables``: its ``[[push]]`` tables, :func:`wbc.perturb.scenario_pushes`
+    over ``[0, duration)``), the second is returned for the measurement noise. Returns the
+    scenario's pushes and ``perturb``'s, sorted by time, and that generator."""
+    push_rng, noise_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(check_seed(seed)).spawn(2))
+    pushes = sorted([p for d in tables for p in scenario_pushes(d, duration, push_rng)] + list(perturb.pushes),
+                    key=lambda p: p.time)
+    return tuple(pushes), noise_rng
 
 
 class Sensors:
@@ -256,6 +271,11 @@ class LoopResult:
     tally: StatusTally
     wall_s: float
     arrays: dict[str, np.ndarray]
+
+    def log(self) -> dict[str, np.ndarray]:
+        """A recorded run's per-tick log (the summary's ``"log"``): ``t, q, v, tau, command,
+        contact, status``."""
+        return {k: self.arrays[k] for k in ("t", "q", "v", "tau", "command", "contact", "status")}
 
 
 @dataclass(frozen=True)

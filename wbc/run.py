@@ -30,11 +30,11 @@ import pinocchio as pin
 
 from .closed_loop import (TIMING_KEYS, LoopOptions, LoopResult, Record, build_plant, check_duration,  # noqa: F401
                           check_perturbations, check_seed, merge_gains, pushes_summary, resolve_robot, run_loop,
-                          step_time_summary)
+                          seeded_pushes, step_time_summary)
 from .errors import ConfigError
 from .gaits.command import check_feasible
 from .locomotion import LocomotionController, LocomotionGains
-from .perturb import Perturbations, scenario_pushes
+from .perturb import Perturbations
 from .scenario import Scenario
 from .trajectories import minimum_jerk_ramp
 from .viewer.output import write_run
@@ -257,14 +257,12 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
     perturb = check_perturbations(perturb, robot)
     cmd = command if command is not None else sc.command_for(robot.name)
     ctl = _controller(sc, robot, cmd, dt, gains)
-    push_rng, noise_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
-    pushes = sorted([p for d in sc.pushes for p in scenario_pushes(d, duration, push_rng)] + list(perturb.pushes),
-                    key=lambda p: p.time)
+    pushes, noise_rng = seeded_pushes(sc.pushes, perturb, duration, seed)
     plant, q0 = build_plant(robot, perturb, robot.standing_configuration(), dt)
     motion = _Motion(sc.motion, ctl, robot, q0) if sc.motion else None
     mu = robot.profile.friction if perturb.ground_friction is None else perturb.ground_friction
     fam = _Quadruped(robot, ctl, motion, mu)
-    res = run_loop(fam, plant, LoopOptions(duration, dt, tuple(pushes), perturb, noise_rng, record=record,
+    res = run_loop(fam, plant, LoopOptions(duration, dt, pushes, perturb, noise_rng, record=record,
                                            progress=progress, live=live))
     a = res.arrays
     rpy, base_vel = _base_motion(a["q"], a["base_v"])
@@ -274,7 +272,7 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
     if write_files and out_dir is not None:
         _write_files(out_dir, summary, sc, robot, a, dt, rpy, base_vel)
     if record:
-        summary["log"] = {k: a[k] for k in ("t", "q", "v", "tau", "command", "contact", "status")}
+        summary["log"] = res.log()
     return summary
 
 

@@ -27,10 +27,11 @@ import numpy as np
 import pinocchio as pin
 
 from .closed_loop import (LoopOptions, LoopResult, Record, build_plant, check_duration, check_perturbations,
-                          check_seed, merge_gains, pushes_summary, resolve_robot, run_loop, step_time_summary)
+                          check_seed, merge_gains, pushes_summary, resolve_robot, run_loop, seeded_pushes,
+                          step_time_summary)
 from .errors import ConfigError
 from .gaits.support import polygon_margin, support_polygon
-from .perturb import Perturbations, scenario_pushes
+from .perturb import Perturbations
 from .scenario import Scenario
 from .viewer.output import write_run
 from .walking import WalkingController, WalkingGains
@@ -172,18 +173,16 @@ def simulate_humanoid(sc: Scenario, *, robot_name: str | None = None, duration: 
     cmd = command if command is not None else sc.command_for(robot.name)
     ctl = _controller(sc, robot, robot_name, cmd, dt, gains)
     perturb = check_perturbations(perturb, robot)
-    push_rng, noise_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
-    pushes = sorted([p for d in sc.pushes for p in scenario_pushes(d, duration, push_rng)] + list(perturb.pushes),
-                    key=lambda p: p.time)
+    pushes, noise_rng = seeded_pushes(sc.pushes, perturb, duration, seed)
     plant, q0 = build_plant(robot, perturb, None, dt)
     fam = _Humanoid(robot, ctl, float(q0[2]))
-    res = run_loop(fam, plant, LoopOptions(duration, dt, tuple(pushes), perturb, noise_rng, record=record,
+    res = run_loop(fam, plant, LoopOptions(duration, dt, pushes, perturb, noise_rng, record=record,
                                            progress=progress, live=live))
     summary = _summary(sc, fam, plant, res, cmd, dt) | {"seed": seed, "perturbations": perturb.non_default()}
     if write_files and out_dir is not None:
         _write_files(out_dir, summary, sc, robot, res.arrays, dt)
     if record:
-        summary["log"] = {k: res.arrays[k] for k in ("t", "q", "v", "tau", "command", "contact", "status")}
+        summary["log"] = res.log()
     return summary
 
 

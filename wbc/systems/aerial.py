@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ..closed_loop import LoopOptions, build_plant, check_perturbations, check_seed, run_loop
+from ..closed_loop import LoopOptions, build_plant, check_perturbations, run_loop, seeded_pushes
 from ..errors import InputError
 from ..formulations.actuated import ActuatedInverseDynamics, Thrusters, actuation_map, thrusters_from_profile
 from ..model.robot import RobotModel
@@ -322,9 +322,9 @@ def fly(robot: RobotModel, controller, setpoint, duration: float, *, dt: float =
         plant, q0 = build_plant(robot, perturb, q0, dt, thrusters=controller.th)
     else:
         plant.reset(q0)
-    noise_rng = np.random.default_rng(np.random.SeedSequence(check_seed(seed)).spawn(2)[1])
+    pushes, noise_rng = seeded_pushes([], perturb, duration, seed)
     fam = _Flight(robot, controller, setpoint, control_every)
-    res = run_loop(fam, plant, LoopOptions(duration, dt, perturb.pushes, perturb, noise_rng, progress=progress))
+    res = run_loop(fam, plant, LoopOptions(duration, dt, pushes, perturb, noise_rng, progress=progress))
     a = {k: v[::log_every] for k, v in res.arrays.items()}
     R = [pin.Quaternion(qk[3:7]).normalized().toRotationMatrix() for qk in a["q"]]
     out = {"t": a["t"], "q": a["q"], "p": a["q"][:, :3].copy(), "rpy": np.array([pin.rpy.matrixToRpy(r) for r in R]),
