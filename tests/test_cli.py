@@ -258,7 +258,10 @@ def test_quiet_and_verbose(tmp_path):
     quiet = _wbc("run", "trot", "--duration", "0.2", "--out", str(tmp_path / "b"), "-q")
     assert loud.returncode == 0 and quiet.returncode == 0, loud.stderr + quiet.stderr
     assert "simulating" in loud.stderr and "200/200" in loud.stderr.replace(" ", ""), loud.stderr
-    assert "\r" not in loud.stderr and loud.stderr.count("simulating") == 4, repr(loud.stderr)
+    # (text mode reads a "\r" as a line end: on main tqdm's redraws came back as several lines)
+    marks = [ln for ln in loud.stderr.splitlines() if "simulating" in ln]
+    assert [ln.split(",")[0] for ln in marks] == [f"  simulating: {p:3d}% ({2 * p}/200 ticks)"
+                                                  for p in (25, 50, 75, 100)], loud.stderr
     assert quiet.stderr == "", quiet.stderr
     assert "wbc run trot" in loud.stdout and "wbc run trot" not in quiet.stdout
     assert "wrote" in quiet.stdout

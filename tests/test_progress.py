@@ -74,10 +74,11 @@ def test_disabled_or_empty_prints_nothing():
 
 def test_humanoid_run_logs_a_few_lines(tmp_path):
     """``wbc run stand_push`` (Talos) with stderr a pipe: the four progress lines, no ``\\r``
-    (on main: one line of 51 ``\\r`` updates for these 50 ticks)."""
+    (on main: one line of 50 ``\\r`` updates for these 50 ticks, one per 2 %)."""
     r = subprocess.run([sys.executable, "-m", "wbc.cli", "run", "stand_push", "--duration", "0.05",
-                        "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr
-    assert "\r" not in r.stderr, repr(r.stderr[:300])
-    lines = [ln for ln in r.stderr.splitlines() if "simulating" in ln]
-    assert len(lines) == 4 and "100% (50/50 ticks)" in lines[-1], r.stderr
+                        "--out", str(tmp_path / "o")], capture_output=True, timeout=600)  # bytes: "\r" kept
+    err = r.stderr.decode()
+    assert r.returncode == 0, err
+    assert "\r" not in err, repr(err[:300])
+    lines = [ln for ln in err.splitlines() if "simulating" in ln]
+    assert len(lines) == 4 and "100% (50/50 ticks)" in lines[-1], err
