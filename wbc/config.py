@@ -250,6 +250,104 @@ def _trajectory(spec, p0: np.ndarray, where: str) -> CircleTrajectory:
 
 
 # ---------------------------------------------------------------------------------- one task
+def _frame_task(t: dict, robot: RobotModel, kw: dict, kind: str, where: str):
+    """A frame_pose / frame_position / frame_orientation task and its trajectory reference (or None)."""
+    tg, traj, ref = t.get("target"), t.get("trajectory"), None
+    if "frame" not in t:
+        raise ConfigError(f"{where}: {kind} needs frame = NAME")
+    frame = _frame(robot, t["frame"], "frame", where)
+    T0 = _placement_q0(robot, frame)
+    if tg is not None:
+        check_keys(tg, _TARGET_KEYS[kind], f"{where}: target")
+        p = _position_target(tg, T0.translation, where) if kind != "frame_orientation" else None
+        R = _rotation_target(tg, T0.rotation, where) if kind != "frame_position" else None
+        if kind == "frame_pose":
+            kw["target"] = pin.SE3(T0.rotation if R is None else R, T0.translation if p is None else p)
+        elif kind == "frame_position" and p is not None:
+            kw["target"] = p
+        elif kind == "frame_orientation" and R is not None:
+            kw["target"] = R
+    cls = {"frame_pose": FramePoseTask, "frame_position": FramePositionTask,
+           "frame_orientation": FrameOrientationTask}[kind]
+    item = _construct(cls, (frame, robot), kw, where)
+    if traj is not None:
+        ref = Reference(item, _trajectory(traj, T0.translation, where))
+    return item, ref
+
+
+def _relative_frame_task(t: dict, robot: RobotModel, kw: dict, kind: str, where: str):
+    """A relative_frame task (frame_b's pose in frame_a), no reference."""
+    tg = t.get("target")
+    for k in ("frame_a", "frame_b"):
+        if k not in t:
+            raise ConfigError(f"{where}: relative_frame needs frame_a and frame_b")
+    fa = _frame(robot, t["frame_a"], "frame_a", where)
+    fb = _frame(robot, t["frame_b"], "frame_b", where)
+    item = _construct(RelativeFrameTask, (fa, fb, robot), kw, where)
+    if tg is not None:
+        check_keys(tg, _TARGET_KEYS[kind], f"{where}: target")
+        p = _position_target(tg, item.offset.copy(), where)
+        R = _rotation_target(tg, item.rotation.copy(), where)
+        item.set_target(item.offset if p is None else p, item.rotation if R is None else R)
+    return item, None
+
+
+def _com_task(t: dict, robot: RobotModel, kw: dict, kind: str, where: str):
+    """A com task (target relative to the CoM at q0) and its trajectory reference (or None)."""
+    tg, traj, ref = t.get("target"), t.get("trajectory"), None
+    d = robot.model.createData()
+    c0 = pin.centerOfMass(robot.model, d, robot.q0).copy()
+    if tg is not None:
+        check_keys(tg, _TARGET_KEYS[kind], f"{where}: target")
+        p = _position_target(tg, c0, where)
+        if p is not None:
+            kw["target"] = p
+    item = _construct(ComTask, (robot,), kw, where)
+    if traj is not None:
+        ref = Reference(item, _trajectory(traj, c0, where))
+    return item, ref
+
+
+def _posture_task(t: dict, robot: RobotModel, kw: dict, kind: str, where: str):
+    """A posture task on ``joints`` (default all), the target a table by joint name or one value each."""
+    tg = t.get("target")
+    joints = t.get("joints")
+    if joints is not None:
+        if not isinstance(joints, list) or not joints or not all(isinstance(j, str) for j in joints):
+            raise ConfigError(f"{where}: joints must be a non-empty list of joint names, got {joints!r}")
+        for j in joints:
+            if j not in robot.joint_names:
+                raise ConfigError(f"{where}: robot {robot.name!r} has no joint {j!r}"
+                                  f"{did_you_mean(j, robot.joint_names)}")
+        kw["joints"] = joints
+    names = joints if joints is not None else robot.joint_names
+    if tg is not None:
+        if isinstance(tg, dict):
+            bad = set(tg) - set(names)
+            if bad:
+                raise ConfigError(f"{where}: target names joints {sorted(bad)} that the task does not "
+                                  f"control; its joints: {names}")
+            q0 = robot.joint_positions(robot.q0)
+            vals = np.array([q0[robot.joint_index(j)] for j in names])
+            for j, v in tg.items():
+                vals[names.index(j)] = scalar(v, f"{where}: target.{j}", error=ConfigError)
+            kw["target"] = vals
+        else:
+            kw["target"] = vector(tg, len(names), f"{where}: target (one value per joint)", error=ConfigError)
+    return _construct(PostureTask, (robot,), kw, where), None
+
+
+def _momentum_task(t: dict, robot: RobotModel, kw: dict, kind: str, where: str):
+    """A momentum task, the target ``[linear; angular]`` (6)."""
+    tg = t.get("target")
+    if tg is not None:
+        mom = vector(tg, 6, f"{where}: target (momentum [linear; angular])", error=ConfigError)
+    item = _construct(MomentumTask, (robot,), kw, where)
+    if tg is not None:
+        item.set_target(mom)
+    return item, None
+
+
 def _build_item(t: dict, robot: RobotModel, where: str):
     """(item, reference or None, checked) for one [[level.task]] table."""
     if not isinstance(t, dict):
@@ -287,86 +385,12 @@ def _build_item(t: dict, robot: RobotModel, where: str):
             kw[k] = finite(t[k], f"{where}: {k}", error=ConfigError)
     if "mask" in t:
         kw["mask"] = t["mask"]
-    tg = t.get("target")
-    traj = t.get("trajectory")
-    ref = None
-
-    if kind in ("frame_pose", "frame_position", "frame_orientation"):
-        if "frame" not in t:
-            raise ConfigError(f"{where}: {kind} needs frame = NAME")
-        frame = _frame(robot, t["frame"], "frame", where)
-        T0 = _placement_q0(robot, frame)
-        if tg is not None:
-            check_keys(tg, _TARGET_KEYS[kind], f"{where}: target")
-            p = _position_target(tg, T0.translation, where) if kind != "frame_orientation" else None
-            R = _rotation_target(tg, T0.rotation, where) if kind != "frame_position" else None
-            if kind == "frame_pose":
-                kw["target"] = pin.SE3(T0.rotation if R is None else R, T0.translation if p is None else p)
-            elif kind == "frame_position" and p is not None:
-                kw["target"] = p
-            elif kind == "frame_orientation" and R is not None:
-                kw["target"] = R
-        cls = {"frame_pose": FramePoseTask, "frame_position": FramePositionTask,
-               "frame_orientation": FrameOrientationTask}[kind]
-        item = _construct(cls, (frame, robot), kw, where)
-        if traj is not None:
-            ref = Reference(item, _trajectory(traj, T0.translation, where))
-    elif kind == "relative_frame":
-        for k in ("frame_a", "frame_b"):
-            if k not in t:
-                raise ConfigError(f"{where}: relative_frame needs frame_a and frame_b")
-        fa = _frame(robot, t["frame_a"], "frame_a", where)
-        fb = _frame(robot, t["frame_b"], "frame_b", where)
-        item = _construct(RelativeFrameTask, (fa, fb, robot), kw, where)
-        if tg is not None:
-            check_keys(tg, _TARGET_KEYS[kind], f"{where}: target")
-            p = _position_target(tg, item.offset.copy(), where)
-            R = _rotation_target(tg, item.rotation.copy(), where)
-            item.set_target(item.offset if p is None else p, item.rotation if R is None else R)
-    elif kind == "com":
-        d = robot.model.createData()
-        c0 = pin.centerOfMass(robot.model, d, robot.q0).copy()
-        if tg is not None:
-            check_keys(tg, _TARGET_KEYS[kind], f"{where}: target")
-            p = _position_target(tg, c0, where)
-            if p is not None:
-                kw["target"] = p
-        item = _construct(ComTask, (robot,), kw, where)
-        if traj is not None:
-            ref = Reference(item, _trajectory(traj, c0, where))
-    elif kind == "posture":
-        joints = t.get("joints")
-        if joints is not None:
-            if not isinstance(joints, list) or not joints or not all(isinstance(j, str) for j in joints):
-                raise ConfigError(f"{where}: joints must be a non-empty list of joint names, got {joints!r}")
-            for j in joints:
-                if j not in robot.joint_names:
-                    raise ConfigError(f"{where}: robot {robot.name!r} has no joint {j!r}"
-                                      f"{did_you_mean(j, robot.joint_names)}")
-            kw["joints"] = joints
-        names = joints if joints is not None else robot.joint_names
-        if tg is not None:
-            if isinstance(tg, dict):
-                bad = set(tg) - set(names)
-                if bad:
-                    raise ConfigError(f"{where}: target names joints {sorted(bad)} that the task does not "
-                                      f"control; its joints: {names}")
-                q0 = robot.joint_positions(robot.q0)
-                vals = np.array([q0[robot.joint_index(j)] for j in names])
-                for j, v in tg.items():
-                    vals[names.index(j)] = scalar(v, f"{where}: target.{j}", error=ConfigError)
-                kw["target"] = vals
-            else:
-                kw["target"] = vector(tg, len(names), f"{where}: target (one value per joint)", error=ConfigError)
-        item = _construct(PostureTask, (robot,), kw, where)
-    elif kind == "momentum":
-        if tg is not None:
-            mom = vector(tg, 6, f"{where}: target (momentum [linear; angular])", error=ConfigError)
-        item = _construct(MomentumTask, (robot,), kw, where)
-        if tg is not None:
-            item.set_target(mom)
-    else:  # pragma: no cover - _KINDS and this chain agree
+    build = {"frame_pose": _frame_task, "frame_position": _frame_task, "frame_orientation": _frame_task,
+             "relative_frame": _relative_frame_task, "com": _com_task, "posture": _posture_task,
+             "momentum": _momentum_task}.get(kind)
+    if build is None:  # pragma: no cover - _KINDS and this table agree
         raise ConfigError(f"{where}: kind {kind!r} not implemented")
+    item, ref = build(t, robot, kw, kind, where)
     return item, ref, check
 
 
