@@ -41,13 +41,14 @@ flyer, world z up: ``(x, y, z) = (N, -E, h)``, body ``(x, y, z) = (forward, left
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import ConfigError
 from ..progress import Progress
-from ..run import check_duration, resolve_robot
+from ..closed_loop import check_duration, resolve_robot
 from ..viewer.output import write_run
 from ..viewer.plots import plot_tracking
 
@@ -94,9 +95,22 @@ def _setpoint_fn(start, waypoints):
 
 def simulate_system(scenario: dict, robot_name: str | None = None, duration: float | None = None,
                     out_dir: Path | str | None = None, progress: bool = True) -> dict:
-    """Run ``scenario`` (a dict as parsed from TOML) on ``robot_name`` (default ``scenario["robot"]``)
-    for ``duration`` s (default ``scenario["duration"]``); write playback.html, plots.png and
-    summary.json into ``out_dir`` (if given); return the summary."""
+    """Run a system scenario: a multirotor through the closed loop of :mod:`wbc.closed_loop`
+    (:func:`wbc.systems.aerial.fly`), the kinematic mobile manipulator, the fixed wing's rigid-body
+    integrator (see the module docstring).
+
+    Args:
+        scenario: the stack as a dict (parsed TOML; the system settings in ``[gains]``).
+        robot_name: default ``scenario["robot"]``.
+        duration: simulated seconds (default ``scenario["duration"]``, at most ``MAX_DURATION_S``).
+        out_dir: where playback.html, plots.png and summary.json go (None: nowhere).
+        progress: the progress on stderr.
+
+    Returns:
+        The summary.
+
+    Raises:
+        ConfigError: no robot, a robot that is no system, a bad duration or ``[gains]`` key."""
     if not isinstance(scenario, dict):
         raise ConfigError("simulate_system needs the scenario as a dict (parsed TOML)")
     robot_name = robot_name or scenario.get("robot")
@@ -104,12 +118,13 @@ def simulate_system(scenario: dict, robot_name: str | None = None, duration: flo
         raise ConfigError("no robot: give robot_name or a 'robot' key in the scenario")
     duration = check_duration(scenario.get("duration", 5.0) if duration is None else duration, 1e-3)
     gains = dict(scenario.get("gains", {}))
-    with Progress(100, progress, unit="%") as bar:
-        return _dispatch(scenario, str(robot_name), duration, out_dir, gains, bar)
+    return _dispatch(scenario, str(robot_name), duration, out_dir, gains, progress)
 
 
-def _dispatch(scenario: dict, robot_name: str, duration: float, out_dir, gains: dict, bar: Progress) -> dict:
-    """The system's simulation of ``robot_name`` (``bar`` advances by fractions of the run)."""
+def _dispatch(scenario: dict, robot_name: str, duration: float, out_dir, gains: dict, progress: bool) -> dict:
+    """The system's simulation of ``robot_name`` (a multirotor in the closed loop of
+    :mod:`wbc.closed_loop`; the kinematic mobile manipulator and the fixed wing's rigid-body
+    integrator with a progress bar in percent)."""
     system = gains.get("system")
     if str(robot_name) in FIXED_WING_ROBOTS or system == "fixed_wing":
         if str(robot_name) not in FIXED_WING_ROBOTS:
@@ -119,10 +134,12 @@ def _dispatch(scenario: dict, robot_name: str, duration: float, out_dir, gains: 
         if system not in (None, "fixed_wing"):
             raise ConfigError(f"robot {robot_name!r} is a fixed-wing aircraft, but the stack says "
                               f"system = {system!r}")
-        return _fixed_wing(scenario, str(robot_name), duration, out_dir, gains, bar)
+        with Progress(100, progress, unit="%") as bar:
+            return _fixed_wing(scenario, str(robot_name), duration, out_dir, gains, bar)
     if str(robot_name).startswith("mobile_"):
-        return _mobile(scenario, robot_name, duration, out_dir, gains, bar)
-    return _aerial(scenario, robot_name, duration, out_dir, gains, bar)
+        with Progress(100, progress, unit="%") as bar:
+            return _mobile(scenario, robot_name, duration, out_dir, gains, bar)
+    return _aerial(scenario, robot_name, duration, out_dir, gains, progress)
 
 
 def _write(out_dir, robot, Q, dt, title, t, ref, meas, labels, units, summary):
@@ -132,7 +149,7 @@ def _write(out_dir, robot, Q, dt, title, t, ref, meas, labels, units, summary):
               plot=lambda path: plot_tracking(path, t, ref, meas, labels, title=title, units=units))
 
 
-def _aerial(sc, robot_name, duration, out_dir, gains, bar):
+def _aerial(sc, robot_name, duration, out_dir, gains, progress: bool):
     from .aerial import CascadedFlightController, FlightGains, WholeBodyFlightController, fly, step_metrics
 
     robot = resolve_robot(robot_name)
@@ -157,15 +174,7 @@ def _aerial(sc, robot_name, duration, out_dir, gains, bar):
     sp, wps = _setpoint_fn(start, gains.get("waypoints", []))
     dt = 1e-3
     wall0 = time.perf_counter()
-    n = int(round(duration / dt))
-
-    def sp_bar(t, _n=n):
-        k = int(round(t / dt))
-        if k % 50 == 0 or k == _n - 1:
-            bar.fraction((k + 1) / _n)
-        return sp(t)
-    L = fly(robot, ctl, sp_bar, duration, dt=dt)
-    bar.fraction(1.0)
+    L = fly(robot, ctl, sp, duration, dt=dt, progress=progress)
     wall = time.perf_counter() - wall0
     t = L["t"]
     meas = np.column_stack([L["p"], L["rpy"][:, 2]])
@@ -298,11 +307,21 @@ def _aircraft_q(x) -> np.ndarray:
     return Q
 
 
-def _fixed_wing(sc, robot_name, duration, out_dir, gains, bar):
-    from .fixed_wing import (Aircraft, TrimError, TurnAutopilot, air_data, fit_circle, rk4_step, trim_level,
-                             turn_radius, turn_rate)
-    from .multirotor import rot_zyx
+@dataclass(frozen=True)
+class _TurnSettings:
+    """A fixed-wing stack's ``[gains]``: airspeed ``V`` (m/s), ``bank`` (rad), altitude ``h_c`` (m),
+    ``roll_in`` and ``fit_after`` (s), and the :class:`TurnAutopilot` gains."""
 
+    V: float
+    bank: float
+    h_c: float
+    roll_in: float
+    fit_after: float
+    autopilot: dict
+
+
+def _turn_settings(gains: dict, duration: float) -> _TurnSettings:
+    """The fixed-wing settings of ``gains`` (ConfigError naming the key on a bad one)."""
     bad = [k for k in gains if k not in _FW_KEYS | _FW_AUTOPILOT_KEYS]
     if bad:
         raise ConfigError(f"unknown [gains] keys {bad} for a fixed-wing stack; "
@@ -318,7 +337,6 @@ def _fixed_wing(sc, robot_name, duration, out_dir, gains, bar):
             raise ConfigError(f"[gains] {key} must be finite, got {v}")
         return v
 
-    ac = Aircraft()
     V = num("airspeed", 25.0)
     bank = np.radians(num("bank_deg", 30.0))
     h_c = num("altitude", 100.0)
@@ -330,18 +348,25 @@ def _fixed_wing(sc, robot_name, duration, out_dir, gains, bar):
         raise ConfigError(f"roll_in = {roll_in:g} s must lie in [0, duration = {duration:g} s)")
     if not roll_in <= fit_after < duration:
         raise ConfigError(f"fit_after = {fit_after:g} s must lie in [roll_in, duration = {duration:g} s)")
-    ap_gains = {k: num(k, 0.0) for k in gains if k in _FW_AUTOPILOT_KEYS}
+    return _TurnSettings(V, bank, h_c, roll_in, fit_after, {k: num(k, 0.0) for k in gains if k in _FW_AUTOPILOT_KEYS})
+
+
+def _fly_turn(ac, st: _TurnSettings, duration: float, dt: float, bar: Progress):
+    """Trim straight and level, fly ``duration`` s with RK4 steps of ``dt``, the turn commanded from
+    ``roll_in``. Returns ``(X (n+1, 12), bank_cmd (n+1,), step_us (n,), trim_turning, wall_s)``."""
+    from .fixed_wing import TrimError, TurnAutopilot, rk4_step, trim_level
+
     try:
-        x = trim_level(V, ac).state.copy()
-        ap = TurnAutopilot(ac, V_c=V, bank_c=0.0, h_c=h_c, **ap_gains)
+        x = trim_level(st.V, ac).state.copy()
+        ap = TurnAutopilot(ac, V_c=st.V, bank_c=0.0, h_c=st.h_c, **st.autopilot)
         trim_straight = ap.trim
-        ap.set_turn(V, bank, h_c)       # checks the turn trims before flying
+        ap.set_turn(st.V, st.bank, st.h_c)       # checks the turn trims before flying
         trim_turning = ap.trim
         ap.trim = trim_straight
     except TrimError as e:
-        raise ConfigError(f"cannot trim the aircraft at V = {V:g} m/s, bank {np.degrees(bank):g} deg: {e}") from None
-    x[11] = -h_c
-    dt = 0.01
+        raise ConfigError(f"cannot trim the aircraft at V = {st.V:g} m/s, bank {np.degrees(st.bank):g} deg: "
+                          f"{e}") from None
+    x[11] = -st.h_c
     n = int(round(duration / dt))
     X = np.empty((n + 1, 12))
     X[0] = x
@@ -351,9 +376,9 @@ def _fixed_wing(sc, robot_name, duration, out_dir, gains, bar):
     turning = False
     for k in range(n):
         t = k * dt
-        if not turning and t >= roll_in - 1e-12:
+        if not turning and t >= st.roll_in - 1e-12:
             ap.trim = trim_turning
-            ap.bank_c = bank
+            ap.bank_c = st.bank
             turning = True
         bank_cmd[k] = ap.trim.phi
         c0 = time.perf_counter()
@@ -366,13 +391,24 @@ def _fixed_wing(sc, robot_name, duration, out_dir, gains, bar):
             bar.fraction((k + 1) / n)
     bank_cmd[n] = ap.trim.phi
     bar.fraction(1.0)
-    wall = time.perf_counter() - wall0
-    t = np.arange(n + 1) * dt
+    return X, bank_cmd, step_us, trim_turning, time.perf_counter() - wall0
+
+
+def _fixed_wing(sc, robot_name, duration, out_dir, gains, bar):
+    from .fixed_wing import Aircraft, air_data, fit_circle, turn_radius, turn_rate
+    from .multirotor import rot_zyx
+
+    st = _turn_settings(gains, duration)
+    ac = Aircraft()
+    V, bank, h_c = st.V, st.bank, st.h_c
+    dt = 0.01
+    X, bank_cmd, step_us, trim_turning, wall = _fly_turn(ac, st, duration, dt, bar)
+    t = np.arange(len(X)) * dt
     air = np.array([air_data(xk)[:3] for xk in X])      # V, alpha, beta
     h = -X[:, 11]
     vel = np.array([rot_zyx(*xk[6:9]) @ xk[0:3] for xk in X])
     chi = np.unwrap(np.arctan2(vel[:, 1], vel[:, 0]))
-    sel = t >= fit_after
+    sel = t >= st.fit_after
     center, R = fit_circle(X[sel][:, 9:11])
     rate = float(np.polyfit(t[sel], chi[sel], 1)[0])
     R_cf, rate_cf = turn_radius(V, abs(bank), ac.g), turn_rate(V, abs(bank), ac.g)
@@ -380,7 +416,7 @@ def _fixed_wing(sc, robot_name, duration, out_dir, gains, bar):
         "robot": robot_name, "stack": sc.get("name", ""), "system": "fixed_wing", "controller": "TurnAutopilot",
         "duration_s": float(duration), "control_dt": dt,
         "airspeed_cmd_m_s": V, "bank_cmd_deg": float(np.degrees(bank)), "altitude_cmd_m": h_c,
-        "roll_in_s": roll_in, "fit_window_s": [float(fit_after), float(duration)],
+        "roll_in_s": st.roll_in, "fit_window_s": [float(st.fit_after), float(duration)],
         "trim": {"alpha_deg": float(np.degrees(trim_turning.alpha)), "phi_deg": float(np.degrees(trim_turning.phi)),
                  "theta_deg": float(np.degrees(trim_turning.theta)),
                  "controls": [float(c) for c in trim_turning.controls],
