@@ -46,13 +46,20 @@ from .gaits.command import BaseReference, VelocityCommand
 from .gaits.footstep import raibert_target
 from .gaits.scheduler import GaitScheduler, make_gait, smoothstep5
 from .gaits.swing import SwingTrajectory
+from .gaits.table import gait_spec
 from .model.loader import require_feet
 from .model.robot import RobotModel
+from .mpc.planner import MPCConfig, MPCPlanner
 from .stack import Stack
 from .tasks.contact import PointContact
 from .tasks.frame import FramePoseTask, FramePositionTask
 from .tasks.posture import PostureTask
 from .trajectories import MinimumJerkSegment
+
+
+#: the planners of :class:`LocomotionController`: Raibert footholds over the integrated base reference,
+#: or the convex MPC (wbc.mpc.planner)
+PLANNERS = ("raibert", "mpc")
 
 
 @dataclass
@@ -93,10 +100,13 @@ class LocomotionController:
                  dt: float = 1e-3, ramp: float = 0.02, gains: LocomotionGains | None = None,
                  backend: str = "daqp", max_acc: tuple[float, float] = (1.0, 1.0),
                  late_touchdown: float | None = None, n_faces: int = 4,
-                 touchdown_depth: float = 0.005, priority_levels: int = 2):
+                 touchdown_depth: float = 0.005, priority_levels: int = 2, planner: str = "raibert",
+                 mpc: MPCConfig | None = None):
         prof = require_feet(robot, 4, "LocomotionController")
         if mode not in ("priority", "equal"):
             raise ConfigError(f"mode must be 'priority' or 'equal', got {mode!r}")
+        if planner not in PLANNERS:
+            raise ConfigError(f"planner must be one of {', '.join(PLANNERS)}, got {planner!r}")
         self.robot = robot
         self.dt = dt
         self.ramp = ramp
@@ -110,17 +120,21 @@ class LocomotionController:
         leg = self._leg_length(robot, q_stand)
         self.leg_length = leg
         # gait timing scaled to the robot size (equal Froude number to a 0.43 m leg at the preset period)
-        sched = make_gait(gait)
+        # a gait name: the gait table (wbc/gaits/gaits.toml); a GaitSchedule as given
+        spec = gait_spec(gait) if isinstance(gait, str) else None
+        sched = make_gait(spec.schedule if spec is not None else gait)
         if period is None and sched.name != "stand":
             # capped at 1.1x the preset: on heavy, torque-limited robots (anymal_c) a longer two-leg
             # stance saturated the knees and the robot fell; the preset period trots there
             period = sched.period * min(math.sqrt(max(self.base_height, 0.1) / 0.3), 1.1)
-        sch = make_gait(gait, period, duty)
+        sch = make_gait(sched, period, duty)
         if late_touchdown is None:  # keep descending up to a third of the swing time past schedule
             late_touchdown = 0.0 if sch.duty >= 1.0 else min(0.33 * sch.swing_duration, 0.5 * sch.stance_duration)
         self.scheduler = GaitScheduler(sch, n_feet=4, max_extension=late_touchdown)
         self.touchdown_depth = touchdown_depth
         # a quarter of the base height, at most 8 cm (higher swings of heavy legs saturate the stance legs)
+        if swing_height is None and spec is not None and spec.swing_height is not None:
+            swing_height = spec.swing_height * self.base_height
         self.swing_height = swing_height if swing_height is not None else min(0.25 * self.base_height, 0.08)
         Tb = robot.frame_placement(self.base_frame)
         self.hip_offsets = []
@@ -155,10 +169,15 @@ class LocomotionController:
         self.stack.add(self.base, self._lv_base)
         self.stack._level(self._lv_post)
         self.stack.add(self.posture, self._lv_post)
-        self.formulation = InverseDynamics(robot, self.stack, list(self.contacts), backend=backend, dt=dt)
+        # with the MPC the force regularisation pulls toward the MPC's forces (each contact's f_ref)
+        self.formulation = InverseDynamics(robot, self.stack, list(self.contacts), backend=backend, dt=dt,
+                                           force_reference="contact" if planner == "mpc" else "weight_share")
         self.controller = WholeBodyController(robot, self.formulation)
         self.command = VelocityCommand(max_acc=max_acc)
         self.reference = BaseReference(q_stand[0], q_stand[1], 0.0, self.base_height, command=self.command)
+        self.planner = planner
+        self.mpc = (MPCPlanner(robot, self.scheduler, self.command, self.feet, self.hip_offsets, self.base_frame,
+                               mpc, mu) if planner == "mpc" else None)
         self.trajs = [SwingTrajectory(np.zeros(3), np.zeros(3), self.swing_height, 0.1) for _ in self.feet]
         self.in_swing = [False] * 4
         self.swing_t0 = [0.0] * 4
@@ -384,6 +403,11 @@ class LocomotionController:
         with pin.Quaternion, toRotationMatrix, R @ v and np.array a foothold cost 7.0 us, this 3.9 us
         (medians, interleaved, one process).
         """
+        if self.mpc is not None:
+            ref = self.reference
+            return self.mpc.foothold(self.t_last, i, time_to_td, ref.velocity, ref.yaw_rate,
+                                     self.scheduler.state.stance_duration, self.base_height, 0.5 * self.leg_length,
+                                     self.robot.profile.foot_radius - self.touchdown_depth)
         q, v = self.robot.q, self.robot.v
         x, y, _, qx, qy, qz, qw = q[:7].tolist()
         vx, vy, vz = v[:3].tolist()
@@ -450,6 +474,20 @@ class LocomotionController:
             v_ref[:] = (vx + svx + o[3], vy + svy + o[4], vz + svz + o[5], w0, w1, w2)
             a_ref[:] = (ax + sax + o[6], ay + say + o[7], az + saz + o[8], dw0, dw1, dw2)
 
+    def _mpc_tick(self, t: float, stance) -> None:
+        """The MPC planner's part of a tick: solve at its rate, the base target from its prediction,
+        the contact force references from its forces (wbc.mpc.planner)."""
+        mpc = self.mpc
+        mpc.update(t, stance, [self.trajs[i].p_end if self.in_swing[i] else None for i in range(4)])
+        tg = mpc.body_target(t)
+        with self.base.edit_references() as (tgt, v_ref, a_ref):
+            tgt.translation = tg.pos
+            tgt.rotation = tg.rot
+            v_ref[:] = tg.vel
+            a_ref[:] = tg.acc
+        for i, c in enumerate(self.contacts):
+            c.f_ref[:] = mpc.force(t, i)
+
     def plan(self, t: float, contact=None) -> None:
         """The planning side of one tick, before the QP: gait phases, base reference, base target,
         swing targets, footholds, contact weights and the contact set.
@@ -464,7 +502,10 @@ class LocomotionController:
         self.t_last = t
         st = self.scheduler.update(t, contact)
         self.reference.step(dt)
-        self._base_target(t)
+        if self.mpc is not None:
+            self._mpc_tick(t, st.stance)
+        else:
+            self._base_target(t)
         stance = st.stance.tolist()
         t_in = st.time_in_phase.tolist()
         t_left = st.time_left.tolist()

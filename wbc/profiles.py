@@ -63,11 +63,14 @@ GAIN_KEYS = frozenset({
 })
 
 _TOP = {"name", "description", "source", "floating_base", "base_frame", "end_effector", "torso_frame", "feet",
-        "posture", "limits", "contact", "dynamics", "gains", "actuation", "frames", "walk"}
+        "posture", "limits", "contact", "dynamics", "gains", "actuation", "frames", "walk", "mpc"}
 #: [walk] (bipeds, wbc.walking): step width, single / double support durations, swing height (m, s),
 #: step limits (m, m, rad); every value > 0
 WALK_KEYS = frozenset({"step_width", "t_single", "t_double", "swing_height", "max_step_length",
                        "max_step_lateral", "max_step_yaw"})
+#: [mpc] (quadrupeds, wbc.mpc.planner.MPCConfig checks the values): horizon (steps), dt (s), rate (Hz),
+#: state_weights (12: roll, pitch, yaw, x, y, z, wx, wy, wz, vx, vy, vz), force_weight (1/N^2)
+MPC_KEYS = frozenset({"horizon", "dt", "rate", "state_weights", "force_weight"})
 _SECTIONS: dict[str, frozenset[str]] = {
     "source": frozenset({"example_robot_data", "urdf", "package_dirs"}),
     "feet": frozenset({"frames", "radius", "sole"}),
@@ -78,6 +81,7 @@ _SECTIONS: dict[str, frozenset[str]] = {
     "gains": GAIN_KEYS,
     "actuation": frozenset({"type", "frame", "rotor_frames", "positions", "axes", "spin", "b", "d", "w_max"}),
     "walk": WALK_KEYS,
+    "mpc": MPC_KEYS,
 }
 #: every key of every table, for the schema's documentation and tests
 SCHEMA: dict[str, frozenset[str]] = {"": frozenset(_TOP), **_SECTIONS}
@@ -123,6 +127,8 @@ class RobotProfile:
     frames: tuple[tuple[str, str, tuple[float, float, float]], ...] = ()
     #: biped walking parameters (``[walk]``, see WALK_KEYS and wbc.walking)
     walk: dict[str, float] = field(default_factory=dict)
+    #: convex-MPC settings (``[mpc]``, see MPC_KEYS and wbc.mpc.planner.MPCConfig)
+    mpc: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
 
     def gain(self, key: str, default: float) -> float:
@@ -366,6 +372,7 @@ def _parse(data: dict[str, Any], path: Path) -> RobotProfile:
         actuation=actuation,
         frames=tuple(extra),
         walk=walk,
+        mpc=dict(sec["mpc"]),
         path=path,
     )
 

@@ -39,6 +39,8 @@ from .errors import ConfigError
 from .gaits.command import check_feasible
 from .locomotion import LocomotionController, LocomotionGains
 from .model.loader import load_robot
+from .mpc.feasibility import check_command as mpc_check_command
+from .mpc.planner import MPCConfig
 from .perturb import (ENCODER_VELOCITY_NOISE, PATCH_HEIGHT, Perturbations, friction_patch_box, scenario_pushes,
                       terrain_boxes)
 from .plants.mujoco_plant import MujocoPlant
@@ -275,7 +277,7 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
              command: tuple[float, float, float] | None = None, out_dir: Path | None = None,
              seed: int = 0, live: bool = False, progress: bool = True, write_files: bool = True,
              dt: float = 1e-3, perturb: Perturbations | None = None, record: bool = False,
-             gains: dict | None = None) -> dict:
+             gains: dict | None = None, gait: dict | None = None) -> dict:
     """Run a locomotion scenario closed loop in MuJoCo; return the summary (see the module docstring).
 
     ``seed`` seeds the run's random parts through :class:`numpy.random.SeedSequence` (two
@@ -283,7 +285,8 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
     one run and the summary, timing keys (:data:`TIMING_KEYS`) aside, is bit-identical between runs
     on one machine (with the exception in the module docstring). ``perturb``: plant and sensor
     perturbations (:mod:`wbc.perturb`; its pushes are added to the scenario's). ``record``: the summary also gets ``"log"`` (numpy arrays, not written
-    to summary.json). ``gains``: :class:`LocomotionGains` fields overriding the scenario's."""
+    to summary.json). ``gains``: :class:`LocomotionGains` fields overriding the scenario's. ``gait``: the
+    planner and gait options over the scenario's (:func:`gait_options`: planner, name, period, duty)."""
     perturb = Perturbations() if perturb is None else perturb
     if not isinstance(perturb, Perturbations):
         raise ConfigError(f"perturb must be a wbc.perturb.Perturbations, got {type(perturb).__name__}")
@@ -297,13 +300,18 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
         raise ConfigError(f"perturbation friction_patch: {robot.name} has no foot {perturb.friction_patch[0]!r}; "
                           f"feet: {', '.join(robot.profile.feet)}")
     cmd = command if command is not None else sc.command_for(robot.name)
-    ctl = LocomotionController(robot, gait=sc.gait, period=sc.period, duty=sc.duty,
+    go = gait_options(sc, gait)
+    ctl = LocomotionController(robot, gait=go["name"], period=go["period"], duty=go["duty"],
                                swing_height=sc.swing_height, mode=sc.mode, dt=dt,
-                               gains=locomotion_gains(sc.gains, gains))
+                               gains=locomotion_gains(sc.gains, gains), planner=go["planner"],
+                               mpc=MPCConfig.from_profile(robot.profile.mpc) if go["planner"] == "mpc" else None)
     sched = ctl.scheduler.schedule
-    check_feasible(cmd[0], cmd[1], cmd[2], sched, leg_length=ctl.leg_length,
-                   hip_height=min(ctl.base_height, 0.95 * ctl.leg_length),
-                   hip_offset=float(max(np.linalg.norm(o[:2]) for o in ctl.hip_offsets)))
+    hip_r = float(max(np.linalg.norm(o[:2]) for o in ctl.hip_offsets))
+    if go["planner"] == "mpc":
+        mpc_check_command(cmd[0], cmd[1], cmd[2], sched, robot, hip_r)
+    else:
+        check_feasible(cmd[0], cmd[1], cmd[2], sched, leg_length=ctl.leg_length,
+                       hip_height=min(ctl.base_height, 0.95 * ctl.leg_length), hip_offset=hip_r)
     push_rng, noise_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
     pushes = sorted([p for d in sc.pushes for p in scenario_pushes(d, duration, push_rng)] + list(perturb.pushes),
                     key=lambda p: p.time)
@@ -424,7 +432,8 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
     if span > 0:
         mean_speed[2] = (yaw_u[-1] - yaw_u[i0]) / span
     summary = {
-        "robot": robot.name, "stack": sc.name, "gait": sched.name, "mode": sc.mode,
+        "robot": robot.name, "stack": sc.name, "gait": sched.name, "mode": sc.mode, "planner": ctl.planner,
+        "gait_schedule": {"period_s": sched.period, "duty": sched.duty, "offsets": list(sched.offsets)},
         "duration_s": dur, "control_dt": dt, "sim_dt": plant.dt, "fell": fell,
         "distance_m": dist, "mean_speed": {"vx": float(mean_speed[0]), "vy": float(mean_speed[1]),
                                            "wz": float(mean_speed[2])},
@@ -443,6 +452,9 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
         "perturbations": _perturb_summary(perturb), "status_counts": status_counts,
         "message": last_message, "unexplained_statuses": unexplained,
     }
+    if ctl.mpc is not None:
+        summary["mpc"] = ctl.mpc.stats()
+        summary["solver_failures"] += ctl.mpc.failures
     if motion is not None:
         summary["motion"] = motion.summary(T, forces, rpy, Q)
     log_arrays = None
@@ -461,6 +473,28 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
     if log_arrays is not None:
         summary["log"] = log_arrays
     return summary
+
+
+def gait_options(sc: Scenario, given: dict | None) -> dict:
+    """The planner and gait of a run: ``given`` (keys ``planner``, ``name``, ``period``, ``duty``; None
+    values keep the scenario's) over the scenario's ``[gait]`` (ConfigError on an unknown key).
+    The planner defaults to the scenario's gait's: "mpc" for the gaits only the MPC runs
+    (:data:`MPC_DEFAULT_GAITS`), else "raibert"."""
+    given = dict(given or {})
+    bad = set(given) - {"planner", "name", "period", "duty"}
+    if bad:
+        raise ConfigError(f"unknown gait options {sorted(bad)}; known: planner, name, period, duty")
+    out = {"name": sc.gait, "period": sc.period, "duty": sc.duty, "planner": getattr(sc, "planner", None)}
+    if given.get("name") is not None and given["name"] != sc.gait:
+        out["period"] = out["duty"] = None  # another gait: its own period and duty unless given
+    out.update({k: v for k, v in given.items() if v is not None})
+    if out["planner"] is None:
+        out["planner"] = "mpc" if out["name"] in MPC_DEFAULT_GAITS else "raibert"
+    return out
+
+
+#: gaits whose default planner is the MPC (the Raibert planner does not run them: no flight phase)
+MPC_DEFAULT_GAITS = ("flying_trot", "pace", "bound", "pronk", "gallop")
 
 
 def _perturb_summary(p: Perturbations) -> dict:
@@ -483,7 +517,7 @@ def stack_kind(stack: str, robot: str | None = None) -> str:
 
 def run_stack(stack: str, *, robot: str | None = None, duration: float | None = None,
               command: tuple[float, float, float] | None = None, out_dir: Path | None = None, seed: int = 0,
-              live: bool = False, progress: bool = True) -> tuple[str, dict]:
+              live: bool = False, progress: bool = True, gait: dict | None = None) -> tuple[str, dict]:
     """Run a stack (a ``tasks/*.toml`` name or path) by its kind; return ``(kind, summary)``.
 
     The one dispatch of ``wbc run``:
@@ -526,8 +560,11 @@ def run_stack(stack: str, *, robot: str | None = None, duration: float | None = 
     from .run_humanoid import is_humanoid, simulate_humanoid
 
     run = simulate_humanoid if is_humanoid(robot) else simulate  # a biped walks, a quadruped trots
+    kw = {"gait": gait} if gait and any(v is not None for v in gait.values()) else {}
+    if kw and run is not simulate:
+        raise ConfigError("--planner, --gait, --period and --duty apply to quadruped scenarios")
     return "legged", run(sc, robot_name=robot, duration=duration, command=command, out_dir=out_dir,
-                         seed=seed, live=live, progress=progress)
+                         seed=seed, live=live, progress=progress, **kw)
 
 
 def check_legged_options(stack: str, kind: str, *, command=None, live: bool = False) -> None:

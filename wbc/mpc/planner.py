@@ -1,0 +1,279 @@
+"""The MPC planner of a quadruped: convex MPC at its rate, its prediction and forces for the 1 kHz WBC.
+
+:class:`MPCPlanner` is the planner the :class:`~wbc.locomotion.LocomotionController` consults when
+built with ``planner="mpc"`` (beside the default Raibert one). Every ``period = 1 / rate`` s it
+solves the convex MPC (:mod:`wbc.mpc.convex_mpc`) from the measured state over the gait's contact
+schedule; between solves, at every control tick, it gives the whole-body controller:
+
+* the body target: the predicted state at ``t`` (linear interpolation between the prediction
+  steps) turned into a base pose (the CoM minus the base-to-CoM offset measured at the solve), its
+  velocity, and the acceleration of the step's forces, ``a = sum f / m + g`` and
+  ``omega-dot = I_w^-1 sum r x f``: in a flight phase this is the ballistic motion;
+* the contact force references ``f_i`` of the step (the QP's ``f_ref``, force_reference="contact");
+* footholds from the predicted velocity at touchdown ``v_td`` (Raibert, with the capture-point
+  term of the linear inverted pendulum)::
+
+      p = hip(t_td) + v_td T_st / 2 + sqrt(h / g) (v_td - v_cmd) + 1/2 sqrt(h / g) (v_td x w)
+
+  (:func:`wbc.gaits.footstep.raibert_target` with ``k_v = sqrt(h / g)``, the capture-point offset of
+  the velocity error; Raibert 1986, Pratt et al. 2006).
+
+The MPC's reference: from the measured CoM and yaw, the commanded body velocity held over the
+horizon (world velocity turning with the commanded yaw rate), the standing CoM height, zero roll and
+pitch. The contact schedule: step 0 the scheduler's effective stance (early and late touchdown),
+then the gait's scheduled stance at each step's midpoint. Levers: a foot standing since step 0 at
+its measured position, a swinging foot at its planned touchdown, later steps at the Raibert point of
+the hip there.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import ConfigError
+from ..gaits.footstep import raibert_target
+from ..model.robot import RobotModel
+from ..profiles import MPC_KEYS
+from . import srb
+from .convex_mpc import ConvexMPC, MPCProblem, MPCSolution, MPCWeights
+
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """``horizon`` steps of ``dt`` s, solved at ``rate`` Hz, with ``weights``. Defaults chosen by
+    measurement (benchmarks/RESULTS.md, "Agile quadrupeds (MPC)")."""
+
+    horizon: int = 12
+    dt: float = 0.025
+    rate: float = 50.0
+    weights: MPCWeights = field(default_factory=MPCWeights)
+
+    def __post_init__(self):
+        h = self.horizon
+        if isinstance(h, bool) or not isinstance(h, (int, np.integer)) or h < 1:
+            raise ConfigError(f"MPC horizon must be an integer >= 1 step, got {h!r}")
+        for k, lo, hi in (("dt", 1e-3, 0.2), ("rate", 1.0, 1000.0)):
+            x = getattr(self, k)
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not (lo <= x <= hi):
+                raise ConfigError(f"MPC {k} must be a number in [{lo:g}, {hi:g}], got {x!r}")
+
+    @staticmethod
+    def from_profile(mpc: dict | None, **overrides) -> "MPCConfig":
+        """The profile's ``[mpc]`` table (keys :data:`MPC_KEYS`) with ``overrides`` (None: keep)."""
+        d = dict(mpc or {})
+        bad = set(d) - MPC_KEYS
+        if bad:
+            raise ConfigError(f"[mpc] has unknown keys {sorted(bad)}; allowed: {sorted(MPC_KEYS)}")
+        d.update({k: v for k, v in overrides.items() if v is not None})
+        w = MPCWeights()
+        try:
+            w = MPCWeights(tuple(d.pop("state_weights", w.q)), float(d.pop("force_weight", w.r)))
+        except ValueError as exc:
+            raise ConfigError(f"[mpc] {exc}") from None
+        return MPCConfig(weights=w, **d)
+
+
+@dataclass
+class _Target:
+    """The body target at one tick: base position, rotation, velocity (6, world) and acceleration (6)."""
+
+    pos: np.ndarray
+    rot: np.ndarray
+    vel: np.ndarray
+    acc: np.ndarray
+
+
+class MPCPlanner:
+    """Convex MPC over a locomotion controller's gait (module docstring).
+
+    ``MPCPlanner(robot, scheduler, command, feet, hip_offsets, base_frame, config, mu)``: the
+    controller's robot, :class:`~wbc.gaits.scheduler.GaitScheduler`, :class:`VelocityCommand`, foot
+    frames, hip offsets (base frame, xy) and base frame; ``mu`` the friction coefficient.
+    """
+
+    def __init__(self, robot: RobotModel, scheduler, command, feet, hip_offsets, base_frame: str,
+                 config: MPCConfig | None = None, mu: float = 0.6):
+        self.robot, self.scheduler, self.command = robot, scheduler, command
+        self.feet, self.base_frame = list(feet), base_frame
+        self.hip_offsets = [np.asarray(h, dtype=float)[:2].copy() for h in hip_offsets]
+        self.config = config or MPCConfig()
+        self.body = srb.RigidBody.from_robot(robot)
+        q0 = robot.standing_configuration()
+        d = robot.model.createData()
+        self.com_height = float(pin.centerOfMass(robot.model, d, q0)[2])
+        # 0.9 mu: the MPC plans inside the WBC's own pyramid, which then has room for its feedback
+        self.mpc = ConvexMPC(self.body, self.config.horizon, self.config.dt, self.config.weights, mu=0.9 * mu)
+        self.period = 1.0 / self.config.rate
+        self.solution: MPCSolution | None = None
+        self.t_solve = -math.inf
+        self.solve_times: list[float] = []
+        self.failures = 0
+        self._com_in_base = np.zeros(3)
+        self._x0 = np.zeros(srb.NX)
+        self._target = _Target(np.zeros(3), np.eye(3), np.zeros(6), np.zeros(6))
+        self._foot_out = np.zeros(3)
+
+    # ------------------------------------------------------------------ the solve
+    def due(self, t: float) -> bool:
+        return self.solution is None or t - self.t_solve >= self.period - 1e-9
+
+    def update(self, t: float, stance, landing) -> None:
+        """Solve if due (``rate``): ``stance`` the effective stance flags now, ``landing[i]`` the
+        planned touchdown point of a swinging foot i (None for a foot in stance)."""
+        if not self.due(t):
+            return
+        r = self.robot
+        x0 = srb.state_from_robot(r, self._x0)
+        Tb = r.frame_placement(self.base_frame)
+        self._com_in_base[:] = Tb.rotation.T @ (r.com - Tb.translation)
+        contact = self.contact_schedule(t, stance)
+        x_ref = self.reference(x0)
+        levers = self.levers(t, x0, x_ref, contact, landing)
+        steps = max(1, int(round((t - self.t_solve) / self.config.dt))) if self.solution is not None else 1
+        sol = self.mpc.solve(MPCProblem(x0.copy(), x_ref, contact, levers, float(x0[2]), self.config.dt),
+                             shift=steps)
+        if not sol.ok:
+            self.failures += 1
+        self.solution, self.t_solve = sol, t
+        self.solve_times.append(sol.solve_time_s)
+
+    def contact_schedule(self, t: float, stance) -> np.ndarray:
+        """(N x 4) contact flags: step 0 the effective ``stance``, step k the gait's at t + (k + 1/2) dt."""
+        N, dt = self.config.horizon, self.config.dt
+        sc = self.scheduler.schedule
+        t0 = self.scheduler.t0
+        out = np.empty((N, 4), dtype=bool)
+        out[0] = stance
+        for k in range(1, N):
+            psi = ((t + (k + 0.5) * dt - t0) / sc.period) % 1.0
+            out[k] = sc.stance_at(psi)
+        return out
+
+    def reference(self, x0: np.ndarray) -> np.ndarray:
+        """(N x 13) reference states at steps 1..N (module docstring)."""
+        N, dt = self.config.horizon, self.config.dt
+        vx, vy, wz = self.command.value.tolist()
+        k = np.arange(1, N + 1) * dt
+        yaw = x0[2] + wz * k
+        X = np.zeros((N, srb.NX))
+        X[:, 2] = yaw
+        # the world position of a constant body-frame velocity turning at wz (exact planar flow)
+        if abs(wz) > 1e-9:
+            s0, c0 = math.sin(x0[2]), math.cos(x0[2])
+            sk, ck = np.sin(yaw), np.cos(yaw)
+            X[:, 3] = x0[3] + (vx * (sk - s0) + vy * (ck - c0)) / wz
+            X[:, 4] = x0[4] + (-vx * (ck - c0) + vy * (sk - s0)) / wz
+        else:
+            c0, s0 = math.cos(x0[2]), math.sin(x0[2])
+            X[:, 3] = x0[3] + (c0 * vx - s0 * vy) * k
+            X[:, 4] = x0[4] + (s0 * vx + c0 * vy) * k
+        X[:, 5] = self.com_height
+        X[:, 8] = wz
+        X[:, 9] = np.cos(yaw) * vx - np.sin(yaw) * vy
+        X[:, 10] = np.sin(yaw) * vx + np.cos(yaw) * vy
+        X[:, 12] = -srb.G
+        return X
+
+    def levers(self, t: float, x0, x_ref, contact, landing) -> np.ndarray:
+        """(N x 4 x 3) foot - CoM at each step (module docstring); the CoM is the reference at the
+        step's start."""
+        N = self.config.horizon
+        r = self.robot
+        com = np.vstack([x0[3:6], x_ref[:-1, 3:6]])
+        L = np.zeros((N, 4, 3))
+        sc = self.scheduler.schedule
+        t_st = sc.stance_duration
+        for i in range(4):
+            swinging = not contact[0, i]
+            pos = landing[i] if swinging else r.frame_position(self.feet[i]).copy()
+            for k in range(N):
+                if k > 0 and contact[k, i] and not contact[k - 1, i]:  # a touchdown inside the horizon
+                    if swinging and pos is not None:
+                        swinging = False     # the current swing's planned touchdown point
+                    else:
+                        pos = self._raibert(x_ref[k - 1], i, t_st)
+                if contact[k, i]:
+                    if pos is None:
+                        pos = self._raibert(x_ref[max(k - 1, 0)], i, t_st)
+                    L[k, i] = pos - com[k]
+        return L
+
+    def _raibert(self, x: np.ndarray, i: int, t_st: float) -> np.ndarray:
+        """The foothold of foot i when the body is at reference state ``x``: hip + v T_st / 2, on the ground."""
+        c, s = math.cos(x[2]), math.sin(x[2])
+        ox, oy = self.hip_offsets[i]
+        p = np.empty(3)
+        p[0] = x[3] + c * ox - s * oy + 0.5 * t_st * x[9]
+        p[1] = x[4] + s * ox + c * oy + 0.5 * t_st * x[10]
+        p[2] = self.robot.profile.foot_radius
+        return p
+
+    # ------------------------------------------------------------------ per tick
+    def _state_at(self, t: float) -> tuple[np.ndarray, int]:
+        """The predicted state at ``t`` (interpolated) and the step index that holds ``t``."""
+        sol = self.solution
+        s = (t - self.t_solve) / self.config.dt
+        k = min(max(int(math.floor(s)), 0), self.config.horizon - 1)
+        a = min(max(s - k, 0.0), 1.0)
+        return (1.0 - a) * sol.states[k] + a * sol.states[k + 1], k
+
+    def force(self, t: float, i: int) -> np.ndarray:
+        """The MPC force of foot ``i`` (world, N) in the step that holds ``t``."""
+        _, k = self._state_at(t)
+        return self.solution.forces[k, i]
+
+    def body_target(self, t: float) -> _Target:
+        """The base target at ``t`` from the prediction (module docstring); arrays reused per call."""
+        x, k = self._state_at(t)
+        sol, tg = self.solution, self._target
+        R = pin.rpy.rpyToMatrix(x[0], x[1], x[2])
+        tg.rot[:] = R
+        tg.pos[:] = x[3:6] - R @ self._com_in_base
+        tg.vel[:3], tg.vel[3:] = x[9:12], x[6:9]
+        f = sol.forces[k]
+        levers = self._lever_now(k)
+        Rz = srb.rot_z(float(sol.states[0, 2]))
+        Iw_inv = Rz @ self.mpc._I_inv @ Rz.T
+        tg.acc[:3] = f.sum(axis=0) / self.body.mass
+        tg.acc[2] -= srb.G
+        tg.acc[3:] = Iw_inv @ np.cross(levers, f).sum(axis=0)
+        return tg
+
+    def _lever_now(self, k: int) -> np.ndarray:
+        """Lever arms of step k of the last solve (foot - predicted CoM), for the angular feed-forward."""
+        r = self.robot
+        com = self.solution.states[k, 3:6]
+        return np.array([r.frame_position(f) - com for f in self.feet])
+
+    def foothold(self, t: float, i: int, time_to_td: float, command_world, yaw_rate: float,
+                 stance_duration: float, height: float, max_step: float, ground_z: float) -> np.ndarray:
+        """Touchdown point of foot i (world) at ``t``, ``time_to_td`` s before its touchdown, from the
+        predicted body velocity at touchdown (module docstring; the horizon's last state beyond it)."""
+        x, _ = self._state_at(t + max(time_to_td, 0.0))
+        q = self.robot.q
+        qx, qy, qz, qw = q[3:7].tolist()
+        yaw = math.atan2(2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qy * qy + qz * qz))
+        c, s = math.cos(yaw), math.sin(yaw)
+        ox, oy = self.hip_offsets[i]
+        hip = (q[0] + c * ox - s * oy, q[1] + s * ox + c * oy, 0.0)
+        p, _ = raibert_target(hip, (x[9], x[10]), command_world, yaw_rate, stance_duration, height,
+                              k_v=math.sqrt(height / srb.G), base_position_world=(q[0], q[1]),
+                              time_to_touchdown=time_to_td, max_step=max_step, out=self._foot_out)
+        p[2] = ground_z
+        return p
+
+    def stats(self) -> dict:
+        """Solve-time median / p99 (ms), solves, failures (for summary.json)."""
+        ts = sorted(self.solve_times)
+        if not ts:
+            return {"solves": 0, "failures": self.failures}
+        p99 = ts[min(len(ts) - 1, int(math.ceil(0.99 * len(ts))) - 1)]
+        return {"solves": len(ts), "failures": self.failures, "solve_ms_median": 1e3 * statistics.median(ts),
+                "solve_ms_p99": 1e3 * p99, "solve_ms_max": 1e3 * ts[-1],
+                "horizon": self.config.horizon, "dt": self.config.dt, "rate_hz": self.config.rate}
