@@ -178,6 +178,8 @@ class LocomotionController:
         self.planner = planner
         self.mpc = (MPCPlanner(robot, self.scheduler, self.command, self.feet, self.hip_offsets, self.base_frame,
                                mpc, mu) if planner == "mpc" else None)
+        if self.mpc is not None:
+            self.mpc.base_reference = self.reference
         self.trajs = [SwingTrajectory(np.zeros(3), np.zeros(3), self.swing_height, 0.1) for _ in self.feet]
         self.in_swing = [False] * 4
         self.swing_t0 = [0.0] * 4

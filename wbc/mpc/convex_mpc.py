@@ -45,7 +45,7 @@ class MPCWeights:
     the roll / pitch and height-rate weights raised (measured on go2: see benchmarks/RESULTS.md)."""
 
     q: tuple = (5.0, 5.0, 10.0, 2.0, 2.0, 50.0, 0.05, 0.05, 0.3, 1.0, 1.0, 0.5)
-    r: float = 4e-5
+    r: float = 1e-6
 
     def __post_init__(self):
         q = tuple(float(x) for x in self.q)

@@ -118,6 +118,11 @@ class MPCPlanner:
         self._x0 = np.zeros(srb.NX)
         self._target = _Target(np.zeros(3), np.eye(3), np.zeros(6), np.zeros(6))
         self._foot_out = np.zeros(3)
+        #: the controller's integrated base reference (BaseReference; None: the path starts at the
+        #: measured CoM) and the largest lead of it over the measured base the MPC follows [m]
+        self.base_reference = None
+        self.max_lead = 0.1
+        self.max_lead_yaw = 0.2
 
     # ------------------------------------------------------------------ the solve
     def due(self, t: float) -> bool:
@@ -133,7 +138,7 @@ class MPCPlanner:
         Tb = r.frame_placement(self.base_frame)
         self._com_in_base[:] = Tb.rotation.T @ (r.com - Tb.translation)
         contact = self.contact_schedule(t, stance)
-        x_ref = self.reference(x0)
+        x_ref = self.reference(x0, self._lead(Tb, float(x0[2])))
         levers = self.levers(t, x0, x_ref, contact, landing)
         steps = max(1, int(round((t - self.t_solve) / self.config.dt))) if self.solution is not None else 1
         sol = self.mpc.solve(MPCProblem(x0.copy(), x_ref, contact, levers, float(x0[2]), self.config.dt),
@@ -155,24 +160,47 @@ class MPCPlanner:
             out[k] = sc.stance_at(psi)
         return out
 
-    def reference(self, x0: np.ndarray) -> np.ndarray:
-        """(N x 13) reference states at steps 1..N (module docstring)."""
+    def _lead(self, Tb, yaw: float) -> tuple[float, float, float]:
+        """The integrated reference's lead over the measured base (world xy, and yaw), clipped to
+        :attr:`max_lead` m (:attr:`max_lead_yaw` rad): the MPC's reference path starts there, an
+        integral action on the velocity error. Past the clip the reference is re-anchored (no wind-up)."""
+        ref = self.base_reference
+        if ref is None:
+            return 0.0, 0.0, 0.0
+        ey_aw = math.remainder(ref.yaw - yaw, 2.0 * math.pi)
+        if abs(ey_aw) > self.max_lead_yaw:
+            ref.yaw -= ey_aw - math.copysign(self.max_lead_yaw, ey_aw)
+            ey_aw = math.copysign(self.max_lead_yaw, ey_aw)
+        ex, ey = (ref.position[:2] - Tb.translation[:2]).tolist()
+        n = math.hypot(ex, ey)
+        s = 1.0 if n <= self.max_lead else self.max_lead / n
+        if n > self.max_lead:  # the reference is re-anchored to the clip: no wind-up
+            self.base_reference.position[0] -= (1.0 - s) * ex
+            self.base_reference.position[1] -= (1.0 - s) * ey
+        return s * ex, s * ey, ey_aw
+
+    def reference(self, x0: np.ndarray, lead=(0.0, 0.0, 0.0)) -> np.ndarray:
+        """(N x 13) reference states at steps 1..N (module docstring), the path shifted by ``lead``
+        (x, y, yaw: :meth:`_lead`)."""
         N, dt = self.config.horizon, self.config.dt
         vx, vy, wz = self.command.value.tolist()
         k = np.arange(1, N + 1) * dt
-        yaw = x0[2] + wz * k
+        y0 = float(x0[2]) + lead[2]
+        yaw = y0 + wz * k
         X = np.zeros((N, srb.NX))
         X[:, 2] = yaw
         # the world position of a constant body-frame velocity turning at wz (exact planar flow)
         if abs(wz) > 1e-9:
-            s0, c0 = math.sin(x0[2]), math.cos(x0[2])
+            s0, c0 = math.sin(y0), math.cos(y0)
             sk, ck = np.sin(yaw), np.cos(yaw)
             X[:, 3] = x0[3] + (vx * (sk - s0) + vy * (ck - c0)) / wz
             X[:, 4] = x0[4] + (-vx * (ck - c0) + vy * (sk - s0)) / wz
         else:
-            c0, s0 = math.cos(x0[2]), math.sin(x0[2])
+            c0, s0 = math.cos(y0), math.sin(y0)
             X[:, 3] = x0[3] + (c0 * vx - s0 * vy) * k
             X[:, 4] = x0[4] + (s0 * vx + c0 * vy) * k
+        X[:, 3] += lead[0]
+        X[:, 4] += lead[1]
         X[:, 5] = self.com_height
         X[:, 8] = wz
         X[:, 9] = np.cos(yaw) * vx - np.sin(yaw) * vy
@@ -182,10 +210,11 @@ class MPCPlanner:
 
     def levers(self, t: float, x0, x_ref, contact, landing) -> np.ndarray:
         """(N x 4 x 3) foot - CoM at each step (module docstring); the CoM is the reference at the
-        step's start."""
+        step's midpoint (at its start, the held lever of a 25 ms step at 0.5 m/s put the prediction
+        0.6 rad/s off the nonlinear rigid body's after 0.25 s; tests/test_mpc.py)."""
         N = self.config.horizon
         r = self.robot
-        com = np.vstack([x0[3:6], x_ref[:-1, 3:6]])
+        com = 0.5 * (np.vstack([x0[3:6], x_ref[:-1, 3:6]]) + x_ref[:, 3:6])  # the step's midpoint
         L = np.zeros((N, 4, 3))
         sc = self.scheduler.schedule
         t_st = sc.stance_duration

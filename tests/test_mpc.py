@@ -1,0 +1,376 @@
+"""Convex MPC (wbc/mpc): the QP against an independent solve, the prediction against forward
+simulations of the single-rigid-body model, the gait table, bad input, short closed-loop runs."""
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.linalg import expm
+
+from wbc.errors import ConfigError, InputError
+from wbc.gaits.command import InfeasibleCommandError
+from wbc.gaits.scheduler import GaitScheduler
+from wbc.gaits.table import GAITS_FILE, gait_schedule, gait_spec, load_gaits
+from wbc.model.loader import load_robot
+from wbc.mpc import srb
+from wbc.mpc.convex_mpc import ConvexMPC, MPCProblem, MPCWeights
+from wbc.mpc.feasibility import leg_reach
+from wbc.mpc.planner import MPCConfig
+
+N, DT = 10, 0.025
+
+
+@pytest.fixture(scope="module")
+def go2():
+    r = load_robot("go2")
+    r.update(r.standing_configuration(), np.zeros(r.nv))
+    return r
+
+
+def _problem(robot, vx=1.0, wz=0.3, yaw=0.4, roll=0.05, v0=0.2):
+    """A trot's problem: diagonal FL+HR for 5 steps, then FR+HL, from v0 to vx, turning at wz."""
+    x0 = srb.state_from_robot(robot)
+    x0[0], x0[2] = roll, yaw
+    x0[9:11] = v0 * np.array([math.cos(yaw), math.sin(yaw)])
+    feet = np.array([robot.frame_position(f) for f in robot.profile.feet])
+    contact = np.zeros((N, 4), bool)
+    contact[:5, [0, 3]] = True
+    contact[5:, [1, 2]] = True
+    xr = np.tile(x0, (N, 1))
+    xr[:, :2] = 0.0
+    k = np.arange(1, N + 1) * DT
+    xr[:, 2] = yaw + wz * k
+    xr[:, 3] += vx * math.cos(yaw) * k
+    xr[:, 4] += vx * math.sin(yaw) * k
+    xr[:, 8] = wz
+    xr[:, 9], xr[:, 10] = vx * math.cos(yaw), vx * math.sin(yaw)
+    # levers from the reference CoM at each step's midpoint (as wbc.mpc.planner builds them)
+    com = 0.5 * (np.vstack([x0[3:6], xr[:-1, 3:6]]) + xr[:, 3:6])
+    levers = feet[None] - com[:, None]
+    return MPCProblem(x0, xr, contact, levers, yaw, DT)
+
+
+def _continuous(body, yaw, levers):
+    """A_c, B_c of Di Carlo 2018 eq. 16-17 written out here (not wbc's): Theta-dot = Rz^T w."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    Rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+    A = np.zeros((13, 13))
+    A[0:3, 6:9] = Rz.T
+    A[3:6, 9:12] = np.eye(3)
+    A[11, 12] = 1.0
+    Iw_inv = np.linalg.inv(Rz @ body.inertia @ Rz.T)
+    B = np.zeros((13, 3 * len(levers)))
+    for i, r in enumerate(levers):
+        B[6:9, 3 * i:3 * i + 3] = Iw_inv @ pin.skew(r)
+        B[9:12, 3 * i:3 * i + 3] = np.eye(3) / body.mass
+    return A, B
+
+
+def _zoh(A, B, dt):
+    """Zero-order hold by the matrix exponential of [[A, B], [0, 0]] (Van Loan)."""
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A, B
+    E = expm(M * dt)
+    return E[:n, :n], E[:n, n:]
+
+
+def test_discretisation_is_the_exact_zoh(go2):
+    body = srb.RigidBody.from_robot(go2)
+    levers = np.array([[0.2, 0.15, -0.3], [-0.2, -0.15, -0.3]])
+    A, B = _continuous(body, 0.7, levers)
+    Ad, Bd = _zoh(A, B, DT)
+    d = srb.discretise(0.7, DT)
+    # measured 2.2e-16 / 4.4e-17: A_c^3 = 0, the series stops
+    np.testing.assert_allclose(d.Ad, Ad, atol=1e-13)
+    np.testing.assert_allclose(d.Bpre @ srb.continuous_b(body, 0.7, levers), Bd, atol=1e-13)
+
+
+def test_body_inertia_is_the_sum_of_the_links(go2):
+    """The composite body = the links' inertias moved to the world and summed here (pin.Inertia's
+    sum keeps the rotational inertia about the total CoM), base turned to the identity."""
+    m = go2.model
+    d = m.createData()
+    q = go2.standing_configuration()
+    q[3:7] = (0, 0, 0, 1)
+    pin.forwardKinematics(m, d, q)
+    total = pin.Inertia.Zero()
+    for j in range(1, m.njoints):
+        total += d.oMi[j].act(m.inertias[j])
+    body = srb.RigidBody.from_robot(go2)
+    assert body.mass == pytest.approx(total.mass, rel=1e-12)
+    np.testing.assert_allclose(body.inertia, total.inertia, atol=1e-9)
+
+
+def test_qp_matches_independent_sparse_solve(go2):
+    """The condensed QP's forces = the sparse (states and forces as variables, dynamics as
+    equalities, expm discretisation) QP solved by quadprog."""
+    qpsolvers = pytest.importorskip("qpsolvers")
+    body = srb.RigidBody.from_robot(go2)
+    w = MPCWeights()
+    mu, fmax = 0.6, 300.0
+    mpc = ConvexMPC(body, N, DT, w, mu=mu, f_max=fmax)
+    p = _problem(go2)
+    sol = mpc.solve(p)
+    assert sol.ok and sol.method == "daqp"
+    idx = np.argwhere(p.contact)
+    nc = len(idx)
+    nx, nu = 13 * N, 3 * nc
+    qd = np.r_[w.q, 1.0]  # the g entry: fixed by the equalities, any weight gives the same optimum
+    P = np.zeros((nx + nu, nx + nu))
+    q = np.zeros(nx + nu)
+    for k in range(N):
+        P[13 * k:13 * k + 13, 13 * k:13 * k + 13] = np.diag(qd)
+        q[13 * k:13 * k + 13] = -qd * p.x_ref[k]
+    P[nx:, nx:] = w.r * np.eye(nu)
+    Aeq = np.zeros((nx, nx + nu))
+    beq = np.zeros(nx)
+    col = 0
+    for k in range(N):
+        feet = np.flatnonzero(p.contact[k])
+        Ad, Bd = _zoh(*_continuous(body, p.yaw, p.levers[k, feet]), DT)
+        Aeq[13 * k:13 * k + 13, 13 * k:13 * k + 13] = np.eye(13)
+        if k:
+            Aeq[13 * k:13 * k + 13, 13 * (k - 1):13 * k] = -Ad
+        else:
+            beq[:13] = Ad @ p.x0
+        Aeq[13 * k:13 * k + 13, nx + col:nx + col + Bd.shape[1]] = -Bd
+        col += Bd.shape[1]
+    G = np.zeros((6 * nc, nx + nu))
+    h = np.zeros(6 * nc)
+    for j in range(nc):
+        c = nx + 3 * j
+        for r, (a, b) in enumerate(((1, 0), (-1, 0), (0, 1), (0, -1))):
+            G[6 * j + r, c:c + 3] = (a, b, -mu)
+        G[6 * j + 4, c + 2], h[6 * j + 4] = 1.0, fmax
+        G[6 * j + 5, c + 2] = -1.0
+    z = qpsolvers.solve_qp(P, q, G, h, Aeq, beq, solver="quadprog")
+    # measured: 6e-9 N on forces of ~80 N (the solvers' tolerances)
+    np.testing.assert_allclose(sol.U, z[nx:], atol=1e-6 * fmax)
+    np.testing.assert_allclose(sol.states[1:].ravel(), z[:nx], atol=1e-8)
+    # and the constraints the QP claims: the pyramid, the bounds, no force on a foot in the air
+    F = sol.forces
+    assert np.all(np.abs(F[..., :2]) <= mu * F[..., 2:3] + 1e-9)
+    assert np.all(F[~p.contact] == 0.0) and F[..., 2].max() <= fmax + 1e-9
+
+
+def _rk4(f, x, dt, n):
+    h = dt / n
+    for _ in range(n):
+        k1 = f(x)
+        k2 = f(x + 0.5 * h * k1)
+        k3 = f(x + 0.5 * h * k2)
+        k4 = f(x + h * k3)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+def test_prediction_matches_linear_forward_simulation(go2):
+    """The prediction = the continuous linear model integrated by RK4 (200 substeps a step) with the
+    MPC's forces held over each step."""
+    body = srb.RigidBody.from_robot(go2)
+    p = _problem(go2)
+    sol = ConvexMPC(body, N, DT).solve(p)
+    x = p.x0.copy()
+    for k in range(N):
+        feet = np.flatnonzero(p.contact[k])
+        A, B = _continuous(body, p.yaw, p.levers[k, feet])
+        u = sol.forces[k, feet].ravel()
+        x = _rk4(lambda s: A @ s + B @ u, x, DT, 200)
+        np.testing.assert_allclose(sol.states[k + 1], x, atol=1e-9)  # measured 4e-15
+
+
+def test_prediction_matches_nonlinear_rigid_body(go2):
+    """The prediction against the nonlinear rigid body (full rotation matrix and inertia, Euler-angle
+    rates, the gyroscopic term) under the MPC's forces and levers, RK4 at 1.25 ms. (The levers are
+    the model's: taken from the reference CoM; with the levers of the simulated CoM the roll after
+    0.25 s differs by 0.075 rad, the predicted CoM being 9 mm beside the reference: the cost of the
+    convex model, made up by re-solving at the MPC's rate.)"""
+    body = srb.RigidBody.from_robot(go2)
+    p = _problem(go2, vx=0.5, wz=0.5, roll=0.1, v0=0.5)
+    sol = ConvexMPC(body, N, DT).solve(p)
+    Ib = body.inertia
+
+    def f(s, u, levers):
+        R = pin.rpy.rpyToMatrix(*s[0:3])
+        w = s[6:9]
+        Iw = R @ Ib @ R.T
+        F = u.reshape(-1, 3)
+        tau = sum(np.cross(r, F[j]) for j, r in enumerate(levers))
+        ds = np.zeros(13)
+        ds[0:3] = np.linalg.solve(pin.rpy.computeRpyJacobian(s[0:3], pin.WORLD), w)
+        ds[3:6] = s[9:12]
+        ds[6:9] = np.linalg.solve(Iw, tau - np.cross(w, Iw @ w))
+        ds[9:12] = F.sum(axis=0) / body.mass + (0, 0, -srb.G)
+        return ds
+
+    x = p.x0.copy()
+    for k in range(N):
+        active = np.flatnonzero(p.contact[k])
+        u = sol.forces[k, active].ravel()
+        x = _rk4(lambda s: f(s, u, p.levers[k, active]), x, DT, 20)
+    err = np.abs(sol.states[-1] - x)
+    # measured after 0.25 s: 3.4e-3 rad (angles; roll 0.1 rad, the linearisation), 1e-16 m (CoM:
+    # the same linear dynamics), 1.6e-2 rad/s
+    assert err[0:3].max() < 3e-2 and err[6:9].max() < 0.15
+    np.testing.assert_allclose(sol.states[-1, 3:6], x[3:6], atol=1e-9)
+    np.testing.assert_allclose(sol.states[-1, 9:12], x[9:12], atol=1e-9)
+    # a model error shows: with the lever's sign flipped (r x f -> f x r) the prediction is far off
+    x_bad = p.x0.copy()
+    for k in range(N):
+        active = np.flatnonzero(p.contact[k])
+        u = sol.forces[k, active].ravel()
+        x_bad = _rk4(lambda s: f(s, u, -p.levers[k, active]), x_bad, DT, 20)
+    assert np.abs(sol.states[-1, 6:9] - x_bad[6:9]).max() > 10 * err[6:9].max()
+
+
+def test_warm_start_gives_the_same_optimum(go2):
+    body = srb.RigidBody.from_robot(go2)
+    p = _problem(go2)
+    cold = ConvexMPC(body, N, DT).solve(p)
+    mpc = ConvexMPC(body, N, DT)
+    mpc.solve(p)
+    warm = mpc.solve(p, shift=0)  # started at the optimum itself
+    np.testing.assert_allclose(warm.U, cold.U, atol=1e-8)
+    assert warm.iterations <= cold.iterations
+
+
+def test_flight_steps_have_no_force_and_follow_gravity(go2):
+    body = srb.RigidBody.from_robot(go2)
+    p = _problem(go2)
+    p.contact[:] = False
+    p.contact[:3] = True
+    sol = ConvexMPC(body, N, DT).solve(p)
+    v = sol.states[3:, 11]
+    np.testing.assert_allclose(np.diff(v), -srb.G * DT, atol=1e-12)  # ballistic after step 3
+    assert np.all(sol.forces[3:] == 0.0)
+
+
+# ---------------------------------------------------------------------------- bad input
+def test_bad_mpc_input_is_named(go2):
+    body = srb.RigidBody.from_robot(go2)
+    with pytest.raises(InputError, match="horizon must be an integer >= 1"):
+        ConvexMPC(body, 0, DT)
+    with pytest.raises(InputError, match="step dt"):
+        ConvexMPC(body, 10, 0.0)
+    with pytest.raises(ConfigError, match="MPC horizon must be an integer >= 1 step, got 0"):
+        MPCConfig(horizon=0)
+    with pytest.raises(ConfigError, match=r"\[mpc\] has unknown keys \['horizn'\]"):
+        MPCConfig.from_profile({"horizn": 10})
+    with pytest.raises(ConfigError, match="state weights must be 12"):
+        MPCConfig.from_profile({"state_weights": [1.0] * 11})
+    mpc = ConvexMPC(body, N, DT)
+    p = _problem(go2)
+    p.x0[4] = np.nan
+    with pytest.raises(InputError, match="x0 has a NaN"):
+        mpc.solve(p)
+    p = _problem(go2)
+    with pytest.raises(InputError, match="x_ref: expected shape"):
+        mpc.solve(MPCProblem(p.x0, p.x_ref[:-1], p.contact, p.levers, p.yaw, DT))
+
+
+# ---------------------------------------------------------------------------- gaits
+def _trace(sched, periods=3, dt=1e-3):
+    s = GaitScheduler(sched)
+    return np.array([s.update(t).stance.copy() for t in np.arange(0, periods * sched.period, dt)])
+
+
+def test_gait_table_footfalls():
+    g = load_gaits()
+    assert {"trot", "flying_trot", "pace", "bound", "pronk", "gallop", "walk", "stand"} <= set(g)
+    for name, spec in g.items():
+        st = _trace(spec.schedule)
+        np.testing.assert_allclose(st.mean(axis=0), spec.schedule.duty, atol=2e-3)
+    FL, FR, HL, HR = range(4)
+    tr = _trace(g["trot"].schedule)
+    assert np.array_equal(tr[:, FL], tr[:, HR]) and np.array_equal(tr[:, FR], tr[:, HL])
+    pa = _trace(g["pace"].schedule)
+    assert np.array_equal(pa[:, FL], pa[:, HL]) and not np.array_equal(pa[:, FL], pa[:, FR])
+    bo = _trace(g["bound"].schedule)
+    assert np.array_equal(bo[:, FL], bo[:, FR]) and not np.any(bo[:, FL] & bo[:, HL])
+    pr = _trace(g["pronk"].schedule)
+    assert all(np.array_equal(pr[:, 0], pr[:, i]) for i in range(4)) and not pr.all(axis=1).all()
+    # flight phases: no foot down some of the time in the flying trot, the bound, the pronk
+    for name in ("flying_trot", "bound", "pronk"):
+        assert (~_trace(g[name].schedule).any(axis=1)).mean() > 0.05, name
+    ga = _trace(g["gallop"].schedule)
+    td = [int(np.argmax(ga[1:, i] & ~ga[:-1, i])) for i in range(4)]
+    assert len(set(td)) == 4  # four distinct footfalls
+    assert _trace(g["walk"].schedule).sum(axis=1).min() >= 3
+
+
+def test_gait_table_errors(tmp_path):
+    with pytest.raises(ConfigError, match=r"unknown gait 'canter'; known gaits: .*bound.*trot"):
+        gait_spec("canter")
+    with pytest.raises(ConfigError, match="duty factor must be in"):
+        gait_schedule("trot", duty=1.5)
+    bad = tmp_path / "g.toml"
+    for text, msg in (('[x]\noffsets = [0, 0, 0]\nduty = 0.5\nperiod = 0.4\n', "offsets must be 4 numbers"),
+                      ('[x]\noffsets = [0, 0, 0, 0]\nduty = 0.5\n', "needs 'period'"),
+                      ('[x]\noffsets = [0, 0, 0, 0]\nduty = 0.5\nperiod = 0.4\nspeed = 1\n', "unknown keys"),
+                      ('[trot]\noffsets = [0, 0.5, 0, 0.5]\nduty = 0.5\nperiod = 0.4\n', "diagonal pairs")):
+        bad.write_text(text)
+        with pytest.raises(ConfigError, match=msg):
+            load_gaits(bad)
+    assert GAITS_FILE.is_file()
+
+
+def test_leg_reach_is_thigh_plus_calf(go2):
+    L, h = leg_reach(go2, "FL_foot")
+    assert L == pytest.approx(0.213 + 0.213, abs=2e-3)  # go2 URDF: thigh 0.213 m, calf 0.213 m
+    assert 0.25 < h < L
+
+
+# ---------------------------------------------------------------------------- closed loop
+def _sim(robot, planner, gait, cmd, duration, period=None, duty=None):
+    from wbc.run import simulate
+    from wbc.scenario import load_scenario
+
+    return simulate(load_scenario("trot"), robot_name=robot, duration=duration, command=cmd, progress=False,
+                    write_files=False, gait={"planner": planner, "name": gait, "period": period, "duty": duty})
+
+
+def test_command_beyond_the_gait_is_refused_with_flags():
+    with pytest.raises(InfeasibleCommandError, match=r"at most 1\.\d+ m/s.*--period, --duty, --gait"):
+        _sim("go2", "mpc", "trot", (3.0, 0.0, 0.0), 0.1)
+    with pytest.raises(ConfigError, match="planner must be one of raibert, mpc"):
+        _sim("go2", "qp", "trot", (0.0, 0.0, 0.0), 0.1)
+    with pytest.raises(ConfigError, match="unknown gait 'canter'"):
+        _sim("go2", "mpc", "canter", (0.0, 0.0, 0.0), 0.1)
+
+
+def test_cli_refuses_in_one_line(capsys, tmp_path):
+    from wbc.cli import main
+
+    rc = main(["run", "trot", "--robot", "go2", "--planner", "mpc", "--command", "3,0,0", "--out",
+               str(tmp_path / "o"), "-q"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and err[0].startswith("wbc: error:") and "--period" in err[0]
+    rc = main(["run", "trot", "--robot", "go2", "--gait", "trot", "--duty", "0", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "duty" in err[0]
+
+
+def test_go2_mpc_trot_short():
+    s = _sim("go2", "mpc", "trot", (1.0, 0.0, 0.0), 2.0)
+    assert not s["fell"] and s["solver_failures"] == 0
+    assert s["planner"] == "mpc" and s["gait"] == "trot"
+    assert s["mpc"]["solves"] == 100 and s["mpc"]["failures"] == 0 and s["mpc"]["solve_ms_median"] > 0
+    # mean after 1 s: the command ramps at 1 m/s^2 (measured 0.80 over [1, 2] s)
+    assert s["mean_speed"]["vx"] > 0.6
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot,gait,cmd,period,duty", [
+    ("go2", "trot", (1.5, 0.0, 0.0), 0.3, 0.5),
+    ("go2", "trot", (0.0, 0.5, 0.0), None, None),
+    ("go2", "trot", (0.0, 0.0, 1.5), None, None),
+])
+def test_mpc_runs_10s(robot, gait, cmd, period, duty):
+    s = _sim(robot, "mpc", gait, cmd, 10.0, period, duty)
+    assert not s["fell"] and s["solver_failures"] == 0
+    ms = s["mean_speed"]
+    for k, c in zip(("vx", "vy", "wz"), cmd):
+        if c:
+            assert abs(ms[k] - c) <= 0.1 * abs(c), (k, ms[k], c)
