@@ -95,6 +95,19 @@ def int_arg(minimum: int, what: str):
 _seed = int_arg(0, "the seed")
 
 
+def _positive(what: str):
+    """An argparse type: a finite number > 0 (else one clear error naming ``what``)."""
+    def parse(s: str) -> float:
+        try:
+            x = float(s)
+        except ValueError:
+            x = math.nan
+        if not (math.isfinite(x) and x > 0):
+            raise argparse.ArgumentTypeError(f"{what} must be a number > 0, got {s!r}")
+        return x
+    return parse
+
+
 def _fail(msg: str, code: int = 2) -> int:
     """One ``wbc: error: ...`` line on stderr (a message over several lines is joined)."""
     print(f"wbc: error: {' '.join(str(msg).split())}", file=sys.stderr)
@@ -194,6 +207,11 @@ def _print_legged(s: dict) -> None:
     print(f"  base height {bh['min']:.3f}..{bh['max']:.3f} m, solver failures {s['solver_failures']}, "
           f"max |tau|/limit {s['max_tau_over_limit']:.2f}, friction cone violation "
           f"{s['max_friction_cone_violation_N']:.2g} N, contact switches {s['contact_switches']}")
+    m, g = s.get("mpc"), s.get("gait_schedule")
+    if g:
+        print(f"  gait {s['gait']} (period {g['period_s']:.3f} s, duty {g['duty']:.2f}), planner {s.get('planner')}"
+              + (f"; MPC {m['solves']} solves, median {m['solve_ms_median']:.2f} ms, p99 {m['solve_ms_p99']:.2f} ms, "
+                 f"{m['failures']} failed" if m and m.get("solves") else ""))
     if s["pushes"]:
         print(f"  {len(s['pushes'])} pushes (seed {s['seed']}): "
               + ", ".join(f"{p['time']:.2f} s {math.hypot(*p['velocity'][:2]):.2f} m/s" for p in s["pushes"][:4])
@@ -231,8 +249,9 @@ def _run(args) -> int:
     if not args.quiet:
         dur = f", {args.duration:g} s" if args.duration is not None else ""
         print(f"wbc run {Path(args.stack).stem}: {what}{dur} -> {out}/", flush=True)
+    gait = {"planner": args.planner, "name": args.gait, "period": args.period, "duty": args.duty}
     kind, s = run_stack(args.stack, robot=args.robot, duration=args.duration, command=args.command, out_dir=out,
-                        seed=args.seed, live=args.live, progress=not args.quiet)
+                        seed=args.seed, live=args.live, progress=not args.quiet, gait=gait)
     {"ik": _print_ik, "system": _print_system, "legged": _print_legged}[kind](s)
     print(f"  wrote {out}/" + ("summary.json" if kind == "ik" else "playback.html, plots.png, summary.json"))
     if args.json:
@@ -298,6 +317,15 @@ def _parser() -> _Parser:
                         "stack's random pushes ([[push]] random = true, e.g. trot_push); one seed gives the "
                         "same summary.json, its wall-clock fields (step_time_us, wall_time_s, "
                         "realtime_factor) aside")
+    r.add_argument("--planner", choices=("mpc", "raibert"),
+                   help="quadruped planner: the convex MPC over the whole-body QP, or Raibert footholds over "
+                        "the integrated base reference (default: mpc for flying_trot, pace, bound, pronk, "
+                        "gallop, else raibert)")
+    r.add_argument("--gait", help="quadruped gait of wbc/gaits/gaits.toml (default: the stack's): trot, "
+                                  "flying_trot, pace, bound, pronk, gallop, walk, stand")
+    r.add_argument("--period", type=_positive("the gait period (s)"), help="gait period in s (default: the gait's)")
+    r.add_argument("--duty", type=_positive("the duty factor"),
+                   help="fraction of the period a foot is down, in (0, 1] (default: the gait's)")
     r.add_argument("--live", action="store_true",
                    help="also stream the run to a live meshcat viewer (prints its URL; does not wait for a browser)")
     r.add_argument("--json", action="store_true", help="also print the summary as one JSON line")

@@ -36,7 +36,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import ConfigError
-from .gaits.command import check_feasible
+from .gaits.command import InfeasibleCommandError, check_feasible
 from .locomotion import LocomotionController, LocomotionGains
 from .model.loader import load_robot
 from .mpc.feasibility import check_command as mpc_check_command
@@ -310,8 +310,12 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
     if go["planner"] == "mpc":
         mpc_check_command(cmd[0], cmd[1], cmd[2], sched, robot, hip_r)
     else:
-        check_feasible(cmd[0], cmd[1], cmd[2], sched, leg_length=ctl.leg_length,
-                       hip_height=min(ctl.base_height, 0.95 * ctl.leg_length), hip_offset=hip_r)
+        try:
+            check_feasible(cmd[0], cmd[1], cmd[2], sched, leg_length=ctl.leg_length,
+                           hip_height=min(ctl.base_height, 0.95 * ctl.leg_length), hip_offset=hip_r)
+        except InfeasibleCommandError as exc:
+            raise InfeasibleCommandError(f"{exc} (planner raibert; flags: --period, --duty, --gait, "
+                                         "--planner mpc)") from None
     push_rng, noise_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
     pushes = sorted([p for d in sc.pushes for p in scenario_pushes(d, duration, push_rng)] + list(perturb.pushes),
                     key=lambda p: p.time)

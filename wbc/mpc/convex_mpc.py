@@ -135,6 +135,7 @@ class ConvexMPC:
         self._sqrt_q = np.tile(np.sqrt(q), self.N)
         self._q = np.tile(q, self.N)
         self._I_inv = np.linalg.inv(body.inertia)
+        self._cons: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._last: MPCSolution | None = None
         self._last_index: np.ndarray | None = None
 
@@ -191,7 +192,13 @@ class ConvexMPC:
 
     def _constraints(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Simple bounds on every variable (f_z in [f_min, f_max], f_x, f_y free) and the 4 pyramid rows
-        of each of the ``n`` force triples."""
+        of each of the ``n`` force triples (built once per n; read-only)."""
+        got = self._cons.get(n)
+        if got is None:
+            got = self._cons[n] = self._build_constraints(n)
+        return got
+
+    def _build_constraints(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         mu = self.mu
         blk = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu]])
         C = np.zeros((4 * n, 3 * n))
@@ -242,8 +249,7 @@ class ConvexMPC:
                 if not ok:
                     U = U0
         forces = np.zeros((self.N, p.contact.shape[1], 3))
-        for j, (k, i) in enumerate(qp.index.tolist()):
-            forces[k, i] = U[3 * j:3 * j + 3]
+        forces[qp.index[:, 0], qp.index[:, 1]] = np.reshape(U, (-1, 3))
         states = np.empty((self.N + 1, srb.NX))
         states[0] = p.x0
         states[1:] = (qp.Sx @ p.x0 + qp.Su @ U).reshape(self.N, srb.NX)
