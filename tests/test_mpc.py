@@ -280,7 +280,8 @@ def test_gait_table_footfalls():
     g = load_gaits()
     assert {"trot", "flying_trot", "pace", "bound", "pronk", "gallop", "walk", "stand"} <= set(g)
     for name, spec in g.items():
-        st = _trace(spec.schedule)
+        st = _trace(spec.schedule, periods=10)
+        # 1 ms sampling of 10 periods: measured within 7e-4 of the duty
         np.testing.assert_allclose(st.mean(axis=0), spec.schedule.duty, atol=2e-3)
     FL, FR, HL, HR = range(4)
     tr = _trace(g["trot"].schedule)

@@ -211,7 +211,8 @@ def _print_legged(s: dict) -> None:
     if g:
         print(f"  gait {s['gait']} (period {g['period_s']:.3f} s, duty {g['duty']:.2f}), planner {s.get('planner')}"
               + (f"; MPC {m['solves']} solves, median {m['solve_ms_median']:.2f} ms, p99 {m['solve_ms_p99']:.2f} ms, "
-                 f"{m['failures']} failed" if m and m.get("solves") else ""))
+                 f"CPU median {m['solve_cpu_ms_median']:.2f} ms, p99 {m['solve_cpu_ms_p99']:.2f} ms, {m['failures']} failed"
+                 if m and m.get("solves") else ""))
     if s["pushes"]:
         print(f"  {len(s['pushes'])} pushes (seed {s['seed']}): "
               + ", ".join(f"{p['time']:.2f} s {math.hypot(*p['velocity'][:2]):.2f} m/s" for p in s["pushes"][:4])

@@ -76,7 +76,8 @@ class MPCProblem:
 class MPCSolution:
     """``forces`` (N x n_feet x 3, world; 0 for feet in the air), ``states`` (N+1 x 13: x_0 and the
     prediction x_1..x_N), ``U`` (the QP's variables), ``ok`` (an optimum was found), ``method``
-    ("daqp", "proxsuite" or "failed"), ``iterations``, ``solve_time_s`` (build + solve, wall)."""
+    ("daqp", "proxsuite" or "failed"), ``iterations``, ``solve_time_s`` (build + solve, wall) and
+    ``solve_cpu_s`` (the same, this thread's CPU time: what the solve costs on a shared machine)."""
 
     forces: np.ndarray
     states: np.ndarray
@@ -85,6 +86,7 @@ class MPCSolution:
     method: str
     iterations: int
     solve_time_s: float
+    solve_cpu_s: float = 0.0
 
 
 @dataclass
@@ -231,7 +233,7 @@ class ConvexMPC:
 
     def solve(self, p: MPCProblem, shift: int = 1) -> MPCSolution:
         """Build and solve ``p``; ``shift``: steps elapsed since the previous solve (warm start)."""
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         self.check(p)
         qp = self.build(p)
         nu = qp.H.shape[0]
@@ -253,7 +255,8 @@ class ConvexMPC:
         states = np.empty((self.N + 1, srb.NX))
         states[0] = p.x0
         states[1:] = (qp.Sx @ p.x0 + qp.Su @ U).reshape(self.N, srb.NX)
-        sol = MPCSolution(forces, states, np.array(U, dtype=float), ok, method, it, time.perf_counter() - t0)
+        sol = MPCSolution(forces, states, np.array(U, dtype=float), ok, method, it, time.perf_counter() - t0,
+                          time.thread_time() - c0)
         self._last, self._last_index = sol, qp.index
         return sol
 

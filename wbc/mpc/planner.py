@@ -113,6 +113,7 @@ class MPCPlanner:
         self.solution: MPCSolution | None = None
         self.t_solve = -math.inf
         self.solve_times: list[float] = []
+        self.solve_cpu: list[float] = []
         self.failures = 0
         self._com_in_base = np.zeros(3)
         self._x0 = np.zeros(srb.NX)
@@ -147,6 +148,7 @@ class MPCPlanner:
             self.failures += 1
         self.solution, self.t_solve = sol, t
         self.solve_times.append(sol.solve_time_s)
+        self.solve_cpu.append(sol.solve_cpu_s)
 
     def contact_schedule(self, t: float, stance) -> np.ndarray:
         """(N x 4) contact flags: step 0 the effective ``stance``, step k the gait's at t + (k + 1/2) dt."""
@@ -298,11 +300,15 @@ class MPCPlanner:
         return p
 
     def stats(self) -> dict:
-        """Solve-time median / p99 (ms), solves, failures (for summary.json)."""
-        ts = sorted(self.solve_times)
-        if not ts:
+        """Solves, failures, solve time (wall and this thread's CPU; median, p99, max; ms), horizon, dt,
+        rate (for summary.json)."""
+        if not self.solve_times:
             return {"solves": 0, "failures": self.failures}
-        p99 = ts[min(len(ts) - 1, int(math.ceil(0.99 * len(ts))) - 1)]
-        return {"solves": len(ts), "failures": self.failures, "solve_ms_median": 1e3 * statistics.median(ts),
-                "solve_ms_p99": 1e3 * p99, "solve_ms_max": 1e3 * ts[-1],
-                "horizon": self.config.horizon, "dt": self.config.dt, "rate_hz": self.config.rate}
+        out = {"solves": len(self.solve_times), "failures": self.failures}
+        for key, xs in (("solve_ms", self.solve_times), ("solve_cpu_ms", self.solve_cpu)):
+            ts = sorted(xs)
+            p99 = ts[min(len(ts) - 1, int(math.ceil(0.99 * len(ts))) - 1)]
+            out.update({f"{key}_median": 1e3 * statistics.median(ts), f"{key}_p99": 1e3 * p99,
+                        f"{key}_max": 1e3 * ts[-1]})
+        out.update(horizon=self.config.horizon, dt=self.config.dt, rate_hz=self.config.rate)
+        return out
