@@ -323,6 +323,34 @@ def test_leg_reach_is_thigh_plus_calf(go2):
     assert 0.25 < h < L
 
 
+def test_profile_mpc_table_reaches_the_config(tmp_path):
+    from wbc.profiles import load_profile
+
+    src = (GAITS_FILE.parents[2] / "robots" / "go2.toml").read_text()
+    p = tmp_path / "go2x.toml"
+    p.write_text(src + "\n[mpc]\nhorizon = 16\nrate = 100.0\nforce_weight = 1e-5\n")
+    cfg = MPCConfig.from_profile(load_profile(p).mpc)
+    assert (cfg.horizon, cfg.rate, cfg.weights.r, cfg.dt) == (16, 100.0, 1e-5, 0.025)
+    p.write_text(src + "\n[mpc]\nhorizon_steps = 16\n")
+    with pytest.raises(ConfigError, match="horizon_steps"):
+        load_profile(p)
+    p.write_text(src + "\n[mpc]\nhorizon = 0\n")
+    with pytest.raises(ConfigError, match="MPC horizon must be an integer >= 1 step, got 0"):
+        MPCConfig.from_profile(load_profile(p).mpc)
+
+
+def test_default_planner_by_gait():
+    from wbc.run import gait_options
+    from wbc.scenario import load_scenario
+
+    sc = load_scenario("trot")
+    assert gait_options(sc, None)["planner"] == "raibert"
+    assert gait_options(sc, {"name": "pronk"}) == {"name": "pronk", "period": None, "duty": None, "planner": "mpc"}
+    assert gait_options(load_scenario("pronk"), None)["planner"] == "mpc"
+    with pytest.raises(ConfigError, match="unknown gait options"):
+        gait_options(sc, {"gait": "trot"})
+
+
 # ---------------------------------------------------------------------------- closed loop
 def _sim(robot, planner, gait, cmd, duration, period=None, duty=None):
     from wbc.run import simulate
@@ -362,11 +390,21 @@ def test_go2_mpc_trot_short():
     assert s["mean_speed"]["vx"] > 0.6
 
 
+def test_go2_mpc_pronk_flight_phases():
+    s = _sim("go2", "mpc", "pronk", (0.3, 0.0, 0.0), 1.5)
+    assert not s["fell"] and s["solver_failures"] == 0 and s["gait"] == "pronk"
+    # half of each 0.317 s period in the air: the base rises and falls (measured 0.23..0.35 m over 10 s)
+    assert s["base_height"]["settled_max"] - s["base_height"]["settled_min"] > 0.03
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("robot,gait,cmd,period,duty", [
     ("go2", "trot", (1.5, 0.0, 0.0), 0.3, 0.5),
     ("go2", "trot", (0.0, 0.5, 0.0), None, None),
     ("go2", "trot", (0.0, 0.0, 1.5), None, None),
+    ("go2", "trot", (1.0, 0.0, 0.0), None, None),
+    ("go2", "pronk", (0.3, 0.0, 0.0), None, None),
+    ("a1", "pronk", (0.5, 0.0, 0.0), None, None),
 ])
 def test_mpc_runs_10s(robot, gait, cmd, period, duty):
     s = _sim(robot, "mpc", gait, cmd, 10.0, period, duty)

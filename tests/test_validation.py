@@ -232,7 +232,7 @@ def test_every_shipped_profile_follows_the_schema_and_loads(name):
     for lim in (r.profile.torque_limit, r.profile.velocity_limit):
         assert lim is None or (lim.shape == (r.na,) and np.all(lim > 0))
     assert set(SCHEMA) == {"", "source", "feet", "posture", "limits", "contact", "dynamics", "gains", "actuation",
-                           "walk"}
+                           "walk", "mpc"}
 
 
 def test_unknown_profile_name():

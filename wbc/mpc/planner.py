@@ -122,7 +122,7 @@ class MPCPlanner:
         #: the controller's integrated base reference (BaseReference; None: the path starts at the
         #: measured CoM) and the largest lead of it over the measured base the MPC follows [m]
         self.base_reference = None
-        self.max_lead = 0.25
+        self.max_lead = 0.1
         self.max_lead_yaw = 0.2
 
     # ------------------------------------------------------------------ the solve
