@@ -8,6 +8,8 @@ Pure, allocation-free per step, independent of the controller. Leg order everywh
 * :mod:`.swing` - :class:`SwingTrajectory` (quintic swing with apex, retarget, late descent)
 * :mod:`.footstep` - :func:`raibert_target`, :func:`max_step_from_leg_length`
 * :mod:`.command` - :class:`VelocityCommand`, :class:`BaseReference`, :func:`check_feasible`
+* :mod:`.table` - the gait table ``gaits.toml`` (gaits as data): :func:`load_gaits`, :func:`gait_spec`,
+  :func:`gait_schedule`
 """
 
 from .command import BaseReference, InfeasibleCommandError, VelocityCommand, check_feasible
@@ -15,6 +17,7 @@ from .footstep import max_step_from_leg_length, raibert_target
 from .scheduler import (FL, FR, GAITS, HL, HR, LEG_NAMES, GaitSchedule, GaitScheduler, GaitState,
                         make_gait, smoothstep5)
 from .swing import SwingTrajectory, quintic_coefficients, quintic_eval
+from .table import GaitSpec, gait_schedule, gait_spec, load_gaits
 
 __all__ = [
     "GaitSchedule", "GaitScheduler", "GaitState", "GAITS", "make_gait", "smoothstep5",
@@ -22,4 +25,5 @@ __all__ = [
     "SwingTrajectory", "quintic_coefficients", "quintic_eval",
     "raibert_target", "max_step_from_leg_length",
     "VelocityCommand", "BaseReference", "check_feasible", "InfeasibleCommandError",
+    "GaitSpec", "load_gaits", "gait_spec", "gait_schedule",
 ]
