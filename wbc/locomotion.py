@@ -93,7 +93,13 @@ class _FootOverride:
 
 
 class LocomotionController:
-    """Whole-body locomotion controller for a quadruped profile (feet order FL, FR, HL, HR)."""
+    """Whole-body locomotion controller for a quadruped profile (feet order FL, FR, HL, HR).
+
+    ``gait``: a name of the gait table (wbc/gaits/gaits.toml) or a GaitSchedule. ``planner``:
+    "raibert" (the base target integrates the command, Raibert footholds) or "mpc" (the convex MPC
+    of :class:`wbc.mpc.planner.MPCPlanner` at its rate, ``mpc`` its MPCConfig: the base target is
+    its prediction, each contact's force reference its force, the footholds use its predicted
+    velocity; the standing manoeuvres' shift and offset do not apply)."""
 
     def __init__(self, robot: RobotModel, *, gait: str = "trot", period: float | None = None,
                  duty: float | None = None, swing_height: float | None = None, mode: str = "priority",
