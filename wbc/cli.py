@@ -211,7 +211,8 @@ def _print_legged(s: dict) -> None:
     if g:
         print(f"  gait {s['gait']} (period {g['period_s']:.3f} s, duty {g['duty']:.2f}), planner {s.get('planner')}"
               + (f"; MPC {m['solves']} solves, median {m['solve_ms_median']:.2f} ms, p99 {m['solve_ms_p99']:.2f} ms, "
-                 f"CPU median {m['solve_cpu_ms_median']:.2f} ms, p99 {m['solve_cpu_ms_p99']:.2f} ms, {m['failures']} failed"
+                 f"CPU median {m['solve_cpu_ms_median']:.2f} ms, p99 {m['solve_cpu_ms_p99']:.2f} ms, "
+                 f"{m['failures']} failed"
                  if m and m.get("solves") else ""))
     if s["pushes"]:
         print(f"  {len(s['pushes'])} pushes (seed {s['seed']}): "
