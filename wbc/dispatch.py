@@ -42,13 +42,14 @@ def stack_kind(stack: str, robot: str | None = None) -> str:
 
 def run_stack(stack: str, *, robot: str | None = None, duration: float | None = None,
               command: tuple[float, float, float] | None = None, out_dir: Path | None = None, seed: int = 0,
-              live: bool = False, progress: bool = True) -> tuple[str, dict]:
+              live: bool = False, progress: bool = True, gait: dict | None = None) -> tuple[str, dict]:
     """Run a stack (a ``tasks/*.toml`` name or path) by its kind (see the module docstring).
 
     Every kind writes its files with :func:`wbc.viewer.output.write_run` (an IK stack only
     ``summary.json``) and accepts durations up to :data:`MAX_DURATION_S`. ``command`` and ``live``
     apply to legged scenarios only (a ConfigError elsewhere, so neither is silently ignored); the
-    other kinds have no random parts to seed.
+    other kinds have no random parts to seed. ``gait``: the planner and gait options of a quadruped
+    scenario (:func:`wbc.run.gait_options`: planner, name, period, duty).
 
     Returns:
         ``(kind, summary)``.
@@ -72,8 +73,11 @@ def run_stack(stack: str, *, robot: str | None = None, duration: float | None = 
         return "system", simulate_system(read_toml(scenario_path(stack)), robot, duration, out_dir,
                                          progress=progress)
     run = simulate_humanoid if is_humanoid(robot) else simulate  # a biped walks, a quadruped trots
+    kw = {"gait": gait} if gait and any(v is not None for v in gait.values()) else {}
+    if kw and run is not simulate:
+        raise ConfigError("--planner, --gait, --period and --duty apply to quadruped scenarios")
     return "legged", run(sc, robot_name=robot, duration=duration, command=command, out_dir=out_dir,
-                         seed=seed, live=live, progress=progress)
+                         seed=seed, live=live, progress=progress, **kw)
 
 
 def check_legged_options(stack: str, kind: str, *, command=None, live: bool = False) -> None:

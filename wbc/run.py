@@ -32,8 +32,10 @@ from .closed_loop import (TIMING_KEYS, LoopOptions, LoopResult, Record, build_pl
                           check_perturbations, check_seed, merge_gains, pushes_summary, resolve_robot, run_loop,
                           seeded_pushes, step_time_summary)
 from .errors import ConfigError
-from .gaits.command import check_feasible
+from .gaits.command import InfeasibleCommandError, check_feasible
 from .locomotion import LocomotionController, LocomotionGains
+from .mpc.feasibility import check_command as mpc_check_command
+from .mpc.planner import MPCConfig
 from .perturb import Perturbations
 from .scenario import Scenario
 from .trajectories import minimum_jerk_ramp
@@ -210,23 +212,57 @@ class _Quadruped:
         return bool(q[2] < 0.5 * self.ctl.base_height or abs(roll) > 1.2 or abs(pitch) > 1.2)
 
 
-def _controller(sc: Scenario, robot, cmd, dt: float, gains: dict | None) -> LocomotionController:
-    """The scenario's locomotion controller on ``robot``, its command checked against the gait."""
-    ctl = LocomotionController(robot, gait=sc.gait, period=sc.period, duty=sc.duty,
+def _controller(sc: Scenario, robot, cmd, dt: float, gains: dict | None,
+                gait: dict | None) -> LocomotionController:
+    """The scenario's locomotion controller on ``robot`` (its planner and gait from
+    :func:`gait_options`), its command checked against the gait and the planner's reach."""
+    go = gait_options(sc, gait)
+    ctl = LocomotionController(robot, gait=go["name"], period=go["period"], duty=go["duty"],
                                swing_height=sc.swing_height, mode=sc.mode, dt=dt,
-                               gains=locomotion_gains(sc.gains, gains))
-    check_feasible(cmd[0], cmd[1], cmd[2], ctl.scheduler.schedule, leg_length=ctl.leg_length,
-                   hip_height=min(ctl.base_height, 0.95 * ctl.leg_length),
-                   hip_offset=float(max(np.linalg.norm(o[:2]) for o in ctl.hip_offsets)))
+                               gains=locomotion_gains(sc.gains, gains), planner=go["planner"],
+                               mpc=MPCConfig.from_profile(robot.profile.mpc) if go["planner"] == "mpc" else None)
+    sched = ctl.scheduler.schedule
+    hip_r = float(max(np.linalg.norm(o[:2]) for o in ctl.hip_offsets))
+    if go["planner"] == "mpc":
+        mpc_check_command(cmd[0], cmd[1], cmd[2], sched, robot, hip_r)
+    else:
+        try:
+            check_feasible(cmd[0], cmd[1], cmd[2], sched, leg_length=ctl.leg_length,
+                           hip_height=min(ctl.base_height, 0.95 * ctl.leg_length), hip_offset=hip_r)
+        except InfeasibleCommandError as exc:
+            raise InfeasibleCommandError(f"{exc} (planner raibert; flags: --period, --duty, --gait, "
+                                         "--planner mpc)") from None
     ctl.set_command(*cmd)
     return ctl
+
+
+def gait_options(sc: Scenario, given: dict | None) -> dict:
+    """The planner and gait of a run: ``given`` (keys ``planner``, ``name``, ``period``, ``duty``; None
+    values keep the scenario's) over the scenario's ``[gait]`` (ConfigError on an unknown key).
+    The planner defaults to the scenario's gait's: "mpc" for the gaits only the MPC runs
+    (:data:`MPC_DEFAULT_GAITS`), else "raibert"."""
+    given = dict(given or {})
+    bad = set(given) - {"planner", "name", "period", "duty"}
+    if bad:
+        raise ConfigError(f"unknown gait options {sorted(bad)}; known: planner, name, period, duty")
+    out = {"name": sc.gait, "period": sc.period, "duty": sc.duty, "planner": getattr(sc, "planner", None)}
+    if given.get("name") is not None and given["name"] != sc.gait:
+        out["period"] = out["duty"] = None  # another gait: its own period and duty unless given
+    out.update({k: v for k, v in given.items() if v is not None})
+    if out["planner"] is None:
+        out["planner"] = "mpc" if out["name"] in MPC_DEFAULT_GAITS else "raibert"
+    return out
+
+
+#: gaits whose default planner is the MPC (the Raibert planner does not run them: no flight phase)
+MPC_DEFAULT_GAITS = ("flying_trot", "pace", "bound", "pronk", "gallop")
 
 
 def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | None = None,
              command: tuple[float, float, float] | None = None, out_dir: Path | None = None,
              seed: int = 0, live: bool = False, progress: bool = True, write_files: bool = True,
              dt: float = 1e-3, perturb: Perturbations | None = None, record: bool = False,
-             gains: dict | None = None) -> dict:
+             gains: dict | None = None, gait: dict | None = None) -> dict:
     """Run a locomotion scenario closed loop in MuJoCo; return the summary (see the module docstring).
 
     Args:
@@ -238,6 +274,8 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
             independent streams: the scenario's random pushes, and the measurement noise).
         perturb: plant and sensor perturbations (:mod:`wbc.perturb`; its pushes are added to the
             scenario's). gains: :class:`LocomotionGains` fields overriding the scenario's.
+        gait: the planner and gait options over the scenario's (:func:`gait_options`: planner,
+            name, period, duty).
         record: the summary also gets ``"log"`` (numpy arrays, not written to summary.json).
         live, progress: a live meshcat viewer; the progress bar on stderr.
 
@@ -256,7 +294,7 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
     duration = check_duration(sc.duration if duration is None else duration, dt)
     perturb = check_perturbations(perturb, robot)
     cmd = command if command is not None else sc.command_for(robot.name)
-    ctl = _controller(sc, robot, cmd, dt, gains)
+    ctl = _controller(sc, robot, cmd, dt, gains, gait)
     pushes, noise_rng = seeded_pushes(sc.pushes, perturb, duration, seed)
     plant, q0 = build_plant(robot, perturb, robot.standing_configuration(), dt)
     motion = _Motion(sc.motion, ctl, robot, q0) if sc.motion else None
@@ -267,6 +305,9 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
     a = res.arrays
     rpy, base_vel = _base_motion(a["q"], a["base_v"])
     summary = _summary(sc, fam, plant, res, cmd, seed, perturb, dt, rpy, base_vel)
+    if ctl.mpc is not None:
+        summary["mpc"] = ctl.mpc.stats()
+        summary["solver_failures"] += ctl.mpc.failures
     if motion is not None:
         summary["motion"] = motion.summary(a["t"], a["forces"], rpy, a["q"])
     if write_files and out_dir is not None:
@@ -303,14 +344,15 @@ def _mean_speed(T: np.ndarray, rpy: np.ndarray, base_vel: np.ndarray, settle: np
 def _summary(sc: Scenario, fam: _Quadruped, plant, res: LoopResult, cmd, seed: int, perturb: Perturbations,
              dt: float, rpy: np.ndarray, base_vel: np.ndarray) -> dict:
     """The run's summary (see the module docstring)."""
-    a, robot = res.arrays, fam.robot
+    a, robot, sched = res.arrays, fam.robot, fam.ctl.scheduler.schedule
     T, Q, taus, solve_us = a["t"], a["q"], a["tau"], a["step_us"]
     dur = float(T[-1] + dt)
     settle = T > min(1.0, 0.2 * dur)
     mean_speed = _mean_speed(T, rpy, base_vel, settle)
     zs = Q[settle, 2] if settle.any() else Q[:, 2]
     return {
-        "robot": robot.name, "stack": sc.name, "gait": fam.ctl.scheduler.schedule.name, "mode": sc.mode,
+        "robot": robot.name, "stack": sc.name, "gait": sched.name, "mode": sc.mode, "planner": fam.ctl.planner,
+        "gait_schedule": {"period_s": sched.period, "duty": sched.duty, "offsets": list(sched.offsets)},
         "duration_s": dur, "control_dt": dt, "sim_dt": plant.dt, "fell": res.fell_at is not None,
         "distance_m": float(np.linalg.norm(Q[-1, :2] - Q[0, :2])),
         "mean_speed": {"vx": float(mean_speed[0]), "vy": float(mean_speed[1]), "wz": float(mean_speed[2])},
