@@ -14,7 +14,8 @@ def test_run_quick_wbc_only(tmp_path):
     res = tmp_path / "RESULTS.md"
     cmd = [sys.executable, str(ROOT / "benchmarks" / "run.py"), "--quick", "--wbc-only",
            "--rounds", "1", "--steps", "40", "--warmup", "5",
-           "--problems", "solo12_balance,solo12_trot,ur5_ik", "--results", str(res), "--no-trot"]
+           "--problems", "solo12_balance,solo12_trot,ur5_ik", "--results", str(res), "--no-trot",
+           "--no-walk"]  # (the closed-loop ticks: 10 s walks of talos and g1, 70 s here, checked elsewhere)
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT,
                           env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]

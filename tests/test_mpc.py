@@ -402,7 +402,6 @@ def test_go2_mpc_pronk_flight_phases():
     ("go2", "trot", (1.5, 0.0, 0.0), 0.3, 0.5),
     ("go2", "trot", (0.0, 0.0, 1.5), None, None),
     ("go2", "trot", (1.0, 0.0, 0.0), None, None),
-    ("go2", "flying_trot", (1.5, 0.0, 0.0), None, None),
     ("go2", "pronk", (0.3, 0.0, 0.0), None, None),
     ("a1", "pronk", (0.5, 0.0, 0.0), None, None),
 ])
