@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -272,89 +273,66 @@ class HierarchicalQP:
         fixes the optimal (u, w) uniquely; stage B then picks the minimum-norm c on the optimal set
         (u, w fixed; the closed form's tie-break), so the result is the closed-form / lexicographic
         solution with no regularisation bias. Returns (z, (s, Vt), ok, iterations, method)."""
-        m, p = L.A.shape[0], L.C.shape[0]
         r = AZ.shape[1]
-        n_acc = 0 if acc_C is None else acc_C.shape[0]
-        if m:
-            U, s, Vt = np.linalg.svd(AZ, full_matrices=True)
-            if lam2 == 0.0:
-                rk = int(np.count_nonzero(s > self.rank_tol * max(1.0, s[0]))) if s.size else 0
-            else:
-                rk = int(np.count_nonzero(s > 0.0))
-            sr = s[:rk]
-            D = 1.0 / np.sqrt(sr * sr + lam2)
-            t = D * sr * (U[:, :rk].T @ res)
-            svd = (s, Vt)
-        else:
-            rk, Vt, D, t, svd = 0, None, np.zeros(0), np.zeros(0), None
+        sc = self._scaled_svd(AZ, res, lam2)
+        rk = sc.rank
         nc = r - rk
-        # B maps (u, c) to z
-        if Vt is None:
-            B = None  # identity (all of z is c)
-        else:
-            B = Vt.T.copy()
-            B[:, :rk] *= D
-        nq = n_acc + p
-        reg_c = lam2  # (no regularisation: stage A is exact on the semidefinite H, B picks c)
-        H = np.zeros((r + p, r + p))
-        dg = np.arange(r + p)
-        H[dg, dg] = 1.0
-        H[dg[rk:r], dg[rk:r]] = reg_c
-        g = np.zeros(r + p)
-        g[:rk] = -t
-        Cq = np.zeros((nq, r + p))
-        lo = np.empty(nq)
-        hi = np.empty(nq)
-        if n_acc:
-            Cx = acc_C @ x
-            CZ = acc_C if Z is None else acc_C @ Z
-            Cq[:n_acc, :r] = CZ if B is None else CZ @ B
-            # (z = 0 stays feasible despite the higher levels' solver tolerance)
-            np.minimum(acc_lo - Cx, 0.0, out=lo[:n_acc])
-            np.maximum(acc_hi - Cx, 0.0, out=hi[:n_acc])
-        if p:
-            Ckx = L.C @ x
-            CZ = L.C if Z is None else L.C @ Z
-            Cq[n_acc:, :r] = CZ if B is None else CZ @ B
-            Cq[n_acc:, r:] = -np.eye(p)
-            lo[n_acc:] = L.lo - Ckx
-            hi[n_acc:] = L.hi - Ckx
-        z0 = (x_prev - x) if Z is None else Z.T @ (x_prev - x)
-        y0 = np.zeros(r + p)
-        if Vt is None:
-            y0[:r] = z0
-        else:
-            vz = Vt @ z0
-            y0[:rk] = vz[:rk] / D
-            y0[rk:r] = vz[rk:]
-        psd = nc > 0 and reg_c == 0.0
+        qp = _reduced_qp(L, sc, r, Z, x, acc_C, acc_lo, acc_hi, lam2)
+        y0 = _reduced_start(sc, Z, x, x_prev, r, L.C.shape[0])
+        nq = qp.C.shape[0]
+        psd = nc > 0 and lam2 == 0.0  # (reg_c = lam2: stage A is exact on the semidefinite H)
         if nq == 0:
             # unconstrained: the optimum is u = t, c = 0 (no back end needed)
-            y, it, ok, method = -g, 0, True, self.backend
+            y, it, ok, method = -qp.g, 0, True, self.backend
         else:
-            y, it, ok, method = self._solve_qp_fb((k, 0), H, g, Cq, lo, hi, y0, psd)
+            y, it, ok, method = self._solve_qp_fb((k, 0), qp.H, qp.g, qp.C, qp.lo, qp.hi, y0, psd)
         if not ok:
-            return None, svd, False, it, method
+            return None, sc.svd, False, it, method
         if psd and nq:
-            # stage B: min ||c||^2 with (u, w) fixed at the optimum, over the rows that involve c
-            Cc = Cq[:, rk:r]
-            rows = np.flatnonzero(np.abs(Cc).max(axis=1) > 0.0)
-            c_a = y[rk:r]
-            if rows.size:
-                Cc = Cc[rows]
-                fixed = Cq[rows] @ y - Cc @ c_a
-                v = Cc @ c_a
-                loB = np.minimum(lo[rows] - fixed, v)  # stage A's c stays feasible
-                hiB = np.maximum(hi[rows] - fixed, v)
-                yB, it2, okB, _ = self._solve_qp_fb((k, 1), np.eye(nc), np.zeros(nc), Cc, loB, hiB,
-                                                    c_a, False)
-                it += it2
-                if okB:
-                    y[rk:r] = yB
-            else:
-                y[rk:r] = 0.0
-        z = y[:r] if B is None else B @ y[:r]
-        return z, svd, True, it, method
+            it += self._min_norm_nullspace(k, qp, y, rk, r)
+        z = y[:r] if sc.B is None else sc.B @ y[:r]
+        return z, sc.svd, True, it, method
+
+    def _scaled_svd(self, AZ: np.ndarray, res: np.ndarray, lam2: float) -> _ScaledSvd:
+        """The SVD coordinates of the level (see :meth:`_qp_level`): AZ = U S V^T, its rank rk
+        (relative to ``rank_tol`` without damping, every nonzero singular value with it),
+        D = (S_r^2 + lambda^2)^-1/2, the target t = D S_r U_r^T res of u, and B mapping (u, c) to z
+        (None: the identity, when the level has no objective row)."""
+        if not AZ.shape[0]:
+            return _ScaledSvd(0, None, np.zeros(0), np.zeros(0), None, None)
+        U, s, Vt = np.linalg.svd(AZ, full_matrices=True)
+        if lam2 == 0.0:
+            rk = int(np.count_nonzero(s > self.rank_tol * max(1.0, s[0]))) if s.size else 0
+        else:
+            rk = int(np.count_nonzero(s > 0.0))
+        sr = s[:rk]
+        D = 1.0 / np.sqrt(sr * sr + lam2)
+        t = D * sr * (U[:, :rk].T @ res)
+        B = Vt.T.copy()
+        B[:, :rk] *= D
+        return _ScaledSvd(rk, Vt, D, t, (s, Vt), B)
+
+    def _min_norm_nullspace(self, k, qp: _ReducedQP, y: np.ndarray, rk: int, r: int) -> int:
+        """Stage B of :meth:`_qp_level`: min ||c||^2 with (u, w) fixed at stage A's optimum ``y``,
+        over the rows that involve c; writes c into ``y[rk:r]`` (kept at stage A's c if this QP
+        fails). Returns its iterations."""
+        Cq, lo, hi = qp.C, qp.lo, qp.hi
+        nc = r - rk
+        Cc = Cq[:, rk:r]
+        rows = np.flatnonzero(np.abs(Cc).max(axis=1) > 0.0)
+        c_a = y[rk:r]
+        if not rows.size:
+            y[rk:r] = 0.0
+            return 0
+        Cc = Cc[rows]
+        fixed = Cq[rows] @ y - Cc @ c_a
+        v = Cc @ c_a
+        loB = np.minimum(lo[rows] - fixed, v)  # stage A's c stays feasible
+        hiB = np.maximum(hi[rows] - fixed, v)
+        yB, it2, okB, _ = self._solve_qp_fb((k, 1), np.eye(nc), np.zeros(nc), Cc, loB, hiB, c_a, False)
+        if okB:
+            y[rk:r] = yB
+        return it2
 
     # ------------------------------------------------------------------ the hierarchy
     def _check_rows(self, L: LevelRows) -> None:
@@ -425,6 +403,11 @@ class HierarchicalQP:
         return y, (np.zeros((r, 0)) if need_null else None), r
 
     def solve(self, levels: list[LevelRows], n: int | None = None) -> HQPResult:
+        """Solve the stack ``levels`` (level 0 first) over n variables (default: the columns of
+        level 0's rows): each level in the nullspace Z of the equalities above, by the closed form
+        when it meets every inequality in play, else by its reduced QP (:meth:`_qp_level`); then
+        the higher inequalities are relaxed by their optimal slack (see the module docstring).
+        Raises :class:`InputError` on an empty stack or NaN / inf rows."""
         t_start = time.perf_counter()
         self._deadline = None if self.time_limit is None else time.thread_time() + self.time_limit
         if not levels:
@@ -433,16 +416,12 @@ class HierarchicalQP:
         x = np.zeros(n)
         x_prev = self._x_prev if self._x_prev is not None and self._x_prev.shape == (n,) else x
         Z: np.ndarray | None = None  # None = identity
-        # the inequalities of the levels above, stacked as they come (relaxed by their slack)
-        acc_C: np.ndarray | None = None
-        acc_lo: np.ndarray | None = None
-        acc_hi: np.ndarray | None = None
+        held = _HeldInequalities()  # the inequalities of the levels above, as they come
         reports: list[LevelReport] = []
         weighted: list[tuple[np.ndarray, np.ndarray]] = []
         status = "solved"
         lam2 = self.damping**2
         last = len(levels) - 1
-        tol = 1e-9
         perf = time.perf_counter
         for k, L in enumerate(levels):
             t0 = perf()
@@ -450,111 +429,116 @@ class HierarchicalQP:
             rep = LevelReport(L.name, n_eq=m, n_in=p)
             self._check_rows(L)
             r = n if Z is None else Z.shape[1]
-            if m:
-                sw = np.sqrt(L.w)
-                Aw = L.A * sw[:, None]
-                bw = L.b * sw
-            else:
-                Aw, bw = L.A, L.b
+            Aw, bw = _weighted_rows(L)
             weighted.append((Aw, bw))
-            n_acc = 0 if acc_C is None else acc_C.shape[0]
             if r == 0:
                 rep.method = "skipped"
             else:
                 AZ = Aw if Z is None else Aw @ Z
                 res = bw - Aw @ x if m else bw
-                svd = None
-                fast = None
-                z = None
-                if self.closed_form:
-                    # Closed-form (damped) least squares; it is the level's optimum whenever it
-                    # also satisfies every inequality in play (then no slack is needed).
-                    if m:
-                        if lam2 == 0.0:
-                            fast = self._ls_qr(AZ, res, k < last)
-                        if fast is not None:
-                            z_ls = fast[0]
-                        else:
-                            U, s, Vt = np.linalg.svd(AZ, full_matrices=True)
-                            svd = (s, Vt)
-                            if lam2 == 0.0:
-                                keep = s > self.rank_tol * max(1.0, s[0]) if s.size else s > 0
-                                inv = np.zeros_like(s)
-                                inv[keep] = 1.0 / s[keep]
-                            else:
-                                inv = s / (s * s + lam2)
-                            z_ls = Vt[: s.size].T @ (inv * (U[:, : s.size].T @ res))
-                    else:
-                        z_ls = None  # zero step
-                    if p == 0 and n_acc == 0:
-                        z = z_ls
-                        ok = True
-                    else:
-                        x_try = x if z_ls is None else x + (z_ls if Z is None else Z @ z_ls)
-                        ok = True
-                        vmax = np.maximum.reduce
-                        if n_acc:
-                            cx = acc_C @ x_try
-                            ok = float(vmax(np.maximum(acc_lo - cx, cx - acc_hi))) <= tol
-                        if ok and p:
-                            cx = L.C @ x_try
-                            ok = float(vmax(np.maximum(L.lo - cx, cx - L.hi))) <= tol
-                        if ok:
-                            z = z_ls
-                    if ok:
-                        rep.method = "lstsq"
-                if rep.method != "lstsq":
-                    fast = None
-                    rep.method = self.backend
-                    z, svd, ok, rep.iterations, rep.method = self._qp_level(
-                        k, L, AZ, res, Z, x, x_prev, acc_C, acc_lo, acc_hi, lam2)
-                    if not ok:
-                        # keep the higher levels' solution (z = 0): the hard level failing is a
-                        # failure, a soft level failing degrades the result
-                        rep.status = "failed"
-                        if L.hard:
-                            status = "failed"
-                        elif status == "solved":
-                            status = "degraded"
-                        z = None
-                if z is not None:
-                    x = x + (z if Z is None else Z @ z)
+                step = self._level_step(k, L, AZ, res, Z, x, x_prev, held, lam2, k < last, rep)
+                if not step.ok:
+                    # keep the higher levels' solution (z = 0): the hard level failing is a
+                    # failure, a soft level failing degrades the result
+                    if L.hard:
+                        status = "failed"
+                    elif status == "solved":
+                        status = "degraded"
+                if step.z is not None:
+                    x = x + (step.z if Z is None else Z @ step.z)
                 if k < last and m:
-                    if fast is not None:
-                        rep.rank = fast[2]
-                        N = fast[1]
-                    else:
-                        if svd is None:
-                            # (the QP path or damping) the nullspace from the SVD
-                            fast = self._ls_qr(AZ, np.zeros(m), True) if lam2 == 0.0 else None
-                            if fast is not None:
-                                rep.rank, N = fast[2], fast[1]
-                            else:
-                                _, s, Vt = np.linalg.svd(AZ, full_matrices=True)
-                                svd = (s, Vt)
-                        if svd is not None:
-                            s, Vt = svd
-                            rank = int(np.sum(s > self.rank_tol * max(1.0, s[0]))) if s.size else 0
-                            rep.rank = rank
-                            N = Vt[rank:].T
+                    N = self._level_nullspace(AZ, step, lam2, rep)
                     Z = N if Z is None else Z @ N
             if p:
-                v = L.C @ x
-                # relax by the optimal slack (and a hair more, so that x stays strictly feasible
-                # for the QPs below despite rounding)
-                eps = 1e-10 + 1e-12 * np.abs(v)
-                lo_k = np.minimum(L.lo, v - eps)
-                hi_k = np.maximum(L.hi, v + eps)
-                if acc_C is None:
-                    acc_C, acc_lo, acc_hi = L.C, lo_k, hi_k
-                else:
-                    acc_C = np.vstack((acc_C, L.C))
-                    acc_lo = np.concatenate((acc_lo, lo_k))
-                    acc_hi = np.concatenate((acc_hi, hi_k))
+                held.add(L, x)
             rep.time_us = (perf() - t0) * 1e6
             reports.append(rep)
-        # Diagnostics at the final solution: now for the hard levels (their status depends on
-        # them), on first read for the others.
+        status = self._final_diagnostics(levels, reports, weighted, x, status)
+        return HQPResult(x, reports, status, (perf() - t_start) * 1e6)
+
+    def _level_step(self, k: int, L: LevelRows, AZ, res, Z, x, x_prev, held: _HeldInequalities,
+                    lam2: float, need_null: bool, rep: LevelReport) -> _LevelStep:
+        """Level k's step z (in the coordinates of Z): the closed form if ``closed_form`` and it
+        meets every inequality in play, else the level's QP (:meth:`_qp_level`). Sets the report's
+        method, iterations and (a failed QP: z None) status."""
+        if self.closed_form:
+            step = self._closed_form(L, AZ, res, Z, x, held, lam2, need_null)
+            if step.ok:
+                rep.method = "lstsq"
+                return step
+        rep.method = self.backend
+        z, svd, ok, rep.iterations, rep.method = self._qp_level(
+            k, L, AZ, res, Z, x, x_prev, held.C, held.lo, held.hi, lam2)
+        if not ok:
+            rep.status = "failed"
+            z = None
+        return _LevelStep(ok, z, svd, None)
+
+    def _closed_form(self, L: LevelRows, AZ, res, Z, x, held: _HeldInequalities, lam2: float,
+                     need_null: bool) -> _LevelStep:
+        """Closed-form (damped) least squares z = AZ^+ res (one QR when well conditioned and
+        undamped, else the SVD; docs/theory.md §3.1); it is the level's optimum whenever x + Z z
+        also satisfies every inequality in play to 1e-9 (then no slack is needed). ``ok``: it
+        does; z None: the zero step (no objective row)."""
+        m, p = L.A.shape[0], L.C.shape[0]
+        svd = None
+        fast = None
+        if m:
+            if lam2 == 0.0:
+                fast = self._ls_qr(AZ, res, need_null)
+            if fast is not None:
+                z_ls = fast[0]
+            else:
+                U, s, Vt = np.linalg.svd(AZ, full_matrices=True)
+                svd = (s, Vt)
+                if lam2 == 0.0:
+                    keep = s > self.rank_tol * max(1.0, s[0]) if s.size else s > 0
+                    inv = np.zeros_like(s)
+                    inv[keep] = 1.0 / s[keep]
+                else:
+                    inv = s / (s * s + lam2)
+                z_ls = Vt[: s.size].T @ (inv * (U[:, : s.size].T @ res))
+        else:
+            z_ls = None  # zero step
+        if p == 0 and held.n == 0:
+            return _LevelStep(True, z_ls, svd, fast)
+        x_try = x if z_ls is None else x + (z_ls if Z is None else Z @ z_ls)
+        ok = True
+        vmax = np.maximum.reduce
+        tol = 1e-9
+        if held.n:
+            cx = held.C @ x_try
+            ok = float(vmax(np.maximum(held.lo - cx, cx - held.hi))) <= tol
+        if ok and p:
+            cx = L.C @ x_try
+            ok = float(vmax(np.maximum(L.lo - cx, cx - L.hi))) <= tol
+        return _LevelStep(ok, z_ls if ok else None, svd, fast)
+
+    def _level_nullspace(self, AZ: np.ndarray, step: _LevelStep, lam2: float, rep: LevelReport) -> np.ndarray:
+        """An orthonormal basis N of null(AZ) (the levels below then work in Z N), from the QR or
+        SVD the step already made, else from a new one; sets ``rep.rank``."""
+        fast, svd = step.fast, step.svd
+        if fast is not None:
+            rep.rank = fast[2]
+            return fast[1]
+        if svd is None:
+            # (the QP path or damping) the nullspace from the SVD
+            fast = self._ls_qr(AZ, np.zeros(AZ.shape[0]), True) if lam2 == 0.0 else None
+            if fast is not None:
+                rep.rank = fast[2]
+                return fast[1]
+            _, s, Vt = np.linalg.svd(AZ, full_matrices=True)
+            svd = (s, Vt)
+        s, Vt = svd
+        rank = int(np.sum(s > self.rank_tol * max(1.0, s[0]))) if s.size else 0
+        rep.rank = rank
+        return Vt[rank:].T
+
+    def _final_diagnostics(self, levels: list[LevelRows], reports: list[LevelReport],
+                           weighted: list[tuple[np.ndarray, np.ndarray]], x: np.ndarray, status: str) -> str:
+        """Diagnostics at the final solution: now for the hard levels (their status depends on
+        them: "infeasible" past ``feas_tol``), on first read for the others. Keeps x for the next
+        solve's warm start. Returns the stack's status."""
         # (A copy of x: the result's x may be changed by the caller; the weighted rows Aw, bw are
         # this solve's own arrays. Levels with inequalities are done now, as the caller may reuse
         # its C, lo, hi.)
@@ -569,7 +553,125 @@ class HierarchicalQP:
                     if status == "solved":
                         status = "infeasible"
         self._x_prev = xd
-        return HQPResult(x, reports, status, (perf() - t_start) * 1e6)
+        return status
+
+
+class _ScaledSvd(NamedTuple):
+    """A level's SVD coordinates (see :meth:`HierarchicalQP._qp_level`)."""
+
+    rank: int  #: rk, the rank of AZ
+    Vt: np.ndarray | None  #: V^T of AZ = U S V^T (None: no objective row)
+    D: np.ndarray  #: (S_r^2 + lambda^2)^-1/2, size rk
+    t: np.ndarray  #: the target of u: D S_r U_r^T res
+    svd: tuple[np.ndarray, np.ndarray] | None  #: (s, Vt), reused for the level's nullspace
+    B: np.ndarray | None  #: maps (u, c) to z (None: the identity)
+
+
+class _ReducedQP(NamedTuple):
+    """Stage A of a level's QP over y = (u, c, w): ``min 1/2 y^T H y + g^T y, lo <= C y <= hi``."""
+
+    H: np.ndarray
+    g: np.ndarray
+    C: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+def _reduced_qp(L: LevelRows, sc: _ScaledSvd, r: int, Z, x, acc_C, acc_lo, acc_hi, lam2: float) -> _ReducedQP:
+    """Stage A's QP (see :meth:`HierarchicalQP._qp_level`): identity Hessian in (u, w), lambda^2 on
+    c (r: the size of z); the higher levels' relaxed inequalities (widened to keep z = 0 feasible despite their solver
+    tolerance), then the level's own ones with their slack w, all about the current x."""
+    p = L.C.shape[0]
+    rk, B = sc.rank, sc.B
+    n_acc = 0 if acc_C is None else acc_C.shape[0]
+    nq = n_acc + p
+    H = np.zeros((r + p, r + p))
+    dg = np.arange(r + p)
+    H[dg, dg] = 1.0
+    H[dg[rk:r], dg[rk:r]] = lam2
+    g = np.zeros(r + p)
+    g[:rk] = -sc.t
+    Cq = np.zeros((nq, r + p))
+    lo = np.empty(nq)
+    hi = np.empty(nq)
+    if n_acc:
+        Cx = acc_C @ x
+        CZ = acc_C if Z is None else acc_C @ Z
+        Cq[:n_acc, :r] = CZ if B is None else CZ @ B
+        # (z = 0 stays feasible despite the higher levels' solver tolerance)
+        np.minimum(acc_lo - Cx, 0.0, out=lo[:n_acc])
+        np.maximum(acc_hi - Cx, 0.0, out=hi[:n_acc])
+    if p:
+        Ckx = L.C @ x
+        CZ = L.C if Z is None else L.C @ Z
+        Cq[n_acc:, :r] = CZ if B is None else CZ @ B
+        Cq[n_acc:, r:] = -np.eye(p)
+        lo[n_acc:] = L.lo - Ckx
+        hi[n_acc:] = L.hi - Ckx
+    return _ReducedQP(H, g, Cq, lo, hi)
+
+
+def _reduced_start(sc: _ScaledSvd, Z, x, x_prev, r: int, p: int) -> np.ndarray:
+    """The warm start of stage A: the last solve's solution x_prev in the coordinates (u, c, w)
+    (u = D^-1 V_r^T z0, c = N^T z0 with z0 = Z^T (x_prev - x); w = 0)."""
+    z0 = (x_prev - x) if Z is None else Z.T @ (x_prev - x)
+    y0 = np.zeros(r + p)
+    if sc.Vt is None:
+        y0[:r] = z0
+    else:
+        rk = sc.rank
+        vz = sc.Vt @ z0
+        y0[:rk] = vz[:rk] / sc.D
+        y0[rk:r] = vz[rk:]
+    return y0
+
+
+class _LevelStep(NamedTuple):
+    """One level's step: whether it was solved, z (None: no step) and the factorisation it made
+    (``svd``: (s, Vt) of AZ; ``fast``: :meth:`HierarchicalQP._ls_qr`'s (z, N, rank)), reused
+    for the level's nullspace."""
+
+    ok: bool
+    z: np.ndarray | None
+    svd: tuple[np.ndarray, np.ndarray] | None
+    fast: tuple | None
+
+
+@dataclass
+class _HeldInequalities:
+    """The inequalities of the levels solved so far, stacked as they come, each relaxed by its
+    optimal slack (C None: none yet)."""
+
+    C: np.ndarray | None = None
+    lo: np.ndarray | None = None
+    hi: np.ndarray | None = None
+
+    @property
+    def n(self) -> int:
+        return 0 if self.C is None else self.C.shape[0]
+
+    def add(self, L: LevelRows, x: np.ndarray) -> None:
+        """Hold level L's inequalities at the solution x: ``[min(lo, C x), max(hi, C x)]``."""
+        v = L.C @ x
+        # relax by the optimal slack (and a hair more, so that x stays strictly feasible
+        # for the QPs below despite rounding)
+        eps = 1e-10 + 1e-12 * np.abs(v)
+        lo_k = np.minimum(L.lo, v - eps)
+        hi_k = np.maximum(L.hi, v + eps)
+        if self.C is None:
+            self.C, self.lo, self.hi = L.C, lo_k, hi_k
+        else:
+            self.C = np.vstack((self.C, L.C))
+            self.lo = np.concatenate((self.lo, lo_k))
+            self.hi = np.concatenate((self.hi, hi_k))
+
+
+def _weighted_rows(L: LevelRows) -> tuple[np.ndarray, np.ndarray]:
+    """(W^1/2 A, W^1/2 b) of the level (its own arrays when it has no objective row)."""
+    if not L.A.shape[0]:
+        return L.A, L.b
+    sw = np.sqrt(L.w)
+    return L.A * sw[:, None], L.b * sw
 
 
 def _lapack():
