@@ -52,6 +52,28 @@ class LeastViolation(NamedTuple):
     violation: float  #: by how much (in that group's units)
 
 
+class _CascadeQP(NamedTuple):
+    """One cascade level's QP ``min 1/2 y^T H y + f^T y, lo <= A y <= hi`` (DAQP senses), over
+    y = (x, w) with p slack variables w (p = 0: y = x)."""
+
+    H: np.ndarray
+    f: np.ndarray
+    A: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    sense: np.ndarray
+    p: int
+
+
+class _LevelOutcome(NamedTuple):
+    """A cascade level's solve (:meth:`PlanSolver._solve_level`)."""
+
+    y: np.ndarray
+    ok: bool
+    iterations: int
+    hard_infeasible: bool  #: the first level failed and the hard rows cannot be met
+
+
 class PlanSolver:
     """Solves a :class:`~wbc.plan.Plan`'s buffers in place (one native call per tick).
 
@@ -309,84 +331,117 @@ class PlanSolver:
         stacks its level residuals were up to 17% off the lexicographic optimum, e.g. 3.997 against
         3.415 on a 6-variable 4/3/6-row stack, so it is not used.)"""
         n = plan.n
-        G, lo, hi = plan.G, plan.lo, plan.hi
-        mh = ws["mh"]
         clo, chi, csense = ws["cas_lo"], ws["cas_hi"], ws["cas_sense"]
-        np.copyto(clo, lo)
-        np.copyto(chi, hi)
+        np.copyto(clo, plan.lo)
+        np.copyto(chi, plan.hi)
         np.copyto(csense, plan.sense)
-        H, f = ws["H"], ws["f"]
         x = np.zeros(n)
         it_total = 0
-        last = ws["soft"][-1]
+        first, last = ws["soft"][0], ws["soft"][-1]
         used = ws["lm"] = {}  # level -> the back end that solved it ("skipped": none did)
         for k in ws["soft"]:
             s0 = int(plan.level_start[k])
             eqs, ins = plan.level_rows(k)
-            Ge = G[eqs]
-            np.dot(Ge.T, Ge, out=H)
-            H += ws["eye_eps"]
-            np.dot(Ge.T, hi[eqs], out=f)
-            np.negative(f, out=f)
-            if k != last or self._last_level_free(plan, ws, eqs):
-                # stay near the level above's solution (a definite H, see the docstring)
-                H += ws["eye_prox"]
-                f -= CASCADE_PROX * x
-            p = ins.stop - ins.start
-            if p == 0:
-                A, l_, u_, sn = G[:s0], clo[:s0], chi[:s0], csense[:s0]
-                Hq, fq = H, f
-            else:  # the level's own inequalities with their slack variables w
-                A = np.zeros((s0 + p, n + p))
-                A[:s0, :n] = G[:s0]
-                A[s0:, :n] = G[ins]
-                A[s0:, n:] = -np.eye(p)
-                l_ = np.concatenate([clo[:s0], lo[ins]])
-                u_ = np.concatenate([chi[:s0], hi[ins]])
-                sn = np.concatenate([csense[:s0], np.zeros(p, dtype=np.int32)])
-                Hq = np.zeros((n + p, n + p))
-                Hq[:n, :n] = H
-                Hq[n:, n:] = np.eye(p)
-                fq = np.concatenate([f, np.zeros(p)])
-            y, ok, it = self._level_qp(backend, plan, k, Hq, fq, A, l_, u_, sn, x, p)
-            it_total += it
-            used[k] = backend
-            if not ok and k == ws["soft"][0]:  # its only constraints are the hard rows
-                lv = self._least_violation(plan, ws)
-                if lv is not None and lv.violation > self.hard_tol:
-                    return x, False, it_total, _methods(used, backend)  # they cannot be met: no back end helps
-                if backend == "daqp" and lv is not None and self._widen_hard(plan, ws, lv.x):
-                    # (under ProxSuite a failed level is retried with DAQP below instead)
-                    if p:  # (the level's own bounds are copies of the held ones)
-                        l_[:s0], u_[:s0], sn[:s0] = clo[:s0], chi[:s0], csense[:s0]
-                    y, ok, it = self._level_qp(backend, plan, k, Hq, fq, A, l_, u_, sn, lv.x, p)
-                    it_total += it
-            if not ok and backend != "daqp":  # DAQP on this level (ProxSuite's ALM can stall)
-                y, ok, it = self._level_qp("daqp", plan, k, Hq, fq, A, l_, u_, sn, x, p)
-                it_total += it
-                used[k] = "daqp"
-            if not ok:
+            self._level_objective(plan, ws, k == last, eqs, x)
+            qp = self._level_problem(plan, ws, s0, ins)
+            out = self._solve_level(backend, plan, ws, k, qp, s0, x, used)
+            it_total += out.iterations
+            if out.hard_infeasible:
+                return x, False, it_total, _methods(used, backend)  # they cannot be met: no back end helps
+            y = out.y
+            if not out.ok:
                 used[k] = "skipped"
-                if k == ws["soft"][0]:  # nothing above: no feasible point known yet
+                if k == first:  # nothing above: no feasible point known yet
                     return x, False, it_total, _methods(used, backend)
                 ws["skipped"].append(k)
-                y = np.concatenate([x, np.zeros(p)]) if p else x
+                y = np.concatenate([x, np.zeros(qp.p)]) if qp.p else x
             x = y[:n]
-            # hold this level: its equalities at the achieved values and its inequalities relaxed to
-            # include x, each within a band of HOLD (1e-9 (1 + |value|)): held rows that are
-            # dependent on each other or on active inequalities (a reach task along a collision
-            # normal) made DAQP's active set declare the next level infeasible when held exactly
-            e = G[eqs] @ x
-            band = HOLD * (1.0 + np.abs(e))
-            np.subtract(e, band, out=clo[eqs])
-            np.add(e, band, out=chi[eqs])
-            csense[eqs] = 0
-            if p:
-                c = G[ins] @ x
-                band = HOLD * (1.0 + np.abs(c))
-                np.minimum(lo[ins], c - band, out=clo[ins])
-                np.maximum(hi[ins], c + band, out=chi[ins])
+            self._hold_level(plan, ws, eqs, ins, x)
         return x, True, it_total, _methods(used, backend)
+
+    def _level_objective(self, plan: Plan, ws: dict, is_last: bool, eqs: slice, x: np.ndarray) -> None:
+        """The cascade level's objective into ``ws["H"]``, ``ws["f"]``: H = G_k^T G_k + eps^2 I
+        (+ rho^2 I), f = -G_k^T g_k (- rho^2 x), rho^2 = CASCADE_PROX on every level but the last
+        and on a last level that leaves variables free (see :meth:`_cascade`)."""
+        G = plan.G
+        H, f = ws["H"], ws["f"]
+        Ge = G[eqs]
+        np.dot(Ge.T, Ge, out=H)
+        H += ws["eye_eps"]
+        np.dot(Ge.T, plan.hi[eqs], out=f)
+        np.negative(f, out=f)
+        if not is_last or self._last_level_free(plan, ws, eqs):
+            # stay near the level above's solution (a definite H, see the docstring)
+            H += ws["eye_prox"]
+            f -= CASCADE_PROX * x
+
+    def _level_problem(self, plan: Plan, ws: dict, s0: int, ins: slice) -> _CascadeQP:
+        """The cascade level's QP: its objective (``ws["H"]``, ``ws["f"]``), the held rows
+        G[:s0] with the cascade's bounds and senses (views), and the level's own inequalities
+        ``lo <= C_k x - w <= hi`` with their slack variables w (identity Hessian) appended."""
+        n = plan.n
+        G, lo, hi = plan.G, plan.lo, plan.hi
+        clo, chi, csense = ws["cas_lo"], ws["cas_hi"], ws["cas_sense"]
+        H, f = ws["H"], ws["f"]
+        p = ins.stop - ins.start
+        if p == 0:
+            return _CascadeQP(H, f, G[:s0], clo[:s0], chi[:s0], csense[:s0], 0)
+        A = np.zeros((s0 + p, n + p))
+        A[:s0, :n] = G[:s0]
+        A[s0:, :n] = G[ins]
+        A[s0:, n:] = -np.eye(p)
+        l_ = np.concatenate([clo[:s0], lo[ins]])
+        u_ = np.concatenate([chi[:s0], hi[ins]])
+        sn = np.concatenate([csense[:s0], np.zeros(p, dtype=np.int32)])
+        Hq = np.zeros((n + p, n + p))
+        Hq[:n, :n] = H
+        Hq[n:, n:] = np.eye(p)
+        fq = np.concatenate([f, np.zeros(p)])
+        return _CascadeQP(Hq, fq, A, l_, u_, sn, p)
+
+    def _solve_level(self, backend: str, plan: Plan, ws: dict, k: int, qp: _CascadeQP, s0: int,
+                     x: np.ndarray, used: dict[int, str]) -> _LevelOutcome:
+        """One cascade level with ``backend``, then its retries: on the first level (only the hard
+        rows constrain it) the least-violation check (``hard_infeasible``: they cannot be met) and,
+        under DAQP, the elastic retry with the hard rows widened (:meth:`_widen_hard`); under
+        another back end, DAQP on the level. Records the back end behind it in ``used``."""
+        H, f, A, l_, u_, sn, p = qp
+        y, ok, it_total = self._level_qp(backend, plan, k, H, f, A, l_, u_, sn, x, p)
+        used[k] = backend
+        if not ok and k == ws["soft"][0]:  # its only constraints are the hard rows
+            lv = self._least_violation(plan, ws)
+            if lv is not None and lv.violation > self.hard_tol:
+                return _LevelOutcome(y, False, it_total, True)
+            if backend == "daqp" and lv is not None and self._widen_hard(plan, ws, lv.x):
+                # (under ProxSuite a failed level is retried with DAQP below instead)
+                if p:  # (the level's own bounds are copies of the held ones)
+                    l_[:s0], u_[:s0], sn[:s0] = ws["cas_lo"][:s0], ws["cas_hi"][:s0], ws["cas_sense"][:s0]
+                y, ok, it = self._level_qp(backend, plan, k, H, f, A, l_, u_, sn, lv.x, p)
+                it_total += it
+        if not ok and backend != "daqp":  # DAQP on this level (ProxSuite's ALM can stall)
+            y, ok, it = self._level_qp("daqp", plan, k, H, f, A, l_, u_, sn, x, p)
+            it_total += it
+            used[k] = "daqp"
+        return _LevelOutcome(y, ok, it_total, False)
+
+    def _hold_level(self, plan: Plan, ws: dict, eqs: slice, ins: slice, x: np.ndarray) -> None:
+        """Hold a solved cascade level for the levels below: its equalities at the achieved values
+        and its inequalities relaxed to include x, each within a band of HOLD (1e-9 (1 + |value|)),
+        in the cascade's bounds (``ws["cas_lo"]``, ``"cas_hi"``; the equalities' senses free)."""
+        # held rows that are dependent on each other or on active inequalities (a reach task along
+        # a collision normal) made DAQP's active set declare the next level infeasible when held exactly
+        G, lo, hi = plan.G, plan.lo, plan.hi
+        clo, chi = ws["cas_lo"], ws["cas_hi"]
+        e = G[eqs] @ x
+        band = HOLD * (1.0 + np.abs(e))
+        np.subtract(e, band, out=clo[eqs])
+        np.add(e, band, out=chi[eqs])
+        ws["cas_sense"][eqs] = 0
+        if ins.stop > ins.start:
+            c = G[ins] @ x
+            band = HOLD * (1.0 + np.abs(c))
+            np.minimum(lo[ins], c - band, out=clo[ins])
+            np.maximum(hi[ins], c + band, out=chi[ins])
 
     def _widen_hard(self, plan: Plan, ws: dict, xs: np.ndarray) -> bool:
         """Widen the cascade's held hard rows (``ws["cas_lo"]``, ``"cas_hi"``, ``"cas_sense"``), for
