@@ -256,6 +256,20 @@ def _clip_posture(model: pin.Model, q: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------- the entry point
+@dataclasses.dataclass
+class _Loaded:
+    """What a model source gives :func:`load_robot` before the profile is applied."""
+
+    model: pin.Model
+    visual: pin.GeometryModel | None
+    collision: pin.GeometryModel | None
+    floating_base: bool
+    name: str
+    profile: RobotProfile | None
+    q0: np.ndarray | None = None  #: the source's reference posture (None: none given)
+    mjcf: Path | None = None  #: the MJCF file the plant is compiled from
+
+
 def load_robot(
     source: str | Path | pin.Model,
     *,
@@ -279,17 +293,8 @@ def load_robot(
     without an SDF parser, unknown locked joint).
     """
     prof = load_profile(profile) if isinstance(profile, (str, Path)) else profile
-    q0: np.ndarray | None = None
-    mjcf: Path | None = None
     if isinstance(source, pin.Model):
-        if source.njoints < 2:
-            raise ModelError("load_robot: the pinocchio.Model has no joints")
-        model, visual, collision = pin.Model(source), visual_model, collision_model
-        fb = _has_free_flyer(model)
-        if floating_base is not None and bool(floating_base) != fb:
-            raise ModelError(f"load_robot: floating_base={floating_base} but the model's first joint is "
-                             f"{model.joints[1].shortname()}; build the model with the root joint you want")
-        rname = name or (prof.name if prof else (model.name or "robot"))
+        ld = _from_pinocchio_model(source, floating_base, prof, visual_model, collision_model, name)
     else:
         if visual_model is not None or collision_model is not None:
             raise ModelError("visual_model / collision_model go with a pinocchio.Model source only")
@@ -302,78 +307,115 @@ def load_robot(
             key, suffix = prof.name, ""
         is_file = suffix in URDF_SUFFIXES + MJCF_SUFFIXES + (".sdf",) or "/" in key or Path(key).is_file()
         if is_file:
-            rname = name or (prof.name if prof else Path(key).stem)
-            if suffix in URDF_SUFFIXES:
-                fb = bool(floating_base) if floating_base is not None else bool(prof and prof.floating_base)
-                model, visual, collision = _load_urdf(key, package_dirs, fb)
-            elif suffix in MJCF_SUFFIXES:
-                model, visual, collision, q0 = _load_mjcf(key)
-                fb = _has_free_flyer(model)
-                if floating_base is not None and bool(floating_base) != fb:
-                    raise ModelError(
-                        f"MJCF {key}: floating_base={floating_base}, but the file's root body "
-                        f"{'has' if fb else 'has no'} <freejoint/>; edit the file (the MuJoCo plant is "
-                        "built from it too)")
-                mjcf = Path(key).resolve()
-            elif suffix == ".sdf":
-                raise ModelError(f"{key}: SDF files are not loaded by wbc (pinocchio.WITH_SDFORMAT is "
-                                 f"{pin.WITH_SDFORMAT}); convert it to URDF or MJCF")
-            else:
-                raise ModelError(f"{key}: unknown model file type {suffix!r}; load_robot reads "
-                                 f"{', '.join(URDF_SUFFIXES + MJCF_SUFFIXES)} files")
+            ld = _from_file(key, suffix, floating_base, package_dirs, prof, name)
         else:
-            if prof is None:
-                prof = find_profile(key)
-            if prof is not None and prof.urdf:
-                fb = floating_base if floating_base is not None else bool(prof.floating_base)
-                model, visual, collision = _load_urdf(prof.urdf, package_dirs or list(prof.package_dirs), fb)
-            else:
-                erd_name = prof.example_robot_data if prof and prof.example_robot_data else key
-                if prof is None and erd_name not in example_robot_data_names():
-                    raise ModelError(
-                        f"unknown robot {key!r}: not a profile ({list_profiles()}), not an example-robot-data "
-                        f"robot ({example_robot_data_names()}), and not a model file "
-                        f"({', '.join(URDF_SUFFIXES + MJCF_SUFFIXES)})")
-                w = _load_erd(erd_name)
-                model, visual, collision = w.model, w.visual_model, w.collision_model
-                q0 = np.asarray(w.q0, dtype=float).copy()
-                loaded_fb = _has_free_flyer(model)
-                fb = loaded_fb if floating_base is None else bool(floating_base)
-                if fb and not loaded_fb:
-                    raise ModelError(
-                        "forcing a floating base on a fixed-base example-robot-data robot needs its URDF: "
-                        f"load it with load_robot({w.urdf!r}, floating_base=True)")
-                if loaded_fb and not fb:
-                    model, visual, collision, q0 = _lock_base(model, visual, collision, q0)
-            rname = name or (prof.name if prof else key)
-
-    if prof is None:
-        prof = default_profile(rname, fb)
-        log.info("robot %r has no profile: %s (load_robot(..., profile=...) gives one)", rname,
+            ld = _from_name(key, floating_base, package_dirs, prof, name)
+    if ld.profile is None:
+        ld.profile = default_profile(ld.name, ld.floating_base)
+        log.info("robot %r has no profile: %s (load_robot(..., profile=...) gives one)", ld.name,
                  DEFAULT_PROFILE_DESCRIPTION)
-        _unset_placeholder_limits(model)
-        q0 = _clip_posture(model, q0 if q0 is not None else pin.neutral(model))
+        _unset_placeholder_limits(ld.model)
+        ld.q0 = _clip_posture(ld.model, ld.q0 if ld.q0 is not None else pin.neutral(ld.model))
     if locked_joints:
-        q_ref = pin.neutral(model) if q0 is None else np.asarray(q0, dtype=float).copy()
-        if prof.nominal_joints is not None:
-            nj = np.asarray(prof.nominal_joints, dtype=float)
-            if nj.shape != (model.nq - (7 if fb else 0),):
-                raise ConfigError(f"profile {prof.name!r}: posture.joints has {nj.size} values, robot has "
-                                  f"{model.nq - (7 if fb else 0)} joint coordinates")
-            q_ref[(7 if fb else 0):] = nj
-        model, visual, collision, q0, v_keep = _lock(model, visual, collision, q_ref, locked_joints, fb)
-        prof = _reduce_profile(prof, v_keep)
-        mjcf = None  # the file still has the locked joints: the plant is built from the reduced model
+        _lock_joints(ld, locked_joints)
+    prof = ld.profile
     if prof is not None and prof.frames:
-        _add_profile_frames(model, prof)
+        _add_profile_frames(ld.model, prof)
     robot = RobotModel(
-        model, name=rname, floating_base=fb, visual_model=visual, collision_model=collision,
-        profile=prof, q0=q0, mjcf=mjcf,
+        ld.model, name=ld.name, floating_base=ld.floating_base, visual_model=ld.visual,
+        collision_model=ld.collision, profile=prof, q0=ld.q0, mjcf=ld.mjcf,
     )
     armature = profile_armature(robot.profile, robot.na)
     if armature is not None:
         robot.model.armature[robot.nb:] = armature
     return robot
+
+
+def _from_pinocchio_model(source: pin.Model, floating_base, prof, visual_model, collision_model,
+                          name) -> _Loaded:
+    """A copy of a ``pinocchio.Model`` source and the geometry given with it; the base floats
+    where its first joint is a free flyer (a ModelError if ``floating_base`` says otherwise)."""
+    if source.njoints < 2:
+        raise ModelError("load_robot: the pinocchio.Model has no joints")
+    model = pin.Model(source)
+    fb = _has_free_flyer(model)
+    if floating_base is not None and bool(floating_base) != fb:
+        raise ModelError(f"load_robot: floating_base={floating_base} but the model's first joint is "
+                         f"{model.joints[1].shortname()}; build the model with the root joint you want")
+    rname = name or (prof.name if prof else (model.name or "robot"))
+    return _Loaded(model, visual_model, collision_model, fb, rname, prof)
+
+
+def _from_file(key: str, suffix: str, floating_base, package_dirs, prof, name) -> _Loaded:
+    """A URDF (free flyer as ``floating_base`` or the profile says) or MJCF file (the base floats
+    where its root body has a ``<freejoint/>``); a ModelError for SDF and unknown file types."""
+    rname = name or (prof.name if prof else Path(key).stem)
+    if suffix in URDF_SUFFIXES:
+        fb = bool(floating_base) if floating_base is not None else bool(prof and prof.floating_base)
+        model, visual, collision = _load_urdf(key, package_dirs, fb)
+        return _Loaded(model, visual, collision, fb, rname, prof)
+    if suffix in MJCF_SUFFIXES:
+        model, visual, collision, q0 = _load_mjcf(key)
+        fb = _has_free_flyer(model)
+        if floating_base is not None and bool(floating_base) != fb:
+            raise ModelError(
+                f"MJCF {key}: floating_base={floating_base}, but the file's root body "
+                f"{'has' if fb else 'has no'} <freejoint/>; edit the file (the MuJoCo plant is "
+                "built from it too)")
+        return _Loaded(model, visual, collision, fb, rname, prof, q0, Path(key).resolve())
+    if suffix == ".sdf":
+        raise ModelError(f"{key}: SDF files are not loaded by wbc (pinocchio.WITH_SDFORMAT is "
+                         f"{pin.WITH_SDFORMAT}); convert it to URDF or MJCF")
+    raise ModelError(f"{key}: unknown model file type {suffix!r}; load_robot reads "
+                     f"{', '.join(URDF_SUFFIXES + MJCF_SUFFIXES)} files")
+
+
+def _from_name(key: str, floating_base, package_dirs, prof, name) -> _Loaded:
+    """A profile name (its ``[source]``: a URDF or an example-robot-data robot) or an
+    example-robot-data name; a fixed base forced on a floating robot locks its free flyer."""
+    if prof is None:
+        prof = find_profile(key)
+    rname = name or (prof.name if prof else key)
+    if prof is not None and prof.urdf:
+        fb = floating_base if floating_base is not None else bool(prof.floating_base)
+        model, visual, collision = _load_urdf(prof.urdf, package_dirs or list(prof.package_dirs), fb)
+        return _Loaded(model, visual, collision, fb, rname, prof)
+    erd_name = prof.example_robot_data if prof and prof.example_robot_data else key
+    if prof is None and erd_name not in example_robot_data_names():
+        raise ModelError(
+            f"unknown robot {key!r}: not a profile ({list_profiles()}), not an example-robot-data "
+            f"robot ({example_robot_data_names()}), and not a model file "
+            f"({', '.join(URDF_SUFFIXES + MJCF_SUFFIXES)})")
+    w = _load_erd(erd_name)
+    model, visual, collision = w.model, w.visual_model, w.collision_model
+    q0 = np.asarray(w.q0, dtype=float).copy()
+    loaded_fb = _has_free_flyer(model)
+    fb = loaded_fb if floating_base is None else bool(floating_base)
+    if fb and not loaded_fb:
+        raise ModelError(
+            "forcing a floating base on a fixed-base example-robot-data robot needs its URDF: "
+            f"load it with load_robot({w.urdf!r}, floating_base=True)")
+    if loaded_fb and not fb:
+        model, visual, collision, q0 = _lock_base(model, visual, collision, q0)
+    return _Loaded(model, visual, collision, fb, rname, prof, q0)
+
+
+def _lock_joints(ld: _Loaded, locked_joints) -> None:
+    """Fix ``locked_joints`` at the posture (the profile's ``posture.joints``, else the source's
+    or the neutral one): the model, its geometry, ``q0`` and the profile's per-joint values are
+    reduced together; the plant is then built from the reduced model (``mjcf`` None)."""
+    fb, model, prof = ld.floating_base, ld.model, ld.profile
+    q_ref = pin.neutral(model) if ld.q0 is None else np.asarray(ld.q0, dtype=float).copy()
+    if prof.nominal_joints is not None:
+        nj = np.asarray(prof.nominal_joints, dtype=float)
+        if nj.shape != (model.nq - (7 if fb else 0),):
+            raise ConfigError(f"profile {prof.name!r}: posture.joints has {nj.size} values, robot has "
+                              f"{model.nq - (7 if fb else 0)} joint coordinates")
+        q_ref[(7 if fb else 0):] = nj
+    ld.model, ld.visual, ld.collision, ld.q0, v_keep = _lock(model, ld.visual, ld.collision, q_ref,
+                                                             locked_joints, fb)
+    ld.profile = _reduce_profile(prof, v_keep)
+    ld.mjcf = None  # the file still has the locked joints: the plant is built from the reduced model
 
 
 def _lock_base(model, visual, collision, q0):
