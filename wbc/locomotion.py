@@ -125,8 +125,33 @@ class LocomotionController:
         self.base_height = float(robot.frame_position(self.base_frame)[2])
         leg = self._leg_length(robot, q_stand)
         self.leg_length = leg
-        # gait timing scaled to the robot size (equal Froude number to a 0.43 m leg at the preset period)
-        # a gait name: the gait table (wbc/gaits/gaits.toml); a GaitSchedule as given
+        self._init_gait(gait, period, duty, late_touchdown, swing_height)
+        self.touchdown_depth = touchdown_depth
+        self._init_hip_offsets(robot)
+        mu = prof.friction
+        self._build_stack(robot, mu, mode, n_faces, priority_levels)
+        # with the MPC the force regularisation pulls toward the MPC's forces (each contact's f_ref)
+        self.formulation = InverseDynamics(robot, self.stack, list(self.contacts), backend=backend, dt=dt,
+                                           force_reference="contact" if planner == "mpc" else "weight_share")
+        self.controller = WholeBodyController(robot, self.formulation)
+        self.command = VelocityCommand(max_acc=max_acc)
+        self.reference = BaseReference(q_stand[0], q_stand[1], 0.0, self.base_height, command=self.command)
+        self.planner = planner
+        self.mpc = (MPCPlanner(robot, self.scheduler, self.command, self.feet, self.hip_offsets, self.base_frame,
+                               mpc, mu) if planner == "mpc" else None)
+        if self.mpc is not None:
+            self.mpc.base_reference = self.reference
+        self._init_tick_state()
+
+    # ------------------------------------------------------------------ construction steps
+    def _init_gait(self, gait, period: float | None, duty: float | None, late_touchdown: float | None,
+                   swing_height: float | None) -> None:
+        """The gait scheduler and the swing height. ``gait`` a name of the gait table
+        (wbc/gaits/gaits.toml) or a GaitSchedule as given; the period, unless given, is the preset's
+        scaled to the robot size (equal Froude number to a 0.43 m leg, ``sqrt(h_base / 0.3)``), capped
+        at 1.1x the preset; touchdown may be late by a third of the swing time (at most half the
+        stance); the swing height is the gait's share of the base height, else a quarter of the base
+        height, at most 8 cm (m)."""
         spec = gait_spec(gait) if isinstance(gait, str) else None
         sched = make_gait(spec.schedule if spec is not None else gait)
         if period is None and sched.name != "stand":
@@ -137,18 +162,26 @@ class LocomotionController:
         if late_touchdown is None:  # keep descending up to a third of the swing time past schedule
             late_touchdown = 0.0 if sch.duty >= 1.0 else min(0.33 * sch.swing_duration, 0.5 * sch.stance_duration)
         self.scheduler = GaitScheduler(sch, n_feet=4, max_extension=late_touchdown)
-        self.touchdown_depth = touchdown_depth
         # a quarter of the base height, at most 8 cm (higher swings of heavy legs saturate the stance legs)
         if swing_height is None and spec is not None and spec.swing_height is not None:
             swing_height = spec.swing_height * self.base_height
         self.swing_height = swing_height if swing_height is not None else min(0.25 * self.base_height, 0.08)
+
+    def _init_hip_offsets(self, robot: RobotModel) -> None:
+        """Each foot's position in the base frame at the standing configuration, with z = 0 (m): the
+        Raibert footholds' and the MPC's hip offsets."""
         Tb = robot.frame_placement(self.base_frame)
         self.hip_offsets = []
         for f in self.feet:
             p = Tb.actInv(robot.frame_position(f))
             self.hip_offsets.append(np.array([p[0], p[1], 0.0]))
+
+    def _build_stack(self, robot: RobotModel, mu: float, mode: str, n_faces: int, priority_levels: int) -> None:
+        """The point contacts (friction ``mu``, ``n_faces``-sided pyramids, normal force at most 2.5 m g),
+        the base pose, swing and posture tasks (``base_weight`` resolved for ``mode``), and the stack's
+        levels: ``mode="equal"`` all on level 0; ``priority_levels`` 2: base and swing on level 0, the
+        posture on 1; 3: base 0, swing 1, posture 2."""
         mass = robot.mass
-        mu = prof.friction
         fmax = 2.5 * mass * 9.81
         self.contacts = [PointContact(f, robot, mu=mu, n_faces=n_faces, f_max=fmax,
                                       reg_weight=self.g.force_reg) for f in self.feet]
@@ -175,17 +208,11 @@ class LocomotionController:
         self.stack.add(self.base, self._lv_base)
         self.stack._level(self._lv_post)
         self.stack.add(self.posture, self._lv_post)
-        # with the MPC the force regularisation pulls toward the MPC's forces (each contact's f_ref)
-        self.formulation = InverseDynamics(robot, self.stack, list(self.contacts), backend=backend, dt=dt,
-                                           force_reference="contact" if planner == "mpc" else "weight_share")
-        self.controller = WholeBodyController(robot, self.formulation)
-        self.command = VelocityCommand(max_acc=max_acc)
-        self.reference = BaseReference(q_stand[0], q_stand[1], 0.0, self.base_height, command=self.command)
-        self.planner = planner
-        self.mpc = (MPCPlanner(robot, self.scheduler, self.command, self.feet, self.hip_offsets, self.base_frame,
-                               mpc, mu) if planner == "mpc" else None)
-        if self.mpc is not None:
-            self.mpc.base_reference = self.reference
+
+    def _init_tick_state(self) -> None:
+        """The per-tick state and buffers at rest: swing trajectories, the contact set's bit mask, the
+        standing manoeuvres (foot overrides, base shift ramp, base pose offset) and the base target
+        buffers."""
         self.trajs = [SwingTrajectory(np.zeros(3), np.zeros(3), self.swing_height, 0.1) for _ in self.feet]
         self.in_swing = [False] * 4
         self.swing_t0 = [0.0] * 4

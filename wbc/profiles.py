@@ -283,9 +283,9 @@ def _actuation(act: dict[str, Any], w: str) -> dict[str, Any]:
     return out
 
 
-def _parse(data: dict[str, Any], path: Path) -> RobotProfile:
-    """A :class:`RobotProfile` from the parsed TOML ``data`` of ``path``; every key is checked."""
-    w = str(path)
+def _sections(data: dict[str, Any], w: str) -> dict[str, dict[str, Any]]:
+    """The top level's keys checked and each known section of ``data`` (empty where absent), its keys
+    checked; ``w`` the file's name for the messages."""
     check_keys(data, _TOP, f"{w}: top level")
     sec: dict[str, dict[str, Any]] = {}
     for k, allowed in _SECTIONS.items():
@@ -293,25 +293,53 @@ def _parse(data: dict[str, Any], path: Path) -> RobotProfile:
             sec[k] = dict(check_keys(data[k], allowed, f"{w}: [{k}]"))
         else:
             sec[k] = {}
+    return sec
 
-    def opt(d: dict[str, Any], key: str, check: Callable[[Any, str], Any], label: str) -> Any:
-        return check(d[key], f"{w}: {label}") if key in d else None
 
-    # ---- source
-    src = sec["source"]
+def _opt(d: dict[str, Any], key: str, check: Callable[[Any, str], Any], w: str, label: str) -> Any:
+    """``check(d[key], "<w>: <label>")`` where ``d`` has ``key``, else None."""
+    return check(d[key], f"{w}: {label}") if key in d else None
+
+
+@dataclass(frozen=True)
+class _Source:
+    """A profile's ``[source]``: an example-robot-data name or an absolute URDF path, and the package
+    folders as written (relative to the profile's folder)."""
+
+    example_robot_data: str | None
+    urdf: str | None
+    package_dirs: tuple[str, ...]
+
+
+def _source(data: dict[str, Any], src: dict[str, Any], path: Path, w: str) -> _Source:
+    """The ``[source]`` section ``src``: exactly one of example_robot_data and urdf (a relative urdf is
+    resolved against the profile's folder)."""
     if "source" not in data or not ({"example_robot_data", "urdf"} & set(src)):
         raise ConfigError(f"{w}: [source] needs example_robot_data = NAME or urdf = PATH")
     if {"example_robot_data", "urdf"} <= set(src):
         raise ConfigError(f"{w}: [source] gives both example_robot_data and urdf; give one")
-    erd = opt(src, "example_robot_data", string, "[source] example_robot_data")
-    urdf = opt(src, "urdf", string, "[source] urdf")
+    erd = _opt(src, "example_robot_data", string, w, "[source] example_robot_data")
+    urdf = _opt(src, "urdf", string, w, "[source] urdf")
     if urdf is not None and not Path(urdf).is_absolute():
         urdf = str((path.parent / urdf).resolve())
-    pkg = opt(src, "package_dirs", _names, "[source] package_dirs") or ()
+    pkg = _opt(src, "package_dirs", _names, w, "[source] package_dirs") or ()
+    return _Source(erd, urdf, pkg)
 
-    # ---- feet
-    feet = sec["feet"]
-    frames = opt(feet, "frames", _names, "[feet] frames") or ()
+
+@dataclass(frozen=True)
+class _Feet:
+    """A profile's ``[feet]``: the frame names, the contact sphere radius (m) and the sole rectangle
+    (lxp, lxn, lyp, lyn; m) of flat feet, or None."""
+
+    frames: tuple[str, ...]
+    radius: float
+    sole: tuple[float, float, float, float] | None
+
+
+def _feet(feet: dict[str, Any], w: str) -> _Feet:
+    """The ``[feet]`` section: frames (distinct names), radius >= 0 (default 0.02 m), sole = 4 positive
+    numbers (m)."""
+    frames = _opt(feet, "frames", _names, w, "[feet] frames") or ()
     radius = scalar(feet.get("radius", 0.02), f"{w}: [feet] radius", nonnegative=True, error=ConfigError)
     sole = None
     if "sole" in feet:
@@ -320,29 +348,60 @@ def _parse(data: dict[str, Any], path: Path) -> RobotProfile:
         if not isinstance(raw, list) or len(raw) != 4:
             raise ConfigError(f"{name} must be 4 positive numbers, got {raw!r}")
         sole = tuple(scalar(v, f"{name}[{i}]", positive=True, error=ConfigError) for i, v in enumerate(raw))
+    return _Feet(frames, radius, sole)
 
-    # ---- posture, limits, contact, dynamics, gains
-    joints = sec["posture"].get("joints")
+
+def _nominal(posture: dict[str, Any], w: str) -> np.ndarray | None:
+    """The ``[posture] joints`` list as an array (one value per joint coordinate), or None."""
+    joints = posture.get("joints")
     nominal = None
     if joints is not None:
         if not isinstance(joints, list) or not joints:
             raise ConfigError(f"{w}: [posture] joints must be a non-empty list of numbers, got {joints!r}")
         nominal = np.array([scalar(v, f"{w}: [posture] joints[{i}]", error=ConfigError)
                             for i, v in enumerate(joints)])
+    return nominal
+
+
+@dataclass(frozen=True)
+class _Physics:
+    """A profile's ``[limits]``, ``[contact]`` and ``[dynamics]``: torque (N m | N) and velocity
+    (rad/s | m/s) limits, the Coulomb friction coefficient of the contacts, joint friction (coulomb
+    N m, viscous N m s/rad) and armature (kg m^2); each limit or dynamics value a number, one per
+    actuated joint, or None."""
+
+    torque: float | np.ndarray | None
+    velocity: float | np.ndarray | None
+    friction: float
+    coulomb: float | np.ndarray | None
+    viscous: float | np.ndarray | None
+    armature: float | np.ndarray | None
+
+
+def _physics(sec: dict[str, dict[str, Any]], w: str) -> _Physics:
+    """The limits (> 0), the contact friction (> 0, default 0.8) and the joint dynamics (>= 0)."""
     lim = sec["limits"]
-    torque = opt(lim, "torque", lambda x, n: _number_or_list(x, n, positive=True), "[limits] torque")
-    velocity = opt(lim, "velocity", lambda x, n: _number_or_list(x, n, positive=True), "[limits] velocity")
+    torque = _opt(lim, "torque", lambda x, n: _number_or_list(x, n, positive=True), w, "[limits] torque")
+    velocity = _opt(lim, "velocity", lambda x, n: _number_or_list(x, n, positive=True), w, "[limits] velocity")
     friction = scalar(sec["contact"].get("friction", 0.8), f"{w}: [contact] friction", positive=True,
                       error=ConfigError)
-    dyn = {k: opt(sec["dynamics"], k, lambda x, n: _number_or_list(x, n, positive=False), f"[dynamics] {k}")
+    dyn = {k: _opt(sec["dynamics"], k, lambda x, n: _number_or_list(x, n, positive=False), w, f"[dynamics] {k}")
            for k in ("coulomb", "viscous", "armature")}
+    return _Physics(torque, velocity, friction, dyn["coulomb"], dyn["viscous"], dyn["armature"])
+
+
+def _gains(gains_sec: dict[str, Any], w: str) -> dict[str, float]:
+    """The ``[gains]`` values, each >= 0 and finite; ``max_tilt_deg`` below 90."""
     gains = {k: scalar(v, f"{w}: [gains] {k}", nonnegative=True, error=ConfigError)
-             for k, v in sec["gains"].items()}
+             for k, v in gains_sec.items()}
     if gains.get("max_tilt_deg", 0.0) >= 90.0:
         raise ConfigError(f"{w}: [gains] max_tilt_deg must be below 90, got {gains['max_tilt_deg']}")
-    actuation = _actuation(sec["actuation"], w) if "actuation" in data else {}
-    walk = {k: scalar(v, f"{w}: [walk] {k}", positive=True, error=ConfigError) for k, v in sec["walk"].items()}
-    # ---- [frames.NAME] parent = FRAME, xyz = [x, y, z]: operational frames added at load
+    return gains
+
+
+def _extra_frames(data: dict[str, Any], w: str) -> list[tuple[str, str, tuple[float, float, float]]]:
+    """``[frames.NAME] parent = FRAME, xyz = [x, y, z]`` (m): operational frames added at load, as
+    (name, parent, xyz)."""
     extra = []
     ftab = data.get("frames", {})
     if not isinstance(ftab, dict):
@@ -358,27 +417,41 @@ def _parse(data: dict[str, Any], path: Path) -> RobotProfile:
             raise ConfigError(f"{w}: [frames.{fname}] xyz must be 3 finite numbers (m), got {xyz!r}")
         xyz = tuple(scalar(v, f"{w}: [frames.{fname}] xyz[{i}]", error=ConfigError) for i, v in enumerate(xyz))
         extra.append((str(fname), string(spec["parent"], f"{w}: [frames.{fname}] parent"), xyz))
+    return extra
 
+
+def _parse(data: dict[str, Any], path: Path) -> RobotProfile:
+    """A :class:`RobotProfile` from the parsed TOML ``data`` of ``path``; every key is checked."""
+    w = str(path)
+    sec = _sections(data, w)
+    src = _source(data, sec["source"], path, w)
+    feet = _feet(sec["feet"], w)
+    nominal = _nominal(sec["posture"], w)
+    phys = _physics(sec, w)
+    gains = _gains(sec["gains"], w)
+    actuation = _actuation(sec["actuation"], w) if "actuation" in data else {}
+    walk = {k: scalar(v, f"{w}: [walk] {k}", positive=True, error=ConfigError) for k, v in sec["walk"].items()}
+    extra = _extra_frames(data, w)
     return RobotProfile(
         name=string(data["name"], f"{w}: name") if "name" in data else path.stem,
-        description=opt(data, "description", _text, "description") or "",
-        example_robot_data=erd,
-        urdf=urdf,
-        package_dirs=tuple(str((path.parent / p).resolve()) for p in pkg),
-        floating_base=opt(data, "floating_base", boolean, "floating_base"),
-        base_frame=opt(data, "base_frame", string, "base_frame"),
-        end_effector=opt(data, "end_effector", string, "end_effector"),
-        torso_frame=opt(data, "torso_frame", string, "torso_frame"),
-        feet=frames,
-        foot_radius=radius,
-        sole=sole,
+        description=_opt(data, "description", _text, w, "description") or "",
+        example_robot_data=src.example_robot_data,
+        urdf=src.urdf,
+        package_dirs=tuple(str((path.parent / p).resolve()) for p in src.package_dirs),
+        floating_base=_opt(data, "floating_base", boolean, w, "floating_base"),
+        base_frame=_opt(data, "base_frame", string, w, "base_frame"),
+        end_effector=_opt(data, "end_effector", string, w, "end_effector"),
+        torso_frame=_opt(data, "torso_frame", string, w, "torso_frame"),
+        feet=feet.frames,
+        foot_radius=feet.radius,
+        sole=feet.sole,
         nominal_joints=nominal,
-        torque_limit=torque,
-        velocity_limit=velocity,
-        friction=friction,
-        coulomb=dyn["coulomb"],
-        viscous=dyn["viscous"],
-        armature=dyn["armature"],
+        torque_limit=phys.torque,
+        velocity_limit=phys.velocity,
+        friction=phys.friction,
+        coulomb=phys.coulomb,
+        viscous=phys.viscous,
+        armature=phys.armature,
         gains=gains,
         actuation=actuation,
         frames=tuple(extra),

@@ -111,6 +111,36 @@ def _rz(yaw: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+def _check_biped(robot: RobotModel, mode: str, horizon: int) -> None:
+    """A ConfigError unless ``robot`` is a floating-base biped profile with two flat soles, ``mode`` is
+    "priority" or "equal" and the planning ``horizon`` is at least one step."""
+    prof = robot.profile
+    if prof is None or not robot.floating_base or len(prof.feet) != 2:
+        raise ConfigError(f"robot {robot.name!r} is not a biped profile with 2 feet (a humanoid)")
+    if prof.sole is None:
+        raise ConfigError(f"robot {robot.name!r} has no soles: walking needs flat feet "
+                          "([feet] sole = [lxp, lxn, lyp, lyn] in its profile)")
+    if mode not in ("priority", "equal"):
+        raise ConfigError(f"mode must be 'priority' or 'equal', got {mode!r}")
+    if horizon < 1:
+        raise ConfigError(f"horizon must be >= 1 step, got {horizon}")
+
+
+def _leg_columns(m: pin.Model, feet: list[str]) -> list[np.ndarray]:
+    """For each foot frame, the velocity columns of its leg's joints (every joint that supports the
+    frame's parent joint, less the universe (0) and the floating base (1)): the leg's share of the
+    centroidal momentum matrix A_g."""
+    out = []
+    for f in feet:
+        jid = m.frames[m.getFrameId(f)].parentJoint
+        cols = []
+        for j in m.supports[jid]:
+            if j > 1:  # not the universe (0) nor the floating base (1)
+                cols.extend(range(m.joints[j].idx_v, m.joints[j].idx_v + m.joints[j].nv))
+        out.append(np.array(cols, dtype=int))
+    return out
+
+
 class WalkingController:
     """Whole-body walking controller for a biped profile with two flat soles (module docstring)."""
 
@@ -122,23 +152,36 @@ class WalkingController:
                  step_adjust_deadband: float = 0.02, torso_frame: str | None = None, damping: float = 0.0,
                  capture_t_single: float | None = None, capture_unload: float = 0.05,
                  min_sole_gap: float = 0.06, lift_gate_margin: float = 0.1, lift_gate_max_delay: float = 0.3):
+        _check_biped(robot, mode, horizon)
         prof = robot.profile
-        if prof is None or not robot.floating_base or len(prof.feet) != 2:
-            raise ConfigError(f"robot {robot.name!r} is not a biped profile with 2 feet (a humanoid)")
-        if prof.sole is None:
-            raise ConfigError(f"robot {robot.name!r} has no soles: walking needs flat feet "
-                              "([feet] sole = [lxp, lxn, lyp, lyn] in its profile)")
-        if mode not in ("priority", "equal"):
-            raise ConfigError(f"mode must be 'priority' or 'equal', got {mode!r}")
-        if horizon < 1:
-            raise ConfigError(f"horizon must be >= 1 step, got {horizon}")
         self.robot, self.dt, self.mode, self.horizon = robot, float(dt), mode, int(horizon)
         self.g = replace(gains) if gains is not None else WalkingGains()
-        g = self.g
         w = prof.walk
         need = {"step_width", "max_step_length", "max_step_lateral", "max_step_yaw"} - set(w)
         if need:
             raise ConfigError(f"robot {robot.name!r}: its profile's [walk] table lacks {sorted(need)}")
+        self._init_feet_and_planner(prof, t_single, t_double, swing_height)
+        self._init_step_rules(w, touchdown_depth=touchdown_depth, zmp_margin=zmp_margin,
+                              capture_margin=capture_margin, capture_unload=capture_unload,
+                              capture_t_single=capture_t_single, step_adjust_deadband=step_adjust_deadband,
+                              min_sole_gap=min_sole_gap, lift_gate_margin=lift_gate_margin,
+                              lift_gate_max_delay=lift_gate_max_delay)
+        self._init_standing(robot, prof, torso_frame)
+        self._build_stack(robot, prof, backend, dt, damping)
+        self.command = VelocityCommand(max_acc=max_acc, max_yaw_acc=max_yaw_acc)
+        self.traj = SwingTrajectory(np.zeros(3), np.zeros(3), self.swing_height, self.planner.t_single)
+        self._yaw_c = quintic_coefficients(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+        self._init_state()
+        # the velocity columns of each leg's joints (pelvis to sole): the swing leg's share of A_g
+        self._leg_cols = _leg_columns(robot.model, self.feet)
+
+    # ------------------------------------------------------------------ construction steps
+    def _init_feet_and_planner(self, prof, t_single: float | None, t_double: float | None,
+                               swing_height: float | None) -> None:
+        """The feet [left, right], their sole rectangle (``sole_centre``: its centre in the foot frame,
+        m) and the footstep planner from the profile's ``[walk]`` table (``t_single``, ``t_double``
+        and ``swing_height`` override the table's, which default to 0.8 s, 0.2 s and 0.05 m)."""
+        w = prof.walk
         self.feet = list(prof.feet)  # [left, right]
         self.sole = prof.sole
         lxp, lxn, lyp, lyn = self.sole
@@ -147,6 +190,13 @@ class WalkingController:
             w["step_width"], t_single or w.get("t_single", 0.8), t_double or w.get("t_double", 0.2),
             StepLimits(w["max_step_length"], w["max_step_lateral"], w["max_step_yaw"]))
         self.swing_height = swing_height if swing_height is not None else w.get("swing_height", 0.05)
+
+    def _init_step_rules(self, w: dict, *, touchdown_depth: float, zmp_margin: float, capture_margin: float,
+                         capture_unload: float, capture_t_single: float | None, step_adjust_deadband: float,
+                         min_sole_gap: float, lift_gate_margin: float, lift_gate_max_delay: float) -> None:
+        """The touchdown, ZMP, capture-step, step-adjustment and lift-off-gate settings (module
+        docstring; lengths in m, times in s); ``w`` the profile's ``[walk]`` table."""
+        _, _, lyp, lyn = self.sole
         self.touchdown_depth = float(touchdown_depth)
         self.zmp_margin = float(zmp_margin)
         self.capture_margin = float(capture_margin)
@@ -169,6 +219,11 @@ class WalkingController:
         self.lift_gate_max_delay = float(lift_gate_max_delay)
         self._cop_inner = [lyp - self.zmp_margin, lyn - self.zmp_margin]  # CoP reach toward +y, -y
         self.lift_delays = 0.0   # total seconds of lift-off delay (the gate)
+
+    def _init_standing(self, robot: RobotModel, prof, torso_frame: str | None) -> None:
+        """The LIPM of the standing configuration: ``mass_g`` = m |g| (N), ``com_height`` (the CoM
+        above the soles' mean height, m), ``omega = sqrt(|g| / com_height)`` (1/s); the base and torso
+        frames (``torso_frame`` overrides the profile's; a ConfigError when neither names one)."""
         q_stand = robot.standing_configuration()
         robot.update(q_stand, np.zeros(robot.nv))
         self.mass_g = robot.mass * float(np.linalg.norm(robot.gravity))
@@ -180,13 +235,20 @@ class WalkingController:
         if self.torso_frame is None:
             raise ConfigError(f"robot {robot.name!r}: name its torso frame (torso_frame = \"...\" in its "
                               "profile, or torso_frame=)")
-        # contacts and tasks (built once; the stack changes only by adding / removing the swing task)
+
+    def _build_stack(self, robot: RobotModel, prof, backend: str, dt: float, damping: float) -> None:
+        """The two sole contacts (normal-force bound 2 body weights), the CoM, pelvis, torso, swing and
+        posture tasks, the stack (level 0 CoM + orientations, the posture on level 1 in "priority"
+        mode, all on level 0 in "equal" mode), the inverse-dynamics formulation and its controller.
+        Built once; the stack changes only by adding / removing the swing task."""
+        g = self.g
+        lxp, lxn, lyp, lyn = self.sole
         f_max = 2.0  # the soles' normal-force bound, in body weights
         #: the weak sole's share of the weight is at most its normal-force bound w f_max / (m g)
         self._blend_gain = f_max
         self.contacts = [Contact6D(f, robot, mu=prof.friction, lxp=lxp, lxn=lxn, lyp=lyp, lyn=lyn,
                                    f_max=f_max * self.mass_g, reg_weight=g.force_reg) for f in self.feet]
-        eq = mode == "equal"
+        eq = self.mode == "equal"
         self.com = ComTask(robot, kp=[0.0, 0.0, g.com_kp_z], kd=[0.0, 0.0, 2 * math.sqrt(g.com_kp_z)],
                            weight=g.com_weight if eq else 1.0)
         self.pelvis = FrameOrientationTask(self.base_frame, robot, name="pelvis", kp=g.ori_kp,
@@ -204,10 +266,11 @@ class WalkingController:
         self.formulation = InverseDynamics(robot, self.stack, list(self.contacts), backend=backend, dt=dt,
                                            regularization=damping)
         self.controller = WholeBodyController(robot, self.formulation)
-        self.command = VelocityCommand(max_acc=max_acc, max_yaw_acc=max_yaw_acc)
-        self.traj = SwingTrajectory(np.zeros(3), np.zeros(3), self.swing_height, self.planner.t_single)
-        self._yaw_c = quintic_coefficients(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
-        # state
+
+    def _init_state(self) -> None:
+        """The walking state at rest: the soles' floor poses (x, y, yaw) and the virtual body between
+        them, no steps, no swing, and a DCM plan that holds the ZMP (and the DCM) at the feet's
+        midpoint."""
         self.feet_pose = [self._pose_of(f) for f in self.feet]   # the soles' (x, y, yaw) on the floor
         self.body = np.array([*(0.5 * (self.feet_pose[0][:2] + self.feet_pose[1][:2])),
                               0.5 * (self.feet_pose[0][2] + self.feet_pose[1][2])])
@@ -225,16 +288,6 @@ class WalkingController:
         self.xi_ref = self.p_ref.copy()
         self.events: list[tuple[float, str, int]] = []  # (t, "lift" | "touch", foot)
         self.ldot = np.zeros(3)   # filtered angular-momentum rate of the swing leg (last solution)
-        # the velocity columns of each leg's joints (pelvis to sole): the swing leg's share of A_g
-        m = robot.model
-        self._leg_cols = []
-        for f in self.feet:
-            jid = m.frames[m.getFrameId(f)].parentJoint
-            cols = []
-            for j in m.supports[jid]:
-                if j > 1:  # not the universe (0) nor the floating base (1)
-                    cols.extend(range(m.joints[j].idx_v, m.joints[j].idx_v + m.joints[j].nv))
-            self._leg_cols.append(np.array(cols, dtype=int))
 
     # ------------------------------------------------------------------ helpers
     def _pose_of(self, frame) -> np.ndarray:
@@ -346,7 +399,26 @@ class WalkingController:
         cv = r.com_velocity
         xi = com[:2] + cv[:2] / w
         self.xi = xi
-        # ---- phase
+        step = self._phase(t, xi)
+        active = self._feet_tick(t, step, xi, contact)
+        self.formulation.set_contacts(active)
+        self._com_target(t, xi, com, active)
+        # ---- pelvis / torso yaw: the mean of the feet's yaw
+        yaw, yd, ydd = self._heading(t, step)
+        R = _rz(yaw)
+        for task in (self.pelvis, self.torso):
+            task.set_target(R, velocity=[0.0, 0.0, yd], acceleration=[0.0, 0.0, ydd])
+        out = self.controller.compute(t, q, v, updated=True)
+        if self.g.ldot_ff:
+            self._filter_ldot(out, dt)
+        out.step_time_us = (time.perf_counter() - t_tick) * 1e6
+        return out
+
+    def _phase(self, t: float, xi: np.ndarray) -> Step | None:
+        """The tick's step (None while standing): standing, a non-zero command starts a walk and a DCM
+        ``xi`` outside the shrunk support polygon a capture step; at the end of a step's double support
+        the next one is planned (or, after the final step, the feet close and the ZMP holds at their
+        midpoint); in the double support after a touchdown the lift-off gate may hold the next step."""
         if not self.walking:
             if not self._command_zero():
                 c = self.command.target
@@ -366,7 +438,7 @@ class WalkingController:
                 self.body = np.array([*(0.5 * (self.feet_pose[0][:2] + self.feet_pose[1][:2])),
                                       self.feet_pose[step.swing][2]])
                 mid = self._midpoint()
-                self.plan = DCMPlan([ZmpSegment(t, t + 1.0, mid, mid)], w)
+                self.plan = DCMPlan([ZmpSegment(t, t + 1.0, mid, mid)], self.omega)
                 step = None
             else:
                 self._replan(t, t, step.stance)
@@ -374,7 +446,13 @@ class WalkingController:
         if (step is not None and step.lifted and self.swinging is None and not step.final
                 and len(self.steps) > 1 and self.steps[1].body is not None):
             self._lift_gate(t, step, xi)
-        # ---- feet
+        return step
+
+    def _feet_tick(self, t: float, step: Step | None, xi: np.ndarray, contact) -> list[Contact6D]:
+        """The feet this tick: the swing foot of ``step`` lifts at its lift-off time, a swinging foot
+        touches down (a plant contact past 85 % of the swing, or 0.15 s late) or tracks its swing
+        trajectory; returns the soles in contact, each with its normal-force weight set
+        (:meth:`_contact_weight`)."""
         active = []
         for i, f in enumerate(self.feet):
             c = self.contacts[i]
@@ -389,29 +467,39 @@ class WalkingController:
                 else:
                     self._swing_tick(i, step, tin, T_sw, xi, t)
                     continue
-            # a contact: its normal-force bound ramps down before a lift-off, up after a touchdown
-            wgt = 1.0
-            nxt = None
-            if step is not None:
-                if not step.lifted:
-                    nxt = step                  # waiting for this step's lift-off
-                elif len(self.steps) > 1 and not step.final:
-                    nxt = self.steps[1]         # double support after a touchdown: the next one
-            if nxt is not None and i == nxt.swing:
-                t0 = nxt.t_unload if nxt.t_unload is not None else nxt.t_lift - self.planner.t_double
-                if t >= t0:
-                    wgt = 1.0 - smoothstep5((t - t0) / max(nxt.t_lift - t0, 1e-3))
-            td = self.t_touchdown[i]
-            if td is not None:
-                u = (t - td) / self.planner.t_double
-                if u >= 1.0:
-                    self.t_touchdown[i] = None
-                else:
-                    wgt = min(wgt, smoothstep5(u)) if nxt is None or i != nxt.swing else smoothstep5(u) * wgt
-            c.weight = wgt
+            c.weight = self._contact_weight(i, step, t)
             active.append(c)
-        self.formulation.set_contacts(active)
-        # ---- CoM from the DCM
+        return active
+
+    def _contact_weight(self, i: int, step: Step | None, t: float) -> float:
+        """Foot ``i``'s normal-force bound as a share of its full bound, in [0, 1]: it ramps down
+        (1 - smoothstep) from the unloading start to the lift-off of the next step that swings it, and
+        up (smoothstep) over the double support after its touchdown (the product where both apply)."""
+        wgt = 1.0
+        nxt = None
+        if step is not None:
+            if not step.lifted:
+                nxt = step                  # waiting for this step's lift-off
+            elif len(self.steps) > 1 and not step.final:
+                nxt = self.steps[1]         # double support after a touchdown: the next one
+        if nxt is not None and i == nxt.swing:
+            t0 = nxt.t_unload if nxt.t_unload is not None else nxt.t_lift - self.planner.t_double
+            if t >= t0:
+                wgt = 1.0 - smoothstep5((t - t0) / max(nxt.t_lift - t0, 1e-3))
+        td = self.t_touchdown[i]
+        if td is not None:
+            u = (t - td) / self.planner.t_double
+            if u >= 1.0:
+                self.t_touchdown[i] = None
+            else:
+                wgt = min(wgt, smoothstep5(u)) if nxt is None or i != nxt.swing else smoothstep5(u) * wgt
+        return wgt
+
+    def _com_target(self, t: float, xi: np.ndarray, com: np.ndarray, active: list[Contact6D]) -> None:
+        """The CoM task's target from the DCM plan at ``t``: the ZMP command of the DCM feedback, clamped
+        to the support (:meth:`_clamp_zmp`), gives the LIPM acceleration ``w^2 (c - p_cmd)`` (m/s^2),
+        offset by the angular-momentum rate's ZMP shift; the CoM height is held."""
+        w = self.omega
         xi_ref, _, p_ref = self.plan.evaluate(t)
         self.xi_ref, self.p_ref = xi_ref, p_ref
         p_cmd, acc = dcm_control(xi, xi_ref, p_ref, com[:2], w, self.g.dcm_k)
@@ -425,25 +513,19 @@ class WalkingController:
             acc = acc + self.g.ldot_ff * np.array([-self.ldot[1], self.ldot[0]]) / mz
         self.com.set_target([com[0], com[1], self.com_height], velocity=np.zeros(3),
                             acceleration=[acc[0], acc[1], 0.0])
-        # ---- pelvis / torso yaw: the mean of the feet's yaw
-        yaw, yd, ydd = self._heading(t, step)
-        R = _rz(yaw)
-        for task in (self.pelvis, self.torso):
-            task.set_target(R, velocity=[0.0, 0.0, yd], acceleration=[0.0, 0.0, ydd])
-        out = self.controller.compute(t, q, v, updated=True)
-        if self.g.ldot_ff:
-            # the swing leg's joint accelerations' share of the angular-momentum rate (A_g's leg
-            # columns; the base, stance leg and arms react to the CoM and orientation tasks, and
-            # after a push feeding their Ldot back made Talos fall); zero in double support
-            ld = np.zeros(3)
-            if (self.swinging is not None and out.status != "failed" and out.udot is not None
-                    and np.all(np.isfinite(out.udot))):
-                cols = self._leg_cols[self.swinging]
-                ld = r.centroidal_matrix[3:6, cols] @ np.asarray(out.udot)[cols]
-            a = dt / (self.g.ldot_tau + dt)
-            self.ldot += a * (ld - self.ldot)
-        out.step_time_us = (time.perf_counter() - t_tick) * 1e6
-        return out
+
+    def _filter_ldot(self, out: ControlOutput, dt: float) -> None:
+        """Low-pass (time constant ``ldot_tau``) the swing leg's joint accelerations' share of the
+        angular-momentum rate in the solution ``out`` into ``ldot`` (N m): A_g's leg columns times the
+        leg's udot (the base, stance leg and arms react to the CoM and orientation tasks, and after a
+        push feeding their Ldot back made Talos fall); zero in double support."""
+        ld = np.zeros(3)
+        if (self.swinging is not None and out.status != "failed" and out.udot is not None
+                and np.all(np.isfinite(out.udot))):
+            cols = self._leg_cols[self.swinging]
+            ld = self.robot.centroidal_matrix[3:6, cols] @ np.asarray(out.udot)[cols]
+        a = dt / (self.g.ldot_tau + dt)
+        self.ldot += a * (ld - self.ldot)
 
     def _lift_gate(self, t: float, step: Step, xi: np.ndarray) -> None:
         """Step timing in the double support after ``step``'s touchdown: hold it (shift the end of

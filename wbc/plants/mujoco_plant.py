@@ -210,7 +210,31 @@ class MujocoPlant:
         self.mu = float(floor_friction if floor_friction is not None else (prof.friction if prof else 0.8))
         self.foot_radius = float(foot_radius if foot_radius is not None else (prof.foot_radius if prof else 0.02))
         self.feet: list[str] = self._feet(feet)
-        # foot geometry: sole boxes (sole = (lxp, lxn, lyp, lyn)) or spheres (sole None)
+        self.sole: tuple[float, float, float, float] | None = self._foot_sole(sole, sole_thickness)
+        self.sole_thickness = float(sole_thickness)
+        self.solref = tuple(solref) if solref is not None else (max(DEFAULT_TIMECONST, 4 * self.dt), 1.0)
+        self.solimp = tuple(solimp) if solimp is not None else DEFAULT_SOLIMP
+        if cone not in ("elliptic", "pyramidal"):
+            raise InputError(f"cone must be 'elliptic' or 'pyramidal', got {cone!r}")
+        self.cone = cone
+        self.tau_limit = np.asarray(robot.tau_limit, dtype=float).copy()
+        if motor is not None and not callable(motor) and not hasattr(motor, "torque"):
+            raise InputError("motor must be callable motor(tau_cmd, qdot, dt) or have .torque(tau_cmd, qdot, dt)")
+        self._motor = motor
+        self.torque_clips = 0
+        self.last_clipped = np.zeros(robot.na, dtype=bool)
+        self._scene_shapes(obstacles, attached, ee_spheres)
+        self._actuators(joint_friction, thrusters)
+        self._build()
+        self._compile(feet)
+        self.reset(self.standing_configuration())
+
+    # ------------------------------------------------------------------ construction steps
+    def _foot_sole(self, sole, sole_thickness: float) -> tuple[float, float, float, float] | None:
+        """The foot geometry: the sole rectangle (lxp, lxn, lyp, lyn; m, each > 0) of box feet (``sole``
+        None: the profile's; False: none), or None for sphere feet (then ``foot_radius`` must be
+        positive where there are feet). Raises InputError / ModelError."""
+        prof = self.robot.profile
         if sole is None:
             sole = prof.sole if prof is not None else None
         elif sole is False:
@@ -225,19 +249,13 @@ class MujocoPlant:
         elif self.feet and not (np.isfinite(self.foot_radius) and self.foot_radius > 0):
             raise ModelError(f"MujocoPlant: foot radius must be positive for sphere feet, got {self.foot_radius} "
                              f"(flat feet: give the profile [feet] sole = [lxp, lxn, lyp, lyn] or sole=)")
-        self.sole: tuple[float, float, float, float] | None = sole
-        self.sole_thickness = float(sole_thickness)
-        self.solref = tuple(solref) if solref is not None else (max(DEFAULT_TIMECONST, 4 * self.dt), 1.0)
-        self.solimp = tuple(solimp) if solimp is not None else DEFAULT_SOLIMP
-        if cone not in ("elliptic", "pyramidal"):
-            raise InputError(f"cone must be 'elliptic' or 'pyramidal', got {cone!r}")
-        self.cone = cone
-        self.tau_limit = np.asarray(robot.tau_limit, dtype=float).copy()
-        if motor is not None and not callable(motor) and not hasattr(motor, "torque"):
-            raise InputError("motor must be callable motor(tau_cmd, qdot, dt) or have .torque(tau_cmd, qdot, dt)")
-        self._motor = motor
-        self.torque_clips = 0
-        self.last_clipped = np.zeros(robot.na, dtype=bool)
+        return sole
+
+    def _scene_shapes(self, obstacles: list | None, attached: list | None,
+                      ee_spheres: dict[str, float] | None) -> None:
+        """The world obstacles, the attached shapes (names distinct from each other and from "floor")
+        and the end-effector spheres (known frames, radius > 0, m)."""
+        robot = self.robot
         self.obstacles = [self._obstacle(o) for o in (obstacles or [])]
         self.attached = [self._attached(s) for s in (attached or [])]
         names = [o["name"] for o in self.obstacles] + [a.name for a in self.attached] + ["floor"]
@@ -251,7 +269,10 @@ class MujocoPlant:
                 raise InputError(f"ee_spheres[{f!r}]: radius must be positive, got {rad}")
             self.ee_spheres[f] = float(rad)
 
-        # joint friction: the argument, else the profile's [dynamics] (None: none, or the MJCF file's)
+    def _actuators(self, joint_friction: JointFriction | None, thrusters) -> None:
+        """The joint friction (the argument, else the profile's ``[dynamics]``; None: none, or the MJCF
+        file's) and the thrusters (checked for a Thrusters' attributes)."""
+        robot = self.robot
         jf = joint_friction if joint_friction is not None else profile_friction(robot.profile, robot.na)
         if jf is not None and (not isinstance(jf, JointFriction) or jf.n != robot.na):
             raise InputError(f"joint_friction must be a wbc.model.JointFriction of {robot.na} joints, got {jf!r}")
@@ -262,7 +283,11 @@ class MujocoPlant:
             for attr in ("joints", "positions", "axes", "spin", "b", "d", "w_max"):
                 if not hasattr(thrusters, attr):
                     raise InputError(f"thrusters must be a wbc.formulations.actuated.Thrusters (missing {attr!r})")
-        self._build()
+
+    def _compile(self, feet: list[str] | None) -> None:
+        """Compile the spec, check it against the robot (:func:`check_agreement`, a ModelError on a
+        disagreement), look up the feet's, spheres' and floor's geom ids (``feet`` the argument, for
+        :meth:`_require_contact_geometry`) and allocate the mass-matrix and contact-force buffers."""
         self._model = self.spec.compile()
         self._data = mujoco.MjData(self._model)
         check_agreement(self)  # the plant simulates the robot the controller models, or a ModelError
@@ -276,7 +301,6 @@ class MujocoPlant:
         self._require_contact_geometry(feet)
         self._Mbuf = np.zeros((self._model.nv, self._model.nv))
         self._cf = np.zeros(6)
-        self.reset(self.standing_configuration())
 
     # ------------------------------------------------------------------ model building
     def _build(self) -> None:

@@ -170,6 +170,61 @@ class _Pair:
     pair_index: int  # index in the geometry model's collision pairs
 
 
+@dataclass
+class _GeometryIds:
+    """Indices in the constraint's geometry model: the robot's geometries (its own and the attached
+    shapes) and the obstacles (on the universe)."""
+
+    robot: list[int]
+    obstacles: list[int]
+
+
+def _checked_shapes(name: str, obstacles, attached) -> list[Shape]:
+    """The obstacles then the attached shapes, checked: all :class:`Shape` objects, obstacles without a
+    frame, attached shapes with one and not planes (InputError naming the constraint otherwise)."""
+    shapes: list[Shape] = []
+    for s in obstacles:
+        if not isinstance(s, Shape):
+            raise InputError(f"collision {name!r}: obstacles must be wbc.tasks.Shape objects, got {s!r}")
+        if s.frame is not None:
+            raise InputError(f"collision {name!r}: obstacle {s.name!r} has a frame; pass it in attached=")
+        shapes.append(s)
+    for s in attached:
+        if not isinstance(s, Shape):
+            raise InputError(f"collision {name!r}: attached shapes must be wbc.tasks.Shape objects, got {s!r}")
+        if s.frame is None:
+            raise InputError(f"collision {name!r}: attached shape {s.name!r} needs frame=")
+        if s.kind == "plane":
+            raise InputError(f"collision {name!r}: a plane cannot be attached to a robot frame ({s.name!r})")
+        shapes.append(s)
+    return shapes
+
+
+def _add_shapes(name: str, robot: RobotModel, gm: pin.GeometryModel, shapes: list[Shape],
+                n_robot: int) -> _GeometryIds:
+    """Add ``shapes`` to ``gm`` (obstacles on the universe at their world placement, attached shapes on
+    their frame's parent joint at the frame placement times the shape's); a name already in ``gm`` is
+    an InputError. Returns the robot geometries (the first ``n_robot`` and the attached) and the
+    obstacles."""
+    model = robot.model
+    names = {g.name for g in gm.geometryObjects}
+    obstacle_ids: list[int] = []
+    robot_ids = list(range(n_robot))
+    for s in shapes:
+        if s.name in names:
+            raise InputError(f"collision {name!r}: geometry name {s.name!r} is used twice")
+        names.add(s.name)
+        if s.frame is None:
+            joint, frame, M = 0, 0, s.placement()
+        else:
+            fid = robot.frame_id(s.frame)
+            fr = model.frames[fid]
+            joint, frame, M = fr.parentJoint, fid, fr.placement * s.placement()
+        gid = gm.addGeometryObject(pin.GeometryObject(s.name, joint, frame, M, s.geometry()))
+        (obstacle_ids if s.frame is None else robot_ids).append(gid)
+    return _GeometryIds(robot_ids, obstacle_ids)
+
+
 class CollisionAvoidance(Constraint):
     """Keep pairs of geometries at least ``d_safe`` apart (inequality rows over the nv motion columns).
 
@@ -203,6 +258,27 @@ class CollisionAvoidance(Constraint):
         super().__init__(name)
         if robot.collision_model is None:
             raise ModelError(f"robot {robot.name!r} has no collision model: collision avoidance needs one")
+        self._set_gains(name, d_safe, d_influence, xi, kp, kd)
+        gm = robot.collision_model.copy()
+        gm.removeAllCollisionPairs()  # the loader's pairs; this constraint chooses its own
+        n_robot = gm.ngeoms
+        if convex_hulls:
+            self._hulls(gm)
+        shapes = _checked_shapes(name, obstacles, attached)
+        ids = _add_shapes(name, robot, gm, shapes, n_robot)
+        self.geometry_model = gm
+        self.obstacles = {s.name: s for s in shapes if s.frame is None}
+        wanted = self._wanted_pairs(robot, ids, pairs, self_collision, srdf, links)
+        self._register_pairs(gm, wanted)
+        self._bounding_spheres(gm)
+        self._pair_tables(robot)
+
+    # ------------------------------------------------------------------ construction steps
+    def _set_gains(self, name: str, d_safe: float, d_influence: float, xi: float,
+                   kp: float | None, kd: float | None) -> None:
+        """Check and store the damper's distances d_s < d_i (m), speed ``xi`` (m/s) and the
+        second-order gains: ``kp = (2 xi / (d_i - d_s))^2`` (1/s^2) and ``kd = 2 sqrt(kp)`` (1/s) unless
+        given (module docstring). Raises InputError on a non-finite or out-of-order value."""
         for val, what in ((d_safe, "d_safe"), (d_influence, "d_influence"), (xi, "xi")):
             if not math.isfinite(val):
                 raise InputError(f"collision {name!r}: {what} must be finite, got {val}")
@@ -218,45 +294,12 @@ class CollisionAvoidance(Constraint):
         if not (math.isfinite(self.kp) and self.kp > 0 and math.isfinite(self.kd) and self.kd >= 0):
             raise InputError(f"collision {name!r}: kp must be positive and kd non-negative, got {self.kp}, {self.kd}")
 
-        model = robot.model
-        gm = robot.collision_model.copy()
-        gm.removeAllCollisionPairs()  # the loader's pairs; this constraint chooses its own
-        n_robot = gm.ngeoms
-        if convex_hulls:
-            self._hulls(gm)
-        shapes: list[Shape] = []
-        for s in obstacles:
-            if not isinstance(s, Shape):
-                raise InputError(f"collision {name!r}: obstacles must be wbc.tasks.Shape objects, got {s!r}")
-            if s.frame is not None:
-                raise InputError(f"collision {name!r}: obstacle {s.name!r} has a frame; pass it in attached=")
-            shapes.append(s)
-        for s in attached:
-            if not isinstance(s, Shape):
-                raise InputError(f"collision {name!r}: attached shapes must be wbc.tasks.Shape objects, got {s!r}")
-            if s.frame is None:
-                raise InputError(f"collision {name!r}: attached shape {s.name!r} needs frame=")
-            if s.kind == "plane":
-                raise InputError(f"collision {name!r}: a plane cannot be attached to a robot frame ({s.name!r})")
-            shapes.append(s)
-        names = {g.name for g in gm.geometryObjects}
-        obstacle_ids: list[int] = []
-        robot_ids = list(range(n_robot))
-        for s in shapes:
-            if s.name in names:
-                raise InputError(f"collision {name!r}: geometry name {s.name!r} is used twice")
-            names.add(s.name)
-            if s.frame is None:
-                joint, frame, M = 0, 0, s.placement()
-            else:
-                fid = robot.frame_id(s.frame)
-                fr = model.frames[fid]
-                joint, frame, M = fr.parentJoint, fid, fr.placement * s.placement()
-            gid = gm.addGeometryObject(pin.GeometryObject(s.name, joint, frame, M, s.geometry()))
-            (obstacle_ids if s.frame is None else robot_ids).append(gid)
-        self.geometry_model = gm
-        self.obstacles = {s.name: s for s in shapes if s.frame is None}
-
+    def _wanted_pairs(self, robot: RobotModel, ids: _GeometryIds, pairs, self_collision: bool, srdf,
+                      links: list[str] | None) -> list[tuple[int, int]]:
+        """The geometry index pairs to watch: ``pairs`` by name when given; else the self pairs (with
+        ``self_collision``) and every moving robot geometry (or those of ``links``) against every
+        obstacle. Duplicates are left in (:meth:`_register_pairs` drops them)."""
+        name, gm = self.name, self.geometry_model
         wanted: list[tuple[int, int]] = []
         if pairs is not None:
             for p in pairs:
@@ -266,16 +309,21 @@ class CollisionAvoidance(Constraint):
                 if a == b:
                     raise InputError(f"collision {name!r}: pair {p!r} names one geometry twice")
                 wanted.append((a, b))
+            return wanted
+        if self_collision:
+            wanted += self._self_pairs(robot, ids.robot, srdf)
+        elif srdf is not None:
+            raise InputError(f"collision {name!r}: srdf= only filters self-collision pairs (self_collision=True)")
+        if links is None:
+            movers = [g for g in ids.robot if gm.geometryObjects[g].parentJoint != 0]
         else:
-            if self_collision:
-                wanted += self._self_pairs(robot, robot_ids, srdf)
-            elif srdf is not None:
-                raise InputError(f"collision {name!r}: srdf= only filters self-collision pairs (self_collision=True)")
-            if links is None:
-                movers = [g for g in robot_ids if gm.geometryObjects[g].parentJoint != 0]
-            else:
-                movers = sorted({g for x in links for g in self._link_geometries(x, robot, robot_ids)})
-            wanted += [(g, o) for o in obstacle_ids for g in movers]
+            movers = sorted({g for x in links for g in self._link_geometries(x, robot, ids.robot)})
+        wanted += [(g, o) for o in ids.obstacles for g in movers]
+        return wanted
+
+    def _register_pairs(self, gm: pin.GeometryModel, wanted: list[tuple[int, int]]) -> None:
+        """Add each distinct pair of ``wanted`` to ``gm`` (first occurrence kept, either order counts
+        once), build ``geometry_data`` with GJK's tolerance at 1e-9 and list the pairs in ``pairs``."""
         seen = set()
         self.pairs: list[_Pair] = []
         for a, b in wanted:
@@ -294,7 +342,10 @@ class CollisionAvoidance(Constraint):
             a, b = cp.first, cp.second
             ga, gb = gm.geometryObjects[a], gm.geometryObjects[b]
             self.pairs.append(_Pair(f"{ga.name}|{gb.name}", a, b, k))
-        # Bounding spheres in the parent joint's frame (centre, radius); planes: world normal, offset.
+
+    def _bounding_spheres(self, gm: pin.GeometryModel) -> None:
+        """Per geometry: its parent joint and bounding sphere in the joint's frame (centre, radius; m)
+        from coal's local AABB, or for a plane (half space) its world normal and offset."""
         ng = gm.ngeoms
         self._gjoint = np.array([g.parentJoint for g in gm.geometryObjects], dtype=int)
         self._gcentre = np.zeros((ng, 3))
@@ -312,6 +363,11 @@ class CollisionAvoidance(Constraint):
             geo.computeLocalAABB()
             self._gcentre[g] = go.placement.act(np.asarray(geo.aabb_center, dtype=float))
             self._gradius[g] = float(geo.aabb_radius)
+
+    def _pair_tables(self, robot: RobotModel) -> None:
+        """The pairs' geometry and joint indices as arrays, the geometries the pairs use (the bounds are
+        computed for these only) and their joints, and the per-call outputs (``distances`` inf,
+        ``witness``, ``normals``, ``active`` 0)."""
         self.max_rows = len(self.pairs)  # rows only for the pairs inside d_i: at most one per pair
         P = len(self.pairs)
         self._i1 = np.array([p.i1 for p in self.pairs], dtype=int)
