@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 
 ROBOTS_DIR = Path(__file__).resolve().parents[1] / "robots"
 
@@ -97,3 +98,21 @@ def tape():
         yield rec
     finally:
         WholeBodyController.compute = orig
+
+
+def check_random_configuration(robot) -> None:
+    """Shapes, normalisation and limits, checked joint by joint on Pinocchio's model."""
+    pm = robot.model
+    nbq = 7 if robot.floating_base else 0
+    assert robot.q_lower.shape == robot.q_upper.shape == (robot.nq - nbq,)
+    assert robot.v_limit.shape == robot.tau_limit.shape == (robot.na,)
+    rng = np.random.default_rng(0)
+    for scale in (1.0, 0.3):
+        q = robot.random_configuration(rng, scale)
+        assert q.shape == (robot.nq,) and np.all(np.isfinite(q))
+        assert pin.isNormalized(pm, q, 1e-12), robot.name
+        for jm in pm.joints[1:]:
+            if jm.nq == 1:
+                lo, hi = pm.lowerPositionLimit[jm.idx_q], pm.upperPositionLimit[jm.idx_q]
+                assert lo - 1e-12 <= q[jm.idx_q] <= hi + 1e-12 or not np.isfinite(lo + hi), robot.name
+        robot.update(q, np.zeros(robot.nv))  # a state the model accepts

@@ -19,6 +19,8 @@ from wbc.plants.mujoco_plant import MujocoPlant
 from wbc.stack import Stack
 from wbc.tasks import FramePositionTask, PostureTask
 
+from _reference import check_random_configuration
+
 DT = 1e-2
 
 # A 3-link arm: a joint placed off its body origin (j2 pos), a rotated body (euler), an inertia
@@ -118,7 +120,8 @@ def test_example_robot_data_names_come_from_the_package():
 @pytest.mark.slow
 def test_every_example_robot_data_robot_loads_and_takes_an_ik_step():
     """Every robot example-robot-data ships loads (a profile where there is one, else the default
-    profile) and takes one IK step; the SDF-only ones (Cassie with this Pinocchio) get a ModelError
+    profile), takes one IK step and draws random configurations inside its limits (nq != nv
+    included: issue 19 item 7); the SDF-only ones (Cassie with this Pinocchio) get a ModelError
     that says why."""
     loaded, refused = [], []
     for name in _erd_names():
@@ -131,6 +134,7 @@ def test_every_example_robot_data_robot_loads_and_takes_an_ik_step():
         robot = wbc.load_robot(name)
         assert robot.profile is not None
         _check_ik(robot)
+        check_random_configuration(robot)
         loaded.append(name)
     assert len(loaded) + len(refused) == len(_erd_names())
     assert len(refused) <= 1, refused  # only Cassie is SDF-only

@@ -23,6 +23,7 @@ import pinocchio as pin
 import pytest
 
 import wbc
+from _reference import check_random_configuration as _check_random_configuration
 from wbc.errors import InputError, ModelError
 from wbc.plants.mujoco_plant import MujocoPlant
 from wbc.tasks import CollisionAvoidance, Shape
@@ -229,24 +230,6 @@ def test_feet_argument_is_checked_and_free_flight_is_explicit(b1):
 
 
 # ---------------------------------------------------------------------------- issue 19 item 7
-def _check_random_configuration(robot) -> None:
-    """Shapes, normalisation and limits, checked joint by joint on Pinocchio's model."""
-    pm = robot.model
-    nbq = 7 if robot.floating_base else 0
-    assert robot.q_lower.shape == robot.q_upper.shape == (robot.nq - nbq,)
-    assert robot.v_limit.shape == robot.tau_limit.shape == (robot.na,)
-    rng = np.random.default_rng(0)
-    for scale in (1.0, 0.3):
-        q = robot.random_configuration(rng, scale)
-        assert q.shape == (robot.nq,) and np.all(np.isfinite(q))
-        assert pin.isNormalized(pm, q, 1e-12), robot.name
-        for jm in pm.joints[1:]:
-            if jm.nq == 1:
-                lo, hi = pm.lowerPositionLimit[jm.idx_q], pm.upperPositionLimit[jm.idx_q]
-                assert lo - 1e-12 <= q[jm.idx_q] <= hi + 1e-12 or not np.isfinite(lo + hi), robot.name
-        robot.update(q, np.zeros(robot.nv))  # a state the model accepts
-
-
 FAST = ["kinova", "double_pendulum_continuous", "falcon_bravo7_no_ee", "solo12", "ur5"]
 
 
@@ -267,21 +250,6 @@ def test_random_configuration_other_joint_kinds():
     m.appendBodyToJoint(j2, pin.Inertia.FromSphere(1.0, 0.1), pin.SE3.Identity())
     robot = wbc.load_robot(m, name="ball_arm")
     _check_random_configuration(robot)
-
-
-@pytest.mark.slow
-def test_random_configuration_on_every_example_robot_data_model():
-    """Every example-robot-data model that loads (70 of 71 with this Pinocchio: cassie is SDF-only);
-    loading them all takes ~100-220 s here, hence slow; the FAST subset above is not."""
-    loaded = 0
-    for name in sorted(example_robot_data.ROBOTS):
-        try:
-            robot = wbc.load_robot(name)
-        except ModelError:
-            continue
-        _check_random_configuration(robot)
-        loaded += 1
-    assert loaded >= 70
 
 
 # ---------------------------------------------------------------------------- issue 23 item 9
