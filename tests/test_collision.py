@@ -267,6 +267,8 @@ def test_bad_input_names_the_problem(ur5):
         CollisionAvoidance(ur5, attached=[Shape.sphere("x", 0.05, frame="tool00")])
     with pytest.raises(InputError, match="d_influence"):
         CollisionAvoidance(ur5, d_safe=0.1, d_influence=0.05)
+    with pytest.raises(InputError, match="kp must be positive"):  # (a bare math domain error before)
+        CollisionAvoidance(ur5, obstacles=[Shape.sphere("b", 0.1, (1, 0, 0))], kp=-1.0)
     with pytest.raises(InputError, match="size"):
         Shape.sphere("s", -0.1)
     with pytest.raises(InputError, match="kind"):

@@ -290,6 +290,8 @@ class CollisionAvoidance(Constraint):
         self.d_influence = float(d_influence)
         self.xi = float(xi)
         self.kp = float(kp) if kp is not None else (2.0 * self.xi / (self.d_influence - self.d_safe)) ** 2
+        if not (math.isfinite(self.kp) and self.kp > 0):  # (before the sqrt of the default kd)
+            raise InputError(f"collision {name!r}: kp must be positive, got {self.kp}")
         self.kd = float(kd) if kd is not None else 2.0 * math.sqrt(self.kp)
         if not (math.isfinite(self.kp) and self.kp > 0 and math.isfinite(self.kd) and self.kd >= 0):
             raise InputError(f"collision {name!r}: kp must be positive and kd non-negative, got {self.kp}, {self.kd}")
