@@ -471,11 +471,14 @@ def test_default_path_is_the_kernel_when_built(monkeypatch):
 def test_model_update_equals_python_update(name, monkeypatch):
     """RobotModel.update's compiled pass writes what its Python pass writes (M, nle, g, b, com and the
     Data the frame queries read), and rejects the same states with the same named InputError."""
+    # both loaded here: the module's cached robot may have been loaded under another test's
+    # WBC_KERNEL=0 (the order depends on how xdist shares the tests out)
+    monkeypatch.delenv("WBC_KERNEL", raising=False)
+    ker = wbc.load_robot(name)
+    assert ker._kernel_update is not None
     monkeypatch.setenv("WBC_KERNEL", "0")
     ref = wbc.load_robot(name)
     assert ref._kernel_update is None
-    ker = robot_of(name)
-    assert ker._kernel_update is not None
     rng = np.random.default_rng(2)
     for _ in range(5):
         q, v = random_state(ker, rng)
