@@ -51,6 +51,20 @@ KINEMATIC_TOL = 1e-9
 #: relative tolerance of the masses (MuJoCo keeps the file's decimals; Pinocchio too)
 MASS_RTOL = 1e-9
 
+
+def mass_mismatches(model: pin.Model, m: mujoco.MjModel, rtol: float) -> list[tuple[int, float, float]]:
+    """``(joint index, Pinocchio mass, MuJoCo mass)`` (kg) of each joint whose body differs from
+    MuJoCo's by more than ``rtol`` x max(1 kg, the larger mass); MuJoCo's body is every body welded to
+    the joint's (``body_weldid``), as Pinocchio merges fixed joints."""
+    out = []
+    for j in range(1, model.njoints):
+        bid = int(m.jnt_bodyid[j - 1])
+        m_mj = float(m.body_mass[m.body_weldid == m.body_weldid[bid]].sum())
+        m_pin = float(model.inertias[j].mass)
+        if abs(m_mj - m_pin) > rtol * max(1.0, m_mj, m_pin):
+            out.append((j, m_pin, m_mj))
+    return out
+
 _UNIVERSE = 0
 #: MuJoCo's hinge and slide joint types as ints (a numpy int is not ``in`` a tuple of the pybind enums)
 _HINGE_SLIDE = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
@@ -319,10 +333,8 @@ def check_kinematics(model: pin.Model, ref: mujoco.MjModel, path: str | Path) ->
             if err > KINEMATIC_TOL:
                 raise ModelError(f"MJCF {path}: frame {f.name!r} is at {M.translation.round(6)} in Pinocchio's model, "
                                  f"at {np.asarray(xpos).round(6)} in MuJoCo's ({err:.3g} m | rad apart)")
-    for j in range(1, model.njoints):
-        bid = int(ref.jnt_bodyid[j - 1])
-        m_mj = float(ref.body_mass[ref.body_weldid == ref.body_weldid[bid]].sum())
-        m_pin = float(model.inertias[j].mass)
-        if abs(m_mj - m_pin) > MASS_RTOL * max(1.0, m_mj):
-            raise ModelError(f"MJCF {path}: the body of joint {model.names[j]!r} weighs {m_pin:.6g} kg in Pinocchio's "
-                             f"model, {m_mj:.6g} kg in MuJoCo's")
+    bad = mass_mismatches(model, ref, MASS_RTOL)
+    if bad:
+        j, m_pin, m_mj = bad[0]
+        raise ModelError(f"MJCF {path}: the body of joint {model.names[j]!r} weighs {m_pin:.6g} kg in Pinocchio's "
+                         f"model, {m_mj:.6g} kg in MuJoCo's")

@@ -27,6 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ModelError
+from ..model.mjcf import mass_mismatches
 
 #: m, and on the rotation matrix's entries: the two compilations agree to ~1e-15 when they agree
 POSE_TOL = 1e-9
@@ -62,13 +63,11 @@ def _check_poses(plant, m: mujoco.MjModel) -> None:
 
 def _check_masses(plant, m: mujoco.MjModel) -> None:
     r, pm = plant.robot, plant.robot.model
-    for j in range(1, pm.njoints):
-        bid = int(m.jnt_bodyid[j - 1])
-        m_mj = float(m.body_mass[m.body_weldid == m.body_weldid[bid]].sum())
-        m_pin = float(pm.inertias[j].mass)
-        if abs(m_mj - m_pin) > MASS_RTOL * max(1.0, m_pin):
-            raise ModelError(f"{_who(plant)}: the body of joint {pm.names[j]!r} weighs {m_mj:.6g} kg in MuJoCo, "
-                             f"{m_pin:.6g} kg in the model")
+    bad = mass_mismatches(pm, m, MASS_RTOL)
+    if bad:
+        j, m_pin, m_mj = bad[0]
+        raise ModelError(f"{_who(plant)}: the body of joint {pm.names[j]!r} weighs {m_mj:.6g} kg in MuJoCo, "
+                         f"{m_pin:.6g} kg in the model")
     d = mujoco.MjData(m)
     qpos, qvel = plant.pin_to_mj(r.q0, np.zeros(r.nv))
     d.qpos[:], d.qvel[:] = qpos, qvel
