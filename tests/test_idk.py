@@ -348,3 +348,29 @@ def test_ellipsoids_match_svd(robots):
     _, Ld = velocity_ellipsoid(Jd)
     _, Lfd = force_ellipsoid(Jd)
     assert np.all(Ld[2:] == 0) and np.all(np.isinf(Lfd[2:])) and manipulability_measure(Jd) == 0.0
+
+
+def test_joint_limit_gradient_with_an_unbounded_joint():
+    """An unbounded revolute joint (q: cos, sin; v: one coordinate) ahead of two limited ones: the
+    gradient is indexed by v, the distance by q (finite differences on the tangent space through
+    pin.integrate, independent of wbc's indexing). Before the fix the gradient landed one index early."""
+    model = pin.Model()
+    j0 = model.addJoint(0, pin.JointModelRUBZ(), pin.SE3.Identity(), "wheel")
+    j1 = model.addJoint(j0, pin.JointModelRY(), pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.3])), "pitch",
+                        np.array([10.0]), np.array([5.0]), np.array([-1.0]), np.array([2.0]))
+    j2 = model.addJoint(j1, pin.JointModelRX(), pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.3])), "roll",
+                        np.array([10.0]), np.array([5.0]), np.array([-0.5]), np.array([0.5]))
+    for j in (j0, j1, j2):
+        model.appendBodyToJoint(j, pin.Inertia.FromSphere(1.0, 0.05), pin.SE3.Identity())
+    model.addFrame(pin.Frame("tip", j2, 0, pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.2])), pin.FrameType.OP_FRAME))
+    robot = wbc.load_robot(model)
+    assert (robot.nq, robot.nv) == (4, 3)
+    q = pin.integrate(model, pin.neutral(model), np.array([0.7, 1.2, -0.3]))
+    g = joint_limit_distance_gradient(robot, q)
+    eps = 1e-6
+    fd = np.array([(joint_limit_distance(robot, pin.integrate(model, q, eps * e))
+                    - joint_limit_distance(robot, pin.integrate(model, q, -eps * e))) / (2 * eps)
+                   for e in np.eye(3)])
+    # hand derivation: H = -1/4 [((1.2 - 0.5) / 3)^2 + ((-0.3) / 1)^2]; dH/dq_i = -u_i / (2 (hi - lo))
+    np.testing.assert_allclose(fd, [0.0, -(0.7 / 3) / 6, 0.3 / 2], atol=1e-8)
+    np.testing.assert_allclose(g, fd, atol=1e-8)

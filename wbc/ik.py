@@ -194,34 +194,40 @@ class TrajectoryTracker:
 
 
 # ---------------------------------------------------------------------------- docs/theory.md §3.3
-def _limits_mask(robot: RobotModel) -> np.ndarray:
-    lo, hi = robot.q_lower, robot.q_upper
-    return np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
+def _limited_joints(robot: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The one-coordinate joints (revolute, prismatic) with a finite range: their index into q past
+    the base, their index into v, and the range. An unbounded revolute joint (cos, sin: two
+    coordinates, one velocity) has no range and shifts every later q index by one against v."""
+    qoff = 7 if robot.floating_base else 0
+    first = 2 if robot.floating_base else 1
+    pairs = np.array([(jm.idx_q - qoff, jm.idx_v) for jm in robot.model.joints[first:]
+                      if jm.nq == 1 and jm.nv == 1], dtype=int).reshape(-1, 2)
+    lo, hi = robot.q_lower[pairs[:, 0]], robot.q_upper[pairs[:, 0]]
+    keep = np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
+    return pairs[keep, 0], pairs[keep, 1], lo[keep], hi[keep]
 
 
 def joint_limit_distance(robot: RobotModel, q) -> float:
     """H(q) = -1/(2n) sum_i ((q_i - qbar_i) / (q_iM - q_im))^2 over the joints with finite limits
     (qbar = mid-range). H <= 0, and H = 0 at the middle of every range (docs/theory.md §3.3)."""
     q = vector(q, robot.nq, "q")
-    m = _limits_mask(robot)
-    if not m.any():
+    iq, _, lo, hi = _limited_joints(robot)
+    if not iq.size:
         return 0.0
-    qj = robot.joint_positions(q)[m]
-    lo, hi = robot.q_lower[m], robot.q_upper[m]
+    qj = robot.joint_positions(q)[iq]
     u = (qj - 0.5 * (lo + hi)) / (hi - lo)
-    return float(-np.sum(u * u) / (2 * m.sum()))
+    return float(-np.sum(u * u) / (2 * iq.size))
 
 
 def joint_limit_distance_gradient(robot: RobotModel, q) -> np.ndarray:
     """dH/dq as a tangent vector (size nv; zero on the base): -(q_i - qbar_i) / (n (q_iM - q_im)^2)."""
     q = vector(q, robot.nq, "q")
-    m = _limits_mask(robot)
+    iq, iv, lo, hi = _limited_joints(robot)
     g = np.zeros(robot.nv)
-    if not m.any():
+    if not iq.size:
         return g
-    qj = robot.joint_positions(q)[m]
-    lo, hi = robot.q_lower[m], robot.q_upper[m]
-    g[robot.nb + np.flatnonzero(m)] = -(qj - 0.5 * (lo + hi)) / (m.sum() * (hi - lo) ** 2)
+    qj = robot.joint_positions(q)[iq]
+    g[iv] = -(qj - 0.5 * (lo + hi)) / (iq.size * (hi - lo) ** 2)
     return g
 
 
