@@ -53,7 +53,7 @@ class VelocityCommand:
                  max_yaw_rate: float | None = None):
         ax, ay = (float(max_acc), float(max_acc)) if np.isscalar(max_acc) else (float(max_acc[0]), float(max_acc[1]))
         if not (ax > 0 and ay > 0 and max_yaw_acc > 0):
-            raise ValueError(f"acceleration limits must be > 0, got {max_acc}, {max_yaw_acc}")
+            raise InputError(f"acceleration limits must be > 0, got {max_acc}, {max_yaw_acc}")
         self.max_acc = (ax, ay, float(max_yaw_acc))
         self.max_speed = max_speed
         self.max_yaw_rate = max_yaw_rate
@@ -198,7 +198,7 @@ def check_feasible(vx: float, vy: float, wz: float, gait, leg_length: float | No
         return 0.0
     if max_step is None:
         if leg_length is None:
-            raise ValueError("check_feasible needs leg_length (or max_step)")
+            raise InputError("check_feasible needs leg_length (or max_step)")
         max_step = max_step_from_leg_length(leg_length, 0.8 * leg_length if hip_height is None else hip_height,
                                             margin)
     t_st = sched.stance_duration

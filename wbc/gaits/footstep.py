@@ -23,18 +23,20 @@ import math
 
 import numpy as np
 
+from ..errors import InputError
+
 _G = 9.81
 
 
 def max_step_from_leg_length(leg_length: float, hip_height: float, margin: float = 0.8) -> float:
     """Reachable horizontal radius around the hip: ``margin * sqrt(L^2 - h^2)`` (ValueError if h >= L)."""
     if not (leg_length > 0.0 and math.isfinite(leg_length)):
-        raise ValueError(f"leg_length must be > 0 m, got {leg_length}")
+        raise InputError(f"leg_length must be > 0 m, got {leg_length}")
     if not (0.0 < hip_height < leg_length):
-        raise ValueError(f"hip height {hip_height} m must be in (0, leg_length = {leg_length} m): "
+        raise InputError(f"hip height {hip_height} m must be in (0, leg_length = {leg_length} m): "
                          "the leg cannot reach the ground / would be straight")
     if not (0.0 < margin <= 1.0):
-        raise ValueError(f"margin must be in (0, 1], got {margin}")
+        raise InputError(f"margin must be in (0, 1], got {margin}")
     return margin * math.sqrt(leg_length * leg_length - hip_height * hip_height)
 
 
@@ -57,7 +59,7 @@ def raibert_target(hip_position_world, base_velocity_world, command_velocity_wor
     * ``out``: optional preallocated (3,) array for the result.
     """
     if stance_duration < 0.0 or base_height <= 0.0 or g <= 0.0:
-        raise ValueError(f"raibert_target: need stance_duration >= 0, base_height > 0, g > 0; got "
+        raise InputError(f"raibert_target: need stance_duration >= 0, base_height > 0, g > 0; got "
                          f"{stance_duration}, {base_height}, {g}")
     hp = hip_position_world
     vx, vy = float(base_velocity_world[0]), float(base_velocity_world[1])
