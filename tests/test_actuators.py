@@ -94,6 +94,7 @@ def _closed_loop_sim(m, ctrl, ref, T, dt, pv=False):
     return np.arange(n + 1) * dt, th
 
 
+@pytest.mark.slow
 def test_closed_position_loop_sim_matches_tf_and_unstable_case_diverges():
     m = DCMotor(k_t=0.05, k_v=0.05, R_a=1.0, I_m=2e-5, I_load=0.005)
     d = design_position_loop(m.k_m, m.T_m, bandwidth=15.0, damping=0.8)
@@ -116,6 +117,7 @@ def test_closed_position_loop_sim_matches_tf_and_unstable_case_diverges():
     assert late > 5 * early
 
 
+@pytest.mark.slow
 def test_position_velocity_loop_cancels_motor_pole():
     m = DCMotor(k_t=0.05, k_v=0.05, R_a=1.0, I_m=2e-5, I_load=0.005)
     KP, KV, TV = design_position_velocity_loop(m.k_m, m.T_m, omega_n=40.0, zeta=1.0)

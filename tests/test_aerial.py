@@ -75,6 +75,7 @@ def _step(axis):
     return sp
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["cascaded", "qp"])
 @pytest.mark.parametrize("axis", [0, 1, 2, 3], ids=["x", "y", "z", "yaw"])
 def test_step_response_overshoot(hector, kind, axis):
@@ -93,6 +94,7 @@ def test_step_response_overshoot(hector, kind, axis):
     assert L["thrust_clips"] == 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["cascaded", "qp"])
 def test_iris_hover(kind):
     r = wbc.load_robot("iris")
@@ -109,6 +111,7 @@ def test_gimbal_lock_detected_not_divided(hector):
     assert np.all(np.isfinite(w2))
 
 
+@pytest.mark.slow
 def test_aerial_manipulator_qp_moves_arm_and_holds_base():
     r = wbc.load_robot("borinot")
     ctl = WholeBodyFlightController(r)
@@ -118,6 +121,7 @@ def test_aerial_manipulator_qp_moves_arm_and_holds_base():
     assert np.linalg.norm(L["p"] - [0, 0, 1.0], axis=1).max() < 0.02
 
 
+@pytest.mark.slow
 def test_simulate_system_writes_outputs(tmp_path):
     from wbc.systems.runner import is_system_robot, simulate_system
 

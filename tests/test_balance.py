@@ -136,6 +136,7 @@ def _rms(x) -> float:
 
 
 # ------------------------------------------------------------------------------------------- (a)
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ROBOTS)
 def test_com_lateral_sway(name):
     rig = Rig(name)
@@ -163,6 +164,7 @@ def test_com_lateral_sway(name):
 
 
 # ------------------------------------------------------------------------------------------- (b)
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ROBOTS)
 @pytest.mark.parametrize("axis", ["roll", "pitch"])
 def test_base_roll_pitch(name, axis):
@@ -205,6 +207,7 @@ def _blend(t, t0, T):
             0.5 * (math.pi / T) ** 2 * math.cos(math.pi * x))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ROBOTS)
 def test_lift_one_foot(name):
     rig = Rig(name)
@@ -268,6 +271,7 @@ def test_lift_one_foot(name):
 
 
 # ------------------------------------------------------------------------------------------- (d)
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ROBOTS)
 def test_lateral_push_recovery(name):
     rig = Rig(name)

@@ -46,6 +46,7 @@ def test_humanoid_latency_delays_the_torque(monkeypatch):
     assert s["perturbations"] == {"latency_ticks": lat}
 
 
+@pytest.mark.slow
 def test_humanoid_random_push_is_drawn_from_the_seed(tmp_path):
     toml = tmp_path / "stand_rpush.toml"
     toml.write_text('name = "stand_rpush"\nrobot = "talos"\nduration = 0.6\nmode = "priority"\n'

@@ -64,6 +64,7 @@ def test_distance_rate_and_drift_match_finite_differences(ur5):
     np.testing.assert_allclose(pred[plane], dd[plane], atol=1e-3)
 
 
+@pytest.mark.slow
 def test_panda_hand_through_its_base_stops_at_the_margin():
     """Self-collision from the SRDF on the top level, reach into the base below: the hand stops at
     d_safe. Flat faces sliding on flat faces (finger boxes on the base's hull) lose at most one

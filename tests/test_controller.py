@@ -29,6 +29,7 @@ def _controller(name: str, **options) -> tuple[wbc.RobotModel, WholeBodyControll
     return robot, WholeBodyController(robot, InverseDynamics(robot, stack, contacts, **options)), q
 
 
+@pytest.mark.slow
 def test_two_controllers_on_two_robots_do_not_interfere():
     rng = np.random.default_rng(3)
     r1, c1, q1 = _controller("solo12")

@@ -129,15 +129,18 @@ def test_sixty_seconds_of_random_pushes_solo12():
     _run("solo12", "60 s of 0.3 m/s random pushes", 60.0, _pushes(60.0), must_hold=False)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("robot", ["go2", "anymal_c", "a1"])
 def test_random_pushes(robot):
     _run(robot, "6 s of 0.3 m/s random pushes", 6.0, _pushes(6.0))
 
 
+@pytest.mark.slow
 def test_encoder_noise():
     _run("solo12", f"encoder noise {ENCODER_NOISE:g} rad", 3.0, Perturbations(encoder_noise=ENCODER_NOISE))
 
 
+@pytest.mark.slow
 def test_imu_noise():
     _run("solo12", f"IMU noise {IMU_ATTITUDE_NOISE:g} rad, {IMU_RATE_NOISE:g} rad/s", 3.0,
          Perturbations(imu_noise=IMU_ATTITUDE_NOISE, imu_rate_noise=IMU_RATE_NOISE))
