@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Iterable
 
 import numpy as np
 
@@ -23,29 +24,94 @@ from .plan import FORCE_REG
 STATUSES = ("solved", "degraded", "infeasible", "failed")
 
 
+#: the met tolerance of a level whose report does not carry one (absolute, the solvers' default
+#: ``hard_tol``): the reference hierarchy's levels (its rows are not in a plan)
+MET_TOL = 1e-5
+
+
 class LevelReport:
-    """Per-level diagnostics: weighted residual of the equality rows, worst inequality violation,
-    active inequalities, the row group with the largest error (``worst``), the back end that solved
-    the level (``method``).
+    """Per-level diagnostics, the one report type of both solvers (:class:`~wbc.solvers.qp.PlanSolver`
+    through :class:`RowSnapshot`, :class:`~wbc.solvers.hqp.HierarchicalQP` directly): weighted
+    residual of the equality rows, worst inequality violation, active inequalities (within 1e-6),
+    the row group with the largest error (``worst``), the back end that solved the level
+    (``method``: a back-end name, "lstsq" for the closed form, "skipped" when no freedom was left),
+    ``rank`` (the rank of the level's rows in the nullspace of those above; 0 where not computed).
 
     ``met``: the level holds, not only optimally: its task residual (the weighted equality rows,
     without the force regularisation, which is a preference and never "met") is within
     ``tol (1 + max |target|)`` and its inequality violation within ``tol`` (the solver's ``hard_tol``,
-    in the rows' own units). A soft level in conflict with the levels above is solved to its
-    optimum ("ok", the solution "solved") and not met: ``state`` says "optimal, not met".
+    in the rows' own units; :data:`MET_TOL` absolute where the report is given no ``met``). A soft
+    level in conflict with the levels above is solved to its optimum ("ok", the solution "solved")
+    and not met: ``state`` says "optimal, not met".
+
+    A report may be lazy: ``residual``, ``violation``, ``active``, ``worst`` are then computed on
+    first read by its ``source`` (an object with ``fill(report)``, which sets the private numbers,
+    and ``worst(report) -> str``), so a control loop that never reads them does not pay for them.
     """
 
-    __slots__ = ("name", "hard", "n_eq", "n_in", "residual", "violation", "active", "worst", "status",
-                 "method", "iterations", "time_us", "met", "task_residual")
+    __slots__ = ("name", "hard", "n_eq", "n_in", "_residual", "_violation", "_active", "_worst", "status",
+                 "method", "iterations", "time_us", "_met", "_task_residual", "rank", "_source", "_worst_source")
 
-    def __init__(self, name: str, hard: bool, n_eq: int, n_in: int, residual: float, violation: float,
-                 active: int, worst: str, status: str, method: str = "", iterations: int = 0,
-                 time_us: float = 0.0, met: bool | None = None, task_residual: float | None = None):
-        self.name, self.hard, self.n_eq, self.n_in = name, hard, n_eq, n_in
-        self.residual, self.violation, self.active, self.worst = residual, violation, active, worst
+    def __init__(self, name: str, hard: bool = False, n_eq: int = 0, n_in: int = 0, residual: float = 0.0,
+                 violation: float = 0.0, active: int = 0, worst: str = "", status: str = "ok", method: str = "",
+                 iterations: int = 0, time_us: float = 0.0, met: bool | None = None,
+                 task_residual: float | None = None, rank: int = 0, source=None):
+        self.name, self.hard, self.n_eq, self.n_in = name, bool(hard), n_eq, n_in
+        self._residual, self._violation, self._active, self._worst = residual, violation, active, worst
         self.status, self.method, self.iterations, self.time_us = status, method, iterations, time_us
-        self.task_residual = residual if task_residual is None else task_residual
-        self.met = (status == "ok") if met is None else bool(met)
+        self._task_residual = task_residual
+        self._met = None if met is None else bool(met)
+        self.rank = rank
+        self._source = source  # fills the numbers on first read (None: they are set)
+        self._worst_source = None  # names ``worst`` on first read (set by the source's fill)
+
+    def diagnose(self) -> None:
+        """Compute the lazy numbers now (a no-op when they are set)."""
+        src = self._source
+        if src is not None:
+            self._source = None
+            self._worst_source = src
+            src.fill(self)
+
+    @property
+    def residual(self) -> float:
+        """|| W^1/2 (A x - b) || of the level's equality rows at the solution."""
+        self.diagnose()
+        return self._residual
+
+    @property
+    def violation(self) -> float:
+        """The largest violation of the level's inequality rows at the solution (>= 0)."""
+        self.diagnose()
+        return self._violation
+
+    @property
+    def active(self) -> int:
+        """The level's inequalities at a bound (within 1e-6)."""
+        self.diagnose()
+        return self._active
+
+    @property
+    def worst(self) -> str:
+        """The row group with the largest error ("" when none has one)."""
+        self.diagnose()
+        src = self._worst_source
+        if src is not None:
+            self._worst_source = None
+            self._worst = src.worst(self)
+        return self._worst
+
+    @property
+    def task_residual(self) -> float:
+        """The residual without the force regularisation rows (a preference, never "met")."""
+        return self.residual if self._task_residual is None else self._task_residual
+
+    @property
+    def met(self) -> bool:
+        """The level holds (see the class docstring)."""
+        if self._met is not None:
+            return self._met
+        return self.status == "ok" and self.violation <= MET_TOL and self.residual <= MET_TOL
 
     @property
     def state(self) -> str:
@@ -58,12 +124,32 @@ class LevelReport:
     def __repr__(self) -> str:
         return (f"LevelReport({self.name!r}, residual={self.residual:.3g}, violation={self.violation:.3g}, "
                 f"n_eq={self.n_eq}, n_in={self.n_in}, active={self.active}, status={self.status!r}, "
-                f"state={self.state!r}, method={self.method!r})")
+                f"state={self.state!r}, method={self.method!r}, rank={self.rank})")
 
 
-#: the met tolerance of a reference-hierarchy level (its rows are not kept: absolute, the solvers'
-#: default hard_tol)
-HQP_MET_TOL = 1e-5
+def worst_group(err: np.ndarray, groups: Iterable[tuple[str, slice]]) -> tuple[str, float]:
+    """The row group with the largest row error: (name, its largest entry of ``err``), ("", -1.0)
+    when no group has a row. ``err``: one error per row (|G x - g| for an equality row,
+    ``max(lo - C x, C x - hi)`` for an inequality one, signed: negative inside its bounds);
+    ``groups``: (name, rows) pairs; the first of equal ones is kept. The one rule behind every
+    "worst row group" of the solvers (the levels' reports, the hard rows' least-violation point)."""
+    best, best_v = "", -1.0
+    for name, sl in groups:
+        if sl.stop > sl.start:
+            v = float(err[sl].max())
+            if v > best_v:
+                best, best_v = name, v
+    return best, best_v
+
+
+def first_failed_level(levels: list[LevelReport]) -> str:
+    """The first level that is not ok, with its worst row group, residual and violation ("" when
+    every level is ok): the message of an unsolved answer."""
+    for rep in levels:
+        if rep.status != "ok":
+            return (f"level {rep.name!r}: {rep.status}, worst row group {rep.worst!r} "
+                    f"(residual {rep.residual:.3g}, violation {rep.violation:.3g})")
+    return ""
 
 
 @dataclass(eq=False)
@@ -106,17 +192,8 @@ def _levels(s: RowSnapshot, status: str, method: str, iterations: int) -> list[L
         viol = np.maximum(dlo, dhi)
         v = max(float(viol.max()), 0.0) if viol.size else 0.0
         act = int(np.count_nonzero(np.minimum(np.abs(dlo), np.abs(dhi)) < 1e-6)) if viol.size else 0
-        worst, wv = "", -1.0
-        for g in s.groups:
-            if g.level != k or g.stop == g.start:
-                continue
-            if g.equality:
-                gv = float(np.abs(s.Gx[g.start:g.stop] - s.hi[g.start:g.stop]).max())
-            else:
-                gv = float(np.maximum(s.lo[g.start:g.stop] - s.Gx[g.start:g.stop],
-                                      s.Gx[g.start:g.stop] - s.hi[g.start:g.stop]).max())
-            if gv > wv:
-                worst, wv = g.name, gv
+        err = np.concatenate([np.abs(r), viol])  # the level's row errors (rows a..e)
+        worst, _ = worst_group(err, ((g.name, slice(g.start - a, g.stop - a)) for g in s.groups if g.level == k))
         hard = bool(s.level_hard[k])
         if hard:
             st = "ok" if max(v, float(np.abs(r).max()) if r.size else 0.0) <= s.tol else "infeasible"
@@ -180,10 +257,9 @@ class Solution:
         """The first level that is not ok and its worst row group; on a solved answer, the first
         soft level that is only optimal ("optimal, not met", with its residual and violation);
         "" when every level holds."""
-        for rep in self.levels:
-            if rep.status != "ok":
-                return (f"level {rep.name!r}: {rep.status}, worst row group {rep.worst!r} "
-                        f"(residual {rep.residual:.3g}, violation {rep.violation:.3g})")
+        failed = first_failed_level(self.levels)
+        if failed:
+            return failed
         if self.status != "solved":
             return self.message
         for rep in self.levels:
@@ -212,14 +288,3 @@ class Solution:
         release; a missing key raises :class:`~wbc.contact_forces.UnknownContactError` naming the
         keys that exist."""
         return ContactForces(self.values, self.contact_names)
-
-    @classmethod
-    def from_hqp(cls, res, values: dict[str, np.ndarray], contact_names: tuple[str, ...] = ()) -> "Solution":
-        """The Solution of a formulation solved by the reference :class:`~wbc.solvers.hqp.HierarchicalQP`
-        (its per-level reports converted)."""
-        reps = [LevelReport(r.name, False, r.n_eq, r.n_in, r.residual, r.violation, r.active, r.worst,
-                            r.status, r.method, r.iterations, r.time_us,
-                            met=r.status == "ok" and r.violation <= HQP_MET_TOL and r.residual <= HQP_MET_TOL)
-                for r in res.levels]
-        msg = "" if res.status == "solved" else (res.culprit() or res.status)
-        return cls(res.x, values, res.status, msg, res.time_us, "hqp", 0, contact_names, _levels=reps)

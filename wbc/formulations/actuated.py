@@ -300,7 +300,8 @@ class ActuatedInverseDynamics:
         x = res.x
         u_qp = x[self.robot.nv:] * self.u_scale
         u = np.clip(u_qp, self.u_lo, self.u_hi)
-        sol = Solution.from_hqp(res, {"udot": x[:self.robot.nv].copy(), "u": u})
+        sol = res
+        sol.values = {"udot": x[:self.robot.nv].copy(), "u": u}
         sol.certificate = self.certificate(sol.udot, u_qp)
         if sol.status in ("solved", "degraded") and not sol.certificate.holds:
             sol.status, sol.message = "failed", sol.certificate.message()

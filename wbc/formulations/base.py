@@ -148,7 +148,8 @@ class Formulation(ABC):
             self._log.record(logging.WARNING, "refused", "input refused: %s", exc)
             return Solution(np.zeros(plan.n), self.values(np.zeros(plan.n)), "failed", str(exc),
                             (time.perf_counter() - t0) * 1e6, contact_names=self._contact_names())
-        x, status, message, it, snap = self.solver.solve(plan)
+        out = self.solver.solve(plan)
+        x, status, message = out.x, out.status, out.message
         t2 = time.perf_counter()
         values = self.values(x)
         cert = self.certify(plan, x, values, dt)
@@ -158,9 +159,9 @@ class Formulation(ABC):
         if status != "solved" or ">" in self.solver.last_method:
             self._log.solution(status, self.solver.last_method, message)
         return Solution(x, values, status, message, time_us=(t3 - t0) * 1e6,
-                        method=self.solver.last_method, iterations=it, contact_names=self._contact_names(),
-                        fill_us=(t1 - t0) * 1e6, solve_us=(t2 - t1) * 1e6, certificate=cert,
-                        certify_us=(t3 - t2) * 1e6, _snap=snap)
+                        method=self.solver.last_method, iterations=out.iterations,
+                        contact_names=self._contact_names(), fill_us=(t1 - t0) * 1e6, solve_us=(t2 - t1) * 1e6,
+                        certificate=cert, certify_us=(t3 - t2) * 1e6, _snap=out.snapshot)
 
     def _contact_names(self) -> tuple[str, ...]:
         plan = self.plan

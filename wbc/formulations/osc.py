@@ -389,8 +389,9 @@ class MultiObjectiveOSC:
             if res.status != "solved":
                 raise ModelError(f"MultiObjectiveOSC: the hierarchy was not solved: {res.culprit()}")
             udot = res.x.copy()
-            self.last = Solution.from_hqp(res, {"udot": udot, "tau": r.M @ udot + r.nle})
-            self.last.certificate = _joint_certificate(r, udot, self.last.tau)
+            res.values = {"udot": udot, "tau": r.M @ udot + r.nle}
+            res.certificate = _joint_certificate(r, udot, res.tau)
+            self.last = res
         else:
             if any(L.C.shape[0] for L in levels):
                 raise ConfigError("mode='equal' is the closed-form stacked pseudo-inverse: it takes no "

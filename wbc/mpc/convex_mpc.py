@@ -27,10 +27,10 @@ import math
 import time
 from dataclasses import dataclass
 
-import daqp
 import numpy as np
 
 from ..errors import InputError
+from ..solvers.backends import QPSettings, make_backend
 from . import srb
 
 #: DAQP's infinity (a bound at or beyond it is no bound)
@@ -138,6 +138,9 @@ class ConvexMPC:
         self._q = np.tile(q, self.N)
         self._I_inv = np.linalg.inv(body.inertia)
         self._cons: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        # the QP back ends (wbc.solvers.backends): DAQP, and ProxSuite as the fall-back
+        self._daqp = make_backend("daqp", QPSettings.for_mpc())
+        self._prox = None
         self._last: MPCSolution | None = None
         self._last_index: np.ndarray | None = None
 
@@ -243,8 +246,8 @@ class ConvexMPC:
         else:
             U0 = self.warm_start(qp.index, shift)
             sense = np.zeros(qp.lo.size, dtype=np.int32)
-            U, _, flag, info = daqp.solve(qp.H, qp.f, qp.C, qp.hi, qp.lo, sense, primal_start=U0)
-            it = int(info.get("iterations", 0)) if isinstance(info, dict) else 0
+            r = self._daqp.solve(qp.H, qp.f, qp.C, qp.lo, qp.hi, sense, x0=U0)
+            U, flag, it = r.x, r.flag, r.iterations
             if flag < 1 or not np.all(np.isfinite(U)):
                 U, ok = self._proxsuite(qp, U0)
                 method = "proxsuite" if ok else "failed"
@@ -260,16 +263,11 @@ class ConvexMPC:
         self._last, self._last_index = sol, qp.index
         return sol
 
-    @staticmethod
-    def _proxsuite(qp: CondensedQP, U0: np.ndarray) -> tuple[np.ndarray, bool]:
+    def _proxsuite(self, qp: CondensedQP, U0: np.ndarray) -> tuple[np.ndarray, bool]:
         """The fall-back: ProxSuite's dense solver on the same QP (box rows folded into C)."""
-        import proxsuite
-
+        if self._prox is None:
+            self._prox = make_backend("proxsuite", QPSettings.for_mpc_fallback())
         nu = qp.H.shape[0]
         C = np.vstack([np.eye(nu), qp.C])
-        s = proxsuite.proxqp.dense.QP(nu, 0, C.shape[0])
-        s.settings.eps_abs = 1e-9
-        s.init(qp.H, qp.f, None, None, C, np.maximum(qp.lo, -1e20), np.minimum(qp.hi, 1e20))
-        s.solve(U0, None, None)
-        ok = s.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
-        return np.array(s.results.x), bool(ok)
+        r = self._prox.solve(qp.H, qp.f, C, np.maximum(qp.lo, -1e20), np.minimum(qp.hi, 1e20), x0=U0, key="mpc")
+        return np.array(r.x), bool(r.ok)

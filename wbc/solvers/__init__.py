@@ -3,7 +3,7 @@
 equality-only solvers."""
 
 from .backends import QPBackend, QPResult, QPSettings, backend_names, make_backend
-from .hqp import HierarchicalQP, HQPResult, LevelReport, LevelRows
+from .hqp import HierarchicalQP, LevelRows
 
-__all__ = ["HierarchicalQP", "HQPResult", "LevelReport", "LevelRows", "QPBackend", "QPResult", "QPSettings",
+__all__ = ["HierarchicalQP", "LevelRows", "QPBackend", "QPResult", "QPSettings",
            "backend_names", "make_backend"]

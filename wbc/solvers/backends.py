@@ -7,9 +7,11 @@ Every back end solves the dense QP (docs/theory.md §7)::
            lo_i <= A_i x <= hi_i    for the others (|bound| >= BIG/2 reads as no bound)
 
 and returns a :class:`QPResult` (x, ok, status, iterations, method; DAQP also its exit flag and
-multipliers). The settings of every back end are one :class:`QPSettings` record; each solver that
-uses the layer (:class:`~wbc.solvers.qp.PlanSolver`, :class:`~wbc.solvers.hqp.HierarchicalQP`)
-builds its own and gets its back ends from :func:`make_backend`:
+multipliers). The settings of every back end are one :class:`QPSettings` record, and the settings of
+the two solvers that use the layer are written here, side by side (:meth:`QPSettings.for_plan` for
+:class:`~wbc.solvers.qp.PlanSolver`, :meth:`QPSettings.for_hierarchy` for
+:class:`~wbc.solvers.hqp.HierarchicalQP`, each difference with its reason); the solvers get their
+back ends from :func:`make_backend`:
 
 * ``"daqp"`` - DAQP's dual active-set method (Arnström et al. 2022), one call per solve, warm
   started from a primal point (its active set) or from multipliers;
@@ -36,6 +38,9 @@ EQ = 5  #: the sense of an equality row (DAQP's code; 0 is a two-sided inequalit
 BIG = 1e20  #: a bound of this magnitude (or more) stands for "no bound" (wbc.plan.BIG)
 NATIVE = ("daqp", "proxsuite")  #: the back ends wbc calls directly; ``"qpsolvers:<name>"`` for the others
 QPSOLVERS = "qpsolvers:"
+#: DAQP's own wall-clock limit in units of a solve's budget: a guard against a starved process only
+#: (the solvers keep their budgets in CPU time, so that one state gives one result on a loaded machine)
+WALL_GUARD = 10.0
 
 
 @dataclass(frozen=True)
@@ -68,6 +73,45 @@ class QPSettings:
         if not (self.max_iter > 0 and self.eps_abs > 0 and self.max_iter_in > 0 and self.psd_reg >= 0):
             raise InputError(f"QPSettings: max_iter, eps_abs, max_iter_in must be positive and psd_reg >= 0 "
                              f"(got {self.max_iter}, {self.eps_abs}, {self.max_iter_in}, {self.psd_reg})")
+
+    @classmethod
+    def for_plan(cls, max_iter: int, eps_abs: float, budget: float) -> "QPSettings":
+        """The settings of :class:`~wbc.solvers.qp.PlanSolver` (one QP per tick or per strict level,
+        a time budget of ``budget`` CPU seconds per solve): DAQP without proximal iterations unless
+        a call asks for them (the solver retries a semidefinite H itself, exit flag -5), its
+        wall-clock limit a guard at ``WALL_GUARD`` x the budget; ProxSuite at most
+        min(max_iter, 200) outer and 50 inner iterations (with its default 1500 inner ones an
+        absurd problem ran for minutes) and infeasibility thresholds of 1e-8 (the plan's QPs are
+        the full problem: an infeasibility is the hard rows', decided by the least-violation check)."""
+        return cls(max_iter=max_iter, eps_abs=eps_abs, time_limit=WALL_GUARD * budget, eps_prox=0.0,
+                   max_iter_alm=min(max_iter, 200), max_iter_in=50, eps_primal_inf=1e-8, eps_dual_inf=1e-8)
+
+    @classmethod
+    def for_hierarchy(cls, max_iter: int, eps_abs: float, budget: float | None, eps_prox: float | None = None,
+                      psd_reg: float = 1e-10) -> "QPSettings":
+        """The settings of :class:`~wbc.solvers.hqp.HierarchicalQP` (two small QPs per level in
+        reduced coordinates, ``budget`` CPU seconds per solve or None): DAQP's proximal setting its
+        own (None: automatic) or ``eps_prox``, so that a semidefinite stage-A QP (``psd=True``) gets
+        proximal-point iterations; ProxSuite at most ``max_iter`` outer and 100 inner iterations,
+        primal infeasibility at 1e-6 and dual infeasibility at 1e-3 (the reduced QPs are bounded by
+        their slacks); ``psd_reg`` (at least 1e-12) on a semidefinite H for a qpsolvers solver."""
+        return cls(max_iter=max_iter, eps_abs=eps_abs, eps_prox=eps_prox, max_iter_in=100, eps_primal_inf=1e-6,
+                   eps_dual_inf=1e-3, psd_reg=max(psd_reg, 1e-12),
+                   time_limit=None if budget is None else WALL_GUARD * budget)
+
+    @classmethod
+    def for_mpc(cls) -> "QPSettings":
+        """The settings of :class:`~wbc.mpc.convex_mpc.ConvexMPC`'s DAQP call: DAQP's own defaults
+        (10000 iterations, primal tolerance 1e-6, automatic proximal setting, no time limit), as the
+        MPC has always solved its condensed QP (a definite H: R = r I)."""
+        return cls(max_iter=10000, eps_abs=1e-6)
+
+    @classmethod
+    def for_mpc_fallback(cls) -> "QPSettings":
+        """The settings of the MPC's ProxSuite fall-back (DAQP reported no optimum): ProxSuite's own
+        defaults (10000 iterations, 1500 inner ones, infeasibility at 1e-4) at an absolute
+        tolerance of 1e-9."""
+        return cls(max_iter=10000, eps_abs=1e-9, max_iter_in=1500, eps_primal_inf=1e-4, eps_dual_inf=1e-4)
 
 
 class QPResult(NamedTuple):
@@ -317,5 +361,5 @@ def make_backend(name: str, settings: QPSettings) -> QPBackend:
     return QpsolversBackend(name[len(QPSOLVERS):], settings)
 
 
-__all__ = ["QPBackend", "QPResult", "QPSettings", "DaqpBackend", "ProxsuiteBackend", "QpsolversBackend",
+__all__ = ["QPBackend", "QPResult", "QPSettings", "WALL_GUARD", "DaqpBackend", "ProxsuiteBackend", "QpsolversBackend",
            "make_backend", "check_backend", "backend_names", "EQ", "NATIVE"]

@@ -33,6 +33,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import InputError
+from ..solution import LevelReport, Solution, first_failed_level, worst_group
 from .backends import NATIVE, QPBackend, QPSettings, check_backend, make_backend
 
 _INF = 1e20
@@ -60,44 +61,23 @@ class LevelRows:
         return LevelRows(name, z, e, e, z.copy(), e.copy(), e.copy(), hard=hard)
 
 
-class LevelReport:
-    """Per-level diagnostics (a plain slotted class: one is built per level and step).
+class _LevelDiagnostics:
+    """A level's diagnostics at the solution x, computed when its report is first read (the
+    ``source`` of a lazy :class:`~wbc.solution.LevelReport`): ``fill`` sets the residual
+    || W^1/2 (A x - b) ||, the largest inequality violation and the active inequalities, ``worst``
+    names the row group with the largest error (:func:`~wbc.solution.worst_group`)."""
 
-    ``worst`` (the name of the task / constraint with the largest residual or violation) is
-    computed on first access from the residual vectors kept at the solution. For soft levels,
-    ``residual``, ``violation`` and ``active`` are also computed on first access (from the level's
-    rows and the final solution kept by reference), so a control loop that never reads them does
-    not pay for them.
-    """
+    __slots__ = ("L", "Aw", "bw", "x", "e", "viol")
 
-    __slots__ = ("name", "_residual", "_violation", "n_eq", "n_in", "_active", "iterations", "time_us",
-                 "method", "status", "rank", "_worst", "_worst_src", "_diag")
+    def __init__(self, L: LevelRows, Aw: np.ndarray, bw: np.ndarray, x: np.ndarray):
+        self.L, self.Aw, self.bw, self.x = L, Aw, bw, x
+        self.e = self.viol = None
 
-    def __init__(self, name: str, residual: float = 0.0, violation: float = 0.0, n_eq: int = 0,
-                 n_in: int = 0, active: int = 0, iterations: int = 0, time_us: float = 0.0,
-                 method: str = "", status: str = "ok", worst: str = "", rank: int = 0):
-        self.name = name
-        self._residual = residual  # || W^1/2 (A x - b) || at the solution
-        self._violation = violation  # max inequality violation of this level's rows at the solution
-        self.n_eq = n_eq
-        self.n_in = n_in
-        self._active = active  # inequalities at a bound (within 1e-6)
-        self.iterations = iterations
-        self.time_us = time_us
-        self.method = method  # "lstsq" | backend name | "skipped" (no freedom left)
-        self.status = status  # "ok" | "failed" | "infeasible"
-        self.rank = rank
-        self._worst = worst
-        self._worst_src = None  # (e, eq_names, viol, in_names) until ``worst`` is read
-        self._diag = None  # (L, Aw, bw, x) until a diagnostic is read (lazy levels)
-
-    def _compute(self) -> None:
-        """The diagnostics at the solution x (see HierarchicalQP.solve)."""
-        L, Aw, bw, x = self._diag
-        self._diag = None
+    def fill(self, rep: LevelReport) -> None:
+        L, Aw, bw, x = self.L, self.Aw, self.bw, self.x
         if bw.size:
             e = Aw @ x - bw
-            self._residual = math.sqrt(float(e @ e))
+            rep._residual = math.sqrt(float(e @ e))
         else:
             e = bw
         viol = None
@@ -106,83 +86,21 @@ class LevelReport:
             dlo = L.lo - Cx
             dhi = Cx - L.hi
             viol = np.maximum(dlo, dhi)  # (clipped at 0 when the names are looked up)
-            self._violation = max(float(np.maximum.reduce(viol)), 0.0)
+            rep._violation = max(float(np.maximum.reduce(viol)), 0.0)
             np.abs(dlo, out=dlo)
             np.abs(dhi, out=dhi)
-            self._active = int(np.count_nonzero(np.minimum(dlo, dhi) < 1e-6))
-        if self._violation > 0 or self._residual > 0:
-            self._worst_src = (e, L.eq_names, np.zeros(0) if viol is None else np.maximum(viol, 0.0),
-                               L.in_names)
+            rep._active = int(np.count_nonzero(np.minimum(dlo, dhi) < 1e-6))
+        self.e, self.viol = e, viol
+        self.Aw = self.bw = self.x = None
 
-    @property
-    def residual(self) -> float:
-        if self._diag is not None:
-            self._compute()
-        return self._residual
-
-
-    @property
-    def violation(self) -> float:
-        if self._diag is not None:
-            self._compute()
-        return self._violation
-
-
-    @property
-    def active(self) -> int:
-        if self._diag is not None:
-            self._compute()
-        return self._active
-
-
-    @property
-    def worst(self) -> str:
-        if self._diag is not None:
-            self._compute()
-        if self._worst_src is not None:
-            e, eq_names, viol, in_names = self._worst_src
-            self._worst_src = None
-            worst_eq = _group_worst(e, eq_names)
-            worst_in = _group_worst(viol, in_names)
-            self._worst = worst_in if self._violation > np.abs(e).max(initial=0.0) else worst_eq
-        return self._worst
-
-
-    def __repr__(self) -> str:
-        return (f"LevelReport({self.name!r}, residual={self.residual:.3g}, violation={self.violation:.3g}, "
-                f"n_eq={self.n_eq}, n_in={self.n_in}, active={self.active}, method={self.method!r}, "
-                f"status={self.status!r}, rank={self.rank})")
-
-
-@dataclass
-class HQPResult:
-    x: np.ndarray
-    levels: list[LevelReport]
-    status: str  # "solved" | "degraded" (a soft level's QP failed) | "infeasible" (hard level not met)
-    #              | "failed" (the hard level's QP failed)
-    time_us: float = 0.0
-
-    @property
-    def ok(self) -> bool:
-        return self.status in ("solved", "degraded")
-
-    def culprit(self) -> str:
-        for rep in self.levels:
-            if rep.status != "ok":
-                return f"level {rep.name!r}: {rep.status}, worst row group {rep.worst!r} " \
-                       f"(residual {rep.residual:.3g}, violation {rep.violation:.3g})"
-        return ""
-
-
-def _group_worst(values: np.ndarray, names: list[tuple[str, slice]]) -> str:
-    if values.size == 0 or not names:
-        return ""
-    best, best_v = "", -1.0
-    for name, sl in names:
-        v = float(np.max(np.abs(values[sl]))) if values[sl].size else 0.0
-        if v > best_v:
-            best, best_v = name, v
-    return best
+    def worst(self, rep: LevelReport) -> str:
+        if not (rep._violation > 0 or rep._residual > 0):
+            return rep._worst
+        e = np.abs(self.e)
+        viol = np.zeros(0) if self.viol is None else np.maximum(self.viol, 0.0)
+        worst_eq, _ = worst_group(e, self.L.eq_names)
+        worst_in, _ = worst_group(viol, self.L.in_names)
+        return worst_in if rep._violation > e.max(initial=0.0) else worst_eq
 
 
 class HierarchicalQP:
@@ -193,8 +111,10 @@ class HierarchicalQP:
     damping: lambda of the damped least squares at each level (0 for the exact hierarchy).
     closed_form: use the SVD least-squares path for levels with no inequality in play.
     retry_other: retry a failed QP once with the other of DAQP / ProxSuite.
-    qp_reg: kept for compatibility and unused: the reduced QPs are posed in well-scaled
-    coordinates (see :meth:`_qp_level`) and solved exactly, with no Hessian regularisation.
+    qp_reg: the weight a qpsolvers back end adds to a semidefinite H's zero diagonal
+    (:attr:`QPSettings.psd_reg`); the native back ends need none: the reduced QPs are posed in
+    well-scaled coordinates (see :meth:`_qp_level`) and solved exactly. The back ends' settings:
+    :meth:`QPSettings.for_hierarchy`.
     """
 
     def __init__(self, backend: str = "daqp", *, damping: float = 0.0, closed_form: bool = True,
@@ -220,11 +140,7 @@ class HierarchicalQP:
         #: layout of the process, see PlanSolver._cascade)
         self.retry_other = bool(retry_other)
         self._deadline: float | None = None
-        # one settings record for every back end (ProxSuite: bounded inner loops, its 1500 default
-        # ran for seconds; dual infeasibility at 1e-3: the reduced QPs are bounded by their slacks)
-        self._settings = QPSettings(max_iter=max_iter, eps_abs=eps_abs, eps_prox=eps_prox, max_iter_in=100,
-                                    eps_primal_inf=1e-6, eps_dual_inf=1e-3, psd_reg=max(qp_reg, 1e-12),
-                                    time_limit=None if time_limit is None else 10 * time_limit)
+        self._settings = QPSettings.for_hierarchy(max_iter, eps_abs, time_limit, eps_prox, qp_reg)
         self._backends: dict[str, QPBackend] = {}
         self._qp(backend)  # (a qpsolvers solver that is not installed: an InputError now)
         self._x_prev: np.ndarray | None = None
@@ -402,12 +318,21 @@ class HierarchicalQP:
             return None
         return y, (np.zeros((r, 0)) if need_null else None), r
 
-    def solve(self, levels: list[LevelRows], n: int | None = None) -> HQPResult:
+    def solve(self, levels: list[LevelRows], n: int | None = None) -> Solution:
         """Solve the stack ``levels`` (level 0 first) over n variables (default: the columns of
         level 0's rows): each level in the nullspace Z of the equalities above, by the closed form
         when it meets every inequality in play, else by its reduced QP (:meth:`_qp_level`); then
         the higher inequalities are relaxed by their optimal slack (see the module docstring).
-        Raises :class:`InputError` on an empty stack or NaN / inf rows."""
+
+        Returns:
+            The :class:`~wbc.solution.Solution` (the result type of every solver): ``x``, no named
+            blocks (the formulation adds them), ``status`` "solved", "degraded" (a soft level's QP
+            failed: the levels above are kept), "infeasible" (a hard level is not met to
+            ``feas_tol``) or "failed" (the hard level's QP failed), ``message`` (the first level
+            that is not ok), ``method`` "hqp", one :class:`~wbc.solution.LevelReport` per level.
+
+        Raises:
+            InputError: an empty stack, NaN / inf rows or negative row weights."""
         t_start = time.perf_counter()
         self._deadline = None if self.time_limit is None else time.thread_time() + self.time_limit
         if not levels:
@@ -426,7 +351,7 @@ class HierarchicalQP:
         for k, L in enumerate(levels):
             t0 = perf()
             m, p = L.A.shape[0], L.C.shape[0]
-            rep = LevelReport(L.name, n_eq=m, n_in=p)
+            rep = LevelReport(L.name, L.hard, n_eq=m, n_in=p)
             self._check_rows(L)
             r = n if Z is None else Z.shape[1]
             Aw, bw = _weighted_rows(L)
@@ -454,7 +379,9 @@ class HierarchicalQP:
             rep.time_us = (perf() - t0) * 1e6
             reports.append(rep)
         status = self._final_diagnostics(levels, reports, weighted, x, status)
-        return HQPResult(x, reports, status, (perf() - t_start) * 1e6)
+        message = "" if status == "solved" else (first_failed_level(reports) or status)
+        return Solution(x, {}, status, message, (perf() - t_start) * 1e6, "hqp",
+                        sum(rep.iterations for rep in reports), _levels=reports)
 
     def _level_step(self, k: int, L: LevelRows, AZ, res, Z, x, x_prev, held: _HeldInequalities,
                     lam2: float, need_null: bool, rep: LevelReport) -> _LevelStep:
@@ -544,9 +471,9 @@ class HierarchicalQP:
         # its C, lo, hi.)
         xd = x.copy()
         for L, rep, (Aw, bw) in zip(levels, reports, weighted):
-            rep._diag = (L, Aw, bw, xd)
+            rep._source = _LevelDiagnostics(L, Aw, bw, xd)
             if L.hard or L.C.shape[0]:
-                rep._compute()
+                rep.diagnose()
                 if L.hard and (rep._residual > self.feas_tol * max(1.0, math.sqrt(float(L.b @ L.b)))
                                or rep._violation > self.feas_tol) and rep.status == "ok":
                     rep.status = "infeasible"

@@ -32,8 +32,9 @@ import numpy as np
 
 from ..errors import InputError
 from ..plan import BIG, Plan
-from ..solution import RowSnapshot, Solution
+from ..solution import RowSnapshot, worst_group
 from .backends import NATIVE, QPBackend, QPSettings, check_backend, make_backend
+from .hqp import HierarchicalQP, LevelRows, _lapack
 
 BACKENDS = NATIVE  # (and "qpsolvers:<name>", see wbc.solvers.backends)
 HOLD = 1e-9  # relative band within which the cascade holds a solved level's rows
@@ -50,6 +51,17 @@ class LeastViolation(NamedTuple):
     Gx: np.ndarray  #: ``plan.G @ x``, all rows
     worst: str  #: the hard row group it violates most
     violation: float  #: by how much (in that group's units)
+
+
+class PlanOutcome(NamedTuple):
+    """One :meth:`PlanSolver.solve` of a plan's buffers: the answer and what the
+    :class:`~wbc.solution.Solution` needs of it."""
+
+    x: np.ndarray  #: the variables (the least-violation point when "infeasible"; zeros if not finite)
+    status: str  #: "solved", "degraded", "infeasible" or "failed" (wbc.solution.STATUSES)
+    message: str  #: "" when solved, else what went wrong (the back ends, the worst row group)
+    iterations: int  #: the back ends' iterations, all calls of the solve
+    snapshot: RowSnapshot  #: G x and the bounds, for the per-level reports
 
 
 class _CascadeQP(NamedTuple):
@@ -110,20 +122,13 @@ class PlanSolver:
         self.last_method = ""
         self.last_level_methods: list[str] | None = None  # the back end of each level of the last answer
         self._deadline = 0.0
-        # one settings record for every back end (DAQP: no proximal iterations unless asked, its
-        # wall-clock limit a guard at 10 x the budget; ProxSuite: min(max_iter, 200) outer and 50
-        # inner iterations: with the default 1500 inner ones an absurd problem ran for minutes)
-        self._settings = QPSettings(max_iter=self.max_iter, eps_abs=self.primal_tol, time_limit=10 * self.time_limit,
-                                    eps_prox=0.0, max_iter_alm=min(self.max_iter, 200), max_iter_in=50,
-                                    eps_primal_inf=1e-8, eps_dual_inf=1e-8)
+        self._settings = QPSettings.for_plan(self.max_iter, self.primal_tol, self.time_limit)
         self._backends: dict[str, QPBackend] = {}
         self._qp_daqp = self._backend("daqp")  # (the least-violation check and the fallbacks use DAQP)
         self._backend(backend)  # (a qpsolvers solver that is not installed: an InputError now)
         self._key = None
         self._ws: dict = {}
         self._wss: dict[int, dict] = {}  # workspaces of the plans seen (a formulation caches its plans)
-        from .hqp import _lapack
-
         _lapack()  # the reference fallback's LAPACK, imported now rather than on a failing tick
 
     # ------------------------------------------------------------------ workspace per plan
@@ -169,8 +174,12 @@ class PlanSolver:
         return ws
 
     # ------------------------------------------------------------------ solve
-    def solve(self, plan: Plan) -> tuple[np.ndarray, str, str, int, RowSnapshot]:
-        """(x, status, message, iterations, snapshot) for the plan's current buffers."""
+    def solve(self, plan: Plan) -> PlanOutcome:
+        """Solve the plan's current buffers (see the module docstring for the fallbacks and the
+        hard-row check behind the status).
+
+        Returns:
+            The :class:`PlanOutcome` (x, status, message, iterations, row snapshot)."""
         ws = self._setup(plan)
         ws["skipped"] = []
         ws.pop("least_violation", None)  # (computed on a failure path, once per solve)
@@ -225,18 +234,18 @@ class PlanSolver:
             ws["x_prev"] = x
             if ws["skipped"]:
                 names = ", ".join(repr(plan.level_names[k]) for k in ws["skipped"])
-                return x, "degraded", (f"no back end solved level(s) {names}: kept the optimum of the "
-                                       "levels above there (hard rows hold)"), it, snap
-            return x, "solved", "", it, snap
+                return PlanOutcome(x, "degraded", (f"no back end solved level(s) {names}: kept the optimum "
+                                                   "of the levels above there (hard rows hold)"), it, snap)
+            return PlanOutcome(x, "solved", "", it, snap)
         if infeasible is not None:
             snap.Gx = infeasible.Gx
-            return infeasible.x, "infeasible", (
+            return PlanOutcome(infeasible.x, "infeasible", (
                 f"the hard rows cannot be met ({method}): worst row group {infeasible.worst!r} "
-                f"violated by {infeasible.violation:.3g}"), it, snap
+                f"violated by {infeasible.violation:.3g}"), it, snap)
         if not np.all(np.isfinite(x)):
             x = np.zeros(plan.n)
-        return x, "failed", (f"the QP back ends ({method}) found no solution within {self.max_iter} "
-                             f"iterations / {self.time_limit:g} s"), it, snap
+        return PlanOutcome(x, "failed", (f"the QP back ends ({method}) found no solution within "
+                                         f"{self.max_iter} iterations / {self.time_limit:g} s"), it, snap)
 
     def _infeasible(self, plan: Plan, ws: dict) -> LeastViolation | None:
         """The least-violation point (:meth:`_least_violation`) if the hard rows cannot be met to
@@ -546,8 +555,6 @@ class PlanSolver:
     def _reference(self, plan: Plan) -> tuple[np.ndarray | None, list[int]]:
         """The plan's rows solved by the reference :class:`~wbc.solvers.hqp.HierarchicalQP` within
         what is left of the time budget: (x or None, the soft levels it did not solve)."""
-        from .hqp import HierarchicalQP, LevelRows
-
         levels = []
         for k, name in enumerate(plan.level_names):
             eqs, ins = plan.level_rows(k)
@@ -596,21 +603,9 @@ def _methods(used: dict[int, str], backend: str) -> str:
 
 
 def _worst_hard(plan: Plan, Gx: np.ndarray) -> tuple[str, float]:
-    best, bv = "", -1.0
-    for g in plan.groups:
-        if not plan.level_hard[g.level] or g.stop == g.start:
-            continue
-        sl = slice(g.start, g.stop)
-        v = float(np.maximum(plan.lo[sl] - Gx[sl], Gx[sl] - plan.hi[sl]).max())
-        if v > bv:
-            best, bv = g.name, v
-    return best, bv
+    """The hard row group that ``G x`` violates most, and by how much (:func:`~wbc.solution.worst_group`)."""
+    err = np.maximum(plan.lo - Gx, Gx - plan.hi)
+    return worst_group(err, ((g.name, slice(g.start, g.stop)) for g in plan.groups if plan.level_hard[g.level]))
 
 
-def timed_solve(solver: PlanSolver, plan: Plan) -> tuple[np.ndarray, str, str, int, RowSnapshot, float]:
-    t0 = time.perf_counter()
-    out = solver.solve(plan)
-    return (*out, (time.perf_counter() - t0) * 1e6)
-
-
-__all__ = ["PlanSolver", "BACKENDS", "Solution"]
+__all__ = ["PlanSolver", "PlanOutcome", "BACKENDS"]
