@@ -9,6 +9,7 @@ nav:
   - Robots: robots.md
   - Tasks and constraints: tasks.md
   - Formulations: formulations.md
+  - Control laws: control_laws.md
   - Solvers: solvers.md
   - Results and errors: results.md
   - Files and tools: files.md

@@ -42,13 +42,18 @@ def test_the_api_reference_builds_strictly(tmp_path):
                           "-d", str(tmp_path / "site")], capture_output=True, text=True, cwd=ROOT, timeout=600)
     assert res.returncode == 0, res.stderr[-4000:]
     pages = {p: (tmp_path / "site" / p / "index.html").read_text() for p in ("robots", "solvers", "formulations",
-                                                                            "results")}
+                                                                            "control_laws", "results")}
     for page, names in {"robots": ("model.loader.load_robot", "model.robot.RobotModel", "profiles.load_profile"),
                         "solvers": ("solvers.backends.QPBackend", "solvers.backends.make_backend",
                                     "solvers.qp.PlanSolver", "solvers.hqp.HierarchicalQP"),
                         "formulations": ("formulations.idk.solve_ik", "formulations.idk.IKSolver",
                                          "formulations.inverse_dynamics.InverseDynamics",
+                                         "formulations.multi_objective.MultiObjectiveOSC",
+                                         "formulations.actuated.ActuatedInverseDynamics",
                                          "controller.WholeBodyController"),
+                        "control_laws": ("control_laws.joint_space.ComputedTorque",
+                                         "control_laws.operational_space.OperationalSpaceController",
+                                         "control_laws.floating_base.support_consistent_torque"),
                         "results": ("solution.Solution", "contact_forces.ContactForces", "errors.InputError",
                                     "_log.TickLog")}.items():
         for n in names:  # (mkdocstrings' heading ids: the object's full path)

@@ -335,7 +335,7 @@ def test_floating_base_osc_certified_against_rnea(nfeet):
     """FloatingBaseOSC enforces no inequality; its (u-dot, tau, F) must still meet the equations of
     motion. With 2 point feet a CoM acceleration is not reachable (torque_residual 1.97): on main
     a6e6e06 that answer was "solved" with the base rows off by ~1.9 N; now it is "failed", named."""
-    from wbc.formulations.floating_base import FloatingBaseOSC
+    from wbc.control_laws.floating_base import FloatingBaseOSC
 
     r = robot("solo12")
     q, v = r.standing_configuration(), 0.2 * np.ones(r.nv)
@@ -355,7 +355,7 @@ def test_floating_base_osc_certified_against_rnea(nfeet):
 
 
 def test_multi_objective_osc_certificate_is_rnea():
-    from wbc.formulations.osc import MultiObjectiveOSC
+    from wbc.formulations.multi_objective import MultiObjectiveOSC
 
     r = robot("ur5")
     q, v = r.q0.copy(), 0.3 * np.ones(r.nv)

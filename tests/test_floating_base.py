@@ -1,4 +1,4 @@
-"""Numeric checks of wbc.formulations.floating_base (docs/theory.md §5.4 support-consistent dynamics, docs/theory.md §6.7 ID/OSC).
+"""Numeric checks of wbc.control_laws.floating_base (docs/theory.md §5.4 support-consistent dynamics, docs/theory.md §6.7 ID/OSC).
 
 Every identity is checked on solo12 at random (non-standing) states; the forward dynamics used as
 reference is solved independently (the KKT system [M J^T; J 0] by numpy, and Pinocchio's
@@ -12,7 +12,7 @@ import pinocchio as pin
 import pytest
 
 import wbc
-from wbc.formulations.floating_base import (
+from wbc.control_laws.floating_base import (
     FloatingBaseOSC,
     actuator_constraints,
     constrained_acceleration,

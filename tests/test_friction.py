@@ -11,7 +11,7 @@ import pytest
 
 import wbc
 from wbc.errors import ConfigError, InputError
-from wbc.formulations.joint_control import ComputedTorque, JointImpedance
+from wbc.control_laws.joint_space import ComputedTorque, JointImpedance
 from wbc.model import JointFriction
 from wbc.plants.mujoco_plant import MujocoPlant
 

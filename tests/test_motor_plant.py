@@ -19,7 +19,7 @@ import pinocchio as pin
 import pytest
 
 import wbc
-from wbc.formulations.joint_control import ComputedTorque
+from wbc.control_laws.joint_space import ComputedTorque
 from wbc.systems.actuators import (DCMotor, DecentralizedPositionControl, JointMotors, UnstableDesignError,
                                    design_position_loop, is_hurwitz, position_feedback_closed_loop,
                                    step_response_from_tf)

@@ -13,13 +13,16 @@ import pinocchio as pin
 import pytest
 
 import wbc
-from wbc.formulations.joint_control import (ComputedTorque, JointImpedance, frequency_from_gains,
-                                            gains_from_frequency)
-from wbc.formulations.osc import (HybridForceMotion, MultiObjectiveOSC, OperationalSpaceController,
-                                  compliance_equilibrium, nullspace_transpose,
-                                  operational_space_quantities, selection_matrices)
+from wbc.errors import ModelError
+from wbc.control_laws.joint_space import (ComputedTorque, JointImpedance, frequency_from_gains,
+                                          gains_from_frequency)
+from wbc.control_laws.operational_space import (HybridForceMotion, OperationalSpaceController,
+                                                compliance_equilibrium, nullspace_transpose,
+                                                operational_space_quantities, selection_matrices)
+from wbc.formulations.multi_objective import MultiObjectiveOSC
 from wbc.plants import MujocoPlant
 from wbc.stack import Stack
+from wbc.tasks.base import Constraint
 from wbc.tasks.frame import FramePositionTask
 from wbc.tasks.posture import PostureTask
 
@@ -371,3 +374,39 @@ def test_compliance_equilibrium():
     assert np.allclose(Kp @ (x_d - x), K_A @ (x - x_e))  # force balance
     assert np.allclose(h, K_A @ (x - x_e))
     assert np.allclose(x[1], x_d[1])  # no environment stiffness: the set point is reached
+
+
+class _Contradiction(Constraint):
+    """Joint 0's acceleration >= 1 and <= -1 (rad/s^2): no point meets both."""
+
+    def __init__(self, robot):
+        super().__init__("contradiction")
+        self.C = np.zeros((2, robot.nv))
+        self.C[:, 0] = 1.0
+
+    def velocity_bounds(self, robot, dt):
+        return self.C, np.array([1.0, -np.inf]), np.array([np.inf, -1.0])
+
+    def acceleration_bounds(self, robot, dt):
+        return self.velocity_bounds(robot, dt)
+
+
+def test_multi_objective_reports_an_unsolved_hierarchy_as_its_status(ur5):
+    """The one failure convention of the formulations: solve() returns the status and the culprit
+    (on main it raised ModelError), the convenience compute() raises. With the time budget spent
+    before the first QP, the level whose inequalities need one fails ("degraded": the levels are
+    soft), x stays at the zero step on joint 0 and the contradiction is violated by 1 on each side
+    (hand derivation: max(1 - 0, 0 + 1) = 1)."""
+    robot = ur5
+    robot.update(robot.q0, np.zeros(robot.nv))
+    stack = Stack([[PostureTask(robot, kp=5.0)]])
+    stack.levels[0].constraints.append(_Contradiction(robot))
+    ctl = MultiObjectiveOSC(robot, stack, "priority", backend="daqp")
+    ctl.solver.time_limit = 0.0  # no QP starts
+    sol = ctl.solve()
+    assert sol.status == "degraded" and sol.info["hierarchy"] == "degraded", (sol.status, sol.message)
+    assert "contradiction" in sol.message and "not solved" in sol.message, sol.message
+    assert sol.levels[0].status == "failed"
+    assert sol.levels[0].violation == pytest.approx(1.0, abs=1e-9)  # measured 1.0 exactly (x_0 = 0)
+    with pytest.raises(ModelError, match="contradiction"):
+        ctl.compute()

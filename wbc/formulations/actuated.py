@@ -36,7 +36,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..certificate import EOM_BASE, EOM_JOINTS, INPUT_BOUNDS, RTOL, Certificate, check, model_certificate
-from ..errors import InfeasibleError, InputError
+from ..errors import InputError
 from ..model.robot import RobotModel
 from ..solution import Solution
 from ..solvers.hqp import HierarchicalQP, LevelRows
@@ -288,15 +288,23 @@ class ActuatedInverseDynamics:
         return out
 
     def solve(self, dt: float = 1e-3) -> Solution:
-        """One step at the robot's current (updated) state: the :class:`~wbc.solution.Solution`
-        with blocks "udot" and "u". Raises :class:`InfeasibleError` when the hard level fails (no
-        input in bounds satisfies the dynamics rows' QP). (Solved by the reference
-        :class:`HierarchicalQP`: its rows, B(q) u, are not a compiled-plan row type.)"""
+        """One step at the robot's current (updated) state. (Solved by the reference
+        :class:`HierarchicalQP`: its rows, B(q) u, are not a compiled-plan row type.)
+
+        Returns:
+            The :class:`~wbc.solution.Solution` with blocks "udot" and "u" and the reference's
+            status: "failed" when the hard level's QP fails (no input in bounds satisfies the
+            dynamics rows; ``message`` names the level, ``info["hierarchy_failed"]`` is True) or
+            the answer fails its certificate.
+
+        Raises:
+            InputError: dt not positive."""
         if not dt > 0:
             raise InputError(f"dt must be positive, got {dt}")
         res = self.solver.solve(self.levels(dt), self.n)
-        if res.status == "failed":
-            raise InfeasibleError(f"actuated inverse dynamics: {res.culprit()}")
+        if res.status == "failed":  # (the hard level: info["hierarchy_failed"] says so)
+            res.message = f"actuated inverse dynamics: {res.culprit()}"
+            res.info["hierarchy_failed"] = True
         x = res.x
         u_qp = x[self.robot.nv:] * self.u_scale
         u = np.clip(u_qp, self.u_lo, self.u_hi)

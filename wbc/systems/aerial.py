@@ -25,7 +25,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..closed_loop import LoopOptions, build_plant, check_perturbations, run_loop, seeded_pushes
-from ..errors import InputError
+from ..errors import InfeasibleError, InputError
 from ..formulations.actuated import ActuatedInverseDynamics, Thrusters, actuation_map, thrusters_from_profile
 from ..model.robot import RobotModel
 from ..perturb import Perturbations
@@ -216,6 +216,8 @@ class WholeBodyFlightController:
         self.yaw_task.set_target(target, velocity=vel_ref)
         res = self.id.solve(dt)
         self.last = res
+        if res.info.get("hierarchy_failed"):  # (no input in bounds meets the dynamics rows)
+            raise InfeasibleError(res.message)
         n = self.th.n
         u = res.values["u"]
         return u[:n], u[n:]

@@ -1,4 +1,4 @@
-"""Operational space control (OSC): end-effector dynamics, hybrid motion/force, multiple objectives.
+"""Operational space control (OSC) in closed form: end-effector dynamics, hybrid motion/force.
 
 Fixed-base robots, joint dynamics ``M q-ddot + b + g = tau`` (``nle = b + g``). Frame quantities are
 LOCAL_WORLD_ALIGNED: the twist w = J q-dot = [v; omega] of the frame origin in world axes, and
@@ -38,11 +38,9 @@ C is the rotation from the inertial frame to the contact frame (a world vector x
 coordinates C x); Sigma = diag(sigma) with sigma_i = 1 for a motion-controlled axis, 0 for a
 force-controlled one. :class:`HybridForceMotion` adds PI feedback on the measured contact force.
 
-**Multiple objectives** (docs/theory.md §6.6): the task accelerations
-J_i q-ddot = w-dot*_i - J-dot_i q-dot are solved for q-ddot either with equal priority (one stacked,
-weighted, damped pseudo-inverse) or with strict priority (the hierarchical solver, nullspace of
-the levels above), then ``tau = M q-ddot + nle``. :class:`MultiObjectiveOSC` takes the same task
-objects and :class:`~wbc.stack.Stack` as the IDK solver.
+The stack of acceleration tasks solved as a hierarchy is
+:class:`~wbc.formulations.multi_objective.MultiObjectiveOSC` (a formulation: it returns a
+:class:`~wbc.solution.Solution`).
 
 **Compliance** (docs/theory.md §6.8): :func:`compliance_equilibrium`.
 """
@@ -50,27 +48,19 @@ objects and :class:`~wbc.stack.Stack` as the IDK solver.
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
 
-from .._validate import per_axis
-from .joint_control import clip_torque
-from .._validate import matrix, vector
-from ..certificate import EOM_JOINTS, RTOL, TORQUE, Certificate, check, model_certificate
-from ..errors import ConfigError, InputError, ModelError
+from .._validate import matrix, per_axis, vector
+from ..errors import InputError, ModelError
 from ..model.robot import RobotModel
-from ..solution import Solution
 from ..tasks.frame import as_se3, pose_error
-from ..solvers.hqp import HierarchicalQP
-from ..stack import Stack
-from .idk import assemble_level
+from .joint_space import clip_torque
 
 
 # ---------------------------------------------------------------------- helpers
-def _fixed_base(robot: RobotModel, who: str) -> None:
+def require_fixed_base(robot: RobotModel, who: str) -> None:
+    """A :class:`~wbc.errors.ModelError` naming ``who`` unless ``robot`` has a fixed base."""
     if robot.floating_base:
         raise ModelError(f"{who} is written for fixed-base robots; {robot.name!r} has a floating base")
-
-
 
 
 def damped_spd_inverse(A: np.ndarray, damping: float) -> np.ndarray:
@@ -94,7 +84,7 @@ def operational_space_quantities(robot: RobotModel, frame, damping: float = 1e-6
     Lambda = (J M^-1 J^T)^-1 (damped eigen-inverse, ``damping`` = lambda), mu = Lambda J M^-1 b
     - Lambda J-dot q-dot, p = Lambda J M^-1 g; J is the 6 x nv LOCAL_WORLD_ALIGNED Jacobian.
     """
-    _fixed_base(robot, "operational_space_quantities")
+    require_fixed_base(robot, "operational_space_quantities")
     J = robot.frame_jacobian(frame)
     M = robot.M
     L = np.linalg.cholesky(M)
@@ -160,7 +150,7 @@ class OperationalSpaceController:
 
     def __init__(self, robot: RobotModel, frame, kp=400.0, kd=None, posture_kp=25.0, posture_kd=None,
                  damping: float = 1e-6, selection=None, *, posture_target=None, clip: bool = True):
-        _fixed_base(robot, type(self).__name__)
+        require_fixed_base(robot, type(self).__name__)
         self.robot = robot
         self.frame = frame
         self.frame_id = robot.frame_id(frame)
@@ -319,102 +309,3 @@ class HybridForceMotion(OperationalSpaceController):
         self.tau_task = self.J.T @ F
         self.tau_null = self.NT @ self.posture_torque()
         return self._finish(self.tau_task + self.tau_null)
-
-
-# ---------------------------------------------------------------------- multiple objectives
-CERT_ATOL = 1e-5  # the certificate's absolute tolerance (N m; the solvers' default hard_tol)
-
-
-def _joint_certificate(robot: RobotModel, udot: np.ndarray, tau: np.ndarray) -> Certificate:
-    """The fixed-base equations of motion ``M q-ddot + nle - tau`` (N m, within ``1e-5 + 1e-9
-    (|M q-ddot| + |nle| + |tau|)``) and the torque-limit margin ``min(tau_max - |tau|)``, reported,
-    not required (the controller clips; :mod:`wbc.certificate`)."""
-    Mu = robot.M @ udot
-    res = Mu + robot.nle - tau
-    s = float(np.abs(Mu).max() + np.abs(robot.nle).max() + np.abs(tau).max()) if tau.size else 0.0
-    lim = robot.tau_limit
-    fin = np.abs(lim[np.isfinite(lim)])
-    return model_certificate([
-        (check(EOM_JOINTS), float(np.abs(res).max()) if res.size else 0.0, CERT_ATOL + RTOL * s),
-        (check(TORQUE, required=False), float((lim - np.abs(tau)).min()) if tau.size else np.inf,
-         CERT_ATOL + RTOL * (float(fin.max()) if fin.size else 0.0)),
-    ])
-class MultiObjectiveOSC:
-    """Joint torques from a stack of acceleration tasks (docs/theory.md §6.6).
-
-    Each task gives J_i q-ddot = a_ref + Kp e + Kd (v_ref - J_i v) - J-dot_i v (``Task.acceleration_rows``).
-
-    * ``mode="priority"``: the stack's levels in strict priority, solved by
-      :class:`~wbc.solvers.hqp.HierarchicalQP` (each level in the nullspace of those above; the
-      levels' inequality constraints are honoured);
-    * ``mode="equal"``: every task of every level in one weighted least-squares problem, solved in
-      closed form by the damped stacked pseudo-inverse
-      ``q-ddot = A_w^T (A_w A_w^T + lambda^2 I)^-1 b_w`` (``A_w = W^1/2 A``); inequality
-      constraints are not allowed here.
-
-    Then ``tau = M q-ddot + nle`` (fixed base). :meth:`solve` returns the
-    :class:`~wbc.solution.Solution` (blocks "udot", "tau"); ``last`` holds the last one.
-    """
-
-    def __init__(self, robot: RobotModel, stack: Stack, mode: str = "priority", *, damping: float = 1e-6,
-                 backend: str = "proxsuite", clip: bool = True):
-        _fixed_base(robot, "MultiObjectiveOSC")
-        if mode not in ("priority", "equal"):
-            raise ConfigError(f"mode must be 'priority' or 'equal', got {mode!r}")
-        self.robot = robot
-        self.stack = stack
-        self.mode = mode
-        self.damping = float(damping)
-        self.clip = bool(clip)
-        self.tau_limit = np.asarray(robot.tau_limit, dtype=float).copy()
-        self.solver = HierarchicalQP(backend, damping=self.damping) if mode == "priority" else None
-        self.last: Solution | None = None
-        self.last_clipped = np.zeros(robot.nv, dtype=bool)
-        self.saturated = False
-
-    def levels(self, dt: float):
-        n = self.robot.nv
-        return [assemble_level(lv.name, lv.tasks, lv.constraints, self.robot, dt, "acceleration", n)
-                for lv in self.stack.levels]
-
-    def solve(self, dt: float | None = None) -> Solution:
-        """q-ddot and tau = M q-ddot + nle (unclipped) for the updated robot."""
-        dt = 1e-3 if dt is None else float(dt)
-        levels = self.levels(dt)
-        if not levels:
-            raise ConfigError("the stack has no level")
-        r = self.robot
-        if self.mode == "priority":
-            res = self.solver.solve(levels, r.nv)
-            if res.status != "solved":
-                raise ModelError(f"MultiObjectiveOSC: the hierarchy was not solved: {res.culprit()}")
-            udot = res.x.copy()
-            res.values = {"udot": udot, "tau": r.M @ udot + r.nle}
-            res.certificate = _joint_certificate(r, udot, res.tau)
-            self.last = res
-        else:
-            if any(L.C.shape[0] for L in levels):
-                raise ConfigError("mode='equal' is the closed-form stacked pseudo-inverse: it takes no "
-                                  "inequality constraints (use mode='priority')")
-            A = np.vstack([L.A for L in levels])
-            b = np.concatenate([L.b for L in levels])
-            sw = np.sqrt(np.concatenate([L.w for L in levels]))
-            Aw, bw = A * sw[:, None], b * sw
-            U, s, Vt = np.linalg.svd(Aw, full_matrices=False)
-            lam2 = self.damping**2
-            inv = s / (s * s + lam2) if lam2 > 0 else np.where(s > 1e-9 * max(1.0, s.max(initial=0)), 1 / np.where(s > 0, s, 1), 0)
-            udot = Vt.T @ (inv * (U.T @ bw))
-            tau = r.M @ udot + r.nle
-            self.last = Solution(udot, {"udot": udot, "tau": tau}, "solved", method="pinv",
-                                 certificate=_joint_certificate(r, udot, tau))
-        cert = self.last.certificate
-        if self.last.status in ("solved", "degraded") and not cert.holds:
-            self.last.status, self.last.message = "failed", cert.message()
-        return self.last
-
-    def compute(self, q=None, v=None, dt: float = 1e-3) -> np.ndarray:
-        if q is not None or v is not None:
-            if q is None or v is None:
-                raise InputError("pass both q and v (or neither, after robot.update)")
-            self.robot.update(q, v)
-        return clip_torque(self, self.solve(dt).tau)
