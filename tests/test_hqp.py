@@ -15,6 +15,7 @@ import wbc
 from wbc.errors import InfeasibleError, InputError
 from wbc.formulations.idk import IKSolver, assemble_level, solve_ik
 from wbc.solvers import closed_form as cf
+from wbc.solution import LevelReport, Solution, worst_group
 from wbc.solvers.hqp import HierarchicalQP, LevelRows
 from wbc.stack import Stack
 from wbc.tasks import (
@@ -644,3 +645,44 @@ def test_qpsolvers_backend_matches_the_native_backends(robots):
             # the soft level's own inequalities may be violated (slack): by the same amount
             assert abs(a.violation - b.violation) <= 1e-4 * max(1.0, a.violation), (a, b)
         assert alt.levels[0].violation <= 1e-4, alt.levels[0]
+
+
+def test_one_worst_group_rule():
+    """worst_group, the one rule behind every report's "worst" (the plan's levels, the reference's,
+    the hard rows' least-violation point), against a hand count: the group with the largest row
+    error wins, empty groups never do, the first of equal ones is kept."""
+    err = np.array([0.1, -0.5, 0.3, 0.2, 2.0, -1.0])
+    groups = [("a", slice(0, 2)), ("empty", slice(2, 2)), ("b", slice(2, 4)), ("c", slice(4, 6))]
+    assert worst_group(err, groups) == ("c", 2.0)
+    assert worst_group(err[:4], groups[:3]) == ("b", 0.3)
+    assert worst_group(np.array([-0.2, -0.1]), [("in", slice(0, 1)), ("out", slice(1, 2))]) == ("out", -0.1)
+    assert worst_group(np.array([0.4, 0.4]), [("first", slice(0, 1)), ("second", slice(1, 2))]) == ("first", 0.4)
+    assert worst_group(err, []) == ("", -1.0)
+
+
+def test_the_reference_returns_the_plan_solvers_result_type(robots):
+    """One result type: the reference hierarchy, on the rows of an IK stack, returns the Solution
+    and LevelReports that IKSolver (the plan's solver) returns, with the same level residuals (two
+    solvers, one lexicographic optimum), the same level states, worst groups and culprit."""
+    robot = robots["ur5"]
+    robot.update(robot.q0, np.zeros(robot.nv))
+    pose = FramePoseTask("tool0", robot, gain=2.0,
+                         target=pin.SE3(np.eye(3), robot.frame_position("tool0") + np.array([0.05, 0.0, 0.02])))
+    post = PostureTask(robot, gain=1.0, target=robot.q0 + 0.3)
+    stack = Stack([[pose], [post]])
+    plan_sol = IKSolver(robot, stack, damping=0.0, limits=False).solve(1e-2)
+    levels = [assemble_level(lv.name, lv.tasks, lv.constraints, robot, 1e-2, "velocity", robot.nv)
+              for lv in stack.levels]
+    ref = HierarchicalQP("daqp").solve(levels)
+    assert isinstance(ref, Solution) and isinstance(plan_sol, Solution)
+    assert ref.status == plan_sol.status == "solved", (ref.message, plan_sol.message)
+    assert ref.method == "hqp" and ref.values == {}
+    assert [r.name for r in ref.levels] == [r.name for r in plan_sol.levels]
+    for a, b in zip(ref.levels, plan_sol.levels):
+        assert isinstance(a, LevelReport) and isinstance(b, LevelReport)
+        # measured |difference| 9.5e-9 (pose, the plan's held band) and 2.2e-8 (posture, residual 7.76)
+        assert abs(a.residual - b.residual) < 1e-7, (a, b)
+        assert a.state == b.state and a.worst == b.worst, (a, b)
+    assert ref.unmet_levels == plan_sol.unmet_levels == ["level1"]  # (the posture level)
+    # the same culprit sentence (its numbers aside): "level 'posture': optimal, not met, worst row group ..."
+    assert ref.culprit().split(" (")[0] == plan_sol.culprit().split(" (")[0], (ref.culprit(), plan_sol.culprit())
