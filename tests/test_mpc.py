@@ -17,6 +17,7 @@ from wbc.mpc import srb
 from wbc.mpc.convex_mpc import ConvexMPC, MPCProblem, MPCWeights
 from wbc.mpc.feasibility import leg_reach
 from wbc.mpc.planner import MPCConfig
+from wbc.solvers.backends import QPSettings, make_backend
 
 N, DT = 10, 0.025
 
@@ -412,3 +413,19 @@ def test_mpc_runs_10s(robot, gait, cmd, period, duty):
     for k, c in zip(("vx", "vy", "wz"), cmd):
         if c:
             assert abs(ms[k] - c) <= 0.1 * abs(c), (k, ms[k], c)
+
+
+def test_proxsuite_fallback_solves_the_same_qp(go2):
+    """When DAQP reports no optimum (here capped at one iteration) the MPC's ProxSuite fall-back,
+    through the one back-end layer (wbc.solvers.backends), solves the same condensed QP: its forces
+    agree with the DAQP optimum of an uncapped solve (another solver) within 5e-3 N (measured
+    5.6e-4 N on forces up to 250 N: DAQP's primal tolerance is 1e-6, ProxSuite's 1e-9)."""
+    body = srb.RigidBody.from_robot(go2)
+    p = _problem(go2)
+    ref = ConvexMPC(body, N, DT).solve(p)
+    capped = ConvexMPC(body, N, DT)
+    capped._daqp = make_backend("daqp", QPSettings(max_iter=1, eps_abs=1e-6))
+    sol = capped.solve(p)
+    assert ref.ok and ref.method == "daqp"
+    assert sol.ok and sol.method == "proxsuite", sol.method
+    assert np.abs(sol.forces - ref.forces).max() < 5e-3, np.abs(sol.forces - ref.forces).max()
