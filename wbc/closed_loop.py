@@ -162,14 +162,16 @@ class Sensors:
         return pin.integrate(self.model, q, self.sq * n[0]), v + self.sv * n[1]
 
 
-def build_plant(robot, perturb: Perturbations, q0: np.ndarray | None, dt: float,
+def build_plant(robot, perturb: Perturbations, q0: np.ndarray | None, dt: float, terrain=None,
                 **plant_options) -> tuple[MujocoPlant, np.ndarray]:
     """The MuJoCo plant with the perturbations' terrain, friction and masses, and the start state.
 
     ``q0``: the start configuration; None: the plant's own standing configuration (the one for its
     foot geometry: flat soles stand lower than the profile's spheres). With a friction patch the
     robot starts ``PATCH_HEIGHT`` higher (the patched foot on the patch, the others 1 mm above the
-    floor). ``plant_options`` go to :class:`MujocoPlant` (e.g. ``thrusters``). Returns
+    floor). ``terrain``: a scenario's :class:`wbc.terrain.Terrain` (None: flat), the ground under
+    the start feet at height 0 (ConfigError otherwise). ``plant_options`` go to :class:`MujocoPlant`
+    (e.g. ``thrusters``). Returns
     ``(plant, q0)``, the plant reset to ``q0`` at rest."""
     q_feet = robot.standing_configuration() if q0 is None else q0
     robot.update(q_feet, np.zeros(robot.nv))
@@ -184,6 +186,11 @@ def build_plant(robot, perturb: Perturbations, q0: np.ndarray | None, dt: float,
     if perturb.friction_patch is not None:
         foot, pmu = perturb.friction_patch
         boxes.append(friction_patch_box(foot_xy, foot, pmu))
+    if terrain is not None:
+        if perturb.terrain_step != 0.0:
+            raise ConfigError("the scenario has [[terrain]]: leave the perturbation terrain_step at 0")
+        terrain.check_start(foot_xy.values())
+        plant_options["terrain"] = terrain
     plant = MujocoPlant(robot, dt=dt, floor_friction=perturb.ground_friction, obstacles=boxes or None,
                         **plant_options)
     q0 = (plant.standing_configuration() if q0 is None else q0).copy()

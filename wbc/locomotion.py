@@ -46,6 +46,7 @@ from .gaits.command import BaseReference, VelocityCommand
 from .gaits.footstep import raibert_target
 from .gaits.scheduler import GaitScheduler, make_gait, smoothstep5
 from .gaits.swing import SwingTrajectory
+from .gaits.touchdown import BlindTerrain, GroundEstimate
 from .gaits.table import gait_spec
 from .model.loader import require_feet
 from .model.robot import RobotModel
@@ -107,7 +108,7 @@ class LocomotionController:
                  backend: str = "daqp", max_acc: tuple[float, float] = (1.0, 1.0),
                  late_touchdown: float | None = None, n_faces: int = 4,
                  touchdown_depth: float = 0.005, priority_levels: int = 2, planner: str = "raibert",
-                 mpc: MPCConfig | None = None):
+                 mpc: MPCConfig | None = None, terrain: BlindTerrain | None = None):
         prof = require_feet(robot, 4, "LocomotionController")
         if mode not in ("priority", "equal"):
             raise ConfigError(f"mode must be 'priority' or 'equal', got {mode!r}")
@@ -142,6 +143,7 @@ class LocomotionController:
         if self.mpc is not None:
             self.mpc.base_reference = self.reference
         self._init_tick_state()
+        self._init_terrain(terrain, late_touchdown, q_stand)
 
     # ------------------------------------------------------------------ construction steps
     def _init_gait(self, gait, period: float | None, duty: float | None, late_touchdown: float | None,
@@ -166,6 +168,35 @@ class LocomotionController:
         if swing_height is None and spec is not None and spec.swing_height is not None:
             swing_height = spec.swing_height * self.base_height
         self.swing_height = swing_height if swing_height is not None else min(0.25 * self.base_height, 0.08)
+
+    def _init_terrain(self, terrain: BlindTerrain | None, late_touchdown: float | None, q_stand) -> None:
+        """Blind walking on ground that is not flat (:mod:`wbc.gaits.touchdown`; None: flat ground,
+        nothing changes): the ground estimate from the touchdowns, the swings' late descent speed and,
+        unless ``late_touchdown`` is given, the late extension (``terrain.max_extension``, else half
+        the stance)."""
+        self.ground: GroundEstimate | None = None
+        if terrain is None:
+            return
+        if not isinstance(terrain, BlindTerrain):
+            raise ConfigError(f"terrain must be a wbc.gaits.touchdown.BlindTerrain, got {type(terrain).__name__}")
+        sch = self.scheduler.schedule
+        if late_touchdown is None and sch.duty < 1.0:
+            ext = terrain.max_extension if terrain.max_extension is not None else 0.5 * sch.stance_duration
+            self.scheduler = GaitScheduler(sch, n_feet=4, max_extension=ext)
+        for traj in self.trajs:
+            traj.descent_speed = terrain.descent_speed
+        xy = [(q_stand[0] + o[0], q_stand[1] + o[1]) for o in self.hip_offsets]
+        self.ground = GroundEstimate(terrain, self.robot.profile.foot_radius, xy)
+
+    def _ground_target(self, t: float, yaw: float, pos, vz, az, w0, w1, dw0, dw1):
+        """The base target on the ground found so far: ``pos`` raised by the estimate's height (in
+        place), the rotation ``Rz(yaw) Ry(pitch)``, and the feed-forward with the height's and the
+        pitch's rates and accelerations added (world pitch axis ``(-sin yaw, cos yaw, 0)``)."""
+        g = self.ground.base_offset(t, yaw)
+        pos[2] += g.dz
+        c, s = math.cos(yaw), math.sin(yaw)
+        return (self.ground.rotation(yaw), vz + g.vz, az + g.az, w0 - s * g.wp, w1 + c * g.wp,
+                dw0 - s * g.ap, dw1 + c * g.ap)
 
     def _init_hip_offsets(self, robot: RobotModel) -> None:
         """Each foot's position in the base frame at the standing configuration, with z = 0 (m): the
@@ -440,9 +471,12 @@ class LocomotionController:
         """
         if self.mpc is not None:
             ref = self.reference
-            return self.mpc.foothold(self.t_last, i, time_to_td, ref.velocity, ref.yaw_rate,
-                                     self.scheduler.state.stance_duration, self.base_height, 0.5 * self.leg_length,
-                                     self.robot.profile.foot_radius - self.touchdown_depth)
+            p = self.mpc.foothold(self.t_last, i, time_to_td, ref.velocity, ref.yaw_rate,
+                                  self.scheduler.state.stance_duration, self.base_height, 0.5 * self.leg_length,
+                                  self.robot.profile.foot_radius - self.touchdown_depth)
+            if self.ground is not None:
+                p[2] += self.ground.ground_at(p[0], p[1], i)
+            return p
         q, v = self.robot.q, self.robot.v
         x, y, _, qx, qy, qz, qw = q[:7].tolist()
         vx, vy, vz = v[:3].tolist()
@@ -460,6 +494,8 @@ class LocomotionController:
                               max_step=0.5 * self.leg_length, out=self._target)
         # aim slightly below the ground so that touchdown happens (late touchdown keeps descending)
         p[2] = self.robot.profile.foot_radius - self.touchdown_depth
+        if self.ground is not None:  # blind: the ground where the feet found it
+            p[2] += self.ground.ground_at(p[0], p[1], i)
         return p
 
     def _base_target(self, t: float) -> None:
@@ -503,6 +539,8 @@ class LocomotionController:
             R[0, 0], R[0, 1], R[1, 0], R[1, 1] = c, -s, s, c
             w0 = w1 = dw0 = dw1 = 0.0
             w2, dw2 = wz, dwz
+        if self.ground is not None:
+            R, vz, az, w0, w1, dw0, dw1 = self._ground_target(t, yaw, pos, vz, az, w0, w1, dw0, dw1)
         with task.edit_references() as (tgt, v_ref, a_ref):
             tgt.translation = pos
             tgt.rotation = R
@@ -553,6 +591,8 @@ class LocomotionController:
                 continue
             if stance[i]:
                 if self.in_swing[i]:
+                    if self.ground is not None:
+                        self.ground.touchdown(i, r.frame_position(self.feet[i]))
                     self.stack.remove(self.swing[i].name)
                     self.in_swing[i] = False
                     self.contact_switches += 1

@@ -33,6 +33,7 @@ from .closed_loop import (TIMING_KEYS, LoopOptions, LoopResult, Record, build_pl
                           seeded_pushes, step_time_summary)
 from .errors import ConfigError
 from .gaits.command import InfeasibleCommandError, check_feasible
+from .gaits.touchdown import BlindTerrain
 from .locomotion import LocomotionController, LocomotionGains
 from .mpc.feasibility import check_command as mpc_check_command
 from .mpc.planner import MPCConfig
@@ -180,8 +181,9 @@ class _Quadruped:
     the friction cone's largest violation, and the fall test (base below half its standing height,
     or roll or pitch beyond 1.2 rad)."""
 
-    def __init__(self, robot, ctl: LocomotionController, motion: _Motion | None, mu: float):
+    def __init__(self, robot, ctl: LocomotionController, motion: _Motion | None, mu: float, terrain=None):
         self.robot, self.ctl, self.motion, self.mu = robot, ctl, motion, mu
+        self.terrain = terrain  # the base height of the fall test is over the ground under it
         self.feet = list(robot.profile.feet)
         self.cone_violation = 0.0
 
@@ -209,7 +211,8 @@ class _Quadruped:
         qx, qy, qz, qw = q[3], q[4], q[5], q[6]
         roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
         pitch = math.asin(max(-1.0, min(1.0, 2.0 * (qw * qy - qz * qx))))
-        return bool(q[2] < 0.5 * self.ctl.base_height or abs(roll) > 1.2 or abs(pitch) > 1.2)
+        z = q[2] if self.terrain is None else q[2] - self.terrain.height(q[0], q[1])
+        return bool(z < 0.5 * self.ctl.base_height or abs(roll) > 1.2 or abs(pitch) > 1.2)
 
 
 def _controller(sc: Scenario, robot, cmd, dt: float, gains: dict | None,
@@ -220,7 +223,8 @@ def _controller(sc: Scenario, robot, cmd, dt: float, gains: dict | None,
     ctl = LocomotionController(robot, gait=go["name"], period=go["period"], duty=go["duty"],
                                swing_height=sc.swing_height, mode=sc.mode, dt=dt,
                                gains=locomotion_gains(sc.gains, gains), planner=go["planner"],
-                               mpc=MPCConfig.from_profile(robot.profile.mpc) if go["planner"] == "mpc" else None)
+                               mpc=MPCConfig.from_profile(robot.profile.mpc) if go["planner"] == "mpc" else None,
+                               terrain=BlindTerrain() if sc.terrain is not None else None)
     sched = ctl.scheduler.schedule
     hip_r = float(max(np.linalg.norm(o[:2]) for o in ctl.hip_offsets))
     if go["planner"] == "mpc":
@@ -296,10 +300,10 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
     cmd = command if command is not None else sc.command_for(robot.name)
     ctl = _controller(sc, robot, cmd, dt, gains, gait)
     pushes, noise_rng = seeded_pushes(sc.pushes, perturb, duration, seed)
-    plant, q0 = build_plant(robot, perturb, robot.standing_configuration(), dt)
+    plant, q0 = build_plant(robot, perturb, robot.standing_configuration(), dt, terrain=sc.terrain)
     motion = _Motion(sc.motion, ctl, robot, q0) if sc.motion else None
     mu = robot.profile.friction if perturb.ground_friction is None else perturb.ground_friction
-    fam = _Quadruped(robot, ctl, motion, mu)
+    fam = _Quadruped(robot, ctl, motion, mu, sc.terrain)
     res = run_loop(fam, plant, LoopOptions(duration, dt, pushes, perturb, noise_rng, record=record,
                                            progress=progress, live=live))
     a = res.arrays

@@ -9,6 +9,9 @@ world-frame jump of the base's linear velocity) and ``random`` (default false): 
 direction (a uniform azimuth for the horizontal part) and size (``U(0.75, 1.25)`` times the
 nominal), see :func:`wbc.perturb.scenario_pushes`.
 
+``[[terrain]]``: steps, slopes and stairs across the path (``kind = "step" | "slope" | "stairs"``
+and the kind's keys, :mod:`wbc.terrain`); the plant builds them, the controller walks them blind.
+
 Frames in a stack file may be named by their role in the robot's profile, so one file serves every
 robot whose profile gives that role (:func:`profile_frame`): ``frame = "@end_effector"``,
 ``"@base_frame"``, ``"@torso_frame"``, ``"@feet[i]"`` (the i-th of ``[feet] frames``). A robot
@@ -29,11 +32,13 @@ from ._toml import STACK_KIND, data_dir, find_data_file, read_toml, tomllib  # n
 from ._toml import is_stack_file as _is_ik_stack
 from .errors import ConfigError
 from .perturb import scenario_pushes
+from .terrain import Terrain, parse_terrain
 
 if TYPE_CHECKING:  # pragma: no cover
     from .model.robot import RobotModel
 
-_KEYS = {"name", "description", "robot", "duration", "mode", "gait", "command", "push", "motion", "gains"}
+_KEYS = {"name", "description", "robot", "duration", "mode", "gait", "command", "push", "motion", "gains",
+         "terrain"}
 _GAIT_KEYS = {"name", "period", "duty", "swing_height"}
 _MOTION_KINDS = ("sway", "attitude", "three_legs")
 #: sway / attitude: axis, amplitude, frequency; three_legs: foot, height, start, shift_time, hold,
@@ -64,6 +69,8 @@ class Scenario:
     pushes: list[dict[str, Any]] = field(default_factory=list)
     motion: dict[str, Any] | None = None
     gains: dict[str, float] = field(default_factory=dict)
+    #: the ``[[terrain]]`` steps, slopes and stairs (None: flat ground), :mod:`wbc.terrain`
+    terrain: Terrain | None = None
 
     def command_for(self, robot: str) -> tuple[float, float, float]:
         return self.command_per_robot.get(robot, self.command)
@@ -196,4 +203,5 @@ def load_scenario(name_or_path: str) -> Scenario:
         period=g.get("period"), duty=g.get("duty"), swing_height=g.get("swing_height"),
         command=(float(cmd.get("vx", 0.0)), float(cmd.get("vy", 0.0)), float(cmd.get("wz", 0.0))),
         command_per_robot=per, pushes=list(pushes), motion=motion, gains=dict(d.get("gains", {})),
+        terrain=parse_terrain(d.get("terrain"), p.name),
     )

@@ -46,6 +46,9 @@ from ``robot.model`` with ``mujoco.MjSpec`` (no MJCF file, no meshes):
   with nothing that can touch the floor (no feet, spheres, attached shapes, MJCF geoms or
   thrusters) is refused with a :class:`ModelError` that names its lowest leaf frames
   (:func:`leaf_frames`) as ``feet=[...]``; ``feet=[]`` says so on purpose (free flight).
+* optional ``terrain`` (a :class:`wbc.terrain.Terrain`: steps, slopes, stairs): static geoms
+  colliding like the floor, the floor plane at the terrain's lowest height
+  (:func:`wbc.terrain.add_terrain_geoms`).
 * optional (for arms in contact): ``obstacles`` fixed in the world: the :class:`wbc.tasks.Shape`
   objects collision avoidance takes (sphere, box, capsule, plane; :func:`_shape_geom`), so one
   scene serves both, or boxes as ``{"name", "size" (half extents), "pos", "friction"}`` dicts or
@@ -101,6 +104,7 @@ from ..errors import InputError, ModelError
 from ..model.friction import JointFriction, profile_friction
 from ..model.robot import RobotModel
 from ..tasks.collision import Shape
+from ..terrain import Terrain, add_terrain_geoms
 from .agreement import check_agreement
 
 DEFAULT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
@@ -199,6 +203,7 @@ class MujocoPlant:
         joint_friction: JointFriction | None = None,
         attached: list | None = None,
         feet: list[str] | None = None,
+        terrain: Terrain | None = None,
     ):
         if not (np.isfinite(dt) and dt > 0):
             raise InputError(f"dt must be a positive number, got {dt}")
@@ -224,6 +229,9 @@ class MujocoPlant:
         self.torque_clips = 0
         self.last_clipped = np.zeros(robot.na, dtype=bool)
         self._scene_shapes(obstacles, attached, ee_spheres)
+        if terrain is not None and not isinstance(terrain, Terrain):
+            raise InputError(f"MujocoPlant: terrain must be a wbc.terrain.Terrain, got {type(terrain).__name__}")
+        self.terrain: Terrain | None = terrain
         self._actuators(joint_friction, thrusters)
         self._build()
         self._compile(feet)
@@ -522,6 +530,8 @@ class MujocoPlant:
                 friction=[ob["friction"], 0.005, 0.0001],
                 solref=ob["solref"], solimp=ob["solimp"],
             )
+        if self.terrain is not None:
+            add_terrain_geoms(spec, self.terrain, friction=self.mu, solref=self.solref, solimp=self.solimp)
         if self.thrusters is not None:
             self._add_thrusters(spec, bodies)
 
