@@ -16,7 +16,7 @@ import pytest
 
 import wbc
 from wbc.errors import ConfigError, InputError
-from wbc.gaits.touchdown import BlindTerrain
+from wbc.gaits.touchdown import BlindTerrain, GroundEstimate
 from wbc.locomotion import LocomotionController
 from wbc.plants import MujocoPlant
 from wbc.run import simulate
@@ -133,7 +133,7 @@ def test_early_and_late_touchdown_on_a_hand_built_contact_sequence(go2):
     Pinocchio's own kinematics of the measured configuration (here the base 5 cm higher, as on a
     step). The next swing aims at that ground; without contact at its end it keeps descending at
     the descent speed (hand-integrated below) and is forced into stance after the extension."""
-    ctl = LocomotionController(go2, gait="trot", terrain=BlindTerrain(descent_speed=0.5))
+    ctl = LocomotionController(go2, gait="trot", terrain=BlindTerrain(descent_speed=0.5, extrapolate=False))
     T = ctl.scheduler.schedule.period
     sw = ctl.scheduler.schedule.swing_duration
     ext = ctl.scheduler.max_extension
@@ -188,6 +188,26 @@ def test_early_and_late_touchdown_on_a_hand_built_contact_sequence(go2):
     assert z_end is not None
 
 
+def test_ground_estimate_by_hand():
+    """Front feet touch down 10 cm higher and 10 cm ahead: the touchdown plane's slope along the
+    heading is cov(d, z) / var(d) = 0.2 (d = x: 0.3, 0.3, -0.2, -0.2; z: 0.1, 0.1, 0, 0); a
+    foothold far from every touchdown is planned on that slope from the foot's own touchdown,
+    one within memory_radius at the remembered height; the base filters settle on the mean
+    height 0.05 and the pitch -atan(0.2)."""
+    r = 0.02
+    g = GroundEstimate(BlindTerrain(), r, [(0.2, 0.1), (0.2, -0.1), (-0.2, 0.1), (-0.2, -0.1)])
+    g.touchdown(0, (0.3, 0.1, 0.1 + r))
+    g.touchdown(1, (0.3, -0.1, 0.1 + r))
+    for k in range(2001):
+        off = g.base_offset(k * 1e-3, 0.0)
+    assert off.dz == pytest.approx(0.05, abs=1e-7)  # critically damped, tau 0.1 s: e^-20 21 = 4e-8
+    assert off.pitch == pytest.approx(-math.atan(0.2), abs=1e-7)
+    assert g.ground_at(0.5, 0.1, 0) == pytest.approx(0.1 + 0.2 * 0.2, abs=1e-12)
+    assert g.ground_at(0.32, 0.11, 2) == pytest.approx(0.1, abs=1e-12)  # where FL found it
+    R = g.rotation(0.0)
+    np.testing.assert_allclose(R, pin.rpy.rpyToMatrix(0.0, off.pitch, 0.0), atol=1e-12)
+
+
 def test_closed_loop_climbs_the_step_without_falling():
     """3 s of terrain_step on go2 (0.5 m/s): the front feet reach the 8 cm platform (x >= 1.0 m)
     and the base rises with them; it does not fall and every QP solves."""
@@ -206,3 +226,9 @@ def test_terrain_scenarios_10s(name):
     assert not s["fell"]
     assert s["solver_failures"] == 0
     assert s["mean_speed"]["vx"] == pytest.approx(0.5, rel=0.1)
+
+
+def test_describe_round_trips():
+    terrain, _ = CASES["mixed"]
+    again = parse_terrain(terrain.describe(), "x")
+    assert again == terrain

@@ -13,7 +13,9 @@ and ``commanded_speed``, ``base_height``, ``solver_failures`` (ticks with status
 ``status_counts``, ``message`` (the last non-empty controller message on a status other than
 "solved") and ``unexplained_statuses`` (ticks with such a status and an empty message),
 ``max_tau_over_limit``, ``max_friction_cone_violation_N``, ``seed``, ``pushes`` (those applied),
-``perturbations`` (the non-default fields), and the wall-clock fields :data:`TIMING_KEYS`
+``perturbations`` (the non-default fields), ``terrain`` (a scenario's ``[[terrain]]`` features, where it
+has some: then the fall test's base height is over the ground under the base and the friction cone
+is each contact's, about its own normal), and the wall-clock fields :data:`TIMING_KEYS`
 (``step_time_us``, ``wall_time_s``, ``realtime_factor``): everything but those is bit-identical
 between two runs of one seed on one machine, unless a tick needed the ProxSuite fallback, whose
 results vary at the rounding level with the process's heap layout (docs/decisions.md, "Run
@@ -203,8 +205,14 @@ class _Quadruped:
         for i, f in enumerate(self.feet):
             F = fdict[f]
             self.forces[k, i] = F
-            if F[2] > 1e-6:
+            if self.terrain is None and F[2] > 1e-6:
                 self.cone_violation = max(self.cone_violation, float(np.hypot(F[0], F[1]) - self.mu * F[2]))
+        if self.terrain is not None:  # each contact's cone about its own normal (a riser's is horizontal)
+            for _, n, F in plant.contact_normals():
+                fn = float(F @ n)
+                if fn > 1e-6:
+                    ft = float(np.linalg.norm(F - fn * n))
+                    self.cone_violation = max(self.cone_violation, ft - self.mu * fn)
         self.sched[k] = self.ctl.scheduler.state.stance
 
     def fell(self, q) -> bool:
@@ -309,6 +317,8 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
     a = res.arrays
     rpy, base_vel = _base_motion(a["q"], a["base_v"])
     summary = _summary(sc, fam, plant, res, cmd, seed, perturb, dt, rpy, base_vel)
+    if sc.terrain is not None:
+        summary["terrain"] = sc.terrain.describe()
     if ctl.mpc is not None:
         summary["mpc"] = ctl.mpc.stats()
         summary["solver_failures"] += ctl.mpc.failures

@@ -193,6 +193,19 @@ class Terrain:
         h = np.where(np.abs(ya) <= self.half_width, h, self.floor_z)
         return float(h) if h.ndim == 0 else h
 
+    def describe(self) -> list[dict]:
+        """The features as ``[[terrain]]`` tables (``kind`` and its keys; an endless step's length
+        left out): the summary's ``terrain``."""
+        kinds = {Step: "step", Slope: "slope", Stairs: "stairs"}
+        out = []
+        for f in self.features:
+            kind = kinds[type(f)]
+            d = {"kind": kind, **{k: getattr(f, k) for k in TERRAIN_KEYS[kind]}}
+            if d.get("length") == math.inf:
+                del d["length"]
+            out.append(d)
+        return out
+
     def pieces(self) -> list[Piece]:
         """The linear pieces of the profile from ``-FAR`` to ``FAR`` (x), in order."""
         xs = sorted({e for f in self.features for e in f.edges() if -FAR < e < FAR})

@@ -9,7 +9,8 @@ late descent, :mod:`wbc.gaits.swing`), and :class:`GroundEstimate` keeps:
 * a memory of the last ``memory_size`` touchdown points ``(x, y, z_ground)``; the swing's planned
   touchdown height at a foothold ``(x, y)`` (:meth:`GroundEstimate.ground_at`) is the ground height
   of the most recent remembered touchdown within ``memory_radius`` of it (the hind feet step where
-  the front feet found the ground), else the foot's own ``foot_z[i]``. A foot that meets the
+  the front feet found the ground), else the foot's own last touchdown height carried to the
+  foothold along the heading at the slope ``b`` of the touchdown plane (below). A foot that meets the
   ground earlier switches to stance there (early touchdown), one that does not find it keeps
   descending at ``descent_speed`` for at most ``max_extension`` s (late touchdown);
 * the base target (:meth:`GroundEstimate.base_offset`): its height follows the mean of ``foot_z``
@@ -30,6 +31,9 @@ import numpy as np
 
 from ..errors import ConfigError
 
+#: steepest touchdown-plane slope a foothold's height is extrapolated with (tan 30 deg)
+MAX_GRADIENT = math.tan(math.radians(30.0))
+
 
 @dataclass(frozen=True)
 class BlindTerrain:
@@ -42,14 +46,17 @@ class BlindTerrain:
         memory_size: touchdown points remembered.
         tau: time constant of the base height and pitch filters (s).
         pitch_gain: the fraction of the touchdown plane's slope the base pitch follows (0: level).
+        extrapolate: a foothold with no remembered touchdown near it is planned on the touchdown
+            plane's slope from the foot's last touchdown (False: at that touchdown's height).
     """
 
     descent_speed: float = 0.6
     max_extension: float | None = None
-    memory_radius: float = 0.1
+    memory_radius: float = 0.05
     memory_size: int = 32
     tau: float = 0.1
     pitch_gain: float = 1.0
+    extrapolate: bool = True
 
     def __post_init__(self) -> None:
         for k in ("descent_speed", "memory_radius", "tau"):
@@ -90,6 +97,7 @@ class GroundEstimate:
         self.off = BaseOffset()
         self._t: float | None = None
         self.R = np.eye(3)
+        self._slope, self._c, self._s = 0.0, 1.0, 0.0  # the touchdown plane's slope, the heading
 
     def touchdown(self, i: int, p) -> None:
         """Foot ``i`` touched down with its frame at ``p`` (world, m)."""
@@ -102,12 +110,18 @@ class GroundEstimate:
 
     def ground_at(self, x: float, y: float, i: int) -> float:
         """The planned ground height (m) at a foothold ``(x, y)`` of foot ``i``: the most recent
-        remembered touchdown within ``memory_radius``, else the foot's own last one."""
+        remembered touchdown within ``memory_radius``, else the foot's own last one carried along
+        the heading at the touchdown plane's slope (``extrapolate``; the slope at most
+        ``MAX_GRADIENT``)."""
         r2 = self.cfg.memory_radius ** 2
         for px, py, pz in reversed(self.memory):
             if (px - x) ** 2 + (py - y) ** 2 <= r2:
                 return pz
-        return self.foot_z[i]
+        px, py, pz = self.points[i]
+        if not self.cfg.extrapolate:
+            return pz
+        g = max(-MAX_GRADIENT, min(MAX_GRADIENT, self._slope))
+        return pz + g * (self._c * (x - px) + self._s * (y - py))
 
     def _targets(self, yaw: float) -> tuple[float, float]:
         """(height, pitch) the base follows: the mean touchdown height; minus the pitch gain times the
@@ -119,6 +133,7 @@ class GroundEstimate:
         dm, zm = sum(d) / n, sum(z) / n
         sdd = sum((di - dm) ** 2 for di in d)
         b = sum((di - dm) * (zi - zm) for di, zi in zip(d, z)) / sdd if sdd > 1e-9 else 0.0
+        self._slope, self._c, self._s = b, c, s
         return zm, -self.cfg.pitch_gain * math.atan(b)
 
     def base_offset(self, t: float, yaw: float) -> BaseOffset:

@@ -913,6 +913,15 @@ class MujocoPlant:
         for a flat sole on the floor, one per penetrating box vertex (the 4 corners)."""
         return [(foot, np.array(c.pos), f) for foot, c, f in self._foot_contacts()]
 
+    def contact_normals(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
+        """Every active foot contact as ``(foot, world unit normal into the foot, world force on the
+        foot)``: the normal of the surface the foot touches (a stair's riser as well as its tread)."""
+        out = []
+        for foot, c, f in self._foot_contacts():
+            sign = 1.0 if int(c.geom2) in self._geom_to_foot else -1.0
+            out.append((foot, sign * np.array(c.frame[:3]), f))
+        return out
+
     def _foot_origin(self, foot: str) -> np.ndarray:
         """World position of the foot frame's origin from MuJoCo's geom pose."""
         g = self._geom_to_foot_id[foot]
