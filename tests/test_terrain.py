@@ -232,3 +232,18 @@ def test_describe_round_trips():
     terrain, _ = CASES["mixed"]
     again = parse_terrain(terrain.describe(), "x")
     assert again == terrain
+
+
+def test_contact_normals_of_tread_and_riser(go2):
+    """The front feet (spheres at x = 0.173 m, r = 0.022) overlap the riser of a step at x = 0.19:
+    each has a contact whose normal into the foot is -x (the riser's face), and every foot one whose
+    normal is +z (the floor), as the geometry says."""
+    plant = MujocoPlant(go2, terrain=Terrain((Step(0.08, 0.19),)))
+    hits = plant.contact_normals()
+    feet = go2.profile.feet
+    for f in feet[:2]:
+        ns = [n for foot, n, _ in hits if foot == f]
+        assert any(np.allclose(n, [-1.0, 0.0, 0.0], atol=1e-9) for n in ns), (f, ns)
+    for f in feet:
+        ns = [n for foot, n, _ in hits if foot == f]
+        assert any(np.allclose(n, [0.0, 0.0, 1.0], atol=1e-9) for n in ns), (f, ns)

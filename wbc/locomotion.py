@@ -185,6 +185,7 @@ class LocomotionController:
             self.scheduler = GaitScheduler(sch, n_feet=4, max_extension=ext)
         for traj in self.trajs:
             traj.descent_speed = terrain.descent_speed
+            traj.apex_fraction = terrain.apex_fraction
         xy = [(q_stand[0] + o[0], q_stand[1] + o[1]) for o in self.hip_offsets]
         self.ground = GroundEstimate(terrain, self.robot.profile.foot_radius, xy)
 

@@ -48,6 +48,8 @@ class BlindTerrain:
         pitch_gain: the fraction of the touchdown plane's slope the base pitch follows (0: level).
         extrapolate: a foothold with no remembered touchdown near it is planned on the touchdown
             plane's slope from the foot's last touchdown (False: at that touchdown's height).
+        apex_fraction: the swing's apex at this fraction of the swing time (later: the foot stays
+            high while it moves forward and comes down steeper, clear of a riser).
     """
 
     descent_speed: float = 0.6
@@ -57,6 +59,7 @@ class BlindTerrain:
     tau: float = 0.1
     pitch_gain: float = 1.0
     extrapolate: bool = True
+    apex_fraction: float = 0.5
 
     def __post_init__(self) -> None:
         for k in ("descent_speed", "memory_radius", "tau"):
@@ -67,6 +70,8 @@ class BlindTerrain:
             raise ConfigError(f"BlindTerrain: max_extension must be > 0 s or None, got {self.max_extension!r}")
         if isinstance(self.memory_size, bool) or not isinstance(self.memory_size, int) or self.memory_size < 4:
             raise ConfigError(f"BlindTerrain: memory_size must be a whole number >= 4, got {self.memory_size!r}")
+        if not (math.isfinite(self.apex_fraction) and 0.05 <= self.apex_fraction <= 0.95):
+            raise ConfigError(f"BlindTerrain: apex_fraction must be in [0.05, 0.95], got {self.apex_fraction!r}")
         if not (math.isfinite(self.pitch_gain) and 0.0 <= self.pitch_gain <= 1.0):
             raise ConfigError(f"BlindTerrain: pitch_gain must be in [0, 1], got {self.pitch_gain!r}")
 
