@@ -100,7 +100,10 @@ class LocomotionController:
     "raibert" (the base target integrates the command, Raibert footholds) or "mpc" (the convex MPC
     of :class:`wbc.mpc.planner.MPCPlanner` at its rate, ``mpc`` its MPCConfig: the base target is
     its prediction, each contact's force reference its force, the footholds use its predicted
-    velocity; the standing manoeuvres' shift and offset do not apply)."""
+    velocity; the standing manoeuvres' shift and offset do not apply). ``terrain``: a
+    :class:`wbc.gaits.touchdown.BlindTerrain` to walk ground that is not flat, blind (footholds at
+    the heights the feet found, a faster and longer late descent, the base height and pitch after
+    the touchdowns; with the MPC only the footholds); None (default): flat ground."""
 
     def __init__(self, robot: RobotModel, *, gait: str = "trot", period: float | None = None,
                  duty: float | None = None, swing_height: float | None = None, mode: str = "priority",
