@@ -13,7 +13,9 @@ and ``commanded_speed``, ``base_height``, ``solver_failures`` (ticks with status
 ``status_counts``, ``message`` (the last non-empty controller message on a status other than
 "solved") and ``unexplained_statuses`` (ticks with such a status and an empty message),
 ``max_tau_over_limit``, ``max_friction_cone_violation_N``, ``seed``, ``pushes`` (those applied),
-``perturbations`` (the non-default fields), and the wall-clock fields :data:`TIMING_KEYS`
+``perturbations`` (the non-default fields), ``terrain`` (a scenario's ``[[terrain]]`` features, where it
+has some: then the fall test's base height is over the ground under the base and the friction cone
+is each contact's, about its own normal), and the wall-clock fields :data:`TIMING_KEYS`
 (``step_time_us``, ``wall_time_s``, ``realtime_factor``): everything but those is bit-identical
 between two runs of one seed on one machine, unless a tick needed the ProxSuite fallback, whose
 results vary at the rounding level with the process's heap layout (docs/decisions.md, "Run
@@ -33,6 +35,7 @@ from .closed_loop import (TIMING_KEYS, LoopOptions, LoopResult, Record, build_pl
                           seeded_pushes, step_time_summary)
 from .errors import ConfigError
 from .gaits.command import InfeasibleCommandError, check_feasible
+from .gaits.touchdown import BlindTerrain
 from .locomotion import LocomotionController, LocomotionGains
 from .mpc.feasibility import check_command as mpc_check_command
 from .mpc.planner import MPCConfig
@@ -180,8 +183,9 @@ class _Quadruped:
     the friction cone's largest violation, and the fall test (base below half its standing height,
     or roll or pitch beyond 1.2 rad)."""
 
-    def __init__(self, robot, ctl: LocomotionController, motion: _Motion | None, mu: float):
+    def __init__(self, robot, ctl: LocomotionController, motion: _Motion | None, mu: float, terrain=None):
         self.robot, self.ctl, self.motion, self.mu = robot, ctl, motion, mu
+        self.terrain = terrain  # the base height of the fall test is over the ground under it
         self.feet = list(robot.profile.feet)
         self.cone_violation = 0.0
 
@@ -201,15 +205,22 @@ class _Quadruped:
         for i, f in enumerate(self.feet):
             F = fdict[f]
             self.forces[k, i] = F
-            if F[2] > 1e-6:
+            if self.terrain is None and F[2] > 1e-6:
                 self.cone_violation = max(self.cone_violation, float(np.hypot(F[0], F[1]) - self.mu * F[2]))
+        if self.terrain is not None:  # each contact's cone about its own normal (a riser's is horizontal)
+            for _, n, F in plant.contact_normals():
+                fn = float(F @ n)
+                if fn > 1e-6:
+                    ft = float(np.linalg.norm(F - fn * n))
+                    self.cone_violation = max(self.cone_violation, ft - self.mu * fn)
         self.sched[k] = self.ctl.scheduler.state.stance
 
     def fell(self, q) -> bool:
         qx, qy, qz, qw = q[3], q[4], q[5], q[6]
         roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
         pitch = math.asin(max(-1.0, min(1.0, 2.0 * (qw * qy - qz * qx))))
-        return bool(q[2] < 0.5 * self.ctl.base_height or abs(roll) > 1.2 or abs(pitch) > 1.2)
+        z = q[2] if self.terrain is None else q[2] - self.terrain.height(q[0], q[1])
+        return bool(z < 0.5 * self.ctl.base_height or abs(roll) > 1.2 or abs(pitch) > 1.2)
 
 
 def _controller(sc: Scenario, robot, cmd, dt: float, gains: dict | None,
@@ -220,7 +231,8 @@ def _controller(sc: Scenario, robot, cmd, dt: float, gains: dict | None,
     ctl = LocomotionController(robot, gait=go["name"], period=go["period"], duty=go["duty"],
                                swing_height=sc.swing_height, mode=sc.mode, dt=dt,
                                gains=locomotion_gains(sc.gains, gains), planner=go["planner"],
-                               mpc=MPCConfig.from_profile(robot.profile.mpc) if go["planner"] == "mpc" else None)
+                               mpc=MPCConfig.from_profile(robot.profile.mpc) if go["planner"] == "mpc" else None,
+                               terrain=BlindTerrain() if sc.terrain is not None else None)
     sched = ctl.scheduler.schedule
     hip_r = float(max(np.linalg.norm(o[:2]) for o in ctl.hip_offsets))
     if go["planner"] == "mpc":
@@ -296,15 +308,17 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
     cmd = command if command is not None else sc.command_for(robot.name)
     ctl = _controller(sc, robot, cmd, dt, gains, gait)
     pushes, noise_rng = seeded_pushes(sc.pushes, perturb, duration, seed)
-    plant, q0 = build_plant(robot, perturb, robot.standing_configuration(), dt)
+    plant, q0 = build_plant(robot, perturb, robot.standing_configuration(), dt, terrain=sc.terrain)
     motion = _Motion(sc.motion, ctl, robot, q0) if sc.motion else None
     mu = robot.profile.friction if perturb.ground_friction is None else perturb.ground_friction
-    fam = _Quadruped(robot, ctl, motion, mu)
+    fam = _Quadruped(robot, ctl, motion, mu, sc.terrain)
     res = run_loop(fam, plant, LoopOptions(duration, dt, pushes, perturb, noise_rng, record=record,
                                            progress=progress, live=live))
     a = res.arrays
     rpy, base_vel = _base_motion(a["q"], a["base_v"])
     summary = _summary(sc, fam, plant, res, cmd, seed, perturb, dt, rpy, base_vel)
+    if sc.terrain is not None:
+        summary["terrain"] = sc.terrain.describe()
     if ctl.mpc is not None:
         summary["mpc"] = ctl.mpc.stats()
         summary["solver_failures"] += ctl.mpc.failures
