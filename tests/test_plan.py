@@ -560,3 +560,51 @@ def test_static_robot_carries_its_weight_under_equal_weights(robots):
         assert abs(Fz - mg) < 1e-6 * mg, (name, Fz, mg)
         if name == "talos":
             assert np.abs(res.udot).max() < 1e-3
+
+
+def test_check_finite_refuses_exactly_the_entries_past_their_bounds(robots):
+    """check_finite's per-tick test (sums of squares) stands for the maxima: entries within
+    MAX_ROW (G, equality targets) and BIG (bounds) pass however many of them are large (a sum of
+    squares past MAX_ROW^2 then hands the decision to the maxima); one entry past its bound, or a
+    NaN, is refused with its row group named."""
+    from wbc.errors import InputError
+    from wbc.plan import BIG, MAX_ROW, check_finite
+
+    robot = robots["solo12"]
+    q, v, contacts, com = _standing(robot)
+    idf = InverseDynamics(robot, Stack([[com, PostureTask(robot, kp=10.0, weight=1e-3)]]), contacts)
+    idf.solve()
+    plan = idf.plan
+    G0, lo0, hi0 = plan.G.copy(), plan.lo.copy(), plan.hi.copy()
+    eq = np.flatnonzero(plan.sense == 5)
+    ineq = np.flatnonzero(plan.sense != 5)
+    group = {r: g.name for g in plan.groups for r in range(g.start, g.stop)}
+
+    def reset():
+        plan.G[:], plan.lo[:], plan.hi[:] = G0, lo0, hi0
+
+    def refused(row):
+        with pytest.raises(InputError, match="non-finite or absurd rows") as exc:
+            check_finite(plan)
+        assert group[row] in str(exc.value)
+        reset()
+
+    check_finite(plan)  # the tick's own rows pass
+    plan.G[:] = 0.9 * MAX_ROW  # sum of squares 0.81 m n MAX_ROW^2 > MAX_ROW^2, every entry within
+    plan.hi[eq] = -0.9 * MAX_ROW
+    plan.lo[ineq], plan.hi[ineq] = -BIG, BIG  # "no bound" on every inequality row
+    check_finite(plan)
+    reset()
+    r, c = int(eq[-1]), plan.n - 1
+    plan.G[r, c] = 1.1 * MAX_ROW
+    refused(r)
+    plan.G[r, c] = np.nan
+    refused(r)
+    plan.hi[eq[0]] = -1.1 * MAX_ROW  # an equality row's target
+    refused(int(eq[0]))
+    plan.lo[ineq[0]] = np.nan
+    refused(int(ineq[0]))
+    plan.hi[ineq[-1]] = 1.1 * BIG
+    refused(int(ineq[-1]))
+    plan.lo[ineq[-1]] = -np.inf
+    refused(int(ineq[-1]))

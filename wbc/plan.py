@@ -1010,15 +1010,23 @@ def _fill_forces(plan: Plan) -> None:
 #: largest magnitude a matrix entry or an equality row's target may have (a task asking for
 #: 1e10 m/s^2 is an overflowing gain or state, not a command): past it the tick is refused
 MAX_ROW = 1e10
+_MAX_ROW2 = MAX_ROW * MAX_ROW
 
 
 def check_finite(plan: Plan) -> None:
     """A few reductions over the buffers: a NaN, an inf or an absurd magnitude (an overflowing gain,
     a NaN target) is named instead of reaching the solver, whose run time such values do not bound.
-    (NaN propagates through max/min; bounds of inequality rows are clipped to +-BIG.)"""
+
+    Refused: an entry of G or an equality row's target with |.| > MAX_ROW (or NaN), a lower bound
+    below -BIG or an upper one above BIG (or NaN). Per tick, one sum of squares stands for G's
+    max and min (sum_ij G_ij^2 <= MAX_ROW^2 implies every |G_ij| <= MAX_ROW; NaN and inf fail it),
+    and one for the equality targets; where a sum fails (a NaN, or many large finite entries) the
+    exact maxima decide, so what is refused is unchanged. (bounds of inequality rows are clipped to
+    +-BIG; NaN fails every comparison.)"""
     G, lo, hi = plan.G, plan.lo, plan.hi
-    e = plan.eq_buf
-    hi.take(plan.eq_idx, out=e)
+    e = hi.take(plan.eq_idx, out=plan.eq_buf)
+    if np.vdot(G, G) <= _MAX_ROW2 and e @ e <= _MAX_ROW2 and lo.min() >= -BIG and hi.max() <= BIG:
+        return
     g = max(float(G.max()), -float(G.min()))
     r = max(float(e.max()), -float(e.min())) if e.size else 0.0
     b = max(-float(lo.min()), float(hi.max()))
