@@ -10,6 +10,7 @@ limits is "degraded", and says which joints (``ControlOutput.tau_qp`` keeps the 
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -64,6 +65,13 @@ class ControlOutput:
         return [] if self.solution is None else self.solution.levels
 
 
+def _all_finite(x: np.ndarray) -> bool:
+    """Whether every entry of ``x`` is finite: its sum of squares is (one BLAS call, where
+    ``np.all(np.isfinite(x))`` makes an array and a reduction), else the entries decide (a sum
+    past 1e308 of finite entries)."""
+    return math.isfinite(x @ x) or bool(np.isfinite(x).all())
+
+
 class WholeBodyController:
     """Inverse-dynamics whole-body controller (see :class:`InverseDynamics`)."""
 
@@ -114,18 +122,22 @@ class WholeBodyController:
             return self._failed(t0, v, f"bad state: {exc}")
         res = self.formulation.solve()
         st = res.status
-        if st not in ("solved", "degraded") or not np.all(np.isfinite(res.tau)):
+        if st not in ("solved", "degraded") or not _all_finite(res.tau):
             why = res.message or res.culprit() or "no finite torque"
             return self._failed(t0, v, f"QP {st}: {why}", res)
         tau_qp = res.tau  # this tick's own array (Solution blocks are not reused)
-        tau = np.clip(tau_qp, -r.tau_limit, r.tau_limit)
-        excess = np.abs(tau_qp) - r.tau_limit  # how far the clip moved each torque (N m)
+        lim = r.tau_limit
+        excess = np.abs(tau_qp)
+        excess -= lim  # how far the clip moves each torque (N m)
+        worst = float(excess.max()) if excess.size else 0.0
+        # the clip changes nothing unless a torque is beyond its limit (then tau is clip's own array)
+        tau = np.clip(tau_qp, -lim, lim) if worst > 0.0 else tau_qp.copy()
         clipped = excess > CLIP_TOL
         msg = ""
-        if clipped.any():
+        if worst > CLIP_TOL:
             idx = np.flatnonzero(clipped)
             names = [r.joint_names[j] for j in idx] if len(r.joint_names) == r.na else idx.tolist()
-            msg = f"torques clipped on joints {names} by up to {float(excess.max()):.3g} N m"
+            msg = f"torques clipped on joints {names} by up to {worst:.3g} N m"
             self._log.record(logging.DEBUG, "clip", "%s", msg)
         if st != "solved":
             why = res.message or "a soft level was not certified optimal"
