@@ -1018,15 +1018,20 @@ def check_finite(plan: Plan) -> None:
     a NaN target) is named instead of reaching the solver, whose run time such values do not bound.
 
     Refused: an entry of G or an equality row's target with |.| > MAX_ROW (or NaN), a lower bound
-    below -BIG or an upper one above BIG (or NaN). Per tick, one sum of squares stands for G's
-    max and min (sum_ij G_ij^2 <= MAX_ROW^2 implies every |G_ij| <= MAX_ROW; NaN and inf fail it),
-    and one for the equality targets; where a sum fails (a NaN, or many large finite entries) the
-    exact maxima decide, so what is refused is unchanged. (bounds of inequality rows are clipped to
-    +-BIG; NaN fails every comparison.)"""
+    below -BIG or an upper one above BIG (or NaN). Per tick, sums of squares stand for the maxima
+    (sum_ij G_ij^2 <= MAX_ROW^2 implies every |G_ij| <= MAX_ROW; NaN and inf fail it): one for G,
+    one for all upper bounds (they are within MAX_ROW unless a row has no upper bound, +BIG), else
+    one for the equality targets and the upper bounds' max; where these fail (a NaN, or many large
+    finite entries) the exact maxima decide, so what is refused is unchanged. (bounds of inequality
+    rows are clipped to +-BIG; NaN fails every comparison.)"""
     G, lo, hi = plan.G, plan.lo, plan.hi
+    if np.vdot(G, G) <= _MAX_ROW2 and lo.min() >= -BIG:
+        if hi @ hi <= _MAX_ROW2:
+            return
+        e = hi.take(plan.eq_idx, out=plan.eq_buf)
+        if e @ e <= _MAX_ROW2 and hi.max() <= BIG:
+            return
     e = hi.take(plan.eq_idx, out=plan.eq_buf)
-    if np.vdot(G, G) <= _MAX_ROW2 and e @ e <= _MAX_ROW2 and lo.min() >= -BIG and hi.max() <= BIG:
-        return
     g = max(float(G.max()), -float(G.min()))
     r = max(float(e.max()), -float(e.min())) if e.size else 0.0
     b = max(-float(lo.min()), float(hi.max()))
