@@ -71,6 +71,7 @@ class InverseDynamics(Formulation):
             self.joint_limits = JointLimits(robot) if joint_limits else None
         self.force_reg_level = force_reg_level
         self.force_reference = force_reference
+        self._views: tuple | None = None  # per compiled plan: see _value_views
 
     # ------------------------------------------------------------------ contacts
     def add_contact(self, c: Contact) -> None:
@@ -140,20 +141,31 @@ class InverseDynamics(Formulation):
         return self._certifier(plan).certify(x, values["tau"], dt)
 
     def values(self, x: np.ndarray) -> dict[str, np.ndarray]:
-        r = self.robot
-        nv, nb = r.nv, r.nb
-        plan = self.plan
-        nF = plan.nF if plan is not None else 0
+        nv, nF, Ma, ha, JfaT, named = self._value_views()
         udot = x[:nv]  # (x is this tick's own array: the blocks are views of it)
         F = x[nv:nv + nF]
         if self.eliminate_tau:  # the actuated rows: tau = M_a udot + h_a - J_f,a^T F
-            tau = r.M[nb:] @ udot
-            tau += r.nle[nb:]
+            tau = Ma @ udot
+            tau += ha
             if nF:
-                tau -= plan.Jf[:, nb:].T @ F
+                tau -= JfaT @ F
         else:
             tau = x[nv + nF:]
         out = {"udot": udot, "tau": tau}
-        for c, sl in zip(plan.contacts, plan.contact_slices):
-            out[c.name] = x[sl]
+        for name, sl in named:
+            out[name] = x[sl]
         return out
+
+    def _value_views(self) -> tuple:
+        """What :meth:`values` reads, per compiled plan: nv, nF, the actuated rows of M and h (views
+        of the robot's buffers, which every update overwrites in place), J_f,a^T (a view of the
+        plan's buffer) and (contact name, block slice) pairs. Built once per plan: slicing and the
+        robot's checked properties cost ~4 us a tick (a third of the values)."""
+        plan = self.plan
+        vw = self._views
+        if vw is None or vw[0] is not plan:
+            r = self.robot
+            nb = r.nb
+            vw = self._views = (plan, r.nv, plan.nF, r._M[nb:], r._nle[nb:], plan.Jf[:, nb:].T,
+                                tuple(zip(plan.contact_names, plan.contact_slices)))
+        return vw[1:]
