@@ -12,12 +12,14 @@ prefixed names, as aliases, for one release. A key that is neither raises
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
 
 from .errors import InputError
 
-__all__ = ["ContactForces", "UnknownContactError", "PREFIXES", "frame_key"]
+__all__ = ["ContactForces", "ForceKeys", "UnknownContactError", "PREFIXES", "force_keys", "frame_key"]
 
 #: the prefixes of the default contact names (wbc/tasks/contact.py), kept as aliases
 PREFIXES = ("contact:", "contact6d:")
@@ -42,6 +44,25 @@ class UnknownContactError(InputError, KeyError):
         return str(self.args[0])
 
 
+@dataclass(frozen=True, eq=False)
+class ForceKeys:
+    """The keys of one contact set: ``pairs`` (contact name, key) in the formulation's order and
+    ``alias`` (prefixed name -> key). Read-only, shared by the :class:`ContactForces` of every tick
+    with that set (a formulation builds it once per compiled plan)."""
+
+    pairs: tuple[tuple[str, str], ...]
+    alias: Mapping[str, str]
+
+
+def force_keys(names: Sequence[str]) -> ForceKeys:
+    """The :class:`ForceKeys` of the contacts ``names``: :func:`frame_key` of each, except where two
+    contacts share a frame (those keep their own names)."""
+    keys = [frame_key(n) for n in names]
+    clash = {k for k in keys if keys.count(k) > 1}
+    pairs = tuple((n, n if k in clash else k) for n, k in zip(names, keys))
+    return ForceKeys(pairs, MappingProxyType({n: k for n, k in pairs if k != n}))
+
+
 class ContactForces(Mapping):
     """A read-only mapping ``key -> force`` (N: 3 for a point contact, 12 for a sole's corners, as
     the formulation's blocks), keyed by :func:`frame_key`, the prefixed names accepted too.
@@ -49,20 +70,15 @@ class ContactForces(Mapping):
     Args:
         values: the solution's blocks by contact name.
         names: the contact names, in the formulation's order (the iteration order).
+        keys: their :func:`force_keys`, where the caller keeps them (None: derived from ``names``).
     """
 
     __slots__ = ("_d", "_alias")
 
-    def __init__(self, values: Mapping[str, np.ndarray], names: Sequence[str]):
-        keys = [frame_key(n) for n in names]
-        clash = {k for k in keys if keys.count(k) > 1}
-        self._d: dict[str, np.ndarray] = {}
-        self._alias: dict[str, str] = {}
-        for n, k in zip(names, keys):
-            k = n if k in clash else k  # (two contacts on one frame: their own names)
-            self._d[k] = values[n]
-            if k != n:
-                self._alias[n] = k
+    def __init__(self, values: Mapping[str, np.ndarray], names: Sequence[str], keys: ForceKeys | None = None):
+        keys = force_keys(names) if keys is None else keys
+        self._d: dict[str, np.ndarray] = {k: values[n] for n, k in keys.pairs}
+        self._alias: Mapping[str, str] = keys.alias
 
     def __getitem__(self, key) -> np.ndarray:
         d = self._d

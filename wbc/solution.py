@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .certificate import Certificate
-from .contact_forces import ContactForces
+from .contact_forces import ContactForces, ForceKeys
 from .plan import FORCE_REG
 
 #: statuses, best first: "solved" (every level optimal, the hard rows hold to the stated tolerance),
@@ -158,6 +158,8 @@ class Solution:
     certify_us: float = 0.0  # the named blocks and the certificate
     _snap: RowSnapshot | None = field(default=None, repr=False)
     _levels: list[LevelReport] | None = field(default=None, repr=False)
+    #: the force_keys of contact_names, where the formulation keeps them (None: derived when read)
+    _force_keys: ForceKeys | None = field(default=None, repr=False)
 
     @property
     def ok(self) -> bool:
@@ -211,7 +213,7 @@ class Solution:
         contact given a name keeps it); the old ``"contact:FL_FOOT"`` keys are aliases for one
         release; a missing key raises :class:`~wbc.contact_forces.UnknownContactError` naming the
         keys that exist."""
-        return ContactForces(self.values, self.contact_names)
+        return ContactForces(self.values, self.contact_names, self._force_keys)
 
     @classmethod
     def from_hqp(cls, res, values: dict[str, np.ndarray], contact_names: tuple[str, ...] = ()) -> "Solution":

@@ -24,6 +24,7 @@ import numpy as np
 
 from .._log import TickLog
 from ..certificate import Certificate
+from ..contact_forces import ForceKeys, force_keys
 from ..errors import InputError
 from ..model.robot import RobotModel
 from ..plan import LevelSpec, Plan, check_finite, compile_plan, fill, structure_key
@@ -53,6 +54,7 @@ class Formulation(ABC):
         self._plans: dict[tuple, Plan] = {}
         self._version = 0  # bumped by changes of the formulation's own structure (contacts, options)
         self._certifiers: dict[int, tuple[Plan, object]] = {}  # per compiled plan (wbc/certificate.py)
+        self._keys: tuple[tuple[str, ...], ForceKeys] | None = None  # the force keys of the last contact set
         for lv in stack.levels:
             for it in (*lv.tasks, *lv.constraints):
                 self._check_item(it)
@@ -160,11 +162,20 @@ class Formulation(ABC):
         return Solution(x, values, status, message, time_us=(t3 - t0) * 1e6,
                         method=self.solver.last_method, iterations=it, contact_names=self._contact_names(),
                         fill_us=(t1 - t0) * 1e6, solve_us=(t2 - t1) * 1e6, certificate=cert,
-                        certify_us=(t3 - t2) * 1e6, _snap=snap)
+                        certify_us=(t3 - t2) * 1e6, _snap=snap, _force_keys=self._force_keys())
 
     def _contact_names(self) -> tuple[str, ...]:
         plan = self.plan
         return plan.contact_names if plan is not None else ()
+
+    def _force_keys(self) -> ForceKeys:
+        """The force keys of the plan's contacts (wbc/contact_forces.py), derived once per contact
+        set: a tick's ``Solution.forces`` then costs one dict, ~1 us, not ~7."""
+        names = self._contact_names()
+        keys = self._keys
+        if keys is None or keys[0] is not names:
+            keys = self._keys = (names, force_keys(names))
+        return keys[1]
 
     def n_variables(self) -> int:
         return self.ensure_plan(self.dt).n
