@@ -78,13 +78,14 @@ class VelocityCommand:
         if dt <= 0.0:
             self.rate[:] = 0.0
             return self.value
-        # in Python floats, the arrays read and written once (element-wise numpy reads and writes:
-        # 1.40 us a step, this 1.12 us; medians, interleaved)
-        (u0, u1, u2), (c0, c1, c2), (a0, a1, a2) = self.value.tolist(), self.target.tolist(), self.max_acc
+        # in Python floats: the arrays read once (tolist) and written element-wise (a 3-vector
+        # 0.39 us, where a[:] = tuple converts the tuple, 0.86 us; loaded machine)
+        val, rate = self.value, self.rate
+        (u0, u1, u2), (c0, c1, c2), (a0, a1, a2) = val.tolist(), self.target.tolist(), self.max_acc
         n0, n1, n2 = _ramp(u0, c0, a0 * dt), _ramp(u1, c1, a1 * dt), _ramp(u2, c2, a2 * dt)
-        self.value[:] = (n0, n1, n2)
-        self.rate[:] = ((n0 - u0) / dt, (n1 - u1) / dt, (n2 - u2) / dt)
-        return self.value
+        val[0], val[1], val[2] = n0, n1, n2
+        rate[0], rate[1], rate[2] = (n0 - u0) / dt, (n1 - u1) / dt, (n2 - u2) / dt
+        return val
 
     def reset(self, vx: float = 0.0, vy: float = 0.0, wz: float = 0.0) -> None:
         self.value[:] = (vx, vy, wz)
@@ -134,8 +135,8 @@ class BaseReference:
 
     def step(self, dt: float) -> "BaseReference":
         """Advance by ``dt`` (ramp the command, integrate the pose); returns self."""
-        # in Python floats, each array read and written once (element-wise numpy reads and writes:
-        # 4.5 us a step with the command's, this 3.4 us; medians, interleaved)
+        # in Python floats, each array read once and written element-wise (element-wise numpy reads
+        # and writes: 4.5 us a step with the command's, whole-array ones 3.4 us; medians, interleaved)
         cmd = self.command
         u0x, u0y, w0 = cmd.value.tolist()
         cmd.step(dt)
@@ -162,9 +163,10 @@ class BaseReference:
         dz = self.height_target - pz
         lim = self.max_height_rate * dt
         dz = max(-lim, min(lim, dz))
-        self.position[:] = (px, py, pz + dz)
-        self.velocity[:] = (vwx, vwy, dz / dt if dt > 0 else 0.0)
-        self.acceleration[:] = (c * ar0 - s * ar1 - wz * vwy, s * ar0 + c * ar1 + wz * vwx, 0.0)
+        p, v, a = self.position, self.velocity, self.acceleration  # (element-wise writes, as in the command)
+        p[0], p[1], p[2] = px, py, pz + dz
+        v[0], v[1], v[2] = vwx, vwy, dz / dt if dt > 0 else 0.0
+        a[0], a[1], a[2] = c * ar0 - s * ar1 - wz * vwy, s * ar0 + c * ar1 + wz * vwx, 0.0
         self.t += dt
         return self
 
