@@ -66,10 +66,10 @@ class ControlOutput:
 
 
 def _all_finite(x: np.ndarray) -> bool:
-    """Whether every entry of ``x`` is finite: its sum of squares is (one BLAS call, where
-    ``np.all(np.isfinite(x))`` makes an array and a reduction), else the entries decide (a sum
-    past 1e308 of finite entries)."""
-    return math.isfinite(x @ x) or bool(np.isfinite(x).all())
+    """Whether every entry of the vector ``x`` is finite: the Python-float sum of its entries is
+    (0.8 us for 12 entries where ``np.all(np.isfinite(x))`` costs 3.7-6 us: an array and a
+    reduction), else the entries decide (a sum of finite entries past 1e308)."""
+    return math.isfinite(sum(x.tolist())) or bool(np.isfinite(x).all())
 
 
 class WholeBodyController:
@@ -129,7 +129,7 @@ class WholeBodyController:
         lim = r.tau_limit
         excess = np.abs(tau_qp)
         excess -= lim  # how far the clip moves each torque (N m)
-        worst = float(excess.max()) if excess.size else 0.0
+        worst = max(excess.tolist(), default=0.0)  # (Python floats: tau is finite)
         # the clip changes nothing unless a torque is beyond its limit (then tau is clip's own array)
         tau = np.clip(tau_qp, -lim, lim) if worst > 0.0 else tau_qp.copy()
         clipped = excess > CLIP_TOL
