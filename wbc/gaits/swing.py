@@ -147,8 +147,9 @@ class SwingTrajectory:
                 a[2] = 0.0
             return p, v, a
         tau = t - self._h0
-        for j in (0, 1):
-            p[j], v[j], a[j] = quintic_eval(self._hc[j], tau)
+        hx, hy = self._hc
+        p[0], v[0], a[0] = quintic_eval(hx, tau)
+        p[1], v[1], a[1] = quintic_eval(hy, tau)
         if t < self.t_apex:
             p[2], v[2], a[2] = quintic_eval(self._up, t - self._up0)
         else:
