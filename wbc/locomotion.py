@@ -234,6 +234,7 @@ class LocomotionController:
         self._attitude = False       # any of _rp non-zero
         # base target buffers: the rotation (yaw only / with roll and pitch), the position
         self._R_yaw = np.eye(3)
+        self._R_yaw_of = math.nan  # the yaw _R_yaw holds (rewritten only when the reference turns)
         self._R_att = np.eye(3)
         self._pos = np.zeros(3)
 
@@ -499,8 +500,10 @@ class LocomotionController:
             dw0, dw1, dw2 = dw.tolist()
         else:
             R = self._R_yaw
-            c, s = math.cos(yaw), math.sin(yaw)
-            R[0, 0], R[0, 1], R[1, 0], R[1, 1] = c, -s, s, c
+            if yaw != self._R_yaw_of:  # (four 2-D writes, 1.2 us: a straight walk keeps its yaw)
+                c, s = math.cos(yaw), math.sin(yaw)
+                R[0, 0], R[0, 1], R[1, 0], R[1, 1] = c, -s, s, c
+                self._R_yaw_of = yaw
             w0 = w1 = dw0 = dw1 = 0.0
             w2, dw2 = wz, dwz
         with task.edit_references() as (tgt, v_ref, a_ref):
