@@ -183,7 +183,6 @@ class _Quadruped:
     def __init__(self, robot, ctl: LocomotionController, motion: _Motion | None, mu: float):
         self.robot, self.ctl, self.motion, self.mu = robot, ctl, motion, mu
         self.feet = list(robot.profile.feet)
-        self.cone_violation = 0.0
 
     def start(self, rec: Record) -> None:
         self.V, self.cmd = rec.add("base_v", (6,)), rec.add("command", (3,))
@@ -198,18 +197,28 @@ class _Quadruped:
         self.V[k] = v[:6]
         self.cmd[k] = self.ctl.command.value
         fdict = plant.contact_forces()
+        forces = self.forces[k]
         for i, f in enumerate(self.feet):
-            F = fdict[f]
-            self.forces[k, i] = F
-            if F[2] > 1e-6:
-                self.cone_violation = max(self.cone_violation, float(np.hypot(F[0], F[1]) - self.mu * F[2]))
+            forces[i] = fdict[f]
         self.sched[k] = self.ctl.scheduler.state.stance
 
+    @property
+    def cone_violation(self) -> float:
+        """The largest ``|(F_x, F_y)| - mu F_z`` (N) over the recorded ticks and feet with
+        ``F_z > 1e-6`` N, or 0 (from the recorded forces after the run: per tick and foot in the
+        loop it cost ~1.5 us)."""
+        F = self.forces
+        loaded = F[..., 2] > 1e-6
+        if not loaded.any():
+            return 0.0
+        viol = np.hypot(F[..., 0], F[..., 1]) - self.mu * F[..., 2]
+        return max(0.0, float(viol[loaded].max()))
+
     def fell(self, q) -> bool:
-        qx, qy, qz, qw = q[3], q[4], q[5], q[6]
+        _, _, z, qx, qy, qz, qw = q[:7].tolist()
         roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
         pitch = math.asin(max(-1.0, min(1.0, 2.0 * (qw * qy - qz * qx))))
-        return bool(q[2] < 0.5 * self.ctl.base_height or abs(roll) > 1.2 or abs(pitch) > 1.2)
+        return z < 0.5 * self.ctl.base_height or abs(roll) > 1.2 or abs(pitch) > 1.2
 
 
 def _controller(sc: Scenario, robot, cmd, dt: float, gains: dict | None,
