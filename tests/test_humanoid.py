@@ -245,6 +245,31 @@ def test_plant_sole_boxes_on_the_floor(talos):
         MujocoPlant(talos, sole=False)
 
 
+def test_plant_foot_wrenches_sum_the_corner_forces_about_the_pinocchio_foot_origin(talos):
+    """Each foot's wrench is [sum f_i; sum (p_i - o) x f_i] over its contact points, o the foot frame's
+    origin: checked against Pinocchio's frame position and np.cross in the test, after 20 ms of
+    standing with zero torque (7 of the 8 corners in contact)."""
+    from wbc.plants import MujocoPlant
+
+    plant = MujocoPlant(talos)
+    for _ in range(20):
+        plant.step(np.zeros(talos.na))
+    talos.update(*plant.state())
+    W = plant.foot_wrenches()
+    ref = {f: np.zeros(6) for f in FEET}
+    pts = plant.contact_points()
+    for foot, p, f in pts:
+        ref[foot][:3] += f
+        ref[foot][3:] += np.cross(p - talos.frame_position(foot), f)
+    assert len(pts) >= 6 and set(W) == set(FEET)
+    for foot in FEET:
+        assert W[foot][2] > 100.0  # each sole loaded (136 N measured at 20 ms)
+        np.testing.assert_allclose(W[foot][:3], ref[foot][:3], rtol=0, atol=1e-9)  # measured 0 N
+        # measured 5.5e-4 / 7.0e-4 N m against torques of 3.3 N m: MuJoCo's geom pose lags the stepped
+        # state by one step (~5e-6 m of sole motion x the 136 N on it)
+        np.testing.assert_allclose(W[foot][3:], ref[foot][3:], rtol=0, atol=5e-3)
+
+
 def test_plant_foot_radius_override_resets_on_the_floor():
     """Regression: MujocoPlant(..., foot_radius=x) used to reset at robot.standing_configuration(),
     computed with the profile's radius, so the feet started (x - r_profile) deep in the floor."""

@@ -58,7 +58,11 @@ def _zmp(W: dict, origins: dict) -> tuple[np.ndarray, float]:
     for name, o in origins.items():
         wr = W[name]
         f += wr[:3]
-        tau += wr[3:] + np.cross(o, wr[:3])
+        # tau_i + o_i x f_i in Python floats (np.cross costs ~10 us on 3-vectors; the same products)
+        (o0, o1, o2), (f0, f1, f2), (t0, t1, t2) = o.tolist(), wr[:3].tolist(), wr[3:].tolist()
+        tau[0] += t0 + (o1 * f2 - o2 * f1)
+        tau[1] += t1 + (o2 * f0 - o0 * f2)
+        tau[2] += t2 + (o0 * f1 - o1 * f0)
     return np.array([-tau[1] / f[2], tau[0] / f[2]]) if f[2] > 1e-6 else np.full(2, np.nan), float(f[2])
 
 

@@ -894,8 +894,13 @@ class MujocoPlant:
         for foot, c, f in self._foot_contacts():
             # frame origin from MuJoCo's own kinematics (the state may not be in the Pinocchio model)
             o = self._foot_origin(foot)
-            out[foot][:3] += f
-            out[foot][3:] += np.cross(np.asarray(c.pos) - o, f)
+            w = out[foot]
+            w[:3] += f
+            # + r x f in Python floats (np.cross costs ~10 us on 3-vectors; the same products)
+            (r0, r1, r2), (f0, f1, f2) = (np.asarray(c.pos) - o).tolist(), f.tolist()
+            w[3] += r1 * f2 - r2 * f1
+            w[4] += r2 * f0 - r0 * f2
+            w[5] += r0 * f1 - r1 * f0
         return out
 
     def contact_points(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
