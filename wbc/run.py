@@ -187,6 +187,7 @@ class _Quadruped:
         self.robot, self.ctl, self.motion, self.mu = robot, ctl, motion, mu
         self.terrain = terrain  # the base height of the fall test is over the ground under it
         self.feet = list(robot.profile.feet)
+        self.terrain_cone_violation = 0.0  # on terrain: about each contact's own normal, per tick
 
     def start(self, rec: Record) -> None:
         self.V, self.cmd = rec.add("base_v", (6,)), rec.add("command", (3,))
@@ -216,7 +217,9 @@ class _Quadruped:
     def cone_violation(self) -> float:
         """The largest ``|(F_x, F_y)| - mu F_z`` (N) over the recorded ticks and feet with
         ``F_z > 1e-6`` N, or 0 (from the recorded forces after the run: per tick and foot in the
-        loop it cost ~1.5 us)."""
+        loop it cost ~1.5 us). On terrain, about each contact's own normal (recorded per tick)."""
+        if self.terrain is not None:
+            return self.terrain_cone_violation
         F = self.forces
         loaded = F[..., 2] > 1e-6
         if not loaded.any():
