@@ -32,6 +32,7 @@ def test_thruster_map_matches_seed_allocation(hector):
     assert np.allclose(mr.allocation_matrix(), A)
 
 
+@pytest.mark.slow
 def test_thruster_map_aerial_manipulator_and_errors():
     r = wbc.load_robot("borinot")
     th = thrusters_from_profile(r)

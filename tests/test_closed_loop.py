@@ -65,6 +65,7 @@ def test_humanoid_random_push_is_drawn_from_the_seed(tmp_path):
     assert pushes[1]["velocity"] != [0.2, 0.0, 0.0]  # not the nominal push
 
 
+@pytest.mark.slow
 def test_humanoid_unknown_gain_is_named(tmp_path):
     """A misspelt ``[gains]`` key was dropped silently by the humanoid runner; now a ConfigError with
     the close match, as for the quadrupeds; an override by field name reaches the controller."""

@@ -113,6 +113,7 @@ def _sweep_targets(p0, n, dt):
         yield p0 + np.array([0.0, 0.5 * min(k * dt / 2.0, 1.0), 0.0])
 
 
+@pytest.mark.slow
 def test_ur5_sweeping_past_a_sphere_keeps_d_safe_idk(ur5):
     """IDK: the tool's target sweeps 0.5 m through a sphere; every step keeps d >= d_safe (coal on the
     links' convex hulls and the wrist balls), and the tool ball's distance computed by hand agrees."""
@@ -140,6 +141,7 @@ def test_ur5_sweeping_past_a_sphere_keeps_d_safe_idk(ur5):
     assert dmin < ca.d_safe + 2e-3  # the sweep did press the arm against the margin
 
 
+@pytest.mark.slow
 def test_reach_error_is_the_lowest_the_distance_allows(ur5):
     """Rows on the top level, reach below: the converged tool position is the closest point of the
     sphere's safety shell |p - c| = R + r + d_s to the target inside the sphere."""

@@ -36,6 +36,7 @@ def test_shipped_stacks_are_listed():
     assert "trot" not in list_stacks()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_stack_loads_and_converges(name):
     s = run_ik_stack(name)
@@ -47,6 +48,7 @@ def test_shipped_stack_loads_and_converges(name):
     assert np.all(np.isfinite(s["q"]))
 
 
+@pytest.mark.slow
 def test_reach_reaches_the_file_target():
     s = run_ik_stack("reach")
     r = wbc.load_robot("ur5")
@@ -58,6 +60,7 @@ def test_reach_reaches_the_file_target():
     assert np.linalg.norm(pin.log3(R @ T.rotation.T)) < 1e-4
 
 
+@pytest.mark.slow
 def test_ik_circle_tracks_the_circle():
     """At several times the hand is on the circle, at the reference point (not only at the end)."""
     cfg = read_stack_file("ik_circle")
@@ -86,6 +89,7 @@ def test_ik_circle_tracks_the_circle():
     assert turned > 1.9 * np.pi
 
 
+@pytest.mark.slow
 def test_solo12_base_ik_keeps_feet_and_moves_base():
     s = run_ik_stack("solo12_base_ik")
     r = wbc.load_robot("solo12")

@@ -146,17 +146,20 @@ def test_imu_noise():
          Perturbations(imu_noise=IMU_ATTITUDE_NOISE, imu_rate_noise=IMU_RATE_NOISE))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ticks", [1, 2])
 def test_control_latency(ticks):
     _run("solo12", f"latency {ticks} tick{'s' if ticks > 1 else ''}", 3.0, Perturbations(latency_ticks=ticks))
 
 
+@pytest.mark.slow
 def test_low_friction_patch_under_one_foot():
     # measured: falls at 2.0 s (fails safe: 12 failed, 3 degraded ticks before it)
     _run("solo12", "mu 0.2 patch under FL_FOOT", 3.0, Perturbations(friction_patch=("FL_FOOT", 0.2)),
          must_hold=False)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("height", [0.03, -0.03], ids=["step", "hole"])
 def test_step_and_hole(height):
     _run("solo12", f"3 cm {'step' if height > 0 else 'hole'}", 5.0, Perturbations(terrain_step=height))

@@ -71,6 +71,7 @@ def test_gimbal_lock_raises():
         dynamics(x, (0, 0, 0, 0.5), ac=AC)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("phi_deg", [30.0])
 def test_simulated_coordinated_turn_matches_closed_form(phi_deg):
     phi = np.radians(phi_deg)
@@ -95,6 +96,7 @@ def test_simulated_coordinated_turn_matches_closed_form(phi_deg):
 
 
 # ---------------------------------------------------------------- `wbc run fly_bank` (systems runner)
+@pytest.mark.slow
 def test_simulate_system_fly_bank_radius_and_outputs(tmp_path):
     import json
     import tomllib

@@ -96,6 +96,7 @@ def _track(robot, controller, plant, duration=2.0):
     return float(np.sqrt(np.mean(e ** 2))), float(np.abs(e).max())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("friction_velocity", ["reference", "measured"])
 def test_friction_feedforward_cuts_ur5_tracking_error(ur5, friction_velocity):
     """ur5 in MuJoCo with Coulomb + viscous joint friction, computed torque at omega = 20 rad/s:

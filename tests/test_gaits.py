@@ -485,6 +485,7 @@ def test_check_feasible():
         check_feasible(0.0, 0.0, 6.0, "trot", leg_length=L, hip_offset=0.3)
 
 
+@pytest.mark.slow
 def test_project_to_polygon_is_the_nearest_point_of_the_shrunk_polygon():
     """Against brute force: the shrunk polygon is {p : margin(p) >= m} (polygon_margin, the signed
     distance to the edges), sampled on a 1 mm grid; the projection must lie in it and be no farther

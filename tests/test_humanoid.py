@@ -94,6 +94,7 @@ def total_normal_force(robot, contacts, res):
                for c in contacts)
 
 
+@pytest.mark.slow
 def test_q0_is_half_sitting_on_the_floor(talos):
     import example_robot_data as erd
 
@@ -270,6 +271,7 @@ def test_plant_foot_wrenches_sum_the_corner_forces_about_the_pinocchio_foot_orig
         np.testing.assert_allclose(W[foot][3:], ref[foot][3:], rtol=0, atol=5e-3)
 
 
+@pytest.mark.slow
 def test_plant_foot_radius_override_resets_on_the_floor():
     """Regression: MujocoPlant(..., foot_radius=x) used to reset at robot.standing_configuration(),
     computed with the profile's radius, so the feet started (x - r_profile) deep in the floor."""
@@ -299,6 +301,7 @@ def _smooth_sway(t, A, w, t_ramp):
     return A * e * sn, A * (de * sn + e * w * cs), A * (dde * sn + 2 * de * w * cs - e * w * w * sn)
 
 
+@pytest.mark.slow
 def test_talos_balance_closed_loop_mujoco(talos):
     """3 s at 1 kHz on the sole boxes: stand, and sway the CoM +-3 cm laterally at 0.5 Hz (amplitude
     ramped in over 1 s with a smoothstep, feed-forward velocity and acceleration). Same stack as the

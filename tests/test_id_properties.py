@@ -176,6 +176,7 @@ def _check_idk(robot, q, qdot, limits, ee, gain) -> None:
 
 
 # ------------------------------------------------------------------------------------ properties
+@pytest.mark.slow
 @_examples(200)
 @given(name=st.sampled_from(ROBOTS), contact_mask=st.integers(0, 15), eliminate_tau=st.booleans(),
        torque_limits=st.booleans(), joint_limits=st.booleans(), priority=st.booleans(),

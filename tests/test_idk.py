@@ -33,6 +33,7 @@ def _fk(robot, q, frame):
 
 
 # ------------------------------------------------------------------------------ joint limits
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["ur5", "panda"])
 def test_joint_limits_never_crossed_over_2s(name):
     robot = wbc.load_robot(name)  # own instance: the test narrows its limits
@@ -97,6 +98,7 @@ def test_singular_configurations_stay_bounded(robots, config):
 
 
 # ------------------------------------------------------------------------------ iterative IK
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["ur5", "panda"])
 def test_iterative_ik_converges_for_random_targets(robots, name):
     robot = robots[name]
@@ -146,6 +148,7 @@ def test_iterative_ik_options(robots):
 
 
 # ------------------------------------------------------------------------------ quadruped
+@pytest.mark.slow
 def test_quadruped_moves_base_with_feet_fixed(robots):
     robot = robots["solo12"]
     feet = list(robot.profile.feet)
@@ -215,6 +218,7 @@ def test_bad_pose_target_names_task(robots):
 
 
 # ------------------------------------------------------------------------------ tracking
+@pytest.mark.slow
 def test_trajectory_tracking_follows_a_circle(robots):
     robot = robots["ur5"]
     T0 = _fk(robot, robot.q0, "tool0")

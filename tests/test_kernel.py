@@ -55,6 +55,7 @@ def reference(model: pin.Model, q: np.ndarray, v: np.ndarray, ids: np.ndarray):
     return d, kernel.GatherBuffers(J, pose, acc, d.M.copy(), d.nle.copy(), d.com[0].copy(), d.Jcom.copy())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ROBOTS)
 def test_gather_matches_pinocchio(name):
     robot = robot_of(name)
@@ -445,6 +446,7 @@ def test_wbc_kernel_env_selects_the_path(monkeypatch):
     assert kernel.enabled()  # built: the default
 
 
+@pytest.mark.slow
 def test_property_suite_through_the_kernel(monkeypatch):
     """The reliability issue's property-based suite (tests/test_properties.py), with the kernel required:
     no NaN, an answer within the watchdog, statuses consistent with the recomputed residuals, the
@@ -467,6 +469,7 @@ def test_default_path_is_the_kernel_when_built(monkeypatch):
 
 
 # ---------------------------------------------------------------------------------- the model update
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ROBOTS)
 def test_model_update_equals_python_update(name, monkeypatch):
     """RobotModel.update's compiled pass writes what its Python pass writes (M, nle, g, b, com and the

@@ -149,6 +149,7 @@ def test_sdf_robot_gets_a_clear_error():
         wbc.load_robot("cassie")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["tiago_no_hand", "bravo7_no_ee", "xarm7", "double_pendulum_continuous"])
 def test_robots_without_profile_get_the_default_one(name):
     """No robots/*.toml: the default profile (no feet), limits from the model, the reference posture
@@ -348,6 +349,7 @@ def test_pinocchio_model_source():
 
 
 # ---------------------------------------------------------------------------- locked joints
+@pytest.mark.slow
 def test_locked_joints_reduce_the_model_and_the_profile():
     full = wbc.load_robot("ur5")
     robot = wbc.load_robot("ur5", locked_joints=["elbow_joint", "wrist_3_joint"])
@@ -365,6 +367,7 @@ def test_locked_joints_reduce_the_model_and_the_profile():
     assert res.qdot.shape == (4,)
 
 
+@pytest.mark.slow
 def test_locked_joints_on_a_floating_base_and_an_mjcf(tmp_path):
     talos = wbc.load_robot("talos", locked_joints=["arm_left_1_joint", "arm_left_2_joint"])
     assert talos.floating_base and talos.na == 30
@@ -374,6 +377,7 @@ def test_locked_joints_on_a_floating_base_and_an_mjcf(tmp_path):
     assert plant.model.nv == 2
 
 
+@pytest.mark.slow
 def test_unknown_locked_joint_is_a_model_error():
     with pytest.raises(ModelError, match="no joint 'elbow'.*elbow_joint"):
         wbc.load_robot("ur5", locked_joints=["elbow"])

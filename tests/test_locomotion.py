@@ -224,6 +224,7 @@ def _trot_planner(vx=0.3):
     return robot, ctl, tick, after
 
 
+@pytest.mark.slow
 def test_planning_tick_allocates_nothing_in_steady_state():
     import gc
     import tracemalloc
@@ -272,6 +273,7 @@ def test_planning_tick_allocates_nothing_in_steady_state():
     assert abs(net) <= 4096, msg
 
 
+@pytest.mark.slow
 def test_planning_writes_targets_in_place_and_contacts_only_at_switches():
     robot, ctl, tick, after = _trot_planner()
     base_target, swing_targets = ctl.base.target, [s.target for s in ctl.swing]
@@ -311,6 +313,7 @@ def test_planning_writes_targets_in_place_and_contacts_only_at_switches():
     assert n_changes >= 8 and len(calls) == n_changes
 
 
+@pytest.mark.slow
 def test_foothold_reads_the_cached_state():
     # the scalar quaternion path against pinocchio's rotation of the base, at a tilted, turned base
     from wbc.gaits import raibert_target

@@ -22,6 +22,7 @@ def _reach_stack(r, offset):
     return Stack([[ee], [PostureTask(r, joints=r.joint_names[3:], gain=1.0)]]), tgt
 
 
+@pytest.mark.slow
 def test_reach_far_target_without_slip(robot):
     st, tgt = _reach_stack(robot, [1.5, 1.0, -0.1])  # beyond the arm's reach: the base must drive
     L = MobileManipulatorIK(robot, st).run(robot.q0, 8.0, dt=0.01)
@@ -43,6 +44,7 @@ def test_plain_ik_would_slip(robot):
     assert abs(lateral_velocity_of(robot, robot.q0, qd)) < 1e-12
 
 
+@pytest.mark.slow
 def test_base_trajectory_tracking(robot):
     mm = MobileManipulatorIK(robot, Stack([[PostureTask(robot, joints=robot.joint_names[3:], gain=1.0)]]))
     q0 = robot.q0.copy()

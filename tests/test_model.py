@@ -86,6 +86,7 @@ def body_terms(model, q):
 
 
 # ---------------------------------------------------------------------------------- M, g, b
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ALL)
 def test_mass_matrix_spd_and_projected_newton_euler(name):
     """M = sum_i (J_Si^T m_i J_Si + J_Ri^T Theta_Si J_Ri) (+ reflected rotor armature), SPD."""

@@ -109,6 +109,7 @@ def test_without_gravity_feedforward_transient_sags_but_no_steady_error(arm):
     assert errs[False] > 5 * errs[True] and errs[False] > 0.1
 
 
+@pytest.mark.slow
 def test_Tp_below_Tm_rejected_and_unstable_in_the_plant(arm):
     robot, jm, plant, Mdiag, grav = arm
     j = 4  # wrist_2
@@ -150,6 +151,7 @@ def _track(robot, motor, T=3.0):
     return np.sqrt((E**2).mean(axis=0)), plant
 
 
+@pytest.mark.slow
 def test_torque_mode_fast_current_loop_is_the_ideal_torque_plant():
     """Computed torque (w = 20 rad/s) tracking 0.5 Hz sines on all joints.  Ideal torque plant vs
     JointMotors(mode="torque", current_bandwidth=2000 rad/s, L_a = 0.5 mH, F_m = 1e-5 (0.1 N m s/rad

@@ -361,6 +361,7 @@ def _sim(robot, planner, gait, cmd, duration, period=None, duty=None):
                     write_files=False, gait={"planner": planner, "name": gait, "period": period, "duty": duty})
 
 
+@pytest.mark.slow
 def test_command_beyond_the_gait_is_refused_with_flags():
     with pytest.raises(InfeasibleCommandError, match=r"at most 1\.\d+ m/s.*--period, --duty, --gait"):
         _sim("go2", "mpc", "trot", (3.0, 0.0, 0.0), 0.1)
@@ -382,6 +383,7 @@ def test_cli_refuses_in_one_line(capsys, tmp_path):
     assert rc == 2 and len(err) == 1 and "duty" in err[0]
 
 
+@pytest.mark.slow
 def test_go2_mpc_trot_short():
     s = _sim("go2", "mpc", "trot", (1.0, 0.0, 0.0), 2.0)
     assert not s["fell"] and s["solver_failures"] == 0
@@ -391,6 +393,7 @@ def test_go2_mpc_trot_short():
     assert s["mean_speed"]["vx"] > 0.6
 
 
+@pytest.mark.slow
 def test_go2_mpc_pronk_flight_phases():
     s = _sim("go2", "mpc", "pronk", (0.3, 0.0, 0.0), 1.5)
     assert not s["fell"] and s["solver_failures"] == 0 and s["gait"] == "pronk"

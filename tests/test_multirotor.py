@@ -94,6 +94,7 @@ def _step_run(mr, target, yaw=0.0, T=7.0, dt=0.002):
     return np.arange(1, traj.shape[0] + 1) * dt, traj
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("axis", [0, 1, 2])
 def test_one_metre_steps(mr, axis):
     target = np.zeros(3)
@@ -108,6 +109,7 @@ def test_one_metre_steps(mr, axis):
     assert np.abs(traj[:, others]).max() < 0.02               # decoupled
 
 
+@pytest.mark.slow
 def test_yaw_turn_90_deg(mr):
     t, traj = _step_run(mr, np.zeros(3), yaw=np.pi / 2, T=5.0)
     psi = traj[:, 5]

@@ -203,6 +203,7 @@ def test_nullspace_torque_does_not_disturb_task_acceleration():
 
 
 # ---------------------------------------------------------------------- OSC closed loop
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["ur5", "panda"])
 def test_osc_tracks_circle(name):
     robot = wbc.load_robot(name)
@@ -245,6 +246,7 @@ def test_osc_tracks_circle(name):
 
 
 # ---------------------------------------------------------------------- hybrid motion / force
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["ur5", "panda"])
 def test_hybrid_force_motion_on_table(name):
     robot = wbc.load_robot(name)
@@ -343,6 +345,7 @@ def test_multi_objective_priority_vs_equal(ur5):
         assert np.abs(plant.data.qacc - ctl.last.udot).max() < 1e-8
 
 
+@pytest.mark.slow
 def test_multi_objective_closed_loop(ur5):
     """Priority converges to target A; equal priority to the midpoint of A and B."""
     robot = ur5

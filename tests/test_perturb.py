@@ -156,6 +156,7 @@ def test_friction_patch_under_one_foot():
     assert math.isclose(c.friction[0], 0.2)
 
 
+@pytest.mark.slow
 def test_unknown_gain_and_foot_are_refused():
     sc = load_scenario("trot")
     with pytest.raises(ConfigError, match="did you mean 'swing_kp'"):
@@ -189,6 +190,7 @@ def _summary_file(tmp_path, name, seed):
     return {k: v for k, v in d.items() if k not in TIMING_KEYS}
 
 
+@pytest.mark.slow
 def test_same_seed_same_summary_other_seed_other(tmp_path):
     """trot_push pushes about every 2 s from t = 2 +- 0.5 s, so a 2.6 s run has its first push."""
     a = _summary_file(tmp_path, "a", 7)

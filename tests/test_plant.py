@@ -129,6 +129,7 @@ def test_state_conversion_round_trip_and_frame_velocities(setup):
     assert np.abs(pin.difference(robot.model, q, qs)).max() < 1e-12 and np.abs(v - vs).max() < 1e-12
 
 
+@pytest.mark.slow
 def test_solo12_stands_under_pd_plus_gravity():
     robot = wbc.load_robot("solo12")
     plant = MujocoPlant(robot)

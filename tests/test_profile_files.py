@@ -56,6 +56,7 @@ def test_the_no_profile_advice_works_when_followed_literally(tmp_path, monkeypat
         assert wbc.load_robot(p).profile.feet == ("lf_foot", "rf_foot", "lh_foot", "rh_foot")
 
 
+@pytest.mark.slow
 def test_a_profile_file_is_loaded_by_path(tmp_path, monkeypatch):
     ur5 = wbc.load_profile("ur5")
     text = ur5.path.read_text()

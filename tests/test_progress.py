@@ -9,6 +9,8 @@ import io
 import subprocess
 import sys
 
+import pytest
+
 from wbc.progress import MARKS, Progress
 
 
@@ -72,6 +74,7 @@ def test_disabled_or_empty_prints_nothing():
         assert out.getvalue() == ""
 
 
+@pytest.mark.slow
 def test_humanoid_run_logs_a_few_lines(tmp_path):
     """``wbc run stand_push`` (Talos) with stderr a pipe: the four progress lines, no ``\\r``
     (on main: one line of 50 ``\\r`` updates for these 50 ticks, one per 2 %)."""

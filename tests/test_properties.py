@@ -205,6 +205,7 @@ def _same_optimum(stack, r, a, b) -> bool:
     return abs(ra[0] - rb[0]) <= 1e-4 * max(1.0, rb[0])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["solo12", "talos"])
 @given(seed=st.integers(0, 2**31 - 1), n_levels=st.integers(1, 3))
 def test_legged_inverse_dynamics(name, seed, n_levels):

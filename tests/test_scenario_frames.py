@@ -24,6 +24,7 @@ def _frame_tasks(cfg):
     return [t for lv in cfg.stack.levels for t in lv.tasks if hasattr(t, "frame")]
 
 
+@pytest.mark.slow
 def test_reach_runs_on_the_panda_with_the_panda_end_effector():
     s = run_ik_stack("reach", robot="panda")
     assert s["converged"], s["max_error"]
@@ -35,6 +36,7 @@ def test_reach_runs_on_the_panda_with_the_panda_end_effector():
     assert np.abs(p - target).max() < 4e-6  # measured 3.9e-7 m (Pinocchio's FK at the final q)
 
 
+@pytest.mark.slow
 def test_every_shipped_ik_stack_builds_on_its_own_robot_with_the_profile_frames():
     for name in list_ik_stacks():
         d = read_toml(scenario_path(name))
@@ -53,6 +55,7 @@ def test_a_stack_on_another_quadruped_takes_its_feet_and_base():
     assert [t.frame for t in _frame_tasks(cfg)] == [*prof.feet, prof.base_frame]
 
 
+@pytest.mark.slow
 def test_a_robot_whose_profile_lacks_the_role_is_refused_by_name(capsys):
     with pytest.raises(ConfigError, match=r"frame '@end_effector': robot 'solo12' has no end_effector"):
         read_stack_file("reach", robot="solo12")

@@ -233,6 +233,7 @@ def test_feet_argument_is_checked_and_free_flight_is_explicit(b1):
 FAST = ["kinova", "double_pendulum_continuous", "falcon_bravo7_no_ee", "solo12", "ur5"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", FAST)
 def test_random_configuration_with_unbounded_joints(name):
     """kinova (fixed, nq 9 nv 6), a continuous double pendulum, a floating bravo7 (nq 16 nv 12), and

@@ -65,6 +65,7 @@ def _robot(robots, name):
     return robots[name]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, fa, fb", PAIRS)
 def test_relative_frame_error_against_pinocchio_placements(robots, name, fa, fb):
     """e = [offset* - (r_B - r_A); log3(R_A R* R_B^T)]: zero at the target taken from the robot, and

@@ -133,6 +133,7 @@ def test_duplicated_feet(tmp_path):
     raises(ConfigError, lambda: load_profile(f), "p.toml", "[feet] frames", "FL_FOOT", "more than once")
 
 
+@pytest.mark.slow
 def test_feet_must_exist_in_the_model(tmp_path):
     f = profile_file(tmp_path, edited('"HR_FOOT"]', '"HR_FOT"]'))
     load_profile(f)  # the frames are checked where the model is loaded
@@ -196,6 +197,7 @@ def test_bad_actuation_values(tmp_path):
     raises(ConfigError, lambda: load_profile(f), "[actuation] type", "rocket")
 
 
+@pytest.mark.slow
 def test_dynamics_section_gives_per_joint_arrays(tmp_path):
     f = profile_file(tmp_path, SOLO + "[dynamics]\ncoulomb = 0.05\nviscous = [" + ", ".join(["0.01"] * 12)
                      + "]\n")
@@ -222,6 +224,7 @@ def test_dynamics_list_of_the_wrong_size_is_refused_at_load(tmp_path):
     raises(ConfigError, lambda: wbc.load_robot("solo12", profile=str(f)), "[dynamics] armature", "12")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list_profiles())
 def test_every_shipped_profile_follows_the_schema_and_loads(name):
     p = load_profile(name)
@@ -362,6 +365,7 @@ def test_joint_limits_arguments_are_checked():
     assert JointLimits(r).robot is r
 
 
+@pytest.mark.slow
 def test_stack_file_values_of_the_wrong_type_are_config_errors(tmp_path):
     from wbc.config import load_stack
 
@@ -431,6 +435,7 @@ def test_non_finite_dynamics_after_the_pass_raise_and_leave_the_model_not_update
     raises(ModelError, lambda: r.nle, "update")
 
 
+@pytest.mark.slow
 def test_profile_torso_frame_is_checked_against_the_model(tmp_path):
     from wbc.model.loader import load_robot
     from wbc.profiles import data_dir

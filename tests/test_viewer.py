@@ -215,6 +215,7 @@ def test_playback_size_and_validation(solo, tmp_path):
 # --------------------------------------------------------------------------- #
 # (b) it renders, and the robot is visible
 # --------------------------------------------------------------------------- #
+@pytest.mark.slow
 def test_playback_renders_robot_in_chromium(solo, tmp_path):
     qs, dt = _motion(solo)
     with_robot = write_playback(tmp_path / "robot.html", solo.model, solo.visual_model, qs, dt)
@@ -291,6 +292,7 @@ def _synthetic_run(T=800, dt=0.005, nf=4, na=12, seed=0):
     )
 
 
+@pytest.mark.slow
 def test_plot_run_png(tmp_path):
     from PIL import Image
 

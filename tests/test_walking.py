@@ -95,6 +95,7 @@ def test_dcm_plan_obeys_the_exponential_dynamics_and_ends_at_rest():
         np.testing.assert_allclose(plan.evaluate(t)[0], s.p0 + (xi0 - s.p0) * math.exp(w * (t - s.t0)), atol=1e-12)
 
 
+@pytest.mark.slow
 def test_dcm_plan_com_is_bounded_lipm_motion():
     """A CoM started on the plan's DCM (x' = w (xi - x)) follows the LIPM of the planned ZMP (RK4)
     and ends at rest over the last ZMP: the DCM plan is the bounded solution."""
@@ -269,6 +270,7 @@ def test_support_polygon_margin_and_projection():
 
 
 # ------------------------------------------------------------------------------------ profiles
+@pytest.mark.slow
 def test_g1_profile_soles_and_urdf_torque_limits():
     import example_robot_data as erd
     import pinocchio as pin
@@ -300,6 +302,7 @@ def test_g1_profile_soles_and_urdf_torque_limits():
     assert all(abs(z) < 1e-12 for z in plant.foot_lowest_z(plant.state()[0]).values())
 
 
+@pytest.mark.slow
 def test_profile_frames_and_walk_table_errors(tmp_path):
     from wbc.profiles import load_profile
 
@@ -319,6 +322,7 @@ def test_profile_frames_and_walk_table_errors(tmp_path):
 
 
 # ------------------------------------------------------------------------------------ bad input
+@pytest.mark.slow
 def test_walking_rejects_non_humanoids_and_robots_without_soles(tmp_path):
     from wbc.profiles import load_profile
     from wbc.run_humanoid import simulate_humanoid
@@ -342,6 +346,7 @@ def test_walking_rejects_non_humanoids_and_robots_without_soles(tmp_path):
         simulate_humanoid(sc, write_files=False, progress=False)
 
 
+@pytest.mark.slow
 def test_walking_command_beyond_the_step_limits_is_an_error():
     from wbc.run_humanoid import simulate_humanoid
     from wbc.scenario import Scenario
@@ -408,6 +413,7 @@ def _check_walk(s, v_cmd, *, min_steps, rel=0.2, zmp_tol=0.0, max_degraded=0):
     assert s["foot_slip_max_m"] < 0.01, msg
 
 
+@pytest.mark.slow
 def test_talos_starts_walking_and_stops_short():
     """3.5 s: the start (1 s of double support moving the ZMP onto the left sole, the right foot
     steps first), two steps toward 0.2 m/s (the command ramps at 0.5 m/s^2); the acceptance checks
@@ -424,6 +430,7 @@ def test_talos_walks_10s_forward():
     _check_walk(s, (0.2, 0.0, 0.0), min_steps=8)
 
 
+@pytest.mark.slow
 def test_humanoid_run_writes_files_and_playback_shows_the_robot(tmp_path):
     """A short Talos run writes playback.html, plots.png and summary.json; headless Chromium draws
     the humanoid in playback.html (solid non-sky shapes near the centre, where the camera follows
@@ -471,6 +478,7 @@ def test_g1_walks_at_0p3_short():
     _check_walk(s, (0.3, 0.0, 0.0), min_steps=5, zmp_tol=5e-4, max_degraded=3)
 
 
+@pytest.mark.slow
 def test_walking_angular_momentum_feedforward_moves_the_com_command():
     """The CoM acceleration command is the LIPM one plus the ZMP shift of the angular-momentum
     rate: c'' = w^2 (c - p) + (-Ldot_y, Ldot_x) / (m z)."""
@@ -489,6 +497,7 @@ def test_walking_angular_momentum_feedforward_moves_the_com_command():
     np.testing.assert_allclose(a1[:2] - a0[:2], np.array([3.0, 2.0]) / mz, rtol=1e-6, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_walking_zmp_clamp_blends_toward_the_loaded_sole():
     """A ZMP command between the feet: on the hull of both soles when both carry weight, on the
     loaded sole alone when the other's force bound is zero, and in between, by the share of the
@@ -505,6 +514,7 @@ def test_walking_zmp_clamp_blends_toward_the_loaded_sole():
     assert np.allclose(ctl._clamp_zmp(mid, [0.6, 1.0]), mid)
 
 
+@pytest.mark.slow
 def test_walking_lift_gate_holds_the_double_support_while_the_dcm_is_beyond_reach():
     """Step timing: in the double support after a touchdown the next lift-off waits (this step's
     end and the later steps shift by a tick) while the DCM predicted at the next touchdown, run
