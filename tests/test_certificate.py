@@ -150,9 +150,9 @@ def test_a_corrupted_row_is_caught():
 
     def broken_fill(p, robot_, dt):
         orig(p, robot_, dt)
-        p.G[p.dyn_rows] = 0.0
-        p.lo[p.dyn_rows] = 0.0
-        p.hi[p.dyn_rows] = 0.0
+        p.G[p.dyn.dynamics] = 0.0
+        p.lo[p.dyn.dynamics] = 0.0
+        p.hi[p.dyn.dynamics] = 0.0
 
     import wbc.formulations.base as base_mod
 
@@ -162,7 +162,7 @@ def test_a_corrupted_row_is_caught():
         res = idf.solve()
     finally:
         base_mod.fill = orig
-    assert plan.dyn_rows.stop > plan.dyn_rows.start
+    assert plan.dyn.dynamics.stop > plan.dyn.dynamics.start
     assert res.status == "failed"
     assert "equations of motion on the base rows" in res.message, res.message
 

@@ -177,8 +177,10 @@ from wbc.tasks.base import Task  # noqa: E402
 from wbc.tasks.contact import Contact6D, PointContact  # noqa: E402
 from wbc.tasks.limits import JointLimits  # noqa: E402
 
-BUFFERS = ("G", "lo", "hi", "Jfeat", "drift", "val", "rot", "Jv", "t_e", "t_rhs", "t_J", "c_rhs", "c_J", "Jf",
-           "cweights", "cw_share")
+#: (record, field) of the plan buffers the fills write (wbc/plan_records.py; "": the plan itself)
+BUFFERS = (("", "G"), ("", "lo"), ("", "hi"), ("feat", "Jfeat"), ("feat", "drift"), ("feat", "val"), ("feat", "rot"),
+           ("feat", "Jv"), ("tasks", "e"), ("tasks", "rhs"), ("tasks", "J"), ("contact", "rhs"), ("contact", "J"),
+           ("contact", "Jf"), ("contact", "cweights"), ("force_reg", "share"))
 TASK_FRAMES = {"ur5": ["tool0", "wrist_2_link", "forearm_link"], "solo12": ["base_link", "FL_FOOT", "HR_FOOT"],
                "talos": ["torso_2_link", "gripper_left_joint", "left_sole_link", "arm_right_4_link"]}
 
@@ -273,8 +275,8 @@ def _state(robot, rng):
 
 def _compare(ref, ker) -> float:
     worst = 0.0
-    for name in BUFFERS:
-        a, b = getattr(ker, name), getattr(ref, name)
+    for rec, name in BUFFERS:
+        a, b = (getattr(getattr(p, rec) if rec else p, name) for p in (ker, ref))
         assert a.shape == b.shape, name
         if a.size == 0:
             continue
@@ -338,7 +340,8 @@ def test_kernel_fill_equals_python_fill(name, level, options, monkeypatch):
         assert p_ref.kernel is None and p_ker.kernel is not None
         gain, a_max = float(rng.uniform(0.1, 1.0)), float(rng.uniform(5, 100))
         for p in (p_ref, p_ker):  # the joint limits' parameters, and (tick 3) their arrays replaced
-            for cn, _ in p.py_constraints:
+            for e in p.py_constraints:
+                cn = e.constraint
                 if isinstance(cn, JointLimits):
                     cn.gain, cn.a_max = gain, a_max
                     if tick == 3:
@@ -424,11 +427,11 @@ def test_kernel_bind_rejects_a_corrupt_plan(monkeypatch):
     monkeypatch.setenv("WBC_KERNEL", "0")
     form = InverseDynamics(robot, Stack([[ComTask(robot)]]), [PointContact(f, robot) for f in robot.profile.feet])
     plan = form.ensure_plan(form.dt)
-    plan.c_dst[0] = plan.G.shape[0]  # one past the last row
+    plan.contact.dst[0] = plan.G.shape[0]  # one past the last row
     with pytest.raises(InputError, match="c_dst"):
         kernel.PlanKernel(plan, robot)
-    plan.c_dst[0] = 0
-    plan.t_src[0] = -1
+    plan.contact.dst[0] = 0
+    plan.tasks.src[0] = -1
     with pytest.raises(InputError, match="t_src"):
         kernel.PlanKernel(plan, robot)
 

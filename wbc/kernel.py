@@ -147,32 +147,33 @@ class PlanKernel:
         self._bind(plan, robot)
 
     def _bind(self, plan, robot) -> None:
-        acc = plan.level_kind == "acceleration"
-        self._ori = [e for e in plan.t_entries if e[4] is not None]  # frame tasks with orientation rows
+        lay, ft, tk, ct, fr, fg, dy = plan.layout, plan.feat, plan.tasks, plan.contact, plan.friction, \
+            plan.force_reg, plan.dyn
+        acc = lay.level_kind == "acceleration"
+        self._ori = [e for e in tk.entries if e.ori is not None]  # frame tasks with orientation rows
         ori = np.zeros((len(self._ori), 6), dtype=np.int64)
         for i, e in enumerate(self._ori):
-            e0, e1, axes = e[4]
-            ori[i, :3] = e0, e1, e[3]
+            e0, e1, axes = e.ori.e0, e.ori.e1, e.ori.axes
+            ori[i, :3] = e0, e1, e.slot
             ori[i, 3:3 + e1 - e0] = np.arange(3) if axes is None else axes
         self.ori_target = np.zeros((len(self._ori), 3, 3))
-        contacts = plan.contacts
-        index = {id(c): i for i, c in enumerate(contacts)}
-        sixd = np.array([(s, f0) for _, s, f0, _ in plan.sixd], dtype=np.int64).reshape(-1, 2)
+        index = {id(c): i for i, c in enumerate(ct.contacts)}
+        sixd = np.array([(sj.slot, sj.f0) for sj in ct.soles], dtype=np.int64).reshape(-1, 2)
         # the soles' corners and friction parameters: copied from the contacts every tick (fill), as
         # the Python fill reads them every tick
-        self.corners = np.zeros((len(plan.sixd), 4, 3))
-        fr6d = np.array([(s, sl.start, sl.stop, f0, index[id(c)]) for c, s, sl, f0, *_ in plan.fr6d],
+        self.corners = np.zeros((len(ct.soles), 4, 3))
+        fr6d = np.array([(sf.slot, sf.rows.start, sf.rows.stop, sf.col0, index[id(sf.contact)]) for sf in fr.soles],
                         dtype=np.int64).reshape(-1, 5)
-        self.fr6d_par = np.array([(c.mu, c.n_faces, c.f_min, c.f_max) for c, *_ in plan.fr6d],
-                                 dtype=float).reshape(-1, 4)
-        self.reg_fref = np.zeros(plan.reg_sw.shape[0])
-        self._own_fref = plan.force_reference != "weight_share"
-        self._physics = plan.physics.filled  # the plan's one decision (wbc.plan.PhysicsLayout)
+        self.fr6d_par = np.array([(sf.contact.mu, sf.contact.n_faces, sf.contact.f_min, sf.contact.f_max)
+                                  for sf in fr.soles], dtype=float).reshape(-1, 4)
+        self.reg_fref = np.zeros(fg.sw.shape[0])
+        self._own_fref = fg.reference != "weight_share"
+        self._physics = lay.physics.filled  # the plan's one decision (wbc.plan_records.PhysicsLayout)
         # joint limits (plan.limit_blocks: the built-in constraint classes, exactly, with their fixed
         # row count) run in C++ on their own arrays; every other constraint stays a Python entry
         self._limits = plan.limit_blocks
         native = {id(b.constraint) for b in self._limits}
-        self.py_constraints = [e for e in plan.py_constraints if id(e[0]) not in native]
+        self.py_constraints = [e for e in plan.py_constraints if id(e.constraint) not in native]
         self.lim_par = np.zeros((len(self._limits), 2))
         lim = {"lim_head": np.array([(b.kind, b.rows.start, b.rows.stop - b.rows.start) for b in self._limits],
                                     dtype=np.int64).reshape(-1, 3),
@@ -184,26 +185,26 @@ class PlanKernel:
             lim[f"lim{i}_idx"], lim[f"lim{i}_vmax"] = arrays[0], arrays[1]
             if len(arrays) == 4:
                 lim[f"lim{i}_lo"], lim[f"lim{i}_hi"] = arrays[2], arrays[3]
-        dr, tl, rg = plan.dyn_rows, plan.tl_rows, plan.reg_rows
+        dr, tl, rg = dy.dynamics, dy.torque_limits, fg.rows
         spec = dict(
-            acc=int(acc), physics=int(self._physics), eliminate_tau=int(plan.eliminate_tau),
-            c_has_kd=int(plan.c_has_kd), c_has_kp=int(bool(plan.c_anchor_entries)), jf_is_cJ=int(plan.jf_is_cJ),
-            weight_share=int(not self._own_fref), floating=int(robot.floating_base), nb=plan.nb, nF=plan.nF,
-            com_row=plan.com_row, joint_row=plan.joint_row, dyn0=dr.start, dyn1=dr.stop, tl0=tl.start,
-            tl1=tl.stop, reg0=rg.start, reg1=rg.stop, mass=robot.mass, weight_mg=plan.weight_mg,
-            frame_ids=_i64(plan.frame_ids), need_pose=plan.need_pose, Jfeat=plan.Jfeat, drift=plan.drift,
-            val=plan.val, Jv=plan.Jv, rot=plan.rot, joint_q=_i64(plan.joint_q), q=robot.q, v=robot.v,
+            acc=int(acc), physics=int(self._physics), eliminate_tau=int(lay.eliminate_tau),
+            c_has_kd=int(ct.has_kd), c_has_kp=int(bool(ct.anchors)), jf_is_cJ=int(ct.jf_is_cJ),
+            weight_share=int(not self._own_fref), floating=int(robot.floating_base), nb=lay.nb, nF=lay.nF,
+            com_row=ft.com_row, joint_row=ft.joint_row, dyn0=dr.start, dyn1=dr.stop, tl0=tl.start,
+            tl1=tl.stop, reg0=rg.start, reg1=rg.stop, mass=robot.mass, weight_mg=fg.weight_mg,
+            frame_ids=_i64(ft.frame_ids), need_pose=ft.need_pose, Jfeat=ft.Jfeat, drift=ft.drift,
+            val=ft.val, Jv=ft.Jv, rot=ft.rot, joint_q=_i64(ft.joint_q), q=robot.q, v=robot.v,
             gravity=robot.gravity, G=plan.G, lo=plan.lo, hi=plan.hi,
-            t_src=_i64(plan.t_src), t_dst=_i64(plan.t_dst), t_sw=plan.t_sw, t_skp=plan.t_skp, t_skd=plan.t_skd,
-            t_sgain=plan.t_sgain, t_tgt=plan.t_tgt, t_c0=plan.t_c0, t_J=plan.t_J, t_e=plan.t_e,
-            t_rhs=plan.t_rhs, ori=ori, ori_target=self.ori_target,
-            c_src=_i64(plan.c_src), c_dst=_i64(plan.c_dst), c_kd=plan.c_kd, c_kp=plan.c_kp,
-            c_anchor=plan.c_anchor, c_rhs=plan.c_rhs, c_J=plan.c_J, jf_src=_i64(plan.jf_src), Jf=plan.Jf,
-            sixd=sixd, sixd_corners=self.corners, fr_normal_rows=_i64(plan.fr_normal_rows),
-            fr_point_fmax=plan.fr_point_fmax, fr_point_fmin=plan.fr_point_fmin,
-            fr_point_contact=_i64(plan.fr_point_contact), fr6d=fr6d, fr6d_par=self.fr6d_par,
-            reg_contact=_i64(plan.reg_contact), reg_coef=plan.reg_coef, reg_sw=plan.reg_sw,
-            reg_fref=self.reg_fref, cweights=plan.cweights, cw_share=plan.cw_share, **lim,
+            t_src=_i64(tk.src), t_dst=_i64(tk.dst), t_sw=tk.sw, t_skp=tk.skp, t_skd=tk.skd,
+            t_sgain=tk.sgain, t_tgt=tk.tgt, t_c0=tk.c0, t_J=tk.J, t_e=tk.e,
+            t_rhs=tk.rhs, ori=ori, ori_target=self.ori_target,
+            c_src=_i64(ct.src), c_dst=_i64(ct.dst), c_kd=ct.kd, c_kp=ct.kp,
+            c_anchor=ct.anchor, c_rhs=ct.rhs, c_J=ct.J, jf_src=_i64(ct.jf_src), Jf=ct.Jf,
+            sixd=sixd, sixd_corners=self.corners, fr_normal_rows=_i64(fr.normal_rows),
+            fr_point_fmax=fr.point_fmax, fr_point_fmin=fr.point_fmin,
+            fr_point_contact=_i64(fr.point_contact), fr6d=fr6d, fr6d_par=self.fr6d_par,
+            reg_contact=_i64(fg.contact), reg_coef=fg.coef, reg_sw=fg.sw,
+            reg_fref=self.reg_fref, cweights=ct.cweights, cw_share=fg.share, **lim,
         )
         try:
             self._handle = _kernel.bind_plan(spec, robot.model, robot.data)
@@ -230,22 +231,24 @@ class PlanKernel:
         if self._limits and self._limits_rebound():
             self._bind(plan, robot)
         for i, e in enumerate(self._ori):
-            np.copyto(self.ori_target[i], e[0].target_rotation())
+            np.copyto(self.ori_target[i], e.task.target_rotation())
         if self._physics:
-            w = plan.cweights
-            w[:] = [c.weight for c in plan.contacts]
-            for c, sl in plan.c_anchor_entries:
-                plan.c_anchor[sl] = c.anchor
-            for i, (c, *_) in enumerate(plan.sixd):
-                np.copyto(self.corners[i], c.corners)
+            ct = plan.contact
+            w = ct.cweights
+            w[:] = [c.weight for c in ct.contacts]
+            for a in ct.anchors:
+                ct.anchor[a.rows] = a.contact.anchor
+            for i, sj in enumerate(ct.soles):
+                np.copyto(self.corners[i], sj.contact.corners)
             par = self.fr6d_par
-            for i, (c, *_) in enumerate(plan.fr6d):
+            for i, sf in enumerate(plan.friction.soles):
+                c = sf.contact
                 if c.n_faces != par[i, 1]:
                     raise InputError(f"contact {c.name!r}: n_faces changed after its plan was compiled")
                 par[i, 0], par[i, 2], par[i, 3] = c.mu, c.f_min, c.f_max
             if self._own_fref:
                 ref = self.reg_fref
-                for i, c in enumerate(plan.contacts):
+                for i, c in enumerate(ct.contacts):
                     ref[3 * i:3 * i + 3] = c.f_ref.reshape(-1, 3).sum(axis=0)
         if self._limits:
             par = self.lim_par

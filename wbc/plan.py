@@ -10,15 +10,18 @@ structure of preallocated buffers and index arrays:
   equality rows are pre-multiplied by the square root of their weight (so the solver sees the
   weighted least-squares objective ``sum_i w_i (A_i x - b_i)^2 = ||G_i x - g_i||^2``);
 * ``lo``, ``hi`` (m): bounds; an equality row has ``lo == hi == sqrt(w) b``;
-* ``level_start`` (L + 1), ``level_neq`` (L), ``level_hard`` (L): where each level's rows are;
-* the *gather* arrays: ``frame_ids`` (the Pinocchio frames read each tick), ``Jfeat`` / ``drift`` /
-  ``val`` (one row per *feature*: 6 per frame, 3 for the CoM, 1 per actuated joint);
-* the *built-in task rows*: ``t_dst`` (rows of G), ``t_src`` (feature rows), per-row gains,
-  weights, targets and reference derivatives (copied from the task objects only when they change);
-* the physics index arrays of the inverse dynamics (contact features, force Jacobian sources,
-  friction bound rows, force regularisation rows), laid out by one :class:`PhysicsLayout` that the
-  compile, this module's fill and the kernel's binding all read: every compiled row is filled,
-  whatever the contact set (zero contacts included).
+* the frozen layout (:class:`~wbc.plan_records.PlanLayout`: n, the variable blocks, the level
+  table ``level_start`` (L + 1) / ``level_neq`` / ``level_hard``, the row groups, the senses);
+* one record per row block (wbc/plan_records.py), each holding its index arrays and preallocated
+  buffers: ``feat`` (the gather: the Pinocchio frames read each tick, and ``Jfeat`` / ``drift`` /
+  ``val``, one row per *feature*: 6 per frame, 3 for the CoM, 1 per actuated joint), ``tasks`` (the
+  built-in task rows: rows of G ``dst`` from feature rows ``src``, per-row gains, weights, targets
+  and reference derivatives, copied from the task objects only when they change), ``contact``,
+  ``dyn``, ``friction`` and ``force_reg`` (the physics of the inverse dynamics), laid out by one
+  :class:`PhysicsLayout` that the compile, this module's fill and the kernel's binding all read:
+  every compiled row is filled, whatever the contact set (zero contacts included);
+* named entries (no positional tuples): the built-in tasks' :class:`~wbc.plan_records.TaskEntry`,
+  a user's :class:`~wbc.plan_records.PyTaskEntry` / :class:`~wbc.plan_records.PyConstraintEntry`.
 
 :func:`fill` executes the plan for the current model state: one gather of the frames, then a fixed
 number of vectorised numpy operations (no per-row Python loop, no allocation of problem-sized
@@ -40,6 +43,10 @@ from .errors import InputError
 from .kernel import JOINT_LIMITS, JOINT_VELOCITY_LIMITS, PlanKernel
 from .kernel import enabled as kernel_enabled
 from .model.robot import RobotModel
+from .plan_records import (AnchorEntry, ComView, ContactRows, DynamicsRows, DynView, Features, ForceRegRows,
+                           FrameView, FrictionRows, LevelTable, LimitBlock, OrientationRows, PhysicsLayout, Plan,
+                           PlanLayout, PlanViews, PoseEntry, PyConstraintEntry, PyTaskEntry, RowGroup, Run, RunView,
+                           SoleFriction, SoleJacobian, TaskEntry, TaskRows, TorqueLimitView)
 from .tasks.base import Constraint, Task
 from .tasks.com import ComTask
 from .tasks.contact import Contact, Contact6D, PointContact
@@ -61,18 +68,6 @@ BUILTIN_TASKS = (FramePoseTask, FramePositionTask, FrameOrientationTask, ComTask
 
 
 @dataclass(eq=False)
-class RowGroup:
-    """A named block of rows (a task, a contact, the dynamics): for diagnostics and culprits."""
-
-    name: str
-    level: int
-    start: int
-    stop: int
-    equality: bool
-    code: int
-
-
-@dataclass(eq=False)
 class LevelSpec:
     """One level of a formulation's problem, before compilation."""
 
@@ -86,177 +81,24 @@ class LevelSpec:
     physics: list[str] = field(default_factory=list)
 
 
-@dataclass(frozen=True, eq=False)
-class LimitBlock:
-    """A built-in joint-limit constraint whose rows the compiled kernel fills on its own arrays
-    (wbc/tasks/limits.py: its ``idx``, ``vmax`` and, for a JointLimits, ``lo``, ``hi``, ``gain``,
-    ``a_max``), at ``rows`` of G; ``kind``: JOINT_LIMITS or JOINT_VELOCITY_LIMITS."""
-
-    constraint: Constraint
-    rows: slice
-    kind: int
-
-
-def _limit_blocks(py_constraints: list) -> list[LimitBlock]:
+def _limit_blocks(py_constraints: list[PyConstraintEntry]) -> list[LimitBlock]:
     """The constraints that are exactly JointLimits or JointVelocityLimits with a fixed row count (a
     JointLimits whose joint coordinates are not its velocity indices, on a robot with unbounded
     revolute (cos, sin) joints, stays a Python entry: the kernel indexes q and v alike)."""
     out = []
-    for cn, sl in py_constraints:
+    for e in py_constraints:
+        cn = e.constraint
         if cn.max_rows is not None:
             continue
         if type(cn) is JointVelocityLimits:
-            out.append(LimitBlock(cn, sl, JOINT_VELOCITY_LIMITS))
+            out.append(LimitBlock(cn, e.rows, JOINT_VELOCITY_LIMITS))
         elif type(cn) is JointLimits and np.array_equal(cn.idx, cn.vidx):
-            out.append(LimitBlock(cn, sl, JOINT_LIMITS))
+            out.append(LimitBlock(cn, e.rows, JOINT_LIMITS))
     return out
 
 
 #: the physics blocks a level may ask for (LevelSpec.physics)
 PHYSICS_BLOCKS = ("dynamics", "contact_motion", "friction", "torque_limits", "force_reg")
-
-
-@dataclass(frozen=True)
-class PhysicsLayout:
-    """Which physics blocks of the inverse dynamics a structure has, by row count (0: none).
-
-    The one decision that :func:`compile_plan` (which rows exist), :func:`fill` (which rows it
-    writes) and the kernel's binding (wbc/kernel.py) all read, so that every compiled row is filled
-    whatever the contact set, zero contacts included (docs/theory.md §5-§6):
-
-    * ``dynamics``: the equations of motion ``M u-dot + h = S^T tau + J_f^T F``, their nb unactuated
-      rows (tau eliminated) or all nv rows (full form), on every acceleration-level plan that asks;
-    * ``contact_motion``: ``J_c u-dot = -J-dot_c v ...``, 3 rows per point contact, 6 per sole;
-    * ``friction``: the number of contacts whose pyramids and normal-force bounds exist (each has
-      its own row count, ``force_inequalities``);
-    * ``torque_limits``: na rows ``-tau_max <= tau <= tau_max`` (tau from the actuated rows when it is
-      eliminated, the tau block itself otherwise);
-    * ``force_reg``: 3 rows per contact (its net force toward its reference), only with forces;
-    * ``nF``: the number of contact force variables.
-    """
-
-    dynamics: int = 0
-    contact_motion: int = 0
-    friction: int = 0
-    torque_limits: int = 0
-    force_reg: int = 0
-    nF: int = 0
-
-    @property
-    def filled(self) -> bool:
-        """Whether a tick runs the physics fill: a physics row exists, or contact forces do (the
-        force Jacobian J_f that the solution's torques read)."""
-        return bool(self.dynamics or self.contact_motion or self.friction or self.torque_limits
-                    or self.force_reg or self.nF)
-
-
-@dataclass(eq=False)
-class Plan:
-    """Buffers and index arrays of one compiled problem (see the module docstring)."""
-
-    key: tuple
-    level_kind: str  # VELOCITY | ACCELERATION
-    n: int
-    nv: int
-    nb: int
-    nF: int
-    blocks: dict[str, slice]
-    G: np.ndarray
-    lo: np.ndarray
-    hi: np.ndarray
-    sense: np.ndarray  # int32: 5 equality, 0 inequality (DAQP's convention)
-    level_names: list[str]
-    level_hard: np.ndarray
-    level_start: np.ndarray
-    level_neq: np.ndarray
-    groups: list[RowGroup]
-    # gather
-    frame_ids: np.ndarray
-    need_pose: np.ndarray
-    frame_list: list  # [(frame id, need_pose)] as Python ints/bools (what Pinocchio's bindings take)
-    pos: np.ndarray  # (k, 3)
-    rot: np.ndarray  # (k, 3, 3)
-    Jfeat: np.ndarray  # (K, nv)
-    drift: np.ndarray  # (K,)
-    val: np.ndarray  # (K,) current value of linear features (frame positions, CoM, joint positions)
-    Jv: np.ndarray  # (K,)
-    com_row: int  # first feature row of the CoM (-1: none)
-    joint_row: int  # first feature row of the joints
-    joint_q: np.ndarray  # indices in q of the actuated joints' positions
-    # built-in tasks
-    t_dst: np.ndarray  # rows of G of the built-in task rows (R)
-    t_runs: list  # [(g0, g1, r0, r1)]: contiguous runs, G rows g0:g1 <- task rows r0:r1
-    t_src: np.ndarray  # their feature rows
-    t_sw: np.ndarray  # sqrt(weight)
-    t_skp: np.ndarray  # sqrt(w) Kp
-    t_skd: np.ndarray  # sqrt(w) Kd
-    t_sgain: np.ndarray  # sqrt(w) K
-    t_tgt: np.ndarray  # linear targets (frame positions, CoM, joint positions)
-    t_c0: np.ndarray  # acceleration level: sqrt(w) (a_ref + Kd v_ref); velocity level: sqrt(w) v_ref
-    t_J: np.ndarray  # (R, nv) work buffer
-    t_e: np.ndarray
-    t_rhs: np.ndarray
-    t_tmp: np.ndarray
-    t_entries: list  # [task, r0, r1, slot, ori (local rows 0..dim of orientation axes), pver, rver]
-    t_pose: list  # [(pose task, r0, r1, axes)]: position targets read every tick (an SE3 edited in place)
-    py_tasks: list  # [(task, dst slice)]
-    py_constraints: list  # [(constraint, slice)]
-    # inverse dynamics physics
-    contacts: list[Contact]
-    c_dst: np.ndarray  # rows of G of the contact motion rows
-    c_runs: list  # contiguous runs of c_dst, as t_runs
-    c_src: np.ndarray  # their feature rows
-    c_J: np.ndarray  # (rows, nv) work buffer
-    c_has_kd: bool
-    c_kd: np.ndarray
-    c_kp: np.ndarray
-    c_anchor: np.ndarray
-    c_rhs: np.ndarray
-    c_anchor_entries: list  # [(point contact with kp, rows of c_dst)]
-    jf_src: np.ndarray  # feature rows of the point contacts' force Jacobian rows (-1: 6D corner rows)
-    jf_is_cJ: bool  # every contact is a point contact: J_f is the motion rows' Jacobian c_J
-    jf_points: np.ndarray  # rows of J_f filled from the features
-    Jf: np.ndarray  # (nF, nv)
-    sixd: list  # [(contact, slot, F offset, W buffer)]
-    dyn_rows: slice
-    tl_rows: slice
-    fr_normal_rows: np.ndarray  # rows of G bounding n.f of each contact point
-    fr_point_fmax: np.ndarray  # f_max share of each such row (f_max, or f_max / 4 for 6D corners)
-    fr_point_fmin: np.ndarray
-    fr_point_contact: np.ndarray  # contact index of each such row
-    fr6d: list  # [(contact, frame slot, rows, F offset, coef, basis buffer, block buffer, 4 corner views of G,
-    #               its 4 entries in the fr_point_* arrays, cos(pi / n_faces))]
-    reg_rows: slice  # 3 rows per contact: its net force (a point's force, a sole's corner sum)
-    reg_contact: np.ndarray  # contact index of each row
-    reg_sw: np.ndarray  # sqrt of each row's regularisation weight
-    reg_coef: np.ndarray  # normal * sqrt(w): the reference row is reg_coef * (weight share)
-    force_reference: str
-    weight_mg: float
-    eliminate_tau: bool
-    torque_limits: bool
-    cweights: np.ndarray  # contact ramp weights of this tick
-    fmax_buf: np.ndarray
-    fmin_buf: np.ndarray
-    cw_share: np.ndarray  # (n contacts) work buffer
-    physics: PhysicsLayout = field(default_factory=PhysicsLayout)  # which physics blocks exist
-    limit_blocks: list = field(default_factory=list)  # [LimitBlock]: the joint limits a kernel fills natively
-    tiebreak: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (n,) Hessian diagonal tie-break
-    contact_names: tuple = ()
-    contact_slices: list = field(default_factory=list)
-    eq_idx: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))  # equality rows
-    eq_buf: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    views: dict = field(default_factory=dict)  # preallocated views of the buffers (see _views)
-    kernel: PlanKernel | None = None  # the compiled fill (wbc/kernel.py); None: the Python fill below
-
-    @property
-    def n_levels(self) -> int:
-        return len(self.level_names)
-
-    def level_rows(self, k: int) -> tuple[slice, slice]:
-        """(equality rows, inequality rows) of level k."""
-        s, e = int(self.level_start[k]), int(self.level_start[k + 1])
-        q = s + int(self.level_neq[k])
-        return slice(s, q), slice(q, e)
 
 
 def structure_key(levels: list[LevelSpec], contacts: list[Contact], extra: tuple = ()) -> tuple:
@@ -411,17 +253,18 @@ class _Rows:
     groups: list[RowGroup] = field(default_factory=list)
     level_start: list[int] = field(default_factory=lambda: [0])
     level_neq: list[int] = field(default_factory=list)
-    t_rows: list[tuple[int, int]] = field(default_factory=list)  # (G row, feature row) per built-in task row
-    t_entries: list = field(default_factory=list)
-    t_pose: list = field(default_factory=list)  # (pose task, t_tgt start, stop, translation axes)
-    py_tasks: list = field(default_factory=list)
-    py_constraints: list = field(default_factory=list)
+    t_dst: list[int] = field(default_factory=list)  # G row of each built-in task row
+    t_src: list[int] = field(default_factory=list)  # its feature row
+    t_entries: list[TaskEntry] = field(default_factory=list)
+    t_pose: list[PoseEntry] = field(default_factory=list)
+    py_tasks: list[PyTaskEntry] = field(default_factory=list)
+    py_constraints: list[PyConstraintEntry] = field(default_factory=list)
     c_dst: list[int] = field(default_factory=list)
     c_src: list[int] = field(default_factory=list)
     c_kd: list[float] = field(default_factory=list)
     c_kp: list[float] = field(default_factory=list)
-    c_anchor_entries: list = field(default_factory=list)  # (point contact with a Baumgarte Kp, rows of c_dst)
-    fr_rows: list = field(default_factory=list)  # (contact index, friction rows of one contact)
+    c_anchor_entries: list[AnchorEntry] = field(default_factory=list)
+    fr_rows: list[tuple[int, slice]] = field(default_factory=list)  # (contact index, its friction rows)
     dyn_rows: slice = field(default_factory=lambda: slice(0, 0))
     tl_rows: slice = field(default_factory=lambda: slice(0, 0))
     reg_rows: slice = field(default_factory=lambda: slice(0, 0))
@@ -450,7 +293,7 @@ def _level_rows(rows: _Rows, robot: RobotModel, li: int, lv: LevelSpec, contacts
             _builtin_task_rows(rows, t, sl)
         else:
             rows.groups[-1].code = PY_TASK
-            rows.py_tasks.append((t, sl))
+            rows.py_tasks.append(PyTaskEntry(t, sl))
     if "force_reg" in lv.physics and layout.force_reg:
         rows.reg_rows = rows.add("force_regularization", li, layout.force_reg, True, FORCE_REG)
     rows.level_neq.append(rows.m - start)
@@ -469,7 +312,7 @@ def _level_rows(rows: _Rows, robot: RobotModel, li: int, lv: LevelSpec, contacts
                 raise _shape_error("constraint", cn, "acceleration_bounds" if acc else "velocity_bounds",
                                    "the lower bound l", ("k",), lo_)
             d = lo_.shape[0]
-        rows.py_constraints.append((cn, rows.add(cn.name, li, d, False, PY_CONSTRAINT)))
+        rows.py_constraints.append(PyConstraintEntry(cn, rows.add(cn.name, li, d, False, PY_CONSTRAINT)))
     rows.level_start.append(rows.m)
 
 
@@ -483,7 +326,7 @@ def _contact_motion_rows(rows: _Rows, li: int, c: Contact) -> None:
     rows.c_kd.extend([c.kd] * d)
     kp = c.kp if isinstance(c, PointContact) else 0.0
     if kp:
-        rows.c_anchor_entries.append((c, slice(len(rows.c_kp), len(rows.c_kp) + d)))
+        rows.c_anchor_entries.append(AnchorEntry(c, slice(len(rows.c_kp), len(rows.c_kp) + d)))
     rows.c_kp.extend([kp] * d)
 
 
@@ -491,7 +334,7 @@ def _builtin_task_rows(rows: _Rows, t: Task, sl: slice) -> None:
     """A built-in task's rows: G rows ``sl`` from its feature rows, its orientation and pose entries."""
     rows.groups[-1].code = (COM_TASK if isinstance(t, ComTask) else
                             POSTURE_TASK if isinstance(t, PostureTask) else FRAME_TASK)
-    r0 = len(rows.t_rows)
+    r0 = len(rows.t_dst)
     if isinstance(t, ComTask):
         src = rows.com_row + t._rows
         s = -1
@@ -503,8 +346,8 @@ def _builtin_task_rows(rows: _Rows, t: Task, sl: slice) -> None:
         feat = (np.arange(6) if isinstance(t, FramePoseTask) else
                 np.arange(3) if isinstance(t, FramePositionTask) else np.arange(3, 6))
         src = 6 * s + feat[t._rows]
-    for dst, sr in zip(range(sl.start, sl.stop), src):
-        rows.t_rows.append((dst, int(sr)))
+    rows.t_dst.extend(range(sl.start, sl.stop))
+    rows.t_src.extend(int(sr) for sr in src)
     ori = None
     if isinstance(t, (FramePoseTask, FrameOrientationTask)):
         # rows of e that hold orientation axes, and which axes of log3(R* R^T) they are
@@ -512,13 +355,13 @@ def _builtin_task_rows(rows: _Rows, t: Task, sl: slice) -> None:
         js = [j for j, r in enumerate(t._rows) if r >= o]
         axes = np.array([int(t._rows[j]) - o for j in js], dtype=np.intp)
         if js:
-            ori = (r0 + js[0], r0 + js[-1] + 1, None if axes.tolist() == [0, 1, 2] else axes)
+            ori = OrientationRows(r0 + js[0], r0 + js[-1] + 1, None if axes.tolist() == [0, 1, 2] else axes)
     if isinstance(t, FramePoseTask):  # its SE3 target may be edited in place: read every tick
         js = [j for j, r in enumerate(t._rows) if r < 3]
         if js:
-            rows.t_pose.append((t, r0 + js[0], r0 + js[-1] + 1,
-                                np.array([int(t._rows[j]) for j in js], dtype=np.intp)))
-    rows.t_entries.append([t, r0, r0 + t.dim, s, ori, -1, -1])
+            rows.t_pose.append(PoseEntry(t, r0 + js[0], r0 + js[-1] + 1,
+                                         np.array([int(t._rows[j]) for j in js], dtype=np.intp)))
+    rows.t_entries.append(TaskEntry(t, r0, r0 + t.dim, s, ori))
 
 
 @dataclass(eq=False)
@@ -530,7 +373,7 @@ class _ForceBlocks:
     reg_sw: np.ndarray
     reg_coef: np.ndarray
     jf_src: np.ndarray
-    sixd: list
+    sixd: list[SoleJacobian]
 
 
 def _force_blocks(G: np.ndarray, rows: _Rows, robot: RobotModel, contacts: list[Contact],
@@ -548,8 +391,8 @@ def _force_blocks(G: np.ndarray, rows: _Rows, robot: RobotModel, contacts: list[
     # its equilibrium with udot = 0; regularising each corner toward a quarter of the share put the
     # CoP at the sole centre and cost Talos |udot| = 0.69 at half-sitting)
     nc = len(contacts)
-    out = _ForceBlocks(np.repeat(np.arange(nc), 3), np.zeros(3 * nc), np.zeros(3 * nc),
-                       np.full(nF, -1, dtype=np.intp), [])
+    out = _ForceBlocks(np.repeat(np.arange(nc, dtype=np.int64), 3), np.zeros(3 * nc), np.zeros(3 * nc),
+                       np.full(nF, -1, dtype=np.int64), [])
     rg = rows.reg_rows
     foff = 0
     for ci, c in enumerate(contacts):
@@ -560,7 +403,7 @@ def _force_blocks(G: np.ndarray, rows: _Rows, robot: RobotModel, contacts: list[
             # J_corners (12 x nv) = W (12 x 6) J6 with W = [I, -[R c_j]x] per corner
             W = np.zeros((12, 6))
             W[np.arange(12), np.tile(np.arange(3), 4)] = 1.0
-            out.sixd.append((c, s, foff, W))
+            out.sixd.append(SoleJacobian(c, s, foff, W))
         sw = math.sqrt(c.reg_weight)
         out.reg_sw[3 * ci:3 * ci + 3] = sw
         out.reg_coef[3 * ci:3 * ci + 3] = sw * c.normal
@@ -574,13 +417,13 @@ def _force_blocks(G: np.ndarray, rows: _Rows, robot: RobotModel, contacts: list[
 @dataclass(eq=False)
 class _FrictionBlocks:
     """The friction rows' index arrays: the normal-force rows (whose bounds follow the contact's ramp
-    weight) and the soles' pyramid records (see Plan.fr6d)."""
+    weight) and the soles' pyramid records (:class:`~wbc.plan_records.SoleFriction`)."""
 
     normal: list[int] = field(default_factory=list)
     fmax: list[float] = field(default_factory=list)
     fmin: list[float] = field(default_factory=list)
     contact: list[int] = field(default_factory=list)
-    fr6d: list = field(default_factory=list)
+    fr6d: list[SoleFriction] = field(default_factory=list)
 
 
 def _friction_blocks(G: np.ndarray, lo: np.ndarray, hi: np.ndarray, rows: _Rows, contacts: list[Contact],
@@ -613,8 +456,8 @@ def _friction_blocks(G: np.ndarray, lo: np.ndarray, hi: np.ndarray, rows: _Rows,
             out.fmax.append(c.f_max / 4)
             out.fmin.append(c.f_min / 4)
             out.contact.append(ci)
-        out.fr6d.append((c, rows.slots[c.frame_id], sl, f0, coef, np.zeros((3, 3)), np.zeros((m1, 3)), blocks6,
-                         fidx, math.cos(math.pi / c.n_faces)))
+        out.fr6d.append(SoleFriction(c, rows.slots[c.frame_id], sl, f0, coef, np.zeros((3, 3)), np.zeros((m1, 3)),
+                                     blocks6, fidx, math.cos(math.pi / c.n_faces)))
     return out
 
 
@@ -622,83 +465,95 @@ def _assemble(robot: RobotModel, levels: list[LevelSpec], contacts: list[Contact
               level_kind: str, n: int, blocks: dict[str, slice], G: np.ndarray, lo: np.ndarray, hi: np.ndarray,
               sense: np.ndarray, feat: _Features, rows: _Rows, forces: _ForceBlocks, fric: _FrictionBlocks,
               layout: PhysicsLayout, eliminate_tau: bool, torque_limits: bool, force_reference: str) -> Plan:
-    """The :class:`Plan` of the laid-out rows: its arrays, work buffers and views (no kernel yet)."""
+    """The :class:`Plan` of the laid-out rows: its layout, records, work buffers and views (no kernel yet)."""
     nv, nF, na = robot.nv, layout.nF, robot.na
-    k, K = len(feat.slots), feat.Jfeat.shape[0]
-    t_rows = np.array(rows.t_rows, dtype=np.intp).reshape(-1, 2)
-    R = t_rows.shape[0]
-    c_dst, c_src = np.array(rows.c_dst, dtype=np.intp), np.array(rows.c_src, dtype=np.intp)
+    tiebreak = np.zeros(n)
+    tiebreak[nv:nv + nF] = FORCE_TIEBREAK
+    eq_idx = np.flatnonzero(sense == 5)
+    plan_layout = PlanLayout(
+        key=key, level_kind=level_kind, n=n, nv=nv, nb=robot.nb, nF=nF, blocks=blocks,
+        levels=LevelTable([lv.name for lv in levels], np.array([lv.hard for lv in levels], dtype=bool),
+                          np.array(rows.level_start, dtype=np.intp), np.array(rows.level_neq, dtype=np.intp)),
+        groups=rows.groups, sense=sense, eq_idx=eq_idx, tiebreak=tiebreak, physics=layout,
+        eliminate_tau=eliminate_tau, torque_limits=torque_limits, contact_names=tuple(c.name for c in contacts),
+        contact_slices=[blocks[c.name] for c in contacts])
     plan = Plan(
-        key=key, level_kind=level_kind, n=n, nv=nv, nb=robot.nb, nF=nF, blocks=blocks, G=G, lo=lo, hi=hi,
-        sense=sense, level_names=[lv.name for lv in levels],
-        level_hard=np.array([lv.hard for lv in levels], dtype=bool),
-        level_start=np.array(rows.level_start, dtype=np.intp), level_neq=np.array(rows.level_neq, dtype=np.intp),
-        groups=rows.groups, frame_ids=np.array(list(feat.slots), dtype=np.intp),
-        need_pose=np.array(feat.need_pose, dtype=bool), frame_list=list(zip(feat.slots, feat.need_pose)),
-        pos=np.zeros((k, 3)), rot=np.zeros((k, 3, 3)), Jfeat=feat.Jfeat, drift=np.zeros(K), val=np.zeros(K),
-        Jv=np.zeros(K), com_row=feat.com_row, joint_row=feat.joint_row,
-        joint_q=(7 if robot.floating_base else 0) + np.arange(na),
-        t_dst=t_rows[:, 0].copy(), t_runs=_runs(t_rows[:, 0]), t_src=t_rows[:, 1].copy(),
-        t_sw=np.zeros(R), t_skp=np.zeros(R), t_skd=np.zeros(R), t_sgain=np.zeros(R), t_tgt=np.zeros(R),
-        t_c0=np.zeros(R), t_J=np.zeros((R, nv)), t_e=np.zeros(R), t_rhs=np.zeros(R), t_tmp=np.zeros(R),
-        t_entries=rows.t_entries, t_pose=rows.t_pose, py_tasks=rows.py_tasks, py_constraints=rows.py_constraints,
-        contacts=contacts, c_dst=c_dst, c_runs=_runs(c_dst), c_src=c_src, c_J=np.zeros((len(c_dst), nv)),
-        c_has_kd=any(rows.c_kd), c_kd=np.array(rows.c_kd, float), c_kp=np.array(rows.c_kp, float),
-        c_anchor=np.zeros(len(c_dst)), c_rhs=np.zeros(len(c_dst)), c_anchor_entries=rows.c_anchor_entries,
-        jf_src=forces.jf_src, jf_is_cJ=bool(nF) and len(c_src) == nF and np.array_equal(c_src, forces.jf_src),
-        jf_points=np.flatnonzero(forces.jf_src >= 0), Jf=np.zeros((nF, nv)), sixd=forces.sixd,
-        dyn_rows=rows.dyn_rows, tl_rows=rows.tl_rows, fr_normal_rows=np.array(fric.normal, dtype=np.intp),
-        fr_point_fmax=np.array(fric.fmax, float), fr_point_fmin=np.array(fric.fmin, float),
-        fr_point_contact=np.array(fric.contact, dtype=np.intp), fr6d=fric.fr6d, reg_rows=rows.reg_rows,
-        reg_contact=forces.reg_contact, reg_sw=forces.reg_sw, reg_coef=forces.reg_coef,
-        force_reference=force_reference, weight_mg=float(robot.mass * np.linalg.norm(robot.gravity)),
-        eliminate_tau=eliminate_tau, torque_limits=torque_limits, cweights=np.zeros(len(contacts)),
-        fmax_buf=np.zeros(len(fric.normal)), fmin_buf=np.zeros(len(fric.normal)),
-        cw_share=np.zeros(len(contacts)), physics=layout, limit_blocks=_limit_blocks(rows.py_constraints),
-    )
+        layout=plan_layout, G=G, lo=lo, hi=hi, feat=_feature_record(robot, feat),
+        tasks=_task_record(rows, nv), contact=_contact_record(rows, forces, contacts, nF, nv),
+        dyn=DynamicsRows(rows.dyn_rows, rows.tl_rows),
+        friction=FrictionRows(np.array(fric.normal, dtype=np.int64), np.array(fric.fmax, float),
+                              np.array(fric.fmin, float), np.array(fric.contact, dtype=np.int64), fric.fr6d,
+                              np.zeros(len(fric.normal)), np.zeros(len(fric.normal))),
+        force_reg=ForceRegRows(rows.reg_rows, forces.reg_contact, forces.reg_sw, forces.reg_coef,
+                               np.zeros(len(contacts)), force_reference,
+                               float(robot.mass * np.linalg.norm(robot.gravity))),
+        py_tasks=rows.py_tasks, py_constraints=rows.py_constraints, limit_blocks=_limit_blocks(rows.py_constraints),
+        views=None, eq_buf=np.zeros(eq_idx.size))
     plan.views = _views(plan, robot)
-    plan.tiebreak = np.zeros(n)
-    plan.tiebreak[nv:nv + nF] = FORCE_TIEBREAK
-    plan.contact_names = tuple(c.name for c in plan.contacts)
-    plan.contact_slices = [blocks[c.name] for c in plan.contacts]
-    plan.eq_idx = np.flatnonzero(sense == 5)
-    plan.eq_buf = np.zeros(plan.eq_idx.size)
     return plan
 
 
-def _views(plan: Plan, robot: RobotModel) -> dict[str, np.ndarray]:
+def _feature_record(robot: RobotModel, feat: _Features) -> Features:
+    """The gather record of the laid-out features (its buffers zeroed)."""
+    k, K = len(feat.slots), feat.Jfeat.shape[0]
+    return Features(
+        frame_ids=np.array(list(feat.slots), dtype=np.int64), need_pose=np.array(feat.need_pose, dtype=bool),
+        frame_list=list(zip(feat.slots, feat.need_pose)), rot=np.zeros((k, 3, 3)), Jfeat=feat.Jfeat,
+        drift=np.zeros(K), val=np.zeros(K), Jv=np.zeros(K), com_row=feat.com_row, joint_row=feat.joint_row,
+        joint_q=(7 if robot.floating_base else 0) + np.arange(robot.na, dtype=np.int64))
+
+
+def _task_record(rows: _Rows, nv: int) -> TaskRows:
+    """The built-in task rows' record (gains and targets zero until the first sync)."""
+    dst, R = np.array(rows.t_dst, dtype=np.int64), len(rows.t_dst)
+    return TaskRows(
+        dst=dst, src=np.array(rows.t_src, dtype=np.int64), runs=_runs(dst), sw=np.zeros(R), skp=np.zeros(R),
+        skd=np.zeros(R), sgain=np.zeros(R), tgt=np.zeros(R), c0=np.zeros(R), J=np.zeros((R, nv)), e=np.zeros(R),
+        rhs=np.zeros(R), tmp=np.zeros(R), entries=rows.t_entries, pose=rows.t_pose)
+
+
+def _contact_record(rows: _Rows, forces: _ForceBlocks, contacts: list[Contact], nF: int, nv: int) -> ContactRows:
+    """The contacts' record: motion rows and force Jacobian."""
+    c_dst, c_src = np.array(rows.c_dst, dtype=np.int64), np.array(rows.c_src, dtype=np.int64)
+    return ContactRows(
+        contacts=contacts, dst=c_dst, src=c_src, runs=_runs(c_dst), J=np.zeros((len(c_dst), nv)),
+        has_kd=any(rows.c_kd), kd=np.array(rows.c_kd, float), kp=np.array(rows.c_kp, float),
+        anchor=np.zeros(len(c_dst)), rhs=np.zeros(len(c_dst)), anchors=rows.c_anchor_entries, jf_src=forces.jf_src,
+        jf_is_cJ=bool(nF) and len(c_src) == nF and np.array_equal(c_src, forces.jf_src),
+        jf_points=np.flatnonzero(forces.jf_src >= 0), Jf=np.zeros((nF, nv)), soles=forces.sixd,
+        cweights=np.zeros(len(contacts)))
+
+
+def _views(plan: Plan, robot: RobotModel) -> PlanViews:
     """Views of the plan's (and the model's persistent) buffers that the fill writes every tick.
 
     Taken once: a slice assignment ``G[a:b, :nv] = X`` costs ~2.5 us from Python (index parsing),
     ``np.copyto(view, X)`` ~0.6 us (measured on the solo12 balance step)."""
     nv, nb, nF = plan.nv, plan.nb, plan.nF
-    G, lo, hi, Jf = plan.G, plan.lo, plan.hi, plan.Jf
+    G, lo, hi, ct, ft, tk = plan.G, plan.lo, plan.hi, plan.contact, plan.feat, plan.tasks
+    Jf = ct.Jf
     M, h = robot._M, robot._nle
-    V: dict = {
-        "t_runs": [(G[g0:g1, :nv], lo[g0:g1], hi[g0:g1], plan.t_J[r0:r1], plan.t_rhs[r0:r1])
-                   for g0, g1, r0, r1 in plan.t_runs],
-        "c_runs": [(G[g0:g1, :nv], lo[g0:g1], hi[g0:g1],
-                    (Jf if plan.jf_is_cJ else plan.c_J)[r0:r1], plan.c_rhs[r0:r1])
-                   for g0, g1, r0, r1 in plan.c_runs],
-    }
-    c, j = plan.com_row, plan.joint_row
-    Jft, dr, val = plan.Jfeat, plan.drift, plan.val
+    cJ = Jf if ct.jf_is_cJ else ct.J
+    t_runs = [RunView(G[r.g0:r.g1, :nv], lo[r.g0:r.g1], hi[r.g0:r.g1], tk.J[r.r0:r.r1], tk.rhs[r.r0:r.r1])
+              for r in tk.runs]
+    c_runs = [RunView(G[r.g0:r.g1, :nv], lo[r.g0:r.g1], hi[r.g0:r.g1], cJ[r.r0:r.r1], ct.rhs[r.r0:r.r1])
+              for r in ct.runs]
+    c, j = ft.com_row, ft.joint_row
+    Jft, dr, val = ft.Jfeat, ft.drift, ft.val
     # frame s: its 6 feature rows; the position rows' current value is the frame position itself
-    V["frames"] = [(fid, pose, Jft[6 * s:6 * s + 6], dr[6 * s:6 * s + 6], val[6 * s:6 * s + 3], plan.rot[s])
-                   for s, (fid, pose) in enumerate(plan.frame_list)]
-    if c >= 0:
-        V.update(com_J=Jft[c:c + 3], com_val=val[c:c + 3], com_drift=dr[c:c + 3])
-    V["joint_val"] = val[j:]
-    d, tl = plan.dyn_rows, plan.tl_rows
+    frames = [FrameView(fid, pose, Jft[6 * s:6 * s + 6], dr[6 * s:6 * s + 6], val[6 * s:6 * s + 3], ft.rot[s])
+              for s, (fid, pose) in enumerate(ft.frame_list)]
+    com = ComView(Jft[c:c + 3], val[c:c + 3], dr[c:c + 3]) if c >= 0 else None
+    d, tl = plan.dyn.dynamics, plan.dyn.torque_limits
+    dyn = tlv = None
     if plan.physics.dynamics:  # (whatever the contact set: J_f has nF = 0 rows without contacts)
         rows = slice(0, plan.physics.dynamics)  # nb (tau eliminated) or nv (full form)
-        V.update(dyn_GM=G[d, :nv], dyn_M=M[rows], dyn_GF=G[d, nv:nv + nF], dyn_JfT=Jf[:, rows].T,
-                 dyn_h=h[rows], dyn_lo=lo[d], dyn_hi=hi[d])
+        dyn = DynView(G[d, :nv], M[rows], G[d, nv:nv + nF], Jf[:, rows].T, h[rows], lo[d], hi[d])
     if plan.physics.torque_limits:
-        V.update(tl_lo=lo[tl], tl_hi=hi[tl])
-        if plan.eliminate_tau:
-            V.update(tl_GM=G[tl, :nv], tl_M=M[nb:], tl_GF=G[tl, nv:nv + nF], tl_JfT=Jf[:, nb:].T, tl_h=h[nb:])
-    return V
+        tlv = TorqueLimitView(lo[tl], hi[tl])
+        if plan.layout.eliminate_tau:
+            tlv.GM, tlv.M, tlv.GF, tlv.JfT, tlv.h = G[tl, :nv], M[nb:], G[tl, nv:nv + nF], Jf[:, nb:].T, h[nb:]
+    return PlanViews(t_runs, c_runs, frames, com, val[j:], dyn, tlv)
 
 
 # the entries of -[r]x in the 12 x 6 corner map W (rows 3j+a, columns 3+b): -[r]x = [[0, r2, -r1],
@@ -709,13 +564,13 @@ _SK_AXIS = np.array([2, 1, 2, 0, 1, 0])
 _SK_SIGN = np.tile(np.array([1.0, -1.0, -1.0, 1.0, 1.0, -1.0]), 4)
 
 
-def _runs(dst: np.ndarray) -> list[tuple[int, int, int, int]]:
-    """Contiguous runs of the destination rows: [(g0, g1, r0, r1)] with dst[r0:r1] == g0:g1."""
+def _runs(dst: np.ndarray) -> list[Run]:
+    """Contiguous runs of the destination rows: [Run(g0, g1, r0, r1)] with dst[r0:r1] == g0:g1."""
     out = []
     r0 = 0
     for i in range(1, len(dst) + 1):
         if i == len(dst) or dst[i] != dst[i - 1] + 1:
-            out.append((int(dst[r0]), int(dst[i - 1]) + 1, r0, i))
+            out.append(Run(int(dst[r0]), int(dst[i - 1]) + 1, r0, i))
             r0 = i
     return out
 
@@ -738,7 +593,8 @@ def _expect(kind: str, item, method: str, what: str, x, expected: tuple) -> None
         raise _shape_error(kind, item, method, what, expected, x)
 
 
-def check_user_rows(robot: RobotModel, py_tasks: list, py_constraints: list, acc: bool, dt: float) -> None:
+def check_user_rows(robot: RobotModel, py_tasks: list[PyTaskEntry], py_constraints: list[PyConstraintEntry],
+                    acc: bool, dt: float) -> None:
     """The rows of a user's own tasks and constraints (the plan's Python entries) against their
     declared sizes, once when their plan is compiled (the fill repeats the cheap shape compare of the
     rows every tick):
@@ -752,7 +608,8 @@ def check_user_rows(robot: RobotModel, py_tasks: list, py_constraints: list, acc
         InputError: naming the task or constraint, the method, the expected and the received shapes.
     """
     nv = robot.nv
-    for t, _ in py_tasks:
+    for pt in py_tasks:
+        t = pt.task
         f, d = t.full_dim, t.dim
         _expect("task", t, "compute_error", "the error e", t.compute_error(robot), (f,))
         _expect("task", t, "compute_jacobian", "the Jacobian J", t.compute_jacobian(robot), (f, nv))
@@ -763,7 +620,8 @@ def check_user_rows(robot: RobotModel, py_tasks: list, py_constraints: list, acc
         _expect("task", t, method, "J", J, (d, nv))
         _expect("task", t, method, "b", b, (d,))
         _expect("task", t, "row_weights", "the weights", t.row_weights(), (d,))
-    for cn, sl in py_constraints:
+    for pc in py_constraints:
+        cn, sl = pc.constraint, pc.rows
         method = "acceleration_bounds" if acc else "velocity_bounds"
         C, lo, hi = cn.acceleration_bounds(robot, dt) if acc else cn.velocity_bounds(robot, dt)
         _check_bounds(cn, method, C, lo, hi, nv, sl.stop - sl.start)
@@ -784,56 +642,58 @@ def _check_bounds(cn, method: str, C, lo, hi, nv: int, rows: int) -> int:
 
 
 # ---------------------------------------------------------------------------------------- fill
-def _sync_task(plan: Plan, entry: list) -> None:
+def _sync_task(plan: Plan, entry: TaskEntry) -> None:
     """Copy a built-in task's gains, weights, targets and reference derivatives into its plan rows,
     pre-multiplied by sqrt(weight) (only when the task changed: its version counters)."""
-    t, r0, r1 = entry[0], entry[1], entry[2]
+    t, r0, r1, tk = entry.task, entry.r0, entry.r1, plan.tasks
     rows = t._rows
-    sw = plan.t_sw[r0:r1]
+    sw = tk.sw[r0:r1]
     np.sqrt(t.weight[rows], out=sw)
-    np.multiply(sw, t.kp[rows], out=plan.t_skp[r0:r1])
-    np.multiply(sw, t.kd[rows], out=plan.t_skd[r0:r1])
-    np.multiply(sw, t.gain[rows], out=plan.t_sgain[r0:r1])
-    plan.t_tgt[r0:r1] = t.linear_target()[rows]
-    if plan.level_kind == ACCELERATION:
-        plan.t_c0[r0:r1] = sw * (t.a_ref[rows] + t.kd[rows] * t.v_ref[rows])
+    np.multiply(sw, t.kp[rows], out=tk.skp[r0:r1])
+    np.multiply(sw, t.kd[rows], out=tk.skd[r0:r1])
+    np.multiply(sw, t.gain[rows], out=tk.sgain[r0:r1])
+    tk.tgt[r0:r1] = t.linear_target()[rows]
+    if plan.layout.level_kind == ACCELERATION:
+        tk.c0[r0:r1] = sw * (t.a_ref[rows] + t.kd[rows] * t.v_ref[rows])
     else:
-        plan.t_c0[r0:r1] = sw * t.v_ref[rows]
-    entry[5], entry[6] = t._pver, t._rver
+        tk.c0[r0:r1] = sw * t.v_ref[rows]
+    entry.pver, entry.rver = t._pver, t._rver
 
 
 def gather(plan: Plan, robot: RobotModel) -> None:
     """Read this tick's frame Jacobians, drifts and poses (Pinocchio's cache of robot.update)."""
     model, data = robot.model, robot.data
-    acc = plan.level_kind == ACCELERATION
-    val = plan.val
+    acc = plan.layout.level_kind == ACCELERATION
     copyto, jac, cacc, oMf = np.copyto, pin.getFrameJacobian, pin.getFrameClassicalAcceleration, data.oMf
-    for fid, pose, Jv, dv, pv, rv in plan.views["frames"]:
-        copyto(Jv, jac(model, data, fid, LWA))
-        if acc:
-            copyto(dv, cacc(model, data, fid, LWA).vector)
-        if pose:
-            M = oMf[fid]
-            copyto(pv, M.translation)
-            copyto(rv, M.rotation)
     V = plan.views
-    if plan.com_row >= 0:
-        copyto(V["com_J"], data.Jcom)
-        copyto(V["com_val"], robot.com)
+    for f in V.frames:
+        fid = f.fid
+        copyto(f.J, jac(model, data, fid, LWA))
         if acc:
-            copyto(V["com_drift"], robot.com_drift)
-    robot.q.take(plan.joint_q, out=V["joint_val"])
+            copyto(f.drift, cacc(model, data, fid, LWA).vector)
+        if f.pose:
+            M = oMf[fid]
+            copyto(f.pos, M.translation)
+            copyto(f.rot, M.rotation)
+    com = V.com
+    if com is not None:
+        copyto(com.J, data.Jcom)
+        copyto(com.val, robot.com)
+        if acc:
+            copyto(com.drift, robot.com_drift)
+    robot.q.take(plan.feat.joint_q, out=V.joint_val)
 
 
 def fill(plan: Plan, robot: RobotModel, dt: float) -> None:
     """Write this tick's rows into the plan's buffers (robot.update(q, v) must have run)."""
-    acc = plan.level_kind == ACCELERATION
-    for entry in plan.t_entries:  # built-in tasks' changed gains, weights, targets -> their plan rows
-        t = entry[0]
-        if entry[5] != t._pver or entry[6] != t._rver:
+    acc = plan.layout.level_kind == ACCELERATION
+    tk = plan.tasks
+    for entry in tk.entries:  # built-in tasks' changed gains, weights, targets -> their plan rows
+        t = entry.task
+        if entry.pver != t._pver or entry.rver != t._rver:
             _sync_task(plan, entry)
-    for t, r0, r1, axes in plan.t_pose:
-        plan.t_tgt[r0:r1] = t.target.translation[axes]
+    for pe in tk.pose:
+        tk.tgt[pe.r0:pe.r1] = pe.task.target.translation[pe.axes]
     if plan.kernel is not None:  # the compiled twin of _fill_builtin and of the joint limits (wbc/kernel.py)
         plan.kernel.fill(plan, robot, dt)
         py_constraints = plan.kernel.py_constraints
@@ -841,8 +701,9 @@ def fill(plan: Plan, robot: RobotModel, dt: float) -> None:
         _fill_builtin(plan, robot)
         py_constraints = plan.py_constraints
     # ---- user tasks (python entries)
-    G, lo, hi, nv = plan.G, plan.lo, plan.hi, plan.nv
-    for t, sl in plan.py_tasks:  # (shapes compared every tick: a wrong one is named, never broadcast)
+    G, lo, hi, nv = plan.G, plan.lo, plan.hi, plan.layout.nv
+    for pt in plan.py_tasks:  # (shapes compared every tick: a wrong one is named, never broadcast)
+        t, sl = pt.task, pt.rows
         J, b = t.acceleration_rows(robot, dt) if acc else t.velocity_rows(robot, dt)
         d = sl.stop - sl.start
         if getattr(J, "shape", None) != (d, nv) or getattr(b, "shape", None) != (d,):
@@ -853,7 +714,8 @@ def fill(plan: Plan, robot: RobotModel, dt: float) -> None:
         G[sl, :nv] = J * sw[:, None]
         lo[sl] = b * sw
         hi[sl] = lo[sl]
-    for cn, sl in py_constraints:
+    for pc in py_constraints:
+        cn, sl = pc.constraint, pc.rows
         C, l, u = cn.acceleration_bounds(robot, dt) if acc else cn.velocity_bounds(robot, dt)
         d = sl.stop - sl.start
         if getattr(C, "shape", None) == (d, nv) and getattr(l, "shape", None) == (d,) == getattr(u, "shape", None):
@@ -876,134 +738,140 @@ def fill(plan: Plan, robot: RobotModel, dt: float) -> None:
 
 def _fill_builtin(plan: Plan, robot: RobotModel) -> None:
     """The Python fill of the built-in rows (the reference of the kernel): gather, tasks, physics."""
-    acc = plan.level_kind == ACCELERATION
+    acc = plan.layout.level_kind == ACCELERATION
     gather(plan, robot)
     # ---- built-in tasks (rows pre-multiplied by sqrt(w)):
     #      acceleration  a_ref + Kp e + Kd (v_ref - J v) - Jdot v ;  velocity  v_ref + K e
-    if plan.t_dst.size:
-        src, e, rhs, tmp = plan.t_src, plan.t_e, plan.t_rhs, plan.t_tmp
-        plan.val.take(src, out=e)
-        np.subtract(plan.t_tgt, e, out=e)
-        for entry in plan.t_entries:  # orientation rows: e = log3(R* R^T) (world axes)
-            ori = entry[4]
+    tk, ft = plan.tasks, plan.feat
+    if tk.dst.size:
+        src, e, rhs, tmp = tk.src, tk.e, tk.rhs, tk.tmp
+        ft.val.take(src, out=e)
+        np.subtract(tk.tgt, e, out=e)
+        for entry in tk.entries:  # orientation rows: e = log3(R* R^T) (world axes)
+            ori = entry.ori
             if ori is not None:
-                ev = pin.log3(entry[0].target_rotation() @ plan.rot[entry[3]].T)
-                e[ori[0]:ori[1]] = ev if ori[2] is None else ev[ori[2]]
+                ev = pin.log3(entry.task.target_rotation() @ ft.rot[entry.slot].T)
+                e[ori.e0:ori.e1] = ev if ori.axes is None else ev[ori.axes]
         if acc:
-            np.dot(plan.Jfeat, robot.v, out=plan.Jv)
-            plan.Jv.take(src, out=tmp)
-            tmp *= plan.t_skd
-            np.multiply(plan.t_skp, e, out=rhs)
+            np.dot(ft.Jfeat, robot.v, out=ft.Jv)
+            ft.Jv.take(src, out=tmp)
+            tmp *= tk.skd
+            np.multiply(tk.skp, e, out=rhs)
             rhs -= tmp
-            rhs += plan.t_c0
-            plan.drift.take(src, out=tmp)
-            tmp *= plan.t_sw
+            rhs += tk.c0
+            ft.drift.take(src, out=tmp)
+            tmp *= tk.sw
             rhs -= tmp
         else:
-            np.multiply(plan.t_sgain, e, out=rhs)
-            rhs += plan.t_c0
-        tJ = plan.t_J
-        plan.Jfeat.take(src, axis=0, out=tJ)
-        tJ *= plan.t_sw[:, None]
-        for Gv, lov, hiv, Jv, rv in plan.views["t_runs"]:
-            np.copyto(Gv, Jv)
-            np.copyto(lov, rv)
-            np.copyto(hiv, rv)
-    if plan.physics.filled:
+            np.multiply(tk.sgain, e, out=rhs)
+            rhs += tk.c0
+        tJ = tk.J
+        ft.Jfeat.take(src, axis=0, out=tJ)
+        tJ *= tk.sw[:, None]
+        for rv in plan.views.t_runs:
+            np.copyto(rv.G, rv.J)
+            np.copyto(rv.lo, rv.rhs)
+            np.copyto(rv.hi, rv.rhs)
+    if plan.layout.physics.filled:
         _fill_physics(plan, robot)
 
 
 def _fill_physics(plan: Plan, robot: RobotModel) -> None:
     """Contact motion and force Jacobian rows, then the dynamics (:func:`_fill_dynamics`) and the
     rows on the forces (:func:`_fill_forces`): every physics block the plan has (PhysicsLayout)."""
-    plan.cweights[:] = [c.weight for c in plan.contacts]
+    ct, ft = plan.contact, plan.feat
+    ct.cweights[:] = [c.weight for c in ct.contacts]
     # contact motion:  J_c udot = -Jdot_c v - Kd J_c v - Kp (r - r0)
-    src = plan.c_src
-    cJ = plan.Jf if plan.jf_is_cJ else plan.c_J
+    src = ct.src
+    cJ = ct.Jf if ct.jf_is_cJ else ct.J
     if src.size:
-        plan.Jfeat.take(src, axis=0, out=cJ)
-        rhs = plan.c_rhs
-        plan.drift.take(src, out=rhs)
+        ft.Jfeat.take(src, axis=0, out=cJ)
+        rhs = ct.rhs
+        ft.drift.take(src, out=rhs)
         np.negative(rhs, out=rhs)
-        if plan.c_has_kd:
-            rhs -= plan.c_kd * (cJ @ robot.v)
-        if plan.c_anchor_entries:
-            for c, sl in plan.c_anchor_entries:
-                plan.c_anchor[sl] = c.anchor
-            rhs -= plan.c_kp * (plan.val[src] - plan.c_anchor)
-        for Gv, lov, hiv, Jv, rv in plan.views["c_runs"]:
-            np.copyto(Gv, Jv)
-            np.copyto(lov, rv)
-            np.copyto(hiv, rv)
+        if ct.has_kd:
+            rhs -= ct.kd * (cJ @ robot.v)
+        if ct.anchors:
+            for a in ct.anchors:
+                ct.anchor[a.rows] = a.contact.anchor
+            rhs -= ct.kp * (ft.val[src] - ct.anchor)
+        for rv in plan.views.c_runs:
+            np.copyto(rv.G, rv.J)
+            np.copyto(rv.lo, rv.rhs)
+            np.copyto(rv.hi, rv.rhs)
     # force Jacobian: point rows from the features, 6D corners J_lin - [R c]x J_ang
-    Jf = plan.Jf
-    if not plan.jf_is_cJ:
-        Jf[plan.jf_points] = plan.Jfeat[plan.jf_src[plan.jf_points]]
-        for c, s, f0, W in plan.sixd:
-            r = c.corners @ plan.rot[s].T  # (4, 3) corners in world axes
+    Jf = ct.Jf
+    if not ct.jf_is_cJ:
+        Jf[ct.jf_points] = ft.Jfeat[ct.jf_src[ct.jf_points]]
+        for sj in ct.soles:
+            s, f0, W = sj.slot, sj.f0, sj.W
+            r = sj.contact.corners @ ft.rot[s].T  # (4, 3) corners in world axes
             # -[r]x in each corner's rows, columns 3:6 (v_corner = v + w x r = v - [r]x w)
             W[_SK_ROWS, _SK_COLS] = r[:, _SK_AXIS].ravel() * _SK_SIGN
-            np.dot(W, plan.Jfeat[6 * s:6 * s + 6], out=Jf[f0:f0 + 12])
+            np.dot(W, ft.Jfeat[6 * s:6 * s + 6], out=Jf[f0:f0 + 12])
     _fill_dynamics(plan, robot)
     _fill_forces(plan)
 
 
 def _fill_dynamics(plan: Plan, robot: RobotModel) -> None:
     """The equations of motion's rows and the torque limits' (M, h and J_f of this tick)."""
-    V = plan.views
-    if "dyn_GM" in V:  # eliminated tau: [M_u  -J_f,u^T] x = -h_u ; full: [M  -J_f^T  -S^T] x = -h
-        np.copyto(V["dyn_GM"], V["dyn_M"])
-        np.negative(V["dyn_JfT"], out=V["dyn_GF"])
-        np.negative(V["dyn_h"], out=V["dyn_lo"])
-        np.copyto(V["dyn_hi"], V["dyn_lo"])
-    if "tl_GM" in V:  # tau = M_a udot + h_a - J_f,a^T F  within +-tau_max
-        np.copyto(V["tl_GM"], V["tl_M"])
-        np.negative(V["tl_JfT"], out=V["tl_GF"])
+    d, tl = plan.views.dyn, plan.views.tl
+    if d is not None:  # eliminated tau: [M_u  -J_f,u^T] x = -h_u ; full: [M  -J_f^T  -S^T] x = -h
+        np.copyto(d.GM, d.M)
+        np.negative(d.JfT, out=d.GF)
+        np.negative(d.h, out=d.lo)
+        np.copyto(d.hi, d.lo)
+    if tl is not None and tl.GM is not None:  # tau = M_a udot + h_a - J_f,a^T F  within +-tau_max
+        np.copyto(tl.GM, tl.M)
+        np.negative(tl.JfT, out=tl.GF)
         tmax = robot.tau_limit
-        np.add(tmax, V["tl_h"], out=V["tl_lo"])
-        np.negative(V["tl_lo"], out=V["tl_lo"])
-        np.subtract(tmax, V["tl_h"], out=V["tl_hi"])
-    elif "tl_lo" in V:  # full form: the tau block itself within +-tau_max (the limit read every tick)
-        np.negative(robot.tau_limit, out=V["tl_lo"])
-        np.copyto(V["tl_hi"], robot.tau_limit)
+        np.add(tmax, tl.h, out=tl.lo)
+        np.negative(tl.lo, out=tl.lo)
+        np.subtract(tmax, tl.h, out=tl.hi)
+    elif tl is not None:  # full form: the tau block itself within +-tau_max (the limit read every tick)
+        np.negative(robot.tau_limit, out=tl.lo)
+        np.copyto(tl.hi, robot.tau_limit)
 
 
 def _fill_forces(plan: Plan) -> None:
     """The rows on the contact forces: friction (bounds and the soles' pyramids), force
     regularisation toward the weight share or the contacts' own references."""
-    lo, hi, w, contacts = plan.lo, plan.hi, plan.cweights, plan.contacts
+    lo, hi, w, contacts = plan.lo, plan.hi, plan.contact.cweights, plan.contact.contacts
+    fr, rot = plan.friction, plan.feat.rot
     # friction: the normal-force rows' bounds follow the ramp weight (a sole's mu and force bounds are
     # read every tick, as its force_inequalities does); the 6D pyramid rows follow the sole's normal
-    for c, _, _, _, coef, _, _, _, fidx, cpn in plan.fr6d:
-        coef[:-1, 2] = -c.mu * cpn
-        plan.fr_point_fmax[fidx] = 0.25 * c.f_max
-        plan.fr_point_fmin[fidx] = 0.25 * c.f_min
-    if plan.fr_normal_rows.size:
-        fmax, fmin = plan.fmax_buf, plan.fmin_buf
-        w.take(plan.fr_point_contact, out=fmax)
-        fmax *= plan.fr_point_fmax
-        hi[plan.fr_normal_rows] = fmax
-        np.minimum(plan.fr_point_fmin, fmax, out=fmin)
-        lo[plan.fr_normal_rows] = fmin
-    for c, s, _, _, coef, B, Cc, blocks6, _, _ in plan.fr6d:  # pyramids about the sole's axes (R e_x, R e_y, R e_z)
-        np.copyto(B, plan.rot[s].T)  # rows t1, t2, n: the sole's own axes
-        np.dot(coef, B, out=Cc)
-        for blk in blocks6:
-            np.copyto(blk, Cc)
+    for sf in fr.soles:
+        c = sf.contact
+        sf.coef[:-1, 2] = -c.mu * sf.cos_n
+        fr.point_fmax[sf.fidx] = 0.25 * c.f_max
+        fr.point_fmin[sf.fidx] = 0.25 * c.f_min
+    if fr.normal_rows.size:
+        fmax, fmin = fr.fmax_buf, fr.fmin_buf
+        w.take(fr.point_contact, out=fmax)
+        fmax *= fr.point_fmax
+        hi[fr.normal_rows] = fmax
+        np.minimum(fr.point_fmin, fmax, out=fmin)
+        lo[fr.normal_rows] = fmin
+    for sf in fr.soles:  # pyramids about the sole's axes (R e_x, R e_y, R e_z)
+        np.copyto(sf.basis, rot[sf.slot].T)  # rows t1, t2, n: the sole's own axes
+        np.dot(sf.coef, sf.basis, out=sf.block)
+        for blk in sf.corners:
+            np.copyto(blk, sf.block)
     # force regularisation  sqrt(w_reg) (F - F_ref)
-    rg = plan.reg_rows
+    fg = plan.force_reg
+    rg = fg.rows
     if rg.stop > rg.start:
         ref = lo[rg]
-        if plan.force_reference == "weight_share":
+        if fg.reference == "weight_share":
             tot = float(w.sum())
-            cs = plan.cw_share
-            np.multiply(w, plan.weight_mg / tot if tot > 0 else 0.0, out=cs)
-            cs.take(plan.reg_contact, out=ref)
-            ref *= plan.reg_coef  # sqrt(w_reg) x normal x share
+            cs = fg.share
+            np.multiply(w, fg.weight_mg / tot if tot > 0 else 0.0, out=cs)
+            cs.take(fg.contact, out=ref)
+            ref *= fg.coef  # sqrt(w_reg) x normal x share
         else:
             for i, c in enumerate(contacts):
                 ref[3 * i:3 * i + 3] = c.f_ref.reshape(-1, 3).sum(axis=0)
-            ref *= plan.reg_sw
+            ref *= fg.sw
         hi[rg] = ref
 
 
