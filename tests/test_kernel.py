@@ -428,11 +428,11 @@ def test_kernel_bind_rejects_a_corrupt_plan(monkeypatch):
     form = InverseDynamics(robot, Stack([[ComTask(robot)]]), [PointContact(f, robot) for f in robot.profile.feet])
     plan = form.ensure_plan(form.dt)
     plan.contact.dst[0] = plan.G.shape[0]  # one past the last row
-    with pytest.raises(InputError, match="c_dst"):
+    with pytest.raises(InputError, match="contact.dst"):
         kernel.PlanKernel(plan, robot)
     plan.contact.dst[0] = 0
     plan.tasks.src[0] = -1
-    with pytest.raises(InputError, match="t_src"):
+    with pytest.raises(InputError, match="tasks.src"):
         kernel.PlanKernel(plan, robot)
 
 

@@ -133,7 +133,9 @@ class PlanKernel:
     constraints these are, so this module imports no task class), in one C++ call.
 
     Binding converts what the plan keeps as Python objects into arrays once (orientation rows, 6D
-    soles, friction blocks, joint-limit blocks) and hands every buffer to C++, which checks each
+    soles, friction blocks, joint-limit blocks: this object's attributes, the source "kernel") and
+    hands the plan's records to C++, which reads every field through its one field table
+    (wbc/csrc/plan_fill.cpp: "record.field", e.g. "tasks.sw" is ``plan.tasks.sw``) and checks each
     shape and each index against what it indexes. Each tick, :meth:`fill` copies what lives on the
     task, contact and limit objects (target rotations, ramp weights, Baumgarte anchors, force
     references, limit gains) into those arrays, then makes the one call. The caller syncs the tasks'
@@ -147,67 +149,50 @@ class PlanKernel:
         self._bind(plan, robot)
 
     def _bind(self, plan, robot) -> None:
-        lay, ft, tk, ct, fr, fg, dy = plan.layout, plan.feat, plan.tasks, plan.contact, plan.friction, \
-            plan.force_reg, plan.dyn
-        acc = lay.level_kind == "acceleration"
+        """Convert what the plan keeps as Python objects into the kernel's own arrays, then bind every
+        field by name (wbc/csrc/plan_fill.cpp's field table: "record.field" of the sources below)."""
+        tk, ct, fr, fg = plan.tasks, plan.contact, plan.friction, plan.force_reg
+        self.acc = plan.layout.level_kind == "acceleration"
         self._ori = [e for e in tk.entries if e.ori is not None]  # frame tasks with orientation rows
-        ori = np.zeros((len(self._ori), 6), dtype=np.int64)
+        self.ori = np.zeros((len(self._ori), 6), dtype=np.int64)
         for i, e in enumerate(self._ori):
             e0, e1, axes = e.ori.e0, e.ori.e1, e.ori.axes
-            ori[i, :3] = e0, e1, e.slot
-            ori[i, 3:3 + e1 - e0] = np.arange(3) if axes is None else axes
+            self.ori[i, :3] = e0, e1, e.slot
+            self.ori[i, 3:3 + e1 - e0] = np.arange(3) if axes is None else axes
         self.ori_target = np.zeros((len(self._ori), 3, 3))
         index = {id(c): i for i, c in enumerate(ct.contacts)}
-        sixd = np.array([(sj.slot, sj.f0) for sj in ct.soles], dtype=np.int64).reshape(-1, 2)
+        self.sixd = np.array([(sj.slot, sj.f0) for sj in ct.soles], dtype=np.int64).reshape(-1, 2)
         # the soles' corners and friction parameters: copied from the contacts every tick (fill), as
         # the Python fill reads them every tick
-        self.corners = np.zeros((len(ct.soles), 4, 3))
-        fr6d = np.array([(sf.slot, sf.rows.start, sf.rows.stop, sf.col0, index[id(sf.contact)]) for sf in fr.soles],
-                        dtype=np.int64).reshape(-1, 5)
+        self.sixd_corners = np.zeros((len(ct.soles), 4, 3))
+        self.fr6d = np.array([(sf.slot, sf.rows.start, sf.rows.stop, sf.col0, index[id(sf.contact)])
+                              for sf in fr.soles], dtype=np.int64).reshape(-1, 5)
         self.fr6d_par = np.array([(sf.contact.mu, sf.contact.n_faces, sf.contact.f_min, sf.contact.f_max)
                                   for sf in fr.soles], dtype=float).reshape(-1, 4)
         self.reg_fref = np.zeros(fg.sw.shape[0])
         self._own_fref = fg.reference != "weight_share"
-        self._physics = lay.physics.filled  # the plan's one decision (wbc.plan_records.PhysicsLayout)
+        self.weight_share = not self._own_fref
+        self.has_kp = bool(ct.anchors)
+        self.physics = plan.layout.physics.filled  # the plan's one decision (wbc.plan_records.PhysicsLayout)
         # joint limits (plan.limit_blocks: the built-in constraint classes, exactly, with their fixed
         # row count) run in C++ on their own arrays; every other constraint stays a Python entry
         self._limits = plan.limit_blocks
         native = {id(b.constraint) for b in self._limits}
         self.py_constraints = [e for e in plan.py_constraints if id(e.constraint) not in native]
         self.lim_par = np.zeros((len(self._limits), 2))
-        lim = {"lim_head": np.array([(b.kind, b.rows.start, b.rows.stop - b.rows.start) for b in self._limits],
-                                    dtype=np.int64).reshape(-1, 3),
-               "lim_par": self.lim_par}
+        self.lim_head = np.array([(b.kind, b.rows.start, b.rows.stop - b.rows.start) for b in self._limits],
+                                 dtype=np.int64).reshape(-1, 3)
+        sources = dict(plan=plan, layout=plan.layout, feat=plan.feat, tasks=tk, contact=ct, dyn=plan.dyn,
+                       friction=fr, force_reg=fg, kernel=self, robot=robot)
         self._lim_arrays = []
         for i, b in enumerate(self._limits):
             arrays = self._arrays_of(b)
             self._lim_arrays.append(arrays)
-            lim[f"lim{i}_idx"], lim[f"lim{i}_vmax"] = arrays[0], arrays[1]
+            sources[f"lim{i}_idx"], sources[f"lim{i}_vmax"] = arrays[0], arrays[1]
             if len(arrays) == 4:
-                lim[f"lim{i}_lo"], lim[f"lim{i}_hi"] = arrays[2], arrays[3]
-        dr, tl, rg = dy.dynamics, dy.torque_limits, fg.rows
-        spec = dict(
-            acc=int(acc), physics=int(self._physics), eliminate_tau=int(lay.eliminate_tau),
-            c_has_kd=int(ct.has_kd), c_has_kp=int(bool(ct.anchors)), jf_is_cJ=int(ct.jf_is_cJ),
-            weight_share=int(not self._own_fref), floating=int(robot.floating_base), nb=lay.nb, nF=lay.nF,
-            com_row=ft.com_row, joint_row=ft.joint_row, dyn0=dr.start, dyn1=dr.stop, tl0=tl.start,
-            tl1=tl.stop, reg0=rg.start, reg1=rg.stop, mass=robot.mass, weight_mg=fg.weight_mg,
-            frame_ids=_i64(ft.frame_ids), need_pose=ft.need_pose, Jfeat=ft.Jfeat, drift=ft.drift,
-            val=ft.val, Jv=ft.Jv, rot=ft.rot, joint_q=_i64(ft.joint_q), q=robot.q, v=robot.v,
-            gravity=robot.gravity, G=plan.G, lo=plan.lo, hi=plan.hi,
-            t_src=_i64(tk.src), t_dst=_i64(tk.dst), t_sw=tk.sw, t_skp=tk.skp, t_skd=tk.skd,
-            t_sgain=tk.sgain, t_tgt=tk.tgt, t_c0=tk.c0, t_J=tk.J, t_e=tk.e,
-            t_rhs=tk.rhs, ori=ori, ori_target=self.ori_target,
-            c_src=_i64(ct.src), c_dst=_i64(ct.dst), c_kd=ct.kd, c_kp=ct.kp,
-            c_anchor=ct.anchor, c_rhs=ct.rhs, c_J=ct.J, jf_src=_i64(ct.jf_src), Jf=ct.Jf,
-            sixd=sixd, sixd_corners=self.corners, fr_normal_rows=_i64(fr.normal_rows),
-            fr_point_fmax=fr.point_fmax, fr_point_fmin=fr.point_fmin,
-            fr_point_contact=_i64(fr.point_contact), fr6d=fr6d, fr6d_par=self.fr6d_par,
-            reg_contact=_i64(fg.contact), reg_coef=fg.coef, reg_sw=fg.sw,
-            reg_fref=self.reg_fref, cweights=ct.cweights, cw_share=fg.share, **lim,
-        )
+                sources[f"lim{i}_lo"], sources[f"lim{i}_hi"] = arrays[2], arrays[3]
         try:
-            self._handle = _kernel.bind_plan(spec, robot.model, robot.data)
+            self._handle = _kernel.bind_plan(sources, robot.model, robot.data)
         except (KeyError, TypeError, ValueError) as e:
             raise InputError(f"kernel: cannot bind the plan: {e}") from None
 
@@ -232,14 +217,14 @@ class PlanKernel:
             self._bind(plan, robot)
         for i, e in enumerate(self._ori):
             np.copyto(self.ori_target[i], e.task.target_rotation())
-        if self._physics:
+        if self.physics:
             ct = plan.contact
             w = ct.cweights
             w[:] = [c.weight for c in ct.contacts]
             for a in ct.anchors:
                 ct.anchor[a.rows] = a.contact.anchor
             for i, sj in enumerate(ct.soles):
-                np.copyto(self.corners[i], sj.contact.corners)
+                np.copyto(self.sixd_corners[i], sj.contact.corners)
             par = self.fr6d_par
             for i, sf in enumerate(plan.friction.soles):
                 c = sf.contact

@@ -214,13 +214,14 @@ void capsule_release(PyObject* capsule) {
 }
 
 const char bind_doc[] =
-    "bind_plan(spec, model, data) -> handle\n\n"
-    "Open the buffers and index arrays of a plan (spec: a dict built by wbc.kernel.PlanKernel) once,\n"
-    "check every index against what it indexes, and return the handle that fill_plan runs.";
+    "bind_plan(sources, model, data) -> handle\n\n"
+    "Open the buffers and index arrays of a plan once, by its one field table (\"record.field\" of the\n"
+    "sources, a dict of the plan's records built by wbc.kernel.PlanKernel), check every index against\n"
+    "what it indexes, and return the handle that fill_plan runs.";
 
 PyObject* bind(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
   if (nargs != 3) {
-    PyErr_Format(PyExc_TypeError, "bind_plan takes 3 arguments (spec, model, data), got %zd", nargs);
+    PyErr_Format(PyExc_TypeError, "bind_plan takes 3 arguments (sources, model, data), got %zd", nargs);
     return nullptr;
   }
   PlanFill* plan = bind_plan(args[0], args[1], args[2]);

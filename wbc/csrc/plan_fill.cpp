@@ -22,6 +22,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <exception>
 #include <memory>
 #include <string>
@@ -69,7 +70,7 @@ struct PlanFill {
   View reg_contact, reg_coef, reg_sw, reg_fref, cweights, cw_share;
   // joint limits: per block (gain, a_max), copied from the constraint objects each tick
   std::vector<std::unique_ptr<Limit>> limits;
-  View lim_par;
+  View lim_head, lim_par;
 
   ~PlanFill() {
     Py_XDECREF(model_obj);
@@ -80,7 +81,8 @@ struct PlanFill {
 namespace {
 
 // ------------------------------------------------------------------------------------ binding
-/// Reads the spec dict, naming the missing or malformed key in its error.
+/// The plan's sources (a dict: record name -> object, wbc/kernel.py): a field "record.name" is
+/// attribute `name` of source `record` (a key without a dot is an entry of the dict itself).
 class Spec {
  public:
   explicit Spec(PyObject* d) : d_(d) {}
@@ -89,8 +91,10 @@ class Spec {
     PyObject* o = item(key);
     if (!o) return false;
     out = PyLong_AsLong(o);
+    Py_DECREF(o);
     if (out == -1 && PyErr_Occurred()) {
-      PyErr_Format(PyExc_ValueError, "plan spec %s must be an integer", key);
+      PyErr_Clear();
+      PyErr_Format(PyExc_ValueError, "plan field %s must be an integer", key);
       return false;
     }
     return true;
@@ -105,28 +109,172 @@ class Spec {
     PyObject* o = item(key);
     if (!o) return false;
     out = PyFloat_AsDouble(o);
+    Py_DECREF(o);
     if (out == -1.0 && PyErr_Occurred()) {
-      PyErr_Format(PyExc_ValueError, "plan spec %s must be a number", key);
+      PyErr_Clear();
+      PyErr_Format(PyExc_ValueError, "plan field %s must be a number", key);
       return false;
     }
-    return std::isfinite(out) || (PyErr_Format(PyExc_ValueError, "plan spec %s is not finite", key), false);
+    return std::isfinite(out) || (PyErr_Format(PyExc_ValueError, "plan field %s is not finite", key), false);
   }
-  /// Array `key` of `kind` with extents `shape` (a negative extent: any).
-  bool array(const char* key, View& out, Kind kind, std::initializer_list<Py_ssize_t> shape,
-             bool writable = false) const {
+  /// A slice of rows (start, stop; step 1).
+  bool rows(const char* key, long& start, long& stop) const {
     PyObject* o = item(key);
     if (!o) return false;
-    const std::string name = std::string("plan.") + key;
-    return out.open(o, name.c_str(), kind, static_cast<int>(shape.size()), shape.begin(), writable);
+    Py_ssize_t a = 0, b = 0, st = 0;
+    const bool ok = PySlice_Check(o) && PySlice_Unpack(o, &a, &b, &st) == 0 && st == 1;
+    Py_DECREF(o);
+    if (!ok) {
+      PyErr_Clear();
+      PyErr_Format(PyExc_ValueError, "plan field %s must be a slice of rows", key);
+      return false;
+    }
+    start = static_cast<long>(a), stop = static_cast<long>(b);
+    return true;
+  }
+  /// Array `key` of `kind` with extents `shape` (a negative extent: any).
+  bool array(const char* key, View& out, Kind kind, int ndim, const Py_ssize_t* shape, bool writable) const {
+    PyObject* o = item(key);
+    if (!o) return false;
+    const bool ok = out.open(o, key, kind, ndim, shape, writable);  // (the buffer holds its own reference)
+    Py_DECREF(o);
+    return ok;
+  }
+  bool array(const char* key, View& out, Kind kind, std::initializer_list<Py_ssize_t> shape,
+             bool writable = false) const {
+    return array(key, out, kind, static_cast<int>(shape.size()), shape.begin(), writable);
   }
 
  private:
-  PyObject* item(const char* key) const {
-    PyObject* o = PyDict_GetItemString(d_, key);  // borrowed
-    if (!o) PyErr_Format(PyExc_KeyError, "plan spec has no entry %s", key);
+  PyObject* item(const char* key) const {  // a new reference
+    const char* dot = std::strchr(key, '.');
+    if (!dot) {
+      PyObject* o = PyDict_GetItemString(d_, key);  // borrowed
+      if (!o) PyErr_Format(PyExc_KeyError, "plan sources have no entry %s", key);
+      Py_XINCREF(o);
+      return o;
+    }
+    const std::string record(key, dot);
+    PyObject* src = PyDict_GetItemString(d_, record.c_str());  // borrowed
+    if (!src) {
+      PyErr_Format(PyExc_KeyError, "plan sources have no record %s (field %s)", record.c_str(), key);
+      return nullptr;
+    }
+    PyObject* o = PyObject_GetAttrString(src, dot + 1);
+    if (!o) {
+      PyErr_Clear();
+      PyErr_Format(PyExc_KeyError, "plan record %s has no field %s", record.c_str(), dot + 1);
+    }
     return o;
   }
   PyObject* d_;
+};
+
+// ------------------------------------------------------------------------------------ the field table
+/// The extents the bound arrays are checked against: sizes of the model, or sizes that the first
+/// array of a block defines (DEF(d) in that array's extent; every later use must match it).
+enum Dim : int {
+  NV, NQ, NA, NFRAMES, N_F,             // the model; the contact forces (plan field layout.nF)
+  K_FRAMES, M_ROWS, N_COLS, K_FEAT,     // the gather; G
+  R_TASK, N_ORI,                        // the built-in task rows; their orientation entries
+  C_ROWS, N_SOLES, N_CON, N_CON3, N_CON1, N_NORMAL, N_SOLEFR, N_LIM,  // contacts, friction, limits
+  N_DIMS
+};
+constexpr int ANY = -1;        // any extent
+constexpr int CJ = -2;         // contact.J's rows: any when J_f is the motion rows' Jacobian, else C_ROWS
+constexpr int LIT = 1000;      // LIT + x: the literal extent x
+constexpr int DEF0 = -1000;    // DEF(d): this extent defines d
+constexpr int DEF(int d) { return DEF0 - d; }
+constexpr int NO_RANGE = -1;
+
+/// One bound array: its plan field ("record.name", wbc/plan_records.py), the member it opens, its
+/// dtype, extents, writability, and for an index array the range [lo, hi) of its entries (hi a Dim).
+struct ArrayField {
+  const char* key;
+  View PlanFill::*member;
+  Kind kind;
+  int ndim;
+  int extent[3];
+  bool writable;
+  long lo;
+  int hi;
+};
+
+struct FlagField { const char* key; bool PlanFill::*member; };
+struct IntField { const char* key; long PlanFill::*member; };
+struct RealField { const char* key; double PlanFill::*member; };
+struct RowsField { const char* key; long PlanFill::*start; long PlanFill::*stop; };
+
+constexpr FlagField FLAGS[] = {
+    {"kernel.acc", &PlanFill::acc}, {"kernel.physics", &PlanFill::physics},
+    {"layout.eliminate_tau", &PlanFill::eliminate_tau}, {"contact.has_kd", &PlanFill::c_has_kd},
+    {"kernel.has_kp", &PlanFill::c_has_kp}, {"contact.jf_is_cJ", &PlanFill::jf_is_cJ},
+    {"kernel.weight_share", &PlanFill::weight_share}, {"robot.floating_base", &PlanFill::floating}};
+constexpr IntField INTS[] = {{"layout.nb", &PlanFill::nb}, {"layout.nF", &PlanFill::nF},
+                             {"feat.com_row", &PlanFill::com_row}, {"feat.joint_row", &PlanFill::joint_row}};
+constexpr RowsField ROWS[] = {{"dyn.dynamics", &PlanFill::dyn0, &PlanFill::dyn1},
+                              {"dyn.torque_limits", &PlanFill::tl0, &PlanFill::tl1},
+                              {"force_reg.rows", &PlanFill::reg0, &PlanFill::reg1}};
+constexpr RealField REALS[] = {{"robot.mass", &PlanFill::mass}, {"force_reg.weight_mg", &PlanFill::weight_mg}};
+
+constexpr bool RW = true, RO = false;
+constexpr ArrayField ARRAYS[] = {
+    // gather
+    {"feat.frame_ids", &PlanFill::frame_ids, Kind::i64, 1, {DEF(K_FRAMES)}, RO, 0, NFRAMES},
+    {"plan.G", &PlanFill::G, Kind::f64, 2, {DEF(M_ROWS), DEF(N_COLS)}, RW, 0, NO_RANGE},
+    {"feat.Jfeat", &PlanFill::Jfeat, Kind::f64, 2, {DEF(K_FEAT), NV}, RW, 0, NO_RANGE},
+    {"feat.need_pose", &PlanFill::need_pose, Kind::b8, 1, {K_FRAMES}, RO, 0, NO_RANGE},
+    {"feat.drift", &PlanFill::drift, Kind::f64, 1, {K_FEAT}, RW, 0, NO_RANGE},
+    {"feat.val", &PlanFill::val, Kind::f64, 1, {K_FEAT}, RW, 0, NO_RANGE},
+    {"feat.Jv", &PlanFill::Jv, Kind::f64, 1, {K_FEAT}, RW, 0, NO_RANGE},
+    {"feat.rot", &PlanFill::rot, Kind::f64, 3, {K_FRAMES, LIT + 3, LIT + 3}, RW, 0, NO_RANGE},
+    {"feat.joint_q", &PlanFill::joint_q, Kind::i64, 1, {NA}, RO, 0, NQ},
+    {"robot.q", &PlanFill::q, Kind::f64, 1, {NQ}, RO, 0, NO_RANGE},
+    {"robot.v", &PlanFill::v, Kind::f64, 1, {NV}, RO, 0, NO_RANGE},
+    {"robot.gravity", &PlanFill::gravity, Kind::f64, 1, {LIT + 3}, RO, 0, NO_RANGE},
+    {"plan.lo", &PlanFill::lo, Kind::f64, 1, {M_ROWS}, RW, 0, NO_RANGE},
+    {"plan.hi", &PlanFill::hi, Kind::f64, 1, {M_ROWS}, RW, 0, NO_RANGE},
+    // built-in tasks
+    {"tasks.src", &PlanFill::t_src, Kind::i64, 1, {DEF(R_TASK)}, RO, 0, K_FEAT},
+    {"tasks.dst", &PlanFill::t_dst, Kind::i64, 1, {R_TASK}, RO, 0, M_ROWS},
+    {"tasks.sw", &PlanFill::t_sw, Kind::f64, 1, {R_TASK}, RO, 0, NO_RANGE},
+    {"tasks.skp", &PlanFill::t_skp, Kind::f64, 1, {R_TASK}, RO, 0, NO_RANGE},
+    {"tasks.skd", &PlanFill::t_skd, Kind::f64, 1, {R_TASK}, RO, 0, NO_RANGE},
+    {"tasks.sgain", &PlanFill::t_sgain, Kind::f64, 1, {R_TASK}, RO, 0, NO_RANGE},
+    {"tasks.tgt", &PlanFill::t_tgt, Kind::f64, 1, {R_TASK}, RO, 0, NO_RANGE},
+    {"tasks.c0", &PlanFill::t_c0, Kind::f64, 1, {R_TASK}, RO, 0, NO_RANGE},
+    {"tasks.J", &PlanFill::t_J, Kind::f64, 2, {R_TASK, NV}, RW, 0, NO_RANGE},
+    {"tasks.e", &PlanFill::t_e, Kind::f64, 1, {R_TASK}, RW, 0, NO_RANGE},
+    {"tasks.rhs", &PlanFill::t_rhs, Kind::f64, 1, {R_TASK}, RW, 0, NO_RANGE},
+    {"kernel.ori", &PlanFill::ori, Kind::i64, 2, {DEF(N_ORI), LIT + 6}, RO, 0, NO_RANGE},
+    {"kernel.ori_target", &PlanFill::ori_target, Kind::f64, 3, {N_ORI, LIT + 3, LIT + 3}, RO, 0, NO_RANGE},
+    // contacts and physics
+    {"contact.src", &PlanFill::c_src, Kind::i64, 1, {DEF(C_ROWS)}, RO, 0, K_FEAT},
+    {"contact.dst", &PlanFill::c_dst, Kind::i64, 1, {C_ROWS}, RO, 0, M_ROWS},
+    {"contact.kd", &PlanFill::c_kd, Kind::f64, 1, {C_ROWS}, RO, 0, NO_RANGE},
+    {"contact.kp", &PlanFill::c_kp, Kind::f64, 1, {C_ROWS}, RO, 0, NO_RANGE},
+    {"contact.anchor", &PlanFill::c_anchor, Kind::f64, 1, {C_ROWS}, RO, 0, NO_RANGE},
+    {"contact.rhs", &PlanFill::c_rhs, Kind::f64, 1, {C_ROWS}, RW, 0, NO_RANGE},
+    {"contact.Jf", &PlanFill::Jf, Kind::f64, 2, {N_F, NV}, RW, 0, NO_RANGE},
+    {"contact.J", &PlanFill::c_J, Kind::f64, 2, {CJ, NV}, RW, 0, NO_RANGE},
+    {"contact.jf_src", &PlanFill::jf_src, Kind::i64, 1, {N_F}, RO, -1, K_FEAT},
+    {"kernel.sixd", &PlanFill::sixd, Kind::i64, 2, {DEF(N_SOLES), LIT + 2}, RO, 0, NO_RANGE},
+    {"kernel.sixd_corners", &PlanFill::sixd_corners, Kind::f64, 3, {N_SOLES, LIT + 4, LIT + 3}, RO, 0, NO_RANGE},
+    {"contact.cweights", &PlanFill::cweights, Kind::f64, 1, {DEF(N_CON)}, RO, 0, NO_RANGE},
+    {"force_reg.share", &PlanFill::cw_share, Kind::f64, 1, {N_CON}, RW, 0, NO_RANGE},
+    {"friction.normal_rows", &PlanFill::fr_normal_rows, Kind::i64, 1, {DEF(N_NORMAL)}, RO, 0, M_ROWS},
+    {"kernel.fr6d", &PlanFill::fr6d, Kind::i64, 2, {DEF(N_SOLEFR), LIT + 5}, RO, 0, NO_RANGE},
+    {"force_reg.contact", &PlanFill::reg_contact, Kind::i64, 1, {N_CON3}, RO, 0, N_CON1},
+    {"force_reg.coef", &PlanFill::reg_coef, Kind::f64, 1, {N_CON3}, RO, 0, NO_RANGE},
+    {"force_reg.sw", &PlanFill::reg_sw, Kind::f64, 1, {N_CON3}, RO, 0, NO_RANGE},
+    {"kernel.reg_fref", &PlanFill::reg_fref, Kind::f64, 1, {N_CON3}, RO, 0, NO_RANGE},
+    {"friction.point_fmax", &PlanFill::fr_point_fmax, Kind::f64, 1, {N_NORMAL}, RO, 0, NO_RANGE},
+    {"friction.point_fmin", &PlanFill::fr_point_fmin, Kind::f64, 1, {N_NORMAL}, RO, 0, NO_RANGE},
+    {"friction.point_contact", &PlanFill::fr_point_contact, Kind::i64, 1, {N_NORMAL}, RO, 0, N_CON1},
+    {"kernel.fr6d_par", &PlanFill::fr6d_par, Kind::f64, 2, {N_SOLEFR, LIT + 4}, RO, 0, NO_RANGE},
+    // joint limits: per block (gain, a_max), copied from the constraint objects each tick
+    {"kernel.lim_head", &PlanFill::lim_head, Kind::i64, 2, {DEF(N_LIM), LIT + 3}, RO, 0, NO_RANGE},
+    {"kernel.lim_par", &PlanFill::lim_par, Kind::f64, 2, {N_LIM, LIT + 2}, RO, 0, NO_RANGE},
 };
 
 /// All entries of an index array in [lo, hi); ValueError naming it otherwise.
@@ -134,7 +282,7 @@ bool in_range(const View& a, long lo, long hi, const char* name) {
   const std::int64_t* x = a.i64();
   for (Py_ssize_t i = 0; i < a.size(); ++i) {
     if (x[i] < lo || x[i] >= hi) {
-      PyErr_Format(PyExc_ValueError, "plan.%s[%zd] = %lld is outside [%ld, %ld)", name, i,
+      PyErr_Format(PyExc_ValueError, "%s[%zd] = %lld is outside [%ld, %ld)", name, i,
                    static_cast<long long>(x[i]), lo, hi);
       return false;
     }
@@ -148,133 +296,109 @@ bool slice_ok(long a, long b, long m, const char* name) {
   return false;
 }
 
-bool bind_all(PlanFill& p, const Spec& s) {
-  const Model& model = *p.model;
-  long nq = model.nq;
-  if (!(s.flag("acc", p.acc) && s.flag("physics", p.physics) && s.flag("eliminate_tau", p.eliminate_tau) &&
-        s.flag("c_has_kd", p.c_has_kd) && s.flag("c_has_kp", p.c_has_kp) && s.flag("jf_is_cJ", p.jf_is_cJ) &&
-        s.flag("weight_share", p.weight_share) && s.flag("floating", p.floating) && s.integer("nb", p.nb) &&
-        s.integer("nF", p.nF) && s.integer("com_row", p.com_row) && s.integer("joint_row", p.joint_row) &&
-        s.integer("dyn0", p.dyn0) && s.integer("dyn1", p.dyn1) && s.integer("tl0", p.tl0) &&
-        s.integer("tl1", p.tl1) && s.integer("reg0", p.reg0) && s.integer("reg1", p.reg1) &&
-        s.real("mass", p.mass) && s.real("weight_mg", p.weight_mg)))
-    return false;
-  p.nv = model.nv;
+/// Every scalar and array of the field tables, in order: each array's extents checked against the
+/// sizes (those its block's first array defines), each index array's entries against their range.
+bool bind_fields(PlanFill& p, const Spec& s, long dims[N_DIMS]) {
+  for (const auto& f : FLAGS)
+    if (!s.flag(f.key, p.*f.member)) return false;
+  for (const auto& f : INTS)
+    if (!s.integer(f.key, p.*f.member)) return false;
+  for (const auto& f : ROWS)
+    if (!s.rows(f.key, p.*f.start, p.*f.stop)) return false;
+  for (const auto& f : REALS)
+    if (!s.real(f.key, p.*f.member)) return false;
+  p.nv = p.model->nv;
   p.na = p.nv - p.nb;
-  const long nv = p.nv, nF = p.nF;
-  if (p.nb < 0 || p.na < 0 || nF < 0 || !(p.mass > 0.0)) {
-    PyErr_SetString(PyExc_ValueError, "plan spec: inconsistent nb, nF or mass");
+  if (p.nb < 0 || p.na < 0 || p.nF < 0 || !(p.mass > 0.0)) {
+    PyErr_SetString(PyExc_ValueError, "plan fields: inconsistent nb, nF or mass");
     return false;
   }
-  // gather
-  if (!(s.array("frame_ids", p.frame_ids, Kind::i64, {-1}) && s.array("G", p.G, Kind::f64, {-1, -1}, true)))
-    return false;
-  p.k = p.frame_ids.extent(0);
-  p.m = p.G.extent(0);
-  p.n = p.G.extent(1);
-  const long k = p.k, m = p.m;
+  dims[NV] = p.nv, dims[NQ] = p.model->nq, dims[NA] = p.na, dims[NFRAMES] = p.model->nframes, dims[N_F] = p.nF;
+  for (const auto& f : ARRAYS) {
+    Py_ssize_t shape[3] = {-1, -1, -1};
+    for (int i = 0; i < f.ndim; ++i) {
+      const int e = f.extent[i];
+      shape[i] = e >= LIT ? e - LIT : (e >= 0 ? dims[e] : (e == CJ && !p.jf_is_cJ ? dims[C_ROWS] : -1));
+    }
+    View& v = p.*f.member;
+    if (!s.array(f.key, v, f.kind, f.ndim, shape, f.writable)) return false;
+    for (int i = 0; i < f.ndim; ++i) {
+      if (f.extent[i] <= DEF0) {
+        const int d = DEF0 - f.extent[i];
+        dims[d] = v.extent(i);
+        if (d == N_CON) dims[N_CON3] = 3 * dims[N_CON], dims[N_CON1] = std::max(dims[N_CON], 1L);
+      }
+    }
+    if (f.hi != NO_RANGE && !in_range(v, f.lo, dims[f.hi], f.key)) return false;
+  }
+  p.k = dims[K_FRAMES], p.m = dims[M_ROWS], p.n = dims[N_COLS], p.K = dims[K_FEAT], p.R = dims[R_TASK];
+  return true;
+}
+
+/// The checks across fields that the table's extents do not express (the feature rows add up, the
+/// orientation, sole and friction records point inside their buffers, the row blocks inside G).
+bool check_records(PlanFill& p, const long dims[N_DIMS]) {
+  const long nv = p.nv, nF = p.nF, k = p.k, m = p.m, K = p.K, R = p.R;
   if (p.n < nv + nF) {
     PyErr_Format(PyExc_ValueError, "plan.G has %ld columns, fewer than nv + nF = %ld", p.n, nv + nF);
     return false;
   }
-  if (!(s.array("Jfeat", p.Jfeat, Kind::f64, {-1, nv}, true) && in_range(p.frame_ids, 0, model.nframes, "frame_ids")))
-    return false;
-  p.K = p.Jfeat.extent(0);
-  const long K = p.K;
-  if (!(s.array("need_pose", p.need_pose, Kind::b8, {k}) && s.array("drift", p.drift, Kind::f64, {K}, true) &&
-        s.array("val", p.val, Kind::f64, {K}, true) && s.array("Jv", p.Jv, Kind::f64, {K}, true) &&
-        s.array("rot", p.rot, Kind::f64, {k, 3, 3}, true) && s.array("joint_q", p.joint_q, Kind::i64, {p.na}) &&
-        s.array("q", p.q, Kind::f64, {nq}) && s.array("v", p.v, Kind::f64, {nv}) &&
-        s.array("gravity", p.gravity, Kind::f64, {3}) && s.array("lo", p.lo, Kind::f64, {m}, true) &&
-        s.array("hi", p.hi, Kind::f64, {m}, true) && in_range(p.joint_q, 0, nq, "joint_q")))
-    return false;
   if (6 * k > K || (p.com_row >= 0 && p.com_row + 3 > K) || p.joint_row < 0 || p.joint_row + p.na != K) {
     PyErr_SetString(PyExc_ValueError, "plan feature rows (6 per frame, 3 for the CoM, one per joint) do not add up");
     return false;
   }
-  // built-in tasks
-  if (!s.array("t_src", p.t_src, Kind::i64, {-1})) return false;
-  p.R = p.t_src.extent(0);
-  const long R = p.R;
-  if (!(s.array("t_dst", p.t_dst, Kind::i64, {R}) && s.array("t_sw", p.t_sw, Kind::f64, {R}) &&
-        s.array("t_skp", p.t_skp, Kind::f64, {R}) && s.array("t_skd", p.t_skd, Kind::f64, {R}) &&
-        s.array("t_sgain", p.t_sgain, Kind::f64, {R}) && s.array("t_tgt", p.t_tgt, Kind::f64, {R}) &&
-        s.array("t_c0", p.t_c0, Kind::f64, {R}) && s.array("t_J", p.t_J, Kind::f64, {R, nv}, true) &&
-        s.array("t_e", p.t_e, Kind::f64, {R}, true) && s.array("t_rhs", p.t_rhs, Kind::f64, {R}, true) &&
-        s.array("ori", p.ori, Kind::i64, {-1, 6}) && in_range(p.t_src, 0, K, "t_src") &&
-        in_range(p.t_dst, 0, m, "t_dst")))
-    return false;
-  const long n_ori = p.ori.extent(0);
-  if (!s.array("ori_target", p.ori_target, Kind::f64, {n_ori, 3, 3})) return false;
-  for (long i = 0; i < n_ori; ++i) {  // (e0, e1, slot, axis0, axis1, axis2): e[e0:e1] = log3(...)[axes]
+  for (long i = 0; i < dims[N_ORI]; ++i) {  // (e0, e1, slot, axis0, axis1, axis2): e[e0:e1] = log3(...)[axes]
     const std::int64_t* o = p.ori.i64() + 6 * i;
     bool ok = 0 <= o[0] && o[0] < o[1] && o[1] <= R && o[1] - o[0] <= 3 && 0 <= o[2] && o[2] < k;
     for (long j = 0; ok && j < o[1] - o[0]; ++j) ok = 0 <= o[3 + j] && o[3 + j] < 3;
     if (!ok) {
-      PyErr_Format(PyExc_ValueError, "plan.ori[%ld] is not (e0, e1, slot, axes) within the task rows", i);
+      PyErr_Format(PyExc_ValueError, "kernel.ori[%ld] is not (e0, e1, slot, axes) within the task rows", i);
       return false;
     }
   }
-  // contacts and physics
-  if (!s.array("c_src", p.c_src, Kind::i64, {-1})) return false;
-  const long nc_rows = p.c_src.extent(0);
-  if (!(s.array("c_dst", p.c_dst, Kind::i64, {nc_rows}) && s.array("c_kd", p.c_kd, Kind::f64, {nc_rows}) &&
-        s.array("c_kp", p.c_kp, Kind::f64, {nc_rows}) && s.array("c_anchor", p.c_anchor, Kind::f64, {nc_rows}) &&
-        s.array("c_rhs", p.c_rhs, Kind::f64, {nc_rows}, true) && s.array("Jf", p.Jf, Kind::f64, {nF, nv}, true) &&
-        s.array("c_J", p.c_J, Kind::f64, {p.jf_is_cJ ? -1 : nc_rows, nv}, true) &&
-        s.array("jf_src", p.jf_src, Kind::i64, {nF}) && s.array("sixd", p.sixd, Kind::i64, {-1, 2}) &&
-        in_range(p.c_src, 0, K, "c_src") && in_range(p.c_dst, 0, m, "c_dst") && in_range(p.jf_src, -1, K, "jf_src")))
-    return false;
-  if (p.jf_is_cJ && nc_rows != nF) {
-    PyErr_SetString(PyExc_ValueError, "plan.jf_is_cJ needs as many contact motion rows as force variables");
+  if (p.jf_is_cJ && dims[C_ROWS] != nF) {
+    PyErr_SetString(PyExc_ValueError, "contact.jf_is_cJ needs as many contact motion rows as force variables");
     return false;
   }
-  const long n6 = p.sixd.extent(0);
-  if (!s.array("sixd_corners", p.sixd_corners, Kind::f64, {n6, 4, 3})) return false;
-  for (long i = 0; i < n6; ++i) {
+  for (long i = 0; i < dims[N_SOLES]; ++i) {
     const std::int64_t* x = p.sixd.i64() + 2 * i;
     if (x[0] < 0 || x[0] >= k || x[1] < 0 || x[1] + 12 > nF) {
-      PyErr_Format(PyExc_ValueError, "plan.sixd[%ld] (slot, force offset) is out of range", i);
+      PyErr_Format(PyExc_ValueError, "kernel.sixd[%ld] (slot, force offset) is out of range", i);
       return false;
     }
   }
-  if (!(s.array("cweights", p.cweights, Kind::f64, {-1}))) return false;
-  const long ncon = p.cweights.extent(0);
-  if (!(s.array("cw_share", p.cw_share, Kind::f64, {ncon}, true) &&
-        s.array("fr_normal_rows", p.fr_normal_rows, Kind::i64, {-1}) &&
-        s.array("fr6d", p.fr6d, Kind::i64, {-1, 5}) && s.array("reg_contact", p.reg_contact, Kind::i64, {3 * ncon}) &&
-        s.array("reg_coef", p.reg_coef, Kind::f64, {3 * ncon}) && s.array("reg_sw", p.reg_sw, Kind::f64, {3 * ncon}) &&
-        s.array("reg_fref", p.reg_fref, Kind::f64, {3 * ncon}) && in_range(p.fr_normal_rows, 0, m, "fr_normal_rows") &&
-        in_range(p.reg_contact, 0, std::max(ncon, 1L), "reg_contact")))
-    return false;
-  const long nfr = p.fr_normal_rows.extent(0), n6f = p.fr6d.extent(0);
-  if (!(s.array("fr_point_fmax", p.fr_point_fmax, Kind::f64, {nfr}) &&
-        s.array("fr_point_fmin", p.fr_point_fmin, Kind::f64, {nfr}) &&
-        s.array("fr_point_contact", p.fr_point_contact, Kind::i64, {nfr}) &&
-        s.array("fr6d_par", p.fr6d_par, Kind::f64, {n6f, 4}) &&
-        in_range(p.fr_point_contact, 0, std::max(ncon, 1L), "fr_point_contact")))
-    return false;
-  for (long i = 0; i < n6f; ++i) {  // (slot, row0, row1, f0, contact), (mu, n_faces, f_min, f_max)
+  const long ncon = dims[N_CON];
+  for (long i = 0; i < dims[N_SOLEFR]; ++i) {  // (slot, row0, row1, f0, contact), (mu, n_faces, f_min, f_max)
     const std::int64_t* x = p.fr6d.i64() + 5 * i;
     const double nfaces = p.fr6d_par.f64()[4 * i + 1];
     // x[3] is the first column of the contact's forces in G (nv + its offset in F)
     if (x[0] < 0 || x[0] >= k || x[1] < 0 || x[2] > m || x[3] < nv || x[3] + 12 > nv + nF || x[4] < 0 ||
         x[4] >= ncon || !(nfaces >= 3 && nfaces <= 64) || x[2] - x[1] != 4 * (static_cast<long>(nfaces) + 1)) {
-      PyErr_Format(PyExc_ValueError, "plan.fr6d[%ld] (slot, rows, force offset, contact) is out of range", i);
+      PyErr_Format(PyExc_ValueError, "kernel.fr6d[%ld] (slot, rows, force offset, contact) is out of range", i);
       return false;
     }
   }
-  // joint limits
-  View head;
-  if (!s.array("lim_head", head, Kind::i64, {-1, 3})) return false;
-  const long nl = head.extent(0);
-  if (!s.array("lim_par", p.lim_par, Kind::f64, {nl, 2})) return false;
+  const long nd = p.eliminate_tau ? p.nb : nv;
+  return slice_ok(p.dyn0, p.dyn1, m, "dyn.dynamics") && slice_ok(p.tl0, p.tl1, m, "dyn.torque_limits") &&
+         slice_ok(p.reg0, p.reg1, m, "force_reg.rows") &&
+         (p.dyn1 == p.dyn0 || p.dyn1 - p.dyn0 == nd ||
+          (PyErr_SetString(PyExc_ValueError, "plan dynamics rows do not match nb / nv"), false)) &&
+         (p.tl1 == p.tl0 || p.tl1 - p.tl0 == p.na ||
+          (PyErr_SetString(PyExc_ValueError, "plan torque-limit rows do not match na"), false)) &&
+         (p.reg1 == p.reg0 || p.reg1 - p.reg0 == 3 * ncon ||
+          (PyErr_SetString(PyExc_ValueError, "plan force-regularisation rows are not 3 per contact"), false));
+}
+
+/// The joint-limit blocks: per block its (kind, first row, rows) and the constraint's own arrays,
+/// entries "lim<i>_idx", "lim<i>_vmax" (and for a JointLimits "lim<i>_lo", "lim<i>_hi") of the sources.
+bool bind_limits(PlanFill& p, const Spec& s) {
+  const long nl = p.lim_head.extent(0);
   for (long i = 0; i < nl; ++i) {
     auto L = std::make_unique<Limit>();
-    const std::int64_t* h = head.i64() + 3 * i;
+    const std::int64_t* h = p.lim_head.i64() + 3 * i;
     L->kind = h[0], L->row0 = h[1], L->n = h[2];
-    if ((L->kind != 0 && L->kind != 1) || L->n < 0 || L->row0 < 0 || L->row0 + L->n > m) {
-      PyErr_Format(PyExc_ValueError, "plan.lim_head[%ld] (kind, first row, rows) is out of range", i);
+    if ((L->kind != 0 && L->kind != 1) || L->n < 0 || L->row0 < 0 || L->row0 + L->n > p.m) {
+      PyErr_Format(PyExc_ValueError, "kernel.lim_head[%ld] (kind, first row, rows) is out of range", i);
       return false;
     }
     const std::string k_idx = "lim" + std::to_string(i) + "_idx", k_lo = "lim" + std::to_string(i) + "_lo",
@@ -287,15 +411,12 @@ bool bind_all(PlanFill& p, const Spec& s) {
       return false;
     p.limits.push_back(std::move(L));
   }
-  const long nd = p.eliminate_tau ? p.nb : nv;
-  return slice_ok(p.dyn0, p.dyn1, m, "dyn_rows") && slice_ok(p.tl0, p.tl1, m, "tl_rows") &&
-         slice_ok(p.reg0, p.reg1, m, "reg_rows") &&
-         (p.dyn1 == p.dyn0 || p.dyn1 - p.dyn0 == nd ||
-          (PyErr_SetString(PyExc_ValueError, "plan dynamics rows do not match nb / nv"), false)) &&
-         (p.tl1 == p.tl0 || p.tl1 - p.tl0 == p.na ||
-          (PyErr_SetString(PyExc_ValueError, "plan torque-limit rows do not match na"), false)) &&
-         (p.reg1 == p.reg0 || p.reg1 - p.reg0 == 3 * p.cweights.extent(0) ||
-          (PyErr_SetString(PyExc_ValueError, "plan force-regularisation rows are not 3 per contact"), false));
+  return true;
+}
+
+bool bind_all(PlanFill& p, const Spec& s) {
+  long dims[N_DIMS] = {};
+  return bind_fields(p, s, dims) && check_records(p, dims) && bind_limits(p, s);
 }
 
 // ------------------------------------------------------------------------------------ one tick
@@ -602,9 +723,9 @@ void fill_limits(PlanFill& p, double dt) {
 
 }  // namespace
 
-PlanFill* bind_plan(PyObject* spec, PyObject* model_obj, PyObject* data_obj) {
-  if (!PyDict_Check(spec)) {
-    PyErr_SetString(PyExc_TypeError, "bind_plan: the plan spec must be a dict");
+PlanFill* bind_plan(PyObject* sources, PyObject* model_obj, PyObject* data_obj) {
+  if (!PyDict_Check(sources)) {
+    PyErr_SetString(PyExc_TypeError, "bind_plan: the plan sources must be a dict");
     return nullptr;
   }
   auto p = std::make_unique<PlanFill>();
@@ -616,7 +737,7 @@ PlanFill* bind_plan(PyObject* spec, PyObject* model_obj, PyObject* data_obj) {
   Py_INCREF(data_obj);
   p->model_obj = model_obj;
   p->data_obj = data_obj;
-  if (!bind_all(*p, Spec(spec))) return nullptr;
+  if (!bind_all(*p, Spec(sources))) return nullptr;
   return p.release();
 }
 
