@@ -97,14 +97,14 @@ def test_a_list_or_another_dtype_takes_the_full_check_and_is_accepted(robots):
 def test_a_bad_derivative_leaves_target_and_references_unchanged(robots):
     com = ComTask(robots["solo12"], name="com_d")
     com.set_target(np.array([0.1, 0.0, 0.3]), np.array([0.1, 0.2, 0.3]), np.array([1.0, 2.0, 3.0]))
-    r = com._rver
+    r = com.reference_version
     for v, a in [(np.array([0.0, np.nan, 0.0]), None), (None, np.zeros(4)), (np.zeros(3), [1.0, "x", 2.0])]:
         with pytest.raises(InputError, match="com_d.*set_target"):
             com.set_target(np.array([0.5, 0.5, 0.5]), v, a)
     np.testing.assert_array_equal(com.target, [0.1, 0.0, 0.3])
     np.testing.assert_array_equal(com.v_ref, [0.1, 0.2, 0.3])
     np.testing.assert_array_equal(com.a_ref, [1.0, 2.0, 3.0])
-    assert com._rver == r
+    assert com.reference_version == r
     with pytest.raises(InputError, match="com_d.*set_reference_derivatives.*velocity.*3 values, got 2"):
         com.set_reference_derivatives(velocity=np.zeros(2))
     with pytest.raises(InputError, match="com_d.*set_reference_derivatives.*acceleration.*non-finite"):
@@ -337,3 +337,38 @@ def test_acceleration_references_and_kp_kd_reach_the_solve(robots):
         res = idyn.solve(1e-3)
         want = kp * (p - r0) + kd * (vr - J @ v) - jdv
         assert np.abs(J @ res.udot - want).max() < 5e-15, k  # measured 6e-17 - 3.3e-16
+
+
+def test_a_target_or_a_gain_alone_keeps_the_reference_derivatives(robots):
+    """ur5, inverse dynamics without contacts, a position task (all axes, then x and z only): a new
+    target set alone, then a new Kd alone, keep the a_ref and v_ref set before:
+    J udot = a_ref + Kp (r* - r) + Kd (v_ref - J v) - Jdot v on the selected axes (the plan copies
+    the target alone, and recomputes its rows' sqrt(w) (a_ref + Kd v_ref) on a gain change)."""
+    robot = robots["ur5"]
+    q = _q(robot, seed=17)
+    v = np.random.default_rng(17).uniform(-0.2, 0.2, robot.nv)
+    robot.update(q, v)
+    m, d = robot.model, robot.model.createData()
+    fid = robot.frame_id("tool0")
+    pin.forwardKinematics(m, d, q, v, np.zeros(robot.nv))
+    pin.computeJointJacobians(m, d, q)
+    pin.updateFramePlacements(m, d)
+    J = pin.getFrameJacobian(m, d, fid, LWA)[:3]
+    r0 = d.oMf[fid].translation.copy()
+    jdv = pin.getFrameClassicalAcceleration(m, d, fid, LWA).linear
+    vr, ar = np.array([0.03, 0.05, -0.02]), np.array([0.1, -0.2, 0.3])
+    for mask in (None, [True, False, True]):
+        sel = np.ones(3, bool) if mask is None else np.array(mask)
+        pos = FramePositionTask("tool0", robot, name="pos_t", kp=10.0, kd=2.0, mask=mask)
+        idyn = InverseDynamics(robot, Stack([[pos]]), [], torque_limits=False)
+        pos.set_target(r0, vr, ar)
+        assert idyn.solve(1e-3).ok
+        for k, kd in enumerate((2.0, 4.0)):
+            p = r0 + 0.01 * np.array([1.0, -1.0, 2.0 + k])
+            pos.set_target(p)  # the target alone
+            if k == 1:
+                pos.kd = kd  # a gain alone
+            res = idyn.solve(1e-3)
+            assert res.ok, res.message
+            want = ar + 10.0 * (p - r0) + kd * (vr - J @ v) - jdv
+            assert np.abs((J @ res.udot - want)[sel]).max() < 2e-15, (mask, k)  # measured 5.6e-17 - 2.2e-16

@@ -46,7 +46,7 @@ from .model.robot import RobotModel
 from .plan_records import (AnchorEntry, ComView, ContactRows, DynamicsRows, DynView, Features, ForceRegRows,
                            FrameView, FrictionRows, LevelTable, LimitBlock, OrientationRows, PhysicsLayout, Plan,
                            PlanLayout, PlanViews, PoseEntry, PyConstraintEntry, PyTaskEntry, RowGroup, Run, RunView,
-                           SoleFriction, SoleJacobian, TaskEntry, TaskRows, TorqueLimitView)
+                           SoleFriction, SoleJacobian, TaskEntry, TaskEntryViews, TaskRows, TorqueLimitView)
 from .tasks.base import Constraint, Task
 from .tasks.com import ComTask
 from .tasks.contact import Contact, Contact6D, PointContact
@@ -106,7 +106,7 @@ def structure_key(levels: list[LevelSpec], contacts: list[Contact], extra: tuple
     items = []
     for lv in levels:
         items.append((lv.name, lv.hard, tuple(lv.physics),
-                      tuple([(id(t), t.dim, t._sver) for t in lv.tasks]),
+                      tuple([(id(t), t.dim, t.structure_version) for t in lv.tasks]),
                       tuple([id(c) for c in lv.constraints])))
     return (tuple(items), tuple([(id(c), c.nf) for c in contacts]), extra)
 
@@ -335,33 +335,34 @@ def _builtin_task_rows(rows: _Rows, t: Task, sl: slice) -> None:
     rows.groups[-1].code = (COM_TASK if isinstance(t, ComTask) else
                             POSTURE_TASK if isinstance(t, PostureTask) else FRAME_TASK)
     r0 = len(rows.t_dst)
+    axes = t.rows_declaration.axes  # the selected axes (wbc.tasks.base.RowDeclaration)
     if isinstance(t, ComTask):
-        src = rows.com_row + t._rows
+        src = rows.com_row + axes
         s = -1
     elif isinstance(t, PostureTask):
-        src = rows.joint_row + t.joint_idx[t._rows]
+        src = rows.joint_row + t.joint_idx[axes]
         s = -1
     else:
         s = rows.slots[t.frame_id]
         feat = (np.arange(6) if isinstance(t, FramePoseTask) else
                 np.arange(3) if isinstance(t, FramePositionTask) else np.arange(3, 6))
-        src = 6 * s + feat[t._rows]
+        src = 6 * s + feat[axes]
     rows.t_dst.extend(range(sl.start, sl.stop))
     rows.t_src.extend(int(sr) for sr in src)
     ori = None
     if isinstance(t, (FramePoseTask, FrameOrientationTask)):
         # rows of e that hold orientation axes, and which axes of log3(R* R^T) they are
         o = 3 if isinstance(t, FramePoseTask) else 0
-        js = [j for j, r in enumerate(t._rows) if r >= o]
-        axes = np.array([int(t._rows[j]) - o for j in js], dtype=np.intp)
+        js = [j for j, r in enumerate(axes) if r >= o]
+        oax = np.array([int(axes[j]) - o for j in js], dtype=np.intp)
         if js:
-            ori = OrientationRows(r0 + js[0], r0 + js[-1] + 1, None if axes.tolist() == [0, 1, 2] else axes)
+            ori = OrientationRows(r0 + js[0], r0 + js[-1] + 1, None if oax.tolist() == [0, 1, 2] else oax)
     if isinstance(t, FramePoseTask):  # its SE3 target may be edited in place: read every tick
-        js = [j for j, r in enumerate(t._rows) if r < 3]
+        js = [j for j, r in enumerate(axes) if r < 3]
         if js:
             rows.t_pose.append(PoseEntry(t, r0 + js[0], r0 + js[-1] + 1,
-                                         np.array([int(t._rows[j]) for j in js], dtype=np.intp)))
-    rows.t_entries.append(TaskEntry(t, r0, r0 + t.dim, s, ori))
+                                         np.array([int(axes[j]) for j in js], dtype=np.intp)))
+    rows.t_entries.append(TaskEntry(t, r0, r0 + t.dim, s, ori, t.rows_declaration))
 
 
 @dataclass(eq=False)
@@ -506,10 +507,15 @@ def _feature_record(robot: RobotModel, feat: _Features) -> Features:
 def _task_record(rows: _Rows, nv: int) -> TaskRows:
     """The built-in task rows' record (gains and targets zero until the first sync)."""
     dst, R = np.array(rows.t_dst, dtype=np.int64), len(rows.t_dst)
-    return TaskRows(
+    tk = TaskRows(
         dst=dst, src=np.array(rows.t_src, dtype=np.int64), runs=_runs(dst), sw=np.zeros(R), skp=np.zeros(R),
         skd=np.zeros(R), sgain=np.zeros(R), tgt=np.zeros(R), c0=np.zeros(R), J=np.zeros((R, nv)), e=np.zeros(R),
         rhs=np.zeros(R), tmp=np.zeros(R), entries=rows.t_entries, pose=rows.t_pose)
+    for e in tk.entries:  # each entry's rows of the per-row arrays (what _sync_task writes)
+        sl = slice(e.r0, e.r1)
+        e.views = TaskEntryViews(tk.sw[sl], tk.skp[sl], tk.skd[sl], tk.sgain[sl], tk.tgt[sl], tk.c0[sl],
+                                 np.zeros(e.r1 - e.r0))
+    return tk
 
 
 def _contact_record(rows: _Rows, forces: _ForceBlocks, contacts: list[Contact], nF: int, nv: int) -> ContactRows:
@@ -644,20 +650,52 @@ def _check_bounds(cn, method: str, C, lo, hi, nv: int, rows: int) -> int:
 # ---------------------------------------------------------------------------------------- fill
 def _sync_task(plan: Plan, entry: TaskEntry) -> None:
     """Copy a built-in task's gains, weights, targets and reference derivatives into its plan rows,
-    pre-multiplied by sqrt(weight) (only when the task changed: its version counters)."""
-    t, r0, r1, tk = entry.task, entry.r0, entry.r1, plan.tasks
-    rows = t._rows
-    sw = tk.sw[r0:r1]
-    np.sqrt(t.weight[rows], out=sw)
-    np.multiply(sw, t.kp[rows], out=tk.skp[r0:r1])
-    np.multiply(sw, t.kd[rows], out=tk.skd[r0:r1])
-    np.multiply(sw, t.gain[rows], out=tk.sgain[r0:r1])
-    tk.tgt[r0:r1] = t.linear_target()[rows]
-    if plan.layout.level_kind == ACCELERATION:
-        tk.c0[r0:r1] = sw * (t.a_ref[rows] + t.kd[rows] * t.v_ref[rows])
+    pre-multiplied by sqrt(weight) (only when the task changed: its version counters).
+
+    Reads the task's public declaration only (:class:`~wbc.tasks.base.RowDeclaration`, the gain,
+    weight, target and reference properties, the version counters) and writes the entry's
+    preallocated views (:class:`~wbc.plan_records.TaskEntryViews`): the gains when
+    ``param_version`` moved, the reference rows ``c0`` when the gains or the derivatives
+    (``derivative_version``) did, the target always. A new target alone (the common per-tick change)
+    is one copy: no arithmetic, no selection copy for a task whose mask selects every axis."""
+    t, v = entry.task, entry.views
+    if entry.pver != t.param_version:
+        _sync_gains(entry)
+    if entry.dver != t.derivative_version:
+        _sync_derivatives(plan, entry)
+    if entry.decl.full:
+        v.tgt[...] = t.linear_target()  # (0.5 us; np.copyto 0.75 us on a 3-vector)
     else:
-        tk.c0[r0:r1] = sw * t.v_ref[rows]
-    entry.pver, entry.rver = t._pver, t._rver
+        t.linear_target().take(entry.decl.axes, out=v.tgt)
+    entry.rver = t.reference_version
+
+
+def _sync_gains(entry: TaskEntry) -> None:
+    """sqrt(w), sqrt(w) Kp, sqrt(w) Kd, sqrt(w) K of the entry's rows (then c0, which reads them)."""
+    t, v = entry.task, entry.views
+    rows = entry.decl.axes
+    w, kp, kd, gain = (t.weight, t.kp, t.kd, t.gain) if entry.decl.full else         (t.weight[rows], t.kp[rows], t.kd[rows], t.gain[rows])
+    np.sqrt(w, out=v.sw)
+    np.multiply(v.sw, kp, out=v.skp)
+    np.multiply(v.sw, kd, out=v.skd)
+    np.multiply(v.sw, gain, out=v.sgain)
+    entry.pver = t.param_version
+    entry.dver = -1  # (c0 reads sqrt(w) and Kd)
+
+
+def _sync_derivatives(plan: Plan, entry: TaskEntry) -> None:
+    """c0 = sqrt(w) (a_ref + Kd v_ref) (acceleration level) or sqrt(w) v_ref (velocity level)."""
+    t, v = entry.task, entry.views
+    rows = entry.decl.axes
+    full = entry.decl.full
+    v_ref = t.v_ref if full else t.v_ref[rows]
+    if plan.layout.level_kind == ACCELERATION:
+        np.multiply(t.kd if full else t.kd[rows], v_ref, out=v.tmp)
+        np.add(t.a_ref if full else t.a_ref[rows], v.tmp, out=v.tmp)
+        np.multiply(v.sw, v.tmp, out=v.c0)
+    else:
+        np.multiply(v.sw, v_ref, out=v.c0)
+    entry.dver = t.derivative_version
 
 
 def gather(plan: Plan, robot: RobotModel) -> None:
@@ -690,7 +728,7 @@ def fill(plan: Plan, robot: RobotModel, dt: float) -> None:
     tk = plan.tasks
     for entry in tk.entries:  # built-in tasks' changed gains, weights, targets -> their plan rows
         t = entry.task
-        if entry.pver != t._pver or entry.rver != t._rver:
+        if entry.pver != t.param_version or entry.rver != t.reference_version:
             _sync_task(plan, entry)
     for pe in tk.pose:
         tk.tgt[pe.r0:pe.r1] = pe.task.target.translation[pe.axes]

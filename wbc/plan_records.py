@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .tasks.base import Constraint, Task
+from .tasks.base import Constraint, RowDeclaration, Task
 from .tasks.contact import Contact
 
 
@@ -139,18 +139,36 @@ class OrientationRows:
 
 
 @dataclass(slots=True, eq=False)
+class TaskEntryViews:
+    """A built-in task's rows of the task block's per-row arrays (views), and a work buffer."""
+
+    sw: np.ndarray
+    skp: np.ndarray
+    skd: np.ndarray
+    sgain: np.ndarray
+    tgt: np.ndarray
+    c0: np.ndarray
+    tmp: np.ndarray
+
+
+@dataclass(slots=True, eq=False)
 class TaskEntry:
     """A built-in task's rows ``r0:r1`` of the task block; ``slot``: its frame's gather slot (-1:
-    the CoM or the joints); ``ori``: its orientation rows; ``pver``, ``rver``: the task's version
-    counters when its rows were last synced (wbc.plan._sync_task)."""
+    the CoM or the joints); ``ori``: its orientation rows; ``decl``: the task's row declaration it
+    was compiled for; ``pver``, ``rver``, ``dver``: the task's version counters (parameters,
+    references, derivatives) when its rows were last synced (wbc.plan._sync_task); ``views``: its
+    rows of the task block's arrays."""
 
     task: Task
     r0: int
     r1: int
     slot: int
     ori: OrientationRows | None
+    decl: RowDeclaration
     pver: int = -1
     rver: int = -1
+    dver: int = -1
+    views: TaskEntryViews | None = None
 
 
 @dataclass(slots=True, eq=False)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -38,6 +39,21 @@ def read_only(a: np.ndarray) -> np.ndarray:
     return v
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class RowDeclaration:
+    """Which of a task's ``full_dim`` axes give rows, as a compiled plan reads them (wbc/plan.py):
+    ``axes`` the selected axes (ascending indices, from the mask), ``full`` every axis selected (the
+    rows are the axes themselves: no selection copies). A new declaration with each mask.
+
+    With it the plan reads only public state of a task: this declaration, the gains and weights
+    (``weight``, ``kp``, ``kd``, ``gain``), the targets (``linear_target()``, ``target_rotation()``),
+    the reference derivatives (``v_ref``, ``a_ref``) and the version counters
+    (``param_version``, ``reference_version``, ``derivative_version``, ``structure_version``)."""
+
+    axes: np.ndarray
+    full: bool
+
+
 class Task(ABC):
     """Base class of equality tasks (objectives). Subclasses implement the three ``compute_*``."""
 
@@ -46,12 +62,18 @@ class Task(ABC):
     _full: bool = False  # set by set_mask: every row selected (no fancy-index copies)
     #: the robot a built-in task was built for (formulations refuse a task of another robot)
     robot: RobotModel | None = None
-    # version counters read by the compiled plan (wbc/plan.py): a changed gain or weight (_pver),
-    # target or reference derivative (_rver) is copied into the plan's rows; a changed mask
-    # (_sver) recompiles it. Set them through the setters and properties, not by writing arrays.
-    _pver: int = 0
-    _rver: int = 0
+    #: version counters read by the compiled plan (wbc/plan.py): a changed gain or weight
+    #: (``param_version``), target or reference derivative (``reference_version``; the derivatives
+    #: v_ref, a_ref alone also advance ``derivative_version``) is copied into the plan's rows; a
+    #: changed mask (``structure_version``) recompiles it. Read only: the setters, the properties and
+    #: :meth:`edit_references` advance them (a subclass's own target setter calls
+    #: :meth:`target_changed`).
+    param_version: int = 0
+    reference_version: int = 0
+    derivative_version: int = 0
     _sver: int = 0
+    #: the selected axes (:class:`RowDeclaration`; set by :meth:`set_mask`)
+    rows_declaration: RowDeclaration
     _editor: "_ReferenceEditor | None" = None
 
     def __init__(
@@ -93,15 +115,15 @@ class Task(ABC):
             if 0.0 <= value <= _MAX:  # (False for NaN)
                 a = np.empty(self.full_dim)
                 a.fill(value)
-                self._pver += 1
+                self.param_version += 1
                 return a
         elif t is np.ndarray and value.dtype is F64 and value.shape == (self.full_dim,):
             v = value.tolist()
             if _isfinite(sum(v)) and min(v) >= 0.0:
-                self._pver += 1
+                self.param_version += 1
                 return value.copy()
         a = per_axis(value, self.full_dim, f"task {self.name!r} {what}")
-        self._pver += 1
+        self.param_version += 1
         return a
 
     @property
@@ -140,9 +162,14 @@ class Task(ABC):
     def weight(self, value) -> None:
         self._weight = self._param(value, "weight")
 
+    @property
+    def structure_version(self) -> int:
+        """Advanced by each :meth:`set_mask` (a compiled plan's structure key holds it)."""
+        return self._sver
+
     def target_changed(self) -> None:
         """Mark the target as changed (every target setter calls it)."""
-        self._rver += 1
+        self.reference_version += 1
 
     def _writable_target(self):
         """The target object that :meth:`edit_references` hands out (its writable buffer)."""
@@ -187,9 +214,11 @@ class Task(ABC):
         self._rows = np.flatnonzero(self.mask)
         self.dim = int(self._rows.size)
         self._full = self.dim == self.full_dim  # fast path: no row selection (no copies)
+        self.rows_declaration = RowDeclaration(read_only(self._rows), self._full)
         self._sver += 1
-        self._pver += 1
-        self._rver += 1
+        self.param_version += 1
+        self.reference_version += 1
+        self.derivative_version += 1
 
     def _checked(self, x, buf: np.ndarray, what: str):
         """``x`` ready to be copied into ``buf`` (a reference buffer of the task's, 1-D).
@@ -225,7 +254,7 @@ class Task(ABC):
         if not (type(x) is np.ndarray and x.dtype is F64 and x.shape == buf.shape and _isfinite(sum(x.tolist()))):
             x = vector(x, buf.shape[0], f"task {self.name!r} {what}")
         if velocity is None and acceleration is None:
-            self._rver += 1
+            self.reference_version += 1
         else:
             self._set_refs(velocity, acceleration, "set_target")
         buf[...] = x  # (0.5 us; np.copyto 0.75 us on a 3-vector)
@@ -245,7 +274,8 @@ class Task(ABC):
             vb[...] = v
         if a is not None:
             ab[...] = a
-        self._rver += 1
+        self.reference_version += 1
+        self.derivative_version += 1
 
     def velocity_rows(self, robot: RobotModel, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """(J, v_ref + K e), masked. With the full mask J is the model's cached array (read only)."""
@@ -299,7 +329,8 @@ class _ReferenceEditor:
         return self.refs
 
     def __exit__(self, *exc) -> bool:
-        self.task._rver += 1
+        self.task.reference_version += 1
+        self.task.derivative_version += 1
         return False
 
 

@@ -113,7 +113,7 @@ class FramePoseTask(Task):
         if T is None:
             T = as_se3(target, f"task {self.name!r} set_target(target)").copy()
         if velocity is None and acceleration is None:
-            self._rver += 1
+            self.reference_version += 1
         else:
             self._set_refs(velocity, acceleration, "set_target")
         self.target = T
@@ -232,7 +232,7 @@ class FrameOrientationTask(Task):
         if not ok:
             R = as_rotation(rotation, f"task {self.name!r} set_target(rotation)")
         if velocity is None and acceleration is None:
-            self._rver += 1
+            self.reference_version += 1
         else:
             self._set_refs(velocity, acceleration, "set_target")
         self._target[...] = R

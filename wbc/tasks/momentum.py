@@ -35,7 +35,7 @@ class MomentumTask(Task):
         if rate is not None:
             self.target_rate[...] = self._checked(rate, self.target_rate, "set_target(rate)")
         self.target[...] = h
-        self._rver += 1
+        self.reference_version += 1
 
     def compute_error(self, robot: RobotModel) -> np.ndarray:
         return self._zero
