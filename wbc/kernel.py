@@ -32,6 +32,7 @@ the wrapper here raises what it reports as :class:`wbc.errors.InputError`.
 
 from __future__ import annotations
 
+import functools
 import os
 from dataclasses import dataclass
 
@@ -61,11 +62,27 @@ def enabled() -> bool:
     return _kernel is not None
 
 
-def model_update():
-    """``wbc._kernel.update_model`` when the kernel is enabled (RobotModel.update's one-call pass: the
-    state checks, computeAllTerms, M symmetrised, nle, g, b, com), else None. Read when a robot is built
-    (so ``WBC_KERNEL`` selects the model pass per robot and the fill per compiled plan)."""
-    return _kernel.update_model if enabled() else None
+def model_update(model: pin.Model, data: pin.Data, q_buf: np.ndarray, v_buf: np.ndarray, M: np.ndarray,
+                 nle: np.ndarray, g: np.ndarray, b: np.ndarray, com: np.ndarray, mass: float,
+                 gravity: np.ndarray):
+    """RobotModel.update's one-call pass bound to one robot when the kernel is enabled, else None.
+
+    The pass (the state checks, computeAllTerms, M symmetrised, nle, g, b, com) is bound once to the
+    robot's model, data and persistent buffers (``wbc._kernel.bind_model``: each checked once);
+    the returned callable ``update(q, v, q_max, v_max, floating) -> int`` takes only what changes per
+    call (0: done, 1: a state check failed, 2: M or nle not finite). Read when a robot is built (so
+    ``WBC_KERNEL`` selects the model pass per robot and the fill per compiled plan).
+
+    Raises:
+        InputError: a buffer of the wrong dtype, shape or writability, or a mass that is not positive.
+    """
+    if not enabled():
+        return None
+    try:
+        handle = _kernel.bind_model(model, data, q_buf, v_buf, M, nle, g, b, com, mass, gravity)
+    except (TypeError, ValueError) as e:
+        raise InputError(f"kernel.bind_model: {e}") from None
+    return functools.partial(_kernel.update_model, handle)
 
 
 def _require() -> None:

@@ -16,6 +16,7 @@
 
 #include <cmath>
 #include <exception>
+#include <memory>
 
 #include "certificate.hpp"
 #include "pinobj.hpp"
@@ -142,32 +143,96 @@ PyObject* gather(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
   Py_RETURN_NONE;
 }
 
-const char update_doc[] =
-    "update_model(model, data, q, v, q_buf, v_buf, M, nle, g, b, com, mass, gravity, q_max, v_max, floating)"
-    " -> int\n\n"
-    "RobotModel.update's pass in one call: when q (nq) and v (nv) are float64 arrays with |q_i| <= q_max,\n"
-    "|v_i| <= v_max (NaN fails) and, for a floating base, |q[3:7].q[3:7] - 1| <= 2e-6, copy them into\n"
-    "q_buf / v_buf, run computeAllTerms, symmetrise M, and write M, nle, g = J_com^T (-mass gravity),\n"
-    "b = nle - g and com. Returns 0, 2 when sum(nle) + sum(M) is not finite (the caller names it), or 1\n"
-    "without touching anything when the state fails a check (the caller's checks then name it).";
+/// RobotModel.update's pass bound to one robot: its Pinocchio model and data and its persistent
+/// buffers (q, v, M, nle, g, b, com; the gravity it reads), opened and checked once by bind_model.
+struct ModelPass {
+  PyObject* model_obj = nullptr;  // strong references: the C++ objects stay alive while bound
+  PyObject* data_obj = nullptr;
+  Model* model = nullptr;
+  Data* data = nullptr;
+  double mass = 0.0;
+  View qb, vb, M, nle, g, b, com, grav;
+  ~ModelPass() {
+    Py_XDECREF(model_obj);
+    Py_XDECREF(data_obj);
+  }
+};
 
-PyObject* update_model(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
-  if (nargs != 16) {
-    PyErr_Format(PyExc_TypeError, "update_model takes 16 arguments, got %zd", nargs);
+const char model_capsule_name[] = "wbc._kernel.ModelPass";
+
+void model_capsule_release(PyObject* capsule) {
+  delete static_cast<ModelPass*>(PyCapsule_GetPointer(capsule, model_capsule_name));
+}
+
+const char bind_model_doc[] =
+    "bind_model(model, data, q_buf, v_buf, M, nle, g, b, com, mass, gravity) -> handle\n\n"
+    "Bind RobotModel.update's pass to one robot: its model and data, and its persistent float64 buffers\n"
+    "q_buf (nq), v_buf, nle, g, b (nv), M (nv x nv), com (3), written by each update_model; mass (kg)\n"
+    "and gravity (3, m/s^2, read at each update).";
+
+PyObject* bind_model(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+  if (nargs != 11) {
+    PyErr_Format(PyExc_TypeError, "bind_model takes 11 arguments, got %zd", nargs);
     return nullptr;
   }
-  Model* model = as_model(args[0]);
-  if (!model) return nullptr;
-  Data* data = as_data(args[1], *model);
-  if (!data) return nullptr;
-  const Py_ssize_t nq = model->nq, nv = model->nv;
+  auto p = std::make_unique<ModelPass>();
+  p->model = as_model(args[0]);
+  if (!p->model) return nullptr;
+  p->data = as_data(args[1], *p->model);
+  if (!p->data) return nullptr;
+  Py_INCREF(args[0]);
+  Py_INCREF(args[1]);
+  p->model_obj = args[0];
+  p->data_obj = args[1];
+  const Py_ssize_t nq = p->model->nq, nv = p->model->nv;
   const Py_ssize_t s_q[] = {nq}, s_v[] = {nv}, s_M[] = {nv, nv}, s_3[] = {3};
-  const double mass = PyFloat_AsDouble(args[11]), q_max = PyFloat_AsDouble(args[13]),
-               v_max = PyFloat_AsDouble(args[14]);
-  const int floating = PyObject_IsTrue(args[15]);
+  p->mass = PyFloat_AsDouble(args[9]);
+  if (PyErr_Occurred()) return nullptr;
+  if (!(p->mass > 0.0) || !std::isfinite(p->mass)) {
+    PyErr_Format(PyExc_ValueError, "mass must be positive and finite, got %g", p->mass);
+    return nullptr;
+  }
+  if (!p->qb.open(args[2], "q_buf", Kind::f64, 1, s_q, true) || !p->vb.open(args[3], "v_buf", Kind::f64, 1, s_v, true) ||
+      !p->M.open(args[4], "M", Kind::f64, 2, s_M, true) || !p->nle.open(args[5], "nle", Kind::f64, 1, s_v, true) ||
+      !p->g.open(args[6], "g", Kind::f64, 1, s_v, true) || !p->b.open(args[7], "b", Kind::f64, 1, s_v, true) ||
+      !p->com.open(args[8], "com", Kind::f64, 1, s_3, true) ||
+      !p->grav.open(args[10], "gravity", Kind::f64, 1, s_3, false))
+    return nullptr;
+  PyObject* capsule = PyCapsule_New(p.get(), model_capsule_name, model_capsule_release);
+  if (capsule) p.release();
+  return capsule;
+}
+
+const char update_doc[] =
+    "update_model(handle, q, v, q_max, v_max, floating) -> int\n\n"
+    "RobotModel.update's pass in one call (handle: bind_model's): when q (nq) and v (nv) are float64\n"
+    "arrays with |q_i| <= q_max, |v_i| <= v_max (NaN fails) and, if floating, |q[3:7].q[3:7] - 1| <= 2e-6,\n"
+    "copy them into q_buf / v_buf, run computeAllTerms, symmetrise M, and write M, nle,\n"
+    "g = J_com^T (-mass gravity), b = nle - g and com. Returns 0, 2 when sum(nle) + sum(M) is not finite\n"
+    "(the caller names it), or 1 without touching anything when the state fails a check (the caller's\n"
+    "checks then name it).";
+
+PyObject* update_model(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+  if (nargs != 6) {
+    PyErr_Format(PyExc_TypeError, "update_model takes 6 arguments (handle, q, v, q_max, v_max, floating), got %zd",
+                 nargs);
+    return nullptr;
+  }
+  auto* p = static_cast<ModelPass*>(PyCapsule_GetPointer(args[0], model_capsule_name));
+  if (!p) return nullptr;  // not a handle of bind_model
+  Model* model = p->model;
+  Data* data = p->data;
+  if (!data_matches(*model, *data)) {
+    if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "the model changed since the pass was bound");
+    return nullptr;
+  }
+  const Py_ssize_t nq = model->nq, nv = model->nv;
+  const Py_ssize_t s_q[] = {nq}, s_v[] = {nv};
+  const double q_max = PyFloat_AsDouble(args[3]), v_max = PyFloat_AsDouble(args[4]);
+  const int floating = PyObject_IsTrue(args[5]);
   if (PyErr_Occurred() || floating < 0) return nullptr;
   View q, v;
-  if (!q.open(args[2], "q", Kind::f64, 1, s_q, false) || !v.open(args[3], "v", Kind::f64, 1, s_v, false)) {
+  if (!q.open(args[1], "q", Kind::f64, 1, s_q, false) || !v.open(args[2], "v", Kind::f64, 1, s_v, false)) {
     PyErr_Clear();  // not float64 arrays of the right size: the caller's checks convert or name them
     return PyLong_FromLong(1);
   }
@@ -181,25 +246,19 @@ PyObject* update_model(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
     const double n2 = qp[3] * qp[3] + qp[4] * qp[4] + qp[5] * qp[5] + qp[6] * qp[6];
     if (!(std::abs(n2 - 1.0) <= 2e-6)) return PyLong_FromLong(1);
   }
-  View qb, vb, M, nle, g, b, com, grav;
-  if (!qb.open(args[4], "q_buf", Kind::f64, 1, s_q, true) || !vb.open(args[5], "v_buf", Kind::f64, 1, s_v, true) ||
-      !M.open(args[6], "M", Kind::f64, 2, s_M, true) || !nle.open(args[7], "nle", Kind::f64, 1, s_v, true) ||
-      !g.open(args[8], "g", Kind::f64, 1, s_v, true) || !b.open(args[9], "b", Kind::f64, 1, s_v, true) ||
-      !com.open(args[10], "com", Kind::f64, 1, s_3, true) || !grav.open(args[12], "gravity", Kind::f64, 1, s_3, false))
-    return nullptr;
   bool finite = true;
   try {
-    qb.vec() = CVecMap(qp, nq);
-    vb.vec() = CVecMap(vp, nv);
-    pinocchio::computeAllTerms(*model, *data, CVecMap(qb.f64(), nq), CVecMap(vb.f64(), nv));
+    p->qb.vec() = CVecMap(qp, nq);
+    p->vb.vec() = CVecMap(vp, nv);
+    pinocchio::computeAllTerms(*model, *data, CVecMap(p->qb.f64(), nq), CVecMap(p->vb.f64(), nv));
     data->M.triangularView<Eigen::StrictlyLower>() = data->M.transpose().triangularView<Eigen::StrictlyLower>();
-    M.rows(nv, nv) = data->M;
-    nle.vec() = data->nle;
+    p->M.rows(nv, nv) = data->M;
+    p->nle.vec() = data->nle;
     finite = std::isfinite(data->nle.sum() + data->M.sum());
-    const Eigen::Vector3d mg0 = -mass * Eigen::Map<const Eigen::Vector3d>(grav.f64());
-    g.vec().noalias() = data->Jcom.transpose() * mg0;
-    b.vec() = nle.vec() - g.vec();
-    VecMap(com.f64(), 3) = data->com[0];
+    const Eigen::Vector3d mg0 = -p->mass * Eigen::Map<const Eigen::Vector3d>(p->grav.f64());
+    p->g.vec().noalias() = data->Jcom.transpose() * mg0;
+    p->b.vec() = p->nle.vec() - p->g.vec();
+    VecMap(p->com.f64(), 3) = data->com[0];
   } catch (const std::exception& e) {
     PyErr_Format(PyExc_RuntimeError, "pinocchio: %s", e.what());
     return nullptr;
@@ -251,6 +310,8 @@ PyObject* fill(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
 }
 
 PyMethodDef methods[] = {
+    {"bind_model", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(bind_model)), METH_FASTCALL,
+     bind_model_doc},
     {"update_model", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(update_model)), METH_FASTCALL,
      update_doc},
     {"bind_plan", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(bind)), METH_FASTCALL, bind_doc},

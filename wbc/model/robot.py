@@ -142,7 +142,8 @@ class RobotModel:
         self._ones, self._ones2 = np.ones(self.nv), np.ones(self.nv * self.nv)  # sum(nle) + sum(M) as two dots
         # update()'s compiled pass (wbc/kernel.py; None with WBC_KERNEL=0): the checks, the Pinocchio pass
         # and the copies below in one call (solo12: 7 us instead of 18 us)
-        self._kernel_update = kernel.model_update()
+        self._kernel_update = kernel.model_update(self.model, self.data, self._q, self._v, self._M, self._nle, self._g,
+                                                  self._b, self._com, self.mass, self.gravity)
         self._stamp = 0
         self._drift_stamp = -1
         self._frames: dict[int, _FrameCache] = {}
@@ -221,9 +222,8 @@ class RobotModel:
         """
         fast = self._kernel_update
         if fast is not None:  # the same pass in C++; 1: a state check failed, the Python path names it
-            code = fast(self.model, self.data, q, v, self._q, self._v, self._M, self._nle, self._g, self._b,
-                        self._com, self.mass, self.gravity, self.Q_ABS_MAX if check else math.inf,
-                        self.V_ABS_MAX if check else math.inf, self.floating_base and check)
+            code = fast(q, v, self.Q_ABS_MAX if check else math.inf, self.V_ABS_MAX if check else math.inf,
+                        self.floating_base and check)
             if code != 1:
                 if code == 2 and check:
                     self._check_terms()
