@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -36,6 +36,7 @@ from ..errors import InputError
 from .backends import NATIVE, QPBackend, QPSettings, check_backend, make_backend
 
 _INF = 1e20
+PROX_EPS = 1e-12  #: ProxSuite's eps_abs on the reduced QPs (see HierarchicalQP.__init__)
 
 
 @dataclass
@@ -225,6 +226,11 @@ class HierarchicalQP:
         self._settings = QPSettings(max_iter=max_iter, eps_abs=eps_abs, eps_prox=eps_prox, max_iter_in=100,
                                     eps_primal_inf=1e-6, eps_dual_inf=1e-3, psd_reg=max(qp_reg, 1e-12),
                                     time_limit=None if time_limit is None else 10 * time_limit)
+        # ProxSuite's reduced QPs at eps_abs 1e-9 left levels up to 4e-4 relative off the
+        # lexicographic optimum on random 8-variable stacks (25 of 60 past the 1e-6 of issue 21);
+        # refined at PROX_EPS (1e-12) from that answer the worst was 3.5e-7 (see _solve_qp; from
+        # the start at 1e-12, 2 of 60 levels did not converge)
+        self._prox_settings = replace(self._settings, eps_abs=min(eps_abs, PROX_EPS))
         self._backends: dict[str, QPBackend] = {}
         self._qp(backend)  # (a qpsolvers solver that is not installed: an InputError now)
         self._x_prev: np.ndarray | None = None
@@ -234,7 +240,8 @@ class HierarchicalQP:
         """The back end ``name`` with this solver's settings (made once)."""
         b = self._backends.get(name)
         if b is None:
-            b = self._backends[name] = make_backend(name, self._settings)
+            settings = self._prox_settings if name == "proxsuite:fine" else self._settings
+            b = self._backends[name] = make_backend(name.split(":fine")[0], settings)
         return b
 
     def _solve_qp(self, name: str, k, H, g, C, lo, hi, y0, psd: bool = False) -> tuple[np.ndarray, int, bool]:
@@ -242,9 +249,15 @@ class HierarchicalQP:
         time budget is spent: (y, iterations, ok)."""
         if self._deadline is not None and self._deadline - time.thread_time() <= 0:
             return y0, 0, False
-        r = self._qp(name).solve(H, g, C, np.maximum(lo, -_INF), np.minimum(hi, _INF), x0=y0, key=k, psd=psd)
+        lo, hi = np.maximum(lo, -_INF), np.minimum(hi, _INF)
+        r = self._qp(name).solve(H, g, C, lo, hi, x0=y0, key=k, psd=psd)
         if name.startswith("qpsolvers:") and not r.ok:
             return y0, 0, False
+        if name == "proxsuite" and r.ok:
+            # refined from its answer at PROX_EPS (kept if that does not converge)
+            r2 = self._qp("proxsuite:fine").solve(H, g, C, lo, hi, x0=r.x, key=k, psd=psd)
+            if r2.ok and np.all(np.isfinite(r2.x)):
+                return r2.x, r.iterations + r2.iterations, True
         return r.x, r.iterations, r.ok or r.flag >= 1
 
     def _solve_qp_fb(self, key, H, g, C, lo, hi, y0, psd: bool):

@@ -34,6 +34,7 @@ from ..errors import InputError
 from ..plan import BIG, Plan
 from ..solution import RowSnapshot, Solution
 from .backends import NATIVE, QPBackend, QPSettings, check_backend, make_backend
+from .lexicographic import DaqpHierarchy
 
 BACKENDS = NATIVE  # (and "qpsolvers:<name>", see wbc.solvers.backends)
 HOLD = 1e-9  # relative band within which the cascade holds a solved level's rows
@@ -118,6 +119,10 @@ class PlanSolver:
                                     eps_primal_inf=1e-8, eps_dual_inf=1e-8)
         self._backends: dict[str, QPBackend] = {}
         self._qp_daqp = self._backend("daqp")  # (the least-violation check and the fallbacks use DAQP)
+        # strict levels under DAQP: one hierarchical call (wbc/solvers/lexicographic.py), with the
+        # settings of the other DAQP calls
+        self._daqp_solve = self._qp_daqp._solve
+        self._hier_kw = dict(self._qp_daqp._kw)
         self._backend(backend)  # (a qpsolvers solver that is not installed: an InputError now)
         self._key = None
         self._ws: dict = {}
@@ -160,6 +165,8 @@ class PlanSolver:
             ws["eye_eps"] = np.diag(self.regularization ** 2 + plan.tiebreak)
             ws["eye_prox"] = CASCADE_PROX * np.eye(n)
             ws["Gx"] = np.zeros(m)
+            ws["tie"] = np.diag(ws["eye_eps"]).copy()  # the tie-break below every level
+            ws["hier"] = DaqpHierarchy(mh, n, [plan.level_rows(k) for k in soft], plan.sense, ws["tie"])
         ws["sense_h"] = plan.sense[:mh].copy()
         ws["lo_h"], ws["hi_h"], ws["hbuf"] = plan.lo[:mh], plan.hi[:mh], np.zeros(mh)
         if len(self._wss) >= 64:
@@ -276,6 +283,15 @@ class PlanSolver:
         if ws["one"]:
             ws["lm"] = {}  # (one QP: the method is the back end's for every level)
             return self._one_qp(backend, plan, ws)
+        if backend == "daqp":
+            r = ws["hier"].solve(self._daqp_solve, plan.G, plan.lo, plan.hi, self._hier_kw)
+            if r.ok:
+                ws["lm"] = {k: "daqp" for k in ws["soft"]}
+                return r.x, True, r.iterations, "daqp"
+            # (degenerate hard rows DAQP's hierarchy calls infeasible: the per-level cascade and its
+            # retries, then the fallbacks of solve)
+            x, ok, it, method = self._cascade(backend, plan, ws)
+            return x, ok, it + r.iterations, method
         return self._cascade(backend, plan, ws)
 
     # ------------------------------------------------------------------ one QP
@@ -331,6 +347,7 @@ class PlanSolver:
         stacks its level residuals were up to 17% off the lexicographic optimum, e.g. 3.997 against
         3.415 on a 6-variable 4/3/6-row stack, so it is not used.)"""
         n = plan.n
+        exact = backend == "proxsuite"  # (see the docstring: held exactly, the tie-break last)
         clo, chi, csense = ws["cas_lo"], ws["cas_hi"], ws["cas_sense"]
         np.copyto(clo, plan.lo)
         np.copyto(chi, plan.hi)
@@ -342,9 +359,16 @@ class PlanSolver:
         for k in ws["soft"]:
             s0 = int(plan.level_start[k])
             eqs, ins = plan.level_rows(k)
-            self._level_objective(plan, ws, k == last, eqs, x)
+            self._level_objective(plan, ws, k == last, eqs, x, exact)
             qp = self._level_problem(plan, ws, s0, ins)
             out = self._solve_level(backend, plan, ws, k, qp, s0, x, used)
+            if exact and out.ok and not out.hard_infeasible:
+                # the proximal term re-anchored at the answer: a second proximal-point step, its bias
+                # (rho^2 / sigma^2)^2 instead of rho^2 / sigma^2 (ProxSuite alone, on a level that
+                # leaves directions free, returned |x| = 2e16 along them: IK on panda)
+                qp.f[:n] -= CASCADE_PROX * (out.y[:n] - x)
+                out2 = self._solve_level(backend, plan, ws, k, qp, s0, out.y[:n], used)
+                out = out2._replace(iterations=out.iterations + out2.iterations) if out2.ok else out
             it_total += out.iterations
             if out.hard_infeasible:
                 return x, False, it_total, _methods(used, backend)  # they cannot be met: no back end helps
@@ -356,21 +380,28 @@ class PlanSolver:
                 ws["skipped"].append(k)
                 y = np.concatenate([x, np.zeros(qp.p)]) if qp.p else x
             x = y[:n]
-            self._hold_level(plan, ws, eqs, ins, x)
+            self._hold_level(plan, ws, eqs, ins, x, exact)
+        if exact:
+            x, it = self._tie_break(backend, plan, ws, x)
+            it_total += it
         return x, True, it_total, _methods(used, backend)
 
-    def _level_objective(self, plan: Plan, ws: dict, is_last: bool, eqs: slice, x: np.ndarray) -> None:
+    def _level_objective(self, plan: Plan, ws: dict, is_last: bool, eqs: slice, x: np.ndarray,
+                         exact: bool = False) -> None:
         """The cascade level's objective into ``ws["H"]``, ``ws["f"]``: H = G_k^T G_k + eps^2 I
         (+ rho^2 I), f = -G_k^T g_k (- rho^2 x), rho^2 = CASCADE_PROX on every level but the last
-        and on a last level that leaves variables free (see :meth:`_cascade`)."""
+        and on a last level that leaves variables free (see :meth:`_cascade`); ``exact``: the level's
+        own objective and the proximal term on every level (no eps^2: the tie-break comes last,
+        :meth:`_tie_break`; the term is then re-anchored at the level's answer, see :meth:`_cascade`)."""
         G = plan.G
         H, f = ws["H"], ws["f"]
         Ge = G[eqs]
         np.dot(Ge.T, Ge, out=H)
-        H += ws["eye_eps"]
         np.dot(Ge.T, plan.hi[eqs], out=f)
         np.negative(f, out=f)
-        if not is_last or self._last_level_free(plan, ws, eqs):
+        if not exact:
+            H += ws["eye_eps"]
+        if exact or not is_last or self._last_level_free(plan, ws, eqs):
             # stay near the level above's solution (a definite H, see the docstring)
             H += ws["eye_prox"]
             f -= CASCADE_PROX * x
@@ -424,15 +455,29 @@ class PlanSolver:
             used[k] = "daqp"
         return _LevelOutcome(y, ok, it_total, False)
 
-    def _hold_level(self, plan: Plan, ws: dict, eqs: slice, ins: slice, x: np.ndarray) -> None:
+    def _hold_level(self, plan: Plan, ws: dict, eqs: slice, ins: slice, x: np.ndarray, exact: bool = False) -> None:
         """Hold a solved cascade level for the levels below: its equalities at the achieved values
         and its inequalities relaxed to include x, each within a band of HOLD (1e-9 (1 + |value|)),
-        in the cascade's bounds (``ws["cas_lo"]``, ``"cas_hi"``; the equalities' senses free)."""
+        in the cascade's bounds (``ws["cas_lo"]``, ``"cas_hi"``; the equalities' senses free).
+        ``exact``: no band (the equalities held as equalities at G_k x, the inequalities in
+        ``[min(lo, C_k x), max(hi, C_k x)]``), so the optimal set of the level is held as it is:
+        G_k x and the level's slack are unique at its optimum (its objective is strictly convex in
+        them), and the levels below then keep the level's value to the back end's accuracy."""
         # held rows that are dependent on each other or on active inequalities (a reach task along
         # a collision normal) made DAQP's active set declare the next level infeasible when held exactly
+        # (ProxSuite's proximal ALM takes dependent equality rows as they are)
         G, lo, hi = plan.G, plan.lo, plan.hi
         clo, chi = ws["cas_lo"], ws["cas_hi"]
         e = G[eqs] @ x
+        if exact:
+            clo[eqs] = e
+            chi[eqs] = e
+            ws["cas_sense"][eqs] = 5
+            if ins.stop > ins.start:
+                c = G[ins] @ x
+                np.minimum(lo[ins], c, out=clo[ins])
+                np.maximum(hi[ins], c, out=chi[ins])
+            return
         band = HOLD * (1.0 + np.abs(e))
         np.subtract(e, band, out=clo[eqs])
         np.add(e, band, out=chi[eqs])
@@ -442,6 +487,21 @@ class PlanSolver:
             band = HOLD * (1.0 + np.abs(c))
             np.minimum(lo[ins], c - band, out=clo[ins])
             np.maximum(hi[ins], c + band, out=chi[ins])
+
+    def _tie_break(self, backend: str, plan: Plan, ws: dict, x: np.ndarray) -> tuple[np.ndarray, int]:
+        """Below every level (the exact cascade): min 1/2 x^T diag(t) x, t = eps^2 + plan.tiebreak,
+        over the held rows of all levels (the optimal set; one more QP). Returns (x, iterations);
+        x unchanged if t is zero or the QP fails (the levels' values hold at x either way)."""
+        t = ws["tie"]
+        if not np.any(t > 0.0) or self._left() <= 0:
+            return x, 0
+        H = ws["H"]
+        np.divide(ws["eye_eps"], t.max(), out=H)  # (scaled to 1: eps^2 = 1e-12 made ProxSuite run off to 3e16)
+        r = self._backend(backend).solve(H, np.zeros(plan.n), plan.G, ws["cas_lo"], ws["cas_hi"], ws["cas_sense"],
+                                         x0=x, key=(id(plan), "tie"))
+        if r.ok and np.all(np.isfinite(r.x)):
+            return r.x, r.iterations
+        return x, r.iterations
 
     def _widen_hard(self, plan: Plan, ws: dict, xs: np.ndarray) -> bool:
         """Widen the cascade's held hard rows (``ws["cas_lo"]``, ``"cas_hi"``, ``"cas_sense"``), for

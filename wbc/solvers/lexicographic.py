@@ -1,0 +1,243 @@
+"""Strict levels in one DAQP call: the exact lexicographic problem (docs/theory.md §7.1).
+
+The problem (the hard rows, then the soft levels k = 1..L in order)::
+
+    lex-min over x of  ( V_1(x), ..., V_L(x), T(x) )   s.t. the hard rows
+    V_k(x) = ||G_k x - g_k||^2 + dist(C_k x, [lo_k, hi_k])^2      (the level's value)
+    T(x)   = sum_j t_j x_j^2                                     (the tie-break, below every level)
+
+with G_k the level's (weighted) equality rows and C_k its inequality rows, as the plan stores them
+(wbc/plan.py). DAQP's hierarchical mode (Arnström et al. 2022; ``daqp.solve`` with
+``break_points``) solves lexicographic least violation exactly, but of *row-normalised* rows: a
+row ``a^T y = b`` (or ``lo <= a^T y <= hi``) of a soft block counts ``(violation / ||a||)^2``, so
+called on the plan's rows directly it solves another problem (14x off in the worst of 50 random
+stacks, benchmarks/RESULTS.md). Here each level is rewritten so that all its rows have one norm c_k,
+which makes DAQP's level objective V_k / c_k^2:
+
+* its equality rows by an orthogonal transform W_k (which keeps ||G_k x - g_k||): with
+  G_k G_k^T = U diag(lambda) U^T, the rows of U^T G_k are orthogonal, and a Sylvester-Hadamard matrix
+  (entries +-1/sqrt(M), M the power of two >= m_k) mixes them, padded with zero rows, into M rows of
+  equal norm c_k^2 = sum(lambda) / M (the Schur-Horn theorem; here without the Givens sequence of
+  Chan and Li 1983): W_k = H_M[:, :m_k] U^T. When G_k G_k^T is diagonal (rows with disjoint
+  supports: posture and force regularisation rows) U is the identity and no eigen-decomposition
+  is made;
+* its inequality rows by a slack s_i each: ``lo_i <= C_i x - c_k s_i <= hi_i`` joins the hard block
+  (a free s meets it) and the level gets the unit row ``s_i = 0``, whose least violation is
+  dist(C_i x, [lo_i, hi_i]) / c_k.
+
+So DAQP's level k minimises V_k over the optimal set of the levels above, the plan's lexicographic
+problem, with no hold band, no proximal term and no damping inside a level. The tie-break
+``eps^2 ||x||^2 + plan.tiebreak`` comes below every level: with x = D y, D_j = sqrt(t_min / t_j),
+DAQP's own minimum-norm choice of y on the optimal set (its least-distance form) is the tie-break
+when t_j > 0 for every j; else a last block of unit rows y_j = 0 over the variables t names (then
+DAQP's minimum norm below it). It picks one point of the optimal set and never changes a level's
+value; what it does not do is trade a level's accuracy for a smaller x near a singularity (the hard
+rows, e.g. velocity limits, bound x there). Measured on 200 random 8-variable stacks
+with inequalities at every level: every level within 2e-8 relative of an independent exact solve
+(tests/test_lexicographic.py).
+
+The layout (rows, slack columns, Hadamard blocks) is fixed per plan; a tick copies the rows into
+it (:meth:`DaqpHierarchy.solve`).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+SOFT_OK = (1, 2)  #: DAQP exit flags of a solved hierarchy (2: optimal with soft rows violated)
+#: the second call's centre, (1 + RECENTRE) y1 (see DaqpHierarchy._centred): 1e-3 measured best of
+#: 1e-2 / 1e-3 / 1e-4 on 220 random stacks (worst level 0.023 / 0.077 / 0.2 of the 1e-6 tolerance);
+#: centred at y1 itself DAQP stopped at a degenerate start on 24 of 100 (exit flag 3)
+RECENTRE = 1e-3
+#: a call whose answer is more than REFINE (1 + |y|) from its centre is followed by a second one
+#: (the bias is ~rho_soft times that distance: 0.02 of the tolerance at 1e-3 |y| on random stacks)
+REFINE = 1e-2
+
+
+class HierarchyResult(NamedTuple):
+    """One hierarchical solve: x (size n), whether DAQP solved it, its exit flag and iterations."""
+
+    x: np.ndarray
+    ok: bool
+    flag: int
+    iterations: int
+
+
+class _Level(NamedTuple):
+    """One soft level's place in the layout."""
+
+    eqs: slice  #: its equality rows in the plan
+    ins: np.ndarray  #: its inequality rows in the plan
+    rows: slice  #: its transformed equality rows in the layout
+    slack_rows: np.ndarray  #: the hard-block rows C_i x - c_k s_i of its inequalities
+    slack_cols: np.ndarray  #: the columns of their slacks
+    Hd: np.ndarray  #: H_M[:, :m_k] (M x m_k)
+
+
+def hadamard(M: int) -> np.ndarray:
+    """The Sylvester-Hadamard matrix of size M (a power of two), scaled to be orthogonal."""
+    H = np.ones((1, 1))
+    while H.shape[0] < M:
+        H = np.block([[H, H], [H, -H]])
+    return H / np.sqrt(M)
+
+
+class DaqpHierarchy:
+    """The equal-norm hierarchy of one plan (see the module docstring), solved by one DAQP call.
+
+    Args:
+        mh: the number of hard rows (the plan's first rows).
+        n: the plan's variables.
+        levels: each soft level's (equality rows, inequality rows), slices of the plan's rows.
+        sense: the plan's row senses (5 equality, 0 inequality; DAQP's codes).
+        tie: the tie-break weights t (size n, >= 0; all zero: no tie-break block).
+    """
+
+    def __init__(self, mh: int, n: int, levels: list[tuple[slice, slice]], sense: np.ndarray, tie: np.ndarray):
+        ps = sum(ins.stop - ins.start for _, ins in levels)
+        sizes = [_padded(eqs.stop - eqs.start) + (ins.stop - ins.start) for eqs, ins in levels]
+        tie_cols = np.flatnonzero(tie > 0.0)
+        nt = tie_cols.size
+        rows = mh + ps + sum(sizes) + nt
+        self.n, self.mh = n, mh
+        self.hard_eq = np.flatnonzero(sense[:mh] == 5)  # the hard equality rows (polished, see solve)
+        A = np.zeros((rows, n + ps))
+        self.lo, self.hi = np.zeros(rows), np.zeros(rows)
+        self.sense = np.zeros(rows, dtype=np.int32)
+        self.sense[:mh] = sense[:mh]
+        self.levels: list[_Level] = []
+        r, col, hb = mh + ps, n, mh
+        bps = [mh + ps]
+        for (eqs, ins), size in zip(levels, sizes):
+            me, p = eqs.stop - eqs.start, ins.stop - ins.start
+            M = _padded(me)
+            sl_rows, sl_cols = np.arange(hb, hb + p), np.arange(col, col + p)
+            A[r + M + np.arange(p), sl_cols] = 1.0  # s_i = 0
+            self.levels.append(_Level(eqs, np.arange(ins.start, ins.stop), slice(r, r + M), sl_rows, sl_cols,
+                                      hadamard(M)[:, :me] if me else np.zeros((0, 0))))
+            r, col, hb = r + size, col + p, hb + p
+            bps.append(r)
+        A[r + np.arange(nt), tie_cols[:nt]] = 1.0  # y_j = 0 (tie-break)
+        if nt:
+            bps.append(r + nt)
+        self.A = A
+        self._zero = np.zeros(n + ps)
+        self.y = self._zero  # the last answer (x / D, s): the next solve is centred next to it
+        self._started = False
+        self._lo_c, self._hi_c = np.zeros(rows), np.zeros(rows)
+        self.break_points = np.array(bps, dtype=np.int32)
+        d = np.ones(n)
+        if tie_cols.size:
+            t = tie[tie_cols]
+            d[tie_cols] = np.sqrt(t.min() / t)
+        self.d = None if np.all(d == 1.0) else d  # x = D y (None: the identity)
+
+    def fill(self, G: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+        """The plan's current rows into the layout; False if a level's rows are all zero (no norm)."""
+        A, n, mh = self.A, self.n, self.mh
+        np.copyto(A[:mh, :n], G[:mh])
+        np.copyto(self.lo[:mh], lo[:mh])
+        np.copyto(self.hi[:mh], hi[:mh])
+        for L in self.levels:
+            me = L.eqs.stop - L.eqs.start
+            c = 1.0
+            if me:
+                c = _equal_norm_rows(G[L.eqs], hi[L.eqs], L.Hd, A[L.rows, :n], self.lo[L.rows])
+                if not c > 0.0:
+                    return False
+                self.hi[L.rows] = self.lo[L.rows]
+            if L.ins.size:
+                A[L.slack_rows, :n] = G[L.ins]
+                A[L.slack_rows, L.slack_cols] = -c
+                self.lo[L.slack_rows] = lo[L.ins]
+                self.hi[L.slack_rows] = hi[L.ins]
+        if self.d is not None:
+            A[:, :n] *= self.d
+        return True
+
+    def solve(self, solve, G: np.ndarray, lo: np.ndarray, hi: np.ndarray, kw: dict) -> HierarchyResult:
+        """The plan's rows (G, lo, hi: its current buffers) into the layout, then ``solve``
+        (``daqp.solve``, DAQP's settings ``kw``) centred next to the last answer (see
+        :meth:`_centred`); again centred next to this answer when it is more than REFINE from the
+        centre (the first tick, a jump), or from the origin and then next to that answer if the
+        first call fails. One call in a steady state, at most three."""
+        n = self.n
+        if not self.fill(G, lo, hi):
+            return HierarchyResult(np.zeros(n), False, 0, 0)
+        c = (1.0 + RECENTRE) * self.y
+        y, flag, it = self._centred(solve, kw, c)
+        if flag not in SOFT_OK and self._started:
+            c = self._zero
+            y, flag, k = self._centred(solve, kw, c)
+            it += k
+        if flag not in SOFT_OK:
+            self._started = False
+            self.y = self._zero
+            return HierarchyResult(np.zeros(n), False, flag, it)
+        if float(np.abs(y - c).max()) > REFINE * (1.0 + float(np.abs(y).max())):
+            y2, flag2, k = self._centred(solve, kw, (1.0 + RECENTRE) * y)
+            it += k
+            if flag2 in SOFT_OK:  # (else the first answer, biased by ~rho |y - c|)
+                y = y2
+        self.y, self._started = y, True
+        x = y[:n] * (1.0 if self.d is None else self.d)
+        if self.hard_eq.size:
+            x = _polish(G[self.hard_eq], hi[self.hard_eq], x)
+        return HierarchyResult(x, True, flag, it)
+
+    def _centred(self, solve, kw: dict, y0: np.ndarray) -> tuple[np.ndarray, int, int]:
+        """One hierarchical call in the step y - y0: (y, exit flag, iterations).
+
+        DAQP solves each soft level as the least-distance problem ``min ||d||^2 + ||v||^2 / rho``
+        over the step d (v the level's violations, rho = ``rho_soft``, 1e-6; DAQP's
+        src/hierarchical.c), so a level's violation is off its optimum by about rho times the step:
+        from the origin, the certificate's conflicting ur5 levels ended 7.9e-6 rad/s off (a smaller
+        rho made DAQP fail on random stacks). Centred within e of the answer the bias is ~rho e.
+        The second call of :meth:`solve` is centred at (1 + RECENTRE) y1: e ~ 1e-3 |y1|, and not
+        at a vertex of the active rows (where DAQP's start is degenerate). Directions that no level
+        nor the tie-break fixes keep the centre's value (zero after the first call)."""
+        b = self.A @ y0
+        np.subtract(self.lo, b, out=self._lo_c)
+        np.subtract(self.hi, b, out=self._hi_c)
+        d, _, flag, info = solve(None, None, self.A, self._hi_c, self._lo_c, self.sense, self.break_points, **kw)
+        y = y0 + np.asarray(d)
+        flag = int(flag) if np.all(np.isfinite(y)) else 0
+        return y, flag, int(info.get("iterations", 0))
+
+
+def _polish(E: np.ndarray, e: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """x moved by the minimum-norm step onto the hard equality rows ``E x = e`` (one least-squares
+    solve, rank-revealing) when it misses them by more than 1e-12 (1 + |e|): DAQP's hierarchy meets
+    them only to ~1e-10 relative (solo12 balance: 3.5e-9 N m on the dynamics rows, 1.6e-9 in
+    tests/test_plan.py, where the per-level cascade met them to 6e-13). The step, of that size,
+    moves a level's value by about as much (well inside its 1e-6 relative)."""
+    r = e - E @ x
+    if float(np.abs(r).max()) <= 1e-12 * (1.0 + float(np.abs(e).max())):
+        return x
+    dx = np.linalg.lstsq(E, r, rcond=1e-12)[0]
+    return x + dx if np.all(np.isfinite(dx)) else x
+
+
+def _padded(m: int) -> int:
+    """The power of two >= m (0 for 0)."""
+    return 0 if m == 0 else 1 << (m - 1).bit_length()
+
+
+def _equal_norm_rows(Gk: np.ndarray, gk: np.ndarray, Hd: np.ndarray, out: np.ndarray, rhs: np.ndarray) -> float:
+    """W G_k into ``out`` and W g_k into ``rhs`` (W orthogonal on the padded rows, see the module
+    docstring): M rows of equal norm c; returns c. ||W (G_k x - g_k)|| = ||G_k x - g_k|| for all x."""
+    K = Gk @ Gk.T
+    tr = float(K.trace())
+    if np.count_nonzero(K) > np.count_nonzero(K.diagonal()):  # rows that are not orthogonal
+        _, U = np.linalg.eigh(K)
+        W = Hd @ U.T
+    else:
+        W = Hd
+    np.matmul(W, Gk, out=out)
+    np.matmul(W, gk, out=rhs)
+    return float(np.sqrt(tr / Hd.shape[0]))
+
+
+__all__ = ["DaqpHierarchy", "HierarchyResult", "SOFT_OK", "hadamard"]
