@@ -65,17 +65,6 @@ class HierarchyResult(NamedTuple):
     iterations: int
 
 
-class _Level(NamedTuple):
-    """One soft level's place in the layout."""
-
-    eqs: slice  #: its equality rows in the plan
-    ins: np.ndarray  #: its inequality rows in the plan
-    rows: slice  #: its transformed equality rows in the layout
-    slack_rows: np.ndarray  #: the hard-block rows C_i x - c_k s_i of its inequalities
-    slack_cols: np.ndarray  #: the columns of their slacks
-    Hd: np.ndarray  #: H_M[:, :m_k] (M x m_k)
-
-
 def hadamard(M: int) -> np.ndarray:
     """The Sylvester-Hadamard matrix of size M (a power of two), scaled to be orthogonal."""
     H = np.ones((1, 1))
@@ -96,30 +85,60 @@ class DaqpHierarchy:
     """
 
     def __init__(self, mh: int, n: int, levels: list[tuple[slice, slice]], sense: np.ndarray, tie: np.ndarray):
-        ps = sum(ins.stop - ins.start for _, ins in levels)
-        sizes = [_padded(eqs.stop - eqs.start) + (ins.stop - ins.start) for eqs, ins in levels]
+        L = len(levels)
+        me = np.array([eqs.stop - eqs.start for eqs, _ in levels], dtype=int)
+        p = np.array([ins.stop - ins.start for _, ins in levels], dtype=int)
+        M = np.array([_padded(int(m)) for m in me], dtype=int)
         tie_cols = np.flatnonzero(tie > 0.0)
-        nt = tie_cols.size
-        rows = mh + ps + sum(sizes) + nt
-        self.n, self.mh = n, mh
-        self.hard_eq = np.flatnonzero(sense[:mh] == 5)  # the hard equality rows (polished, see solve)
+        nt, ps = tie_cols.size, int(p.sum())
+        rows = mh + ps + int((M + p).sum()) + nt
+        self.n, self.mh, self.M = n, mh, M
+        hard_eq = np.flatnonzero(sense[:mh] == 5)  # the hard equality rows (polished, see solve)
+        contiguous = hard_eq.size and hard_eq[-1] - hard_eq[0] + 1 == hard_eq.size
+        self.hard_eq = slice(int(hard_eq[0]), int(hard_eq[-1]) + 1) if contiguous else hard_eq
+        self.n_hard_eq = int(hard_eq.size)
         A = np.zeros((rows, n + ps))
         self.lo, self.hi = np.zeros(rows), np.zeros(rows)
         self.sense = np.zeros(rows, dtype=np.int32)
         self.sense[:mh] = sense[:mh]
-        self.levels: list[_Level] = []
-        r, col, hb = mh + ps, n, mh
+        # the soft equality rows, level by level: their transform W (block diagonal, Hadamard blocks
+        # H_M[:, :m_k], times U_k^T per tick where a level's rows are not orthogonal) and rows
+        eq_src = np.concatenate([np.arange(e.start, e.stop) for e, _ in levels] + [np.zeros(0, int)])
+        self.eq_src = _as_slice(eq_src)
+        self.n_eq = int(me.sum())
+        self.W = np.zeros((int(M.sum()), self.n_eq))
+        self.blocks = []  # per level with 2+ rows: (its W rows, its K block, H_M[:, :m_k])
+        eq_dst, lvl_of_eq, sl_rows, sl_cols, sl_lvl = [], [], [], [], []
+        r, col, hb, e0, w0 = mh + ps, n, mh, 0, 0
         bps = [mh + ps]
-        for (eqs, ins), size in zip(levels, sizes):
-            me, p = eqs.stop - eqs.start, ins.stop - ins.start
-            M = _padded(me)
-            sl_rows, sl_cols = np.arange(hb, hb + p), np.arange(col, col + p)
-            A[r + M + np.arange(p), sl_cols] = 1.0  # s_i = 0
-            self.levels.append(_Level(eqs, np.arange(ins.start, ins.stop), slice(r, r + M), sl_rows, sl_cols,
-                                      hadamard(M)[:, :me] if me else np.zeros((0, 0))))
-            r, col, hb = r + size, col + p, hb + p
+        for k in range(L):
+            Hd = hadamard(int(M[k]))[:, :me[k]]
+            self.W[w0:w0 + M[k], e0:e0 + me[k]] = Hd
+            if me[k] >= 2:
+                self.blocks.append((slice(w0, w0 + M[k]), slice(e0, e0 + me[k]), Hd))
+            eq_dst.append(np.arange(r, r + M[k]))
+            lvl_of_eq.append(np.full(me[k], k))
+            sl_rows.append(np.arange(hb, hb + p[k]))
+            sl_cols.append(np.arange(col, col + p[k]))
+            sl_lvl.append(np.full(p[k], k))
+            A[r + M[k] + np.arange(p[k]), col + np.arange(p[k])] = 1.0  # s_i = 0
+            r, col, hb, e0, w0 = r + M[k] + p[k], col + p[k], hb + p[k], e0 + me[k], w0 + M[k]
             bps.append(r)
-        A[r + np.arange(nt), tie_cols[:nt]] = 1.0  # y_j = 0 (tie-break)
+        cat = np.concatenate
+        self.eq_dst = _as_slice(cat(eq_dst))
+        self.eq_starts = np.cumsum(np.r_[0, me[:-1]])[me > 0]  # (reduceat: each level's trace)
+        self.eq_levels = np.flatnonzero(me > 0)
+        lvl = cat(lvl_of_eq)
+        self.off = (lvl[:, None] == lvl[None, :]) & ~np.eye(lvl.size, dtype=bool)  # within-level pairs
+        off_level = np.broadcast_to(lvl[:, None], self.off.shape)[self.off]  # (grouped by level)
+        multi = np.flatnonzero(me >= 2)  # the levels of self.blocks, in order
+        self.off_starts = np.searchsorted(off_level, multi)
+        self._eigvecs = _eigvecs()
+        self._bent = [False] * len(self.blocks)  # whose W block holds U_k^T (else H_M alone)
+        self.ins_src = cat([np.arange(i.start, i.stop) for _, i in levels] + [np.zeros(0, int)])
+        self.sl_rows, self.sl_cols, self.sl_lvl = cat(sl_rows), cat(sl_cols), cat(sl_lvl)
+        self.c = np.ones(L)  # each level's row norm c_k (1: no equality row)
+        A[r + np.arange(nt), tie_cols] = 1.0  # y_j = 0 (tie-break)
         if nt:
             bps.append(r + nt)
         self.A = A
@@ -135,24 +154,42 @@ class DaqpHierarchy:
         self.d = None if np.all(d == 1.0) else d  # x = D y (None: the identity)
 
     def fill(self, G: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
-        """The plan's current rows into the layout; False if a level's rows are all zero (no norm)."""
+        """The plan's current rows into the layout (a fixed number of numpy calls, plus one
+        eigen-decomposition per level whose rows are not orthogonal); False if a level's equality
+        rows are all zero (no norm to equalise)."""
         A, n, mh = self.A, self.n, self.mh
         np.copyto(A[:mh, :n], G[:mh])
         np.copyto(self.lo[:mh], lo[:mh])
         np.copyto(self.hi[:mh], hi[:mh])
-        for L in self.levels:
-            me = L.eqs.stop - L.eqs.start
-            c = 1.0
-            if me:
-                c = _equal_norm_rows(G[L.eqs], hi[L.eqs], L.Hd, A[L.rows, :n], self.lo[L.rows])
-                if not c > 0.0:
-                    return False
-                self.hi[L.rows] = self.lo[L.rows]
-            if L.ins.size:
-                A[L.slack_rows, :n] = G[L.ins]
-                A[L.slack_rows, L.slack_cols] = -c
-                self.lo[L.slack_rows] = lo[L.ins]
-                self.hi[L.slack_rows] = hi[L.ins]
+        if self.n_eq:
+            Ge = G[self.eq_src]
+            K = Ge @ Ge.T
+            tr = np.add.reduceat(K.diagonal(), self.eq_starts)
+            if not tr.min() > 0.0:
+                return False
+            self.c[self.eq_levels] = np.sqrt(tr / self.M[self.eq_levels])
+            if self.blocks:
+                bent = np.add.reduceat(K[self.off] != 0.0, self.off_starts)
+                for j, (wb, kb, Hd) in enumerate(self.blocks):  # (orthogonal rows: H_M alone, U = I)
+                    if bent[j]:
+                        np.matmul(Hd, self._eigvecs(K[kb, kb]).T, out=self.W[wb, kb])
+                        self._bent[j] = True
+                    elif self._bent[j]:
+                        self.W[wb, kb] = Hd
+                        self._bent[j] = False
+            dst = self.eq_dst
+            if isinstance(dst, slice):  # (views: written in place)
+                np.matmul(self.W, Ge, out=A[dst, :n])
+                np.matmul(self.W, hi[self.eq_src], out=self.lo[dst])
+                np.copyto(self.hi[dst], self.lo[dst])
+            else:
+                A[dst, :n] = self.W @ Ge
+                self.lo[dst] = self.hi[dst] = self.W @ hi[self.eq_src]
+        if self.ins_src.size:
+            A[self.sl_rows, :n] = G[self.ins_src]
+            A[self.sl_rows, self.sl_cols] = -self.c[self.sl_lvl]
+            self.lo[self.sl_rows] = lo[self.ins_src]
+            self.hi[self.sl_rows] = hi[self.ins_src]
         if self.d is not None:
             A[:, :n] *= self.d
         return True
@@ -183,7 +220,7 @@ class DaqpHierarchy:
                 y = y2
         self.y, self._started = y, True
         x = y[:n] * (1.0 if self.d is None else self.d)
-        if self.hard_eq.size:
+        if self.n_hard_eq:
             x = _polish(G[self.hard_eq], hi[self.hard_eq], x)
         return HierarchyResult(x, True, flag, it)
 
@@ -220,24 +257,27 @@ def _polish(E: np.ndarray, e: np.ndarray, x: np.ndarray) -> np.ndarray:
     return x + dx if np.all(np.isfinite(dx)) else x
 
 
+def _as_slice(idx: np.ndarray):
+    """A slice for consecutive indices (a view, no copy), else the index array."""
+    if idx.size and idx[-1] - idx[0] + 1 == idx.size:
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return idx
+
+
+def _eigvecs():
+    """K -> its eigenvectors (columns): LAPACK's dsyev through scipy (3 us on a 3 x 3 block, against
+    21 us for np.linalg.eigh on the loaded test machine), else numpy's."""
+    try:
+        from scipy.linalg import lapack
+    except ImportError:  # pragma: no cover - scipy comes with qpsolvers
+        return lambda K: np.linalg.eigh(K)[1]
+    syev = lapack.dsyev
+    return lambda K: syev(K)[1]
+
+
 def _padded(m: int) -> int:
     """The power of two >= m (0 for 0)."""
     return 0 if m == 0 else 1 << (m - 1).bit_length()
-
-
-def _equal_norm_rows(Gk: np.ndarray, gk: np.ndarray, Hd: np.ndarray, out: np.ndarray, rhs: np.ndarray) -> float:
-    """W G_k into ``out`` and W g_k into ``rhs`` (W orthogonal on the padded rows, see the module
-    docstring): M rows of equal norm c; returns c. ||W (G_k x - g_k)|| = ||G_k x - g_k|| for all x."""
-    K = Gk @ Gk.T
-    tr = float(K.trace())
-    if np.count_nonzero(K) > np.count_nonzero(K.diagonal()):  # rows that are not orthogonal
-        _, U = np.linalg.eigh(K)
-        W = Hd @ U.T
-    else:
-        W = Hd
-    np.matmul(W, Gk, out=out)
-    np.matmul(W, gk, out=rhs)
-    return float(np.sqrt(tr / Hd.shape[0]))
 
 
 __all__ = ["DaqpHierarchy", "HierarchyResult", "SOFT_OK", "hadamard"]
