@@ -25,7 +25,6 @@ from scipy.optimize import lsq_linear
 import wbc
 from wbc.formulations.idk import IKSolver
 from wbc.formulations.inverse_dynamics import InverseDynamics
-from wbc.solvers.qp import CASCADE_PROX, HOLD
 from wbc.stack import Stack
 from wbc.tasks import ComTask, FrameOrientationTask, FramePoseTask, FramePositionTask, PostureTask
 from wbc.tasks.contact import Contact6D, PointContact
@@ -240,35 +239,6 @@ def _lexicographic(levels, n, rcond=1e-10):
     return x
 
 
-def _cascade_bound(levels, x, k, rcond=1e-10):
-    """How far the plan's cascade (wbc/solvers/qp.py) may move level k's residual from the
-    lexicographic optimum x, from its two departures from exact priorities:
-
-    * the proximal term rho^2 ||x - x_(j-1)||^2 (rho^2 = CASCADE_PROX) shifts level j's solution by
-      ~rho^2 / sigma_j^2 |x|;
-    * level j is held within a band HOLD (1 + |A_j x|) per row, inside which the levels below may
-      move x by ~HOLD (1 + |A_j x|) sqrt(m_j) / sigma_j;
-
-    (sigma_j: level j's smallest nonzero singular value in the nullspace of the levels above, m_j its
-    rows); either moves level k's residual by at most |A_k| times the shift, maxed over j <= k."""
-    N = np.eye(x.size)
-    worst = 0.0
-    Ak = np.linalg.norm(levels[k][0], 2)
-    for j, (A, _) in enumerate(levels[:k + 1]):
-        if N.shape[1] == 0:
-            break
-        _, s, Vt = np.linalg.svd(A @ N)
-        rank = int(np.sum(s > rcond * s[0])) if s.size and s[0] > 0 else 0
-        if rank:
-            sig = s[rank - 1]
-            shift = CASCADE_PROX / sig ** 2 * np.linalg.norm(x)
-            if j < k:
-                shift += HOLD * (1.0 + np.abs(A @ x).max()) * np.sqrt(A.shape[0]) / sig
-            worst = max(worst, shift * Ak)
-        N = N @ Vt[rank:].T
-    return worst
-
-
 def _kkt_residual(x, E, C_up, C_lo, levels):
     """The largest relative KKT residual over the levels at x: level k's gradient
     A_k^T (A_k x - b_k) must be -(E; the levels above; C_up; -C_lo)^T y with y >= 0 on the active
@@ -436,14 +406,10 @@ def test_idk_priority_equals_independent_optimum(robots, backend):
         x_ref = _lexicographic(levels, robot.nv)
         for k, (t, (A, b)) in enumerate(zip(tasks, levels)):
             r1, r0 = np.linalg.norm(A @ res.qdot - b), np.linalg.norm(A @ x_ref - b)
-            # the cascade may move a level by up to _cascade_bound (its proximal term and hold band):
-            # over 300 random stacks x both back ends at most 1.03x it (the largest, 7.0e-2 on a
-            # posture level of residual 906 below a near-singular pose task), but for one stack at
-            # 6.8x (3.3e-6 on a posture level, DAQP: the level above it solved 1.7e-5 off along the
-            # pose task's null direction, where its residual is flat). The fixed 1e-4 that had
-            # replaced 1e-5 after a failure covered one near-singular stack; this scales with the
-            # conditioning that causes it
-            tol = 1e-7 * max(1.0, r0) + 10 * _cascade_bound(levels, x_ref, k)
+            # the strict levels are exact (tests/test_lexicographic.py): measured at most 2.6e-11
+            # relative under DAQP, 2.4e-7 under ProxSuite (the reference was the cascade's bound, its
+            # proximal term and hold band, until the levels were held exactly; issue 21)
+            tol = 2e-6 * max(1.0, r0)
             assert abs(r1 - r0) <= tol, (t.name, r1, r0, tol)
 
 

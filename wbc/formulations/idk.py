@@ -99,9 +99,11 @@ class IKSolver(Formulation):
 
     ``limits``: joint position limits (through dt) and velocity limits as a hard first level.
     ``damping``: the tie-break ``damping^2 ||qdot||^2`` below every level (the minimum-norm qdot
-    among the optimal ones). It never changes a level's optimum; what it does not do is trade task
-    accuracy for smaller velocities near a singularity (the per-level damped least squares of
-    docs/theory.md §3.3): near a singularity the joint velocity limits bound qdot instead.
+    among the optimal ones). With strict levels it never changes a level's value (to ~1e-8 relative,
+    tests/test_lexicographic.py); with one user level it is a term of that level's QP (a bias of
+    order damping^2 / sigma_min^2 on it, sigma_min its smallest singular value). What it does not
+    do is trade task accuracy for smaller velocities near a singularity (the per-level damped least
+    squares of docs/theory.md §3.3): near a singularity the joint velocity limits bound qdot instead.
     """
 
     level_kind = "velocity"

@@ -67,6 +67,8 @@ class HierarchyResult(NamedTuple):
 
 def hadamard(M: int) -> np.ndarray:
     """The Sylvester-Hadamard matrix of size M (a power of two), scaled to be orthogonal."""
+    if M == 0:
+        return np.zeros((0, 0))
     H = np.ones((1, 1))
     while H.shape[0] < M:
         H = np.block([[H, H], [H, -H]])

@@ -4,9 +4,14 @@ Two problem shapes (docs/theory.md §7):
 
 * **one soft level** (equal weights, as TSID): the hard levels' rows are the constraints of one QP,
   ``min ||G_s x - g_s||^2 + eps^2 ||x||^2  s.t.  G_h x = g_h, lo_h <= C_h x <= hi_h``;
-* **strict levels**: the lexicographic problem, as a cascade of one QP per soft level (each
-  level's equalities then held at their achieved values, its inequalities relaxed by their
-  optimal slack; Kanoun et al. 2011), with DAQP calls or persistent ProxSuite objects.
+* **strict levels**: the lexicographic problem, exact (each level's value to ~1e-8 relative of an
+  exact solve, tests/test_lexicographic.py). Under DAQP one hierarchical call on the plan's rows
+  rewritten to equal norms per level (:mod:`wbc.solvers.lexicographic`), the tie-break below every
+  level; under ProxSuite (and qpsolvers back ends) a cascade of one QP per soft level (each level's
+  equalities then held at their achieved values, its inequalities relaxed by their optimal slack;
+  Kanoun et al. 2011), held exactly under ProxSuite, with the tie-break as a last QP. The per-level
+  DAQP cascade (hold band, proximal term, elastic retry) stays as the fallback of a hierarchy DAQP
+  does not solve.
 
 Back ends (one layer, :mod:`wbc.solvers.backends`): ``"daqp"`` (the default: measured fastest at
 equal accuracy, benchmarks/RESULTS.md), ``"proxsuite"`` (persistent ``proxqp.dense.QP`` objects,
@@ -78,8 +83,11 @@ class _LevelOutcome(NamedTuple):
 class PlanSolver:
     """Solves a :class:`~wbc.plan.Plan`'s buffers in place (one native call per tick).
 
-    ``regularization``: eps of an optional tie-break ``eps^2 ||x||^2`` in every QP (a bias of order
-    eps^2 / (smallest row weight) on the objectives; 0 by default). The plan adds its own tie-break
+    ``regularization``: eps of an optional tie-break ``eps^2 ||x||^2``: with one soft level inside its
+    QP (a bias of order eps^2 / (smallest row weight) on the objective, as TSID's weighted QP);
+    with strict levels below every level (it picks the point of the optimal set and changes no
+    level's value; it does not trade a level's accuracy for a smaller x near a singularity, where
+    the hard rows bound x); 0 by default. The plan adds its own tie-break
     on the contact forces (``plan.tiebreak``: 1e-10 / N^2, against the force regularisation's 1e-5:
     it spreads a sole's internal corner forces, which no row determines). A Hessian that is still
     only semidefinite (joints no task covers) makes DAQP retry with proximal-point iterations
@@ -343,9 +351,15 @@ class PlanSolver:
         rows held, the levels above optimal).
 
         The held rows of level k are the plan's rows G[:start_k] (a view): only their bounds change.
-        (DAQP's native ``break_points`` hierarchy was measured first: on random equality-only
-        stacks its level residuals were up to 17% off the lexicographic optimum, e.g. 3.997 against
-        3.415 on a 6-variable 4/3/6-row stack, so it is not used.)"""
+        Under DAQP this cascade is the fallback of the hierarchical call (:meth:`_call`); DAQP's
+        ``break_points`` hierarchy on the plan's rows as they are solves the row-normalised problem
+        (up to 17% off on random stacks), hence the equal-norm rewrite of
+        :mod:`wbc.solvers.lexicographic`.
+
+        ``exact`` (ProxSuite): no eps^2 in a level and no hold band (:meth:`_hold_level`); the
+        proximal term is re-anchored at each level's answer and solved again (bias (rho^2/sigma^2)^2),
+        and the tie-break eps^2 ||x||^2 + plan.tiebreak is one more QP over the optimal set
+        (:meth:`_tie_break`): a lower level cannot change a higher level's value."""
         n = plan.n
         exact = backend == "proxsuite"  # (see the docstring: held exactly, the tie-break last)
         clo, chi, csense = ws["cas_lo"], ws["cas_hi"], ws["cas_sense"]
