@@ -154,7 +154,7 @@ def test_reference_is_optimal_on_a_case_by_hand():
 def test_strict_levels_equal_the_lexicographic_optimum(backend):
     """PlanSolver's strict levels on 60 random stacks with inequalities at every level: every level's
     value within the issue's tolerance of the reference's. Measured, in units of that tolerance:
-    DAQP's hierarchy 0.015, ProxSuite's exact cascade 0.014; 0.2 asserted (on main: DAQP "degraded"
+    DAQP's hierarchy 0.015, ProxSuite's exact cascade 0.0067; 0.2 asserted (on main: DAQP "degraded"
     on one stack, its hold band; ProxSuite 4.6)."""
     rng = np.random.default_rng(1)
     solver = PlanSolver(backend)
@@ -172,7 +172,7 @@ def test_damping_acts_below_every_level(backend):
     """A large tie-break (regularization 0.1: eps^2 = 1e-2 against rows of scale 0.2-3) leaves every
     level at its optimum, and picks the minimum-norm point of the optimal set: x is the reference's
     with one more level ``x = 0`` (measured: values 0.023 of the tolerance under DAQP, 0.041 under
-    ProxSuite, 0.4 asserted; x within 5.2e-9 and 8.6e-9 of the reference's relative to |x|, 1e-7
+    ProxSuite, 0.4 asserted; x within 5.2e-9 and 9.1e-9 of the reference's relative to |x|, 1e-7
     asserted). On main the damping sat inside every level: level values off by 2.9e7 times the
     tolerance."""
     rng = np.random.default_rng(5)
@@ -192,7 +192,7 @@ def test_damping_acts_below_every_level(backend):
 @pytest.mark.parametrize("backend", ["daqp", "proxsuite"])
 def test_appending_a_level_keeps_the_levels_above(backend):
     """Appending a lower level never changes a higher level's value: the values of the levels of a
-    3-level stack are those of the same stack with a 4th level below (measured at most 7e-4 of the
+    3-level stack are those of the same stack with a 4th level below (measured at most 5.5e-4 of the
     tolerance under DAQP, 4.4e-3 under ProxSuite; 0.05 asserted. On main 0.24 and 0.41: the hold
     band and the proximal term of the cascade)."""
     rng = np.random.default_rng(9)
@@ -222,7 +222,7 @@ def test_panda_levels_exact_with_default_damping(backend):
     """IK on panda with the default damping (1e-6) and three position tasks in strict levels: each
     level's value is the lexicographic optimum of the tasks' rows built from Pinocchio here, whether
     the stack has 2 or 3 levels (so appending the third changes neither of the first two).
-    Measured at most 2.2e-4 of the tolerance under DAQP, 0.014 under ProxSuite; 0.2 asserted (on
+    Measured at most 4e-5 of the tolerance under DAQP, 0.014 under ProxSuite; 0.2 asserted (on
     main 0.56 and 0.63: the damping and the proximal term inside every level)."""
     robot = wbc.load_robot("panda")
     rng = np.random.default_rng(4)

@@ -27,12 +27,11 @@ which makes DAQP's level objective V_k / c_k^2:
 
 So DAQP's level k minimises V_k over the optimal set of the levels above, the plan's lexicographic
 problem, with no hold band, no proximal term and no damping inside a level. The tie-break
-``eps^2 ||x||^2 + plan.tiebreak`` comes below every level: with x = D y, D_j = sqrt(t_min / t_j),
-DAQP's own minimum-norm choice of y on the optimal set (its least-distance form) is the tie-break
-when t_j > 0 for every j; else a last block of unit rows y_j = 0 over the variables t names (then
-DAQP's minimum norm below it). It picks one point of the optimal set and never changes a level's
-value; what it does not do is trade a level's accuracy for a smaller x near a singularity (the hard
-rows, e.g. velocity limits, bound x there). Measured on 200 random 8-variable stacks
+``eps^2 ||x||^2 + plan.tiebreak`` comes below every level: a block of unit rows y_j = 0 over the
+variables t names, with x = D y, D_j = sqrt(t_min / t_j) (so that they weigh t_j), then unit rows
+x_j = 0 over the others (the contact forces' tie-break leaves the accelerations to it). It picks one
+point of the optimal set and never changes a level's value; what it does not do is trade a level's
+accuracy for a smaller x near a singularity (the hard rows, e.g. velocity limits, bound x there). Measured on 200 random 8-variable stacks
 with inequalities at every level: every level within 2e-8 relative of an independent exact solve
 (tests/test_lexicographic.py).
 
@@ -47,9 +46,10 @@ from typing import NamedTuple
 import numpy as np
 
 SOFT_OK = (1, 2)  #: DAQP exit flags of a solved hierarchy (2: optimal with soft rows violated)
-#: the second call's centre, (1 + RECENTRE) y1 (see DaqpHierarchy._centred): 1e-3 measured best of
+#: a call's centre, (1 + RECENTRE) y_last (see DaqpHierarchy._centred): 1e-3 measured best of
 #: 1e-2 / 1e-3 / 1e-4 on 220 random stacks (worst level 0.023 / 0.077 / 0.2 of the 1e-6 tolerance);
-#: centred at y1 itself DAQP stopped at a degenerate start on 24 of 100 (exit flag 3)
+#: centred at y1 itself DAQP stopped at a degenerate start on 24 of 100 (exit flag 3), at
+#: (1 - RECENTRE) y1 on 1 of 60 (and the worst level was 0.17)
 RECENTRE = 1e-3
 #: a call whose answer is more than REFINE (1 + |y|) from its centre is followed by a second one
 #: (the bias is ~rho_soft times that distance: 0.02 of the tolerance at 1e-3 |y| on random stacks)
@@ -78,6 +78,10 @@ def hadamard(M: int) -> np.ndarray:
 class DaqpHierarchy:
     """The equal-norm hierarchy of one plan (see the module docstring), solved by one DAQP call.
 
+    The last blocks: the tie-break's unit rows (the variables with t_j > 0), then unit rows on the
+    other variables (min ||x_rest||^2 below it), so that every variable is fixed and the answer
+    does not depend on where a call is centred (see :meth:`_centred`).
+
     Args:
         mh: the number of hard rows (the plan's first rows).
         n: the plan's variables.
@@ -92,8 +96,9 @@ class DaqpHierarchy:
         p = np.array([ins.stop - ins.start for _, ins in levels], dtype=int)
         M = np.array([_padded(int(m)) for m in me], dtype=int)
         tie_cols = np.flatnonzero(tie > 0.0)
-        nt, ps = tie_cols.size, int(p.sum())
-        rows = mh + ps + int((M + p).sum()) + nt
+        rest = np.flatnonzero(tie <= 0.0)  # (then min ||x_rest||^2: no direction left free)
+        nt, nr, ps = tie_cols.size, rest.size, int(p.sum())
+        rows = mh + ps + int((M + p).sum()) + nt + nr
         self.n, self.mh, self.M = n, mh, M
         hard_eq = np.flatnonzero(sense[:mh] == 5)  # the hard equality rows (polished, see solve)
         contiguous = hard_eq.size and hard_eq[-1] - hard_eq[0] + 1 == hard_eq.size
@@ -141,8 +146,8 @@ class DaqpHierarchy:
         self.sl_rows, self.sl_cols, self.sl_lvl = cat(sl_rows), cat(sl_cols), cat(sl_lvl)
         self.c = np.ones(L)  # each level's row norm c_k (1: no equality row)
         A[r + np.arange(nt), tie_cols] = 1.0  # y_j = 0 (tie-break)
-        if nt:
-            bps.append(r + nt)
+        A[r + nt + np.arange(nr), rest] = 1.0  # x_j = 0 below it, for the variables it leaves out
+        bps += [b for b, m in ((r + nt, nt), (r + nt + nr, nr)) if m]
         self.A = A
         self._zero = np.zeros(n + ps)
         self.y = self._zero  # the last answer (x / D, s): the next solve is centred next to it
@@ -234,9 +239,10 @@ class DaqpHierarchy:
         src/hierarchical.c), so a level's violation is off its optimum by about rho times the step:
         from the origin, the certificate's conflicting ur5 levels ended 7.9e-6 rad/s off (a smaller
         rho made DAQP fail on random stacks). Centred within e of the answer the bias is ~rho e.
-        The second call of :meth:`solve` is centred at (1 + RECENTRE) y1: e ~ 1e-3 |y1|, and not
-        at a vertex of the active rows (where DAQP's start is degenerate). Directions that no level
-        nor the tie-break fixes keep the centre's value (zero after the first call)."""
+        :meth:`solve` centres a call at (1 + RECENTRE) times the last answer: e ~ 1e-3 |y|, and not
+        at a vertex of the active rows (where DAQP's start is degenerate). No direction is left to
+        the centre: the last blocks fix every variable (see the class docstring), else a direction
+        that no row fixes would take the centre's value and grow by 1 + RECENTRE per tick."""
         b = self.A @ y0
         np.subtract(self.lo, b, out=self._lo_c)
         np.subtract(self.hi, b, out=self._hi_c)
