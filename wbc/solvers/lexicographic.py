@@ -54,6 +54,9 @@ RECENTRE = 1e-3
 #: a call whose answer is more than REFINE (1 + |y|) from its centre is followed by a second one
 #: (the bias is ~rho_soft times that distance: 0.02 of the tolerance at 1e-3 |y| on random stacks)
 REFINE = 1e-2
+#: how closely the hierarchy's answer must meet the hard rows (after its polish), relative to
+#: 1 + |bound|; else the per-level cascade solves the tick (its active set meets them to rounding)
+HARD_EXACT = 1e-10
 
 
 class HierarchyResult(NamedTuple):
@@ -100,10 +103,7 @@ class DaqpHierarchy:
         nt, nr, ps = tie_cols.size, rest.size, int(p.sum())
         rows = mh + ps + int((M + p).sum()) + nt + nr
         self.n, self.mh, self.M = n, mh, M
-        hard_eq = np.flatnonzero(sense[:mh] == 5)  # the hard equality rows (polished, see solve)
-        contiguous = hard_eq.size and hard_eq[-1] - hard_eq[0] + 1 == hard_eq.size
-        self.hard_eq = slice(int(hard_eq[0]), int(hard_eq[-1]) + 1) if contiguous else hard_eq
-        self.n_hard_eq = int(hard_eq.size)
+        self.hard_is_eq = sense[:mh] == 5  # (the polish of solve)
         A = np.zeros((rows, n + ps))
         self.lo, self.hi = np.zeros(rows), np.zeros(rows)
         self.sense = np.zeros(rows, dtype=np.int32)
@@ -227,8 +227,10 @@ class DaqpHierarchy:
                 y = y2
         self.y, self._started = y, True
         x = y[:n] * (1.0 if self.d is None else self.d)
-        if self.n_hard_eq:
-            x = _polish(G[self.hard_eq], hi[self.hard_eq], x)
+        if mh := self.mh:
+            x = _polish(G[:mh], lo[:mh], hi[:mh], self.hard_is_eq, x)
+            if x is None:  # (hard rows missed: the caller's per-level cascade holds them exactly)
+                return HierarchyResult(np.zeros(n), False, 0, it)
         return HierarchyResult(x, True, flag, it)
 
     def _centred(self, solve, kw: dict, y0: np.ndarray) -> tuple[np.ndarray, int, int]:
@@ -252,17 +254,38 @@ class DaqpHierarchy:
         return y, flag, int(info.get("iterations", 0))
 
 
-def _polish(E: np.ndarray, e: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """x moved by the minimum-norm step onto the hard equality rows ``E x = e`` (one least-squares
-    solve, rank-revealing) when it misses them by more than 1e-12 (1 + |e|): DAQP's hierarchy meets
-    them only to ~1e-10 relative (solo12 balance: 3.5e-9 N m on the dynamics rows, 1.6e-9 in
-    tests/test_plan.py, where the per-level cascade met them to 6e-13). The step, of that size,
-    moves a level's value by about as much (well inside its 1e-6 relative)."""
-    r = e - E @ x
-    if float(np.abs(r).max()) <= 1e-12 * (1.0 + float(np.abs(e).max())):
+def _polish(Gh: np.ndarray, lo: np.ndarray, hi: np.ndarray, eq: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """x moved by the minimum-norm step onto the hard rows when it misses one by more than 1e-12
+    (1 + |bound|) (equalities to their value, inequalities at or past a bound to it; one
+    rank-revealing least-squares solve, only then): DAQP's hierarchy meets them to its primal tolerance, ~1e-9 in the
+    rows' units (solo12 balance: 3.5e-9 N m on the dynamics rows before the centred call; a ur5
+    torque limit 8.4e-9 N m over, where the per-level cascade met it to rounding). A step of that
+    size moves a level's value by about as much (well inside its 1e-6 relative). None if the rows
+    are still missed by more than HARD_EXACT (1 + |bound|) after it: a solo12 stance with torque
+    limits where DAQP's hierarchy ended 4.3e-7 N m past a limit, and the step (on more held rows
+    than variables) 1.1e-6."""
+    g = Gh @ x
+    target = np.clip(g, lo, hi)
+    target[eq] = hi[eq]
+    r = target - g
+    if not (np.abs(r) > 1e-12 * (1.0 + np.abs(target))).any():
         return x
-    dx = np.linalg.lstsq(E, r, rcond=1e-12)[0]
-    return x + dx if np.all(np.isfinite(dx)) else x
+    # the rows to hold: the equalities, and the inequalities at or past a bound (within 1e-8 of it:
+    # held at it, else the step pushed an active torque limit 1.7e-7 N m over)
+    near_hi, near_lo = g >= hi - 1e-8 * (1.0 + np.abs(hi)), g <= lo + 1e-8 * (1.0 + np.abs(lo))
+    target = np.where(near_hi, hi, np.where(near_lo, lo, target))
+    target[eq] = hi[eq]
+    rows = eq | near_hi | near_lo
+    dx = np.linalg.lstsq(Gh[rows], target[rows] - g[rows], rcond=1e-12)[0]
+    scale = HARD_EXACT * (1.0 + np.minimum(np.abs(lo), np.abs(hi)))
+    best = None
+    for xc in (x + dx, x):  # (the step, else x as it was, whichever meets the rows)
+        gc = Gh @ xc
+        miss = np.maximum(np.maximum(lo - gc, gc - hi), np.where(eq, np.abs(gc - hi), 0.0))
+        if np.all(miss <= scale):
+            best = xc
+            break
+    return best
 
 
 def _as_slice(idx: np.ndarray):

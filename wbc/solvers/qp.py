@@ -464,6 +464,8 @@ class PlanSolver:
                 y, ok, it = self._level_qp(backend, plan, k, H, f, A, l_, u_, sn, lv.x, p)
                 it_total += it
         if not ok and backend != "daqp":  # DAQP on this level (ProxSuite's ALM can stall)
+            if backend == "proxsuite":  # (held exactly: DAQP's active set needs the HOLD band there)
+                l_, u_, sn = _banded(ws["mh"], s0, l_, u_, sn)
             y, ok, it = self._level_qp("daqp", plan, k, H, f, A, l_, u_, sn, x, p)
             it_total += it
             used[k] = "daqp"
@@ -657,6 +659,18 @@ class PlanSolver:
                 res = LeastViolation(x, Gx, *_worst_hard(plan, Gx))
         ws["least_violation"] = res
         return res
+
+
+def _banded(mh: int, s0: int, lo: np.ndarray, hi: np.ndarray, sense: np.ndarray):
+    """Copies of a level QP's bounds and senses with the soft levels' held equality rows (rows mh to
+    s0 of sense EQ) widened to HOLD (1 + |value|) bands, for DAQP (see PlanSolver._hold_level)."""
+    held = np.flatnonzero(sense[mh:s0] == 5) + mh
+    lo, hi, sense = lo.copy(), hi.copy(), sense.copy()
+    band = HOLD * (1.0 + np.abs(hi[held]))
+    lo[held] = hi[held] - band
+    hi[held] += band
+    sense[held] = 0
+    return lo, hi, sense
 
 
 def _methods(used: dict[int, str], backend: str) -> str:
