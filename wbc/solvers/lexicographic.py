@@ -151,7 +151,6 @@ class DaqpHierarchy:
         self.A = A
         self._zero = np.zeros(n + ps)
         self.y = self._zero  # the last answer (x / D, s): the next solve is centred next to it
-        self._started = False
         self._lo_c, self._hi_c = np.zeros(rows), np.zeros(rows)
         self.break_points = np.array(bps, dtype=np.int32)
         d = np.ones(n)
@@ -205,19 +204,14 @@ class DaqpHierarchy:
         """The plan's rows (G, lo, hi: its current buffers) into the layout, then ``solve``
         (``daqp.solve``, DAQP's settings ``kw``) centred next to the last answer (see
         :meth:`_centred`); again centred next to this answer when it is more than REFINE from the
-        centre (the first tick, a jump), or from the origin and then next to that answer if the
-        first call fails. One call in a steady state, at most three."""
+        centre (the first tick, a jump). One call in a steady state, at most two. After a failure
+        the next solve starts from the origin."""
         n = self.n
         if not self.fill(G, lo, hi):
             return HierarchyResult(np.zeros(n), False, 0, 0)
         c = (1.0 + RECENTRE) * self.y
         y, flag, it = self._centred(solve, kw, c)
-        if flag not in SOFT_OK and self._started:
-            c = self._zero
-            y, flag, k = self._centred(solve, kw, c)
-            it += k
         if flag not in SOFT_OK:
-            self._started = False
             self.y = self._zero
             return HierarchyResult(np.zeros(n), False, flag, it)
         if float(np.abs(y - c).max()) > REFINE * (1.0 + float(np.abs(y).max())):
@@ -225,11 +219,12 @@ class DaqpHierarchy:
             it += k
             if flag2 in SOFT_OK:  # (else the first answer, biased by ~rho |y - c|)
                 y = y2
-        self.y, self._started = y, True
+        self.y = y
         x = y[:n] * (1.0 if self.d is None else self.d)
         if mh := self.mh:
             x = _polish(G[:mh], lo[:mh], hi[:mh], self.hard_is_eq, x)
             if x is None:  # (hard rows missed: the caller's per-level cascade holds them exactly)
+                self.y = self._zero
                 return HierarchyResult(np.zeros(n), False, 0, it)
         return HierarchyResult(x, True, flag, it)
 

@@ -47,6 +47,8 @@ CASCADE_PROX = 1e-10  # proximal weight toward the level above's solution (see P
 WARM_ITER = 100  # iteration cap of a warm-started DAQP call (warm starts need 1-20; then a cold start)
 ELASTIC = 1e-2  # the hard inequalities' widening, in units of hard_tol, when DAQP calls them infeasible
 RETRY_PROX = 1e-6  # the same, on a DAQP retry of a level it failed (degenerate held rows)
+HIER_ITER = 200  # iteration cap of a hierarchical DAQP call (solo12's 3 levels take 4-16)
+HIER_SKIP = 50  # ticks of a plan solved by the cascade after its hierarchy failed (see _call)
 
 
 class LeastViolation(NamedTuple):
@@ -130,7 +132,7 @@ class PlanSolver:
         # strict levels under DAQP: one hierarchical call (wbc/solvers/lexicographic.py), with the
         # settings of the other DAQP calls
         self._daqp_solve = self._qp_daqp._solve
-        self._hier_kw = dict(self._qp_daqp._kw)
+        self._hier_kw = dict(self._qp_daqp._kw, iter_limit=min(self.max_iter, HIER_ITER))
         self._backend(backend)  # (a qpsolvers solver that is not installed: an InputError now)
         self._key = None
         self._ws: dict = {}
@@ -174,6 +176,7 @@ class PlanSolver:
             ws["eye_prox"] = CASCADE_PROX * np.eye(n)
             ws["Gx"] = np.zeros(m)
             ws["tie"] = np.diag(ws["eye_eps"]).copy()  # the tie-break below every level
+            ws["hier_skip"] = 0  # ticks left before the hierarchy is tried again (see _call)
             ws["hier"] = DaqpHierarchy(mh, n, [plan.level_rows(k) for k in soft], plan.sense, ws["tie"])
         ws["sense_h"] = plan.sense[:mh].copy()
         ws["lo_h"], ws["hi_h"], ws["hbuf"] = plan.lo[:mh], plan.hi[:mh], np.zeros(mh)
@@ -291,15 +294,18 @@ class PlanSolver:
         if ws["one"]:
             ws["lm"] = {}  # (one QP: the method is the back end's for every level)
             return self._one_qp(backend, plan, ws)
-        if backend == "daqp":
+        if backend == "daqp" and ws["hier_skip"] <= 0:
             r = ws["hier"].solve(self._daqp_solve, plan.G, plan.lo, plan.hi, self._hier_kw)
             if r.ok:
                 ws["lm"] = {k: "daqp" for k in ws["soft"]}
                 return r.x, True, r.iterations, "daqp"
-            # (degenerate hard rows DAQP's hierarchy calls infeasible: the per-level cascade and its
-            # retries, then the fallbacks of solve)
+            # (DAQP's hierarchy failed, or missed the hard rows: the per-level cascade and its
+            # retries, then the fallbacks of solve; the hierarchy is tried again HIER_SKIP ticks
+            # later: on Talos balance it failed on 58 of 101 calls, each up to its iteration cap)
+            ws["hier_skip"] = HIER_SKIP
             x, ok, it, method = self._cascade(backend, plan, ws)
             return x, ok, it + r.iterations, method
+        ws["hier_skip"] -= 1
         return self._cascade(backend, plan, ws)
 
     # ------------------------------------------------------------------ one QP
