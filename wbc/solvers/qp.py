@@ -4,9 +4,14 @@ Two problem shapes (docs/theory.md §7):
 
 * **one soft level** (equal weights, as TSID): the hard levels' rows are the constraints of one QP,
   ``min ||G_s x - g_s||^2 + eps^2 ||x||^2  s.t.  G_h x = g_h, lo_h <= C_h x <= hi_h``;
-* **strict levels**: the lexicographic problem, as a cascade of one QP per soft level (each
-  level's equalities then held at their achieved values, its inequalities relaxed by their
-  optimal slack; Kanoun et al. 2011), with DAQP calls or persistent ProxSuite objects.
+* **strict levels**: the lexicographic problem, exact (each level's value to ~1e-8 relative of an
+  exact solve, tests/test_lexicographic.py). Under DAQP one hierarchical call on the plan's rows
+  rewritten to equal norms per level (:mod:`wbc.solvers.lexicographic`), the tie-break below every
+  level; under ProxSuite (and qpsolvers back ends) a cascade of one QP per soft level (each level's
+  equalities then held at their achieved values, its inequalities relaxed by their optimal slack;
+  Kanoun et al. 2011), held exactly under ProxSuite, with the tie-break as a last QP. The per-level
+  DAQP cascade (hold band, proximal term, elastic retry) stays as the fallback of a hierarchy DAQP
+  does not solve.
 
 Back ends (one layer, :mod:`wbc.solvers.backends`): ``"daqp"`` (the default: measured fastest at
 equal accuracy, benchmarks/RESULTS.md), ``"proxsuite"`` (persistent ``proxqp.dense.QP`` objects,
@@ -35,6 +40,7 @@ from ..plan import BIG, Plan
 from ..solution import RowSnapshot, worst_group
 from .backends import NATIVE, QPBackend, QPSettings, check_backend, make_backend
 from .hqp import HierarchicalQP, LevelRows, _lapack
+from .lexicographic import DaqpHierarchy
 
 BACKENDS = NATIVE  # (and "qpsolvers:<name>", see wbc.solvers.backends)
 HOLD = 1e-9  # relative band within which the cascade holds a solved level's rows
@@ -42,6 +48,8 @@ CASCADE_PROX = 1e-10  # proximal weight toward the level above's solution (see P
 WARM_ITER = 100  # iteration cap of a warm-started DAQP call (warm starts need 1-20; then a cold start)
 ELASTIC = 1e-2  # the hard inequalities' widening, in units of hard_tol, when DAQP calls them infeasible
 RETRY_PROX = 1e-6  # the same, on a DAQP retry of a level it failed (degenerate held rows)
+HIER_ITER = 200  # iteration cap of a hierarchical DAQP call (solo12's 3 levels take 4-16)
+HIER_SKIP = 50  # ticks of a plan solved by the cascade after its hierarchy failed (see _call)
 
 
 class LeastViolation(NamedTuple):
@@ -89,8 +97,11 @@ class _LevelOutcome(NamedTuple):
 class PlanSolver:
     """Solves a :class:`~wbc.plan.Plan`'s buffers in place (one native call per tick).
 
-    ``regularization``: eps of an optional tie-break ``eps^2 ||x||^2`` in every QP (a bias of order
-    eps^2 / (smallest row weight) on the objectives; 0 by default). The plan adds its own tie-break
+    ``regularization``: eps of an optional tie-break ``eps^2 ||x||^2``: with one soft level inside its
+    QP (a bias of order eps^2 / (smallest row weight) on the objective, as TSID's weighted QP);
+    with strict levels below every level (it picks the point of the optimal set and changes no
+    level's value; it does not trade a level's accuracy for a smaller x near a singularity, where
+    the hard rows bound x); 0 by default. The plan adds its own tie-break
     on the contact forces (``plan.tiebreak``: 1e-10 / N^2, against the force regularisation's 1e-5:
     it spreads a sole's internal corner forces, which no row determines). A Hessian that is still
     only semidefinite (joints no task covers) makes DAQP retry with proximal-point iterations
@@ -125,6 +136,10 @@ class PlanSolver:
         self._settings = QPSettings.for_plan(self.max_iter, self.primal_tol, self.time_limit)
         self._backends: dict[str, QPBackend] = {}
         self._qp_daqp = self._backend("daqp")  # (the least-violation check and the fallbacks use DAQP)
+        # strict levels under DAQP: one hierarchical call (wbc/solvers/lexicographic.py), with the
+        # settings of the other DAQP calls
+        self._daqp_solve = self._qp_daqp._solve
+        self._hier_kw = dict(self._qp_daqp._kw, iter_limit=min(self.max_iter, HIER_ITER))
         self._backend(backend)  # (a qpsolvers solver that is not installed: an InputError now)
         self._key = None
         self._ws: dict = {}
@@ -165,6 +180,9 @@ class PlanSolver:
             ws["eye_eps"] = np.diag(self.regularization ** 2 + plan.tiebreak)
             ws["eye_prox"] = CASCADE_PROX * np.eye(n)
             ws["Gx"] = np.zeros(m)
+            ws["tie"] = np.diag(ws["eye_eps"]).copy()  # the tie-break below every level
+            ws["hier_skip"] = 0  # ticks left before the hierarchy is tried again (see _call)
+            ws["hier"] = DaqpHierarchy(mh, n, [plan.level_rows(k) for k in soft], plan.sense, ws["tie"])
         ws["sense_h"] = plan.sense[:mh].copy()
         ws["lo_h"], ws["hi_h"], ws["hbuf"] = plan.lo[:mh], plan.hi[:mh], np.zeros(mh)
         if len(self._wss) >= 64:
@@ -285,6 +303,18 @@ class PlanSolver:
         if ws["one"]:
             ws["lm"] = {}  # (one QP: the method is the back end's for every level)
             return self._one_qp(backend, plan, ws)
+        if backend == "daqp" and ws["hier_skip"] <= 0:
+            r = ws["hier"].solve(self._daqp_solve, plan.G, plan.lo, plan.hi, self._hier_kw)
+            if r.ok:
+                ws["lm"] = {k: "daqp" for k in ws["soft"]}
+                return r.x, True, r.iterations, "daqp"
+            # (DAQP's hierarchy failed, or missed the hard rows: the per-level cascade and its
+            # retries, then the fallbacks of solve; the hierarchy is tried again HIER_SKIP ticks
+            # later: on Talos balance it failed on 58 of 101 calls, each up to its iteration cap)
+            ws["hier_skip"] = HIER_SKIP
+            x, ok, it, method = self._cascade(backend, plan, ws)
+            return x, ok, it + r.iterations, method
+        ws["hier_skip"] -= 1
         return self._cascade(backend, plan, ws)
 
     # ------------------------------------------------------------------ one QP
@@ -336,10 +366,17 @@ class PlanSolver:
         rows held, the levels above optimal).
 
         The held rows of level k are the plan's rows G[:start_k] (a view): only their bounds change.
-        (DAQP's native ``break_points`` hierarchy was measured first: on random equality-only
-        stacks its level residuals were up to 17% off the lexicographic optimum, e.g. 3.997 against
-        3.415 on a 6-variable 4/3/6-row stack, so it is not used.)"""
+        Under DAQP this cascade is the fallback of the hierarchical call (:meth:`_call`); DAQP's
+        ``break_points`` hierarchy on the plan's rows as they are solves the row-normalised problem
+        (up to 17% off on random stacks), hence the equal-norm rewrite of
+        :mod:`wbc.solvers.lexicographic`.
+
+        ``exact`` (ProxSuite): no eps^2 in a level and no hold band (:meth:`_hold_level`); the
+        proximal term is re-anchored at each level's answer and solved again (bias (rho^2/sigma^2)^2),
+        and the tie-break eps^2 ||x||^2 + plan.tiebreak is one more QP over the optimal set
+        (:meth:`_tie_break`): a lower level cannot change a higher level's value."""
         n = plan.n
+        exact = backend == "proxsuite"  # (see the docstring: held exactly, the tie-break last)
         clo, chi, csense = ws["cas_lo"], ws["cas_hi"], ws["cas_sense"]
         np.copyto(clo, plan.lo)
         np.copyto(chi, plan.hi)
@@ -351,9 +388,16 @@ class PlanSolver:
         for k in ws["soft"]:
             s0 = int(plan.level_start[k])
             eqs, ins = plan.level_rows(k)
-            self._level_objective(plan, ws, k == last, eqs, x)
+            self._level_objective(plan, ws, k == last, eqs, x, exact)
             qp = self._level_problem(plan, ws, s0, ins)
             out = self._solve_level(backend, plan, ws, k, qp, s0, x, used)
+            if exact and out.ok and not out.hard_infeasible:
+                # the proximal term re-anchored at the answer: a second proximal-point step, its bias
+                # (rho^2 / sigma^2)^2 instead of rho^2 / sigma^2 (ProxSuite alone, on a level that
+                # leaves directions free, returned |x| = 2e16 along them: IK on panda)
+                qp.f[:n] -= CASCADE_PROX * (out.y[:n] - x)
+                out2 = self._solve_level(backend, plan, ws, k, qp, s0, out.y[:n], used)
+                out = out2._replace(iterations=out.iterations + out2.iterations) if out2.ok else out
             it_total += out.iterations
             if out.hard_infeasible:
                 return x, False, it_total, _methods(used, backend)  # they cannot be met: no back end helps
@@ -365,21 +409,28 @@ class PlanSolver:
                 ws["skipped"].append(k)
                 y = np.concatenate([x, np.zeros(qp.p)]) if qp.p else x
             x = y[:n]
-            self._hold_level(plan, ws, eqs, ins, x)
+            self._hold_level(plan, ws, eqs, ins, x, exact)
+        if exact:
+            x, it = self._tie_break(backend, plan, ws, x)
+            it_total += it
         return x, True, it_total, _methods(used, backend)
 
-    def _level_objective(self, plan: Plan, ws: dict, is_last: bool, eqs: slice, x: np.ndarray) -> None:
+    def _level_objective(self, plan: Plan, ws: dict, is_last: bool, eqs: slice, x: np.ndarray,
+                         exact: bool = False) -> None:
         """The cascade level's objective into ``ws["H"]``, ``ws["f"]``: H = G_k^T G_k + eps^2 I
         (+ rho^2 I), f = -G_k^T g_k (- rho^2 x), rho^2 = CASCADE_PROX on every level but the last
-        and on a last level that leaves variables free (see :meth:`_cascade`)."""
+        and on a last level that leaves variables free (see :meth:`_cascade`); ``exact``: the level's
+        own objective and the proximal term on every level (no eps^2: the tie-break comes last,
+        :meth:`_tie_break`; the term is then re-anchored at the level's answer, see :meth:`_cascade`)."""
         G = plan.G
         H, f = ws["H"], ws["f"]
         Ge = G[eqs]
         np.dot(Ge.T, Ge, out=H)
-        H += ws["eye_eps"]
         np.dot(Ge.T, plan.hi[eqs], out=f)
         np.negative(f, out=f)
-        if not is_last or self._last_level_free(plan, ws, eqs):
+        if not exact:
+            H += ws["eye_eps"]
+        if exact or not is_last or self._last_level_free(plan, ws, eqs):
             # stay near the level above's solution (a definite H, see the docstring)
             H += ws["eye_prox"]
             f -= CASCADE_PROX * x
@@ -428,20 +479,36 @@ class PlanSolver:
                 y, ok, it = self._level_qp(backend, plan, k, H, f, A, l_, u_, sn, lv.x, p)
                 it_total += it
         if not ok and backend != "daqp":  # DAQP on this level (ProxSuite's ALM can stall)
+            if backend == "proxsuite":  # (held exactly: DAQP's active set needs the HOLD band there)
+                l_, u_, sn = _banded(ws["mh"], s0, l_, u_, sn)
             y, ok, it = self._level_qp("daqp", plan, k, H, f, A, l_, u_, sn, x, p)
             it_total += it
             used[k] = "daqp"
         return _LevelOutcome(y, ok, it_total, False)
 
-    def _hold_level(self, plan: Plan, ws: dict, eqs: slice, ins: slice, x: np.ndarray) -> None:
+    def _hold_level(self, plan: Plan, ws: dict, eqs: slice, ins: slice, x: np.ndarray, exact: bool = False) -> None:
         """Hold a solved cascade level for the levels below: its equalities at the achieved values
         and its inequalities relaxed to include x, each within a band of HOLD (1e-9 (1 + |value|)),
-        in the cascade's bounds (``ws["cas_lo"]``, ``"cas_hi"``; the equalities' senses free)."""
+        in the cascade's bounds (``ws["cas_lo"]``, ``"cas_hi"``; the equalities' senses free).
+        ``exact``: no band (the equalities held as equalities at G_k x, the inequalities in
+        ``[min(lo, C_k x), max(hi, C_k x)]``), so the optimal set of the level is held as it is:
+        G_k x and the level's slack are unique at its optimum (its objective is strictly convex in
+        them), and the levels below then keep the level's value to the back end's accuracy."""
         # held rows that are dependent on each other or on active inequalities (a reach task along
         # a collision normal) made DAQP's active set declare the next level infeasible when held exactly
+        # (ProxSuite's proximal ALM takes dependent equality rows as they are)
         G, lo, hi = plan.G, plan.lo, plan.hi
         clo, chi = ws["cas_lo"], ws["cas_hi"]
         e = G[eqs] @ x
+        if exact:
+            clo[eqs] = e
+            chi[eqs] = e
+            ws["cas_sense"][eqs] = 5
+            if ins.stop > ins.start:
+                c = G[ins] @ x
+                np.minimum(lo[ins], c, out=clo[ins])
+                np.maximum(hi[ins], c, out=chi[ins])
+            return
         band = HOLD * (1.0 + np.abs(e))
         np.subtract(e, band, out=clo[eqs])
         np.add(e, band, out=chi[eqs])
@@ -451,6 +518,21 @@ class PlanSolver:
             band = HOLD * (1.0 + np.abs(c))
             np.minimum(lo[ins], c - band, out=clo[ins])
             np.maximum(hi[ins], c + band, out=chi[ins])
+
+    def _tie_break(self, backend: str, plan: Plan, ws: dict, x: np.ndarray) -> tuple[np.ndarray, int]:
+        """Below every level (the exact cascade): min 1/2 x^T diag(t) x, t = eps^2 + plan.tiebreak,
+        over the held rows of all levels (the optimal set; one more QP). Returns (x, iterations);
+        x unchanged if t is zero or the QP fails (the levels' values hold at x either way)."""
+        t = ws["tie"]
+        if not np.any(t > 0.0) or self._left() <= 0:
+            return x, 0
+        H = ws["H"]
+        np.divide(ws["eye_eps"], t.max(), out=H)  # (scaled to 1: eps^2 = 1e-12 made ProxSuite run off to 3e16)
+        r = self._backend(backend).solve(H, np.zeros(plan.n), plan.G, ws["cas_lo"], ws["cas_hi"], ws["cas_sense"],
+                                         x0=x, key=(id(plan), "tie"))
+        if r.ok and np.all(np.isfinite(r.x)):
+            return r.x, r.iterations
+        return x, r.iterations
 
     def _widen_hard(self, plan: Plan, ws: dict, xs: np.ndarray) -> bool:
         """Widen the cascade's held hard rows (``ws["cas_lo"]``, ``"cas_hi"``, ``"cas_sense"``), for
@@ -590,6 +672,18 @@ class PlanSolver:
                 res = LeastViolation(x, Gx, *_worst_hard(plan, Gx))
         ws["least_violation"] = res
         return res
+
+
+def _banded(mh: int, s0: int, lo: np.ndarray, hi: np.ndarray, sense: np.ndarray):
+    """Copies of a level QP's bounds and senses with the soft levels' held equality rows (rows mh to
+    s0 of sense EQ) widened to HOLD (1 + |value|) bands, for DAQP (see PlanSolver._hold_level)."""
+    held = np.flatnonzero(sense[mh:s0] == 5) + mh
+    lo, hi, sense = lo.copy(), hi.copy(), sense.copy()
+    band = HOLD * (1.0 + np.abs(hi[held]))
+    lo[held] = hi[held] - band
+    hi[held] += band
+    sense[held] = 0
+    return lo, hi, sense
 
 
 def _methods(used: dict[int, str], backend: str) -> str:
