@@ -352,12 +352,13 @@ def test_default_planner_by_gait():
 
 
 # ---------------------------------------------------------------------------- closed loop
-def _sim(robot, planner, gait, cmd, duration, period=None, duty=None):
+def _sim(robot, planner, gait, cmd, duration, period=None, duty=None, **kw):
     from wbc.run import simulate
     from wbc.scenario import load_scenario
 
+    kw.setdefault("write_files", False)
     return simulate(load_scenario("trot"), robot_name=robot, duration=duration, command=cmd, progress=False,
-                    write_files=False, gait={"planner": planner, "name": gait, "period": period, "duty": duty})
+                    gait={"planner": planner, "name": gait, "period": period, "duty": duty}, **kw)
 
 
 def test_command_beyond_the_gait_is_refused_with_flags():
@@ -412,3 +413,84 @@ def test_mpc_runs_10s(robot, gait, cmd, period, duty):
     for k, c in zip(("vx", "vy", "wz"), cmd):
         if c:
             assert abs(ms[k] - c) <= 0.1 * abs(c), (k, ms[k], c)
+
+
+# ---------------------------------------------------------------------------- recorded predictions
+def test_recorded_predictions_are_what_the_wbc_was_given(tmp_path):
+    """The run's recording holds every solve (wbc.mpc.record): its shapes; x_0 of each solve is the
+    measured state of that tick (CoM, its velocity and the base rpy by Pinocchio calls made here);
+    the contact force reference the whole-body QP had at every tick is the force of the step that
+    holds it in the last solve (with the default 25 ms steps solved at 50 Hz: step 0). The files
+    of the run (plots with the MPC rows, playback with the overlay) are written."""
+    s = _sim("go2", "mpc", "trot", (0.8, 0.0, 0.0), 0.6, record=True, write_files=True, out_dir=tmp_path)
+    log = s["log"]
+    T, ts, F, X = log["t"], log["mpc_t"], log["mpc_forces"], log["mpc_states"]
+    n, S = len(T), len(ts)
+    assert S == s["mpc"]["solves"] == 30 and log["mpc_ok"].all()
+    assert F.shape == (S, 12, 4, 3) and X.shape == (S, 13, 13) and log["f_ref"].shape == (n, 4, 3)
+    model = load_robot("go2").model
+    data = model.createData()
+    k_solve = np.searchsorted(T, ts - 1e-9)
+    assert np.allclose(T[k_solve], ts, atol=1e-12, rtol=0)
+    for s_, k in enumerate(k_solve):
+        q, v = log["q"][k], log["v"][k]
+        com = pin.centerOfMass(model, data, q, v)
+        rpy = pin.rpy.matrixToRpy(pin.Quaternion(q[3:7]).toRotationMatrix())
+        # measured max 4e-16 m, 1e-15 m/s
+        assert np.max(np.abs(X[s_, 0, 3:6] - com)) < 1e-12
+        assert np.max(np.abs(X[s_, 0, 9:12] - data.vcom[0])) < 1e-12
+        assert np.max(np.abs(X[s_, 0, 0:3] - rpy)) < 1e-12
+    held = np.searchsorted(ts, T + 1e-12, side="right") - 1
+    step = np.floor((T - ts[held]) / 0.025 + 1e-9).astype(int)
+    assert step.max() == 0
+    np.testing.assert_array_equal(log["f_ref"], F[held, step])
+    assert (tmp_path / "plots.png").stat().st_size > 0
+    # the playback's scene: 8 force arrows and the 13 points of the predicted path, each animated
+    paths, animated = _playback_nodes(tmp_path / "playback.html")
+    ov = {p for p in paths if "/overlay/" in p}
+    assert len(ov) == 8 + 13 and "/meshcat/overlay/mpc_force/FL_foot" in ov and "/meshcat/overlay/mpc_path/12" in ov
+    assert ov <= animated
+
+
+def _playback_nodes(path):
+    """The set_object paths and the animated paths of a playback.html (its commands decoded here)."""
+    import base64
+    import re
+
+    import umsgpack
+
+    m = re.search(r"var cmds = \[\n(.*?)\n  \];", path.read_text(), re.S)
+    cmds = [umsgpack.unpackb(base64.b64decode(x.strip().strip('"'))) for x in m.group(1).split(",\n")]
+    objs = {c["path"] for c in cmds if c["type"] == "set_object"}
+    anim = next(c for c in cmds if c["type"] == "set_animation")
+    return objs, {a["path"] for a in anim["animations"]}
+
+
+def test_force_arrow_spans_origin_to_tip():
+    """The playback's force arrow (a unit cylinder along its y axis, centred): its end points
+    (0, -1/2, 0) and (0, 1/2, 0) land on the origin and on origin + vector, its radius stays (hand
+    derivation of T = [R diag(1, |v|, 1), o + v / 2])."""
+    from wbc.viewer.overlays import arrow_transform
+
+    o = np.array([0.3, -0.2, 0.05])
+    for vec in (np.array([0.0, 0.0, 0.25]), np.array([0.1, -0.05, 0.2]), np.array([0.0, 0.0, -0.1])):
+        T = arrow_transform(o, vec)
+        lo = T @ np.array([0.0, -0.5, 0.0, 1.0])
+        hi = T @ np.array([0.0, 0.5, 0.0, 1.0])
+        np.testing.assert_allclose(lo[:3], o, atol=1e-12)
+        np.testing.assert_allclose(hi[:3], o + vec, atol=1e-12)
+        side = T[:3, :3] @ np.array([1.0, 0.0, 0.0])   # a radial direction keeps its length
+        assert abs(np.linalg.norm(side) - 1.0) < 1e-12 and abs(side @ vec) < 1e-12
+    assert np.all(np.abs(arrow_transform(o, np.zeros(3))[:3, :3]) < 1e-8)   # no force: hidden
+
+
+def test_overlay_bad_shapes_are_named():
+    from wbc.viewer.overlays import ArrowSeries, Overlay, PointSeries
+
+    model = load_robot("go2").model
+    with pytest.raises(InputError, match="overlay arrow 'f'.*shape"):
+        Overlay([ArrowSeries("f", "FL_foot", np.zeros((5, 3)))]).check(4, model)
+    with pytest.raises(InputError, match="unknown frame 'paw'"):
+        Overlay([ArrowSeries("f", "paw", np.zeros((4, 3)))]).check(4, model)
+    with pytest.raises(InputError, match="overlay points 'p'"):
+        Overlay(points=[PointSeries("p", np.zeros((4, 3)))]).check(4, model)

@@ -188,6 +188,8 @@ class _Quadruped:
     def start(self, rec: Record) -> None:
         self.V, self.cmd = rec.add("base_v", (6,)), rec.add("command", (3,))
         self.forces, self.sched = rec.add("forces", (4, 3)), rec.add("schedule", (4,), bool)
+        # with the MPC: the contact force reference the whole-body QP was given (the MPC's force)
+        self.f_ref = rec.add("f_ref", (4, 3)) if self.ctl.mpc is not None else None
 
     def control(self, t, q, v, contact):
         if self.motion is not None:
@@ -204,6 +206,9 @@ class _Quadruped:
             if F[2] > 1e-6:
                 self.cone_violation = max(self.cone_violation, float(np.hypot(F[0], F[1]) - self.mu * F[2]))
         self.sched[k] = self.ctl.scheduler.state.stance
+        if self.f_ref is not None:
+            for i, c in enumerate(self.ctl.contacts):
+                self.f_ref[k, i] = c.f_ref
 
     def fell(self, q) -> bool:
         qx, qy, qz, qw = q[3], q[4], q[5], q[6]
@@ -305,15 +310,20 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
     a = res.arrays
     rpy, base_vel = _base_motion(a["q"], a["base_v"])
     summary = _summary(sc, fam, plant, res, cmd, seed, perturb, dt, rpy, base_vel)
+    pred = None
     if ctl.mpc is not None:
         summary["mpc"] = ctl.mpc.stats()
         summary["solver_failures"] += ctl.mpc.failures
+        pred = ctl.mpc.predictions.arrays()
+        pred["dt"] = ctl.mpc.config.dt
     if motion is not None:
         summary["motion"] = motion.summary(a["t"], a["forces"], rpy, a["q"])
     if write_files and out_dir is not None:
-        _write_files(out_dir, summary, sc, robot, a, dt, rpy, base_vel)
+        _write_files(out_dir, summary, sc, robot, a, dt, rpy, base_vel, pred)
     if record:
         summary["log"] = res.log()
+        if pred is not None:  # the MPC's solves (wbc.mpc.record) and the force reference per tick
+            summary["log"].update({k: v for k, v in pred.items() if k != "dt"}, f_ref=a["f_ref"])
     return summary
 
 
@@ -370,13 +380,20 @@ def _summary(sc: Scenario, fam: _Quadruped, plant, res: LoopResult, cmd, seed: i
     }
 
 
-def _write_files(out_dir, summary: dict, sc: Scenario, robot, a: dict, dt: float, rpy, base_vel) -> None:
-    """playback.html, plots.png and summary.json of a quadruped run."""
+def _write_files(out_dir, summary: dict, sc: Scenario, robot, a: dict, dt: float, rpy, base_vel,
+                 pred: dict | None = None) -> None:
+    """playback.html, plots.png and summary.json of a quadruped run; with the MPC's solves ``pred``
+    the plots draw its forces and predicted CoM and the playback its force arrows and path."""
+    from .viewer.overlays import mpc_overlay
     from .viewer.plots import plot_run
 
+    feet = list(robot.profile.feet)
+    overlay = None if pred is None else mpc_overlay(a["t"], feet, a["f_ref"], a["forces"], pred["mpc_t"],
+                                                    pred["mpc_states"], robot.mass * 9.81)
     write_run(out_dir, summary, model=robot.model, visual_model=robot.visual_model, qs=a["q"], dt=dt,
-              title=f"wbc {sc.name} {robot.name}",
+              title=f"wbc {sc.name} {robot.name}", overlay=overlay,
               plot=lambda path: plot_run(path, t=a["t"], base_vel=base_vel, base_vel_cmd=a["command"],
                                          base_height=a["q"][:, 2], base_rpy=rpy, contact_forces=a["forces"],
-                                         contact_schedule=a["schedule"], foot_names=list(robot.profile.feet),
-                                         tau=a["tau"], tau_limit=robot.tau_limit, solve_time_us=a["step_us"]))
+                                         contact_schedule=a["schedule"], foot_names=feet,
+                                         tau=a["tau"], tau_limit=robot.tau_limit, solve_time_us=a["step_us"],
+                                         force_reference=a.get("f_ref"), prediction=pred))

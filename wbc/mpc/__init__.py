@@ -4,10 +4,13 @@
 * :mod:`.convex_mpc` - :class:`ConvexMPC`: the condensed dense QP over a contact schedule, DAQP
 * :mod:`.planner` - :class:`MPCPlanner`, :class:`MPCConfig`: the planner of
   :class:`wbc.locomotion.LocomotionController` (``planner="mpc"``)
+* :mod:`.record` - :class:`PredictionLog`: every solve's forces and predicted states, for the
+  run's recording, plots and playback
 * :mod:`.feasibility` - what a gait can follow: the stride the legs reach
 """
 
 from .convex_mpc import ConvexMPC, MPCProblem, MPCSolution, MPCWeights
 from .planner import MPCConfig, MPCPlanner
+from .record import PredictionLog
 
-__all__ = ["ConvexMPC", "MPCProblem", "MPCSolution", "MPCWeights", "MPCConfig", "MPCPlanner"]
+__all__ = ["ConvexMPC", "MPCProblem", "MPCSolution", "MPCWeights", "MPCConfig", "MPCPlanner", "PredictionLog"]

@@ -41,6 +41,7 @@ from ..model.robot import RobotModel
 from ..profiles import MPC_KEYS
 from . import srb
 from .convex_mpc import ConvexMPC, MPCProblem, MPCSolution, MPCWeights
+from .record import PredictionLog
 
 
 
@@ -115,6 +116,8 @@ class MPCPlanner:
         self.solve_times: list[float] = []
         self.solve_cpu: list[float] = []
         self.failures = 0
+        #: every solve's forces and predicted states (wbc.mpc.record), for the run's recording
+        self.predictions = PredictionLog()
         self._com_in_base = np.zeros(3)
         self._x0 = np.zeros(srb.NX)
         self._target = _Target(np.zeros(3), np.eye(3), np.zeros(6), np.zeros(6))
@@ -148,6 +151,7 @@ class MPCPlanner:
             self.failures += 1
         self.solution, self.t_solve = sol, t
         self.solve_times.append(sol.solve_time_s)
+        self.predictions.append(t, sol.forces, sol.states, sol.ok)
         self.solve_cpu.append(sol.solve_cpu_s)
 
     def contact_schedule(self, t: float, stance) -> np.ndarray:

@@ -33,6 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import InputError
+from .overlays import add_overlay, overlay_transforms
 
 __all__ = ["write_playback", "LiveViewer", "ROBOT_NODE"]
 
@@ -385,16 +386,21 @@ def _add_floor(vis, model, data, qs, idx, targets, grid_spacing: float) -> None:
     )
 
 
-def _animate(vis, viz, qs, idx, targets, fps: float, play: bool, repetitions) -> None:
+def _animate(vis, viz, qs, idx, targets, fps: float, play: bool, repetitions, overlay=None) -> None:
     """The animation: frame ``k`` shows sample ``idx[k]`` (poses rounded to 1e-5), the scene moved
-    so that ``targets[k]`` stays in view (None: a static camera)."""
+    so that ``targets[k]`` stays in view (None: a static camera); the ``overlay``'s objects at that
+    sample (wbc.viewer.overlays)."""
     from meshcat.animation import Animation
 
     anim = Animation(default_framerate=fps)
+    data = viz.model.createData() if overlay is not None else None
     for k, i in enumerate(idx):
         with anim.at_frame(vis, k) as frame:
             for name, T in _geometry_transforms(viz, qs[i]).items():
                 frame[name].set_transform(np.round(T, 5))
+            if overlay is not None:
+                for name, T in overlay_transforms(overlay, viz.model, data, qs[i], i).items():
+                    frame[name].set_transform(np.round(T, 5))
             if targets is not None:
                 frame.set_transform(_translation(-np.round(targets[k], 5)))
     vis.set_animation(anim, play=play, repetitions=repetitions)
@@ -414,6 +420,7 @@ def write_playback(
     grid_spacing=0.25,
     repetitions=1,
     play=True,
+    overlay=None,
 ) -> Path:
     """Write ONE self-contained html file that replays ``qs`` in meshcat.
 
@@ -434,6 +441,8 @@ def write_playback(
             trajectory plus a margin.
         repetitions: how many times the animation plays (``float('inf')`` loops).
         play: start playing on load (the meshcat "Animation" panel can replay).
+        overlay: a :class:`wbc.viewer.overlays.Overlay` (force arrows at frames, point series such
+            as an MPC's predicted path) with one sample per configuration, or None.
 
     Returns the ``Path`` written. Nothing is fetched at view time: the meshcat
     viewer bundle, the meshes and the animation are inlined.
@@ -450,9 +459,13 @@ def write_playback(
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
 
+    if overlay is not None:
+        overlay.check(len(qs), model)
     window = _RecordingWindow()
     vis = meshcat.Visualizer(window=window)
     viz = _load_robot(vis, model, visual_model)
+    if overlay is not None:
+        add_overlay(vis, overlay)
 
     # frames: nearest sample at each animation time
     duration = (len(qs) - 1) * dt
@@ -475,7 +488,7 @@ def write_playback(
     _set_camera_offset(vis, offset)
     vis.set_transform(_translation(-targets[0]))  # node /meshcat: the scene
 
-    _animate(vis, viz, qs, idx, targets if fid is not None else None, fps, play, repetitions)
+    _animate(vis, viz, qs, idx, targets if fid is not None else None, fps, play, repetitions, overlay)
 
     path.write_text(window.get_scene(title=title), encoding="utf-8")
     return path

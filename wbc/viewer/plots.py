@@ -100,9 +100,10 @@ def _state_row(_ax, t, h, rpy, st) -> None:
         ax.set_title("solve time [us]", fontsize=9)
 
 
-def _foot_rows(_ax, t, f, sched, names) -> None:
+def _foot_rows(_ax, t, f, sched, names, f_ref=None) -> None:
     """One panel per foot (two per row from row 2): the normal force and the force magnitude over
-    the shaded scheduled-stance intervals."""
+    the shaded scheduled-stance intervals; with ``f_ref`` (T, nf, 3) also the planner's force
+    reference (the MPC's first-step force) against them."""
     T, nf = f.shape[0], f.shape[1]
     fz = f[:, :, 2]
     fmag = np.linalg.norm(f, axis=2)
@@ -114,14 +115,41 @@ def _foot_rows(_ax, t, f, sched, names) -> None:
             ax.axvspan(a, b, color="0.85", lw=0, zorder=0)
         ax.plot(t, fmag[:, i], "C1", lw=2.2, alpha=0.6, label="|f|")
         ax.plot(t, fz[:, i], "C0", lw=1.0, label="f normal (z)")
+        extra = ""
+        if f_ref is not None:
+            ax.plot(t, f_ref[:, i, 2], "k--", lw=0.9, label="MPC f_z (predicted)", zorder=3)
+            ax.plot(t, np.linalg.norm(f_ref[:, i, :2], axis=1), "C3:", lw=0.9, label="MPC |f_xy|", zorder=3)
+            err = fz[:, i] - f_ref[:, i, 2]
+            extra = f"; rms f_z - MPC {np.sqrt(np.nanmean(err ** 2)):.0f} N"
         ax.axhline(0.0, color="k", lw=0.5)
         ax.set_ylim(min(-0.05 * fmax, float(np.nanmin(fz)) if np.isfinite(fz).any() else 0.0),
                     1.1 * max(fmax, 1e-9))
         frac = float(sched[:, i].mean()) if T else 0.0
         ax.set_title(f"contact force {names[i]} [N]  (shaded: scheduled stance, "
-                     f"duty {frac:.2f})", fontsize=9)
+                     f"duty {frac:.2f}{extra})", fontsize=9)
         if i == 0:
-            ax.legend(fontsize=7, loc="upper right")
+            ax.legend(fontsize=7, loc="upper right", ncol=2 if f_ref is not None else 1)
+
+
+def _prediction_row(_ax, row: int, pred: dict) -> None:
+    """The MPC's predicted CoM (``pred``: ``mpc_t`` (S,), ``mpc_states`` (S, N+1, 13), ``dt`` the
+    step [s]): its horizon from every few solves (thin) over the measured CoM at each solve (thick,
+    the solves' x_0): world vx, vy and height; the title's error is the prediction at the next
+    solve's time (interpolated) minus the state measured there."""
+    ts, X, dt = np.asarray(pred["mpc_t"]), np.asarray(pred["mpc_states"]), float(pred["dt"])
+    hz = np.arange(X.shape[1]) * dt
+    every = max(1, len(ts) // 60)
+    for j, (col, lbl) in enumerate([(9, "CoM vx [m/s]"), (10, "CoM vy [m/s]"), (5, "CoM height [m]")]):
+        ax = _ax(row, 2 * j, 2 * j + 2)
+        for s in range(0, len(ts), every):
+            ax.plot(ts[s] + hz, X[s, :, col], "C3", lw=0.6, alpha=0.6,
+                    label="MPC prediction" if s == 0 else None)
+        ax.plot(ts, X[:, 0, col], "C0", lw=1.4, label="measured at the solve")
+        err = [np.interp(ts[s + 1] - ts[s], hz, X[s, :, col]) - X[s + 1, 0, col] for s in range(len(ts) - 1)]
+        rms = float(np.sqrt(np.mean(np.square(err)))) if err else 0.0
+        ax.set_title(f"{lbl}  (MPC: {len(ts)} solves, rms error at the next solve {rms:.3g})", fontsize=9)
+        if j == 0:
+            ax.legend(fontsize=7, loc="best")
 
 
 def _torque_row(ax, t, tau, lim) -> None:
@@ -159,6 +187,8 @@ def plot_run(
     tau_limit,
     solve_time_us,
     title=None,
+    force_reference=None,
+    prediction=None,
 ) -> Path:
     """Multi-panel PNG summary of a legged run.
 
@@ -167,7 +197,10 @@ def plot_run(
     ``base_rpy`` (T, 3) [rad]; ``contact_forces`` (T, nf, 3) world frame [N];
     ``contact_schedule`` (T, nf) bool (scheduled stance); ``foot_names``
     (nf,) or None; ``tau`` (T, na) [Nm]; ``tau_limit`` (na,) or scalar [Nm];
-    ``solve_time_us`` (T,).
+    ``solve_time_us`` (T,); ``force_reference`` (T, nf, 3) or None: the planner's contact force
+    reference (an MPC's first-step forces) drawn against the realised forces; ``prediction``: None
+    or a dict of an MPC's solves (``mpc_t`` (S,), ``mpc_states`` (S, N+1, 13), ``dt`` its step):
+    one more row, the predicted CoM velocity and height over the measured.
 
     Layout: row 1 vx/vy/wz vs command; row 2 base height, roll/pitch/yaw,
     solve time; then one panel per foot (two per row) with the normal force
@@ -194,8 +227,13 @@ def plot_run(
     if len(names) != nf:
         raise InputError(f"foot_names: expected {nf} names, got {len(names)}")
 
+    f_ref = None if force_reference is None else _as("force_reference", force_reference, (T, nf, 3))
+    if prediction is not None:
+        for k in ("mpc_t", "mpc_states", "dt"):
+            if k not in prediction:
+                raise InputError(f"prediction: missing {k!r} (needs mpc_t, mpc_states, dt)")
     foot_rows = (nf + 1) // 2
-    nrows = 2 + foot_rows + 1
+    nrows = 2 + foot_rows + 1 + (prediction is not None)
     fig = _figure(nrows)
     gs = fig.add_gridspec(nrows, 6, hspace=0.55, wspace=0.45,
                           left=0.05, right=0.99, top=1 - (0.7 if title else 0.35) / (_ROW_IN * nrows),
@@ -211,7 +249,9 @@ def plot_run(
 
     _velocity_row(_ax, t, v, vc)
     _state_row(_ax, t, h, rpy, st)
-    _foot_rows(_ax, t, f, sched, names)
+    _foot_rows(_ax, t, f, sched, names, f_ref)
+    if prediction is not None:
+        _prediction_row(_ax, 2 + foot_rows, prediction)
     _torque_row(_ax(nrows - 1, 0, 6), t, tau, lim)
     return _save(fig, path)
 
