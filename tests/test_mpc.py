@@ -326,8 +326,8 @@ def test_leg_reach_is_thigh_plus_calf(go2):
 def test_profile_mpc_table_reaches_the_config(tmp_path):
     from wbc.profiles import load_profile
 
-    src = (GAITS_FILE.parents[2] / "robots" / "go2.toml").read_text()
-    p = tmp_path / "go2x.toml"
+    src = (GAITS_FILE.parents[2] / "robots" / "a1.toml").read_text()   # a profile without an [mpc] table
+    p = tmp_path / "a1x.toml"
     p.write_text(src + "\n[mpc]\nhorizon = 16\nrate = 100.0\nforce_weight = 1e-5\n")
     cfg = MPCConfig.from_profile(load_profile(p).mpc)
     assert (cfg.horizon, cfg.rate, cfg.weights.r, cfg.dt) == (16, 100.0, 1e-5, 0.025)
@@ -391,6 +391,14 @@ def test_go2_mpc_trot_short():
     assert s["mean_speed"]["vx"] > 0.6
 
 
+def test_go2_mpc_trot_lateral_short():
+    """go2's [mpc] x, y weight 6 (robots/go2.toml): the lateral trot follows 0.5 m/s (measured 0.486
+    over [1, 3] s; 0.41 over 10 s with MPCWeights' 2, which missed the issue's 10 %)."""
+    s = _sim("go2", "mpc", "trot", (0.0, 0.5, 0.0), 3.0)
+    assert not s["fell"] and s["solver_failures"] == 0
+    assert abs(s["mean_speed"]["vy"] - 0.5) < 0.05
+
+
 def test_go2_mpc_pronk_flight_phases():
     s = _sim("go2", "mpc", "pronk", (0.3, 0.0, 0.0), 1.5)
     assert not s["fell"] and s["solver_failures"] == 0 and s["gait"] == "pronk"
@@ -403,6 +411,8 @@ def test_go2_mpc_pronk_flight_phases():
     ("go2", "trot", (1.5, 0.0, 0.0), 0.3, 0.5),
     ("go2", "trot", (0.0, 0.0, 1.5), None, None),
     ("go2", "trot", (1.0, 0.0, 0.0), None, None),
+    ("go2", "trot", (0.0, 0.5, 0.0), None, None),
+    ("go2", "trot", (1.0, 0.3, 0.5), 0.4, 0.55),
     ("go2", "pronk", (0.3, 0.0, 0.0), None, None),
     ("a1", "pronk", (0.5, 0.0, 0.0), None, None),
 ])
@@ -427,7 +437,8 @@ def test_recorded_predictions_are_what_the_wbc_was_given(tmp_path):
     T, ts, F, X = log["t"], log["mpc_t"], log["mpc_forces"], log["mpc_states"]
     n, S = len(T), len(ts)
     assert S == s["mpc"]["solves"] == 30 and log["mpc_ok"].all()
-    assert F.shape == (S, 12, 4, 3) and X.shape == (S, 13, 13) and log["f_ref"].shape == (n, 4, 3)
+    assert F.shape == (S, 12, 4, 3) and X.shape == (S, 13, 13)
+    assert log["f_ref"].shape == log["f_wbc"].shape == log["forces"].shape == (n, 4, 3)
     model = load_robot("go2").model
     data = model.createData()
     k_solve = np.searchsorted(T, ts - 1e-9)

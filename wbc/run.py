@@ -190,6 +190,8 @@ class _Quadruped:
         self.forces, self.sched = rec.add("forces", (4, 3)), rec.add("schedule", (4,), bool)
         # with the MPC: the contact force reference the whole-body QP was given (the MPC's force)
         self.f_ref = rec.add("f_ref", (4, 3)) if self.ctl.mpc is not None else None
+        # and the contact forces the QP planned (0 for a foot not in its contact set)
+        self.f_wbc = rec.add("f_wbc", (4, 3)) if self.ctl.mpc is not None else None
 
     def control(self, t, q, v, contact):
         if self.motion is not None:
@@ -209,6 +211,9 @@ class _Quadruped:
         if self.f_ref is not None:
             for i, c in enumerate(self.ctl.contacts):
                 self.f_ref[k, i] = c.f_ref
+                f = out.forces.get(c.name) if out.forces else None
+                if f is not None:
+                    self.f_wbc[k, i] = np.reshape(f, -1)[:3]
 
     def fell(self, q) -> bool:
         qx, qy, qz, qw = q[3], q[4], q[5], q[6]
@@ -322,8 +327,9 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
         _write_files(out_dir, summary, sc, robot, a, dt, rpy, base_vel, pred)
     if record:
         summary["log"] = res.log()
-        if pred is not None:  # the MPC's solves (wbc.mpc.record) and the force reference per tick
-            summary["log"].update({k: v for k, v in pred.items() if k != "dt"}, f_ref=a["f_ref"])
+        if pred is not None:  # the MPC's solves (wbc.mpc.record), the force reference and the realised force per tick
+            summary["log"].update({k: v for k, v in pred.items() if k != "dt"}, f_ref=a["f_ref"], f_wbc=a["f_wbc"],
+                                  forces=a["forces"])
     return summary
 
 
@@ -396,4 +402,5 @@ def _write_files(out_dir, summary: dict, sc: Scenario, robot, a: dict, dt: float
                                          base_height=a["q"][:, 2], base_rpy=rpy, contact_forces=a["forces"],
                                          contact_schedule=a["schedule"], foot_names=feet,
                                          tau=a["tau"], tau_limit=robot.tau_limit, solve_time_us=a["step_us"],
-                                         force_reference=a.get("f_ref"), prediction=pred))
+                                         force_reference=a.get("f_ref"), prediction=pred,
+                                         force_planned=a.get("f_wbc")))

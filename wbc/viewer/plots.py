@@ -100,10 +100,11 @@ def _state_row(_ax, t, h, rpy, st) -> None:
         ax.set_title("solve time [us]", fontsize=9)
 
 
-def _foot_rows(_ax, t, f, sched, names, f_ref=None) -> None:
+def _foot_rows(_ax, t, f, sched, names, f_ref=None, f_wbc=None) -> None:
     """One panel per foot (two per row from row 2): the normal force and the force magnitude over
     the shaded scheduled-stance intervals; with ``f_ref`` (T, nf, 3) also the planner's force
-    reference (the MPC's first-step force) against them."""
+    reference (the MPC's first-step force) against them, with ``f_wbc`` the whole-body QP's planned
+    normal force."""
     T, nf = f.shape[0], f.shape[1]
     fz = f[:, :, 2]
     fmag = np.linalg.norm(f, axis=2)
@@ -119,6 +120,8 @@ def _foot_rows(_ax, t, f, sched, names, f_ref=None) -> None:
         if f_ref is not None:
             ax.plot(t, f_ref[:, i, 2], "k--", lw=0.9, label="MPC f_z (predicted)", zorder=3)
             ax.plot(t, np.linalg.norm(f_ref[:, i, :2], axis=1), "C3:", lw=0.9, label="MPC |f_xy|", zorder=3)
+            if f_wbc is not None:
+                ax.plot(t, f_wbc[:, i, 2], "C2", lw=0.7, alpha=0.8, label="WBC f_z (planned)", zorder=2)
             err = fz[:, i] - f_ref[:, i, 2]
             extra = f"; rms f_z - MPC {np.sqrt(np.nanmean(err ** 2)):.0f} N"
         ax.axhline(0.0, color="k", lw=0.5)
@@ -189,6 +192,7 @@ def plot_run(
     title=None,
     force_reference=None,
     prediction=None,
+    force_planned=None,
 ) -> Path:
     """Multi-panel PNG summary of a legged run.
 
@@ -200,7 +204,8 @@ def plot_run(
     ``solve_time_us`` (T,); ``force_reference`` (T, nf, 3) or None: the planner's contact force
     reference (an MPC's first-step forces) drawn against the realised forces; ``prediction``: None
     or a dict of an MPC's solves (``mpc_t`` (S,), ``mpc_states`` (S, N+1, 13), ``dt`` its step):
-    one more row, the predicted CoM velocity and height over the measured.
+    one more row, the predicted CoM velocity and height over the measured; ``force_planned``
+    (T, nf, 3) or None: the whole-body QP's planned contact forces.
 
     Layout: row 1 vx/vy/wz vs command; row 2 base height, roll/pitch/yaw,
     solve time; then one panel per foot (two per row) with the normal force
@@ -228,6 +233,7 @@ def plot_run(
         raise InputError(f"foot_names: expected {nf} names, got {len(names)}")
 
     f_ref = None if force_reference is None else _as("force_reference", force_reference, (T, nf, 3))
+    f_wbc = None if force_planned is None else _as("force_planned", force_planned, (T, nf, 3))
     if prediction is not None:
         for k in ("mpc_t", "mpc_states", "dt"):
             if k not in prediction:
@@ -249,7 +255,7 @@ def plot_run(
 
     _velocity_row(_ax, t, v, vc)
     _state_row(_ax, t, h, rpy, st)
-    _foot_rows(_ax, t, f, sched, names, f_ref)
+    _foot_rows(_ax, t, f, sched, names, f_ref, f_wbc)
     if prediction is not None:
         _prediction_row(_ax, 2 + foot_rows, prediction)
     _torque_row(_ax(nrows - 1, 0, 6), t, tau, lim)
