@@ -225,6 +225,25 @@ def test_prediction_matches_nonlinear_rigid_body(go2):
     assert np.abs(sol.states[-1, 6:9] - x_bad[6:9]).max() > 10 * err[6:9].max()
 
 
+def test_mpc_forces_inside_the_wbc_pyramid(go2):
+    """The MPC of a locomotion controller plans inside the whole-body QP's friction pyramid: 4 faces
+    inscribed in the cone of go2's mu 0.7 give |f_x|, |f_y| <= 0.7 cos(pi/4) f_z = 0.495 f_z (hand
+    derivation: the faces' normals along +-x, +-y at distance mu cos(pi/n) from the axis). An
+    acceleration from 0 to 1 m/s in 0.25 s pushes the tangential forces to their bound (measured
+    0.445 = 0.9 x 0.495 here; 0.63 on main, whose MPC used 0.9 mu: outside the QP's pyramid)."""
+    from wbc.locomotion import LocomotionController
+
+    ctl = LocomotionController(go2, planner="mpc")
+    p = _problem(go2, vx=1.0, wz=0.0, yaw=0.0, roll=0.0, v0=0.0)
+    mpc = ConvexMPC(ctl.mpc.body, N, DT, MPCWeights(), mu=ctl.mpc.mpc.mu)
+    sol = mpc.solve(p)
+    f = sol.forces[p.contact]
+    assert sol.ok and np.all(f[:, 2] > 1.0)
+    ratio = np.abs(f[:, :2]).max(axis=1) / f[:, 2]
+    assert ratio.max() <= 0.7 * math.cos(math.pi / 4) + 1e-9
+    assert ratio.max() > 0.4    # the bound is reached: the check is not vacuous
+
+
 def test_warm_start_gives_the_same_optimum(go2):
     body = srb.RigidBody.from_robot(go2)
     p = _problem(go2)

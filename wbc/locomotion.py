@@ -138,7 +138,7 @@ class LocomotionController:
         self.reference = BaseReference(q_stand[0], q_stand[1], 0.0, self.base_height, command=self.command)
         self.planner = planner
         self.mpc = (MPCPlanner(robot, self.scheduler, self.command, self.feet, self.hip_offsets, self.base_frame,
-                               mpc, mu) if planner == "mpc" else None)
+                               mpc, mu, n_faces) if planner == "mpc" else None)
         if self.mpc is not None:
             self.mpc.base_reference = self.reference
         self._init_tick_state()

@@ -93,13 +93,18 @@ class _Target:
 class MPCPlanner:
     """Convex MPC over a locomotion controller's gait (module docstring).
 
-    ``MPCPlanner(robot, scheduler, command, feet, hip_offsets, base_frame, config, mu)``: the
-    controller's robot, :class:`~wbc.gaits.scheduler.GaitScheduler`, :class:`VelocityCommand`, foot
-    frames, hip offsets (base frame, xy) and base frame; ``mu`` the friction coefficient.
+    ``MPCPlanner(robot, scheduler, command, feet, hip_offsets, base_frame, config, mu, n_faces)``:
+    the controller's robot, :class:`~wbc.gaits.scheduler.GaitScheduler`, :class:`VelocityCommand`,
+    foot frames, hip offsets (base frame, xy) and base frame; ``mu`` the friction coefficient and
+    ``n_faces`` the faces of the whole-body QP's pyramids (:func:`wbc.tasks.contact.friction_pyramid`,
+    inscribed in the cone: with 4 faces ``|f_x|, |f_y| <= mu cos(pi/4) f_z``). The MPC's pyramid
+    ``|f_x|, |f_y| <= mu_mpc f_z`` lies inside the QP's with a 10 % margin for its feedback:
+    ``mu_mpc = 0.9 mu cos(pi/4)`` with 4 faces (the same faces), ``0.9 mu cos(pi/n) / sqrt(2)`` else
+    (the box's corners inside the n-gon's inscribed circle).
     """
 
     def __init__(self, robot: RobotModel, scheduler, command, feet, hip_offsets, base_frame: str,
-                 config: MPCConfig | None = None, mu: float = 0.6):
+                 config: MPCConfig | None = None, mu: float = 0.6, n_faces: int = 4):
         self.robot, self.scheduler, self.command = robot, scheduler, command
         self.feet, self.base_frame = list(feet), base_frame
         self.hip_offsets = [np.asarray(h, dtype=float)[:2].copy() for h in hip_offsets]
@@ -108,8 +113,11 @@ class MPCPlanner:
         q0 = robot.standing_configuration()
         d = robot.model.createData()
         self.com_height = float(pin.centerOfMass(robot.model, d, q0)[2])
-        # 0.9 mu: the MPC plans inside the WBC's own pyramid, which then has room for its feedback
-        self.mpc = ConvexMPC(self.body, self.config.horizon, self.config.dt, self.config.weights, mu=0.9 * mu)
+        # inside the WBC's own (inscribed) pyramid, with room for its feedback (class docstring); with
+        # 0.9 mu (outside the QP's 0.707 mu) a bound's first stance asked the front pair for
+        # |f_x| / f_z = 0.63 where the QP could give 0.49: it planned 95 N of the MPC's 213 N
+        self.mu = 0.9 * mu * math.cos(math.pi / n_faces) * (1.0 if n_faces == 4 else math.sqrt(0.5))
+        self.mpc = ConvexMPC(self.body, self.config.horizon, self.config.dt, self.config.weights, mu=self.mu)
         self.period = 1.0 / self.config.rate
         self.solution: MPCSolution | None = None
         self.t_solve = -math.inf
