@@ -418,6 +418,15 @@ def test_go2_mpc_trot_lateral_short():
     assert abs(s["mean_speed"]["vy"] - 0.5) < 0.05
 
 
+def test_go2_flying_trot_short():
+    """The flying trot (two flight phases a period) at 1.5 m/s: fell at 2.70 s before the MPC planned
+    inside the QP's friction pyramid (and with go2's x, y weight 2); now it runs (measured vx
+    1.313 over [1, 3] s with the 1 m/s^2 ramp to 1.5 m/s, 1.482 over 10 s)."""
+    s = _sim("go2", "mpc", "flying_trot", (1.5, 0.0, 0.0), 3.0)
+    assert not s["fell"] and s["solver_failures"] == 0 and s["gait"] == "flying_trot"
+    assert s["mean_speed"]["vx"] > 1.2
+
+
 def test_go2_mpc_pronk_flight_phases():
     s = _sim("go2", "mpc", "pronk", (0.3, 0.0, 0.0), 1.5)
     assert not s["fell"] and s["solver_failures"] == 0 and s["gait"] == "pronk"
@@ -432,6 +441,8 @@ def test_go2_mpc_pronk_flight_phases():
     ("go2", "trot", (1.0, 0.0, 0.0), None, None),
     ("go2", "trot", (0.0, 0.5, 0.0), None, None),
     ("go2", "trot", (1.0, 0.3, 0.5), 0.4, 0.55),
+    ("go2", "flying_trot", (1.0, 0.0, 0.0), None, None),
+    ("go2", "flying_trot", (1.5, 0.0, 0.0), None, None),
     ("go2", "pronk", (0.3, 0.0, 0.0), None, None),
     ("a1", "pronk", (0.5, 0.0, 0.0), None, None),
 ])
