@@ -427,6 +427,14 @@ def test_go2_flying_trot_short():
     assert s["mean_speed"]["vx"] > 1.2
 
 
+def test_solo12_mpc_trot_short():
+    """solo12's [mpc] x, y weight 10 (robots/solo12.toml): 0.8 m/s (measured vx 0.773 over [1, 3] s;
+    10 s: 0.790, 0 failures; 0.655 and 2 failed ticks with MPCWeights' 2)."""
+    s = _sim("solo12", "mpc", "trot", (0.8, 0.0, 0.0), 3.0)
+    assert not s["fell"] and s["solver_failures"] == 0
+    assert s["mean_speed"]["vx"] > 0.72
+
+
 def test_go2_mpc_pronk_flight_phases():
     s = _sim("go2", "mpc", "pronk", (0.3, 0.0, 0.0), 1.5)
     assert not s["fell"] and s["solver_failures"] == 0 and s["gait"] == "pronk"
@@ -443,6 +451,7 @@ def test_go2_mpc_pronk_flight_phases():
     ("go2", "trot", (1.0, 0.3, 0.5), 0.4, 0.55),
     ("go2", "flying_trot", (1.0, 0.0, 0.0), None, None),
     ("go2", "flying_trot", (1.5, 0.0, 0.0), None, None),
+    ("solo12", "trot", (0.8, 0.0, 0.0), None, None),
     ("go2", "pronk", (0.3, 0.0, 0.0), None, None),
     ("a1", "pronk", (0.5, 0.0, 0.0), None, None),
 ])
