@@ -72,9 +72,14 @@ class Overlay:
                 raise InputError(f"overlay points {p.name!r}: expected shape ({n}, P, 3), got {np.shape(p.points)}")
 
 
-def add_overlay(vis, overlay: Overlay) -> None:
-    """Set the overlay's geometry under ``/meshcat/overlay`` (hidden until the first frame)."""
+def add_overlay(vis, overlay: Overlay | None, n: int, model) -> None:
+    """Check ``overlay`` against ``n`` samples of ``model`` (:meth:`Overlay.check`) and set its
+    geometry under ``/meshcat/overlay`` (hidden until the first frame); None: nothing."""
     import meshcat.geometry as mg
+
+    if overlay is None:
+        return
+    overlay.check(n, model)
 
     for a in overlay.arrows:
         node = vis[f"{OVERLAY_NODE}/{a.name}"]

@@ -441,8 +441,7 @@ def write_playback(
             trajectory plus a margin.
         repetitions: how many times the animation plays (``float('inf')`` loops).
         play: start playing on load (the meshcat "Animation" panel can replay).
-        overlay: a :class:`wbc.viewer.overlays.Overlay` (force arrows at frames, point series such
-            as an MPC's predicted path) with one sample per configuration, or None.
+        overlay: None or a :class:`wbc.viewer.overlays.Overlay`, one sample per configuration.
 
     Returns the ``Path`` written. Nothing is fetched at view time: the meshcat
     viewer bundle, the meshes and the animation are inlined.
@@ -459,13 +458,10 @@ def write_playback(
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
 
-    if overlay is not None:
-        overlay.check(len(qs), model)
     window = _RecordingWindow()
     vis = meshcat.Visualizer(window=window)
     viz = _load_robot(vis, model, visual_model)
-    if overlay is not None:
-        add_overlay(vis, overlay)
+    add_overlay(vis, overlay, len(qs), model)
 
     # frames: nearest sample at each animation time
     duration = (len(qs) - 1) * dt
@@ -480,11 +476,8 @@ def write_playback(
     # initial pose (shown before / without the animation)
     for name, T in _geometry_transforms(viz, qs[idx[0]]).items():
         vis[name].set_transform(T)
-    offset = (
-        _default_camera_offset(_robot_extent(model, data, qs[0]))
-        if camera_offset is None
-        else np.asarray(camera_offset, dtype=float)
-    )
+    offset = (_default_camera_offset(_robot_extent(model, data, qs[0])) if camera_offset is None
+              else np.asarray(camera_offset, dtype=float))
     _set_camera_offset(vis, offset)
     vis.set_transform(_translation(-targets[0]))  # node /meshcat: the scene
 

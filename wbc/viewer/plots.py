@@ -194,24 +194,19 @@ def plot_run(
     prediction=None,
     force_planned=None,
 ) -> Path:
-    """Multi-panel PNG summary of a legged run.
-
-    Shapes (T samples, nf feet, na actuated joints): ``t`` (T,); ``base_vel``,
+    """Multi-panel PNG summary of a legged run. Shapes (T samples, nf feet, na actuated joints): ``t`` (T,); ``base_vel``,
     ``base_vel_cmd`` (T, 3) = [vx, vy, wz]; ``base_height`` (T,);
     ``base_rpy`` (T, 3) [rad]; ``contact_forces`` (T, nf, 3) world frame [N];
     ``contact_schedule`` (T, nf) bool (scheduled stance); ``foot_names``
     (nf,) or None; ``tau`` (T, na) [Nm]; ``tau_limit`` (na,) or scalar [Nm];
-    ``solve_time_us`` (T,); ``force_reference`` (T, nf, 3) or None: the planner's contact force
-    reference (an MPC's first-step forces) drawn against the realised forces; ``prediction``: None
-    or a dict of an MPC's solves (``mpc_t`` (S,), ``mpc_states`` (S, N+1, 13), ``dt`` its step):
-    one more row, the predicted CoM velocity and height over the measured; ``force_planned``
-    (T, nf, 3) or None: the whole-body QP's planned contact forces.
+    ``solve_time_us`` (T,); optional: ``force_reference``, ``force_planned`` (T, nf, 3): an MPC's
+    forces and the QP's planned ones against the realised; ``prediction``: an MPC's solves
+    (``mpc_t`` (S,), ``mpc_states`` (S, N+1, 13), ``dt``): a row of predicted over measured CoM.
 
-    Layout: row 1 vx/vy/wz vs command; row 2 base height, roll/pitch/yaw,
-    solve time; then one panel per foot (two per row) with the normal force
-    and the force magnitude over shaded scheduled-stance intervals; last row
-    |tau|/limit per joint, their max, and the limit line at 1. The PNG is
-    1600 px wide and 260 px per row high. Returns the ``Path`` written.
+    Layout: row 1 vx/vy/wz vs command; row 2 base height, roll/pitch/yaw, solve time; then one
+    panel per foot (two per row) with the normal force and the force magnitude over shaded
+    scheduled-stance intervals; last row |tau|/limit per joint, their max, and the limit line at
+    1. The PNG is 1600 px wide and 260 px per row high. Returns the ``Path`` written.
     """
     t = _as("t", t, (None,))
     T = len(t)
@@ -232,12 +227,10 @@ def plot_run(
     if len(names) != nf:
         raise InputError(f"foot_names: expected {nf} names, got {len(names)}")
 
-    f_ref = None if force_reference is None else _as("force_reference", force_reference, (T, nf, 3))
-    f_wbc = None if force_planned is None else _as("force_planned", force_planned, (T, nf, 3))
-    if prediction is not None:
-        for k in ("mpc_t", "mpc_states", "dt"):
-            if k not in prediction:
-                raise InputError(f"prediction: missing {k!r} (needs mpc_t, mpc_states, dt)")
+    f_ref, f_wbc = (None if x is None else _as(k, x, (T, nf, 3))
+                    for k, x in (("force_reference", force_reference), ("force_planned", force_planned)))
+    if prediction is not None and not {"mpc_t", "mpc_states", "dt"} <= set(prediction):
+        raise InputError(f"prediction: needs mpc_t, mpc_states, dt, got {sorted(prediction)}")
     foot_rows = (nf + 1) // 2
     nrows = 2 + foot_rows + 1 + (prediction is not None)
     fig = _figure(nrows)
