@@ -226,6 +226,25 @@ def test_prediction_matches_nonlinear_rigid_body(go2):
     assert np.abs(sol.states[-1, 6:9] - x_bad[6:9]).max() > 10 * err[6:9].max()
 
 
+def test_mpc_forces_inside_the_wbc_pyramid(go2):
+    """The MPC of a locomotion controller plans inside the whole-body QP's friction pyramid: 4 faces
+    inscribed in the cone of go2's mu 0.7 give |f_x|, |f_y| <= 0.7 cos(pi/4) f_z = 0.495 f_z (hand
+    derivation: the faces' normals along +-x, +-y at distance mu cos(pi/n) from the axis). An
+    acceleration from 0 to 1 m/s in 0.25 s pushes the tangential forces to their bound (measured
+    0.445 = 0.9 x 0.495 here; 0.63 on main, whose MPC used 0.9 mu: outside the QP's pyramid)."""
+    from wbc.locomotion import LocomotionController
+
+    ctl = LocomotionController(go2, planner="mpc")
+    p = _problem(go2, vx=1.0, wz=0.0, yaw=0.0, roll=0.0, v0=0.0)
+    mpc = ConvexMPC(ctl.mpc.body, N, DT, MPCWeights(), mu=ctl.mpc.mpc.mu)
+    sol = mpc.solve(p)
+    f = sol.forces[p.contact]
+    assert sol.ok and np.all(f[:, 2] > 1.0)
+    ratio = np.abs(f[:, :2]).max(axis=1) / f[:, 2]
+    assert ratio.max() <= 0.7 * math.cos(math.pi / 4) + 1e-9
+    assert ratio.max() > 0.4    # the bound is reached: the check is not vacuous
+
+
 def test_warm_start_gives_the_same_optimum(go2):
     body = srb.RigidBody.from_robot(go2)
     p = _problem(go2)
@@ -327,8 +346,8 @@ def test_leg_reach_is_thigh_plus_calf(go2):
 def test_profile_mpc_table_reaches_the_config(tmp_path):
     from wbc.profiles import load_profile
 
-    src = (GAITS_FILE.parents[2] / "robots" / "go2.toml").read_text()
-    p = tmp_path / "go2x.toml"
+    src = (GAITS_FILE.parents[2] / "robots" / "a1.toml").read_text()   # a profile without an [mpc] table
+    p = tmp_path / "a1x.toml"
     p.write_text(src + "\n[mpc]\nhorizon = 16\nrate = 100.0\nforce_weight = 1e-5\n")
     cfg = MPCConfig.from_profile(load_profile(p).mpc)
     assert (cfg.horizon, cfg.rate, cfg.weights.r, cfg.dt) == (16, 100.0, 1e-5, 0.025)
@@ -353,12 +372,13 @@ def test_default_planner_by_gait():
 
 
 # ---------------------------------------------------------------------------- closed loop
-def _sim(robot, planner, gait, cmd, duration, period=None, duty=None):
+def _sim(robot, planner, gait, cmd, duration, period=None, duty=None, **kw):
     from wbc.run import simulate
     from wbc.scenario import load_scenario
 
+    kw.setdefault("write_files", False)
     return simulate(load_scenario("trot"), robot_name=robot, duration=duration, command=cmd, progress=False,
-                    write_files=False, gait={"planner": planner, "name": gait, "period": period, "duty": duty})
+                    gait={"planner": planner, "name": gait, "period": period, "duty": duty}, **kw)
 
 
 @pytest.mark.slow
@@ -394,6 +414,34 @@ def test_go2_mpc_trot_short():
 
 
 @pytest.mark.slow
+def test_go2_mpc_trot_lateral_short():
+    """go2's [mpc] x, y weight 6 (robots/go2.toml): the lateral trot follows 0.5 m/s (measured 0.486
+    over [1, 3] s; 0.41 over 10 s with MPCWeights' 2, which missed the issue's 10 %)."""
+    s = _sim("go2", "mpc", "trot", (0.0, 0.5, 0.0), 3.0)
+    assert not s["fell"] and s["solver_failures"] == 0
+    assert abs(s["mean_speed"]["vy"] - 0.5) < 0.05
+
+
+@pytest.mark.slow
+def test_go2_flying_trot_short():
+    """The flying trot (two flight phases a period) at 1.5 m/s: fell at 2.70 s before the MPC planned
+    inside the QP's friction pyramid (and with go2's x, y weight 2); now it runs (measured vx
+    1.313 over [1, 3] s with the 1 m/s^2 ramp to 1.5 m/s, 1.482 over 10 s)."""
+    s = _sim("go2", "mpc", "flying_trot", (1.5, 0.0, 0.0), 3.0)
+    assert not s["fell"] and s["solver_failures"] == 0 and s["gait"] == "flying_trot"
+    assert s["mean_speed"]["vx"] > 1.2
+
+
+@pytest.mark.slow
+def test_solo12_mpc_trot_short():
+    """solo12's [mpc] x, y weight 10 (robots/solo12.toml): 0.8 m/s (measured vx 0.773 over [1, 3] s;
+    10 s: 0.790, 0 failures; 0.655 and 2 failed ticks with MPCWeights' 2)."""
+    s = _sim("solo12", "mpc", "trot", (0.8, 0.0, 0.0), 3.0)
+    assert not s["fell"] and s["solver_failures"] == 0
+    assert s["mean_speed"]["vx"] > 0.72
+
+
+@pytest.mark.slow
 def test_go2_mpc_pronk_flight_phases():
     s = _sim("go2", "mpc", "pronk", (0.3, 0.0, 0.0), 1.5)
     assert not s["fell"] and s["solver_failures"] == 0 and s["gait"] == "pronk"
@@ -406,6 +454,11 @@ def test_go2_mpc_pronk_flight_phases():
     ("go2", "trot", (1.5, 0.0, 0.0), 0.3, 0.5),
     ("go2", "trot", (0.0, 0.0, 1.5), None, None),
     ("go2", "trot", (1.0, 0.0, 0.0), None, None),
+    ("go2", "trot", (0.0, 0.5, 0.0), None, None),
+    ("go2", "trot", (1.0, 0.3, 0.5), 0.4, 0.55),
+    ("go2", "flying_trot", (1.0, 0.0, 0.0), None, None),
+    ("go2", "flying_trot", (1.5, 0.0, 0.0), None, None),
+    ("solo12", "trot", (0.8, 0.0, 0.0), None, None),
     ("go2", "pronk", (0.3, 0.0, 0.0), None, None),
     ("a1", "pronk", (0.5, 0.0, 0.0), None, None),
 ])
@@ -432,3 +485,85 @@ def test_proxsuite_fallback_solves_the_same_qp(go2):
     assert ref.ok and ref.method == "daqp"
     assert sol.ok and sol.method == "proxsuite", sol.method
     assert np.abs(sol.forces - ref.forces).max() < 5e-3, np.abs(sol.forces - ref.forces).max()
+
+
+# ---------------------------------------------------------------------------- recorded predictions
+def test_recorded_predictions_are_what_the_wbc_was_given(tmp_path):
+    """The run's recording holds every solve (wbc.mpc.record): its shapes; x_0 of each solve is the
+    measured state of that tick (CoM, its velocity and the base rpy by Pinocchio calls made here);
+    the contact force reference the whole-body QP had at every tick is the force of the step that
+    holds it in the last solve (with the default 25 ms steps solved at 50 Hz: step 0). The files
+    of the run (plots with the MPC rows, playback with the overlay) are written."""
+    s = _sim("go2", "mpc", "trot", (0.8, 0.0, 0.0), 0.6, record=True, write_files=True, out_dir=tmp_path)
+    log = s["log"]
+    T, ts, F, X = log["t"], log["mpc_t"], log["mpc_forces"], log["mpc_states"]
+    n, S = len(T), len(ts)
+    assert S == s["mpc"]["solves"] == 30 and log["mpc_ok"].all()
+    assert F.shape == (S, 12, 4, 3) and X.shape == (S, 13, 13)
+    assert log["f_ref"].shape == log["f_wbc"].shape == log["forces"].shape == (n, 4, 3)
+    model = load_robot("go2").model
+    data = model.createData()
+    k_solve = np.searchsorted(T, ts - 1e-9)
+    assert np.allclose(T[k_solve], ts, atol=1e-12, rtol=0)
+    for s_, k in enumerate(k_solve):
+        q, v = log["q"][k], log["v"][k]
+        com = pin.centerOfMass(model, data, q, v)
+        rpy = pin.rpy.matrixToRpy(pin.Quaternion(q[3:7]).toRotationMatrix())
+        # measured max 4e-16 m, 1e-15 m/s
+        assert np.max(np.abs(X[s_, 0, 3:6] - com)) < 1e-12
+        assert np.max(np.abs(X[s_, 0, 9:12] - data.vcom[0])) < 1e-12
+        assert np.max(np.abs(X[s_, 0, 0:3] - rpy)) < 1e-12
+    held = np.searchsorted(ts, T + 1e-12, side="right") - 1
+    step = np.floor((T - ts[held]) / 0.025 + 1e-9).astype(int)
+    assert step.max() == 0
+    np.testing.assert_array_equal(log["f_ref"], F[held, step])
+    assert (tmp_path / "plots.png").stat().st_size > 0
+    # the playback's scene: 8 force arrows and the 13 points of the predicted path, each animated
+    paths, animated = _playback_nodes(tmp_path / "playback.html")
+    ov = {p for p in paths if "/overlay/" in p}
+    assert len(ov) == 8 + 13 and "/meshcat/overlay/mpc_force/FL_foot" in ov and "/meshcat/overlay/mpc_path/12" in ov
+    assert ov <= animated
+
+
+def _playback_nodes(path):
+    """The set_object paths and the animated paths of a playback.html (its commands decoded here)."""
+    import base64
+    import re
+
+    import umsgpack
+
+    m = re.search(r"var cmds = \[\n(.*?)\n  \];", path.read_text(), re.S)
+    cmds = [umsgpack.unpackb(base64.b64decode(x.strip().strip('"'))) for x in m.group(1).split(",\n")]
+    objs = {c["path"] for c in cmds if c["type"] == "set_object"}
+    anim = next(c for c in cmds if c["type"] == "set_animation")
+    return objs, {a["path"] for a in anim["animations"]}
+
+
+def test_force_arrow_spans_origin_to_tip():
+    """The playback's force arrow (a unit cylinder along its y axis, centred): its end points
+    (0, -1/2, 0) and (0, 1/2, 0) land on the origin and on origin + vector, its radius stays (hand
+    derivation of T = [R diag(1, |v|, 1), o + v / 2])."""
+    from wbc.viewer.overlays import arrow_transform
+
+    o = np.array([0.3, -0.2, 0.05])
+    for vec in (np.array([0.0, 0.0, 0.25]), np.array([0.1, -0.05, 0.2]), np.array([0.0, 0.0, -0.1])):
+        T = arrow_transform(o, vec)
+        lo = T @ np.array([0.0, -0.5, 0.0, 1.0])
+        hi = T @ np.array([0.0, 0.5, 0.0, 1.0])
+        np.testing.assert_allclose(lo[:3], o, atol=1e-12)
+        np.testing.assert_allclose(hi[:3], o + vec, atol=1e-12)
+        side = T[:3, :3] @ np.array([1.0, 0.0, 0.0])   # a radial direction keeps its length
+        assert abs(np.linalg.norm(side) - 1.0) < 1e-12 and abs(side @ vec) < 1e-12
+    assert np.all(np.abs(arrow_transform(o, np.zeros(3))[:3, :3]) < 1e-8)   # no force: hidden
+
+
+def test_overlay_bad_shapes_are_named():
+    from wbc.viewer.overlays import ArrowSeries, Overlay, PointSeries
+
+    model = load_robot("go2").model
+    with pytest.raises(InputError, match="overlay arrow 'f'.*shape"):
+        Overlay([ArrowSeries("f", "FL_foot", np.zeros((5, 3)))]).check(4, model)
+    with pytest.raises(InputError, match="unknown frame 'paw'"):
+        Overlay([ArrowSeries("f", "paw", np.zeros((4, 3)))]).check(4, model)
+    with pytest.raises(InputError, match="overlay points 'p'"):
+        Overlay(points=[PointSeries("p", np.zeros((4, 3)))]).check(4, model)
