@@ -28,3 +28,10 @@ def solo12():
 def talos():
     """The Talos humanoid (robots/talos.toml), floating base, two flat soles."""
     return wbc.load_robot("talos")
+
+
+def pytest_collection_modifyitems(config, items):
+    """The tests marked slow first (a stable sort: the order within each group is kept), so that
+    with ``-n 2`` the long runs start early and the short tests fill in at the end; in collection
+    order the longest runs (test_sweep, test_walking) came last and one worker idled behind them."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)

@@ -81,7 +81,9 @@ def test_a_clipped_tick_is_degraded_and_names_the_joints():
     assert out.status == "degraded", msg
     assert out.clipped.tolist() == [k == j for k in range(robot.na)], msg
     assert out.n_clipped == 1 and robot.joint_names[j] in out.message and "clipped" in out.message, msg
-    np.testing.assert_array_equal(out.tau, np.clip(tau0, -lim, lim), err_msg=msg)
+    # the command is the clip of this tick's QP torque, exactly (tau_qp itself is the warm-started
+    # re-solve, within 1e-15 of tau0)
+    np.testing.assert_array_equal(out.tau, np.clip(out.tau_qp, -lim, lim), err_msg=msg)
 
 
 def test_compute_reports_status_and_levels():

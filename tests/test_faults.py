@@ -123,10 +123,11 @@ def _pushes(duration: float) -> Perturbations:
 
 
 @pytest.mark.slow
-def test_sixty_seconds_of_random_pushes_solo12():
-    # measured: falls at 53.6 s (fails safe: 17 failed and 7 degraded ticks, the friction rows of a
-    # foot against the torque limits after a push); the 6 s runs of the other robots hold
-    _run("solo12", "60 s of 0.3 m/s random pushes", 60.0, _pushes(60.0), must_hold=False)
+def test_thirty_seconds_of_random_pushes_solo12():
+    # the longest soak of the suite (30 s: the suite's 20-minute budget; 60 s took 124 s of it).
+    # Measured over 60 s: fell at 53.6 s, failing safe (17 failed and 7 degraded ticks, the friction
+    # rows of a foot against the torque limits after a push); the 6 s runs of the other robots hold
+    _run("solo12", "30 s of 0.3 m/s random pushes", 30.0, _pushes(30.0), must_hold=False)
 
 
 @pytest.mark.slow

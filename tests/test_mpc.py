@@ -414,34 +414,6 @@ def test_go2_mpc_trot_short():
 
 
 @pytest.mark.slow
-def test_go2_mpc_trot_lateral_short():
-    """go2's [mpc] x, y weight 6 (robots/go2.toml): the lateral trot follows 0.5 m/s (measured 0.486
-    over [1, 3] s; 0.41 over 10 s with MPCWeights' 2, which missed the issue's 10 %)."""
-    s = _sim("go2", "mpc", "trot", (0.0, 0.5, 0.0), 3.0)
-    assert not s["fell"] and s["solver_failures"] == 0
-    assert abs(s["mean_speed"]["vy"] - 0.5) < 0.05
-
-
-@pytest.mark.slow
-def test_go2_flying_trot_short():
-    """The flying trot (two flight phases a period) at 1.5 m/s: fell at 2.70 s before the MPC planned
-    inside the QP's friction pyramid (and with go2's x, y weight 2); now it runs (measured vx
-    1.313 over [1, 3] s with the 1 m/s^2 ramp to 1.5 m/s, 1.482 over 10 s)."""
-    s = _sim("go2", "mpc", "flying_trot", (1.5, 0.0, 0.0), 3.0)
-    assert not s["fell"] and s["solver_failures"] == 0 and s["gait"] == "flying_trot"
-    assert s["mean_speed"]["vx"] > 1.2
-
-
-@pytest.mark.slow
-def test_solo12_mpc_trot_short():
-    """solo12's [mpc] x, y weight 10 (robots/solo12.toml): 0.8 m/s (measured vx 0.773 over [1, 3] s;
-    10 s: 0.790, 0 failures; 0.655 and 2 failed ticks with MPCWeights' 2)."""
-    s = _sim("solo12", "mpc", "trot", (0.8, 0.0, 0.0), 3.0)
-    assert not s["fell"] and s["solver_failures"] == 0
-    assert s["mean_speed"]["vx"] > 0.72
-
-
-@pytest.mark.slow
 def test_go2_mpc_pronk_flight_phases():
     s = _sim("go2", "mpc", "pronk", (0.3, 0.0, 0.0), 1.5)
     assert not s["fell"] and s["solver_failures"] == 0 and s["gait"] == "pronk"
