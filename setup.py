@@ -25,8 +25,8 @@ from setuptools.command.build_py import build_py
 from setuptools.errors import CompileError, SetupError
 
 ROOT = Path(__file__).resolve().parent
-SOURCES = ["wbc/csrc/module.cpp", "wbc/csrc/plan_fill.cpp", "wbc/csrc/certificate.cpp"]
-HEADERS = ["wbc/csrc/views.hpp", "wbc/csrc/pinobj.hpp", "wbc/csrc/plan_fill.hpp", "wbc/csrc/certificate.hpp"]
+SOURCES = ["wbc/csrc/module.cpp", "wbc/csrc/plan_fill.cpp", "wbc/csrc/certificate.cpp", "wbc/csrc/hierarchy.cpp"]
+HEADERS = ["wbc/csrc/views.hpp", "wbc/csrc/pinobj.hpp", "wbc/csrc/plan_fill.hpp", "wbc/csrc/certificate.hpp", "wbc/csrc/hierarchy.hpp"]
 # The compile definitions of Pinocchio's exported CMake target (lib/cmake/pinocchio/pinocchioTargets.cmake):
 # boost::variant of 20+ joint types needs the larger MPL limits; the library's explicit template
 # instantiations are used instead of recompiling the algorithms.

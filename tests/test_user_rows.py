@@ -134,7 +134,8 @@ def test_well_formed_constraint_holds(ur5):
     post.set_target(ur5.joint_positions(ur5.q0) + 1.0)  # asks q-dot = 100 rad/s on every joint
     res = IKSolver(ur5, Stack([[Box(ur5.nv)], [post]]), limits=False, dt=1e-2).solve(1e-2)
     assert res.status == "solved"
-    # at the bound (measured 1 - 9.5e-9: DAQP's hierarchy, whose level values are exact to ~1e-8
-    # relative, tests/test_lexicographic.py; 1 - 2.7e-15 with the per-level cascade)
-    assert 1.0 - 1e-7 <= res.qdot[0] <= 1.0 + 1e-12
+    # at the bound, to DAQP's tolerance on a soft level's inequality: the box is level 1 of the
+    # hierarchy, whose values are exact to ~1e-8 relative (tests/test_lexicographic.py; measured
+    # 1 - 9.5e-9 with the Python fill, 1 + 3.6e-9 with the kernel's; 1 - 2.7e-15 with the cascade)
+    assert abs(res.qdot[0] - 1.0) <= 1e-7
     assert np.abs(res.qdot[1:] - 100.0).max() < 1e-7  # the other joints as the posture asks (measured 7.8e-9)

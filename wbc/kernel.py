@@ -6,6 +6,10 @@ posture) and of the physics (contact motion, force Jacobian, dynamics, torque li
 force regularisation), in the same order of floating-point operations as the Python fill, which
 stays the reference (``WBC_KERNEL=0`` selects it, see :func:`enabled`).
 
+:func:`bind_hierarchy` binds the strict levels' per-tick work (wbc/solvers/lexicographic.py: the
+equal-norm fill of DAQP's hierarchy, :func:`hierarchy_fill`, and the hard-row polish,
+:func:`hierarchy_polish`; wbc/csrc/hierarchy.cpp).
+
 :func:`model_update` gives RobotModel.update its one-call pass (the state checks, ``computeAllTerms``
 and the copies of M, nle, g, b and the CoM).
 
@@ -83,6 +87,42 @@ def model_update(model: pin.Model, data: pin.Data, q_buf: np.ndarray, v_buf: np.
     except (TypeError, ValueError) as e:
         raise InputError(f"kernel.bind_model: {e}") from None
     return functools.partial(_kernel.update_model, handle)
+
+
+def hierarchy_enabled() -> bool:
+    """Whether :mod:`wbc.solvers.lexicographic` runs its fill and polish in the kernel: as
+    :func:`enabled`, and the built kernel has them (one built before them has not)."""
+    return enabled() and hasattr(_kernel, "bind_hierarchy")
+
+
+def bind_hierarchy(G: np.ndarray, lo: np.ndarray, hi: np.ndarray, A: np.ndarray, a_lo: np.ndarray,
+                   a_hi: np.ndarray, d: np.ndarray, hard_is_eq: np.ndarray, spec: np.ndarray, mh: int,
+                   tols: np.ndarray):
+    """The kernel's handle on a plan's row buffers (G, lo, hi) and a hierarchy layout's (A, a_lo,
+    a_hi), for :func:`hierarchy_fill` and :func:`hierarchy_polish`: d the variables' scale (n, or
+    empty), hard_is_eq the hard rows' equality mask (mh), spec one int64 row per soft level (eq0, me,
+    M, dst, in0, p, srow, scol), tols (polish_tol, near_tol, hard_exact). Each array is checked once
+    (dtype, shape, contiguity, every row range within what it indexes).
+
+    Raises:
+        InputError: an array or a range that does not fit."""
+    _require()
+    try:
+        return _kernel.bind_hierarchy(G, lo, hi, A, a_lo, a_hi, d, hard_is_eq, spec, int(mh), tols)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"the strict levels' kernel: {exc}") from exc
+
+
+def hierarchy_fill(handle) -> bool:
+    """The bound plan's current rows into the bound layout (False: a level's equality rows are all
+    zero)."""
+    return _kernel.hierarchy_fill(handle)
+
+
+def hierarchy_polish(handle, x: np.ndarray) -> int:
+    """x (n, float64, written in place) moved onto the bound plan's hard rows: 0 unchanged, 1 moved,
+    2 still missed by more than hard_exact (1 + |bound|)."""
+    return _kernel.hierarchy_polish(handle, x)
 
 
 def _require() -> None:

@@ -19,6 +19,7 @@
 #include <memory>
 
 #include "certificate.hpp"
+#include "hierarchy.hpp"
 #include "pinobj.hpp"
 #include "plan_fill.hpp"
 #include "views.hpp"
@@ -321,6 +322,13 @@ PyMethodDef methods[] = {
      METH_FASTCALL, "bind_certificate(spec, model, data) -> handle (wbc/certificate.py)"},
     {"certify", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(certify)), METH_FASTCALL,
      "certify(handle, x, tau, tau_limit, dt) -> (first failing check, bytes of values and tolerances)"},
+    {"bind_hierarchy", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(bind_hierarchy)),
+     METH_FASTCALL, "bind_hierarchy(G, lo, hi, A, a_lo, a_hi, d, hard_is_eq, spec, mh, tols) -> handle "
+     "(wbc/solvers/lexicographic.py)"},
+    {"hierarchy_fill", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(hierarchy_fill)),
+     METH_FASTCALL, "hierarchy_fill(handle) -> bool: the plan's rows into the equal-norm layout"},
+    {"hierarchy_polish", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(hierarchy_polish)),
+     METH_FASTCALL, "hierarchy_polish(handle, x) -> int: x onto the hard rows (0 unchanged, 1 moved, 2 missed)"},
     {nullptr, nullptr, 0, nullptr}};
 
 PyModuleDef module_def = {PyModuleDef_HEAD_INIT, "wbc._kernel",

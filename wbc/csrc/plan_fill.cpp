@@ -519,20 +519,6 @@ void fill_tasks(PlanFill& p) {
   }
 }
 
-/// The pyramid of wbc.tasks.contact.friction_pyramid: row a of n_faces, term for term.
-void pyramid(double mu, int n_faces, const Vec3& normal, Eigen::Ref<RowMatrix> out) {
-  const Vec3 nn = normal / norm3(normal);
-  Vec3 t1 = std::abs(nn[0]) < 0.9 ? cross(nn, Vec3(1.0, 0.0, 0.0)) : cross(nn, Vec3(0.0, 1.0, 0.0));
-  t1 /= norm3(t1);
-  const Vec3 t2 = cross(nn, t1);
-  const double mu_in = mu * std::cos(M_PI / n_faces);
-  for (int a = 0; a < n_faces; ++a) {
-    const double ang = 2 * M_PI * a / n_faces;
-    const double ca = std::cos(ang), sa = std::sin(ang);
-    for (int j = 0; j < 3; ++j) out(a, j) = ca * t1[j] + sa * t2[j] - mu_in * nn[j];
-  }
-}
-
 /// A sole's pyramid about its own axes (Contact6D.force_inequalities): faces along +-t1, +-t2.
 void pyramid_basis(double mu, int n_faces, const Vec3& t1, const Vec3& t2, const Vec3& nn,
                    Eigen::Ref<RowMatrix> out) {

@@ -153,6 +153,8 @@ class PlanSolver:
         ws = self._wss.get(id(plan))
         if ws is not None and ws["plan"] is plan:
             self._key, self._ws = plan, ws
+            if "hier" in ws:
+                ws["hier"].restart()  # (another plan was solved since: its last answers are not the last ticks')
             return ws
         L = plan.n_levels
         soft = [k for k in range(L) if not plan.level_hard[k]]
