@@ -4,8 +4,9 @@
 * the seeded push generators draw what their docstrings say (times in the jitter window, the
   stated size, a uniform azimuth) and one generator state gives one sequence;
 * the plant's payload and mass scale give the mass matrix of a Pinocchio model with the same
-  point mass appended (an independent composition of the inertias), and the terrain boxes hold the
-  feet at the stated heights;
+  point mass appended (an independent composition of the inertias); the terrain step's ground,
+  found by MuJoCo's ray cast, has the stated height and edges (placed from Pinocchio's foot
+  positions), and it holds the feet at the stated heights;
 * one seed gives a bit-identical summary.json (the wall-clock keys aside), another seed another.
 """
 
@@ -22,10 +23,11 @@ import pytest
 from wbc.errors import ConfigError
 from wbc.model.loader import load_robot
 from wbc.perturb import (PATCH_HEIGHT, TERRAIN_GAP, TERRAIN_LENGTH, Perturbations, Push, random_pushes,
-                         scenario_pushes)
+                         scenario_pushes, terrain_step_ahead)
 from wbc.plants.mujoco_plant import MujocoPlant
 from wbc.run import TIMING_KEYS, _build_plant, simulate
 from wbc.scenario import load_scenario
+from wbc.terrain import Step, Terrain
 
 
 @pytest.mark.parametrize("kwargs, field", [
@@ -121,6 +123,40 @@ def test_payload_and_mass_scale_match_pinocchio():
     np.testing.assert_allclose(got, ref + arm, rtol=1e-9, atol=1e-10)
     assert math.isclose(mujoco.mj_getTotalmass(plant.model),
                         scale * sum(Y.mass for Y in robot.model.inertias) + mass, rel_tol=1e-12)
+
+
+@pytest.mark.parametrize("h", [0.03, -0.03], ids=["step", "hole"])
+def test_terrain_step_against_mj_ray(h):
+    """MuJoCo's ray cast straight down onto the plant's static geoms, on each foot's line (y), finds
+    the ground at ``h`` on ``[x0, x0 + TERRAIN_LENGTH)`` and at 0 before and after it, with ``x0``
+    the front feet's x (Pinocchio, at the start configuration) + TERRAIN_GAP: 2 mm either side of
+    each edge and in the middle."""
+    robot = load_robot("solo12")
+    q0 = robot.standing_configuration()
+    robot.update(q0, np.zeros(robot.nv))
+    feet = {f: robot.frame_position(f)[:2].copy() for f in robot.profile.feet}
+    x0 = max(p[0] for p in feet.values()) + TERRAIN_GAP
+    x1 = x0 + TERRAIN_LENGTH
+    plant, _ = _build_plant(robot, Perturbations(terrain_step=h), q0, 1e-3)
+    m, d = plant.model, plant.data
+    gid = np.zeros(1, dtype=np.int32)
+    for y in sorted({round(float(p[1]), 6) for p in feet.values()}):
+        for x, z in ((x0 - 2e-3, 0.0), (x0 + 2e-3, h), (0.5 * (x0 + x1), h), (x1 - 2e-3, h), (x1 + 2e-3, 0.0)):
+            dist = mujoco.mj_ray(m, d, np.array([x, y, 1.0]), np.array([0.0, 0.0, -1.0]), None, 1, -1, gid)
+            assert m.geom_bodyid[gid[0]] == 0, (x, y, m.geom(int(gid[0])).name)  # the ground, not the robot
+            # measured 1.1e-16 (boxes and the plane)
+            assert 1.0 - dist == pytest.approx(z, abs=1e-12), (h, x, y)
+
+
+def test_terrain_step_refuses_a_second_terrain_and_no_feet():
+    robot = load_robot("solo12")
+    with pytest.raises(ConfigError, match=r"has \[\[terrain\]\]: leave the perturbation terrain_step at 0"):
+        _build_plant(robot, Perturbations(terrain_step=0.03), robot.standing_configuration(), 1e-3,
+                     terrain=Terrain((Step(0.05, 2.0),)))
+    with pytest.raises(ConfigError, match="terrain_step: the robot has no feet"):
+        terrain_step_ahead({}, 0.03)
+    with pytest.raises(ConfigError, match=r"terrain_step must be within \+-0.5 m, got 0.7"):
+        terrain_step_ahead({"FL_FOOT": np.zeros(2)}, 0.7)
 
 
 def test_terrain_holds_the_feet_at_the_stated_heights():

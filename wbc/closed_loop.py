@@ -39,7 +39,7 @@ import pinocchio as pin
 from .errors import ConfigError
 from .model.loader import load_robot
 from .perturb import (ENCODER_VELOCITY_NOISE, PATCH_HEIGHT, Perturbations, Push, friction_patch_box, scenario_pushes,
-                      terrain_boxes)
+                      terrain_step_ahead)
 from .plants.mujoco_plant import MujocoPlant
 from .profiles import load_profile
 from .progress import Progress
@@ -169,26 +169,24 @@ def build_plant(robot, perturb: Perturbations, q0: np.ndarray | None, dt: float,
     ``q0``: the start configuration; None: the plant's own standing configuration (the one for its
     foot geometry: flat soles stand lower than the profile's spheres). With a friction patch the
     robot starts ``PATCH_HEIGHT`` higher (the patched foot on the patch, the others 1 mm above the
-    floor). ``terrain``: a scenario's :class:`wbc.terrain.Terrain` (None: flat), the ground under
-    the start feet at height 0 (ConfigError otherwise). ``plant_options`` go to :class:`MujocoPlant`
+    floor). ``terrain``: a scenario's :class:`wbc.terrain.Terrain` (None: flat; the perturbation's
+    ``terrain_step`` is one too, :func:`wbc.perturb.terrain_step_ahead`, and not both), the ground
+    under the start feet at height 0 (ConfigError otherwise). ``plant_options`` go to :class:`MujocoPlant`
     (e.g. ``thrusters``). Returns
     ``(plant, q0)``, the plant reset to ``q0`` at rest."""
     q_feet = robot.standing_configuration() if q0 is None else q0
     robot.update(q_feet, np.zeros(robot.nv))
     feet = robot.profile.feet if robot.profile is not None else ()
     foot_xy = {f: robot.frame_position(f)[:2].copy() for f in feet}
-    boxes, floor_z = [], 0.0
     if perturb.terrain_step != 0.0:
-        if not foot_xy:
-            raise ConfigError(f"perturbation terrain_step: {robot.name} has no feet to place the step ahead of")
-        mu = perturb.ground_friction if perturb.ground_friction is not None else robot.profile.friction
-        boxes, floor_z = terrain_boxes(foot_xy, perturb.terrain_step, mu)
+        if terrain is not None:
+            raise ConfigError("the scenario has [[terrain]]: leave the perturbation terrain_step at 0")
+        terrain = terrain_step_ahead(foot_xy, perturb.terrain_step)
+    boxes = []
     if perturb.friction_patch is not None:
         foot, pmu = perturb.friction_patch
         boxes.append(friction_patch_box(foot_xy, foot, pmu))
     if terrain is not None:
-        if perturb.terrain_step != 0.0:
-            raise ConfigError("the scenario has [[terrain]]: leave the perturbation terrain_step at 0")
         terrain.check_start(foot_xy.values())
         plant_options["terrain"] = terrain
     plant = MujocoPlant(robot, dt=dt, floor_friction=perturb.ground_friction, obstacles=boxes or None,
@@ -196,8 +194,6 @@ def build_plant(robot, perturb: Perturbations, q0: np.ndarray | None, dt: float,
     q0 = (plant.standing_configuration() if q0 is None else q0).copy()
     if perturb.friction_patch is not None:
         q0[2] += PATCH_HEIGHT
-    if floor_z != 0.0:
-        plant.set_floor_height(floor_z)
     if perturb.link_mass_scale != 1.0:
         plant.scale_masses(perturb.link_mass_scale)
     if perturb.payload_mass > 0:

@@ -26,8 +26,9 @@ differs from its model). :func:`wbc.run.simulate` applies them as follows:
   Base position and linear velocity stay exact (a state estimator's output is assumed);
 * ``friction_patch = (foot, mu)``: a 1 mm thick box of friction ``mu`` on the floor under that
   foot's start position (see :func:`friction_patch_box`);
-* ``terrain_step = h``: a region of the floor of height ``h`` (a step up, ``h > 0``) or depth ``-h``
-  (a hole, ``h < 0``) ahead of the robot (see :func:`terrain_boxes`).
+* ``terrain_step = h``: a region of the ground of height ``h`` (a step up, ``h > 0``) or depth ``-h``
+  (a hole, ``h < 0``) ahead of the robot: a scenario terrain's :class:`wbc.terrain.Step`
+  (:func:`terrain_step_ahead`), so the plant builds it as it builds ``[[terrain]]``.
 
 Noise draws come from the run's seeded generator, so one seed gives one run.
 """
@@ -41,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ConfigError
+from .terrain import Step, Terrain
 
 #: joint velocity noise std per rad of encoder noise std (1/s)
 ENCODER_VELOCITY_NOISE = 50.0
@@ -51,6 +53,8 @@ PATCH_HALF_SIZE = 0.15
 #: a step or hole starts this far (m) ahead of the front feet and is this long along the heading
 TERRAIN_GAP = 0.1
 TERRAIN_LENGTH = 0.6
+#: a step or hole spans |y| <= this (m) across the heading (beyond it, the ground is the floor)
+TERRAIN_HALF_WIDTH = 5.0
 #: largest |terrain_step| (m) and latency (ticks) accepted
 MAX_TERRAIN_STEP = 0.5
 MAX_LATENCY_TICKS = 1000
@@ -76,6 +80,14 @@ def _vec3(name: str, v) -> tuple[float, float, float]:
     if len(vals) != 3:
         raise ConfigError(f"perturbation {name} must be 3 numbers, got {len(vals)}")
     return tuple(_number(f"{name}[{i}]", x) for i, x in enumerate(vals))  # type: ignore[return-value]
+
+
+def _step_height(h) -> float:
+    """``terrain_step`` (m) as a float within ``+-MAX_TERRAIN_STEP`` (ConfigError otherwise)."""
+    h = _number("terrain_step", h)
+    if abs(h) > MAX_TERRAIN_STEP:
+        raise ConfigError(f"perturbation terrain_step must be within +-{MAX_TERRAIN_STEP} m, got {h}")
+    return h
 
 
 @dataclass(frozen=True)
@@ -144,10 +156,7 @@ class Perturbations:
             if not isinstance(foot, str) or not foot:
                 raise ConfigError(f"perturbation friction_patch: foot must be a frame name, got {foot!r}")
             set_(self, "friction_patch", (foot, _number("friction_patch mu", mu, lo=0.0, lo_open=True)))
-        h = _number("terrain_step", self.terrain_step)
-        if abs(h) > MAX_TERRAIN_STEP:
-            raise ConfigError(f"perturbation terrain_step must be within +-{MAX_TERRAIN_STEP} m, got {h}")
-        set_(self, "terrain_step", h)
+        set_(self, "terrain_step", _step_height(self.terrain_step))
 
     @property
     def rate_noise(self) -> float:
@@ -250,19 +259,27 @@ def friction_patch_box(foot_xy: dict[str, np.ndarray], foot: str, mu: float) -> 
     return _box("friction_patch", (x - a, y - a, 0.0), (x + TERRAIN_LENGTH, y + a, PATCH_HEIGHT), mu)
 
 
-def terrain_boxes(foot_xy: dict[str, np.ndarray], h: float, mu: float) -> tuple[list[dict], float]:
-    """The terrain of a step (``h > 0``) or hole (``h < 0``) ahead of the robot: ``(boxes, floor_z)``.
+def terrain_step_ahead(foot_xy: dict[str, np.ndarray], h: float) -> Terrain | None:
+    """The ``terrain_step`` perturbation as a scenario terrain (None for ``h = 0``).
 
-    The region ``x0 <= x <= x0 + TERRAIN_LENGTH`` (``x0`` = the front feet's x + ``TERRAIN_GAP``;
-    +x is the robot's heading at the start), 10 m wide, is at height ``h``. A step is one box on the
-    floor (top at ``h``, the floor stays at 0); a hole lowers the floor plane to ``h`` and covers the
-    rest with two boxes whose tops are at 0 (before and after the hole)."""
+    A :class:`wbc.terrain.Step` of ``height = h`` (m; a step up for ``h > 0``, a hole of depth
+    ``-h`` for ``h < 0``) over ``x0 <= x < x0 + TERRAIN_LENGTH``, ``x0`` = the front feet's x +
+    ``TERRAIN_GAP`` (+x is the robot's heading at the start), across the band
+    ``|y| <= TERRAIN_HALF_WIDTH``: ``h(x) = h [x0 <= x < x0 + TERRAIN_LENGTH]`` (the ground is 0
+    elsewhere in the band; :func:`wbc.terrain.add_terrain_geoms` drops the floor plane to ``h`` under
+    a hole).
+
+    Args:
+        foot_xy: each foot's start position (x, y) in the world (m), at least one.
+        h: the step's height (m), within ``+-MAX_TERRAIN_STEP``.
+
+    Raises:
+        ConfigError: no feet, or ``h`` out of range."""
+    if not foot_xy:
+        raise ConfigError("perturbation terrain_step: the robot has no feet (its profile names none) to place "
+                          "the step ahead of")
+    h = _step_height(h)
+    if h == 0.0:
+        return None
     x0 = max(float(np.asarray(p, dtype=float)[0]) for p in foot_xy.values()) + TERRAIN_GAP
-    x1 = x0 + TERRAIN_LENGTH
-    W, far = 5.0, 100.0
-    if h > 0:
-        return [_box("terrain_step", (x0, -W, 0.0), (x1, W, h), mu)], 0.0
-    if h < 0:
-        return [_box("terrain_before_hole", (-far, -far, h), (x0, far, 0.0), mu),
-                _box("terrain_after_hole", (x1, -far, h), (far, far, 0.0), mu)], h
-    return [], 0.0
+    return Terrain((Step(h, x0, TERRAIN_LENGTH),), half_width=TERRAIN_HALF_WIDTH)
