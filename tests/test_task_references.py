@@ -306,13 +306,12 @@ def test_momentum_target_reaches_the_solve(robots):
         assert np.abs(A @ res.qdot - h).max() < 1e-10  # measured 2e-12, 1e-11
 
 
-def test_acceleration_references_and_kp_kd_reach_the_solve(robots):
-    """ur5, inverse dynamics without contacts, one position task at a moving state:
-    J udot = a_ref + Kp (r* - r) + Kd (v_ref - J v) - Jdot v (Jdot v: Pinocchio's classical
-    acceleration of the frame at udot = 0)."""
-    robot = robots["ur5"]
-    q = _q(robot, seed=13)
-    v = np.random.default_rng(13).uniform(-0.2, 0.2, robot.nv)
+def _moving_tool0(robot, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``robot`` (ur5) updated at a moving state off q0 (joints by up to 0.3 rad, velocities up to
+    0.2 rad/s, from ``seed``), and from Pinocchio calls made here: ``(v, J, r0, Jdot v)``, tool0's
+    LOCAL_WORLD_ALIGNED translation Jacobian, position and classical acceleration at udot = 0."""
+    q = _q(robot, seed=seed)
+    v = np.random.default_rng(seed).uniform(-0.2, 0.2, robot.nv)
     robot.update(q, v)
     m, d = robot.model, robot.model.createData()
     fid = robot.frame_id("tool0")
@@ -320,8 +319,15 @@ def test_acceleration_references_and_kp_kd_reach_the_solve(robots):
     pin.computeJointJacobians(m, d, q)
     pin.updateFramePlacements(m, d)
     J = pin.getFrameJacobian(m, d, fid, LWA)[:3]
-    r0 = d.oMf[fid].translation.copy()
-    jdv = pin.getFrameClassicalAcceleration(m, d, fid, LWA).linear
+    return v, J, d.oMf[fid].translation.copy(), pin.getFrameClassicalAcceleration(m, d, fid, LWA).linear.copy()
+
+
+def test_acceleration_references_and_kp_kd_reach_the_solve(robots):
+    """ur5, inverse dynamics without contacts, one position task at a moving state:
+    J udot = a_ref + Kp (r* - r) + Kd (v_ref - J v) - Jdot v (Jdot v: Pinocchio's classical
+    acceleration of the frame at udot = 0)."""
+    robot = robots["ur5"]
+    v, J, r0, jdv = _moving_tool0(robot, seed=13)
     pos = FramePositionTask("tool0", robot, name="pos_a", kp=10.0, kd=2.0)
     idyn = InverseDynamics(robot, Stack([[pos]]), [], torque_limits=False)
     for k, (kp, kd) in enumerate([(10.0, 2.0), (20.0, 5.0), (np.array([5.0, 10.0, 15.0]), 1.0)]):
@@ -345,17 +351,7 @@ def test_a_target_or_a_gain_alone_keeps_the_reference_derivatives(robots):
     J udot = a_ref + Kp (r* - r) + Kd (v_ref - J v) - Jdot v on the selected axes (the plan copies
     the target alone, and recomputes its rows' sqrt(w) (a_ref + Kd v_ref) on a gain change)."""
     robot = robots["ur5"]
-    q = _q(robot, seed=17)
-    v = np.random.default_rng(17).uniform(-0.2, 0.2, robot.nv)
-    robot.update(q, v)
-    m, d = robot.model, robot.model.createData()
-    fid = robot.frame_id("tool0")
-    pin.forwardKinematics(m, d, q, v, np.zeros(robot.nv))
-    pin.computeJointJacobians(m, d, q)
-    pin.updateFramePlacements(m, d)
-    J = pin.getFrameJacobian(m, d, fid, LWA)[:3]
-    r0 = d.oMf[fid].translation.copy()
-    jdv = pin.getFrameClassicalAcceleration(m, d, fid, LWA).linear
+    v, J, r0, jdv = _moving_tool0(robot, seed=17)
     vr, ar = np.array([0.03, 0.05, -0.02]), np.array([0.1, -0.2, 0.3])
     for mask in (None, [True, False, True]):
         sel = np.ones(3, bool) if mask is None else np.array(mask)
