@@ -41,6 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._validate import scalar
 from .errors import ConfigError
 from .terrain import Step, Terrain
 
@@ -60,16 +61,10 @@ MAX_TERRAIN_STEP = 0.5
 MAX_LATENCY_TICKS = 1000
 
 
-def _number(name: str, x, *, lo: float | None = None, lo_open: bool = False) -> float:
-    if isinstance(x, bool) or not isinstance(x, (int, float, np.floating, np.integer)):
-        raise ConfigError(f"perturbation {name} must be a number, got {x!r}")
-    x = float(x)
-    if not math.isfinite(x):
-        raise ConfigError(f"perturbation {name} must be finite, got {x}")
-    if lo is not None and (x < lo or (lo_open and x == lo)):
-        rel = ">" if lo_open else ">="
-        raise ConfigError(f"perturbation {name} must be {rel} {lo:g}, got {x:g}")
-    return x
+def _number(name: str, x, *, positive: bool = False, nonnegative: bool = False) -> float:
+    """``x`` as a finite float (> 0 where ``positive``, >= 0 where ``nonnegative``), else a
+    ConfigError naming ``perturbation <name>`` (:func:`wbc._validate.scalar`)."""
+    return scalar(x, f"perturbation {name}", positive=positive, nonnegative=nonnegative, error=ConfigError)
 
 
 def _vec3(name: str, v) -> tuple[float, float, float]:
@@ -99,7 +94,7 @@ class Push:
     velocity: tuple[float, float, float]
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "time", _number("Push.time", self.time, lo=0.0))
+        object.__setattr__(self, "time", _number("Push.time", self.time, nonnegative=True))
         object.__setattr__(self, "velocity", _vec3("Push.velocity", self.velocity))
 
 
@@ -131,22 +126,22 @@ class Perturbations:
                 raise ConfigError(f"perturbation pushes must hold Push objects, got {p!r}")
         set_ = object.__setattr__
         set_(self, "pushes", tuple(sorted(pushes, key=lambda p: p.time)))
-        set_(self, "payload_mass", _number("payload_mass", self.payload_mass, lo=0.0))
+        set_(self, "payload_mass", _number("payload_mass", self.payload_mass, nonnegative=True))
         set_(self, "payload_offset", _vec3("payload_offset", self.payload_offset))
-        set_(self, "link_mass_scale", _number("link_mass_scale", self.link_mass_scale, lo=0.0, lo_open=True))
+        set_(self, "link_mass_scale", _number("link_mass_scale", self.link_mass_scale, positive=True))
         if self.ground_friction is not None:
-            set_(self, "ground_friction", _number("ground_friction", self.ground_friction, lo=0.0, lo_open=True))
-        set_(self, "motor_strength", _number("motor_strength", self.motor_strength, lo=0.0, lo_open=True))
+            set_(self, "ground_friction", _number("ground_friction", self.ground_friction, positive=True))
+        set_(self, "motor_strength", _number("motor_strength", self.motor_strength, positive=True))
         lat = self.latency_ticks
         if isinstance(lat, bool) or not isinstance(lat, (int, np.integer)):
             raise ConfigError(f"perturbation latency_ticks must be an integer, got {lat!r}")
         if not 0 <= int(lat) <= MAX_LATENCY_TICKS:
             raise ConfigError(f"perturbation latency_ticks must be in [0, {MAX_LATENCY_TICKS}], got {lat}")
         set_(self, "latency_ticks", int(lat))
-        set_(self, "encoder_noise", _number("encoder_noise", self.encoder_noise, lo=0.0))
-        set_(self, "imu_noise", _number("imu_noise", self.imu_noise, lo=0.0))
+        set_(self, "encoder_noise", _number("encoder_noise", self.encoder_noise, nonnegative=True))
+        set_(self, "imu_noise", _number("imu_noise", self.imu_noise, nonnegative=True))
         if self.imu_rate_noise is not None:
-            set_(self, "imu_rate_noise", _number("imu_rate_noise", self.imu_rate_noise, lo=0.0))
+            set_(self, "imu_rate_noise", _number("imu_rate_noise", self.imu_rate_noise, nonnegative=True))
         if self.friction_patch is not None:
             try:
                 foot, mu = self.friction_patch
@@ -155,7 +150,7 @@ class Perturbations:
                                   f"got {self.friction_patch!r}") from None
             if not isinstance(foot, str) or not foot:
                 raise ConfigError(f"perturbation friction_patch: foot must be a frame name, got {foot!r}")
-            set_(self, "friction_patch", (foot, _number("friction_patch mu", mu, lo=0.0, lo_open=True)))
+            set_(self, "friction_patch", (foot, _number("friction_patch mu", mu, positive=True)))
         set_(self, "terrain_step", _step_height(self.terrain_step))
 
     @property
@@ -184,12 +179,12 @@ def random_pushes(rng: np.random.Generator, *, speed: float, start: float, every
 
     The draws are made in a fixed order (time, azimuth, size per push), so one generator state gives
     one sequence."""
-    speed = _number("push speed", speed, lo=0.0)
-    start = _number("push start", start, lo=0.0)
-    every = _number("push every", every, lo=0.0, lo_open=True)
-    until = _number("push until", until, lo=0.0)
-    jitter = every / 4 if jitter is None else _number("push jitter", jitter, lo=0.0)
-    size_spread = _number("push size_spread", size_spread, lo=0.0)
+    speed = _number("push speed", speed, nonnegative=True)
+    start = _number("push start", start, nonnegative=True)
+    every = _number("push every", every, positive=True)
+    until = _number("push until", until, nonnegative=True)
+    jitter = every / 4 if jitter is None else _number("push jitter", jitter, nonnegative=True)
+    size_spread = _number("push size_spread", size_spread, nonnegative=True)
     if size_spread >= 1:
         raise ConfigError(f"push size_spread must be < 1, got {size_spread}")
     out = []
@@ -214,8 +209,8 @@ def scenario_pushes(push: dict, until: float, rng: np.random.Generator) -> tuple
     the nominal pushes."""
     if "velocity" not in push:
         raise ConfigError("[[push]] needs velocity = [vx, vy, vz] (m/s)")
-    start = _number("push start", push.get("start", 2.0), lo=0.0)
-    every = _number("push every", push.get("every", 0.0), lo=0.0)
+    start = _number("push start", push.get("start", 2.0), nonnegative=True)
+    every = _number("push every", push.get("every", 0.0), nonnegative=True)
     dv = np.asarray(_vec3("push velocity", push["velocity"]), dtype=float)
     rand = push.get("random", False)
     if not isinstance(rand, bool):

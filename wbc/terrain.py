@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from ._validate import scalar
 from .errors import ConfigError
 
 #: the kinds of ``[[terrain]]`` tables and the keys each takes (``kind`` aside)
@@ -46,14 +47,9 @@ MAX_STAIRS = 200
 
 
 def _num(where: str, key: str, val, *, positive: bool = False, nonzero: bool = False) -> float:
-    """``val`` as a finite float (ConfigError naming ``where.key``, expected vs received)."""
-    if isinstance(val, bool) or not isinstance(val, (int, float, np.integer, np.floating)):
-        raise ConfigError(f"{where}: {key} must be a number, got {val!r}")
-    x = float(val)
-    if not math.isfinite(x):
-        raise ConfigError(f"{where}: {key} must be finite, got {x}")
-    if positive and not x > 0:
-        raise ConfigError(f"{where}: {key} must be > 0, got {x:g}")
+    """``val`` as a finite float (ConfigError naming ``where: key``, expected vs received;
+    :func:`wbc._validate.scalar`)."""
+    x = scalar(val, f"{where}: {key}", positive=positive, error=ConfigError)
     if nonzero and x == 0:
         raise ConfigError(f"{where}: {key} must be non-zero, got 0")
     return x
