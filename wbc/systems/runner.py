@@ -46,9 +46,10 @@ from pathlib import Path
 
 import numpy as np
 
+from .._validate import scalar, vector
+from ..closed_loop import check_duration, resolve_robot, step_time_summary
 from ..errors import ConfigError
 from ..progress import Progress
-from ..closed_loop import check_duration, resolve_robot
 from ..viewer.output import write_run
 from ..viewer.plots import plot_tracking
 
@@ -58,6 +59,10 @@ _GAIN_KEYS_RUNNER = {"controller", "start", "waypoints", "system", "target", "ci
 
 
 FIXED_WING_ROBOTS = ("aerosonde",)
+#: the control step (s) of each system's loop: the multirotor's MuJoCo tick, the mobile
+#: manipulator's kinematic step and the fixed wing's RK4 step (a duration is at least one of them)
+SYSTEM_DT = {"multirotor": 1e-3, "mobile_manipulator": 0.01, "fixed_wing": 0.01}
+_MOBILE_KEYS = {"system", "target", "circle_radius", "circle_speed"}
 _FW_KEYS = {"system", "airspeed", "bank_deg", "altitude", "roll_in", "fit_after"}
 _FW_AUTOPILOT_KEYS = {"k_phi", "k_p", "k_theta", "k_q", "k_h", "k_hd", "k_V", "k_Vi", "k_beta", "k_r"}
 
@@ -75,13 +80,11 @@ def is_system_robot(robot_name: str) -> bool:
 
 
 def _setpoint_fn(start, waypoints):
-    start = np.asarray(start, float)
-    wps = []
-    for w in waypoints:
-        w = [float(x) for x in w]
-        if len(w) != 5:
-            raise ConfigError(f"waypoint {w}: expected [t, x, y, z, yaw_deg]")
-        wps.append(w)
+    start = vector(start, 3, "[gains] start ([x, y, z], m)", error=ConfigError)
+    if not isinstance(waypoints, (list, tuple)):
+        raise ConfigError(f"[gains] waypoints must be a list of [t, x, y, z, yaw_deg], got {waypoints!r}")
+    wps = [vector(w, 5, f"[gains] waypoint {i} ([t, x, y, z, yaw_deg])", error=ConfigError).tolist()
+           for i, w in enumerate(waypoints)]
     wps.sort(key=lambda w: w[0])
 
     def sp(t):
@@ -116,30 +119,47 @@ def simulate_system(scenario: dict, robot_name: str | None = None, duration: flo
     robot_name = robot_name or scenario.get("robot")
     if not robot_name:
         raise ConfigError("no robot: give robot_name or a 'robot' key in the scenario")
-    duration = check_duration(scenario.get("duration", 5.0) if duration is None else duration, 1e-3)
+    duration = scenario.get("duration", 5.0) if duration is None else duration
     gains = dict(scenario.get("gains", {}))
     return _dispatch(scenario, str(robot_name), duration, out_dir, gains, progress)
 
 
-def _dispatch(scenario: dict, robot_name: str, duration: float, out_dir, gains: dict, progress: bool) -> dict:
-    """The system's simulation of ``robot_name`` (a multirotor in the closed loop of
-    :mod:`wbc.closed_loop`; the kinematic mobile manipulator and the fixed wing's rigid-body
-    integrator with a progress bar in percent)."""
+def _system(scenario: dict, robot_name: str, gains: dict) -> str:
+    """Which system ``robot_name`` is (a key of :data:`SYSTEM_DT`); ConfigError where the stack's
+    ``system`` says otherwise."""
     system = gains.get("system")
-    if str(robot_name) in FIXED_WING_ROBOTS or system == "fixed_wing":
-        if str(robot_name) not in FIXED_WING_ROBOTS:
+    if robot_name in FIXED_WING_ROBOTS or system == "fixed_wing":
+        if robot_name not in FIXED_WING_ROBOTS:
             raise ConfigError(f"stack {scenario.get('name', '')!r} is a fixed-wing scenario (system = "
                               f"\"fixed_wing\"); robot {robot_name!r} is not an aircraft "
                               f"(known: {', '.join(FIXED_WING_ROBOTS)})")
         if system not in (None, "fixed_wing"):
             raise ConfigError(f"robot {robot_name!r} is a fixed-wing aircraft, but the stack says "
                               f"system = {system!r}")
-        with Progress(100, progress, unit="%") as bar:
-            return _fixed_wing(scenario, str(robot_name), duration, out_dir, gains, bar)
-    if str(robot_name).startswith("mobile_"):
-        with Progress(100, progress, unit="%") as bar:
-            return _mobile(scenario, robot_name, duration, out_dir, gains, bar)
-    return _aerial(scenario, robot_name, duration, out_dir, gains, progress)
+        return "fixed_wing"
+    if robot_name.startswith("mobile_"):
+        if system not in (None, "mobile_manipulator"):
+            raise ConfigError(f"robot {robot_name!r} is a mobile manipulator, but the stack says system = {system!r}")
+        return "mobile_manipulator"
+    return "multirotor"
+
+
+def _dispatch(scenario: dict, robot_name: str, duration, out_dir, gains: dict, progress: bool) -> dict:
+    """The system's simulation of ``robot_name`` (a multirotor in the closed loop of
+    :mod:`wbc.closed_loop`; the kinematic mobile manipulator and the fixed wing's rigid-body
+    integrator), ``duration`` checked against its control step (:data:`SYSTEM_DT`)."""
+    kind = _system(scenario, robot_name, gains)
+    duration = check_duration(duration, SYSTEM_DT[kind])
+    run = {"fixed_wing": _fixed_wing, "mobile_manipulator": _mobile, "multirotor": _aerial}[kind]
+    return run(scenario, robot_name, duration, out_dir, gains, progress)
+
+
+def _timing(step_us, wall: float, simulated: float) -> dict:
+    """The summary's timing keys as :func:`wbc.run.simulate` writes them (``TIMING_KEYS``): the
+    tick's wall time (us, :func:`wbc.closed_loop.step_time_summary`), the run's wall time (s) and
+    the real-time factor ``simulated / wall``."""
+    return {"step_time_us": step_time_summary(np.asarray(step_us, dtype=float)), "wall_time_s": wall,
+            "realtime_factor": simulated / wall if wall > 0 else float("inf")}
 
 
 def _write(out_dir, robot, Q, dt, title, t, ref, meas, labels, units, summary):
@@ -156,11 +176,11 @@ def _aerial(sc, robot_name, duration, out_dir, gains, progress: bool):
     if robot.profile is None or robot.profile.actuation.get("type") != "multirotor":
         raise ConfigError(f"robot {robot_name!r} has no [actuation] type = \"multirotor\" in its profile")
     kind = str(gains.get("controller", "qp"))
-    over = {k: float(v) for k, v in gains.items() if k not in _GAIN_KEYS_RUNNER}
-    bad = [k for k in over if k not in FlightGains.__dataclass_fields__]
+    bad = [k for k in gains if k not in _GAIN_KEYS_RUNNER and k not in FlightGains.__dataclass_fields__]
     if bad:
         raise ConfigError(f"unknown [gains] keys {bad} for a multirotor stack; "
                           f"known: {sorted(_GAIN_KEYS_RUNNER | set(FlightGains.__dataclass_fields__))}")
+    over = {k: scalar(v, f"[gains] {k}", error=ConfigError) for k, v in gains.items() if k not in _GAIN_KEYS_RUNNER}
     fg = FlightGains.from_profile(robot, **over)
     if kind == "qp":
         ctl = WholeBodyFlightController(robot, gains=fg)
@@ -169,10 +189,8 @@ def _aerial(sc, robot_name, duration, out_dir, gains, progress: bool):
     else:
         raise ConfigError(f"controller must be 'qp' or 'cascaded', got {kind!r}")
     start = gains.get("start", [0.0, 0.0, 1.0])
-    if len(start) != 3:
-        raise ConfigError(f"start must be [x, y, z], got {start}")
     sp, wps = _setpoint_fn(start, gains.get("waypoints", []))
-    dt = 1e-3
+    dt = SYSTEM_DT["multirotor"]
     wall0 = time.perf_counter()
     L = fly(robot, ctl, sp, duration, dt=dt, progress=progress)
     wall = time.perf_counter() - wall0
@@ -199,52 +217,64 @@ def _aerial(sc, robot_name, duration, out_dir, gains, progress: bool):
         "max_tilt_deg": float(np.degrees(np.abs(L["rpy"][:, :2]).max())),
         "thrust_clips": int(L["thrust_clips"]),
         "max_w_over_wmax": float(np.sqrt(np.max(L["w2"])) / ctl.th.w_max),
-        "step_time_us": {"median": float(np.median(L["step_us"])), "p90": float(np.percentile(L["step_us"], 90)),
-                         "max": float(np.max(L["step_us"]))},
-        "wall_time_s": wall, "realtime_factor": float(t[-1] / wall) if wall > 0 else float("inf"),
+        **_timing(L["step_us"], wall, len(L["step_us"]) * dt),
     }
     _write(out_dir, robot, L["q"], dt, f"wbc {sc.get('name', '')} {robot.name} ({kind})", t, ref, meas,
            ["x [m]", "y [m]", "z [m]", "yaw [rad]"], "", summary)
     return summary
 
 
-def _mobile(sc, robot_name, duration, out_dir, gains, bar):
+def _mobile(sc, robot_name, duration, out_dir, gains, progress: bool):
+    """The kinematic mobile manipulator (:meth:`MobileManipulatorIK.run`: ``q <- q (+) qdot dt``, no
+    MuJoCo plant): reach ``[gains] target`` (m), or the base on a circle of ``circle_radius`` (m) at
+    ``circle_speed`` (m/s). Its tick time is the whole kinematic tick (the solve, the logs, the
+    integration)."""
     from ..stack import Stack
     from ..tasks import FramePositionTask, PostureTask
     from .mobile_manipulator import MobileManipulatorIK, build_mobile_manipulator
     from .wheeled import circle_reference
 
+    bad = sorted(k for k in gains if k not in _MOBILE_KEYS)
+    if bad:
+        raise ConfigError(f"unknown [gains] keys {bad} for a mobile manipulator stack; known: {sorted(_MOBILE_KEYS)}")
     arm = robot_name.split("_", 1)[1]
     robot = build_mobile_manipulator(arm)
-    dt = 0.01
+    dt = SYSTEM_DT["mobile_manipulator"]
     robot.update(robot.q0, np.zeros(robot.nv))
     post = PostureTask(robot, joints=robot.joint_names[3:], gain=1.0)
-    wall0 = time.perf_counter()
+    move = None
     if "target" in gains:
-        tgt = np.asarray(gains["target"], float)
-        if tgt.shape != (3,):
-            raise ConfigError(f"target must be [x, y, z], got {gains['target']}")
+        tgt = vector(gains["target"], 3, "[gains] target ([x, y, z], m)", error=ConfigError)
         ee = FramePositionTask(robot.ee_frame, robot, gain=2.0, target=tgt)
         mm = MobileManipulatorIK(robot, Stack([[ee], [post]]))
-        L = mm.run(robot.q0, duration, dt, on_step=lambda t, s: bar.fraction(t / duration))
+    else:
+        R = scalar(gains.get("circle_radius", 1.0), "[gains] circle_radius (m)", positive=True, error=ConfigError)
+        V = scalar(gains.get("circle_speed", 0.5), "[gains] circle_speed (m/s)", error=ConfigError)
+        mm = MobileManipulatorIK(robot, Stack([[post]]))
+
+        def move(t, s):
+            s.set_base_reference(*circle_reference(t, R, V))
+    n = int(round(duration / dt))
+    stamps = []  # wall clock at each tick's start, and at the end
+    with Progress(n, progress) as bar:
+        def on_step(t, s):
+            stamps.append(time.perf_counter())
+            if move is not None:
+                move(t, s)
+            bar.update()
+        L = mm.run(robot.q0, duration, dt, on_step=on_step)
+        stamps.append(time.perf_counter())
+    if "target" in gains:
         ref, meas, labels = np.tile(tgt, (len(L["t"]), 1)), L["ee"], ["ee x [m]", "ee y [m]", "ee z [m]"]
         extra = {"final_ee_error_m": float(np.linalg.norm(L["ee"][-1] - tgt))}
     else:
-        R, V = float(gains.get("circle_radius", 1.0)), float(gains.get("circle_speed", 0.5))
-        mm = MobileManipulatorIK(robot, Stack([[post]]))
-
-        def on_step(t, s):
-            bar.fraction(t / duration)
-            s.set_base_reference(*circle_reference(t, R, V))
-        L = mm.run(robot.q0, duration, dt, on_step=on_step)
         ref = np.array([circle_reference(t, R, V)[0][:2] for t in L["t"]])
         meas, labels = L["q"][:, :2], ["base x [m]", "base y [m]"]
         extra = {"final_base_error_m": float(np.linalg.norm(meas[-1] - ref[-1]))}
-    bar.fraction(1.0)
     summary = {"robot": robot.name, "stack": sc.get("name", ""), "system": "mobile_manipulator",
                "duration_s": duration, "control_dt": dt,
                "max_lateral_velocity_m_s": float(np.abs(L["lateral"]).max()), **extra,
-               "wall_time_s": time.perf_counter() - wall0}
+               **_timing(1e6 * np.diff(stamps), stamps[-1] - stamps[0], n * dt)}
     _write(out_dir, robot, L["q"], dt, f"wbc {sc.get('name', '')} {robot.name}", L["t"], ref, meas, labels, "",
            summary)
     return summary
@@ -328,14 +358,7 @@ def _turn_settings(gains: dict, duration: float) -> _TurnSettings:
                           f"known: {sorted(_FW_KEYS | _FW_AUTOPILOT_KEYS)}")
 
     def num(key, default):
-        v = gains.get(key, default)
-        try:
-            v = float(v)
-        except (TypeError, ValueError):
-            raise ConfigError(f"[gains] {key} must be a number, got {v!r}") from None
-        if not np.isfinite(v):
-            raise ConfigError(f"[gains] {key} must be finite, got {v}")
-        return v
+        return scalar(gains.get(key, default), f"[gains] {key}", error=ConfigError)
 
     V = num("airspeed", 25.0)
     bank = np.radians(num("bank_deg", 30.0))
@@ -351,7 +374,7 @@ def _turn_settings(gains: dict, duration: float) -> _TurnSettings:
     return _TurnSettings(V, bank, h_c, roll_in, fit_after, {k: num(k, 0.0) for k in gains if k in _FW_AUTOPILOT_KEYS})
 
 
-def _fly_turn(ac, st: _TurnSettings, duration: float, dt: float, bar: Progress):
+def _fly_turn(ac, st: _TurnSettings, duration: float, dt: float, progress: bool):
     """Trim straight and level, fly ``duration`` s with RK4 steps of ``dt``, the turn commanded from
     ``roll_in``. Returns ``(X (n+1, 12), bank_cmd (n+1,), step_us (n,), trim_turning, wall_s)``."""
     from .fixed_wing import TrimError, TurnAutopilot, rk4_step, trim_level
@@ -374,35 +397,34 @@ def _fly_turn(ac, st: _TurnSettings, duration: float, dt: float, bar: Progress):
     step_us = np.empty(n)
     wall0 = time.perf_counter()
     turning = False
-    for k in range(n):
-        t = k * dt
-        if not turning and t >= st.roll_in - 1e-12:
-            ap.trim = trim_turning
-            ap.bank_c = st.bank
-            turning = True
-        bank_cmd[k] = ap.trim.phi
-        c0 = time.perf_counter()
-        u = ap(t, X[k])
-        step_us[k] = (time.perf_counter() - c0) * 1e6
-        X[k + 1] = rk4_step(X[k], u, dt, ac=ac)
-        if not np.all(np.isfinite(X[k + 1])):
-            raise ConfigError(f"fixed-wing simulation diverged at t = {t:.2f} s")
-        if k % 50 == 0 or k == n - 1:
-            bar.fraction((k + 1) / n)
+    with Progress(n, progress) as bar:
+        for k in range(n):
+            t = k * dt
+            if not turning and t >= st.roll_in - 1e-12:
+                ap.trim = trim_turning
+                ap.bank_c = st.bank
+                turning = True
+            bank_cmd[k] = ap.trim.phi
+            c0 = time.perf_counter()
+            u = ap(t, X[k])
+            step_us[k] = (time.perf_counter() - c0) * 1e6
+            X[k + 1] = rk4_step(X[k], u, dt, ac=ac)
+            if not np.all(np.isfinite(X[k + 1])):
+                raise ConfigError(f"fixed-wing simulation diverged at t = {t:.2f} s")
+            bar.update()
     bank_cmd[n] = ap.trim.phi
-    bar.fraction(1.0)
     return X, bank_cmd, step_us, trim_turning, time.perf_counter() - wall0
 
 
-def _fixed_wing(sc, robot_name, duration, out_dir, gains, bar):
+def _fixed_wing(sc, robot_name, duration, out_dir, gains, progress: bool):
     from .fixed_wing import Aircraft, air_data, fit_circle, turn_radius, turn_rate
     from .multirotor import rot_zyx
 
     st = _turn_settings(gains, duration)
     ac = Aircraft()
     V, bank, h_c = st.V, st.bank, st.h_c
-    dt = 0.01
-    X, bank_cmd, step_us, trim_turning, wall = _fly_turn(ac, st, duration, dt, bar)
+    dt = SYSTEM_DT["fixed_wing"]
+    X, bank_cmd, step_us, trim_turning, wall = _fly_turn(ac, st, duration, dt, progress)
     t = np.arange(len(X)) * dt
     air = np.array([air_data(xk)[:3] for xk in X])      # V, alpha, beta
     h = -X[:, 11]
@@ -432,9 +454,7 @@ def _fixed_wing(sc, robot_name, duration, out_dir, gains, bar):
         "bank_deg_steady": float(np.degrees(np.mean(X[sel, 6]))),
         "max_bank_deg": float(np.degrees(np.abs(X[:, 6]).max())),
         "min_altitude_m": float(h.min()),
-        "step_time_us": {"median": float(np.median(step_us)), "p90": float(np.percentile(step_us, 90)),
-                         "max": float(np.max(step_us))},
-        "wall_time_s": wall, "realtime_factor": float(duration / wall) if wall > 0 else float("inf"),
+        **_timing(step_us, wall, len(step_us) * dt),
     }
     if out_dir is not None:
         model, vm = aircraft_model(ac)
