@@ -27,6 +27,8 @@ from wbc.perturb import (PATCH_HEIGHT, TERRAIN_GAP, TERRAIN_LENGTH, Perturbation
 from wbc.plants.mujoco_plant import MujocoPlant
 from wbc.run import TIMING_KEYS, _build_plant, simulate
 from wbc.scenario import load_scenario
+from wbc.sweep.spec import load_spec
+from wbc.sweep.spec import perturbations as sweep_perturbations
 from wbc.terrain import Step, Terrain
 
 
@@ -125,19 +127,28 @@ def test_payload_and_mass_scale_match_pinocchio():
                         scale * sum(Y.mass for Y in robot.model.inertias) + mass, rel_tol=1e-12)
 
 
+def _sweep_terrain_steps(tmp_path) -> dict[float, Perturbations]:
+    """The Perturbations of a sweep's runs over ``terrain_step = [0.03, -0.03]`` (wbc.sweep.spec)."""
+    p = tmp_path / "s.toml"
+    p.write_text('scenario = "trot"\nduration = 1.0\n[axes.terrain_step]\nvalues = [0.03, -0.03]\n')
+    return {r.params["terrain_step"]: sweep_perturbations(r.params) for r in load_spec(p).runs}
+
+
+@pytest.mark.parametrize("via", ["perturbation", "sweep"])
 @pytest.mark.parametrize("h", [0.03, -0.03], ids=["step", "hole"])
-def test_terrain_step_against_mj_ray(h):
+def test_terrain_step_against_mj_ray(h, via, tmp_path):
     """MuJoCo's ray cast straight down onto the plant's static geoms, on each foot's line (y), finds
     the ground at ``h`` on ``[x0, x0 + TERRAIN_LENGTH)`` and at 0 before and after it, with ``x0``
     the front feet's x (Pinocchio, at the start configuration) + TERRAIN_GAP: 2 mm either side of
-    each edge and in the middle."""
+    each edge and in the middle; the same for a sweep's ``terrain_step`` parameter."""
+    perturb = Perturbations(terrain_step=h) if via == "perturbation" else _sweep_terrain_steps(tmp_path)[h]
     robot = load_robot("solo12")
     q0 = robot.standing_configuration()
     robot.update(q0, np.zeros(robot.nv))
     feet = {f: robot.frame_position(f)[:2].copy() for f in robot.profile.feet}
     x0 = max(p[0] for p in feet.values()) + TERRAIN_GAP
     x1 = x0 + TERRAIN_LENGTH
-    plant, _ = _build_plant(robot, Perturbations(terrain_step=h), q0, 1e-3)
+    plant, _ = _build_plant(robot, perturb, q0, 1e-3)
     m, d = plant.model, plant.data
     gid = np.zeros(1, dtype=np.int32)
     for y in sorted({round(float(p[1]), 6) for p in feet.values()}):
