@@ -105,7 +105,8 @@ def simulate_system(scenario: dict, robot_name: str | None = None, duration: flo
     Args:
         scenario: the stack as a dict (parsed TOML; the system settings in ``[gains]``).
         robot_name: default ``scenario["robot"]``.
-        duration: simulated seconds (default ``scenario["duration"]``, at most ``MAX_DURATION_S``).
+        duration: simulated seconds (default ``scenario["duration"]``), from the system's control
+            step (:data:`SYSTEM_DT`) to ``MAX_DURATION_S``.
         out_dir: where playback.html, plots.png and summary.json go (None: nowhere).
         progress: the progress on stderr.
 
@@ -113,7 +114,8 @@ def simulate_system(scenario: dict, robot_name: str | None = None, duration: flo
         The summary.
 
     Raises:
-        ConfigError: no robot, a robot that is no system, a bad duration or ``[gains]`` key."""
+        ConfigError: no robot, a robot that is no system, a bad duration, an unknown ``[gains]`` key
+            or a value of the wrong type or range (naming the key)."""
     if not isinstance(scenario, dict):
         raise ConfigError("simulate_system needs the scenario as a dict (parsed TOML)")
     robot_name = robot_name or scenario.get("robot")
