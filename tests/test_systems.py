@@ -46,6 +46,15 @@ def test_mobile_progress_counts_ticks_and_the_summary_has_the_timing_keys(capsys
     assert s["duration_s"] == 0.5 and s["control_dt"] == 0.01
 
 
+def test_a_multirotor_run_that_ends_before_a_waypoint_lists_only_the_steps_it_reached():
+    """step_xyz's waypoints are at 0.5, 4.5 and 8.5 s: 0.7 s reaches the first (x from 0 to 1 m).
+    (It stopped on a raw numpy ValueError: the step metrics of a window with no samples.)"""
+    s = simulate_system(_stack("step_xyz"), duration=0.7, progress=False)
+    assert [(st["axis"], st["t"], st["from"], st["to"]) for st in s["steps"]] == [("x", 0.5, 0.0, 1.0)]
+    s = simulate_system(_stack("step_xyz"), duration=0.3, progress=False)
+    assert s["steps"] == []
+
+
 @pytest.mark.parametrize("name, gains, words", [
     ("mobile_circle", {"circle_radus": 2.0}, ["unknown [gains] keys ['circle_radus']", "circle_radius"]),
     ("mobile_circle", {"circle_radius": "big"}, ["circle_radius", "'big'"]),

@@ -202,6 +202,8 @@ def _aerial(sc, robot_name, duration, out_dir, gains, progress: bool):
     steps = []
     prev = np.concatenate([np.asarray(start, float), [0.0]])
     for w in wps:
+        if w[0] > t[-1]:
+            break  # the run ended before this step (and the later ones: wps is sorted by time)
         tgt = np.array([w[1], w[2], w[3], np.radians(w[4])])
         nxt = [x[0] for x in wps if x[0] > w[0]]
         t_end = nxt[0] if nxt else t[-1] + dt
