@@ -26,8 +26,9 @@ differs from its model). :func:`wbc.run.simulate` applies them as follows:
   Base position and linear velocity stay exact (a state estimator's output is assumed);
 * ``friction_patch = (foot, mu)``: a 1 mm thick box of friction ``mu`` on the floor under that
   foot's start position (see :func:`friction_patch_box`);
-* ``terrain_step = h``: a region of the floor of height ``h`` (a step up, ``h > 0``) or depth ``-h``
-  (a hole, ``h < 0``) ahead of the robot (see :func:`terrain_boxes`).
+* ``terrain_step = h``: a region of the ground of height ``h`` (a step up, ``h > 0``) or depth ``-h``
+  (a hole, ``h < 0``) ahead of the robot: a scenario terrain's :class:`wbc.terrain.Step`
+  (:func:`terrain_step_ahead`), so the plant builds it as it builds ``[[terrain]]``.
 
 Noise draws come from the run's seeded generator, so one seed gives one run.
 """
@@ -40,7 +41,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._validate import scalar
 from .errors import ConfigError
+from .terrain import Step, Terrain
 
 #: joint velocity noise std per rad of encoder noise std (1/s)
 ENCODER_VELOCITY_NOISE = 50.0
@@ -51,21 +54,17 @@ PATCH_HALF_SIZE = 0.15
 #: a step or hole starts this far (m) ahead of the front feet and is this long along the heading
 TERRAIN_GAP = 0.1
 TERRAIN_LENGTH = 0.6
+#: a step or hole spans |y| <= this (m) across the heading (beyond it, the ground is the floor)
+TERRAIN_HALF_WIDTH = 5.0
 #: largest |terrain_step| (m) and latency (ticks) accepted
 MAX_TERRAIN_STEP = 0.5
 MAX_LATENCY_TICKS = 1000
 
 
-def _number(name: str, x, *, lo: float | None = None, lo_open: bool = False) -> float:
-    if isinstance(x, bool) or not isinstance(x, (int, float, np.floating, np.integer)):
-        raise ConfigError(f"perturbation {name} must be a number, got {x!r}")
-    x = float(x)
-    if not math.isfinite(x):
-        raise ConfigError(f"perturbation {name} must be finite, got {x}")
-    if lo is not None and (x < lo or (lo_open and x == lo)):
-        rel = ">" if lo_open else ">="
-        raise ConfigError(f"perturbation {name} must be {rel} {lo:g}, got {x:g}")
-    return x
+def _number(name: str, x, *, positive: bool = False, nonnegative: bool = False) -> float:
+    """``x`` as a finite float (> 0 where ``positive``, >= 0 where ``nonnegative``), else a
+    ConfigError naming ``perturbation <name>`` (:func:`wbc._validate.scalar`)."""
+    return scalar(x, f"perturbation {name}", positive=positive, nonnegative=nonnegative, error=ConfigError)
 
 
 def _vec3(name: str, v) -> tuple[float, float, float]:
@@ -78,6 +77,14 @@ def _vec3(name: str, v) -> tuple[float, float, float]:
     return tuple(_number(f"{name}[{i}]", x) for i, x in enumerate(vals))  # type: ignore[return-value]
 
 
+def _step_height(h) -> float:
+    """``terrain_step`` (m) as a float within ``+-MAX_TERRAIN_STEP`` (ConfigError otherwise)."""
+    h = _number("terrain_step", h)
+    if abs(h) > MAX_TERRAIN_STEP:
+        raise ConfigError(f"perturbation terrain_step must be within +-{MAX_TERRAIN_STEP} m, got {h}")
+    return h
+
+
 @dataclass(frozen=True)
 class Push:
     """An impulse on the base: at ``time`` (s) its world-frame linear velocity changes by
@@ -87,7 +94,7 @@ class Push:
     velocity: tuple[float, float, float]
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "time", _number("Push.time", self.time, lo=0.0))
+        object.__setattr__(self, "time", _number("Push.time", self.time, nonnegative=True))
         object.__setattr__(self, "velocity", _vec3("Push.velocity", self.velocity))
 
 
@@ -119,22 +126,22 @@ class Perturbations:
                 raise ConfigError(f"perturbation pushes must hold Push objects, got {p!r}")
         set_ = object.__setattr__
         set_(self, "pushes", tuple(sorted(pushes, key=lambda p: p.time)))
-        set_(self, "payload_mass", _number("payload_mass", self.payload_mass, lo=0.0))
+        set_(self, "payload_mass", _number("payload_mass", self.payload_mass, nonnegative=True))
         set_(self, "payload_offset", _vec3("payload_offset", self.payload_offset))
-        set_(self, "link_mass_scale", _number("link_mass_scale", self.link_mass_scale, lo=0.0, lo_open=True))
+        set_(self, "link_mass_scale", _number("link_mass_scale", self.link_mass_scale, positive=True))
         if self.ground_friction is not None:
-            set_(self, "ground_friction", _number("ground_friction", self.ground_friction, lo=0.0, lo_open=True))
-        set_(self, "motor_strength", _number("motor_strength", self.motor_strength, lo=0.0, lo_open=True))
+            set_(self, "ground_friction", _number("ground_friction", self.ground_friction, positive=True))
+        set_(self, "motor_strength", _number("motor_strength", self.motor_strength, positive=True))
         lat = self.latency_ticks
         if isinstance(lat, bool) or not isinstance(lat, (int, np.integer)):
             raise ConfigError(f"perturbation latency_ticks must be an integer, got {lat!r}")
         if not 0 <= int(lat) <= MAX_LATENCY_TICKS:
             raise ConfigError(f"perturbation latency_ticks must be in [0, {MAX_LATENCY_TICKS}], got {lat}")
         set_(self, "latency_ticks", int(lat))
-        set_(self, "encoder_noise", _number("encoder_noise", self.encoder_noise, lo=0.0))
-        set_(self, "imu_noise", _number("imu_noise", self.imu_noise, lo=0.0))
+        set_(self, "encoder_noise", _number("encoder_noise", self.encoder_noise, nonnegative=True))
+        set_(self, "imu_noise", _number("imu_noise", self.imu_noise, nonnegative=True))
         if self.imu_rate_noise is not None:
-            set_(self, "imu_rate_noise", _number("imu_rate_noise", self.imu_rate_noise, lo=0.0))
+            set_(self, "imu_rate_noise", _number("imu_rate_noise", self.imu_rate_noise, nonnegative=True))
         if self.friction_patch is not None:
             try:
                 foot, mu = self.friction_patch
@@ -143,11 +150,8 @@ class Perturbations:
                                   f"got {self.friction_patch!r}") from None
             if not isinstance(foot, str) or not foot:
                 raise ConfigError(f"perturbation friction_patch: foot must be a frame name, got {foot!r}")
-            set_(self, "friction_patch", (foot, _number("friction_patch mu", mu, lo=0.0, lo_open=True)))
-        h = _number("terrain_step", self.terrain_step)
-        if abs(h) > MAX_TERRAIN_STEP:
-            raise ConfigError(f"perturbation terrain_step must be within +-{MAX_TERRAIN_STEP} m, got {h}")
-        set_(self, "terrain_step", h)
+            set_(self, "friction_patch", (foot, _number("friction_patch mu", mu, positive=True)))
+        set_(self, "terrain_step", _step_height(self.terrain_step))
 
     @property
     def rate_noise(self) -> float:
@@ -175,12 +179,12 @@ def random_pushes(rng: np.random.Generator, *, speed: float, start: float, every
 
     The draws are made in a fixed order (time, azimuth, size per push), so one generator state gives
     one sequence."""
-    speed = _number("push speed", speed, lo=0.0)
-    start = _number("push start", start, lo=0.0)
-    every = _number("push every", every, lo=0.0, lo_open=True)
-    until = _number("push until", until, lo=0.0)
-    jitter = every / 4 if jitter is None else _number("push jitter", jitter, lo=0.0)
-    size_spread = _number("push size_spread", size_spread, lo=0.0)
+    speed = _number("push speed", speed, nonnegative=True)
+    start = _number("push start", start, nonnegative=True)
+    every = _number("push every", every, positive=True)
+    until = _number("push until", until, nonnegative=True)
+    jitter = every / 4 if jitter is None else _number("push jitter", jitter, nonnegative=True)
+    size_spread = _number("push size_spread", size_spread, nonnegative=True)
     if size_spread >= 1:
         raise ConfigError(f"push size_spread must be < 1, got {size_spread}")
     out = []
@@ -205,8 +209,8 @@ def scenario_pushes(push: dict, until: float, rng: np.random.Generator) -> tuple
     the nominal pushes."""
     if "velocity" not in push:
         raise ConfigError("[[push]] needs velocity = [vx, vy, vz] (m/s)")
-    start = _number("push start", push.get("start", 2.0), lo=0.0)
-    every = _number("push every", push.get("every", 0.0), lo=0.0)
+    start = _number("push start", push.get("start", 2.0), nonnegative=True)
+    every = _number("push every", push.get("every", 0.0), nonnegative=True)
     dv = np.asarray(_vec3("push velocity", push["velocity"]), dtype=float)
     rand = push.get("random", False)
     if not isinstance(rand, bool):
@@ -250,19 +254,27 @@ def friction_patch_box(foot_xy: dict[str, np.ndarray], foot: str, mu: float) -> 
     return _box("friction_patch", (x - a, y - a, 0.0), (x + TERRAIN_LENGTH, y + a, PATCH_HEIGHT), mu)
 
 
-def terrain_boxes(foot_xy: dict[str, np.ndarray], h: float, mu: float) -> tuple[list[dict], float]:
-    """The terrain of a step (``h > 0``) or hole (``h < 0``) ahead of the robot: ``(boxes, floor_z)``.
+def terrain_step_ahead(foot_xy: dict[str, np.ndarray], h: float) -> Terrain | None:
+    """The ``terrain_step`` perturbation as a scenario terrain (None for ``h = 0``).
 
-    The region ``x0 <= x <= x0 + TERRAIN_LENGTH`` (``x0`` = the front feet's x + ``TERRAIN_GAP``;
-    +x is the robot's heading at the start), 10 m wide, is at height ``h``. A step is one box on the
-    floor (top at ``h``, the floor stays at 0); a hole lowers the floor plane to ``h`` and covers the
-    rest with two boxes whose tops are at 0 (before and after the hole)."""
+    A :class:`wbc.terrain.Step` of ``height = h`` (m; a step up for ``h > 0``, a hole of depth
+    ``-h`` for ``h < 0``) over ``x0 <= x < x0 + TERRAIN_LENGTH``, ``x0`` = the front feet's x +
+    ``TERRAIN_GAP`` (+x is the robot's heading at the start), across the band
+    ``|y| <= TERRAIN_HALF_WIDTH``: ``h(x) = h [x0 <= x < x0 + TERRAIN_LENGTH]`` (the ground is 0
+    elsewhere in the band; :func:`wbc.terrain.add_terrain_geoms` drops the floor plane to ``h`` under
+    a hole).
+
+    Args:
+        foot_xy: each foot's start position (x, y) in the world (m), at least one.
+        h: the step's height (m), within ``+-MAX_TERRAIN_STEP``.
+
+    Raises:
+        ConfigError: no feet, or ``h`` out of range."""
+    if not foot_xy:
+        raise ConfigError("perturbation terrain_step: the robot has no feet (its profile names none) to place "
+                          "the step ahead of")
+    h = _step_height(h)
+    if h == 0.0:
+        return None
     x0 = max(float(np.asarray(p, dtype=float)[0]) for p in foot_xy.values()) + TERRAIN_GAP
-    x1 = x0 + TERRAIN_LENGTH
-    W, far = 5.0, 100.0
-    if h > 0:
-        return [_box("terrain_step", (x0, -W, 0.0), (x1, W, h), mu)], 0.0
-    if h < 0:
-        return [_box("terrain_before_hole", (-far, -far, h), (x0, far, 0.0), mu),
-                _box("terrain_after_hole", (x1, -far, h), (far, far, 0.0), mu)], h
-    return [], 0.0
+    return Terrain((Step(h, x0, TERRAIN_LENGTH),), half_width=TERRAIN_HALF_WIDTH)
