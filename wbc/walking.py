@@ -407,7 +407,7 @@ class WalkingController:
         yaw, yd, ydd = self._heading(t, step)
         R = _rz(yaw)
         for task in (self.pelvis, self.torso):
-            task.set_target(R, velocity=[0.0, 0.0, yd], acceleration=[0.0, 0.0, ydd])
+            task.set_target(R, velocity=np.array([0.0, 0.0, yd]), acceleration=np.array([0.0, 0.0, ydd]))
         out = self.controller.compute(t, q, v, updated=True)
         if self.g.ldot_ff:
             self._filter_ldot(out, dt)
@@ -511,8 +511,8 @@ class WalkingController:
             # that puts it at p_cl given the angular-momentum rate Ldot
             mz = self.mass_g / (w * w)
             acc = acc + self.g.ldot_ff * np.array([-self.ldot[1], self.ldot[0]]) / mz
-        self.com.set_target([com[0], com[1], self.com_height], velocity=np.zeros(3),
-                            acceleration=[acc[0], acc[1], 0.0])
+        self.com.set_target(np.array([com[0], com[1], self.com_height]), velocity=np.zeros(3),
+                            acceleration=np.array([acc[0], acc[1], 0.0]))  # (float64 arrays: the 2 us path)
 
     def _filter_ldot(self, out: ControlOutput, dt: float) -> None:
         """Low-pass (time constant ``ldot_tau``) the swing leg's joint accelerations' share of the
