@@ -126,6 +126,19 @@ def trot_tick(duration: float) -> list[str]:
     return out + [""]
 
 
+NOTES = "## Notes"  #: RESULTS.md from its first heading starting so on is hand-written: kept
+
+
+def _kept_notes(path: Path) -> str:
+    """The hand-written part of an existing RESULTS.md (from its first ``## Notes`` heading on), which
+    a run keeps below the tables it regenerates ("" when there is none)."""
+    if not path.exists():
+        return ""
+    text = path.read_text()
+    i = text.find("\n" + NOTES)
+    return "" if i < 0 else text[i:].lstrip("\n").join(["\n", ""])
+
+
 def walk_tick(duration: float, quick: bool, tsid_talos: float | None) -> list[str]:
     """The `wbc run walk` tick (footsteps + DCM + swing + robot.update + QP, strict levels) and the
     run's wall time, from closed-loop humanoid runs in MuJoCo at 1 kHz; beside it TSID's Talos step
@@ -298,7 +311,7 @@ def main(argv=None):
         md += wk
 
     if a.results:
-        Path(a.results).write_text("\n".join(md) + "\n")
+        Path(a.results).write_text("\n".join(md) + "\n" + _kept_notes(Path(a.results)))
         print(f"wrote {a.results}")
     bad = [k for k, v in sane.items() if not v]
     return 0 if not bad else 1
