@@ -239,11 +239,8 @@ class DaqpHierarchy:
         two, y + (y - y_prev) (see :meth:`_centred`); again centred next to this answer when it is
         more than REFINE from the centre (the first tick, a jump). After a failure the next solve
         starts from the origin; after :meth:`restart` (the caller solved another plan in between)
-        from the last answer, with no motion assumed.
-
-        The prediction, measured on a 1 s solo12 trot (950 ticks replayed): a second call on 258
-        ticks, against 902 when centred at the last answer (median distance from the centre
-        5.7e-3 (1 + |y|) against 5.2e-2)."""
+        from the last answer, with no motion assumed. (Why the prediction: docs/decisions.md,
+        "Exact strict levels".)"""
         n = self.n
         if not self.fill(G, lo, hi):
             return HierarchyResult(np.zeros(n), False, 0, 0)
