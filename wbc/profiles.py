@@ -499,8 +499,11 @@ def load_profile(name_or_path: str | Path) -> RobotProfile:
 
 
 def list_profiles() -> list[str]:
-    """The names of the shipped profiles and of the user's in ``./robots/`` (under the working
-    directory), sorted."""
+    """The profiles :func:`wbc.load_robot` finds by name.
+
+    Returns:
+        The names of the shipped profiles and of the user's in ``./robots/`` (under the working
+        directory), sorted. Nothing is raised: an unreadable file shows up when it is loaded."""
     local = Path.cwd() / LOCAL_DIR
     mine = [p.stem for p in local.glob("*.toml")] if local.is_dir() else []
     return sorted({p.stem for p in list_data_files("robots")} | set(mine))

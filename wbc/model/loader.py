@@ -284,13 +284,24 @@ def load_robot(
     """Load a robot from a profile name, an example-robot-data name, a URDF or MJCF path or a
     ``pinocchio.Model`` (see the module docstring).
 
-    ``floating_base`` forces a free-flyer root on or off where the source allows it (a URDF, an
-    example-robot-data robot whose loader floats); by default it is the profile's or the model's.
-    ``profile`` attaches a profile (name, TOML path or object). ``locked_joints`` fixes those joints at
-    the posture. ``visual_model`` / ``collision_model``: the geometry of a ``pinocchio.Model`` source.
-    ``name`` names a robot loaded from a ``pinocchio.Model`` or a file (default: the model's name or the
-    file's stem). Raises :class:`ModelError` naming the problem (unknown name, unparsable file, SDF
-    without an SDF parser, unknown locked joint).
+    Args:
+        source: a profile name (``wbc.list_profiles()``), an example-robot-data name, a profile
+            TOML, a URDF / MJCF path, or a ``pinocchio.Model``.
+        floating_base: a free-flyer root on or off where the source allows it (a URDF, an
+            example-robot-data robot whose loader floats); None: the profile's or the model's.
+        package_dirs: where a URDF's ``package://`` meshes are looked up.
+        profile: a profile to attach (name, TOML path or :class:`RobotProfile`).
+        locked_joints: joints fixed at the posture (removed from the model).
+        visual_model, collision_model: the geometry of a ``pinocchio.Model`` source.
+        name: the robot's name for a ``pinocchio.Model`` or a file (default: the model's name or the
+            file's stem).
+
+    Returns:
+        The :class:`RobotModel` (its profile attached, the default one where none is known).
+
+    Raises:
+        ModelError: naming the problem (an unknown name, an unparsable file, an SDF without an SDF
+            parser, an unknown locked joint, geometry given with a non-``pinocchio.Model`` source).
     """
     prof = load_profile(profile) if isinstance(profile, (str, Path)) else profile
     if isinstance(source, pin.Model):

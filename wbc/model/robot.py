@@ -68,6 +68,16 @@ class RobotModel:
       longer than the na joint velocities; index them with ``model.joints[j].idx_q`` (minus 7 on a
       floating base), not with a velocity index.
     * ``v_limit`` (rad/s | m/s), ``tau_limit`` (N m | N): ``(na,)``, one per joint velocity.
+
+    Args:
+        model: the Pinocchio model (kept, not copied).
+        name: the robot's name.
+        floating_base: whether the root joint is a free flyer (its first 7 q, 6 v are the base).
+        visual_model, collision_model: its geometry (None: none; collision rows need the latter).
+        profile: the :class:`~wbc.profiles.RobotProfile` (limits, feet, frames, postures).
+        q0: the reference posture (default: the neutral configuration); the profile's nominal joints
+            replace its joint part where the profile has them.
+        mjcf: the MJCF file the model was parsed from, if any (the MuJoCo plant compiles it).
     """
 
     def __init__(
