@@ -292,7 +292,8 @@ def load_robot(
         package_dirs: where a URDF's ``package://`` meshes are looked up.
         profile: a profile to attach (name, TOML path or :class:`RobotProfile`).
         locked_joints: joints fixed at the posture (removed from the model).
-        visual_model, collision_model: the geometry of a ``pinocchio.Model`` source.
+        visual_model: the visual geometry of a ``pinocchio.Model`` source.
+        collision_model: its collision geometry.
         name: the robot's name for a ``pinocchio.Model`` or a file (default: the model's name or the
             file's stem).
 

@@ -73,7 +73,8 @@ class RobotModel:
         model: the Pinocchio model (kept, not copied).
         name: the robot's name.
         floating_base: whether the root joint is a free flyer (its first 7 q, 6 v are the base).
-        visual_model, collision_model: its geometry (None: none; collision rows need the latter).
+        visual_model: its visual geometry (None: none).
+        collision_model: its collision geometry (None: none; collision rows need it).
         profile: the :class:`~wbc.profiles.RobotProfile` (limits, feet, frames, postures).
         q0: the reference posture (default: the neutral configuration); the profile's nominal joints
             replace its joint part where the profile has them.
