@@ -31,6 +31,7 @@ results vary with the heap layout (so that a seeded run reruns bit for bit; see 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
@@ -38,7 +39,7 @@ import numpy as np
 from ..errors import InputError
 from ..plan import BIG, Plan
 from ..solution import RowSnapshot, worst_group
-from .backends import NATIVE, QPBackend, QPSettings, check_backend, make_backend
+from .backends import NATIVE, QPBackend, QPResult, QPSettings, check_backend, make_backend
 from .hqp import HierarchicalQP, LevelRows, _lapack
 from .lexicographic import DaqpHierarchy
 
@@ -94,6 +95,101 @@ class _LevelOutcome(NamedTuple):
     hard_infeasible: bool  #: the first level failed and the hard rows cannot be met
 
 
+@dataclass(slots=True)
+class LevelsAnswer:
+    """One back end's answer on a plan's rows (:meth:`PlanSolver._call`: the one QP, the DAQP
+    hierarchy or the cascade; or the reference's), then its hard-row check
+    (:meth:`PlanSolver._check`). (A slots dataclass, not a NamedTuple: made on every solve, in
+    half the time.)"""
+
+    x: np.ndarray  #: (n,) the variables
+    ok: bool  #: the back end (every level of the cascade above a skipped one) reports an optimum
+    iterations: int  #: the back ends' iterations, all calls behind x
+    method: str  #: the back ends behind x, e.g. "daqp", "proxsuite+daqp" (see :func:`_methods`)
+    level_methods: dict[int, str]  #: soft level -> the back end behind it ("skipped": none); {}: one QP
+    skipped: list[int]  #: the soft levels no back end solved (kept at the levels above's optimum)
+    Gx: np.ndarray | None = None  #: (m,) ``plan.G @ x``, all rows (set by the check; the Solution keeps it)
+    hard_violation: float = np.inf  #: the largest violation of a hard row (set by the check; inf: x not finite)
+
+
+@dataclass(slots=True)
+class _QPAnswer:
+    """One QP of a cascade level, or the tie-break, with one back end."""
+
+    x: np.ndarray  #: the QP's variables, (n,) or (n + p,) with a level's slacks
+    ok: bool  #: solved (DAQP exit flag 1; elsewhere the back end's optimum, finite)
+    iterations: int  #: all calls behind x (warm start, cold start, proximal retry)
+
+
+class ReferenceAnswer(NamedTuple):
+    """The reference hierarchy on the plan's rows (:meth:`PlanSolver._reference`)."""
+
+    x: np.ndarray | None  #: (n,) its answer; None if it did not solve the plan (or x is not finite)
+    failed: list[int]  #: the soft levels it did not solve
+
+
+@dataclass(slots=True)
+class StrictLevels:
+    """The strict-levels part of a :class:`PlanWorkspace` (two soft levels or more): the cascade's
+    held rows (level k holds the plan's rows ``G[:start_k]``, whose bounds and senses change as the
+    levels above are solved: fixed or relaxed) and the one-call DAQP hierarchy. m: the plan's rows."""
+
+    cas_lo: np.ndarray  #: (m,) the held rows' lower bounds (a copy of plan.lo at each cascade's start)
+    cas_hi: np.ndarray  #: (m,) their upper bounds
+    cas_sense: np.ndarray  #: (m,) int32, their DAQP senses (5: equality, 0: inequality)
+    eye_prox: np.ndarray  #: (n, n) CASCADE_PROX I, a level's proximal term
+    tie: np.ndarray  #: (n,) the tie-break's weights eps^2 + plan.tiebreak, below every level
+    hier: DaqpHierarchy  #: the strict levels in one DAQP call (wbc.solvers.lexicographic)
+    hier_skip: int = 0  #: ticks left before the hierarchy is tried again (see PlanSolver._call)
+    last_free: bool | None = None  #: the last level leaves variables untouched (None: not checked yet)
+
+
+@dataclass(slots=True)
+class PlanWorkspace:
+    """What :class:`PlanSolver` keeps per plan (made once by :meth:`build`, preallocated): the
+    buffers of the one QP or of the strict levels, the warm starts, and one solve's transient
+    state (reset by :meth:`PlanSolver.solve`). n: the plan's variables, mh: its hard rows."""
+
+    plan: Plan  #: the plan it belongs to
+    mh: int  #: the hard rows, rows [:mh] (the constraints of every QP)
+    soft: list[int]  #: the soft levels, in order
+    H: np.ndarray  #: (n, n) the Hessian of the one QP or of the cascade level being solved
+    f: np.ndarray  #: (n,) its linear term
+    eye_eps: np.ndarray  #: (n, n) diag(eps^2 + plan.tiebreak), the tie-break's Hessian
+    sense_h: np.ndarray  #: (mh,) int32, a copy of the hard rows' senses
+    lo_h: np.ndarray  #: (mh,) a view of plan.lo[:mh]
+    hi_h: np.ndarray  #: (mh,) a view of plan.hi[:mh]
+    hbuf: np.ndarray  #: (mh,) scratch of the hard-row check
+    soft_rows: slice  #: the one QP's objective rows, [mh, m) (one soft level or none)
+    levels: StrictLevels | None  #: two soft levels or more; None: one QP
+    x_prev: np.ndarray | None = None  #: (n,) the last answer that met the hard rows (the one QP's start)
+    #: a DAQP QP's key ("one", or the cascade level k) -> its last multipliers, (rows,) (warm starts)
+    lam: dict[str | int, np.ndarray] = field(default_factory=dict)
+    least_violation: LeastViolation | None = None  #: this solve's least-violation point (or None)
+    least_violation_done: bool = False  #: whether this solve computed it (it is None when it failed)
+
+    @classmethod
+    def build(cls, plan: Plan, regularization: float) -> PlanWorkspace:
+        """The workspace of ``plan`` (``regularization``: the solver's eps).
+
+        Raises:
+            InputError: a hard level after a soft one."""
+        L = plan.n_levels
+        soft = [k for k in range(L) if not plan.level_hard[k]]
+        mh = int(plan.level_start[soft[0]]) if soft else int(plan.level_start[-1])
+        if soft and any(plan.level_hard[k] for k in range(soft[0], L)):
+            raise InputError("hard levels must come before the soft ones")
+        n, m = plan.n, int(plan.level_start[-1])
+        eye_eps = np.diag(regularization ** 2 + plan.tiebreak)
+        levels = None
+        if len(soft) > 1:
+            tie = np.diag(eye_eps).copy()
+            levels = StrictLevels(np.zeros(m), np.zeros(m), plan.sense.copy(), CASCADE_PROX * np.eye(n), tie,
+                                  DaqpHierarchy(mh, n, [plan.level_rows(k) for k in soft], plan.sense, tie))
+        return cls(plan, mh, soft, np.zeros((n, n)), np.zeros(n), eye_eps, plan.sense[:mh].copy(),
+                   plan.lo[:mh], plan.hi[:mh], np.zeros(mh), slice(mh, m), levels)
+
+
 class PlanSolver:
     """Solves a :class:`~wbc.plan.Plan`'s buffers in place (one native call per tick).
 
@@ -141,52 +237,23 @@ class PlanSolver:
         self._daqp_solve = self._qp_daqp._solve
         self._hier_kw = dict(self._qp_daqp._kw, iter_limit=min(self.max_iter, HIER_ITER))
         self._backend(backend)  # (a qpsolvers solver that is not installed: an InputError now)
-        self._key = None
-        self._ws: dict = {}
-        self._wss: dict[int, dict] = {}  # workspaces of the plans seen (a formulation caches its plans)
+        self._key: Plan | None = None
+        self._ws: PlanWorkspace | None = None  # the workspace of self._key
+        self._wss: dict[int, PlanWorkspace] = {}  # of the plans seen (a formulation caches its plans)
         _lapack()  # the reference fallback's LAPACK, imported now rather than on a failing tick
 
     # ------------------------------------------------------------------ workspace per plan
-    def _setup(self, plan: Plan) -> dict:
+    def _setup(self, plan: Plan) -> PlanWorkspace:
+        """The workspace of ``plan``: the last one, one of the last 64 plans seen, or a new one."""
         if self._key is plan:
             return self._ws
         ws = self._wss.get(id(plan))
-        if ws is not None and ws["plan"] is plan:
+        if ws is not None and ws.plan is plan:
             self._key, self._ws = plan, ws
-            if "hier" in ws:
-                ws["hier"].restart()  # (another plan was solved since: its last answers are not the last ticks')
+            if ws.levels is not None:
+                ws.levels.hier.restart()  # (another plan was solved since: its last answers are not the last ticks')
             return ws
-        L = plan.n_levels
-        soft = [k for k in range(L) if not plan.level_hard[k]]
-        mh = int(plan.level_start[soft[0]]) if soft else int(plan.level_start[-1])
-        if soft and any(plan.level_hard[k] for k in range(soft[0], L)):
-            raise InputError("hard levels must come before the soft ones")
-        n = plan.n
-        ws = dict(plan=plan, mh=mh, soft=soft, n=n, one=len(soft) <= 1, x_prev=None, lam={})
-        if ws["one"]:
-            s0 = mh
-            s1 = int(plan.level_start[-1])
-            ws["s"] = slice(s0, s1)
-            ws["H"] = np.zeros((n, n))
-            ws["f"] = np.zeros(n)
-            ws["eye_eps"] = np.diag(self.regularization ** 2 + plan.tiebreak)
-        else:
-            # the cascade's held rows: the plan's rows in order (level k holds G[:start_k]); their
-            # bounds and senses change as the levels above are solved (fixed / relaxed)
-            m = int(plan.level_start[-1])
-            ws["cas_lo"] = np.zeros(m)
-            ws["cas_hi"] = np.zeros(m)
-            ws["cas_sense"] = plan.sense.copy()
-            ws["H"] = np.zeros((n, n))
-            ws["f"] = np.zeros(n)
-            ws["eye_eps"] = np.diag(self.regularization ** 2 + plan.tiebreak)
-            ws["eye_prox"] = CASCADE_PROX * np.eye(n)
-            ws["Gx"] = np.zeros(m)
-            ws["tie"] = np.diag(ws["eye_eps"]).copy()  # the tie-break below every level
-            ws["hier_skip"] = 0  # ticks left before the hierarchy is tried again (see _call)
-            ws["hier"] = DaqpHierarchy(mh, n, [plan.level_rows(k) for k in soft], plan.sense, ws["tie"])
-        ws["sense_h"] = plan.sense[:mh].copy()
-        ws["lo_h"], ws["hi_h"], ws["hbuf"] = plan.lo[:mh], plan.hi[:mh], np.zeros(mh)
+        ws = PlanWorkspace.build(plan, self.regularization)
         if len(self._wss) >= 64:
             self._wss.pop(next(iter(self._wss)))
         self._wss[id(plan)] = ws
@@ -201,19 +268,17 @@ class PlanSolver:
         Returns:
             The :class:`PlanOutcome` (x, status, message, iterations, row snapshot)."""
         ws = self._setup(plan)
-        ws["skipped"] = []
-        ws.pop("least_violation", None)  # (computed on a failure path, once per solve)
+        ws.least_violation, ws.least_violation_done = None, False  # (computed on a failure path, once per solve)
         self._deadline = time.thread_time() + self.time_limit
-        x, ok, it, method = self._call(self.backend, plan, ws)
-        lm = ws["lm"]  # the back end behind each level of the answer kept (see _cascade)
-        Gx, viol = self._hard_violation(plan, ws, x)
-        infeasible = self._infeasible(plan, ws) if not ok or viol > self.hard_tol else None
+        ans = self._check(plan, ws, self._call(self.backend, plan, ws))  # the answer kept
+        it = ans.iterations  # (all calls of the solve, also the answers not kept)
+        infeasible = self._infeasible(plan, ws) if not ans.ok or ans.hard_violation > self.hard_tol else None
 
         def unsolved() -> bool:  # no x that meets the hard rows yet
-            return not ok or viol > self.hard_tol
+            return not ans.ok or ans.hard_violation > self.hard_tol
 
         def unfinished() -> bool:
-            return infeasible is None and bool(ws["skipped"] or unsolved()) and self._left() > 0
+            return infeasible is None and bool(ans.skipped or unsolved()) and self._left() > 0
 
         # the fallbacks: the other back end, then the nested-nullspace reference on the same rows
         # (degenerate held sets, dependent rows at an active vertex, that both active-set and ALM
@@ -224,50 +289,56 @@ class PlanSolver:
             if not unfinished():
                 break
             if step == "hqp":
-                xr, failed_levels = self._reference(plan)
-                if xr is None:
-                    method = f"{method}>hqp(failed)"
+                ref = self._reference(plan)
+                if ref.x is None:
+                    ans.method = f"{ans.method}>hqp(failed)"
                     continue
-                Gxr, vr = self._hard_violation(plan, ws, xr)
-                if vr <= self.hard_tol and (len(failed_levels) < len(ws["skipped"]) or unsolved()):
-                    x, ok, Gx, viol, method, ws["skipped"] = xr, True, Gxr, vr, f"{method}>hqp", failed_levels
-                    lm = {k: "hqp" for k in ws["soft"]}
+                ans_r = self._check(plan, ws, LevelsAnswer(ref.x, True, ans.iterations, f"{ans.method}>hqp",
+                                                            {k: "hqp" for k in ws.soft}, ref.failed))
+                if ans_r.hard_violation <= self.hard_tol and (len(ref.failed) < len(ans.skipped) or unsolved()):
+                    ans = ans_r
                 continue
             if not unsolved():
                 continue  # only skipped levels: the reference below takes them (see _cascade)
-            skipped = ws["skipped"]
-            ws["skipped"] = []
-            x2, ok2, it2, m2 = self._call(step, plan, ws)
-            Gx2, viol2 = self._hard_violation(plan, ws, x2)
-            it += it2
-            if ok2 and viol2 <= self.hard_tol and (len(ws["skipped"]) < len(skipped) or unsolved()):
-                x, ok, Gx, viol, method, lm = x2, ok2, Gx2, viol2, f"{method}>{m2}", ws["lm"]
-            else:
-                ws["skipped"] = skipped
+            ans2 = self._check(plan, ws, self._call(step, plan, ws))
+            it += ans2.iterations
+            if ans2.ok and ans2.hard_violation <= self.hard_tol and (len(ans2.skipped) < len(ans.skipped)
+                                                                     or unsolved()):
+                ans2.method = f"{ans.method}>{ans2.method}"
+                ans = ans2
+        return self._outcome(plan, ws, ans, it, infeasible)
+
+    def _outcome(self, plan: Plan, ws: PlanWorkspace, ans: LevelsAnswer, iterations: int,
+                 infeasible: LeastViolation | None) -> PlanOutcome:
+        """The :class:`PlanOutcome` of the answer kept (``ans``, checked): "solved" or
+        "degraded" if it meets the hard rows, else "infeasible" (``infeasible``: their
+        least-violation point) or "failed"; records ``last_method`` and ``last_level_methods``."""
         # e.g. "daqp", "proxsuite+daqp" (a level ProxSuite failed was solved by DAQP), "daqp>proxsuite"
         # (a fallback of the whole solve), "daqp>hqp"; per level: self.last_level_methods
+        method, lm = ans.method, ans.level_methods
         self.last_method = method
         self.last_level_methods = [lm.get(k, "") for k in range(plan.n_levels)] if lm else None
-        snap = RowSnapshot(Gx, plan.lo.copy(), plan.hi.copy(), plan.level_names, plan.level_hard,
+        snap = RowSnapshot(ans.Gx, plan.lo.copy(), plan.hi.copy(), plan.level_names, plan.level_hard,
                            plan.level_start, plan.level_neq, plan.groups, self.hard_tol, self.last_level_methods)
-        if ok and viol <= self.hard_tol:
-            ws["x_prev"] = x
-            if ws["skipped"]:
-                names = ", ".join(repr(plan.level_names[k]) for k in ws["skipped"])
+        x = ans.x
+        if ans.ok and ans.hard_violation <= self.hard_tol:
+            ws.x_prev = x
+            if ans.skipped:
+                names = ", ".join(repr(plan.level_names[k]) for k in ans.skipped)
                 return PlanOutcome(x, "degraded", (f"no back end solved level(s) {names}: kept the optimum "
-                                                   "of the levels above there (hard rows hold)"), it, snap)
-            return PlanOutcome(x, "solved", "", it, snap)
+                                                   "of the levels above there (hard rows hold)"), iterations, snap)
+            return PlanOutcome(x, "solved", "", iterations, snap)
         if infeasible is not None:
             snap.Gx = infeasible.Gx
             return PlanOutcome(infeasible.x, "infeasible", (
                 f"the hard rows cannot be met ({method}): worst row group {infeasible.worst!r} "
-                f"violated by {infeasible.violation:.3g}"), it, snap)
+                f"violated by {infeasible.violation:.3g}"), iterations, snap)
         if not np.all(np.isfinite(x)):
             x = np.zeros(plan.n)
         return PlanOutcome(x, "failed", (f"the QP back ends ({method}) found no solution within "
-                                         f"{self.max_iter} iterations / {self.time_limit:g} s"), it, snap)
+                                         f"{self.max_iter} iterations / {self.time_limit:g} s"), iterations, snap)
 
-    def _infeasible(self, plan: Plan, ws: dict) -> LeastViolation | None:
+    def _infeasible(self, plan: Plan, ws: PlanWorkspace) -> LeastViolation | None:
         """The least-violation point (:meth:`_least_violation`) if the hard rows cannot be met to
         ``hard_tol``, else None. Asked before any slower fallback: a hard infeasibility (a pushed
         robot's friction cones against its torque limits) is the same for every back end, and
@@ -286,57 +357,64 @@ class PlanSolver:
             b = self._backends[name] = make_backend(name, self._settings)
         return b
 
-    def _hard_violation(self, plan: Plan, ws: dict, x: np.ndarray) -> tuple[np.ndarray, float]:
-        """(G x, the largest violation of a hard row): the check behind every "solved"."""
-        Gx = plan.G @ x  # (a new array: the Solution's diagnostics keep it)
-        mh = ws["mh"]
+    def _check(self, plan: Plan, ws: PlanWorkspace, ans: LevelsAnswer) -> LevelsAnswer:
+        """The check behind every "solved": sets ``ans.Gx`` (G x) and ``ans.hard_violation`` (the
+        largest violation of a hard row; inf if x is not finite); returns ``ans``."""
+        x = ans.x
+        ans.Gx = Gx = plan.G @ x  # (a new array: the Solution's diagnostics keep it)
+        mh = ws.mh
         if not mh:
-            return Gx, 0.0 if np.all(np.isfinite(x)) else np.inf
-        g, buf = Gx[:mh], ws["hbuf"]
-        np.subtract(ws["lo_h"], g, out=buf)
+            ans.hard_violation = 0.0 if np.all(np.isfinite(x)) else np.inf
+            return ans
+        g, buf = Gx[:mh], ws.hbuf
+        np.subtract(ws.lo_h, g, out=buf)
         v = float(buf.max())
-        np.subtract(g, ws["hi_h"], out=buf)
+        np.subtract(g, ws.hi_h, out=buf)
         v = max(v, float(buf.max()))
-        return Gx, v if v == v else np.inf
+        ans.hard_violation = v if v == v else np.inf
+        return ans
 
-    def _call(self, backend: str, plan: Plan, ws: dict):
-        """One back end on the plan: (x, ok, iterations, method); ``ws["lm"]``: the back end behind
-        each soft level of x (the cascade retries a level ProxSuite failed with DAQP)."""
-        if ws["one"]:
-            ws["lm"] = {}  # (one QP: the method is the back end's for every level)
+    def _call(self, backend: str, plan: Plan, ws: PlanWorkspace) -> LevelsAnswer:
+        """One back end on the plan: the one QP, or the strict levels (under DAQP the hierarchy,
+        else or when it fails the cascade, whose answer names the back end behind each soft level:
+        it retries a level ProxSuite failed with DAQP)."""
+        lv = ws.levels
+        if lv is None:
             return self._one_qp(backend, plan, ws)
-        if backend == "daqp" and ws["hier_skip"] <= 0:
-            r = ws["hier"].solve(self._daqp_solve, plan.G, plan.lo, plan.hi, self._hier_kw)
+        if backend == "daqp" and lv.hier_skip <= 0:
+            r = lv.hier.solve(self._daqp_solve, plan.G, plan.lo, plan.hi, self._hier_kw)
             if r.ok:
-                ws["lm"] = {k: "daqp" for k in ws["soft"]}
-                return r.x, True, r.iterations, "daqp"
+                return LevelsAnswer(r.x, True, r.iterations, "daqp", {k: "daqp" for k in ws.soft}, [])
             # (DAQP's hierarchy failed, or missed the hard rows: the per-level cascade and its
             # retries, then the fallbacks of solve; the hierarchy is tried again HIER_SKIP ticks
             # later: on Talos balance it failed on 58 of 101 calls, each up to its iteration cap)
-            ws["hier_skip"] = HIER_SKIP
-            x, ok, it, method = self._cascade(backend, plan, ws)
-            return x, ok, it + r.iterations, method
-        ws["hier_skip"] -= 1
+            lv.hier_skip = HIER_SKIP
+            ans = self._cascade(backend, plan, ws)
+            ans.iterations += r.iterations
+            return ans
+        lv.hier_skip -= 1
         return self._cascade(backend, plan, ws)
 
     # ------------------------------------------------------------------ one QP
-    def _one_qp(self, backend: str, plan: Plan, ws: dict):
-        G, s, mh = plan.G, ws["s"], ws["mh"]
+    def _one_qp(self, backend: str, plan: Plan, ws: PlanWorkspace) -> LevelsAnswer:
+        """The one QP ``min ||G_s x - g_s||^2 + x^T diag(eps^2 + plan.tiebreak) x`` over the hard
+        rows (its method is the back end's for every level: no ``level_methods``)."""
+        G, s, mh = plan.G, ws.soft_rows, ws.mh
         Gs = G[s]
-        H, f = ws["H"], ws["f"]
+        H, f = ws.H, ws.f
         np.dot(Gs.T, Gs, out=H)
-        H += ws["eye_eps"]
+        H += ws.eye_eps
         np.dot(Gs.T, plan.hi[s], out=f)
         np.negative(f, out=f)
         if backend == "daqp":
-            x, flag, it = self._daqp("one", H, f, G[:mh], plan.lo[:mh], plan.hi[:mh], ws["sense_h"], ws["x_prev"])
-            return x, flag == 1, it, "daqp"
+            r = self._daqp("one", H, f, G[:mh], plan.lo[:mh], plan.hi[:mh], ws.sense_h, ws.x_prev)
+            return LevelsAnswer(r.x, r.ok, r.iterations, "daqp", {}, [])
         # (ProxSuite: warm-started from its own last solution of this plan's QP)
-        r = self._backend(backend).solve(H, f, G[:mh], plan.lo[:mh], plan.hi[:mh], ws["sense_h"], key=(id(plan), "one"))
-        return r.x, r.ok, r.iterations, r.method
+        r = self._backend(backend).solve(H, f, G[:mh], plan.lo[:mh], plan.hi[:mh], ws.sense_h, key=(id(plan), "one"))
+        return LevelsAnswer(r.x, r.ok, r.iterations, r.method, {}, [])
 
     # ------------------------------------------------------------------ strict levels
-    def _cascade(self, backend: str, plan: Plan, ws: dict):
+    def _cascade(self, backend: str, plan: Plan, ws: PlanWorkspace) -> LevelsAnswer:
         """Strict levels, one QP per soft level (Kanoun et al. 2011; Escande et al. 2014):
 
             level k:  min ||G_k^eq x - g_k||^2 + ||w||^2 + eps^2 ||x||^2 + rho^2 ||x - x_(k-1)||^2
@@ -379,72 +457,85 @@ class PlanSolver:
         (:meth:`_tie_break`): a lower level cannot change a higher level's value."""
         n = plan.n
         exact = backend == "proxsuite"  # (see the docstring: held exactly, the tie-break last)
-        clo, chi, csense = ws["cas_lo"], ws["cas_hi"], ws["cas_sense"]
-        np.copyto(clo, plan.lo)
-        np.copyto(chi, plan.hi)
-        np.copyto(csense, plan.sense)
+        lv = ws.levels
+        np.copyto(lv.cas_lo, plan.lo)
+        np.copyto(lv.cas_hi, plan.hi)
+        np.copyto(lv.cas_sense, plan.sense)
         x = np.zeros(n)
         it_total = 0
-        first, last = ws["soft"][0], ws["soft"][-1]
-        used = ws["lm"] = {}  # level -> the back end that solved it ("skipped": none did)
-        for k in ws["soft"]:
-            s0 = int(plan.level_start[k])
+        first, last = ws.soft[0], ws.soft[-1]
+        used: dict[int, str] = {}  # level -> the back end that solved it ("skipped": none did)
+        skipped: list[int] = []
+        for k in ws.soft:
             eqs, ins = plan.level_rows(k)
-            self._level_objective(plan, ws, k == last, eqs, x, exact)
-            qp = self._level_problem(plan, ws, s0, ins)
-            out = self._solve_level(backend, plan, ws, k, qp, s0, x, used)
-            if exact and out.ok and not out.hard_infeasible:
-                # the proximal term re-anchored at the answer: a second proximal-point step, its bias
-                # (rho^2 / sigma^2)^2 instead of rho^2 / sigma^2 (ProxSuite alone, on a level that
-                # leaves directions free, returned |x| = 2e16 along them: IK on panda)
-                qp.f[:n] -= CASCADE_PROX * (out.y[:n] - x)
-                out2 = self._solve_level(backend, plan, ws, k, qp, s0, out.y[:n], used)
-                out = out2._replace(iterations=out.iterations + out2.iterations) if out2.ok else out
+            out = self._cascade_level(backend, plan, ws, k, k == last, eqs, ins, x, used)
             it_total += out.iterations
-            if out.hard_infeasible:
-                return x, False, it_total, _methods(used, backend)  # they cannot be met: no back end helps
-            y = out.y
-            if not out.ok:
+            if out.hard_infeasible:  # they cannot be met: no back end helps
+                return LevelsAnswer(x, False, it_total, _methods(used, backend), used, skipped)
+            if out.ok:
+                x = out.y[:n]
+            else:  # kept at the levels above's optimum
                 used[k] = "skipped"
                 if k == first:  # nothing above: no feasible point known yet
-                    return x, False, it_total, _methods(used, backend)
-                ws["skipped"].append(k)
-                y = np.concatenate([x, np.zeros(qp.p)]) if qp.p else x
-            x = y[:n]
+                    return LevelsAnswer(x, False, it_total, _methods(used, backend), used, skipped)
+                skipped.append(k)
             self._hold_level(plan, ws, eqs, ins, x, exact)
         if exact:
-            x, it = self._tie_break(backend, plan, ws, x)
-            it_total += it
-        return x, True, it_total, _methods(used, backend)
+            tb = self._tie_break(backend, plan, ws, x)
+            x = tb.x
+            it_total += tb.iterations
+        return LevelsAnswer(x, True, it_total, _methods(used, backend), used, skipped)
 
-    def _level_objective(self, plan: Plan, ws: dict, is_last: bool, eqs: slice, x: np.ndarray,
+    def _cascade_level(self, backend: str, plan: Plan, ws: PlanWorkspace, k: int, is_last: bool, eqs: slice,
+                       ins: slice, x: np.ndarray, used: dict[int, str]) -> _LevelOutcome:
+        """Level k of the cascade (its rows ``eqs``, ``ins``; ``x``: the levels above's answer):
+        its objective and QP, solved with its retries (:meth:`_solve_level`); under ProxSuite
+        (``exact``) solved again with the proximal term re-anchored at the answer."""
+        n = plan.n
+        exact = backend == "proxsuite"
+        s0 = int(plan.level_start[k])
+        self._level_objective(plan, ws, is_last, eqs, x, exact)
+        qp = self._level_problem(plan, ws, s0, ins)
+        out = self._solve_level(backend, plan, ws, k, qp, s0, x, used)
+        if exact and out.ok and not out.hard_infeasible:
+            # the proximal term re-anchored at the answer: a second proximal-point step, its bias
+            # (rho^2 / sigma^2)^2 instead of rho^2 / sigma^2 (ProxSuite alone, on a level that
+            # leaves directions free, returned |x| = 2e16 along them: IK on panda)
+            qp.f[:n] -= CASCADE_PROX * (out.y[:n] - x)
+            out2 = self._solve_level(backend, plan, ws, k, qp, s0, out.y[:n], used)
+            if out2.ok:
+                out = out2._replace(iterations=out.iterations + out2.iterations)
+        return out
+
+    def _level_objective(self, plan: Plan, ws: PlanWorkspace, is_last: bool, eqs: slice, x: np.ndarray,
                          exact: bool = False) -> None:
-        """The cascade level's objective into ``ws["H"]``, ``ws["f"]``: H = G_k^T G_k + eps^2 I
+        """The cascade level's objective into ``ws.H``, ``ws.f``: H = G_k^T G_k + eps^2 I
         (+ rho^2 I), f = -G_k^T g_k (- rho^2 x), rho^2 = CASCADE_PROX on every level but the last
         and on a last level that leaves variables free (see :meth:`_cascade`); ``exact``: the level's
         own objective and the proximal term on every level (no eps^2: the tie-break comes last,
         :meth:`_tie_break`; the term is then re-anchored at the level's answer, see :meth:`_cascade`)."""
         G = plan.G
-        H, f = ws["H"], ws["f"]
+        H, f = ws.H, ws.f
         Ge = G[eqs]
         np.dot(Ge.T, Ge, out=H)
         np.dot(Ge.T, plan.hi[eqs], out=f)
         np.negative(f, out=f)
         if not exact:
-            H += ws["eye_eps"]
+            H += ws.eye_eps
         if exact or not is_last or self._last_level_free(plan, ws, eqs):
             # stay near the level above's solution (a definite H, see the docstring)
-            H += ws["eye_prox"]
+            H += ws.levels.eye_prox
             f -= CASCADE_PROX * x
 
-    def _level_problem(self, plan: Plan, ws: dict, s0: int, ins: slice) -> _CascadeQP:
-        """The cascade level's QP: its objective (``ws["H"]``, ``ws["f"]``), the held rows
+    def _level_problem(self, plan: Plan, ws: PlanWorkspace, s0: int, ins: slice) -> _CascadeQP:
+        """The cascade level's QP: its objective (``ws.H``, ``ws.f``), the held rows
         G[:s0] with the cascade's bounds and senses (views), and the level's own inequalities
         ``lo <= C_k x - w <= hi`` with their slack variables w (identity Hessian) appended."""
         n = plan.n
         G, lo, hi = plan.G, plan.lo, plan.hi
-        clo, chi, csense = ws["cas_lo"], ws["cas_hi"], ws["cas_sense"]
-        H, f = ws["H"], ws["f"]
+        lv = ws.levels
+        clo, chi, csense = lv.cas_lo, lv.cas_hi, lv.cas_sense
+        H, f = ws.H, ws.f
         p = ins.stop - ins.start
         if p == 0:
             return _CascadeQP(H, f, G[:s0], clo[:s0], chi[:s0], csense[:s0], 0)
@@ -461,37 +552,39 @@ class PlanSolver:
         fq = np.concatenate([f, np.zeros(p)])
         return _CascadeQP(Hq, fq, A, l_, u_, sn, p)
 
-    def _solve_level(self, backend: str, plan: Plan, ws: dict, k: int, qp: _CascadeQP, s0: int,
+    def _solve_level(self, backend: str, plan: Plan, ws: PlanWorkspace, k: int, qp: _CascadeQP, s0: int,
                      x: np.ndarray, used: dict[int, str]) -> _LevelOutcome:
         """One cascade level with ``backend``, then its retries: on the first level (only the hard
         rows constrain it) the least-violation check (``hard_infeasible``: they cannot be met) and,
         under DAQP, the elastic retry with the hard rows widened (:meth:`_widen_hard`); under
         another back end, DAQP on the level. Records the back end behind it in ``used``."""
-        H, f, A, l_, u_, sn, p = qp
-        y, ok, it_total = self._level_qp(backend, plan, k, H, f, A, l_, u_, sn, x, p)
+        r = self._level_qp(backend, plan, k, qp, x)
         used[k] = backend
-        if not ok and k == ws["soft"][0]:  # its only constraints are the hard rows
+        it_total = r.iterations
+        if not r.ok and k == ws.soft[0]:  # its only constraints are the hard rows
             lv = self._least_violation(plan, ws)
             if lv is not None and lv.violation > self.hard_tol:
-                return _LevelOutcome(y, False, it_total, True)
+                return _LevelOutcome(r.x, False, it_total, True)
             if backend == "daqp" and lv is not None and self._widen_hard(plan, ws, lv.x):
                 # (under ProxSuite a failed level is retried with DAQP below instead)
-                if p:  # (the level's own bounds are copies of the held ones)
-                    l_[:s0], u_[:s0], sn[:s0] = ws["cas_lo"][:s0], ws["cas_hi"][:s0], ws["cas_sense"][:s0]
-                y, ok, it = self._level_qp(backend, plan, k, H, f, A, l_, u_, sn, lv.x, p)
-                it_total += it
-        if not ok and backend != "daqp":  # DAQP on this level (ProxSuite's ALM can stall)
-            if backend == "proxsuite":  # (held exactly: DAQP's active set needs the HOLD band there)
-                l_, u_, sn = _banded(ws["mh"], s0, l_, u_, sn)
-            y, ok, it = self._level_qp("daqp", plan, k, H, f, A, l_, u_, sn, x, p)
-            it_total += it
+                if qp.p:  # (the level's own bounds are copies of the held ones)
+                    held = ws.levels
+                    qp.lo[:s0], qp.hi[:s0], qp.sense[:s0] = held.cas_lo[:s0], held.cas_hi[:s0], held.cas_sense[:s0]
+                r = self._level_qp(backend, plan, k, qp, lv.x)
+                it_total += r.iterations
+        if not r.ok and backend != "daqp":  # DAQP on this level (ProxSuite's ALM can stall)
+            # (held exactly under ProxSuite: DAQP's active set needs the HOLD band there)
+            qp_d = _banded(ws.mh, s0, qp) if backend == "proxsuite" else qp
+            r = self._level_qp("daqp", plan, k, qp_d, x)
+            it_total += r.iterations
             used[k] = "daqp"
-        return _LevelOutcome(y, ok, it_total, False)
+        return _LevelOutcome(r.x, r.ok, it_total, False)
 
-    def _hold_level(self, plan: Plan, ws: dict, eqs: slice, ins: slice, x: np.ndarray, exact: bool = False) -> None:
+    def _hold_level(self, plan: Plan, ws: PlanWorkspace, eqs: slice, ins: slice, x: np.ndarray,
+                    exact: bool = False) -> None:
         """Hold a solved cascade level for the levels below: its equalities at the achieved values
         and its inequalities relaxed to include x, each within a band of HOLD (1e-9 (1 + |value|)),
-        in the cascade's bounds (``ws["cas_lo"]``, ``"cas_hi"``; the equalities' senses free).
+        in the cascade's bounds (``ws.levels.cas_lo``, ``cas_hi``; the equalities' senses free).
         ``exact``: no band (the equalities held as equalities at G_k x, the inequalities in
         ``[min(lo, C_k x), max(hi, C_k x)]``), so the optimal set of the level is held as it is:
         G_k x and the level's slack are unique at its optimum (its objective is strictly convex in
@@ -500,12 +593,13 @@ class PlanSolver:
         # a collision normal) made DAQP's active set declare the next level infeasible when held exactly
         # (ProxSuite's proximal ALM takes dependent equality rows as they are)
         G, lo, hi = plan.G, plan.lo, plan.hi
-        clo, chi = ws["cas_lo"], ws["cas_hi"]
+        held = ws.levels
+        clo, chi = held.cas_lo, held.cas_hi
         e = G[eqs] @ x
         if exact:
             clo[eqs] = e
             chi[eqs] = e
-            ws["cas_sense"][eqs] = 5
+            held.cas_sense[eqs] = 5
             if ins.stop > ins.start:
                 c = G[ins] @ x
                 np.minimum(lo[ins], c, out=clo[ins])
@@ -514,30 +608,31 @@ class PlanSolver:
         band = HOLD * (1.0 + np.abs(e))
         np.subtract(e, band, out=clo[eqs])
         np.add(e, band, out=chi[eqs])
-        ws["cas_sense"][eqs] = 0
+        held.cas_sense[eqs] = 0
         if ins.stop > ins.start:
             c = G[ins] @ x
             band = HOLD * (1.0 + np.abs(c))
             np.minimum(lo[ins], c - band, out=clo[ins])
             np.maximum(hi[ins], c + band, out=chi[ins])
 
-    def _tie_break(self, backend: str, plan: Plan, ws: dict, x: np.ndarray) -> tuple[np.ndarray, int]:
+    def _tie_break(self, backend: str, plan: Plan, ws: PlanWorkspace, x: np.ndarray) -> _QPAnswer:
         """Below every level (the exact cascade): min 1/2 x^T diag(t) x, t = eps^2 + plan.tiebreak,
-        over the held rows of all levels (the optimal set; one more QP). Returns (x, iterations);
-        x unchanged if t is zero or the QP fails (the levels' values hold at x either way)."""
-        t = ws["tie"]
+        over the held rows of all levels (the optimal set; one more QP). Its x is ``x`` unchanged
+        if t is zero or the QP fails (the levels' values hold at x either way)."""
+        held = ws.levels
+        t = held.tie
         if not np.any(t > 0.0) or self._left() <= 0:
-            return x, 0
-        H = ws["H"]
-        np.divide(ws["eye_eps"], t.max(), out=H)  # (scaled to 1: eps^2 = 1e-12 made ProxSuite run off to 3e16)
-        r = self._backend(backend).solve(H, np.zeros(plan.n), plan.G, ws["cas_lo"], ws["cas_hi"], ws["cas_sense"],
+            return _QPAnswer(x, True, 0)
+        H = ws.H
+        np.divide(ws.eye_eps, t.max(), out=H)  # (scaled to 1: eps^2 = 1e-12 made ProxSuite run off to 3e16)
+        r = self._backend(backend).solve(H, np.zeros(plan.n), plan.G, held.cas_lo, held.cas_hi, held.cas_sense,
                                          x0=x, key=(id(plan), "tie"))
         if r.ok and np.all(np.isfinite(r.x)):
-            return r.x, r.iterations
-        return x, r.iterations
+            return _QPAnswer(r.x, True, r.iterations)
+        return _QPAnswer(x, False, r.iterations)
 
-    def _widen_hard(self, plan: Plan, ws: dict, xs: np.ndarray) -> bool:
-        """Widen the cascade's held hard rows (``ws["cas_lo"]``, ``"cas_hi"``, ``"cas_sense"``), for
+    def _widen_hard(self, plan: Plan, ws: PlanWorkspace, xs: np.ndarray) -> bool:
+        """Widen the cascade's held hard rows (``ws.levels.cas_lo``, ``cas_hi``, ``cas_sense``), for
         this solve, to include the point ``xs``: every hard inequality, and every equality ``xs``
         misses, to ``[min(lo, G xs), max(hi, G xs)]`` plus ``HOLD (1 + |G xs|)`` on each side, or
         for an inequality ``ELASTIC hard_tol`` (1e-7 in the row's units by default) if larger: an
@@ -552,7 +647,7 @@ class PlanSolver:
         the push-recovery sweep). ProxSuite used to be asked next; its result varies with the heap
         layout, so such a seeded run differed from its rerun (see :meth:`_cascade`). Returns
         whether a row was widened (then the level is solved again, from ``xs``)."""
-        mh = ws["mh"]
+        mh = ws.mh
         g = plan.G[:mh] @ xs
         ineq = plan.sense[:mh] != 5
         rows = (g < plan.lo[:mh]) | (g > plan.hi[:mh]) | ineq
@@ -561,29 +656,33 @@ class PlanSolver:
         g = g[rows]
         band = HOLD * (1.0 + np.abs(g))
         np.maximum(band, ELASTIC * self.hard_tol, out=band, where=ineq[rows])
-        ws["cas_lo"][:mh][rows] = np.minimum(plan.lo[:mh][rows], g) - band
-        ws["cas_hi"][:mh][rows] = np.maximum(plan.hi[:mh][rows], g) + band
-        ws["cas_sense"][:mh][rows] = 0  # (an equality missed: the band between its target and x)
+        held = ws.levels
+        held.cas_lo[:mh][rows] = np.minimum(plan.lo[:mh][rows], g) - band
+        held.cas_hi[:mh][rows] = np.maximum(plan.hi[:mh][rows], g) + band
+        held.cas_sense[:mh][rows] = 0  # (an equality missed: the band between its target and x)
         return True
 
-    def _last_level_free(self, plan: Plan, ws: dict, eqs: slice) -> bool:
+    def _last_level_free(self, plan: Plan, ws: PlanWorkspace, eqs: slice) -> bool:
         """Whether the last level leaves variables that no row of it (nor the tie-break) touches,
         i.e. its Hessian is only semidefinite (a posture level under a floating base): checked
         once per plan, on the rows' nonzero pattern."""
-        free = ws.get("last_free")
-        if free is None:
-            touched = np.any(plan.G[eqs] != 0.0, axis=0) | (np.diag(ws["eye_eps"]) > 0)
-            free = ws["last_free"] = bool(not np.all(touched))
-        return free
+        held = ws.levels
+        if held.last_free is None:
+            touched = np.any(plan.G[eqs] != 0.0, axis=0) | (np.diag(ws.eye_eps) > 0)
+            held.last_free = bool(not np.all(touched))
+        return held.last_free
 
-    def _level_qp(self, backend: str, plan: Plan, k: int, H, f, A, lo, hi, sense, x, p: int):
-        """One level's QP with one back end: (y, ok, iterations)."""
+    def _level_qp(self, backend: str, plan: Plan, k: int, qp: _CascadeQP, x: np.ndarray) -> _QPAnswer:
+        """Level k's QP ``qp`` with one back end, started from ``x`` (its slacks from 0); ok: solved
+        and finite."""
+        H, f, A, lo, hi, sense, p = qp.H, qp.f, qp.A, qp.lo, qp.hi, qp.sense, qp.p
         if backend == "daqp":
             # start from this level's active set of the last tick, else from the level above's
             # solution (feasible for this level's held rows)
             y0 = x if p == 0 else np.concatenate([x, np.zeros(p)])
-            y, flag, it = self._daqp(k, H, f, A, lo, hi, sense, y0)
-            if flag != 1 and self._left() > 0:
+            r = self._daqp(k, H, f, A, lo, hi, sense, y0)
+            y, ok, it = r.x, r.ok, r.iterations
+            if not ok and self._left() > 0:
                 # "infeasible" / cycling although y0 meets the held rows: a degenerate vertex (more
                 # active rows than variables, e.g. a G1 sole's corners at their force bounds with
                 # saturated ankles) where the dual of a Hessian conditioned 1e10 misleads the active
@@ -598,17 +697,17 @@ class PlanSolver:
                 f2 = f.copy()
                 f2[:n] -= RETRY_PROX * x
                 r = self._qp_daqp.solve(H2, f2, A, lo, hi, sense, x0=y0)
-                y, flag = r.x, r.flag
+                y, ok = r.x, r.flag == 1
                 it += r.iterations
-            ok = flag == 1
         else:
             y0 = x if p == 0 else np.concatenate([x, np.zeros(p)])
             r = self._backend(backend).solve(H, f, A, lo, hi, sense, x0=y0, key=(id(plan), "lvl", k))
             y, ok, it = r.x, r.ok, r.iterations
-        return y, bool(ok and np.all(np.isfinite(y))), it
+        return _QPAnswer(y, bool(ok and np.all(np.isfinite(y))), it)
 
-    def _daqp(self, key, H, f, A, lo, hi, sense, x0) -> tuple[np.ndarray, int, int]:
-        """One DAQP solve of the QP ``key`` of the current plan: (y, exit flag, iterations).
+    def _daqp(self, key, H, f, A, lo, hi, sense, x0) -> QPResult:
+        """One DAQP solve of the QP ``key`` of the current plan: the last call's result (ok: exit
+        flag 1), its iterations those of all calls.
 
         Warm start: the multipliers of this QP's last solve (their signs give the active set it
         starts from), capped at WARM_ITER iterations; then (no warm start yet, or it failed) a cold
@@ -618,8 +717,8 @@ class PlanSolver:
         factorisation, ~100 us per level). Without the cap, one G1 tick's warm start cycled through
         the whole 50 ms budget (2000 iterations) and left no time for the fallbacks."""
         qp = self._qp_daqp
-        ws = self._ws
-        lam = ws["lam"].get(key)
+        lams = self._ws.lam
+        lam = lams.get(key)
         r = None
         if lam is not None and lam.shape[0] == A.shape[0]:
             r = qp.solve(H, f, A, lo, hi, sense, dual0=lam, iter_limit=WARM_ITER)
@@ -631,14 +730,14 @@ class PlanSolver:
                 r = qp.solve(H, f, A, lo, hi, sense, x0=x0, prox=(1e-8, 1e-14))
                 it += r.iterations
         if r.flag == 1:
-            ws["lam"][key] = r.lam
+            lams[key] = r.lam
         else:  # a failed solve's active set is no start
-            ws["lam"].pop(key, None)
-        return r.x, r.flag, it
+            lams.pop(key, None)
+        return r if it == r.iterations else r._replace(iterations=it)
 
-    def _reference(self, plan: Plan) -> tuple[np.ndarray | None, list[int]]:
+    def _reference(self, plan: Plan) -> ReferenceAnswer:
         """The plan's rows solved by the reference :class:`~wbc.solvers.hqp.HierarchicalQP` within
-        what is left of the time budget: (x or None, the soft levels it did not solve)."""
+        what is left of the time budget (x None if it did not solve them)."""
         levels = []
         for k, name in enumerate(plan.level_names):
             eqs, ins = plan.level_rows(k)
@@ -648,17 +747,18 @@ class PlanSolver:
         res = HierarchicalQP("daqp", max_iter=200, time_limit=max(self._left(), 1e-4),
                              retry_other=self.backend != "daqp").solve(levels, plan.n)
         if res.status not in ("solved", "degraded") or not np.all(np.isfinite(res.x)):
-            return None, []
-        return res.x, [k for k, rep in enumerate(res.levels) if rep.status != "ok" and not plan.level_hard[k]]
+            return ReferenceAnswer(None, [])
+        return ReferenceAnswer(res.x, [k for k, rep in enumerate(res.levels)
+                                       if rep.status != "ok" and not plan.level_hard[k]])
 
-    def _least_violation(self, plan: Plan, ws: dict) -> LeastViolation | None:
+    def _least_violation(self, plan: Plan, ws: PlanWorkspace) -> LeastViolation | None:
         """The hard rows' point of least squared violation (equalities, then inequalities; one
         DAQP call), None if there are no hard rows or it did not converge: computed at most once
         per solve (failure path only)."""
-        if "least_violation" in ws:
-            return ws["least_violation"]
+        if ws.least_violation_done:
+            return ws.least_violation
         res = None
-        mh = ws["mh"]
+        mh = ws.mh
         if mh:
             eq = plan.sense[:mh] == 5
             rows = np.concatenate([np.flatnonzero(eq), np.flatnonzero(~eq)])
@@ -670,22 +770,22 @@ class PlanSolver:
             bp = np.unique(np.array([b for b in (ne, mh) if b > 0] + [mh + plan.n], dtype=np.int32))
             x = self._qp_daqp.least_squares(A, np.maximum(lo, -BIG), np.minimum(hi, BIG), sense, bp)
             if np.all(np.isfinite(x)):
-                Gx = plan.G @ x
-                res = LeastViolation(x, Gx, *_worst_hard(plan, Gx))
-        ws["least_violation"] = res
+                res = _worst_hard(plan, x, plan.G @ x)
+        ws.least_violation, ws.least_violation_done = res, True
         return res
 
 
-def _banded(mh: int, s0: int, lo: np.ndarray, hi: np.ndarray, sense: np.ndarray):
-    """Copies of a level QP's bounds and senses with the soft levels' held equality rows (rows mh to
-    s0 of sense EQ) widened to HOLD (1 + |value|) bands, for DAQP (see PlanSolver._hold_level)."""
-    held = np.flatnonzero(sense[mh:s0] == 5) + mh
-    lo, hi, sense = lo.copy(), hi.copy(), sense.copy()
+def _banded(mh: int, s0: int, qp: _CascadeQP) -> _CascadeQP:
+    """A level QP with copies of its bounds and senses where the soft levels' held equality rows
+    (rows mh to s0 of sense EQ) are widened to HOLD (1 + |value|) bands, for DAQP (see
+    PlanSolver._hold_level)."""
+    held = np.flatnonzero(qp.sense[mh:s0] == 5) + mh
+    lo, hi, sense = qp.lo.copy(), qp.hi.copy(), qp.sense.copy()
     band = HOLD * (1.0 + np.abs(hi[held]))
     lo[held] = hi[held] - band
     hi[held] += band
     sense[held] = 0
-    return lo, hi, sense
+    return qp._replace(lo=lo, hi=hi, sense=sense)
 
 
 def _methods(used: dict[int, str], backend: str) -> str:
@@ -698,10 +798,14 @@ def _methods(used: dict[int, str], backend: str) -> str:
     return "+".join(names) or backend
 
 
-def _worst_hard(plan: Plan, Gx: np.ndarray) -> tuple[str, float]:
-    """The hard row group that ``G x`` violates most, and by how much (:func:`~wbc.solution.worst_group`)."""
+def _worst_hard(plan: Plan, x: np.ndarray, Gx: np.ndarray) -> LeastViolation:
+    """The point x (``Gx = plan.G @ x``) with the hard row group it violates most, and by how much
+    (:func:`~wbc.solution.worst_group`)."""
     err = np.maximum(plan.lo - Gx, Gx - plan.hi)
-    return worst_group(err, ((g.name, slice(g.start, g.stop)) for g in plan.groups if plan.level_hard[g.level]))
+    worst, violation = worst_group(err, ((g.name, slice(g.start, g.stop))
+                                         for g in plan.groups if plan.level_hard[g.level]))
+    return LeastViolation(x, Gx, worst, violation)
 
 
-__all__ = ["PlanSolver", "PlanOutcome", "BACKENDS"]
+__all__ = ["PlanSolver", "PlanOutcome", "PlanWorkspace", "StrictLevels", "LevelsAnswer", "ReferenceAnswer",
+           "BACKENDS"]
