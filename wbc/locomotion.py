@@ -76,6 +76,14 @@ class LocomotionGains:
     #: with the posture: with 1 the swing and posture rows pulled the base, solo12 sank and fell)
     base_weight: float | None = None
     force_reg: float = 1e-4
+    #: with the MPC planner: the weight (1/N^2, against the base task's 1 per (m/s^2)^2) of each
+    #: contact's force tracking ||F - F_mpc||^2 toward the MPC's force, on level 0 beside the base
+    #: task, so the QP realises the MPC's forces; None: the force regularisation ``force_reg`` on the
+    #: last level (as the Raibert planner does: there the base level decided the forces and a bound
+    #: planned 98 N where the MPC asked 163 N). 0.1: 10 N of force error cost as 3 m/s^2 of base
+    #: acceleration error (measured, go2 trot 1.5 m/s 3 s: rms QP - MPC f_z 33 N with None, 25 with
+    #: 0.01, 18 with 0.1, 16 with 1; benchmarks/RESULTS.md)
+    mpc_force_weight: float | None = 0.1
 
 
 @dataclass
@@ -133,16 +141,19 @@ class LocomotionController:
         self.touchdown_depth = touchdown_depth
         self._init_hip_offsets(robot)
         mu = prof.friction
-        self._build_stack(robot, mu, mode, n_faces, priority_levels)
+        track = planner == "mpc" and self.g.mpc_force_weight is not None
+        self._build_stack(robot, mu, mode, n_faces, priority_levels,
+                          self.g.mpc_force_weight if track else self.g.force_reg)
         # with the MPC the force regularisation pulls toward the MPC's forces (each contact's f_ref)
         self.formulation = InverseDynamics(robot, self.stack, list(self.contacts), backend=backend, dt=dt,
-                                           force_reference="contact" if planner == "mpc" else "weight_share")
+                                           force_reference="contact" if planner == "mpc" else "weight_share",
+                                           force_reg_level=0 if track else None)
         self.controller = WholeBodyController(robot, self.formulation)
         self.command = VelocityCommand(max_acc=max_acc)
         self.reference = BaseReference(q_stand[0], q_stand[1], 0.0, self.base_height, command=self.command)
         self.planner = planner
         self.mpc = (MPCPlanner(robot, self.scheduler, self.command, self.feet, self.hip_offsets, self.base_frame,
-                               mpc, mu, n_faces) if planner == "mpc" else None)
+                               mpc, mu, n_faces, ramp) if planner == "mpc" else None)
         if self.mpc is not None:
             self.mpc.base_reference = self.reference
         self._init_tick_state()
@@ -211,7 +222,8 @@ class LocomotionController:
             p = Tb.actInv(robot.frame_position(f))
             self.hip_offsets.append(np.array([p[0], p[1], 0.0]))
 
-    def _build_stack(self, robot: RobotModel, mu: float, mode: str, n_faces: int, priority_levels: int) -> None:
+    def _build_stack(self, robot: RobotModel, mu: float, mode: str, n_faces: int, priority_levels: int,
+                     reg_weight: float) -> None:
         """The point contacts (friction ``mu``, ``n_faces``-sided pyramids, normal force at most 2.5 m g),
         the base pose, swing and posture tasks (``base_weight`` resolved for ``mode``), and the stack's
         levels: ``mode="equal"`` all on level 0; ``priority_levels`` 2: base and swing on level 0, the
@@ -219,7 +231,7 @@ class LocomotionController:
         mass = robot.mass
         fmax = 2.5 * mass * 9.81
         self.contacts = [PointContact(f, robot, mu=mu, n_faces=n_faces, f_max=fmax,
-                                      reg_weight=self.g.force_reg) for f in self.feet]
+                                      reg_weight=reg_weight) for f in self.feet]
         g = self.g
         if g.base_weight is None:
             g.base_weight = 1.0 if mode == "priority" else 10.0

@@ -13,7 +13,8 @@ and the QP in U alone (eq. 28-31)::
 
     min_U  1/2 U^T H U + f^T U,     H = S_u^T Q S_u + R,    f = S_u^T Q (S_x x_0 - X_ref)
     s.t.   |f_x|, |f_y| <= mu f_z          (friction pyramid, 4 rows per foot and step)
-           f_min <= f_z <= f_max           (normal-force bounds, simple bounds)
+           f_min <= f_z <= s_k,i f_max     (normal-force bounds, simple bounds; s_k,i in [0, 1]
+                                            the WBC's force ramp, 1 unless given)
 
 Q = diag(q) per step (13 weights, the g entry 0) and R = r I (the force weight, N^-2). H is dense
 (nu x nu, nu = 3 x the foot-steps in contact, at most 12 N), the constraints sparse; the QP goes to
@@ -62,7 +63,9 @@ class MPCWeights:
 class MPCProblem:
     """One solve's data: ``x0`` (13), ``x_ref`` (N x 13, the states at steps 1..N), ``contact``
     (N x n_feet bool: foot in contact during step k), ``levers`` (N x n_feet x 3, foot - CoM in
-    world at step k), ``yaw`` (the linearisation yaw), ``dt`` [s]."""
+    world at step k), ``yaw`` (the linearisation yaw), ``dt`` [s]; ``f_scale`` (N x n_feet in
+    [0, 1], or None: all 1): the normal-force bound of foot i in step k is ``f_scale[k, i] f_max``
+    (the whole-body QP's contact force ramp, so the MPC plans only forces it can realise)."""
 
     x0: np.ndarray
     x_ref: np.ndarray
@@ -70,6 +73,7 @@ class MPCProblem:
     levers: np.ndarray
     yaw: float
     dt: float
+    f_scale: np.ndarray | None = None
 
 
 @dataclass
@@ -157,6 +161,12 @@ class ConvexMPC:
                 raise InputError(f"MPC problem {name} has a NaN or inf entry")
         if abs(p.dt - self.dt) > 1e-12:
             raise InputError(f"MPC problem dt {p.dt} differs from the MPC's step {self.dt}")
+        if p.f_scale is not None:
+            fs = p.f_scale
+            if np.shape(fs) != (N, nf):
+                raise InputError(f"MPC problem f_scale: expected shape {(N, nf)}, got {np.shape(fs)}")
+            if not np.all((fs >= 0.0) & (fs <= 1.0)):  # (False for NaN)
+                raise InputError("MPC problem f_scale must lie in [0, 1] (a fraction of f_max)")
 
     def build(self, p: MPCProblem) -> CondensedQP:
         """The condensed QP of ``p`` (module docstring)."""
@@ -183,6 +193,11 @@ class ConvexMPC:
         err = Sx @ p.x0 - p.x_ref.reshape(-1)
         f = Su.T @ (self._q * err)
         C, lo, hi = self._constraints(len(index))
+        if p.f_scale is not None:  # the normal-force bounds of this solve (the cached rows are read-only)
+            cap = self.f_max * p.f_scale[index[:, 0], index[:, 1]]
+            lo, hi = lo.copy(), hi.copy()
+            hi[2:3 * len(index):3] = cap
+            lo[2:3 * len(index):3] = np.minimum(self.f_min, cap)
         return CondensedQP(H, f, C, lo, hi, Sx, Su, index)
 
     def _input_blocks(self, disc: srb.Discretisation, yaw: float, levers: np.ndarray) -> np.ndarray:

@@ -104,7 +104,7 @@ class MPCPlanner:
     """
 
     def __init__(self, robot: RobotModel, scheduler, command, feet, hip_offsets, base_frame: str,
-                 config: MPCConfig | None = None, mu: float = 0.6, n_faces: int = 4):
+                 config: MPCConfig | None = None, mu: float = 0.6, n_faces: int = 4, ramp: float = 0.0):
         self.robot, self.scheduler, self.command = robot, scheduler, command
         self.feet, self.base_frame = list(feet), base_frame
         self.hip_offsets = [np.asarray(h, dtype=float)[:2].copy() for h in hip_offsets]
@@ -119,6 +119,9 @@ class MPCPlanner:
         self.mu = 0.9 * mu * math.cos(math.pi / n_faces) * (1.0 if n_faces == 4 else math.sqrt(0.5))
         self.mpc = ConvexMPC(self.body, self.config.horizon, self.config.dt, self.config.weights, mu=self.mu)
         self.period = 1.0 / self.config.rate
+        #: the whole-body QP's contact force ramp [s] (GaitScheduler.ramp_weight): the MPC's normal-force
+        #: bounds follow it (:meth:`force_scale`); 0: none
+        self.ramp = float(ramp)
         self.solution: MPCSolution | None = None
         self.t_solve = -math.inf
         self.solve_times: list[float] = []
@@ -153,8 +156,8 @@ class MPCPlanner:
         x_ref = self.reference(x0, self._lead(Tb, float(x0[2])))
         levers = self.levers(t, x0, x_ref, contact, landing)
         steps = max(1, int(round((t - self.t_solve) / self.config.dt))) if self.solution is not None else 1
-        sol = self.mpc.solve(MPCProblem(x0.copy(), x_ref, contact, levers, float(x0[2]), self.config.dt),
-                             shift=steps)
+        sol = self.mpc.solve(MPCProblem(x0.copy(), x_ref, contact, levers, float(x0[2]), self.config.dt,
+                                        self.force_scale(t, contact)), shift=steps)
         if not sol.ok:
             self.failures += 1
         self.solution, self.t_solve = sol, t
@@ -172,6 +175,32 @@ class MPCPlanner:
         for k in range(1, N):
             psi = ((t + (k + 0.5) * dt - t0) / sc.period) % 1.0
             out[k] = sc.stance_at(psi)
+        return out
+
+    def force_scale(self, t: float, contact: np.ndarray) -> np.ndarray | None:
+        """(N x 4) the whole-body QP's contact force ramp at each step's midpoint, ``S(since / ramp)
+        S(left / ramp)`` (:meth:`GaitScheduler.ramp_weight`: the fraction of f_max a contact may carry),
+        so that the MPC plans forces the QP can realise: step 0 from the scheduler's state (actual
+        touchdown, scheduled lift-off), step k from the gait's phase at t + (k + 1/2) dt; None without
+        a ramp or with all feet always down. Measured (go2 bound 1.0 m/s, ramp 20 ms of a 106 ms
+        stance): without it the MPC's f_z summed 187 N on average where the QP could realise 155 N."""
+        sc = self.scheduler.schedule
+        if self.ramp <= 0.0 or sc.duty >= 1.0:
+            return None
+        N, dt, T, d, r = self.config.horizon, self.config.dt, sc.period, sc.duty, self.ramp
+        t0 = self.scheduler.t0
+        st = self.scheduler.state
+        w = self.scheduler.ramp_weight
+        out = contact.astype(float)
+        for i in range(4):
+            if contact[0, i]:
+                out[0, i] = w(float(st.time_in_phase[i]) + 0.5 * dt, float(st.time_left[i]) - 0.5 * dt, r)
+        for k in range(1, N):
+            psi = ((t + (k + 0.5) * dt - t0) / T) % 1.0
+            for i in range(4):
+                if contact[k, i]:
+                    ph = sc.foot_phase(psi, i)
+                    out[k, i] = w(ph * T, (d - ph) * T, r)
         return out
 
     def _lead(self, Tb, yaw: float) -> tuple[float, float, float]:
