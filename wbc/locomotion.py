@@ -14,7 +14,8 @@ Per tick (``compute(t, q, v, contact)``): one model update (the tick's only Pino
    (``priority_levels=3`` splits level 0 into base pose, then swing feet: there the base level
    used the swing legs' inertia to correct the base, a swing foot did not lift and go2 fell in
    roll after ~2.6 s at 0.5 m/s); ``mode="equal"`` puts all tasks on one weighted level (base
-   weight 10 by default).
+   weight 10 by default). With the MPC planner the force regularisation is the tracking of the
+   MPC's forces and sits on level 0 beside the base task (``LocomotionGains.mpc_force_weight``).
 
 Standing manoeuvres (gait ``stand``): :meth:`LocomotionController.shift_base` moves the base (and
 with it the CoM) along a minimum-jerk ramp, :meth:`com_shift_for_support` gives the shift that puts

@@ -9,7 +9,8 @@ schedule; between solves, at every control tick, it gives the whole-body control
   steps) turned into a base pose (the CoM minus the base-to-CoM offset measured at the solve), its
   velocity, and the acceleration of the step's forces, ``a = sum f / m + g`` and
   ``omega-dot = I_w^-1 sum r x f``: in a flight phase this is the ballistic motion;
-* the contact force references ``f_i`` of the step (the QP's ``f_ref``, force_reference="contact");
+* the contact force references ``f_i`` of the step (the QP's ``f_ref``, force_reference="contact"),
+  planned under normal-force bounds that follow the QP's contact force ramp (:meth:`MPCPlanner.force_scale`);
 * footholds from the predicted velocity at touchdown ``v_td`` (Raibert, with the capture-point
   term of the linear inverted pendulum)::
 
@@ -183,7 +184,8 @@ class MPCPlanner:
         so that the MPC plans forces the QP can realise: step 0 from the scheduler's state (actual
         touchdown, scheduled lift-off), step k from the gait's phase at t + (k + 1/2) dt; None without
         a ramp or with all feet always down. Measured (go2 bound 1.0 m/s, ramp 20 ms of a 106 ms
-        stance): without it the MPC's f_z summed 187 N on average where the QP could realise 155 N."""
+        stance): without it the MPC's f_z summed over the feet averaged 187 N where the QP planned
+        155 N (10 s); with it 169 N against 153 N (6 s), and the bound held 10 s (it fell at 3.5 s)."""
         sc = self.scheduler.schedule
         if self.ramp <= 0.0 or sc.duty >= 1.0:
             return None
