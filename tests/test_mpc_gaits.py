@@ -120,7 +120,7 @@ def _sim(robot, gait, cmd, duration, **kw):
 def test_realised_forces_follow_the_mpc():
     """MuJoCo's measured normal forces follow the MPC's step forces (the QP's force references) on a
     go2 trot at 1.0 m/s, 1.5 s: rms over the ticks where the MPC loads a foot (f_z > 1 N), measured
-    13.9 N (22.6 N with the force tracking's weight 0, 23.7 N on main: there the QP's force
+    13.9 N (22.6 N with the force tracking's weight 0, 21.0 N on main: there the QP's force
     regularisation toward the MPC's forces sat on the last level with weight 1e-4)."""
     s = _sim("go2", "trot", (1.0, 0.0, 0.0), 1.5, record=True)
     log = s["log"]
@@ -154,8 +154,22 @@ def test_a1_pace_short():
 @pytest.mark.parametrize("robot,gait,cmd", [
     ("go2", "bound", (1.0, 0.0, 0.0)),   # measured vx 1.073
     ("a1", "pace", (0.8, 0.0, 0.0)),     # measured vx 0.747
+    ("go2", "gallop", (1.0, 0.0, 0.0)),  # measured vx 1.011 (main: fell at 0.48 s)
 ])
 def test_mpc_gaits_10s(robot, gait, cmd):
     s = _sim(robot, gait, cmd, 10.0)
     assert not s["fell"] and s["solver_failures"] == 0
     assert abs(s["mean_speed"]["vx"] - cmd[0]) <= 0.1 * cmd[0], s["mean_speed"]
+
+
+@pytest.mark.slow
+def test_go2_trot_survives_lateral_pushes():
+    """go2 trots at 1.0 m/s under the MPC through four lateral pushes of 1.0 m/s (tasks/
+    trot_push_lateral.toml: +y at 2, 6 s, -y at 4, 8 s; issue 22's push target). Measured: no fall,
+    vx 1.023, 0 failures (main, with the scenario file: no fall, vx 1.009)."""
+    from wbc.run import simulate
+    from wbc.scenario import load_scenario
+
+    s = simulate(load_scenario("trot_push_lateral"), progress=False, write_files=False, gait={"planner": "mpc"})
+    assert len(s["pushes"]) == 4 and not s["fell"] and s["solver_failures"] == 0
+    assert abs(s["mean_speed"]["vx"] - 1.0) <= 0.1
