@@ -154,7 +154,7 @@ def test_a1_pace_short():
 @pytest.mark.parametrize("robot,gait,cmd", [
     ("go2", "bound", (1.0, 0.0, 0.0)),   # measured vx 1.073
     ("a1", "pace", (0.8, 0.0, 0.0)),     # measured vx 0.747
-    ("go2", "gallop", (1.0, 0.0, 0.0)),  # measured vx 1.011 (main: fell at 0.48 s)
+    ("go2", "gallop", (2.0, 0.0, 0.0)),  # measured vx 1.896 (1.0 m/s: 1.011; main fell at 0.48 s at 1.0)
 ])
 def test_mpc_gaits_10s(robot, gait, cmd):
     s = _sim(robot, gait, cmd, 10.0)
