@@ -53,6 +53,18 @@ def test_force_scale_is_the_contact_ramp(go2):
     assert np.any((seen > 0.05) & (seen < 0.95)) and np.any(seen == 1.0)  # ramps and full stances both seen
 
 
+@pytest.mark.parametrize("gait,period,duty", [("trot", 0.475, 0.6), ("bound", None, None), ("pace", None, None)])
+def test_force_scale_stays_in_the_unit_interval(go2, gait, period, duty):
+    """Every tick of two periods: the ramp's quintic rounds to 1 + 2e-15 near its end (seen: a go2 trot
+    of period 0.475 s stopped at 0.04 s on ConvexMPC's [0, 1] check of f_scale)."""
+    ctl = LocomotionController(go2, gait=gait, period=period, duty=duty, planner="mpc")
+    mpc = ctl.mpc
+    for t in np.arange(0.0, 2.0 * ctl.scheduler.schedule.period, 1e-3):
+        st = ctl.scheduler.update(float(t))
+        s = mpc.force_scale(float(t), mpc.contact_schedule(float(t), st.stance))
+        assert np.all((s >= 0.0) & (s <= 1.0)), (t, s.max())
+
+
 def _trot_problem(robot, f_scale=None):
     """Diagonal FL+HR for 5 steps, then FR+HL, from rest to 1 m/s (as tests/test_mpc.py's problem)."""
     x0 = srb.state_from_robot(robot)

@@ -203,7 +203,9 @@ class MPCPlanner:
                 if contact[k, i]:
                     ph = sc.foot_phase(psi, i)
                     out[k, i] = w(ph * T, (d - ph) * T, r)
-        return out
+        # the quintic ramp rounds up to 2e-15 above 1 near its end (a go2 trot of period 0.475 s
+        # stopped at 0.04 s on ConvexMPC's [0, 1] check)
+        return np.minimum(out, 1.0, out=out)
 
     def _lead(self, Tb, yaw: float) -> tuple[float, float, float]:
         """The integrated reference's lead over the measured base (world xy, and yaw), clipped to
