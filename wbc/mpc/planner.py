@@ -9,7 +9,8 @@ schedule; between solves, at every control tick, it gives the whole-body control
   steps) turned into a base pose (the CoM minus the base-to-CoM offset measured at the solve), its
   velocity, and the acceleration of the step's forces, ``a = sum f / m + g`` and
   ``omega-dot = I_w^-1 sum r x f``: in a flight phase this is the ballistic motion;
-* the contact force references ``f_i`` of the step (the QP's ``f_ref``, force_reference="contact");
+* the contact force references ``f_i`` of the step (the QP's ``f_ref``, force_reference="contact"),
+  planned under normal-force bounds that follow the QP's contact force ramp (:meth:`MPCPlanner.force_scale`);
 * footholds from the predicted velocity at touchdown ``v_td`` (Raibert, with the capture-point
   term of the linear inverted pendulum)::
 
@@ -104,7 +105,7 @@ class MPCPlanner:
     """
 
     def __init__(self, robot: RobotModel, scheduler, command, feet, hip_offsets, base_frame: str,
-                 config: MPCConfig | None = None, mu: float = 0.6, n_faces: int = 4):
+                 config: MPCConfig | None = None, mu: float = 0.6, n_faces: int = 4, ramp: float = 0.0):
         self.robot, self.scheduler, self.command = robot, scheduler, command
         self.feet, self.base_frame = list(feet), base_frame
         self.hip_offsets = [np.asarray(h, dtype=float)[:2].copy() for h in hip_offsets]
@@ -119,6 +120,9 @@ class MPCPlanner:
         self.mu = 0.9 * mu * math.cos(math.pi / n_faces) * (1.0 if n_faces == 4 else math.sqrt(0.5))
         self.mpc = ConvexMPC(self.body, self.config.horizon, self.config.dt, self.config.weights, mu=self.mu)
         self.period = 1.0 / self.config.rate
+        #: the whole-body QP's contact force ramp [s] (GaitScheduler.ramp_weight): the MPC's normal-force
+        #: bounds follow it (:meth:`force_scale`); 0: none
+        self.ramp = float(ramp)
         self.solution: MPCSolution | None = None
         self.t_solve = -math.inf
         self.solve_times: list[float] = []
@@ -153,8 +157,8 @@ class MPCPlanner:
         x_ref = self.reference(x0, self._lead(Tb, float(x0[2])))
         levers = self.levers(t, x0, x_ref, contact, landing)
         steps = max(1, int(round((t - self.t_solve) / self.config.dt))) if self.solution is not None else 1
-        sol = self.mpc.solve(MPCProblem(x0.copy(), x_ref, contact, levers, float(x0[2]), self.config.dt),
-                             shift=steps)
+        sol = self.mpc.solve(MPCProblem(x0.copy(), x_ref, contact, levers, float(x0[2]), self.config.dt,
+                                        self.force_scale(t, contact)), shift=steps)
         if not sol.ok:
             self.failures += 1
         self.solution, self.t_solve = sol, t
@@ -173,6 +177,35 @@ class MPCPlanner:
             psi = ((t + (k + 0.5) * dt - t0) / sc.period) % 1.0
             out[k] = sc.stance_at(psi)
         return out
+
+    def force_scale(self, t: float, contact: np.ndarray) -> np.ndarray | None:
+        """(N x 4) the whole-body QP's contact force ramp at each step's midpoint, ``S(since / ramp)
+        S(left / ramp)`` (:meth:`GaitScheduler.ramp_weight`: the fraction of f_max a contact may carry),
+        so that the MPC plans forces the QP can realise: step 0 from the scheduler's state (actual
+        touchdown, scheduled lift-off), step k from the gait's phase at t + (k + 1/2) dt; None without
+        a ramp or with all feet always down. Measured (go2 bound 1.0 m/s, ramp 20 ms of a 106 ms
+        stance): without it the MPC's f_z summed over the feet averaged 187 N where the QP planned
+        155 N (10 s); with it 169 N against 153 N (6 s), and the bound held 10 s (it fell at 3.5 s)."""
+        sc = self.scheduler.schedule
+        if self.ramp <= 0.0 or sc.duty >= 1.0:
+            return None
+        N, dt, T, d, r = self.config.horizon, self.config.dt, sc.period, sc.duty, self.ramp
+        t0 = self.scheduler.t0
+        st = self.scheduler.state
+        w = self.scheduler.ramp_weight
+        out = contact.astype(float)
+        for i in range(4):
+            if contact[0, i]:
+                out[0, i] = w(float(st.time_in_phase[i]) + 0.5 * dt, float(st.time_left[i]) - 0.5 * dt, r)
+        for k in range(1, N):
+            psi = ((t + (k + 0.5) * dt - t0) / T) % 1.0
+            for i in range(4):
+                if contact[k, i]:
+                    ph = sc.foot_phase(psi, i)
+                    out[k, i] = w(ph * T, (d - ph) * T, r)
+        # the quintic ramp rounds up to 2e-15 above 1 near its end (a go2 trot of period 0.475 s
+        # stopped at 0.04 s on ConvexMPC's [0, 1] check)
+        return np.minimum(out, 1.0, out=out)
 
     def _lead(self, Tb, yaw: float) -> tuple[float, float, float]:
         """The integrated reference's lead over the measured base (world xy, and yaw), clipped to
