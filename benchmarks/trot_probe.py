@@ -1,6 +1,6 @@
 import sys; sys.path.insert(0,'/work/main')
 import wbc, numpy as np, time, pinocchio as pin
-from wbc.locomotion import LocomotionController, LocomotionGains
+from wbc.quadruped_control import LocomotionController, LocomotionGains
 from wbc.plants import MujocoPlant
 name=sys.argv[1]; vx=float(sys.argv[2]); T=float(sys.argv[3]); gait=sys.argv[4]
 kw=eval(sys.argv[5]) if len(sys.argv)>5 else {}

@@ -76,7 +76,7 @@ def install(timer: PartTimer) -> None:
     from wbc.gaits.command import BaseReference
     from wbc.gaits.scheduler import GaitScheduler
     from wbc.gaits.swing import SwingTrajectory
-    from wbc.locomotion import LocomotionController
+    from wbc.quadruped_control import LocomotionController
     from wbc.model.robot import RobotModel
     from wbc.plants.mujoco_plant import MujocoPlant
     from wbc.solvers.qp import PlanSolver

@@ -195,7 +195,7 @@ def test_default_profile_runs_inverse_dynamics():
 
 
 def test_locomotion_on_a_robot_without_feet_asks_for_a_profile():
-    from wbc.locomotion import LocomotionController
+    from wbc.quadruped_control import LocomotionController
 
     robot = wbc.load_robot("tiago_no_hand")
     with pytest.raises(ConfigError, match="Write a profile") as ei:

@@ -15,7 +15,7 @@ import pytest
 
 import wbc
 from wbc.errors import ConfigError
-from wbc.locomotion import LocomotionController
+from wbc.quadruped_control import LocomotionController
 from wbc.plants import MujocoPlant
 
 from _reference import tape, torque_limits

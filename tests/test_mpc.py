@@ -232,7 +232,7 @@ def test_mpc_forces_inside_the_wbc_pyramid(go2):
     derivation: the faces' normals along +-x, +-y at distance mu cos(pi/n) from the axis). An
     acceleration from 0 to 1 m/s in 0.25 s pushes the tangential forces to their bound (measured
     0.445 = 0.9 x 0.495 here; 0.63 on main, whose MPC used 0.9 mu: outside the QP's pyramid)."""
-    from wbc.locomotion import LocomotionController
+    from wbc.quadruped_control import LocomotionController
 
     ctl = LocomotionController(go2, planner="mpc")
     p = _problem(go2, vx=1.0, wz=0.0, yaw=0.0, roll=0.0, v0=0.0)

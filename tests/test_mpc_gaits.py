@@ -1,4 +1,4 @@
-"""The MPC-planned gaits' whole-body side (wbc/locomotion.py, wbc/mpc/planner.py): the MPC plans inside
+"""The MPC-planned gaits' whole-body side (wbc/quadruped_control.py, wbc/mpc/planner.py): the MPC plans inside
 the whole-body QP's contact force ramp, the QP realises the MPC's contact forces (MuJoCo's measured
 forces against the MPC's), and the bound and the pace in closed loop."""
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from wbc.errors import InputError, WbcError
-from wbc.locomotion import LocomotionController
+from wbc.quadruped_control import LocomotionController
 from wbc.model.loader import load_robot
 from wbc.mpc import srb
 from wbc.mpc.convex_mpc import ConvexMPC, MPCProblem, MPCWeights
@@ -113,7 +113,7 @@ def test_bad_force_scale_is_named(go2):
 
 
 def test_bad_mpc_force_weight_is_named(go2):
-    from wbc.locomotion import LocomotionGains
+    from wbc.quadruped_control import LocomotionGains
 
     with pytest.raises(WbcError, match="reg_weight|weight"):
         LocomotionController(go2, planner="mpc", gains=LocomotionGains(mpc_force_weight=-1.0))

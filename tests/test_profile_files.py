@@ -14,7 +14,7 @@ import pytest
 
 import wbc
 from wbc.errors import ConfigError
-from wbc.locomotion import LocomotionController
+from wbc.quadruped_control import LocomotionController
 from wbc.model.loader import require_feet
 
 

@@ -17,7 +17,7 @@ import pytest
 import wbc
 from wbc.errors import ConfigError, InputError
 from wbc.gaits.touchdown import BlindTerrain, GroundEstimate
-from wbc.locomotion import LocomotionController
+from wbc.quadruped_control import LocomotionController
 from wbc.plants import MujocoPlant
 from wbc.run import simulate
 from wbc.scenario import load_scenario

@@ -16,7 +16,7 @@ import wbc
 from wbc.errors import ConfigError, ModelError
 from wbc.gaits.command import InfeasibleCommandError
 from wbc.gaits.dcm import DCMPlan, ZmpSegment, dcm_control, lipm_flow, lipm_omega
-from wbc.gaits.footsteps import LEFT, RIGHT, FootstepPlanner, StepLimits, foot_point, zmp_segments
+from wbc.gaits.biped_footsteps import LEFT, RIGHT, FootstepPlanner, StepLimits, foot_point, zmp_segments
 from wbc.gaits.support import convex_hull, polygon_margin, project_to_polygon, support_polygon
 
 from _reference import tape, torque_limits
@@ -327,7 +327,7 @@ def test_walking_rejects_non_humanoids_and_robots_without_soles(tmp_path):
     from wbc.profiles import load_profile
     from wbc.run_humanoid import simulate_humanoid
     from wbc.scenario import Scenario
-    from wbc.walking import WalkingController
+    from wbc.biped_walking import WalkingController
 
     with pytest.raises(ConfigError, match="biped"):
         WalkingController(wbc.load_robot("solo12"))
@@ -350,7 +350,7 @@ def test_walking_rejects_non_humanoids_and_robots_without_soles(tmp_path):
 def test_walking_command_beyond_the_step_limits_is_an_error():
     from wbc.run_humanoid import simulate_humanoid
     from wbc.scenario import Scenario
-    from wbc.walking import WalkingController
+    from wbc.biped_walking import WalkingController
 
     talos = wbc.load_robot("talos")
     ctl = WalkingController(talos)
@@ -482,7 +482,7 @@ def test_g1_walks_at_0p3_short():
 def test_walking_angular_momentum_feedforward_moves_the_com_command():
     """The CoM acceleration command is the LIPM one plus the ZMP shift of the angular-momentum
     rate: c'' = w^2 (c - p) + (-Ldot_y, Ldot_x) / (m z)."""
-    from wbc.walking import WalkingController
+    from wbc.biped_walking import WalkingController
 
     robot = wbc.load_robot("g1")
     ctl = WalkingController(robot)
@@ -503,7 +503,7 @@ def test_walking_zmp_clamp_blends_toward_the_loaded_sole():
     loaded sole alone when the other's force bound is zero, and in between, by the share of the
     weight the ramped sole may carry (w f_max / (m g), f_max = 2 m g), while it ramps."""
     from wbc.gaits.support import project_to_polygon, support_polygon
-    from wbc.walking import WalkingController
+    from wbc.biped_walking import WalkingController
 
     ctl = WalkingController(wbc.load_robot("g1"))
     mid = ctl._midpoint()
@@ -520,7 +520,7 @@ def test_walking_lift_gate_holds_the_double_support_while_the_dcm_is_beyond_reac
     end and the later steps shift by a tick) while the DCM predicted at the next touchdown, run
     from the stance sole's inner CoP edge, lies laterally beyond the farthest landing (width +
     max_lateral) less the gate margin; a DCM between the feet does not hold it."""
-    from wbc.walking import WalkingController
+    from wbc.biped_walking import WalkingController
 
     ctl = WalkingController(wbc.load_robot("g1"))
     # the right foot just landed (stance of the next step, a left swing)

@@ -17,7 +17,7 @@ The keys (units SI, per-joint lists in the model's actuated-joint order)::
     name, description         strings
     floating_base             true | false (optional: the loader decides)
     base_frame, end_effector, torso_frame  frame names (checked against the model when it is loaded;
-                              torso_frame: the frame a walking biped holds upright, wbc.walking)
+                              torso_frame: the frame a walking biped holds upright, wbc.biped_walking)
     [source]                  example_robot_data = NAME | urdf = PATH; package_dirs = [PATH, ...]
     [feet]                    frames = [distinct frame names]; radius >= 0 (m);
                               sole = [lxp, lxn, lyp, lyn] (m, each > 0) for flat feet
@@ -75,7 +75,7 @@ GAIN_KEYS = frozenset({
 
 _TOP = {"name", "description", "source", "floating_base", "base_frame", "end_effector", "torso_frame", "feet",
         "posture", "limits", "contact", "dynamics", "gains", "actuation", "frames", "walk", "mpc"}
-#: [walk] (bipeds, wbc.walking): step width, single / double support durations, swing height (m, s),
+#: [walk] (bipeds, wbc.biped_walking): step width, single / double support durations, swing height (m, s),
 #: step limits (m, m, rad); every value > 0
 WALK_KEYS = frozenset({"step_width", "t_single", "t_double", "swing_height", "max_step_length",
                        "max_step_lateral", "max_step_yaw"})
@@ -111,7 +111,7 @@ class RobotProfile:
     floating_base: bool | None = None
     base_frame: str | None = None
     end_effector: str | None = None
-    #: the torso frame a walking biped keeps upright (wbc.walking; its base frame is the pelvis)
+    #: the torso frame a walking biped keeps upright (wbc.biped_walking; its base frame is the pelvis)
     torso_frame: str | None = None
     feet: tuple[str, ...] = ()
     foot_radius: float = 0.02
@@ -136,7 +136,7 @@ class RobotProfile:
     #: frame (m))``: e.g. a sole frame on the sole surface of a URDF without one (``[frames.NAME]
     #: parent = "...", xyz = [x, y, z]`` in the TOML)
     frames: tuple[tuple[str, str, tuple[float, float, float]], ...] = ()
-    #: biped walking parameters (``[walk]``, see WALK_KEYS and wbc.walking)
+    #: biped walking parameters (``[walk]``, see WALK_KEYS and wbc.biped_walking)
     walk: dict[str, float] = field(default_factory=dict)
     #: convex-MPC settings (``[mpc]``, see MPC_KEYS and wbc.mpc.planner.MPCConfig)
     mpc: dict[str, Any] = field(default_factory=dict)

@@ -36,7 +36,7 @@ from .closed_loop import (TIMING_KEYS, LoopOptions, LoopResult, Record, build_pl
 from .errors import ConfigError
 from .gaits.command import InfeasibleCommandError, check_feasible
 from .gaits.touchdown import BlindTerrain
-from .locomotion import LocomotionController, LocomotionGains
+from .quadruped_control import LocomotionController, LocomotionGains
 from .mpc.feasibility import check_command as mpc_check_command
 from .mpc.planner import MPCConfig
 from .perturb import Perturbations

@@ -34,7 +34,7 @@ from .gaits.support import polygon_margin, support_polygon
 from .perturb import Perturbations
 from .scenario import Scenario
 from .viewer.output import write_run
-from .walking import WalkingController, WalkingGains
+from .biped_walking import WalkingController, WalkingGains
 
 #: gaits a humanoid scenario may name (a quadruped gait such as "trot" is a ConfigError)
 HUMANOID_GAITS = ("walk", "biped", "stand")

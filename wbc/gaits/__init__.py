@@ -6,14 +6,14 @@ Pure, allocation-free per step, independent of the controller. Leg order everywh
 * :mod:`.scheduler` - :class:`GaitSchedule`, presets :data:`GAITS`, :func:`make_gait`,
   :class:`GaitScheduler` (phases, contacts, early / late touchdown, contact weights, gait switch)
 * :mod:`.swing` - :class:`SwingTrajectory` (quintic swing with apex, retarget, late descent)
-* :mod:`.footstep` - :func:`raibert_target`, :func:`max_step_from_leg_length`
+* :mod:`.raibert` - :func:`raibert_target`, :func:`max_step_from_leg_length`
 * :mod:`.command` - :class:`VelocityCommand`, :class:`BaseReference`, :func:`check_feasible`
 * :mod:`.table` - the gait table ``gaits.toml`` (gaits as data): :func:`load_gaits`, :func:`gait_spec`,
   :func:`gait_schedule`
 """
 
 from .command import BaseReference, InfeasibleCommandError, VelocityCommand, check_feasible
-from .footstep import max_step_from_leg_length, raibert_target
+from .raibert import max_step_from_leg_length, raibert_target
 from .scheduler import (FL, FR, GAITS, HL, HR, LEG_NAMES, GaitSchedule, GaitScheduler, GaitState,
                         make_gait, smoothstep5)
 from .swing import SwingTrajectory, quintic_coefficients, quintic_eval

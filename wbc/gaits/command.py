@@ -24,7 +24,7 @@ import math
 import numpy as np
 
 from ..errors import InputError
-from .footstep import max_step_from_leg_length
+from .raibert import max_step_from_leg_length
 from .scheduler import GaitSchedule, make_gait
 
 

@@ -1,6 +1,6 @@
 """The MPC planner of a quadruped: convex MPC at its rate, its prediction and forces for the 1 kHz WBC.
 
-:class:`MPCPlanner` is the planner the :class:`~wbc.locomotion.LocomotionController` consults when
+:class:`MPCPlanner` is the planner the :class:`~wbc.quadruped_control.LocomotionController` consults when
 built with ``planner="mpc"`` (beside the default Raibert one). Every ``period = 1 / rate`` s it
 solves the convex MPC (:mod:`wbc.mpc.convex_mpc`) from the measured state over the gait's contact
 schedule; between solves, at every control tick, it gives the whole-body controller:
@@ -16,7 +16,7 @@ schedule; between solves, at every control tick, it gives the whole-body control
 
       p = hip(t_td) + v_td T_st / 2 + sqrt(h / g) (v_td - v_cmd) + 1/2 sqrt(h / g) (v_td x w)
 
-  (:func:`wbc.gaits.footstep.raibert_target` with ``k_v = sqrt(h / g)``, the capture-point offset of
+  (:func:`wbc.gaits.raibert.raibert_target` with ``k_v = sqrt(h / g)``, the capture-point offset of
   the velocity error; Raibert 1986, Pratt et al. 2006).
 
 The MPC's reference: from the measured CoM and yaw, the commanded body velocity held over the
@@ -37,7 +37,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ConfigError
-from ..gaits.footstep import raibert_target
+from ..gaits.raibert import raibert_target
 from ..model.robot import RobotModel
 from ..profiles import MPC_KEYS
 from . import srb

@@ -25,7 +25,7 @@ Parameters (axis names and ``[base]`` keys) and units:
 robot             robot profile name (or .toml path) that can run the scenario (4 feet)  --
 command           ``[vx, vy, wz]`` body velocity command (m/s, m/s, rad/s)               scenario's
 vx, vy, wz        one component of the command (applied after ``command``)               --
-gains.NAME        a :class:`wbc.locomotion.LocomotionGains` field (``[axes.gains.NAME]``) scenario's
+gains.NAME        a :class:`wbc.quadruped_control.LocomotionGains` field (``[axes.gains.NAME]``) scenario's
 push_size         base velocity change of one push (m/s); 0: no push                     0
 push_direction    its direction in the world x-y plane (deg; 0 = +x, the robot's start   0
                   heading; 90 = +y, its left)
@@ -84,7 +84,7 @@ DEFAULT_LIMIT_FLOOR_S = 120.0
 
 
 def _gain_names() -> tuple[str, ...]:
-    from ..locomotion import LocomotionGains
+    from ..quadruped_control import LocomotionGains
 
     return tuple(f.name for f in dataclasses.fields(LocomotionGains))
 

@@ -44,7 +44,7 @@ from .controller import ControlOutput, WholeBodyController
 from .errors import ConfigError, InputError
 from .formulations.inverse_dynamics import InverseDynamics
 from .gaits.command import BaseReference, VelocityCommand
-from .gaits.footstep import raibert_target
+from .gaits.raibert import raibert_target
 from .gaits.scheduler import GaitScheduler, make_gait, smoothstep5
 from .gaits.swing import SwingTrajectory
 from .gaits.touchdown import BlindTerrain, GroundEstimate

@@ -3,7 +3,7 @@
 Per tick (``compute(t, q, v, contact)``):
 
 1. the velocity command (:class:`~wbc.gaits.command.VelocityCommand`, acceleration limited) is
-   stepped; footsteps (:class:`~wbc.gaits.footsteps.FootstepPlanner`) are planned ``horizon``
+   stepped; footsteps (:class:`~wbc.gaits.biped_footsteps.FootstepPlanner`) are planned ``horizon``
    steps ahead at every step boundary (and at the start and stop of a walk);
 2. the ZMP plan of those steps gives the DCM reference (:class:`~wbc.gaits.dcm.DCMPlan`,
    Englsberger et al. 2015); the measured DCM ``xi = c + c' / w`` is fed back into a ZMP command
@@ -65,7 +65,7 @@ from .errors import ConfigError, InputError
 from .formulations.inverse_dynamics import InverseDynamics
 from .gaits.command import VelocityCommand
 from .gaits.dcm import DCMPlan, ZmpSegment, dcm_control, lipm_omega
-from .gaits.footsteps import LEFT, RIGHT, FootstepPlanner, Step, StepLimits, foot_point, zmp_segments
+from .gaits.biped_footsteps import LEFT, RIGHT, FootstepPlanner, Step, StepLimits, foot_point, zmp_segments
 from .gaits.scheduler import smoothstep5
 from .gaits.support import project_to_polygon, support_polygon
 from .gaits.swing import SwingTrajectory, quintic_coefficients, quintic_eval
