@@ -426,18 +426,18 @@ def test_go2_mpc_pronk_flight_phases():
 @pytest.mark.parametrize("robot,gait,cmd,period,duty", [
     ("go2", "trot", (1.5, 0.0, 0.0), 0.3, 0.5),
     ("go2", "trot", (0.0, 0.0, 1.5), None, None),
-    ("go2", "trot", (1.0, 0.0, 0.0), None, None),
     ("go2", "trot", (0.0, 0.5, 0.0), None, None),
     # with the QP tracking the MPC's forces (branch agile2) the combined turn's vy overshoots:
     # measured 0.366 (+22 %; 0.324 before); flags 0.3 / 0.5 and 0.35 / 0.5: 0.371, 0.382; the trot
     # preset 0.194 (benchmarks/RESULTS.md): a regression, marked as such until it is fixed
     pytest.param("go2", "trot", (1.0, 0.3, 0.5), 0.4, 0.55,
                  marks=pytest.mark.xfail(strict=True, reason="vy 0.366 of 0.3 (+22 %), measured")),
-    ("go2", "flying_trot", (1.0, 0.0, 0.0), None, None),
     ("go2", "flying_trot", (1.5, 0.0, 0.0), None, None),
     ("solo12", "trot", (0.8, 0.0, 0.0), None, None),
-    ("go2", "pronk", (0.3, 0.0, 0.0), None, None),
     ("a1", "pronk", (0.5, 0.0, 0.0), None, None),
+    # not run here (the suite's 20 minutes), measured in benchmarks/RESULTS.md: go2 trot 1.0 (vx
+    # 0.942; 10 s at 1.0 m/s run by test_mpc_gaits' lateral pushes), go2 flying trot 1.0 (0.996),
+    # go2 pronk 0.3 (0.302; its flight phases: test_go2_mpc_pronk_flight_phases)
 ])
 def test_mpc_runs_10s(robot, gait, cmd, period, duty):
     s = _sim(robot, "mpc", gait, cmd, 10.0, period, duty)

@@ -145,32 +145,17 @@ def test_realised_forces_follow_the_mpc():
 
 
 @pytest.mark.slow
-def test_go2_bound_short():
-    """go2 bounds at 1.0 m/s for 2 s (on main it fell at 0.36 s: the pitch diverged in the first
-    front-only stance)."""
-    s = _sim("go2", "bound", (1.0, 0.0, 0.0), 2.0)
-    assert not s["fell"] and s["solver_failures"] == 0 and s["gait"] == "bound"
-    assert s["mpc"]["failures"] == 0
-    assert s["mean_speed"]["vx"] > 0.7   # mean over [1, 2] s (the command ramps at 1 m/s^2; measured 1.03)
-
-
-@pytest.mark.slow
-def test_a1_pace_short():
-    """a1 paces at 0.8 m/s for 2 s (on main it fell at 0.66 s, rolling)."""
-    s = _sim("a1", "pace", (0.8, 0.0, 0.0), 2.0)
-    assert not s["fell"] and s["solver_failures"] == 0 and s["gait"] == "pace"
-    assert s["mean_speed"]["vx"] > 0.55   # mean over [1, 2] s (measured 0.73)
-
-
-@pytest.mark.slow
 @pytest.mark.parametrize("robot,gait,cmd", [
     ("go2", "bound", (1.0, 0.0, 0.0)),   # measured vx 1.073
     ("a1", "pace", (0.8, 0.0, 0.0)),     # measured vx 0.747
     ("go2", "gallop", (2.0, 0.0, 0.0)),  # measured vx 1.896 (1.0 m/s: 1.011; main fell at 0.48 s at 1.0)
 ])
 def test_mpc_gaits_10s(robot, gait, cmd):
+    """10 s of each dynamic gait (on 7128f3c the bound fell at 0.36 s, the pace at 0.66 s rolling,
+    the gallop at 1.0 m/s at 0.48 s)."""
     s = _sim(robot, gait, cmd, 10.0)
-    assert not s["fell"] and s["solver_failures"] == 0
+    assert not s["fell"] and s["solver_failures"] == 0 and s["gait"] == gait
+    assert s["mpc"]["failures"] == 0
     assert abs(s["mean_speed"]["vx"] - cmd[0]) <= 0.1 * cmd[0], s["mean_speed"]
 
 
