@@ -7,6 +7,7 @@ module that changes its robot (limits, a payload) keeps a private copy that way.
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 import wbc
@@ -28,6 +29,15 @@ def solo12():
 def talos():
     """The Talos humanoid (robots/talos.toml), floating base, two flat soles."""
     return wbc.load_robot("talos")
+
+
+@pytest.fixture(scope="module")
+def go2():
+    """The go2 quadruped (robots/go2.toml) updated at its standing configuration, at rest; one per
+    test module (the MPC tests build controllers that move its state)."""
+    r = wbc.load_robot("go2")
+    r.update(r.standing_configuration(), np.zeros(r.nv))
+    return r
 
 
 def pytest_collection_modifyitems(config, items):

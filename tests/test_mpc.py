@@ -22,13 +22,6 @@ from wbc.solvers.backends import QPSettings, make_backend
 N, DT = 10, 0.025
 
 
-@pytest.fixture(scope="module")
-def go2():
-    r = load_robot("go2")
-    r.update(r.standing_configuration(), np.zeros(r.nv))
-    return r
-
-
 def _problem(robot, vx=1.0, wz=0.3, yaw=0.4, roll=0.05, v0=0.2):
     """A trot's problem: diagonal FL+HR for 5 steps, then FR+HL, from v0 to vx, turning at wz."""
     x0 = srb.state_from_robot(robot)
@@ -431,7 +424,7 @@ def test_go2_mpc_pronk_flight_phases():
     # measured 0.366 (+22 %; 0.324 before); flags 0.3 / 0.5 and 0.35 / 0.5: 0.371, 0.382; the trot
     # preset 0.194 (benchmarks/RESULTS.md): a regression, marked as such until it is fixed
     pytest.param("go2", "trot", (1.0, 0.3, 0.5), 0.4, 0.55,
-                 marks=pytest.mark.xfail(strict=True, reason="vy 0.366 of 0.3 (+22 %), measured")),
+                 marks=pytest.mark.xfail(strict=True, reason="known regression since the whole-body QP tracks the MPC's forces (issue 22): vy 0.366 of 0.3 (+22 %), measured; benchmarks/RESULTS.md")),
     ("go2", "flying_trot", (1.5, 0.0, 0.0), None, None),
     ("solo12", "trot", (0.8, 0.0, 0.0), None, None),
     ("a1", "pronk", (0.5, 0.0, 0.0), None, None),

@@ -9,18 +9,10 @@ import pytest
 
 from wbc.errors import InputError, WbcError
 from wbc.quadruped_control import LocomotionController
-from wbc.model.loader import load_robot
 from wbc.mpc import srb
 from wbc.mpc.convex_mpc import ConvexMPC, MPCProblem, MPCWeights
 
 N, DT = 10, 0.025
-
-
-@pytest.fixture(scope="module")
-def go2():
-    r = load_robot("go2")
-    r.update(r.standing_configuration(), np.zeros(r.nv))
-    return r
 
 
 def _smooth(x: float) -> float:
