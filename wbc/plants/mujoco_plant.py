@@ -93,6 +93,7 @@ convert. Because the linear velocities differ by the base rotation R, MuJoCo's m
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 import mujoco
@@ -106,6 +107,8 @@ from ..model.robot import RobotModel
 from ..tasks.collision import Shape
 from ..terrain import Terrain, add_terrain_geoms
 from .agreement import check_agreement
+
+_isfinite = math.isfinite
 
 DEFAULT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
 DEFAULT_TIMECONST = 0.005
@@ -309,6 +312,23 @@ class MujocoPlant:
         self._require_contact_geometry(feet)
         self._Mbuf = np.zeros((self._model.nv, self._model.nv))
         self._cf = np.zeros(6)
+        self._index_state()
+
+    def _index_state(self) -> None:
+        """The index arrays of :meth:`state` (one take per joint kind instead of a loop over the
+        joints: 86 -> 12 us on solo12, CPU time) and of the contact reads (geom id -> foot index,
+        -1 for any other geom)."""
+        qadr = self._model.jnt_qposadr
+        plain = [(iq, int(qadr[j])) for j, (kind, iq, _) in enumerate(self._joints) if kind in ("hinge", "slide")]
+        unb = [(iq, int(qadr[j])) for j, (kind, iq, _) in enumerate(self._joints) if kind == "hinge_unbounded"]
+        free = [(iq, iv, int(qadr[j])) for j, (kind, iq, iv) in enumerate(self._joints) if kind == "free"]
+        self._q_plain = np.array([a for a, _ in plain], dtype=np.intp)
+        self._mj_plain = np.array([b for _, b in plain], dtype=np.intp)
+        self._q_unb = np.array([a for a, _ in unb], dtype=np.intp)
+        self._mj_unb = np.array([b for _, b in unb], dtype=np.intp)
+        self._free = free[0] if free else None  # (the root joint only: checked at build)
+        self._geom_foot = np.full(self._model.ngeom, -1, dtype=np.intp)
+        self._geom_foot[self._foot_geom_ids] = np.arange(len(self.feet))
 
     # ------------------------------------------------------------------ model building
     def _build(self) -> None:
@@ -674,25 +694,31 @@ class MujocoPlant:
         return qpos, qvel
 
     def mj_to_pin(self, qpos, qvel) -> tuple[np.ndarray, np.ndarray]:
-        """MuJoCo (qpos, qvel) -> Pinocchio (q, v)."""
-        qpos = vector(qpos, self._model.nq, "qpos")
-        qvel = vector(qvel, self._model.nv, "qvel")
+        """MuJoCo (qpos, qvel) -> Pinocchio (q, v).
+
+        Raises:
+            InputError: a qpos or qvel of the wrong size or with a NaN / inf entry."""
+        return self._to_pin(vector(qpos, self._model.nq, "qpos"), vector(qvel, self._model.nv, "qvel"))
+
+    def _to_pin(self, qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`mj_to_pin` of checked arrays: the free root joint's pose (MuJoCo's wxyz quaternion,
+        normalised, to Pinocchio's joint frame) and its linear velocity (world -> base axes), the
+        bounded joints copied, an unbounded hinge's angle as (cos, sin)."""
         q = np.empty(self.robot.nq)
         v = qvel.copy()
-        pm = self.robot.model
-        for j, (kind, iq, iv) in enumerate(self._joints, start=1):
-            a = self._model.jnt_qposadr[j - 1]
-            if kind == "free":
-                w = qpos[a + 3:a + 7]
-                w = w / np.linalg.norm(w)
-                Mw = pin.SE3(pin.Quaternion(w[0], w[1], w[2], w[3]).toRotationMatrix(), qpos[a:a + 3].copy())
-                M = pm.jointPlacements[1].inverse() * Mw
-                q[iq:iq + 7] = pin.SE3ToXYZQUAT(M)
-                v[iv:iv + 3] = Mw.rotation.T @ qvel[iv:iv + 3]
-            elif kind == "hinge_unbounded":
-                q[iq], q[iq + 1] = np.cos(qpos[a]), np.sin(qpos[a])
-            else:
-                q[iq] = qpos[a]
+        q[self._q_plain] = qpos[self._mj_plain]
+        if self._q_unb.size:
+            ang = qpos[self._mj_unb]
+            q[self._q_unb] = np.cos(ang)
+            q[self._q_unb + 1] = np.sin(ang)
+        if self._free is not None:
+            iq, iv, a = self._free
+            w = qpos[a + 3:a + 7]
+            w = w / np.linalg.norm(w)
+            Mw = pin.SE3(pin.Quaternion(w[0], w[1], w[2], w[3]).toRotationMatrix(), qpos[a:a + 3].copy())
+            M = self.robot.model.jointPlacements[1].inverse() * Mw
+            q[iq:iq + 7] = pin.SE3ToXYZQUAT(M)
+            v[iv:iv + 3] = Mw.rotation.T @ qvel[iv:iv + 3]
         return q, v
 
     def velocity_transform(self, q) -> np.ndarray:
@@ -806,8 +832,15 @@ class MujocoPlant:
                 raise ModelError(f"MuJoCo simulation diverged at t = {d.time:.4f} s")
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
-        """Current (q, v) in Pinocchio's convention."""
-        return self.mj_to_pin(self._data.qpos, self._data.qvel)
+        """Current (q, v) in Pinocchio's convention.
+
+        Raises:
+            InputError: the simulation's state has a NaN or inf (it diverged)."""
+        d = self._data
+        qpos, qvel = d.qpos, d.qvel
+        if not _isfinite(float(qpos.sum()) + float(qvel.sum())):  # (NaN and inf fail it)
+            return self.mj_to_pin(qpos, qvel)  # (raises the error naming the entry)
+        return self._to_pin(qpos, qvel)
 
     def apply_base_impulse(self, dv_world) -> None:
         """Add a world-frame velocity change to the base linear velocity (push tests)."""
@@ -879,21 +912,31 @@ class MujocoPlant:
             out[foot] += f
         return out
 
-    def _foot_contacts(self):
-        """Yield ``(foot, contact, world force on the foot)`` for every active foot-floor contact."""
+    def _foot_contacts(self) -> list[tuple[str, int, np.ndarray]]:
+        """``(foot, contact index i, world force on the foot)`` for every active foot contact.
+
+        ``mj_contactForce`` gives the force in the contact frame, whose rows (``contact.frame``) are
+        the normal and the two tangents in world axes, acting on geom2: f_world = +-F^T f_c. In Python
+        floats on the batched contact arrays (24 -> 5 us a contact, CPU time on solo12: the
+        per-contact struct and the 3 x 3 matmul were most of it)."""
         d, m = self._data, self._model
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = int(c.geom1), int(c.geom2)
-            if g2 in self._geom_to_foot:
-                foot, sign = self._geom_to_foot[g2], 1.0
-            elif g1 in self._geom_to_foot:
-                foot, sign = self._geom_to_foot[g1], -1.0
+        if not d.ncon:
+            return []
+        con = d.contact
+        feet, cf, frames, out = self.feet, self._cf, con.frame, []
+        for i, (k1, k2) in enumerate(self._geom_foot[con.geom].tolist()):
+            if k2 >= 0:
+                k, s = k2, 1.0
+            elif k1 >= 0:
+                k, s = k1, -1.0
             else:
                 continue
-            mujoco.mj_contactForce(m, d, i, self._cf)
-            # contact.frame rows are the normal and tangents in world; the force acts on geom2
-            yield foot, c, sign * (c.frame.reshape(3, 3).T @ self._cf[:3])
+            mujoco.mj_contactForce(m, d, i, cf)
+            f0, f1, f2 = cf.tolist()[:3]
+            a, b, c, e, g, h, u, w, z = frames[i].tolist()  # the rows: normal, tangent 1, tangent 2
+            out.append((feet[k], i, np.array([s * (a * f0 + e * f1 + u * f2), s * (b * f0 + g * f1 + w * f2),
+                                              s * (c * f0 + h * f1 + z * f2)])))
+        return out
 
     def foot_wrenches(self) -> dict[str, np.ndarray]:
         """Per foot: the world-frame wrench ``[f; tau]`` the ground applies on the foot geometry, the
@@ -901,13 +944,15 @@ class MujocoPlant:
         the foot touches nothing. For a sole, the centre of pressure in the foot frame is
         ``(-tau_y, tau_x) / f_z`` of ``R^T f``, ``R^T tau``."""
         out = {f: np.zeros(6) for f in self.feet}
-        for foot, c, f in self._foot_contacts():
+        contacts = self._foot_contacts()
+        pos = self._data.contact.pos if contacts else None
+        for foot, i, f in contacts:
             # frame origin from MuJoCo's own kinematics (the state may not be in the Pinocchio model)
             o = self._foot_origin(foot)
             w = out[foot]
             w[:3] += f
             # + r x f in Python floats (np.cross costs ~10 us on 3-vectors; the same products)
-            (r0, r1, r2), (f0, f1, f2) = (np.asarray(c.pos) - o).tolist(), f.tolist()
+            (r0, r1, r2), (f0, f1, f2) = (pos[i] - o).tolist(), f.tolist()
             w[3] += r1 * f2 - r2 * f1
             w[4] += r2 * f0 - r0 * f2
             w[5] += r0 * f1 - r1 * f0
@@ -916,16 +961,19 @@ class MujocoPlant:
     def contact_points(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
         """Every active foot-floor contact as ``(foot, world position, world force on the foot)``:
         for a flat sole on the floor, one per penetrating box vertex (the 4 corners)."""
-        return [(foot, np.array(c.pos), f) for foot, c, f in self._foot_contacts()]
+        contacts = self._foot_contacts()
+        pos = self._data.contact.pos if contacts else None
+        return [(foot, pos[i].copy(), f) for foot, i, f in contacts]
 
     def contact_normals(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
         """Every active foot contact as ``(foot, world unit normal into the foot, world force on the
         foot)``: the normal of the surface the foot touches (a stair's riser as well as its tread)."""
-        out = []
-        for foot, c, f in self._foot_contacts():
-            sign = 1.0 if int(c.geom2) in self._geom_to_foot else -1.0
-            out.append((foot, sign * np.array(c.frame[:3]), f))
-        return out
+        contacts = self._foot_contacts()
+        if not contacts:
+            return []
+        con = self._data.contact
+        frames, into = con.frame, self._geom_foot[con.geom[:, 1]] >= 0  # (the foot is geom2)
+        return [(foot, (1.0 if into[i] else -1.0) * frames[i, :3], f) for foot, i, f in contacts]
 
     def _foot_origin(self, foot: str) -> np.ndarray:
         """World position of the foot frame's origin from MuJoCo's geom pose."""
@@ -960,15 +1008,11 @@ class MujocoPlant:
 
     def foot_in_contact(self) -> dict[str, bool]:
         """Whether each foot sphere has an active contact with the floor."""
-        out = {f: False for f in self.feet}
         d = self._data
-        for i in range(d.ncon):
-            c = d.contact[i]
-            for g in (int(c.geom1), int(c.geom2)):
-                f = self._geom_to_foot.get(g)
-                if f is not None:
-                    out[f] = True
-        return out
+        if not d.ncon:
+            return {f: False for f in self.feet}
+        hit = set(self._geom_foot[d.contact.geom].ravel().tolist())
+        return {f: k in hit for k, f in enumerate(self.feet)}
 
     def mass_matrix(self) -> np.ndarray:
         """MuJoCo's dense mass matrix (in MuJoCo's qvel coordinates) at the current state."""
