@@ -528,19 +528,25 @@ def test_static_robot_carries_its_weight_under_equal_weights(robots):
             assert np.abs(res.udot).max() < 1e-3
 
 
-def test_check_finite_refuses_exactly_the_entries_past_their_bounds(robots):
-    """check_finite's per-tick test (sums of squares) stands for the maxima: entries within
-    MAX_ROW (G, equality targets) and BIG (bounds) pass however many of them are large (a sum of
-    squares past MAX_ROW^2 then hands the decision to the maxima); one entry past its bound, or a
-    NaN, is refused with its row group named."""
+@pytest.mark.parametrize("native", [True, False], ids=["kernel", "python"])
+def test_check_finite_refuses_exactly_the_entries_past_their_bounds(robots, monkeypatch, native):
+    """check_finite's per-tick test (the kernel's one pass, or sums of squares) stands for the
+    maxima: entries within MAX_ROW (G, equality targets) and BIG (bounds) pass however many of them
+    are large (a sum of squares past MAX_ROW^2 then hands the decision to the maxima); one entry past
+    its bound, or a NaN, is refused with its row group named. (A NaN upper bound of an inequality
+    row passed before: max(x, nan) is x in Python.)"""
     from wbc.errors import InputError
     from wbc.plan import BIG, MAX_ROW, check_finite
 
+    if native and not wbc.kernel.enabled():
+        pytest.skip("the kernel is not built")
+    monkeypatch.setenv("WBC_KERNEL", "1" if native else "0")
     robot = robots["solo12"]
     q, v, contacts, com = _standing(robot)
     idf = InverseDynamics(robot, Stack([[com, PostureTask(robot, kp=10.0, weight=1e-3)]]), contacts)
     idf.solve()
     plan = idf.plan
+    assert (plan.kernel is not None) == native
     G0, lo0, hi0 = plan.G.copy(), plan.lo.copy(), plan.hi.copy()
     eq = np.flatnonzero(plan.sense == 5)
     ineq = np.flatnonzero(plan.sense != 5)
@@ -571,6 +577,8 @@ def test_check_finite_refuses_exactly_the_entries_past_their_bounds(robots):
     plan.lo[ineq[0]] = np.nan
     refused(int(ineq[0]))
     plan.hi[ineq[-1]] = 1.1 * BIG
+    refused(int(ineq[-1]))
+    plan.hi[ineq[-1]] = np.nan
     refused(int(ineq[-1]))
     plan.lo[ineq[-1]] = -np.inf
     refused(int(ineq[-1]))

@@ -125,6 +125,14 @@ def hierarchy_polish(handle, x: np.ndarray) -> int:
     return _kernel.hierarchy_polish(handle, x)
 
 
+def rows_finite(G: np.ndarray, lo: np.ndarray, hi: np.ndarray, sense: np.ndarray, max_row: float,
+                big: float) -> bool:
+    """Whether a plan's rows are within their bounds (wbc/plan.py check_finite's per-tick pass):
+    every |G_ij| <= max_row, every equality row's target (sense 5) within max_row, lo >= -big and
+    hi <= big, NaN failing each. (Only with the kernel built: plans with a kernel call it.)"""
+    return _kernel.rows_finite(G, lo, hi, sense, max_row, big)
+
+
 def _require() -> None:
     if _kernel is None:
         raise ImportError(_IMPORT_ERROR)

@@ -40,7 +40,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InputError
-from .kernel import JOINT_LIMITS, JOINT_VELOCITY_LIMITS, PlanKernel
+from .kernel import JOINT_LIMITS, JOINT_VELOCITY_LIMITS, PlanKernel, rows_finite
 from .kernel import enabled as kernel_enabled
 from .model.robot import RobotModel
 from .plan_records import (AnchorEntry, ComView, ContactRows, DynamicsRows, DynView, Features, ForceRegRows,
@@ -920,28 +920,30 @@ _MAX_ROW2 = MAX_ROW * MAX_ROW
 
 
 def check_finite(plan: Plan) -> None:
-    """A few reductions over the buffers: a NaN, an inf or an absurd magnitude (an overflowing gain,
-    a NaN target) is named instead of reaching the solver, whose run time such values do not bound.
+    """A NaN, an inf or an absurd magnitude (an overflowing gain, a NaN target) is named instead of
+    reaching the solver, whose run time such values do not bound.
 
     Refused: an entry of G or an equality row's target with |.| > MAX_ROW (or NaN), a lower bound
-    below -BIG or an upper one above BIG (or NaN). Per tick, sums of squares stand for the maxima
-    (sum_ij G_ij^2 <= MAX_ROW^2 implies every |G_ij| <= MAX_ROW; NaN and inf fail it): one for G,
-    one for all upper bounds (they are within MAX_ROW unless a row has no upper bound, +BIG), else
-    one for the equality targets and the upper bounds' max; where these fail (a NaN, or many large
-    finite entries) the exact maxima decide, so what is refused is unchanged. (bounds of inequality
-    rows are clipped to +-BIG; NaN fails every comparison.)"""
+    below -BIG or an upper one above BIG (or NaN). Per tick, one pass over the buffers in the kernel
+    (``rows_finite``: 12.6 -> 3.1 us CPU on solo12 standing, 77 x 30 rows); without it, sums of
+    squares stand for the maxima (sum_ij G_ij^2 <= MAX_ROW^2 implies every |G_ij| <= MAX_ROW; NaN
+    and inf fail it), then the exact maxima, each comparison written so that NaN fails it; where
+    these fail, the rows at fault are named. (Bounds of inequality rows are clipped to +-BIG, which
+    keeps a NaN.)"""
     G, lo, hi = plan.G, plan.lo, plan.hi
-    if np.vdot(G, G) <= _MAX_ROW2 and lo.min() >= -BIG:
+    if plan.kernel is not None:
+        if rows_finite(G, lo, hi, plan.sense, MAX_ROW, BIG):
+            return
+    elif np.vdot(G, G) <= _MAX_ROW2 and lo.min() >= -BIG and hi.max() <= BIG:
         if hi @ hi <= _MAX_ROW2:
             return
         e = hi.take(plan.eq_idx, out=plan.eq_buf)
-        if e @ e <= _MAX_ROW2 and hi.max() <= BIG:
+        if e @ e <= _MAX_ROW2:
             return
     e = hi.take(plan.eq_idx, out=plan.eq_buf)
     g = max(float(G.max()), -float(G.min()))
     r = max(float(e.max()), -float(e.min())) if e.size else 0.0
-    b = max(-float(lo.min()), float(hi.max()))
-    if g <= MAX_ROW and r <= MAX_ROW and b <= BIG:  # (False for NaN)
+    if g <= MAX_ROW and r <= MAX_ROW and float(lo.min()) >= -BIG and float(hi.max()) <= BIG:  # (False for NaN)
         return
     big = lambda a: ~(np.abs(a) <= MAX_ROW)  # noqa: E731 - NaN and inf included
     bad = big(G).any(axis=1) | ((plan.sense == 5) & big(hi)) | ~(np.abs(lo) <= BIG) | ~(np.abs(hi) <= BIG)

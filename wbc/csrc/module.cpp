@@ -317,6 +317,8 @@ PyMethodDef methods[] = {
      update_doc},
     {"bind_plan", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(bind)), METH_FASTCALL, bind_doc},
     {"fill_plan", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(fill)), METH_FASTCALL, fill_doc},
+    {"rows_finite", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(rows_finite)), METH_FASTCALL,
+     "rows_finite(G, lo, hi, sense, max_row, big) -> bool (wbc/plan.py check_finite's per-tick check)"},
     {"gather", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(gather)), METH_FASTCALL, gather_doc},
     {"bind_certificate", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(bind_certificate)),
      METH_FASTCALL, "bind_certificate(spec, model, data) -> handle (wbc/certificate.py)"},

@@ -753,4 +753,32 @@ bool fill_plan(PlanFill* p, PyObject* tau_limit, double dt) {
   return true;
 }
 
+PyObject* rows_finite(PyObject*, PyObject* const* args, Py_ssize_t nargs) {
+  if (nargs != 6) {
+    PyErr_Format(PyExc_TypeError, "rows_finite takes 6 arguments (G, lo, hi, sense, max_row, big), got %zd", nargs);
+    return nullptr;
+  }
+  View G, lo, hi, sense;
+  const Py_ssize_t any2[] = {-1, -1};
+  if (!G.open(args[0], "G", Kind::f64, 2, any2, false)) return nullptr;
+  const Py_ssize_t s_m[] = {G.extent(0)};
+  if (!lo.open(args[1], "lo", Kind::f64, 1, s_m, false) || !hi.open(args[2], "hi", Kind::f64, 1, s_m, false) ||
+      !sense.open(args[3], "sense", Kind::i32, 1, s_m, false))
+    return nullptr;
+  const double max_row = PyFloat_AsDouble(args[4]);
+  if (max_row == -1.0 && PyErr_Occurred()) return nullptr;
+  const double big = PyFloat_AsDouble(args[5]);
+  if (big == -1.0 && PyErr_Occurred()) return nullptr;
+  const double* g = G.f64();
+  bool ok = true;  // (written as !(a <= b): false for NaN)
+  for (Py_ssize_t i = 0, k = G.size(); i < k; ++i) ok &= std::abs(g[i]) <= max_row;
+  const double *l = lo.f64(), *h = hi.f64();
+  const std::int32_t* s = sense.i32();
+  for (Py_ssize_t i = 0, m = G.extent(0); i < m; ++i) {
+    ok &= l[i] >= -big && h[i] <= big;
+    if (s[i] == 5) ok &= std::abs(h[i]) <= max_row;
+  }
+  return PyBool_FromLong(ok);
+}
+
 }  // namespace wbc_kernel

@@ -26,4 +26,10 @@ void release_plan(PlanFill* plan);
 /// limits' one-step bounds. False with an error set on failure.
 bool fill_plan(PlanFill* plan, PyObject* tau_limit, double dt);
 
+/// rows_finite(G, lo, hi, sense, max_row, big) -> bool: every |G_ij| <= max_row, every equality row's
+/// target (sense 5: hi) within max_row, every lo >= -big and hi <= big; NaN fails each comparison
+/// (wbc/plan.py check_finite: the per-tick check, its exact maxima in one pass; the Python path
+/// names the rows when this is False).
+PyObject* rows_finite(PyObject*, PyObject* const* args, Py_ssize_t nargs);
+
 }  // namespace wbc_kernel
