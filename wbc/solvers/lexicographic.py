@@ -57,8 +57,11 @@ SOFT_OK = (1, 2)  #: DAQP exit flags of a solved hierarchy (2: optimal with soft
 #: (1 - RECENTRE) y1 on 1 of 60 (and the worst level was 0.17)
 RECENTRE = 1e-3
 #: a call whose answer is more than REFINE (1 + |y|) from its centre is followed by a second one
-#: (the bias is ~rho_soft times that distance: 0.02 of the tolerance at 1e-3 |y| on random stacks)
-REFINE = 1e-2
+#: (the bias is ~rho_soft times that distance: 0.02 of the tolerance at 1e-3 |y| on random stacks).
+#: 5e-2, not 1e-2: on 2 s solo12 and go2 trots the second call moved the answer by at most 1.3e-9
+#: (1 + |y|) where the first landed within 5e-2 (649 ticks), and the worst level on 200 random
+#: stacks stayed 0.0048 / 0.011 of the tolerance; the trot's DAQP calls 1.28 -> 1.09 a tick
+REFINE = 5e-2
 #: how closely the hierarchy's answer must meet the hard rows (after its polish), relative to
 #: 1 + |bound|; else the per-level cascade solves the tick (its active set meets them to rounding)
 HARD_EXACT = 1e-10
