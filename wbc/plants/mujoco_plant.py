@@ -109,6 +109,7 @@ from ..terrain import Terrain, add_terrain_geoms
 from .agreement import check_agreement
 
 _isfinite = math.isfinite
+_F64 = np.dtype(np.float64)  # (dtypes compared by identity: 30 ns)
 
 DEFAULT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
 DEFAULT_TIMECONST = 0.005
@@ -794,7 +795,11 @@ class MujocoPlant:
         Raises :class:`InputError` for a wrong size or a NaN/inf entry. The motor hook (if any)
         runs first; then torques beyond ``tau_limit`` are clipped and counted in ``torque_clips``.
         """
-        tau = vector(tau, self.robot.na, "tau")
+        na = self.robot.na
+        # (the common case, a float64 array of na finite entries, in Python floats: 1 us, the full
+        # check 9 us; anything else gets the full check, which converts it or names what is wrong)
+        if not (type(tau) is np.ndarray and tau.dtype is _F64 and tau.shape == (na,) and _isfinite(sum(tau.tolist()))):
+            tau = vector(tau, na, "tau")
         w2 = None
         if self.thrusters is not None:
             if thrust is None:
@@ -817,18 +822,20 @@ class MujocoPlant:
                 t = np.asarray(f(tau, qdot.copy(), self.dt), dtype=float)
                 if t.shape != tau.shape or not np.all(np.isfinite(t)):
                     raise InputError(f"motor model returned a bad torque {t!r}")
-            clipped = np.abs(t) > self.tau_limit
-            self.last_clipped[:] = clipped
-            if clipped.any():
-                self.torque_clips += int(clipped.sum())
-                t = np.clip(t, -self.tau_limit, self.tau_limit)
+            lim, clipped = self.tau_limit, self.last_clipped
+            np.greater(np.abs(t), lim, out=clipped)
+            k = int(np.count_nonzero(clipped))
+            if k:
+                self.torque_clips += k
+                t = np.clip(t, -lim, lim)
             if w2 is None:
                 d.ctrl[:] = t
             else:
                 d.ctrl[:t.size] = t
                 d.ctrl[t.size:] = w2
             mujoco.mj_step(m, d)
-            if not np.all(np.isfinite(d.qacc)):
+            qacc = d.qacc
+            if not _isfinite(sum(qacc.tolist())) and not np.all(np.isfinite(qacc)):  # (a sum that overflows: the exact test)
                 raise ModelError(f"MuJoCo simulation diverged at t = {d.time:.4f} s")
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
