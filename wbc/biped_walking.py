@@ -67,7 +67,7 @@ from .gaits.command import VelocityCommand
 from .gaits.dcm import DCMPlan, ZmpSegment, dcm_control, lipm_omega
 from .gaits.biped_footsteps import LEFT, RIGHT, FootstepPlanner, Step, StepLimits, foot_point, zmp_segments
 from .gaits.scheduler import smoothstep5
-from .gaits.support import project_to_polygon, support_polygon
+from .gaits.support import ShrunkPolygon, project_to_polygon, project_to_shrunk, shrunk, support_polygon
 from .gaits.swing import SwingTrajectory, quintic_coefficients, quintic_eval
 from .model.robot import RobotModel
 from .stack import Stack
@@ -272,7 +272,7 @@ class WalkingController:
         them, no steps, no swing, and a DCM plan that holds the ZMP (and the DCM) at the feet's
         midpoint."""
         self.feet_pose = [self._pose_of(f) for f in self.feet]   # the soles' (x, y, yaw) on the floor
-        self._hulls: dict[tuple, np.ndarray] = {}  # support polygons by the soles' poses (see _polygon)
+        self._hulls: dict[tuple, ShrunkPolygon] = {}  # shrunk support polygons by margin and poses (_support)
         self.body = np.array([*(0.5 * (self.feet_pose[0][:2] + self.feet_pose[1][:2])),
                               0.5 * (self.feet_pose[0][2] + self.feet_pose[1][2])])
         self.steps: list[Step] = []
@@ -582,24 +582,25 @@ class WalkingController:
         if len(feet) < 2:
             poses = ([self.feet_pose[i] for i in feet]
                      or [self.feet_pose[i] for i in range(2) if self.swinging != i])
-            return project_to_polygon(p_cmd, self._polygon(poses), self.zmp_margin)
-        p_hull = project_to_polygon(p_cmd, self._polygon(self.feet_pose), self.zmp_margin)
+            return project_to_shrunk(p_cmd, self._support(poses))
+        p_hull = project_to_shrunk(p_cmd, self._support(self.feet_pose))
         strong = 0 if weights[0] >= weights[1] else 1
         lam = min(1.0, self._blend_gain * weights[1 - strong])
         if lam >= 1.0:
             return p_hull
-        p_st = project_to_polygon(p_cmd, self._polygon([self.feet_pose[strong]]), self.zmp_margin)
+        p_st = project_to_shrunk(p_cmd, self._support([self.feet_pose[strong]]))
         return p_st + lam * (p_hull - p_st)
 
-    def _polygon(self, poses) -> np.ndarray:
-        """support_polygon(poses, sole), kept for the poses' values (the soles move only at a
-        touchdown: two hulls a tick were ~25% of the Talos walk's planning time)."""
-        key = tuple(float(c) for p in poses for c in p[:3])
+    def _support(self, poses) -> ShrunkPolygon:
+        """support_polygon(poses, sole) shrunk by ``zmp_margin``, kept for the poses' values (the
+        soles move only at a touchdown: two hulls a tick were ~25% of the Talos walk's planning
+        time, and the shrinking of them ~15% of what was left)."""
+        key = (self.zmp_margin, *(float(c) for p in poses for c in p[:3]))
         P = self._hulls.get(key)
         if P is None:
             if len(self._hulls) >= 8:
                 self._hulls.clear()
-            P = self._hulls[key] = support_polygon(poses, self.sole)
+            P = self._hulls[key] = shrunk(support_polygon(poses, self.sole), self.zmp_margin)
         return P
 
     def _lift(self, i: int, step: Step, t: float) -> None:

@@ -10,6 +10,7 @@ inside and negative outside (the ZMP criterion of Vukobratovic: the ZMP must sta
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -110,21 +111,45 @@ def _nearest_on_boundary(x, P) -> tuple[float, float]:
     return best
 
 
+@dataclass(frozen=True, eq=False)
+class ShrunkPolygon:
+    """A convex CCW polygon with its edges offset inward by a margin, ready for projections:
+    ``vertices`` the shrunk polygon (Python floats), ``centroid`` the original vertices' mean,
+    ``empty`` whether the margin is beyond the inradius (every projection is then the centroid)."""
+
+    vertices: list
+    centroid: np.ndarray
+    empty: bool
+
+
+def shrunk(poly, margin: float = 0.0) -> ShrunkPolygon:
+    """``poly`` (a convex CCW polygon, k x 2) shrunk by ``margin`` (m) for :func:`project_to_shrunk`;
+    a walking controller keeps it while the soles stay (they move only at a touchdown)."""
+    Pa = np.asarray(poly, float)
+    P = Pa.tolist()
+    c = Pa.mean(axis=0)
+    if margin > 0:
+        P = _shrink(P, float(margin))
+        return ShrunkPolygon(P, c, _inside_distance(c.tolist(), P) <= 0)
+    return ShrunkPolygon(P, c, False)
+
+
+def project_to_shrunk(point, sp: ShrunkPolygon) -> np.ndarray:
+    """The point of the shrunk polygon ``sp`` nearest ``point`` (a new array: ``point`` itself,
+    copied, when inside; the centroid when the polygon is empty)."""
+    if sp.empty:
+        return sp.centroid.copy()
+    x = np.asarray(point, float)[:2].copy()
+    xl = x.tolist()
+    if _inside_distance(xl, sp.vertices) >= 0:
+        return x
+    return np.array(_nearest_on_boundary(xl, sp.vertices))
+
+
 def project_to_polygon(point, poly, margin: float = 0.0) -> np.ndarray:
     """The point of the convex CCW polygon ``poly`` shrunk by ``margin`` (m) nearest ``point``
     (``point`` itself when inside). The shrunk polygon's edges are offset inward by ``margin``;
     a margin beyond the inradius gives the centroid. (On Python floats: a polygon has at most 8
-    vertices, where numpy's per-call cost dominated: 140 -> 15 us on a double-support polygon.)"""
-    x = np.asarray(point, float)[:2].copy()
-    Pa = np.asarray(poly, float)
-    P = Pa.tolist()
-    if margin > 0:
-        c = Pa.mean(axis=0)
-        P = _shrink(P, float(margin))
-        if _inside_distance(c.tolist(), P) <= 0:  # margin beyond the inradius: the centroid
-            return c
-    xl = x.tolist()
-    n = len(P)
-    if _inside_distance(xl, P) >= 0:
-        return x
-    return np.array(_nearest_on_boundary(xl, P))
+    vertices, where numpy's per-call cost dominated: 140 -> 15 us on a double-support polygon.)
+    For many points on one polygon: :func:`shrunk` once, then :func:`project_to_shrunk`."""
+    return project_to_shrunk(point, shrunk(poly, margin))
