@@ -20,6 +20,9 @@ structure of preallocated buffers and index arrays:
   ``dyn``, ``friction`` and ``force_reg`` (the physics of the inverse dynamics), laid out by one
   :class:`PhysicsLayout` that the compile, this module's fill and the kernel's binding all read:
   every compiled row is filled, whatever the contact set (zero contacts included);
+* a built-in task is one that declares a feature (``task.feature``, wbc/tasks/features.py: a
+  frame's pose / position / orientation, the CoM, joints): the feature says which feature rows its
+  rows read, its orientation and pose entries and its row group's code; the plan reads no task class;
 * named entries (no positional tuples): the built-in tasks' :class:`~wbc.plan_records.TaskEntry`,
   a user's :class:`~wbc.plan_records.PyTaskEntry` / :class:`~wbc.plan_records.PyConstraintEntry`.
 
@@ -48,11 +51,9 @@ from .plan_records import (AnchorEntry, ComView, ContactRows, DynamicsRows, DynV
                            PlanLayout, PlanViews, PoseEntry, PyConstraintEntry, PyTaskEntry, RowGroup, Run, RunView,
                            SoleFriction, SoleJacobian, TaskEntry, TaskEntryViews, TaskRows, TorqueLimitView)
 from .tasks.base import Constraint, Task
-from .tasks.com import ComTask
 from .tasks.contact import Contact, Contact6D, PointContact
-from .tasks.frame import FrameOrientationTask, FramePoseTask, FramePositionTask
+from .tasks.features import ANGULAR, ComFeature, Feature, FrameFeature, JointFeature
 from .tasks.limits import JointLimits, JointVelocityLimits
-from .tasks.posture import PostureTask
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 VELOCITY, ACCELERATION = "velocity", "acceleration"
@@ -64,7 +65,15 @@ PY_TASK, PY_CONSTRAINT, FRAME_TASK, COM_TASK, POSTURE_TASK, CONTACT_MOTION, DYNA
 #: which no row determines, at a cost 1e-5 of the force regularisation's default weight
 FORCE_TIEBREAK = 1e-10
 BIG = 1e20  # bound magnitude standing for "no bound" (the QP back ends take finite bounds)
-BUILTIN_TASKS = (FramePoseTask, FramePositionTask, FrameOrientationTask, ComTask, PostureTask)
+#: the row-group code of a built-in task, by the kind of its feature (wbc/tasks/features.py)
+TASK_CODE = {FrameFeature: FRAME_TASK, ComFeature: COM_TASK, JointFeature: POSTURE_TASK}
+
+
+def is_builtin(task: Task) -> bool:
+    """Whether the plan fills ``task``'s rows from its feature declaration (``task.feature``, a
+    frame, the CoM or joints): a built-in task. Otherwise its rows are a Python entry (its own
+    ``velocity_rows`` / ``acceleration_rows``)."""
+    return task.feature is not None
 
 
 @dataclass(eq=False)
@@ -215,6 +224,9 @@ class _Features:
 
 
 def _features(robot: RobotModel, levels: list[LevelSpec], contacts: list[Contact]) -> _Features:
+    """The feature block: a slot per frame that a built-in task's :class:`FrameFeature` or a contact
+    names (its placement gathered where the feature or the contact reads it), the CoM's rows where a
+    task's feature is the :class:`ComFeature`, the actuated joints' rows always."""
     slots: dict[int, int] = {}
     need_pose: list[bool] = []
 
@@ -225,14 +237,14 @@ def _features(robot: RobotModel, levels: list[LevelSpec], contacts: list[Contact
         elif pose:
             need_pose[slots[fid]] = True
 
-    for lv in levels:
-        for t in lv.tasks:
-            if isinstance(t, (FramePoseTask, FramePositionTask, FrameOrientationTask)):
-                slot(t.frame_id, True)
+    feats = [t.feature for lv in levels for t in lv.tasks if t.feature is not None]
+    for f in feats:
+        if type(f) is FrameFeature:
+            slot(f.frame_id, f.needs_placement)
     for c in contacts:
         slot(c.frame_id, isinstance(c, Contact6D) or c.kp != 0.0)
     k = len(slots)
-    uses_com = any(isinstance(t, ComTask) for lv in levels for t in lv.tasks)
+    uses_com = any(type(f) is ComFeature for f in feats)
     com_row = 6 * k if uses_com else -1
     joint_row = 6 * k + (3 if uses_com else 0)
     K = joint_row + robot.na
@@ -288,12 +300,12 @@ def _level_rows(rows: _Rows, robot: RobotModel, li: int, lv: LevelSpec, contacts
     for t in lv.tasks:
         if t.dim == 0:
             continue
-        sl = rows.add(t.name, li, t.dim, True, FRAME_TASK)
-        if isinstance(t, BUILTIN_TASKS):
-            _builtin_task_rows(rows, t, sl)
-        else:
-            rows.groups[-1].code = PY_TASK
+        f = t.feature
+        sl = rows.add(t.name, li, t.dim, True, PY_TASK if f is None else TASK_CODE[type(f)])
+        if f is None:
             rows.py_tasks.append(PyTaskEntry(t, sl))
+        else:
+            _builtin_task_rows(rows, t, f, sl)
     if "force_reg" in lv.physics and layout.force_reg:
         rows.reg_rows = rows.add("force_regularization", li, layout.force_reg, True, FORCE_REG)
     rows.level_neq.append(rows.m - start)
@@ -330,38 +342,30 @@ def _contact_motion_rows(rows: _Rows, li: int, c: Contact) -> None:
     rows.c_kp.extend([kp] * d)
 
 
-def _builtin_task_rows(rows: _Rows, t: Task, sl: slice) -> None:
-    """A built-in task's rows: G rows ``sl`` from its feature rows, its orientation and pose entries."""
-    rows.groups[-1].code = (COM_TASK if isinstance(t, ComTask) else
-                            POSTURE_TASK if isinstance(t, PostureTask) else FRAME_TASK)
+def _builtin_task_rows(rows: _Rows, t: Task, f: Feature, sl: slice) -> None:
+    """A built-in task's rows, from its feature declaration ``f`` (wbc/tasks/features.py): G rows
+    ``sl`` from the feature rows ``base + f.cols[axes]`` (a frame's slot 6 s, the CoM's rows, the
+    joints' rows), its orientation entry (the axes whose column is angular: their error is log3)
+    and, for a target that is a placement (the pose), its pose entry (the translation read every tick)."""
     r0 = len(rows.t_dst)
     axes = t.rows_declaration.axes  # the selected axes (wbc.tasks.base.RowDeclaration)
-    if isinstance(t, ComTask):
-        src = rows.com_row + axes
-        s = -1
-    elif isinstance(t, PostureTask):
-        src = rows.joint_row + t.joint_idx[axes]
-        s = -1
-    else:
-        s = rows.slots[t.frame_id]
-        feat = (np.arange(6) if isinstance(t, FramePoseTask) else
-                np.arange(3) if isinstance(t, FramePositionTask) else np.arange(3, 6))
-        src = 6 * s + feat[axes]
+    cols = f.cols[axes]
+    s = rows.slots[f.frame_id] if type(f) is FrameFeature else -1
+    base = 6 * s if s >= 0 else rows.com_row if type(f) is ComFeature else rows.joint_row
     rows.t_dst.extend(range(sl.start, sl.stop))
-    rows.t_src.extend(int(sr) for sr in src)
+    rows.t_src.extend(int(c) for c in base + cols)
     ori = None
-    if isinstance(t, (FramePoseTask, FrameOrientationTask)):
+    if s >= 0:
         # rows of e that hold orientation axes, and which axes of log3(R* R^T) they are
-        o = 3 if isinstance(t, FramePoseTask) else 0
-        js = [j for j, r in enumerate(axes) if r >= o]
-        oax = np.array([int(axes[j]) - o for j in js], dtype=np.intp)
+        js = [j for j, c in enumerate(cols) if c >= ANGULAR]
+        oax = np.array([int(cols[j]) - ANGULAR for j in js], dtype=np.intp)
         if js:
             ori = OrientationRows(r0 + js[0], r0 + js[-1] + 1, None if oax.tolist() == [0, 1, 2] else oax)
-    if isinstance(t, FramePoseTask):  # its SE3 target may be edited in place: read every tick
-        js = [j for j, r in enumerate(axes) if r < 3]
-        if js:
-            rows.t_pose.append(PoseEntry(t, r0 + js[0], r0 + js[-1] + 1,
-                                         np.array([int(axes[j]) for j in js], dtype=np.intp)))
+        if f.target_is_placement:  # its SE3 target may be edited in place: read every tick
+            js = [j for j, c in enumerate(cols) if c < ANGULAR]
+            if js:
+                rows.t_pose.append(PoseEntry(t, r0 + js[0], r0 + js[-1] + 1,
+                                             np.array([int(cols[j]) for j in js], dtype=np.intp)))
     rows.t_entries.append(TaskEntry(t, r0, r0 + t.dim, s, ori, t.rows_declaration))
 
 
@@ -775,7 +779,15 @@ def fill(plan: Plan, robot: RobotModel, dt: float) -> None:
 
 
 def _fill_builtin(plan: Plan, robot: RobotModel) -> None:
-    """The Python fill of the built-in rows (the reference of the kernel): gather, tasks, physics."""
+    """The Python fill of the built-in rows (the reference of the kernel): gather, tasks, physics.
+
+    The task rows are the laws of wbc/tasks/base.py vectorised over every built-in task: e from the
+    feature rows ``src`` that compile_plan derived from each task's feature declaration
+    (``target - value``, log3 on the orientation entries' rows), J and J-dot v gathered once for
+    all. The per-task law is :meth:`~wbc.tasks.base.Task.velocity_rows` /
+    :meth:`~wbc.tasks.base.Task.acceleration_rows` (the same feature, read through
+    wbc/tasks/features.py); tests/test_plan.py ``test_plan_rows_equal_python_rows`` holds the two
+    to each other (1e-12), tests/test_kernel.py this fill and the C++ one."""
     acc = plan.layout.level_kind == ACCELERATION
     gather(plan, robot)
     # ---- built-in tasks (rows pre-multiplied by sqrt(w)):

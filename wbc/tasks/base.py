@@ -13,6 +13,16 @@ linear rows for whichever level it is put on:
 
 The formulation (IDK, OSC, inverse dynamics) decides what the variables are; the same task object
 serves all of them. ``mask`` selects rows (axes), ``weight`` weights them inside a level.
+
+A built-in task declares its ``feature`` (wbc/tasks/features.py: a frame's pose / position /
+orientation, the CoM, joints): e, J and J-dot v are then the feature's, read from the robot's cache
+(the ``compute_*`` below); a user's own Task has no feature and implements the three ``compute_*``.
+The two laws above are written twice, once per task here (:meth:`Task.velocity_rows`,
+:meth:`Task.acceleration_rows`) and once vectorised over every built-in task of a compiled plan
+(wbc/plan.py ``_fill_builtin``, from the index arrays that ``compile_plan`` derives from the same
+feature declarations; the C++ kernel executes those arrays too): tests/test_plan.py
+``test_plan_rows_equal_python_rows`` holds the plan's rows to these to 1e-12, tests/test_features.py
+holds the features to Pinocchio.
 """
 
 from __future__ import annotations
@@ -24,8 +34,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._validate import per_axis, vector
-from ..errors import InputError
+from ..errors import ConfigError, InputError
 from ..model.robot import RobotModel
+from .features import Feature
 
 F64 = np.dtype(np.float64)  # (the cheap checks compare dtypes by identity: 30 ns)
 _isfinite = math.isfinite
@@ -55,8 +66,13 @@ class RowDeclaration:
 
 
 class Task(ABC):
-    """Base class of equality tasks (objectives). Subclasses implement the three ``compute_*``."""
+    """Base class of equality tasks (objectives). A built-in task sets :attr:`feature` and its
+    ``target``; a subclass without a feature implements the three ``compute_*``."""
 
+    #: what the rows read (wbc/tasks/features.py), set by a built-in task's constructor: its error,
+    #: Jacobian and drift (the ``compute_*``) and the compiled plan's rows follow from it. None: a
+    #: user's own task (a Python entry of the plan: its ``compute_*`` or ``*_rows`` methods)
+    feature: Feature | None = None
     #: which variable block the rows act on: "motion" (qdot / udot) or "force" (contact forces)
     space: str = "motion"
     _full: bool = False  # set by set_mask: every row selected (no fancy-index copies)
@@ -94,6 +110,7 @@ class Task(ABC):
         self.kd = 2.0 * np.sqrt(self.kp) if kd is None else kd
         self.weight = weight
         self.set_mask(mask)
+        self._e = np.zeros(dim)  # (the error buffer of a feature task's compute_error)
         self._v_ref = np.zeros(dim)
         self._a_ref = np.zeros(dim)
         self.v_ref = read_only(self._v_ref)  # (set_reference_derivatives / edit_references write them)
@@ -189,18 +206,43 @@ class Task(ABC):
             self._editor = _ReferenceEditor(self)
         return self._editor
 
-    # --------------------------------------------------------------- to implement
-    @abstractmethod
+    # --------------------------------------------------------------- e, J, J-dot v
     def compute_error(self, robot: RobotModel) -> np.ndarray:
-        """e = target (-) current, size ``full_dim``."""
+        """e = target (-) current, size ``full_dim``: the feature's error against ``target``
+        (:meth:`wbc.tasks.features.FrameFeature.error` etc.; the task's buffer, rewritten each call).
 
-    @abstractmethod
+        Raises:
+            ConfigError: a task without a feature that does not implement it."""
+        f = self.feature
+        if f is None:
+            raise self._no_feature("compute_error")
+        return f.error(robot, self.target, self._e)
+
     def compute_jacobian(self, robot: RobotModel) -> np.ndarray:
-        """J (full_dim x nv) with e-dot = -J v + (reference rate)."""
+        """J (full_dim x nv) with e-dot = -J v + (reference rate): the feature's (LOCAL_WORLD_ALIGNED
+        for frames; the robot's cached array or a view of it: read only).
 
-    @abstractmethod
+        Raises:
+            ConfigError: a task without a feature that does not implement it."""
+        f = self.feature
+        if f is None:
+            raise self._no_feature("compute_jacobian")
+        return f.jacobian(robot)
+
     def compute_drift(self, robot: RobotModel) -> np.ndarray:
-        """J-dot v (full_dim)."""
+        """J-dot v (full_dim): the feature's (the classical acceleration at zero u-dot for frames).
+
+        Raises:
+            ConfigError: a task without a feature that does not implement it."""
+        f = self.feature
+        if f is None:
+            raise self._no_feature("compute_drift")
+        return f.drift(robot)
+
+    def _no_feature(self, method: str) -> ConfigError:
+        return ConfigError(f"task {self.name!r} ({type(self).__name__}) declares no feature and does not "
+                           f"implement {method}: a Task subclass without a feature (wbc/tasks/features.py) "
+                           "implements compute_error, compute_jacobian and compute_drift")
 
     # --------------------------------------------------------------- common
     def set_mask(self, mask) -> None:

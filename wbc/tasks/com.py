@@ -1,4 +1,5 @@
-"""Centre-of-mass task: e = c* - c, J = J_com, drift = J_com-dot v (from the centroidal drift)."""
+"""Centre-of-mass task: e = c* - c, J = J_com, drift = J_com-dot v (from the centroidal drift): its
+:class:`~wbc.tasks.features.ComFeature` (``task.feature``) implements them (docs/theory.md §2.6)."""
 
 from __future__ import annotations
 
@@ -8,15 +9,16 @@ import pinocchio as pin
 from .._validate import robot_model, task_options
 from ..model.robot import RobotModel
 from .base import Task, read_only
+from .features import ComFeature
 
 
 class ComTask(Task):
     def __init__(self, robot: RobotModel, *, name: str = "com", target=None, **kw):
         self.robot = robot_model(robot, f"task {name!r}")
         super().__init__(name, 3, **task_options(name, 3, kw))
+        self.feature = ComFeature()
         self._target = np.zeros(3)
         self.target = read_only(self._target)
-        self._e = np.zeros(3)
         if target is None:
             d = robot.model.createData()
             self._target[:] = pin.centerOfMass(robot.model, d, robot.q0)
@@ -39,13 +41,3 @@ class ComTask(Task):
 
     def linear_target(self) -> np.ndarray:
         return self.target
-
-    def compute_error(self, robot: RobotModel) -> np.ndarray:
-        np.subtract(self.target, robot.com, out=self._e)
-        return self._e
-
-    def compute_jacobian(self, robot: RobotModel) -> np.ndarray:
-        return robot.com_jacobian
-
-    def compute_drift(self, robot: RobotModel) -> np.ndarray:
-        return robot.com_drift

@@ -3,7 +3,9 @@
 Errors follow docs/theory.md §3.4-§3.5: position error Delta r = r* - r in the world frame; orientation
 error Delta phi = log(C* C^T), the rotation vector of the "rotation difference" expressed in the
 world frame. Jacobians are LOCAL_WORLD_ALIGNED ([linear; angular], world axes at the frame
-origin), so e-dot = v_ref - J v and the rows of the base class apply unchanged.
+origin), so e-dot = v_ref - J v and the rows of the base class apply unchanged. The pose, position
+and orientation tasks declare a :class:`~wbc.tasks.features.FrameFeature` (``task.feature``), which
+implements their e, J and J-dot v; the relative task has none (a Python entry of a compiled plan).
 """
 
 from __future__ import annotations
@@ -17,6 +19,10 @@ from .._validate import matrix, robot_model, task_options, vector
 from ..errors import InputError
 from ..model.robot import RobotModel
 from .base import F64, Task, read_only
+from .features import ORIENTATION, POSE, POSITION, FrameFeature, pose_error
+
+__all__ = ["FrameOrientationTask", "FramePoseTask", "FramePositionTask", "RelativeFrameTask", "as_rotation",
+           "as_se3", "pose_error", "rows_are_rotation"]
 
 _isfinite = math.isfinite
 _TOL = 1e-8  # the cheap check's bound on |r_i . r_j - delta_ij| and |r0 x r1 - r2| (rows r_i)
@@ -59,15 +65,6 @@ def as_se3(target, who: str = "pose target") -> pin.SE3:
     return T
 
 
-def pose_error(T: pin.SE3, target: pin.SE3) -> np.ndarray:
-    """chi* (-) chi = [r* - r; log3(C* C^T)] (world axes, docs/theory.md §3.4): the one pose error of
-    wbc (the pose task, iterative IK, trajectory tracking and OSC use it)."""
-    e = np.empty(6)
-    np.subtract(target.translation, T.translation, out=e[:3])
-    e[3:] = pin.log3(target.rotation @ T.rotation.T)
-    return e
-
-
 class FramePoseTask(Task):
     """6D pose of a frame: e = [r* - r; log(C* C^T)] (docs/theory.md §3.4), J = J_LWA (6 x nv)."""
 
@@ -77,8 +74,8 @@ class FramePoseTask(Task):
         super().__init__(name, 6, **task_options(name, 6, kw))
         self.frame = frame
         self.frame_id = robot.frame_id(frame)
+        self.feature = FrameFeature(self.frame_id, POSE)
         self.target = pin.SE3.Identity()
-        self._e = np.zeros(6)
         self._lin = np.zeros(6)
         if target is not None:
             self.set_target(target)
@@ -138,16 +135,6 @@ class FramePoseTask(Task):
     def target_rotation(self) -> np.ndarray:
         return self.target.rotation
 
-    def compute_error(self, robot: RobotModel) -> np.ndarray:
-        self._e[:] = pose_error(robot.frame_placement(self.frame_id), self.target)
-        return self._e
-
-    def compute_jacobian(self, robot: RobotModel) -> np.ndarray:
-        return robot.frame_jacobian(self.frame_id)
-
-    def compute_drift(self, robot: RobotModel) -> np.ndarray:
-        return robot.frame_drift(self.frame_id)
-
 
 class FramePositionTask(Task):
     """3D position of a frame origin: e = r* - r, J = J_P (docs/theory.md §3.5)."""
@@ -158,9 +145,9 @@ class FramePositionTask(Task):
         super().__init__(name, 3, **task_options(name, 3, kw))
         self.frame = frame
         self.frame_id = robot.frame_id(frame)
+        self.feature = FrameFeature(self.frame_id, POSITION)
         self._target = np.zeros(3)
         self.target = read_only(self._target)
-        self._e = np.zeros(3)
         if target is None:
             d = robot.model.createData()
             pin.framesForwardKinematics(robot.model, d, robot.q0)
@@ -185,16 +172,6 @@ class FramePositionTask(Task):
     def linear_target(self) -> np.ndarray:
         return self.target
 
-    def compute_error(self, robot: RobotModel) -> np.ndarray:
-        np.subtract(self.target, robot.frame_position(self.frame_id), out=self._e)
-        return self._e
-
-    def compute_jacobian(self, robot: RobotModel) -> np.ndarray:
-        return robot.frame_jacobian(self.frame_id)[:3]
-
-    def compute_drift(self, robot: RobotModel) -> np.ndarray:
-        return robot.frame_drift(self.frame_id)[:3]
-
 
 class FrameOrientationTask(Task):
     """Orientation of a frame: e = log(C* C^T) (world), J = J_R (docs/theory.md §3.4)."""
@@ -205,6 +182,7 @@ class FrameOrientationTask(Task):
         super().__init__(name, 3, **task_options(name, 3, kw))
         self.frame = frame
         self.frame_id = robot.frame_id(frame)
+        self.feature = FrameFeature(self.frame_id, ORIENTATION)
         self._target = np.eye(3)
         self.target = read_only(self._target)
         if target is None:
@@ -247,15 +225,6 @@ class FrameOrientationTask(Task):
     def target_rotation(self) -> np.ndarray:
         return self.target
 
-    def compute_error(self, robot: RobotModel) -> np.ndarray:
-        return pin.log3(self.target @ robot.frame_placement(self.frame_id).rotation.T)
-
-    def compute_jacobian(self, robot: RobotModel) -> np.ndarray:
-        return robot.frame_jacobian(self.frame_id)[3:]
-
-    def compute_drift(self, robot: RobotModel) -> np.ndarray:
-        return robot.frame_drift(self.frame_id)[3:]
-
 
 class RelativeFrameTask(Task):
     """Pose of frame B relative to frame A, in world-aligned axes.
@@ -276,7 +245,6 @@ class RelativeFrameTask(Task):
         Ta, Tb = d.oMf[self.ida], d.oMf[self.idb]
         self.offset = Tb.translation - Ta.translation
         self.rotation = Ta.rotation.T @ Tb.rotation
-        self._e = np.zeros(6)
 
     def set_target(self, offset, rotation=None) -> None:
         self.offset = vector(offset, 3, f"task {self.name!r} offset").copy()

@@ -1,4 +1,5 @@
-"""Posture task on all actuated joints or a subset: e = q*_j (-) q_j, J = selection rows."""
+"""Posture task on all actuated joints or a subset: e = q*_j (-) q_j, J = selection rows: its
+:class:`~wbc.tasks.features.JointFeature` (``task.feature``) implements them."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from .._validate import robot_model, task_options
 from ..errors import InputError
 from ..model.robot import RobotModel
 from .base import Task, read_only
+from .features import JointFeature
 
 
 class PostureTask(Task):
@@ -23,13 +25,8 @@ class PostureTask(Task):
             if np.unique(idx).size != idx.size:
                 raise InputError(f"task {name!r}: joints lists a joint more than once: {list(joints)}")
         super().__init__(name, int(idx.size), **task_options(name, int(idx.size), kw))
-        self.joint_idx = idx
-        self.v_idx = robot.nb + idx  # columns in the velocity vector
-        self.J = np.zeros((idx.size, robot.nv))
-        self.J[np.arange(idx.size), self.v_idx] = 1.0
-        self._drift = np.zeros(idx.size)
-        self._e = np.zeros(idx.size)
-        self._qoff = 7 if robot.floating_base else 0
+        self.feature = f = JointFeature.of(robot, idx)
+        self.joint_idx, self.v_idx, self.J = f.joint_idx, f.v_idx, f.J  # (v_idx: columns in v)
         self._target = robot.joint_positions(robot.q0)[idx].copy()
         self.target = read_only(self._target)
         if target is not None:
@@ -47,19 +44,8 @@ class PostureTask(Task):
         self._set_vector_target(joints, velocity, acceleration, "set_target(joints)")
 
     def set_target_from_robot(self, robot: RobotModel) -> None:
-        self._target[:] = robot.q[self._qoff + self.joint_idx]
+        self._target[:] = robot.q[self.feature.q_idx]
         self.target_changed()
 
     def linear_target(self) -> np.ndarray:
         return self.target
-
-    def compute_error(self, robot: RobotModel) -> np.ndarray:
-        # revolute / prismatic joints: nq == nv, the difference is a subtraction
-        np.subtract(self.target, robot.q[self._qoff + self.joint_idx], out=self._e)
-        return self._e
-
-    def compute_jacobian(self, robot: RobotModel) -> np.ndarray:
-        return self.J
-
-    def compute_drift(self, robot: RobotModel) -> np.ndarray:
-        return self._drift
