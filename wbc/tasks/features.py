@@ -54,18 +54,20 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def pose_error(T: pin.SE3, target: pin.SE3) -> np.ndarray:
+def pose_error(T: pin.SE3, target: pin.SE3, out: np.ndarray | None = None) -> np.ndarray:
     """chi* (-) chi = [r* - r; log3(C* C^T)] (world axes, docs/theory.md §3.4): the one pose error of
-    wbc (the pose task, iterative IK, trajectory tracking and OSC use it).
+    wbc (the pose task's feature, iterative IK, trajectory tracking and OSC use it).
 
     Args:
         T: the current placement (world).
         target: the target placement (world).
+        out: a (6,) float64 array to write it into (None: a new one).
 
     Returns:
-        A new (6,) array: the position error (m), then the rotation vector (rad), world axes.
+        The (6,) error (``out`` where given): the position error (m), then the rotation vector
+        (rad), world axes.
     """
-    e = np.empty(6)
+    e = np.empty(6) if out is None else out
     np.subtract(target.translation, T.translation, out=e[:3])
     e[3:] = pin.log3(target.rotation @ T.rotation.T)
     return e
@@ -120,17 +122,18 @@ class FrameFeature:
         return robot.frame_placement(self.frame_id)
 
     def error(self, robot: RobotModel, target, out: np.ndarray) -> np.ndarray:
-        """e = target (-) current into ``out`` (``dim``,), returned: [r* - r; log3(R* R^T)] for the
-        pose, r* - r (m) for the position, log3(R* R^T) (rad, world axes) for the orientation."""
+        """e = target (-) current (``dim``,): [r* - r; log3(R* R^T)] for the pose (m, rad; world
+        axes, :func:`pose_error`), r* - r (m) for the position, written into ``out`` and returned;
+        log3(R* R^T) (rad, world axes) for the orientation, log3's new array (``out`` unused: a copy
+        into it cost 0.5 us a call)."""
         M = robot.frame_placement(self.frame_id)
         p = self.part
-        if p is POSE:
-            out[:] = pose_error(M, target)
-        elif p is POSITION:
+        if p is POSITION:
             np.subtract(target, M.translation, out=out)
-        else:
-            out[:] = pin.log3(target @ M.rotation.T)
-        return out
+            return out
+        if p is POSE:
+            return pose_error(M, target, out)
+        return pin.log3(target @ M.rotation.T)
 
     def jacobian(self, robot: RobotModel) -> np.ndarray:
         """J (``dim`` x nv), LOCAL_WORLD_ALIGNED rows of the part (the robot's cached array, or a view
