@@ -65,15 +65,10 @@ PY_TASK, PY_CONSTRAINT, FRAME_TASK, COM_TASK, POSTURE_TASK, CONTACT_MOTION, DYNA
 #: which no row determines, at a cost 1e-5 of the force regularisation's default weight
 FORCE_TIEBREAK = 1e-10
 BIG = 1e20  # bound magnitude standing for "no bound" (the QP back ends take finite bounds)
-#: the row-group code of a built-in task, by the kind of its feature (wbc/tasks/features.py)
+#: the row-group code of a built-in task (one whose ``feature`` is set: the plan fills its rows from
+#: that declaration, wbc/tasks/features.py), by the kind of its feature; a task without a feature is
+#: a Python entry (PY_TASK: its own ``velocity_rows`` / ``acceleration_rows``)
 TASK_CODE = {FrameFeature: FRAME_TASK, ComFeature: COM_TASK, JointFeature: POSTURE_TASK}
-
-
-def is_builtin(task: Task) -> bool:
-    """Whether the plan fills ``task``'s rows from its feature declaration (``task.feature``, a
-    frame, the CoM or joints): a built-in task. Otherwise its rows are a Python entry (its own
-    ``velocity_rows`` / ``acceleration_rows``)."""
-    return task.feature is not None
 
 
 @dataclass(eq=False)
