@@ -185,6 +185,8 @@ def test_builtin_tasks_declare_their_feature(robots):
     assert p.feature.cols.tolist() == [robot.joint_index("HR_KFE"), robot.joint_index("FL_HAA")]
     with pytest.raises(InputError, match="part must be one of"):
         FrameFeature(fid, "twist")
+    with pytest.raises(InputError, match="frame_id must be a frame index"):
+        FrameFeature("FL_FOOT", "pose")
 
 
 def _tasks(robot, rng):

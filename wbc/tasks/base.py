@@ -209,7 +209,8 @@ class Task(ABC):
     # --------------------------------------------------------------- e, J, J-dot v
     def compute_error(self, robot: RobotModel) -> np.ndarray:
         """e = target (-) current, size ``full_dim``: the feature's error against ``target``
-        (:meth:`wbc.tasks.features.FrameFeature.error` etc.; the task's buffer, rewritten each call).
+        (:meth:`wbc.tasks.features.FrameFeature.error` etc.; the task's buffer, rewritten each call, or
+        for an orientation a new array).
 
         Raises:
             ConfigError: a task without a feature that does not implement it."""

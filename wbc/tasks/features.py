@@ -87,7 +87,8 @@ class FrameFeature:
     (m, world) or a (3, 3) rotation (world).
 
     Raises:
-        InputError: a ``part`` that is not one of the three.
+        InputError: a ``frame_id`` that is not a non-negative integer, a ``part`` that is not one of
+            the three.
     """
 
     frame_id: int
@@ -98,6 +99,8 @@ class FrameFeature:
     needs_placement: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.frame_id, (int, np.integer)) or isinstance(self.frame_id, bool) or self.frame_id < 0:
+            raise InputError(f"frame feature: frame_id must be a frame index (an int >= 0), got {self.frame_id!r}")
         if self.part not in _FRAME_PARTS:
             raise InputError(f"frame feature: part must be one of {list(_FRAME_PARTS)}, got {self.part!r}")
         object.__setattr__(self, "part", _FRAME_PARTS[_FRAME_PARTS.index(self.part)])  # (compared by `is`)
@@ -211,10 +214,12 @@ class JointFeature:
 
     @property
     def cols(self) -> np.ndarray:
+        """The task axes' rows among the na gathered joint rows: ``joint_idx``."""
         return self.joint_idx
 
     @property
     def dim(self) -> int:
+        """The number of rows: one per joint."""
         return int(self.joint_idx.size)
 
     def value(self, robot: RobotModel) -> np.ndarray:
