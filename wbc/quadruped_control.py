@@ -48,7 +48,7 @@ from .gaits.raibert import raibert_target
 from .gaits.scheduler import GaitScheduler, make_gait, smoothstep5
 from .gaits.swing import SwingTrajectory
 from .gaits.touchdown import BlindTerrain, GroundEstimate
-from .gaits.table import gait_spec
+from .gaits.table import gait_spec, robot_gait_schedule, scaled_period
 from .model.loader import require_feet
 from .model.robot import RobotModel
 from .mpc.planner import MPCConfig, MPCPlanner
@@ -174,7 +174,7 @@ class LocomotionController:
         if period is None and sched.name != "stand":
             # capped at 1.1x the preset: on heavy, torque-limited robots (anymal_c) a longer two-leg
             # stance saturated the knees and the robot fell; the preset period trots there
-            period = sched.period * min(math.sqrt(max(self.base_height, 0.1) / 0.3), 1.1)
+            period = scaled_period(sched.period, self.base_height)
         sch = make_gait(sched, period, duty)
         if late_touchdown is None:  # keep descending up to a third of the swing time past schedule
             late_touchdown = 0.0 if sch.duty >= 1.0 else min(0.33 * sch.swing_duration, 0.5 * sch.stance_duration)
@@ -305,8 +305,31 @@ class LocomotionController:
     def set_command(self, vx: float, vy: float = 0.0, wz: float = 0.0) -> None:
         self.command.set(vx, vy, wz)
 
-    def set_gait(self, name: str, t: float) -> None:
-        self.scheduler.set_gait(name, t)
+    def set_gait(self, gait, t: float, period: float | None = None, duty: float | None = None,
+                 late_touchdown: float | None = None) -> float:
+        """Switch to ``gait`` (a name of the gait table or a GaitSchedule) at the first phase-consistent
+        instant >= ``t`` (:meth:`GaitScheduler.set_gait`), with the schedule the controller would have
+        been built with: the preset's period scaled to the robot unless ``period`` is given
+        (:func:`wbc.gaits.table.robot_gait_schedule`), ``duty`` if given, and the late-touchdown
+        extension of the new gait (``late_touchdown`` [s], default as at construction: a third of
+        the swing, at most half the stance; on terrain the BlindTerrain's, else half the stance).
+
+        Returns:
+            The switch time [s] (the MPC's contact schedule follows the new gait from then on).
+
+        Raises:
+            ConfigError: an unknown gait or inconsistent numbers."""
+        sch = robot_gait_schedule(gait, self.base_height, period, duty)
+        if late_touchdown is None:
+            if sch.duty >= 1.0:
+                late_touchdown = 0.0
+            elif self.ground is not None and self.ground.cfg.max_extension is not None:
+                late_touchdown = self.ground.cfg.max_extension
+            elif self.ground is not None:
+                late_touchdown = 0.5 * sch.stance_duration
+            else:
+                late_touchdown = min(0.33 * sch.swing_duration, 0.5 * sch.stance_duration)
+        return self.scheduler.set_gait(sch, t, max_extension=late_touchdown)
 
     # ------------------------------------------------------------------ standing manoeuvres
     def foot_index(self, foot) -> int:

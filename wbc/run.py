@@ -35,12 +35,13 @@ from .closed_loop import (TIMING_KEYS, LoopOptions, LoopResult, Record, build_pl
                           seeded_pushes, step_time_summary)
 from .errors import ConfigError
 from .gaits.command import InfeasibleCommandError, check_feasible
+from .gaits.table import robot_gait_schedule
 from .gaits.touchdown import BlindTerrain
 from .quadruped_control import LocomotionController, LocomotionGains
 from .mpc.feasibility import check_command as mpc_check_command
 from .mpc.planner import MPCConfig
 from .perturb import Perturbations
-from .scenario import Scenario
+from .scenario import GaitSwitch, Scenario
 from .trajectories import minimum_jerk_ramp
 from .viewer.output import write_run
 
@@ -183,11 +184,17 @@ class _Quadruped:
     the friction cone's largest violation, and the fall test (base below half its standing height,
     or roll or pitch beyond 1.2 rad)."""
 
-    def __init__(self, robot, ctl: LocomotionController, motion: _Motion | None, mu: float, terrain=None):
+    def __init__(self, robot, ctl: LocomotionController, motion: _Motion | None, mu: float, terrain=None,
+                 switches: list[GaitSwitch] | None = None):
         self.robot, self.ctl, self.motion, self.mu = robot, ctl, motion, mu
         self.terrain = terrain  # the base height of the fall test is over the ground under it
         self.feet = list(robot.profile.feet)
         self.terrain_cone_violation = 0.0  # on terrain: about each contact's own normal, per tick
+        self.initial_schedule = ctl.scheduler.schedule
+        # the scenario's [[gait_switch]]es: each asked for at the first tick at or after its time
+        self.switches = list(switches or [])
+        self._n_sw, self._next_sw = len(self.switches), 0
+        self.switch_log: list[dict] = []
 
     def start(self, rec: Record) -> None:
         self.V, self.cmd = rec.add("base_v", (6,)), rec.add("command", (3,))
@@ -198,9 +205,32 @@ class _Quadruped:
         self.f_wbc = rec.add("f_wbc", (4, 3)) if self.ctl.mpc is not None else None
 
     def control(self, t, q, v, contact):
+        if self._next_sw < self._n_sw and t >= self.switches[self._next_sw].time - 1e-9:
+            self._switch(t)
         if self.motion is not None:
             self.motion(t, q, v)
         return self.ctl.compute(t, q, v, contact)
+
+    def _switch(self, t: float) -> None:
+        """Ask for the next scheduled gait switch at tick time ``t`` (the command from now on, the gait
+        at its first phase-consistent instant; a switch to the schedule already running changes only
+        the command) and log it: requested and tick time, the robot's schedule, the switch time."""
+        sw = self.switches[self._next_sw]
+        self._next_sw += 1
+        ctl = self.ctl
+        sched = robot_gait_schedule(sw.gait, ctl.base_height, sw.period, sw.duty)
+        if ctl.scheduler.pending_switch is not None and self.switch_log:  # not reached yet: replaced
+            self.switch_log[-1]["superseded"] = True
+        if sched == ctl.scheduler.schedule and ctl.scheduler.pending_switch is None:
+            ts = t
+        else:
+            ts = ctl.set_gait(sw.gait, t, sw.period, sw.duty)
+        if sw.command is not None:
+            ctl.set_command(*sw.command)
+        self.switch_log.append({"time_s": sw.time, "requested_at_s": t, "gait": sched.name,
+                                "period_s": sched.period, "duty": sched.duty,
+                                "command": None if sw.command is None else list(sw.command),
+                                "effective_s": ts})
 
     def record(self, k, q, v, out, plant) -> None:
         self.V[k] = v[:6]
@@ -256,26 +286,40 @@ def _controller(sc: Scenario, robot, cmd, dt: float, gains: dict | None,
                                gains=locomotion_gains(sc.gains, gains), planner=go["planner"],
                                mpc=MPCConfig.from_profile(robot.profile.mpc) if go["planner"] == "mpc" else None,
                                terrain=BlindTerrain() if sc.terrain is not None else None)
-    sched = ctl.scheduler.schedule
-    hip_r = float(max(np.linalg.norm(o[:2]) for o in ctl.hip_offsets))
-    if go["planner"] == "mpc":
-        mpc_check_command(cmd[0], cmd[1], cmd[2], sched, robot, hip_r)
-    else:
+    _check_command(ctl, robot, go["planner"], cmd, ctl.scheduler.schedule)
+    now = cmd
+    for sw in sc.gait_switches:  # each switch's gait and command, checked before the run like the first
+        now = sw.command if sw.command is not None else now
         try:
-            check_feasible(cmd[0], cmd[1], cmd[2], sched, leg_length=ctl.leg_length,
-                           hip_height=min(ctl.base_height, 0.95 * ctl.leg_length), hip_offset=hip_r)
+            _check_command(ctl, robot, go["planner"], now,
+                           robot_gait_schedule(sw.gait, ctl.base_height, sw.period, sw.duty))
         except InfeasibleCommandError as exc:
-            raise InfeasibleCommandError(f"{exc} (planner raibert; flags: --period, --duty, --gait, "
-                                         "--planner mpc)") from None
+            raise InfeasibleCommandError(f"[[gait_switch]] at {sw.time:g} s ({sw.gait}): {exc}") from None
     ctl.set_command(*cmd)
     return ctl
+
+
+def _check_command(ctl: LocomotionController, robot, planner: str, cmd, sched) -> None:
+    """Refuse (InfeasibleCommandError: the limit and the flags) a command ``cmd`` that gait ``sched``
+    cannot follow under ``planner``: the MPC's reach (wbc.mpc.feasibility) or the Raibert footholds'
+    (wbc.gaits.command)."""
+    hip_r = float(max(np.linalg.norm(o[:2]) for o in ctl.hip_offsets))
+    if planner == "mpc":
+        mpc_check_command(cmd[0], cmd[1], cmd[2], sched, robot, hip_r)
+        return
+    try:
+        check_feasible(cmd[0], cmd[1], cmd[2], sched, leg_length=ctl.leg_length,
+                       hip_height=min(ctl.base_height, 0.95 * ctl.leg_length), hip_offset=hip_r)
+    except InfeasibleCommandError as exc:
+        raise InfeasibleCommandError(f"{exc} (planner raibert; flags: --period, --duty, --gait, "
+                                     "--planner mpc)") from None
 
 
 def gait_options(sc: Scenario, given: dict | None) -> dict:
     """The planner and gait of a run: ``given`` (keys ``planner``, ``name``, ``period``, ``duty``; None
     values keep the scenario's) over the scenario's ``[gait]`` (ConfigError on an unknown key).
     The planner defaults to the scenario's gait's: "mpc" for the gaits only the MPC runs
-    (:data:`MPC_DEFAULT_GAITS`), else "raibert"."""
+    (:data:`MPC_DEFAULT_GAITS`), also where a ``[[gait_switch]]`` goes to one, else "raibert"."""
     given = dict(given or {})
     bad = set(given) - {"planner", "name", "period", "duty"}
     if bad:
@@ -285,7 +329,8 @@ def gait_options(sc: Scenario, given: dict | None) -> dict:
         out["period"] = out["duty"] = None  # another gait: its own period and duty unless given
     out.update({k: v for k, v in given.items() if v is not None})
     if out["planner"] is None:
-        out["planner"] = "mpc" if out["name"] in MPC_DEFAULT_GAITS else "raibert"
+        gaits = [out["name"]] + [sw.gait for sw in sc.gait_switches]
+        out["planner"] = "mpc" if any(g in MPC_DEFAULT_GAITS for g in gaits) else "raibert"
     return out
 
 
@@ -320,13 +365,17 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
 
     Raises:
         ConfigError: a robot that is not a quadruped, a bad duration, seed, gain or perturbation,
-            or a command the gait cannot follow."""
+            a ``[[gait_switch]]`` outside the run, or a command the gait (or a switch's) cannot follow."""
     seed = check_seed(seed)
     robot_name = robot_name or sc.robot
     robot = resolve_robot(robot_name)
     if robot.profile is None or len(robot.profile.feet) != 4:
         raise ConfigError(f"stack {sc.name!r} needs a quadruped profile (4 feet); {robot_name!r} is not one")
     duration = check_duration(sc.duration if duration is None else duration, dt)
+    for sw in sc.gait_switches:
+        if not 0.0 < sw.time < duration:
+            raise ConfigError(f"stack {sc.name!r}: [[gait_switch]] at {sw.time:g} s ({sw.gait}) is outside the "
+                              f"run (0, {duration:g}) s; give a longer duration or remove the switch")
     perturb = check_perturbations(perturb, robot)
     cmd = command if command is not None else sc.command_for(robot.name)
     ctl = _controller(sc, robot, cmd, dt, gains, gait)
@@ -334,7 +383,7 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
     plant, q0 = build_plant(robot, perturb, robot.standing_configuration(), dt, terrain=sc.terrain)
     motion = _Motion(sc.motion, ctl, robot, q0) if sc.motion else None
     mu = robot.profile.friction if perturb.ground_friction is None else perturb.ground_friction
-    fam = _Quadruped(robot, ctl, motion, mu, sc.terrain)
+    fam = _Quadruped(robot, ctl, motion, mu, sc.terrain, sc.gait_switches)
     res = run_loop(fam, plant, LoopOptions(duration, dt, pushes, perturb, noise_rng, record=record,
                                            progress=progress, live=live))
     a = res.arrays
@@ -342,6 +391,11 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
     summary = _summary(sc, fam, plant, res, cmd, seed, perturb, dt, rpy, base_vel)
     if sc.terrain is not None:
         summary["terrain"] = sc.terrain.describe()
+    if sc.gait_switches:
+        summary["gait_switches"] = fam.switch_log
+        summary["segments"] = _segments(fam, a["t"], rpy, base_vel, a["command"], a["schedule"],
+                                        a["forces"], dt,
+                                        res.fell_at)
     pred = None
     if ctl.mpc is not None:
         summary["mpc"] = ctl.mpc.stats()
@@ -384,10 +438,38 @@ def _mean_speed(T: np.ndarray, rpy: np.ndarray, base_vel: np.ndarray, settle: np
     return mean_speed
 
 
+def _segments(fam: _Quadruped, T: np.ndarray, rpy: np.ndarray, base_vel: np.ndarray, cmd: np.ndarray,
+              sched: np.ndarray, forces: np.ndarray, dt: float, fell_at: float | None, settle: float = 0.5) -> list[dict]:
+    """Per gait of a run with ``[[gait_switch]]``es: from its switch time (the run's start for the
+    first) to the next, the gait, the mean heading-frame speed (:func:`_mean_speed`) and the mean
+    recorded command over the segment after ``settle`` s (the first segment: after min(1 s, 20 %)
+    of the run, as the summary's ``mean_speed``), and ``contact_match``: the fraction of those
+    foot-ticks whose plant contact (MuJoCo's normal force > 1 N) is the scheduler's stance flag."""
+    dur = float(T[-1] + dt)
+    marks = [(0.0, fam.initial_schedule.name)] + [(e["effective_s"], e["gait"]) for e in fam.switch_log
+                                                  if not e.get("superseded") and e["effective_s"] < dur]
+    out = []
+    for j, (t_a, name) in enumerate(marks):
+        t_b = marks[j + 1][0] if j + 1 < len(marks) else dur
+        t_s = t_a + (min(1.0, 0.2 * dur) if j == 0 else settle)
+        sel = (T >= t_s) & (T < t_b)
+        seg = {"gait": name, "from_s": t_a, "to_s": t_b}
+        if sel.any():
+            ms = _mean_speed(T[sel], rpy[sel], base_vel[sel], np.ones(int(sel.sum()), dtype=bool))
+            cm = cmd[sel].mean(axis=0)
+            seg["mean_speed"] = {"vx": float(ms[0]), "vy": float(ms[1]), "wz": float(ms[2])}
+            seg["mean_command"] = {"vx": float(cm[0]), "vy": float(cm[1]), "wz": float(cm[2])}
+            seg["contact_match"] = float(np.mean((forces[sel, :, 2] > 1.0) == sched[sel]))
+        if fell_at is not None and t_a <= fell_at < t_b:
+            seg["fell_at_s"] = fell_at
+        out.append(seg)
+    return out
+
+
 def _summary(sc: Scenario, fam: _Quadruped, plant, res: LoopResult, cmd, seed: int, perturb: Perturbations,
              dt: float, rpy: np.ndarray, base_vel: np.ndarray) -> dict:
     """The run's summary (see the module docstring)."""
-    a, robot, sched = res.arrays, fam.robot, fam.ctl.scheduler.schedule
+    a, robot, sched = res.arrays, fam.robot, fam.initial_schedule
     T, Q, taus, solve_us = a["t"], a["q"], a["tau"], a["step_us"]
     dur = float(T[-1] + dt)
     settle = T > min(1.0, 0.2 * dur)

@@ -9,6 +9,13 @@ world-frame jump of the base's linear velocity) and ``random`` (default false): 
 direction (a uniform azimuth for the horizontal part) and size (``U(0.75, 1.25)`` times the
 nominal), see :func:`wbc.perturb.scenario_pushes`.
 
+``[[gait_switch]]``: gait changes during the run, in order of ``time`` (s, inside the run, strictly
+increasing): ``gait`` (a name of the gait table, wbc/gaits/gaits.toml), optional ``period`` (s;
+default the preset's scaled to the robot, as for the first gait) and ``duty``, and optional
+``command = [vx, vy, wz]`` from that time (:class:`GaitSwitch`). The runner asks for the switch at
+the first tick at or after ``time``; it takes effect at the first phase-consistent instant
+(:meth:`wbc.gaits.scheduler.GaitScheduler.set_gait`).
+
 ``[[terrain]]``: steps, slopes and stairs across the path (``kind = "step" | "slope" | "stairs"``
 and the kind's keys, :mod:`wbc.terrain`); the plant builds them, the controller walks them blind.
 
@@ -31,6 +38,7 @@ import numpy as np
 from ._toml import STACK_KIND, data_dir, find_data_file, read_toml, tomllib  # noqa: F401 (wbc.cli imports tomllib here)
 from ._toml import is_stack_file as _is_ik_stack
 from .errors import ConfigError
+from .gaits.table import gait_schedule
 from .perturb import scenario_pushes
 from .terrain import Terrain, parse_terrain
 
@@ -38,7 +46,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from .model.robot import RobotModel
 
 _KEYS = {"name", "description", "robot", "duration", "mode", "gait", "command", "push", "motion", "gains",
-         "terrain"}
+         "terrain", "gait_switch"}
+_SWITCH_KEYS = {"time", "gait", "period", "duty", "command"}
 _GAIT_KEYS = {"name", "period", "duty", "swing_height"}
 _MOTION_KINDS = ("sway", "attitude", "three_legs")
 #: sway / attitude: axis, amplitude, frequency; three_legs: foot, height, start, shift_time, hold,
@@ -51,6 +60,70 @@ _MOTION_KEYS_BY_KIND = {
     "three_legs": {"kind", "foot", "height", "start", "shift_time", "hold", "ramp", "fraction"},
 }
 _PUSH_KEYS = {"start", "every", "velocity", "random"}
+
+
+@dataclass(frozen=True)
+class GaitSwitch:
+    """A scheduled gait change: at ``time`` [s] switch to ``gait`` (a gait table name) with ``period``
+    [s] and ``duty`` (None: the preset's, the period scaled to the robot), and from then on follow
+    ``command`` ``(vx, vy, wz)`` (m/s, m/s, rad/s; None: keep the command)."""
+
+    time: float
+    gait: str
+    period: float | None = None
+    duty: float | None = None
+    command: tuple[float, float, float] | None = None
+
+
+def _number(x, what: str) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not np.isfinite(x):
+        raise ConfigError(f"{what} must be a finite number, got {x!r}")
+    return float(x)
+
+
+def parse_gait_switches(items, duration: float, where: str) -> list[GaitSwitch]:
+    """The ``[[gait_switch]]`` tables of a scenario file (module docstring), checked.
+
+    Args:
+        items: the list of tables (None: no switch).
+        duration: the run's duration [s]; every switch time must lie in (0, duration).
+        where: the file name, for the messages.
+
+    Raises:
+        ConfigError: an unknown key, a missing or unknown gait, a period or duty the gait refuses, a
+            time outside (0, duration) or not after the previous switch's, a command that is not
+            three finite numbers (the switch and the key named, expected vs received)."""
+    if items is None:
+        return []
+    if not isinstance(items, list) or not all(isinstance(x, dict) for x in items):
+        raise ConfigError(f"{where}: gait_switch must be [[gait_switch]] tables, got {items!r}")
+    out: list[GaitSwitch] = []
+    for j, d in enumerate(items):
+        at = f"{where}: [[gait_switch]] {j + 1}"
+        bad = set(d) - _SWITCH_KEYS
+        if bad:
+            raise ConfigError(f"{at} has unknown keys {sorted(bad)}; allowed: {sorted(_SWITCH_KEYS)}")
+        for k in ("time", "gait"):
+            if k not in d:
+                raise ConfigError(f"{at} needs {k!r}")
+        t = _number(d["time"], f"{at} time")
+        if not 0.0 < t < duration:
+            raise ConfigError(f"{at}: time must be inside the run (0, {duration:g}) s, got {t:g}")
+        if out and t <= out[-1].time:
+            raise ConfigError(f"{at}: time must be after the previous switch's {out[-1].time:g} s, got {t:g}")
+        period = None if d.get("period") is None else _number(d["period"], f"{at} period")
+        duty = None if d.get("duty") is None else _number(d["duty"], f"{at} duty")
+        try:  # the gait's name and the numbers (the period as given: the robot's scaling comes later)
+            gait_schedule(d["gait"], period, duty)
+        except ConfigError as exc:
+            raise ConfigError(f"{at}: {exc}") from None
+        cmd = d.get("command")
+        if cmd is not None:
+            if not isinstance(cmd, list) or len(cmd) != 3:
+                raise ConfigError(f"{at}: command must be [vx, vy, wz], got {cmd!r}")
+            cmd = tuple(_number(c, f"{at} command") for c in cmd)
+        out.append(GaitSwitch(t, d["gait"], period, duty, cmd))
+    return out
 
 
 @dataclass
@@ -71,6 +144,8 @@ class Scenario:
     gains: dict[str, float] = field(default_factory=dict)
     #: the ``[[terrain]]`` steps, slopes and stairs (None: flat ground), :mod:`wbc.terrain`
     terrain: Terrain | None = None
+    #: the ``[[gait_switch]]`` gait changes in time order (:class:`GaitSwitch`; empty: one gait)
+    gait_switches: list[GaitSwitch] = field(default_factory=list)
 
     def command_for(self, robot: str) -> tuple[float, float, float]:
         return self.command_per_robot.get(robot, self.command)
@@ -197,11 +272,13 @@ def load_scenario(name_or_path: str) -> Scenario:
     mode = d.get("mode", "priority")
     if mode not in ("priority", "equal"):
         raise ConfigError(f"{p.name}: mode must be 'priority' or 'equal', got {mode!r}")
+    duration = float(d.get("duration", 10.0))
     return Scenario(
         name=d.get("name", p.stem), description=d.get("description", ""), robot=d.get("robot", "solo12"),
-        duration=float(d.get("duration", 10.0)), mode=mode, gait=g.get("name", "trot"),
+        duration=duration, mode=mode, gait=g.get("name", "trot"),
         period=g.get("period"), duty=g.get("duty"), swing_height=g.get("swing_height"),
         command=(float(cmd.get("vx", 0.0)), float(cmd.get("vy", 0.0)), float(cmd.get("wz", 0.0))),
         command_per_robot=per, pushes=list(pushes), motion=motion, gains=dict(d.get("gains", {})),
         terrain=parse_terrain(d.get("terrain"), p.name),
+        gait_switches=parse_gait_switches(d.get("gait_switch"), duration, p.name),
     )

@@ -416,7 +416,8 @@ class GaitScheduler:
         return out
 
     # ------------------------------------------------------------------ gait switching
-    def set_gait(self, gait, t: float, period: float | None = None, duty: float | None = None) -> float:
+    def set_gait(self, gait, t: float, period: float | None = None, duty: float | None = None,
+                 max_extension: float | None = None) -> float:
         """Switch to ``gait`` (name or :class:`GaitSchedule`) at the first phase-consistent time >= t.
 
         The switch time ``t_s`` is the earliest instant (now, or an event of the current gait in
@@ -426,13 +427,18 @@ class GaitScheduler:
         otherwise a touchdown / lift-off phase of the new gait. No swing is cut short and no foot
         in the air is declared in stance. If no such instant exists (custom gaits with flight
         phases), the switch happens at the next period boundary of the current gait with
-        ``psi_new = 0``. Returns ``t_s``; it takes effect in the first ``update`` with time >= t_s.
+        ``psi_new = 0``. ``max_extension`` [s]: the late-touchdown extension from the switch on
+        (None: keep the current one). Returns ``t_s``; it takes effect in the first ``update`` with
+        time >= t_s (:meth:`schedule_at` and :meth:`scheduled_stance` honour it before).
         """
         new = make_gait(gait, period, duty) if isinstance(gait, str) else gait.with_(period, duty)
         if new.n_feet != self.n_feet:
             raise _err(f"gait {new.name!r} has {new.n_feet} offsets but the scheduler has {self.n_feet} feet")
-        if self.max_extension > 0.0 and new.duty < 1.0 and self.max_extension >= new.stance_duration:
-            raise _err(f"max_extension {self.max_extension} s must be shorter than the stance duration "
+        ext = self.max_extension if max_extension is None else float(max_extension)
+        if not (math.isfinite(ext) and ext >= 0.0):
+            raise _err(f"max_extension must be >= 0 s, got {max_extension}")
+        if ext > 0.0 and new.duty < 1.0 and ext >= new.stance_duration:
+            raise _err(f"max_extension {ext} s must be shorter than the stance duration "
                        f"{new.stance_duration:.3f} s of gait {new.name!r}")
         if self._pending is not None:
             self._apply_pending_if_past(t)
@@ -475,7 +481,7 @@ class GaitScheduler:
             ts = t0 + math.ceil((t - t0) / To - 1e-12) * To
             choice = (ts, 0.0)
         ts, psi = choice
-        self._pending = (ts, new, ts - psi * new.period)
+        self._pending = (ts, new, ts - psi * new.period, ext)
         if ts <= t:
             self._apply_switch()
         return ts
@@ -485,14 +491,56 @@ class GaitScheduler:
             self._apply_switch()
 
     def _apply_switch(self) -> None:
-        ts, new, t0 = self._pending
+        ts, new, t0, ext = self._pending
         self._pending = None
-        tdb = []
-        for i in range(self.n_feet):
-            r = self._eval(ts, i)
-            tdb.append(ts - r[9] if r[0] and math.isfinite(r[9]) else (ts if not r[0] else -math.inf))
+        tdb = [self._touchdown_before(ts, i) for i in range(self.n_feet)]
         self._sched, self._t0 = new, t0
+        self.max_extension = ext
         self._switch_time = ts
         self._td_before_switch = tdb
         self._td_swing = [None] * self.n_feet
         self._last_swing = [None] * self.n_feet
+
+    def _touchdown_before(self, ts: float, i: int) -> float:
+        """The touchdown time of foot i that a switch at ``ts`` carries over: its last touchdown if
+        in stance at ts (-inf: in stance since before the start), ``ts`` if in the air."""
+        r = self._eval(ts, i)
+        return ts - r[9] if r[0] and math.isfinite(r[9]) else (ts if not r[0] else -math.inf)
+
+    # ------------------------------------------------------------------ the schedule ahead
+    def schedule_at(self, t: float) -> tuple[GaitSchedule, float]:
+        """The schedule in force at time ``t`` and its phase origin ``t0``: the pending switch's
+        (:meth:`set_gait`) from its switch time on, else the current one."""
+        p = self._pending
+        if p is not None and t >= p[0]:
+            return p[1], p[2]
+        return self._sched, self._t0
+
+    def scheduled_stance(self, t: float) -> tuple:
+        """Scheduled stance flags at a time ``t`` ahead (no side effects), a pending switch honoured:
+        ``phi_i = ((t - t0) / T - o_i) mod 1 < d`` of the schedule :meth:`schedule_at` gives."""
+        sc, t0 = self.schedule_at(t)
+        return sc.stance_at(((t - t0) / sc.period) % 1.0)
+
+    def scheduled_stance_times(self, t: float, foot: int) -> tuple[float, float]:
+        """(seconds since touchdown, seconds to lift-off) of ``foot`` at a time ``t`` ahead in its
+        scheduled stance (no side effects), a pending switch honoured: ``phi T`` and ``(d - phi) T``
+        of the schedule in force at t, except that a stance which began before a switch counts from
+        the touchdown it carries over (as :meth:`update` will: the switch does not restart a stance);
+        ``inf`` to lift-off in a gait with d = 1. The argument of :meth:`ramp_weight` ahead."""
+        p = self._pending
+        ahead = p is not None and t >= p[0]
+        if ahead:
+            sc, t0, t_sw = p[1], p[2], p[0]
+        else:
+            sc, t0, t_sw = self._sched, self._t0, self._switch_time
+        T, d = sc.period, sc.duty
+        if d >= 1.0:
+            since, left = math.inf, math.inf
+        else:
+            psi = ((t - t0) / T) % 1.0
+            ph = sc.foot_phase(psi, foot)
+            since, left = ph * T, (d - ph) * T
+        if t - since < t_sw:  # the stance spans the switch: from the touchdown carried over
+            since = t - (self._touchdown_before(t_sw, foot) if ahead else self._td_before_switch[foot])
+        return since, left

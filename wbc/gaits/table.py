@@ -96,3 +96,27 @@ def gait_schedule(name: str, period: float | None = None, duty: float | None = N
     """The schedule of gait ``name`` with an optional other ``period`` [s] / ``duty`` (validated:
     ConfigError on an unknown gait or inconsistent numbers)."""
     return gait_spec(name, table).schedule.with_(period, duty)
+
+
+def scaled_period(period: float, base_height: float) -> float:
+    """The preset ``period`` [s] scaled to a robot of standing base height ``base_height`` [m]:
+    ``T sqrt(max(h, 0.1) / 0.3)`` (equal Froude number to the go2-sized preset, h = 0.3 m), capped at
+    1.1 T (on heavy, torque-limited robots, anymal_c, a longer two-leg stance saturated the knees)."""
+    return period * min(math.sqrt(max(base_height, 0.1) / 0.3), 1.1)
+
+
+def robot_gait_schedule(gait, base_height: float, period: float | None = None, duty: float | None = None,
+                        table: dict[str, GaitSpec] | None = None) -> GaitSchedule:
+    """The schedule a robot of base height ``base_height`` [m] runs for ``gait`` (a name of ``table``,
+    default the shipped one, or a GaitSchedule): its period, unless given, :func:`scaled_period` of
+    the preset's (``stand`` unscaled), and ``duty`` if given. The schedule the locomotion controller
+    builds at its start and at a gait switch.
+
+    Raises:
+        ConfigError: an unknown gait or inconsistent numbers."""
+    sched = gait_spec(gait, table).schedule if isinstance(gait, str) else gait
+    if not isinstance(sched, GaitSchedule):
+        raise ConfigError(f"gait must be a gait name or a GaitSchedule, got {type(gait).__name__}")
+    if period is None and sched.name != "stand":
+        period = scaled_period(sched.period, base_height)
+    return sched.with_(period, duty)

@@ -167,15 +167,14 @@ class MPCPlanner:
         self.solve_cpu.append(sol.solve_cpu_s)
 
     def contact_schedule(self, t: float, stance) -> np.ndarray:
-        """(N x 4) contact flags: step 0 the effective ``stance``, step k the gait's at t + (k + 1/2) dt."""
+        """(N x 4) contact flags: step 0 the effective ``stance``, step k the gait's at t + (k + 1/2) dt
+        (a pending gait switch honoured: :meth:`GaitScheduler.scheduled_stance`)."""
         N, dt = self.config.horizon, self.config.dt
-        sc = self.scheduler.schedule
-        t0 = self.scheduler.t0
+        at = self.scheduler.scheduled_stance
         out = np.empty((N, 4), dtype=bool)
         out[0] = stance
         for k in range(1, N):
-            psi = ((t + (k + 0.5) * dt - t0) / sc.period) % 1.0
-            out[k] = sc.stance_at(psi)
+            out[k] = at(t + (k + 0.5) * dt)
         return out
 
     def force_scale(self, t: float, contact: np.ndarray) -> np.ndarray | None:
@@ -186,23 +185,24 @@ class MPCPlanner:
         a ramp or with all feet always down. Measured (go2 bound 1.0 m/s, ramp 20 ms of a 106 ms
         stance): without it the MPC's f_z summed over the feet averaged 187 N where the QP planned
         155 N (10 s); with it 169 N against 153 N (6 s), and the bound held 10 s (it fell at 3.5 s)."""
-        sc = self.scheduler.schedule
-        if self.ramp <= 0.0 or sc.duty >= 1.0:
+        sch = self.scheduler
+        pend = sch.pending_switch
+        if self.ramp <= 0.0 or (sch.schedule.duty >= 1.0 and (pend is None or pend[1].duty >= 1.0)):
             return None
-        N, dt, T, d, r = self.config.horizon, self.config.dt, sc.period, sc.duty, self.ramp
-        t0 = self.scheduler.t0
-        st = self.scheduler.state
-        w = self.scheduler.ramp_weight
+        N, dt, r = self.config.horizon, self.config.dt, self.ramp
+        st = sch.state
+        w = sch.ramp_weight
+        times = sch.scheduled_stance_times  # a pending gait switch honoured
         out = contact.astype(float)
         for i in range(4):
             if contact[0, i]:
                 out[0, i] = w(float(st.time_in_phase[i]) + 0.5 * dt, float(st.time_left[i]) - 0.5 * dt, r)
         for k in range(1, N):
-            psi = ((t + (k + 0.5) * dt - t0) / T) % 1.0
+            tk = t + (k + 0.5) * dt
             for i in range(4):
                 if contact[k, i]:
-                    ph = sc.foot_phase(psi, i)
-                    out[k, i] = w(ph * T, (d - ph) * T, r)
+                    since, left = times(tk, i)
+                    out[k, i] = w(since, left, r)
         # the quintic ramp rounds up to 2e-15 above 1 near its end (a go2 trot of period 0.475 s
         # stopped at 0.04 s on ConvexMPC's [0, 1] check)
         return np.minimum(out, 1.0, out=out)
