@@ -394,7 +394,7 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
     if sc.gait_switches:
         summary["gait_switches"] = fam.switch_log
         summary["segments"] = _segments(fam, a["t"], rpy, base_vel, a["command"], a["schedule"],
-                                        a["forces"], dt,
+                                        a["contact"], dt,
                                         res.fell_at)
     pred = None
     if ctl.mpc is not None:
@@ -439,12 +439,12 @@ def _mean_speed(T: np.ndarray, rpy: np.ndarray, base_vel: np.ndarray, settle: np
 
 
 def _segments(fam: _Quadruped, T: np.ndarray, rpy: np.ndarray, base_vel: np.ndarray, cmd: np.ndarray,
-              sched: np.ndarray, forces: np.ndarray, dt: float, fell_at: float | None, settle: float = 0.5) -> list[dict]:
+              sched: np.ndarray, contact: np.ndarray, dt: float, fell_at: float | None, settle: float = 0.5) -> list[dict]:
     """Per gait of a run with ``[[gait_switch]]``es: from its switch time (the run's start for the
     first) to the next, the gait, the mean heading-frame speed (:func:`_mean_speed`) and the mean
     recorded command over the segment after ``settle`` s (the first segment: after min(1 s, 20 %)
     of the run, as the summary's ``mean_speed``), and ``contact_match``: the fraction of those
-    foot-ticks whose plant contact (MuJoCo's normal force > 1 N) is the scheduler's stance flag."""
+    foot-ticks whose plant contact flag is the scheduler's stance flag."""
     dur = float(T[-1] + dt)
     marks = [(0.0, fam.initial_schedule.name)] + [(e["effective_s"], e["gait"]) for e in fam.switch_log
                                                   if not e.get("superseded") and e["effective_s"] < dur]
@@ -459,7 +459,7 @@ def _segments(fam: _Quadruped, T: np.ndarray, rpy: np.ndarray, base_vel: np.ndar
             cm = cmd[sel].mean(axis=0)
             seg["mean_speed"] = {"vx": float(ms[0]), "vy": float(ms[1]), "wz": float(ms[2])}
             seg["mean_command"] = {"vx": float(cm[0]), "vy": float(cm[1]), "wz": float(cm[2])}
-            seg["contact_match"] = float(np.mean((forces[sel, :, 2] > 1.0) == sched[sel]))
+            seg["contact_match"] = float(np.mean(contact[sel] == sched[sel]))
         if fell_at is not None and t_a <= fell_at < t_b:
             seg["fell_at_s"] = fell_at
         out.append(seg)

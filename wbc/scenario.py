@@ -48,7 +48,8 @@ if TYPE_CHECKING:  # pragma: no cover
 _KEYS = {"name", "description", "robot", "duration", "mode", "gait", "command", "push", "motion", "gains",
          "terrain", "gait_switch"}
 _SWITCH_KEYS = {"time", "gait", "period", "duty", "command"}
-_GAIT_KEYS = {"name", "period", "duty", "swing_height"}
+_GAIT_KEYS = {"name", "period", "duty", "swing_height", "planner"}
+_PLANNERS = ("mpc", "raibert")
 _MOTION_KINDS = ("sway", "attitude", "three_legs")
 #: sway / attitude: axis, amplitude, frequency; three_legs: foot, height, start, shift_time, hold,
 #: ramp, fraction (of the way to the support triangle's centroid)
@@ -137,6 +138,8 @@ class Scenario:
     period: float | None = None
     duty: float | None = None
     swing_height: float | None = None
+    #: ``[gait] planner``: "mpc" or "raibert" (None: the gait's default, wbc.run.gait_options)
+    planner: str | None = None
     command: tuple[float, float, float] = (0.0, 0.0, 0.0)
     command_per_robot: dict[str, tuple[float, float, float]] = field(default_factory=dict)
     pushes: list[dict[str, Any]] = field(default_factory=list)
@@ -235,6 +238,8 @@ def load_scenario(name_or_path: str) -> Scenario:
     bad = set(g) - _GAIT_KEYS
     if bad:
         raise ConfigError(f"{p.name}: [gait] has unknown keys {sorted(bad)}; allowed: {sorted(_GAIT_KEYS)}")
+    if g.get("planner") is not None and g["planner"] not in _PLANNERS:
+        raise ConfigError(f"{p.name}: [gait] planner must be one of {', '.join(_PLANNERS)}, got {g['planner']!r}")
     cmd = d.get("command", {})
     per = {}
     for k, v in cmd.get("robots", {}).items():
@@ -277,6 +282,7 @@ def load_scenario(name_or_path: str) -> Scenario:
         name=d.get("name", p.stem), description=d.get("description", ""), robot=d.get("robot", "solo12"),
         duration=duration, mode=mode, gait=g.get("name", "trot"),
         period=g.get("period"), duty=g.get("duty"), swing_height=g.get("swing_height"),
+        planner=g.get("planner"),
         command=(float(cmd.get("vx", 0.0)), float(cmd.get("vy", 0.0)), float(cmd.get("wz", 0.0))),
         command_per_robot=per, pushes=list(pushes), motion=motion, gains=dict(d.get("gains", {})),
         terrain=parse_terrain(d.get("terrain"), p.name),

@@ -314,7 +314,7 @@ class GaitScheduler:
                 td = sched_td + self.max_extension
             else:
                 td = sched_td
-            if td < self._switch_time:
+            if td < self._switch_time + _EPS:  # a stance that a switch carried over (or began at it)
                 td = self._td_before_switch[i]
             since = t - td
             return True, True, phi, since, t_st - t_in, 0.0, False, False, k, since
@@ -527,7 +527,7 @@ class GaitScheduler:
         scheduled stance (no side effects), a pending switch honoured: ``phi T`` and ``(d - phi) T``
         of the schedule in force at t, except that a stance which began before a switch counts from
         the touchdown it carries over (as :meth:`update` will: the switch does not restart a stance);
-        ``inf`` to lift-off in a gait with d = 1. The argument of :meth:`ramp_weight` ahead."""
+        ``inf`` to lift-off in a gait with d = 1. The arguments of :meth:`ramp_weight` ahead."""
         p = self._pending
         ahead = p is not None and t >= p[0]
         if ahead:
@@ -541,6 +541,8 @@ class GaitScheduler:
             psi = ((t - t0) / T) % 1.0
             ph = sc.foot_phase(psi, foot)
             since, left = ph * T, (d - ph) * T
-        if t - since < t_sw:  # the stance spans the switch: from the touchdown carried over
+        # a stance that spans the switch (or begins at it: a foot down before keeps its touchdown, one
+        # in the air touches down at t_sw) counts from the touchdown the switch carries over
+        if t - since < t_sw + _EPS:
             since = t - (self._touchdown_before(t_sw, foot) if ahead else self._td_before_switch[foot])
         return since, left
