@@ -113,7 +113,7 @@ def test_mpc_contact_schedule_and_force_bounds_across_a_switch(go2):
             since = ph * Tb if tm - ph * Tb > ts + 1e-9 else tm - td_before[i]
             want = _smooth(since / r) * _smooth((db - ph) * Tb / r)
             assert scale[j, i] == pytest.approx(want, abs=1e-9), (j, i)
-    assert n_after >= 8  # most of the horizon is past the switch
+    assert n_after == 10  # steps 2..11: t + 2.5 dt = 1.0625 s is the first midpoint past ts = 1.0557 s
     # blind to the pending switch (main), steps past ts kept the trot's diagonal pairs
     assert any(tuple(contact[j]) != _stance(t + (j + 0.5) * mpc.config.dt, 0.0, Tt, 0.6, TROT)
                for j in range(1, mpc.config.horizon))

@@ -203,6 +203,8 @@ class _Quadruped:
         self.f_ref = rec.add("f_ref", (4, 3)) if self.ctl.mpc is not None else None
         # and the contact forces the QP planned (0 for a foot not in its contact set)
         self.f_wbc = rec.add("f_wbc", (4, 3)) if self.ctl.mpc is not None else None
+        # with gait switches: the plant's contact flags per tick (each gait's contact_match)
+        self.plant_contact = rec.add("plant_contact", (4,), bool) if self._n_sw else None
 
     def control(self, t, q, v, contact):
         if self._next_sw < self._n_sw and t >= self.switches[self._next_sw].time - 1e-9:
@@ -246,6 +248,9 @@ class _Quadruped:
                     ft = float(np.linalg.norm(F - fn * n))
                     self.terrain_cone_violation = max(self.terrain_cone_violation, ft - self.mu * fn)
         self.sched[k] = self.ctl.scheduler.state.stance
+        if self.plant_contact is not None:
+            cf = plant.foot_in_contact()
+            self.plant_contact[k] = [cf[f] for f in self.feet]
         if self.f_ref is not None:
             for i, c in enumerate(self.ctl.contacts):
                 self.f_ref[k, i] = c.f_ref
@@ -394,7 +399,7 @@ def simulate(sc: Scenario, *, robot_name: str | None = None, duration: float | N
     if sc.gait_switches:
         summary["gait_switches"] = fam.switch_log
         summary["segments"] = _segments(fam, a["t"], rpy, base_vel, a["command"], a["schedule"],
-                                        a["contact"], dt,
+                                        a["plant_contact"], dt,
                                         res.fell_at)
     pred = None
     if ctl.mpc is not None:
