@@ -546,3 +546,40 @@ class GaitScheduler:
         if t - since < t_sw + _EPS:
             since = t - (self._touchdown_before(t_sw, foot) if ahead else self._td_before_switch[foot])
         return since, left
+
+    def stance_ahead(self, t: float, dt: float, out: np.ndarray) -> np.ndarray:
+        """Rows k >= 1 of ``out`` (N x n_feet, bool) set to :meth:`scheduled_stance` at the step
+        midpoints ``t + (k + 1/2) dt`` (a horizon's contact flags in one call); returns ``out``."""
+        p = self._pending
+        sc, t0 = self._sched, self._t0
+        for k in range(1, out.shape[0]):
+            tk = t + (k + 0.5) * dt
+            if p is not None and tk >= p[0]:
+                sc, t0 = p[1], p[2]
+            out[k] = sc.stance_at(((tk - t0) / sc.period) % 1.0)
+        return out
+
+    def ramp_ahead(self, t: float, dt: float, contact: np.ndarray, ramp: float, out: np.ndarray) -> np.ndarray:
+        """Rows k >= 1 of ``out`` (N x n_feet): for each foot in ``contact[k]`` its contact factor
+        :meth:`ramp_weight` at the step midpoint ``t + (k + 1/2) dt`` from
+        :meth:`scheduled_stance_times` (a pending switch honoured); returns ``out``."""
+        p = self._pending
+        w = self.ramp_weight
+        sc, t0, T, d = self._sched, self._t0, self._sched.period, self._sched.duty
+        plain = self._switch_time == -math.inf and d < 1.0  # no switch behind: since = ph T
+        for k in range(1, out.shape[0]):
+            tk = t + (k + 0.5) * dt
+            if p is not None and tk >= p[0]:
+                plain = False
+            if plain:
+                psi = ((tk - t0) / T) % 1.0
+                for i in range(self.n_feet):
+                    if contact[k, i]:
+                        ph = sc.foot_phase(psi, i)
+                        out[k, i] = w(ph * T, (d - ph) * T, ramp)
+            else:
+                for i in range(self.n_feet):
+                    if contact[k, i]:
+                        since, left = self.scheduled_stance_times(tk, i)
+                        out[k, i] = w(since, left, ramp)
+        return out

@@ -168,14 +168,10 @@ class MPCPlanner:
 
     def contact_schedule(self, t: float, stance) -> np.ndarray:
         """(N x 4) contact flags: step 0 the effective ``stance``, step k the gait's at t + (k + 1/2) dt
-        (a pending gait switch honoured: :meth:`GaitScheduler.scheduled_stance`)."""
-        N, dt = self.config.horizon, self.config.dt
-        at = self.scheduler.scheduled_stance
-        out = np.empty((N, 4), dtype=bool)
+        (a pending gait switch honoured: :meth:`GaitScheduler.stance_ahead`)."""
+        out = np.empty((self.config.horizon, 4), dtype=bool)
         out[0] = stance
-        for k in range(1, N):
-            out[k] = at(t + (k + 0.5) * dt)
-        return out
+        return self.scheduler.stance_ahead(t, self.config.dt, out)
 
     def force_scale(self, t: float, contact: np.ndarray) -> np.ndarray | None:
         """(N x 4) the whole-body QP's contact force ramp at each step's midpoint, ``S(since / ramp)
@@ -189,20 +185,14 @@ class MPCPlanner:
         pend = sch.pending_switch
         if self.ramp <= 0.0 or (sch.schedule.duty >= 1.0 and (pend is None or pend[1].duty >= 1.0)):
             return None
-        N, dt, r = self.config.horizon, self.config.dt, self.ramp
+        dt, r = self.config.dt, self.ramp
         st = sch.state
         w = sch.ramp_weight
-        times = sch.scheduled_stance_times  # a pending gait switch honoured
         out = contact.astype(float)
         for i in range(4):
             if contact[0, i]:
                 out[0, i] = w(float(st.time_in_phase[i]) + 0.5 * dt, float(st.time_left[i]) - 0.5 * dt, r)
-        for k in range(1, N):
-            tk = t + (k + 0.5) * dt
-            for i in range(4):
-                if contact[k, i]:
-                    since, left = times(tk, i)
-                    out[k, i] = w(since, left, r)
+        sch.ramp_ahead(t, dt, contact, r, out)  # steps 1..N-1, a pending gait switch honoured
         # the quintic ramp rounds up to 2e-15 above 1 near its end (a go2 trot of period 0.475 s
         # stopped at 0.04 s on ConvexMPC's [0, 1] check)
         return np.minimum(out, 1.0, out=out)
