@@ -212,6 +212,21 @@ def test_trot_to_pronk_in_closed_loop(go2):
     assert not flight[(T > 0.5) & (T < sw["effective_s"])].any()  # the trot has no flight phase
 
 
+def test_a_switch_not_reached_is_superseded(go2):
+    """Trot -> bound asked at 1.0 s waits for the trot's period boundary 2 T_trot = 1.056 s (the bound
+    never has four feet down); a pronk asked at 1.02 s, before it, replaces it and takes effect there
+    (FL is in swing at 1.02 s, trot phase 0.93; at 1.056 s all four are down, the pronk's phase 0 too)."""
+    Tt = 0.5 * _scale(go2)
+    sc = Scenario("x", robot="go2", gait="trot", planner="mpc", duration=1.3,
+                  gait_switches=[GaitSwitch(1.0, "bound"), GaitSwitch(1.02, "pronk")])
+    s = simulate(sc, progress=False, write_files=False)
+    first, second = s["gait_switches"]
+    assert first["superseded"] and first["effective_s"] == pytest.approx(2.0 * Tt, abs=1e-9)
+    assert not second.get("superseded") and second["effective_s"] == pytest.approx(2.0 * Tt, abs=1e-9)
+    assert [g["gait"] for g in s["segments"]] == ["trot", "pronk"]
+    assert not s["fell"]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["trot_bound_trot", "stand_trot_stand", "trot_pronk", "trot_pace", "trot_stop"])
 def test_transition_scenarios_10s(name):

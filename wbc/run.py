@@ -221,9 +221,11 @@ class _Quadruped:
         self._next_sw += 1
         ctl = self.ctl
         sched = robot_gait_schedule(sw.gait, ctl.base_height, sw.period, sw.duty)
-        if ctl.scheduler.pending_switch is not None and self.switch_log:  # not reached yet: replaced
+        pend = ctl.scheduler.pending_switch
+        waiting = pend is not None and pend[0] > t
+        if waiting and self.switch_log:  # the previous switch not reached yet: this one replaces it
             self.switch_log[-1]["superseded"] = True
-        if sched == ctl.scheduler.schedule and ctl.scheduler.pending_switch is None:
+        if sched == ctl.scheduler.schedule_at(t)[0] and not waiting:
             ts = t
         else:
             ts = ctl.set_gait(sw.gait, t, sw.period, sw.duty)
