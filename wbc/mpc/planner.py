@@ -167,16 +167,11 @@ class MPCPlanner:
         self.solve_cpu.append(sol.solve_cpu_s)
 
     def contact_schedule(self, t: float, stance) -> np.ndarray:
-        """(N x 4) contact flags: step 0 the effective ``stance``, step k the gait's at t + (k + 1/2) dt."""
-        N, dt = self.config.horizon, self.config.dt
-        sc = self.scheduler.schedule
-        t0 = self.scheduler.t0
-        out = np.empty((N, 4), dtype=bool)
+        """(N x 4) contact flags: step 0 the effective ``stance``, step k the gait's at t + (k + 1/2) dt
+        (a pending gait switch honoured: :meth:`GaitScheduler.stance_ahead`)."""
+        out = np.empty((self.config.horizon, 4), dtype=bool)
         out[0] = stance
-        for k in range(1, N):
-            psi = ((t + (k + 0.5) * dt - t0) / sc.period) % 1.0
-            out[k] = sc.stance_at(psi)
-        return out
+        return self.scheduler.stance_ahead(t, self.config.dt, out)
 
     def force_scale(self, t: float, contact: np.ndarray) -> np.ndarray | None:
         """(N x 4) the whole-body QP's contact force ramp at each step's midpoint, ``S(since / ramp)
@@ -186,23 +181,18 @@ class MPCPlanner:
         a ramp or with all feet always down. Measured (go2 bound 1.0 m/s, ramp 20 ms of a 106 ms
         stance): without it the MPC's f_z summed over the feet averaged 187 N where the QP planned
         155 N (10 s); with it 169 N against 153 N (6 s), and the bound held 10 s (it fell at 3.5 s)."""
-        sc = self.scheduler.schedule
-        if self.ramp <= 0.0 or sc.duty >= 1.0:
+        sch = self.scheduler
+        pend = sch.pending_switch
+        if self.ramp <= 0.0 or (sch.schedule.duty >= 1.0 and (pend is None or pend[1].duty >= 1.0)):
             return None
-        N, dt, T, d, r = self.config.horizon, self.config.dt, sc.period, sc.duty, self.ramp
-        t0 = self.scheduler.t0
-        st = self.scheduler.state
-        w = self.scheduler.ramp_weight
+        dt, r = self.config.dt, self.ramp
+        st = sch.state
+        w = sch.ramp_weight
         out = contact.astype(float)
         for i in range(4):
             if contact[0, i]:
                 out[0, i] = w(float(st.time_in_phase[i]) + 0.5 * dt, float(st.time_left[i]) - 0.5 * dt, r)
-        for k in range(1, N):
-            psi = ((t + (k + 0.5) * dt - t0) / T) % 1.0
-            for i in range(4):
-                if contact[k, i]:
-                    ph = sc.foot_phase(psi, i)
-                    out[k, i] = w(ph * T, (d - ph) * T, r)
+        sch.ramp_ahead(t, dt, contact, r, out)  # steps 1..N-1, a pending gait switch honoured
         # the quintic ramp rounds up to 2e-15 above 1 near its end (a go2 trot of period 0.475 s
         # stopped at 0.04 s on ConvexMPC's [0, 1] check)
         return np.minimum(out, 1.0, out=out)
