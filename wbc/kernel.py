@@ -251,7 +251,7 @@ class PlanKernel:
                        friction=fr, force_reg=fg, kernel=self, robot=robot)
         self._lim_arrays = []
         for i, b in enumerate(self._limits):
-            arrays = self._arrays_of(b)
+            arrays = b.constraint.limit_declaration.arrays  # (idx, vmax[, lo, hi]: position limits)
             self._lim_arrays.append(arrays)
             sources[f"lim{i}_idx"], sources[f"lim{i}_vmax"] = arrays[0], arrays[1]
             if len(arrays) == 4:
@@ -261,16 +261,10 @@ class PlanKernel:
         except (KeyError, TypeError, ValueError) as e:
             raise InputError(f"kernel: cannot bind the plan: {e}") from None
 
-    @staticmethod
-    def _arrays_of(block) -> tuple:
-        """A limit block's arrays the kernel reads: (idx, vmax[, lo, hi]) (lo, hi: a JointLimits)."""
-        cn = block.constraint
-        return (cn.idx, cn.vmax) + ((cn.lo, cn.hi) if block.kind == JOINT_LIMITS else ())
-
-    def _limits_rebound(self) -> bool:
-        """Whether a joint-limit constraint's arrays were replaced since binding (then rebind)."""
-        for b, arrays in zip(self._limits, self._lim_arrays):
-            if any(x is not y for x, y in zip(self._arrays_of(b), arrays)):
+    def _limits_rebound(self, decls: list) -> bool:
+        """Whether a joint-limit constraint's declared arrays were replaced since binding (then rebind)."""
+        for d, arrays in zip(decls, self._lim_arrays):
+            if any(x is not y for x, y in zip(d.arrays, arrays)):
                 return True
         return False
 
@@ -278,7 +272,8 @@ class PlanKernel:
         """This tick's built-in rows (``robot.update(q, v)`` has run; the tasks are synced)."""
         if robot is not self._robot:
             raise InputError("kernel: this plan was bound to another robot")
-        if self._limits and self._limits_rebound():
+        decls = [b.constraint.limit_declaration for b in self._limits] if self._limits else ()  # tasks/limits.py
+        if decls and self._limits_rebound(decls):
             self._bind(plan, robot)
         for i, e in enumerate(self._ori):
             np.copyto(self.ori_target[i], e.task.target_rotation())
@@ -300,11 +295,11 @@ class PlanKernel:
                 ref = self.reg_fref
                 for i, c in enumerate(ct.contacts):
                     ref[3 * i:3 * i + 3] = c.f_ref.reshape(-1, 3).sum(axis=0)
-        if self._limits:
+        if decls:
             par = self.lim_par
-            for i, b in enumerate(self._limits):
-                if b.kind == JOINT_LIMITS:  # a JointLimits (a JointVelocityLimits has no gain)
-                    par[i, 0], par[i, 1] = b.constraint.gain, b.constraint.a_max
+            for i, d in enumerate(decls):
+                if self._limits[i].kind == JOINT_LIMITS:  # (velocity limits have no gain)
+                    par[i, 0], par[i, 1] = d.gain, d.a_max
         try:
             _kernel.fill_plan(self._handle, robot.tau_limit, dt)
         except (TypeError, ValueError) as e:

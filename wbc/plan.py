@@ -51,9 +51,9 @@ from .plan_records import (AnchorEntry, ComView, ContactRows, DynamicsRows, DynV
                            PlanLayout, PlanViews, PoseEntry, PyConstraintEntry, PyTaskEntry, RowGroup, Run, RunView,
                            SoleFriction, SoleJacobian, TaskEntry, TaskEntryViews, TaskRows, TorqueLimitView)
 from .tasks.base import Constraint, Task
-from .tasks.contact import Contact, Contact6D, PointContact
+from .tasks.contact import POINT_FORCE, Contact, pyramid_coefficients, sole_force_map
 from .tasks.features import ANGULAR, ComFeature, Feature, FrameFeature, JointFeature
-from .tasks.limits import JointLimits, JointVelocityLimits
+from .tasks.limits import POSITION_LIMITS, VELOCITY_LIMITS
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 VELOCITY, ACCELERATION = "velocity", "acceleration"
@@ -69,6 +69,9 @@ BIG = 1e20  # bound magnitude standing for "no bound" (the QP back ends take fin
 #: that declaration, wbc/tasks/features.py), by the kind of its feature; a task without a feature is
 #: a Python entry (PY_TASK: its own ``velocity_rows`` / ``acceleration_rows``)
 TASK_CODE = {FrameFeature: FRAME_TASK, ComFeature: COM_TASK, JointFeature: POSTURE_TASK}
+#: the kernel's code of a joint-limit block (wbc/kernel.py), by the kind of the constraint's
+#: ``limit_declaration`` (wbc/tasks/limits.py)
+LIMIT_CODE = {POSITION_LIMITS: JOINT_LIMITS, VELOCITY_LIMITS: JOINT_VELOCITY_LIMITS}
 
 
 @dataclass(eq=False)
@@ -86,18 +89,16 @@ class LevelSpec:
 
 
 def _limit_blocks(py_constraints: list[PyConstraintEntry]) -> list[LimitBlock]:
-    """The constraints that are exactly JointLimits or JointVelocityLimits with a fixed row count (a
-    JointLimits whose joint coordinates are not its velocity indices, on a robot with unbounded
-    revolute (cos, sin) joints, stays a Python entry: the kernel indexes q and v alike)."""
+    """The constraints that declare a joint-limit law (``limit_declaration``, wbc/tasks/limits.py:
+    JointLimits, JointVelocityLimits) with a fixed row count: the kernel fills their rows from the
+    declared arrays. A position limit whose joint coordinates are not its velocity indices (behind an
+    unbounded revolute (cos, sin) joint) stays a Python entry: the kernel indexes q and v alike."""
     out = []
     for e in py_constraints:
         cn = e.constraint
-        if cn.max_rows is not None:
-            continue
-        if type(cn) is JointVelocityLimits:
-            out.append(LimitBlock(cn, e.rows, JOINT_VELOCITY_LIMITS))
-        elif type(cn) is JointLimits and np.array_equal(cn.idx, cn.vidx):
-            out.append(LimitBlock(cn, e.rows, JOINT_LIMITS))
+        d = getattr(cn, "limit_declaration", None)  # (a user's Constraint declares none)
+        if cn.max_rows is None and d is not None and d.q_is_v:
+            out.append(LimitBlock(cn, e.rows, LIMIT_CODE[d.kind]))
     return out
 
 
@@ -113,11 +114,6 @@ def structure_key(levels: list[LevelSpec], contacts: list[Contact], extra: tuple
                       tuple([(id(t), t.dim, t.structure_version) for t in lv.tasks]),
                       tuple([id(c) for c in lv.constraints])))
     return (tuple(items), tuple([(id(c), c.nf) for c in contacts]), extra)
-
-
-def _motion_rows(c: Contact) -> int:
-    """A contact's motion rows: 3 (a point's linear acceleration), 6 (a sole's whole frame)."""
-    return 3 if isinstance(c, PointContact) else 6
 
 
 def physics_layout(levels: list[LevelSpec], contacts: list[Contact], *, acc: bool, nb: int, nv: int,
@@ -136,7 +132,7 @@ def physics_layout(levels: list[LevelSpec], contacts: list[Contact], *, acc: boo
     nF = sum(c.nf for c in contacts)
     return PhysicsLayout(
         dynamics=(nb if eliminate_tau else nv) if "dynamics" in asked else 0,
-        contact_motion=sum(_motion_rows(c) for c in contacts) if "contact_motion" in asked else 0,
+        contact_motion=sum(c.declaration.motion_dim for c in contacts) if "contact_motion" in asked else 0,
         friction=len(contacts) if "friction" in asked else 0,
         torque_limits=nv - nb if ("torque_limits" in asked and torque_limits) else 0,
         force_reg=3 * len(contacts) if ("force_reg" in asked and nF) else 0,
@@ -237,7 +233,7 @@ def _features(robot: RobotModel, levels: list[LevelSpec], contacts: list[Contact
         if type(f) is FrameFeature:
             slot(f.frame_id, f.needs_placement)
     for c in contacts:
-        slot(c.frame_id, isinstance(c, Contact6D) or c.kp != 0.0)
+        slot(c.frame_id, c.declaration.needs_placement)
     k = len(slots)
     uses_com = any(type(f) is ComFeature for f in feats)
     com_row = 6 * k if uses_com else -1
@@ -306,8 +302,8 @@ def _level_rows(rows: _Rows, robot: RobotModel, li: int, lv: LevelSpec, contacts
     rows.level_neq.append(rows.m - start)
     if "friction" in lv.physics:
         for ci, c in enumerate(contacts):
-            C, _, _ = c.force_inequalities(np.eye(3))
-            rows.fr_rows.append((ci, rows.add(f"friction:{c.name}", li, C.shape[0], False, FRICTION)))
+            d = c.declaration.friction_rows
+            rows.fr_rows.append((ci, rows.add(f"friction:{c.name}", li, d, False, FRICTION)))
     if "torque_limits" in lv.physics and layout.torque_limits:
         rows.tl_rows = rows.add("torque_limits", li, layout.torque_limits, False, TORQUE_LIMITS)
     for cn in lv.constraints:
@@ -324,14 +320,17 @@ def _level_rows(rows: _Rows, robot: RobotModel, li: int, lv: LevelSpec, contacts
 
 
 def _contact_motion_rows(rows: _Rows, li: int, c: Contact) -> None:
-    """A contact's motion rows J_c u-dot = -J-dot_c v - Kd J_c v - Kp (r - r0): 3 (point) or 6 (sole)."""
-    d = _motion_rows(c)
+    """A contact's motion rows J_c u-dot = -J-dot_c v - Kd J_c v - Kp (r - r0), from its declaration
+    (wbc/tasks/contact.py :class:`~wbc.tasks.contact.ContactDeclaration`): the rows ``motion.cols`` of
+    its frame's slot (3 linear: a point; 6: a sole), the anchor gain Kp (a point's ``kp``)."""
+    decl = c.declaration
+    d = decl.motion_dim
     sl = rows.add(c.name, li, d, True, CONTACT_MOTION)
     s = rows.slots[c.frame_id]
     rows.c_dst.extend(range(sl.start, sl.stop))
-    rows.c_src.extend(range(6 * s, 6 * s + d))
+    rows.c_src.extend(int(k) for k in 6 * s + decl.motion.cols)
     rows.c_kd.extend([c.kd] * d)
-    kp = c.kp if isinstance(c, PointContact) else 0.0
+    kp = decl.anchor_gain
     if kp:
         rows.c_anchor_entries.append(AnchorEntry(c, slice(len(rows.c_kp), len(rows.c_kp) + d)))
     rows.c_kp.extend([kp] * d)
@@ -397,10 +396,10 @@ def _force_blocks(G: np.ndarray, rows: _Rows, robot: RobotModel, contacts: list[
     foff = 0
     for ci, c in enumerate(contacts):
         s = rows.slots[c.frame_id]
-        if isinstance(c, PointContact):
-            out.jf_src[foff:foff + 3] = 6 * s + np.arange(3)
-        else:
-            # J_corners (12 x nv) = W (12 x 6) J6 with W = [I, -[R c_j]x] per corner
+        decl = c.declaration
+        if decl.force is POINT_FORCE:  # J_f = the frame origin's position rows
+            out.jf_src[foff:foff + 3] = 6 * s + decl.motion.cols
+        else:  # the corners: J_f (12 x nv) = W (12 x 6) J6, W = [I, -[R c_j]x] per corner (sole_force_map)
             W = np.zeros((12, 6))
             W[np.arange(12), np.tile(np.arange(3), 4)] = 1.0
             out.sixd.append(SoleJacobian(c, s, foff, W))
@@ -434,8 +433,8 @@ def _friction_blocks(G: np.ndarray, lo: np.ndarray, hi: np.ndarray, rows: _Rows,
     for ci, sl in rows.fr_rows:
         c = contacts[ci]
         f0 = blocks[c.name].start
-        C, lo_c, hi_c = c.force_inequalities(np.eye(3))
-        if isinstance(c, PointContact):
+        if c.declaration.force is POINT_FORCE:  # constant rows: the pyramid about the world normal
+            C, lo_c, hi_c = c.force_inequalities(np.eye(3))
             G[sl, f0:f0 + c.nf] = C
             lo[sl], hi[sl] = np.maximum(lo_c, -BIG), np.minimum(hi_c, BIG)
             out.normal.append(sl.stop - 1)
@@ -444,10 +443,7 @@ def _friction_blocks(G: np.ndarray, lo: np.ndarray, hi: np.ndarray, rows: _Rows,
             out.contact.append(ci)
             continue
         m1 = c.n_faces + 1
-        a = 2 * np.pi * np.arange(c.n_faces) / c.n_faces
-        coef = np.zeros((m1, 3))
-        coef[:-1, 0], coef[:-1, 1], coef[:-1, 2] = np.cos(a), np.sin(a), -c.mu * np.cos(np.pi / c.n_faces)
-        coef[-1, 2] = 1.0
+        coef = pyramid_coefficients(c.mu, c.n_faces)  # each corner's rows: coef @ [t1; t2; n] (fill)
         blocks6 = [G[sl.start + j * m1:sl.start + (j + 1) * m1, f0 + 3 * j:f0 + 3 * j + 3] for j in range(4)]
         lo[sl], hi[sl] = -BIG, 0.0
         fidx = np.arange(len(out.normal), len(out.normal) + 4)
@@ -559,14 +555,6 @@ def _views(plan: Plan, robot: RobotModel) -> PlanViews:
         if plan.layout.eliminate_tau:
             tlv.GM, tlv.M, tlv.GF, tlv.JfT, tlv.h = G[tl, :nv], M[nb:], G[tl, nv:nv + nF], Jf[:, nb:].T, h[nb:]
     return PlanViews(t_runs, c_runs, frames, com, val[j:], dyn, tlv)
-
-
-# the entries of -[r]x in the 12 x 6 corner map W (rows 3j+a, columns 3+b): -[r]x = [[0, r2, -r1],
-# [-r2, 0, r0], [r1, -r0, 0]] per corner
-_SK_ROWS = np.array([3 * j + a for j in range(4) for a in (0, 0, 1, 1, 2, 2)])
-_SK_COLS = np.array([3 + b for _ in range(4) for b in (1, 2, 0, 2, 0, 1)])
-_SK_AXIS = np.array([2, 1, 2, 0, 1, 0])
-_SK_SIGN = np.tile(np.array([1.0, -1.0, -1.0, 1.0, 1.0, -1.0]), 4)
 
 
 def _runs(dst: np.ndarray) -> list[Run]:
@@ -849,11 +837,9 @@ def _fill_physics(plan: Plan, robot: RobotModel) -> None:
     if not ct.jf_is_cJ:
         Jf[ct.jf_points] = ft.Jfeat[ct.jf_src[ct.jf_points]]
         for sj in ct.soles:
-            s, f0, W = sj.slot, sj.f0, sj.W
-            r = sj.contact.corners @ ft.rot[s].T  # (4, 3) corners in world axes
-            # -[r]x in each corner's rows, columns 3:6 (v_corner = v + w x r = v - [r]x w)
-            W[_SK_ROWS, _SK_COLS] = r[:, _SK_AXIS].ravel() * _SK_SIGN
-            np.dot(W, ft.Jfeat[6 * s:6 * s + 6], out=Jf[f0:f0 + 12])
+            s, f0 = sj.slot, sj.f0
+            # W = [I, -[R c_j]x] per corner (v_corner = v + w x r = v - [r]x w), the contact's own map
+            np.dot(sole_force_map(sj.contact.corners, ft.rot[s], sj.W), ft.Jfeat[6 * s:6 * s + 6], out=Jf[f0:f0 + 12])
     _fill_dynamics(plan, robot)
     _fill_forces(plan)
 

@@ -68,9 +68,11 @@ class PhysicsLayout:
 
 @dataclass(frozen=True, eq=False)
 class LimitBlock:
-    """A built-in joint-limit constraint whose rows the compiled kernel fills on its own arrays
-    (wbc/tasks/limits.py: its ``idx``, ``vmax`` and, for a JointLimits, ``lo``, ``hi``, ``gain``,
-    ``a_max``), at ``rows`` of G; ``kind``: JOINT_LIMITS or JOINT_VELOCITY_LIMITS (wbc/kernel.py)."""
+    """A built-in joint-limit constraint whose rows the compiled kernel fills on the arrays its
+    ``limit_declaration`` names (wbc/tasks/limits.py :class:`~wbc.tasks.limits.LimitDeclaration`:
+    ``idx``, ``vmax`` and, for position limits, ``lo``, ``hi``, ``gain``, ``a_max``), at ``rows`` of G;
+    ``kind``: JOINT_LIMITS or JOINT_VELOCITY_LIMITS (wbc/kernel.py; wbc.plan.LIMIT_CODE of the
+    declared kind)."""
 
     constraint: Constraint
     rows: slice

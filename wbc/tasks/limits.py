@@ -9,9 +9,17 @@ its limit after this step *and* be able to stop with deceleration ``a_max`` from
 
     q + v dt + 1/2 a dt^2 <= q_hi   and   v + a dt <= sqrt(2 a_max (q_hi - q - v dt))  (mirror for q_lo)
     -v_max <= v + a dt <= v_max
+
+Each of the two classes declares what its rows are (:attr:`JointLimits.limit_declaration`, a
+:class:`LimitDeclaration`: the kind of law and the arrays it reads), which the compiled plan
+(wbc/plan.py ``_limit_blocks``) and the kernel's binding (wbc/kernel.py) read instead of the class
+and its field names; the kernel's fill of these rows is held to :meth:`JointLimits.velocity_bounds`
+/ ``acceleration_bounds`` by tests/test_kernel.py.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -19,6 +27,54 @@ from .._validate import boolean, real, robot_model, scalar
 from ..errors import InputError
 from ..model.robot import RobotModel
 from .base import Constraint
+
+
+#: the laws of a :class:`LimitDeclaration` (its ``kind``): position (and velocity) limits with the
+#: viability bound, or velocity limits alone
+POSITION_LIMITS, VELOCITY_LIMITS = "position", "velocity"
+
+
+@dataclass(slots=True, eq=False)
+class LimitDeclaration:
+    """What a built-in joint-limit constraint's rows read, as of the call that built it (a snapshot:
+    editing it changes nothing; the constraint's attributes are the source).
+
+    Attributes:
+        kind: POSITION_LIMITS (:class:`JointLimits`) or VELOCITY_LIMITS (:class:`JointVelocityLimits`).
+        idx: the limited joints' entries past the floating base (int): of q (position limits) and of
+            v (both kinds; a velocity limit reads no q).
+        vidx: their entries of v past the base (``idx`` itself for velocity limits; it differs from
+            ``idx`` only behind an unbounded revolute (cos, sin) joint).
+        vmax: (len(idx),) velocity bounds (rad/s | m/s).
+        lo, hi: (len(idx),) position bounds (rad | m), margins applied; None for velocity limits.
+        gain: the fraction of the distance to a limit closed per step (0 for velocity limits).
+        a_max: the braking deceleration of the viability bound (rad/s^2; 0 for velocity limits).
+    """
+
+    kind: str
+    idx: np.ndarray
+    vidx: np.ndarray
+    vmax: np.ndarray
+    lo: np.ndarray | None
+    hi: np.ndarray | None
+    gain: float
+    a_max: float
+
+    @property
+    def arrays(self) -> tuple:
+        """The arrays a compiled fill binds: (idx, vmax) and, for position limits, (lo, hi)."""
+        return (self.idx, self.vmax) if self.lo is None else (self.idx, self.vmax, self.lo, self.hi)
+
+    @property
+    def q_is_v(self) -> bool:
+        """Whether q and v share the joints' indices (a compiled fill indexes them alike)."""
+        return self.vidx is self.idx or bool(np.array_equal(self.idx, self.vidx))
+
+
+def _own_law(obj, cls) -> bool:
+    """Whether ``obj``'s bounds are ``cls``'s (a subclass that overrides them declares nothing)."""
+    t = type(obj)
+    return t.velocity_bounds is cls.velocity_bounds and t.acceleration_bounds is cls.acceleration_bounds
 
 
 class JointLimits(Constraint):
@@ -61,6 +117,15 @@ class JointLimits(Constraint):
         self.a_max = a_max
         self.C = np.zeros((self.idx.size, robot.nv))
         self.C[np.arange(self.idx.size), robot.nb + self.vidx] = 1.0
+
+    @property
+    def limit_declaration(self) -> LimitDeclaration | None:
+        """Its rows' declaration (POSITION_LIMITS, read from the current attributes), or None for a
+        subclass that overrides the bounds (its rows are its own methods')."""
+        if not _own_law(self, JointLimits):
+            return None
+        return LimitDeclaration(POSITION_LIMITS, self.idx, self.vidx, self.vmax, self.lo, self.hi, self.gain,
+                                self.a_max)
 
     def velocity_bounds(self, robot: RobotModel, dt: float):
         q = robot.q[self._qoff + self.idx]
@@ -111,6 +176,14 @@ class JointVelocityLimits(Constraint):
         self.C = np.zeros((self.idx.size, robot.nv))
         self.C[np.arange(self.idx.size), robot.nb + self.idx] = 1.0
         self.nb = robot.nb
+
+    @property
+    def limit_declaration(self) -> LimitDeclaration | None:
+        """Its rows' declaration (VELOCITY_LIMITS, read from the current attributes), or None for a
+        subclass that overrides the bounds."""
+        if not _own_law(self, JointVelocityLimits):
+            return None
+        return LimitDeclaration(VELOCITY_LIMITS, self.idx, self.idx, self.vmax, None, None, 0.0, 0.0)
 
     def velocity_bounds(self, robot: RobotModel, dt: float):
         return self.C, -self.vmax, self.vmax
