@@ -250,8 +250,9 @@ class PlanKernel:
         sources = dict(plan=plan, layout=plan.layout, feat=plan.feat, tasks=tk, contact=ct, dyn=plan.dyn,
                        friction=fr, force_reg=fg, kernel=self, robot=robot)
         self._lim_arrays = []
-        for i, b in enumerate(self._limits):
-            arrays = b.constraint.limit_declaration.arrays  # (idx, vmax[, lo, hi]: position limits)
+        self._lim_decls = [b.constraint.limit_declaration for b in self._limits]  # (wbc/tasks/limits.py)
+        for i, d in enumerate(self._lim_decls):
+            arrays = d.arrays  # (idx, vmax[, lo, hi]: position limits)
             self._lim_arrays.append(arrays)
             sources[f"lim{i}_idx"], sources[f"lim{i}_vmax"] = arrays[0], arrays[1]
             if len(arrays) == 4:
@@ -262,10 +263,13 @@ class PlanKernel:
             raise InputError(f"kernel: cannot bind the plan: {e}") from None
 
     def _limits_rebound(self, decls: list) -> bool:
-        """Whether a joint-limit constraint's declared arrays were replaced since binding (then rebind)."""
-        for d, arrays in zip(decls, self._lim_arrays):
-            if any(x is not y for x, y in zip(d.arrays, arrays)):
-                return True
+        """Whether a joint-limit constraint's declared arrays were replaced since binding (then rebind;
+        a new declaration on the same arrays, e.g. a new gain, is kept as the bound one)."""
+        for i, d in enumerate(decls):
+            if d is not self._lim_decls[i]:
+                if any(x is not y for x, y in zip(d.arrays, self._lim_arrays[i])):
+                    return True
+                self._lim_decls[i] = d
         return False
 
     def fill(self, plan, robot, dt: float) -> None:

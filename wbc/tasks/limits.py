@@ -19,6 +19,7 @@ and its field names; the kernel's fill of these rows is held to :meth:`JointLimi
 
 from __future__ import annotations
 
+from abc import abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,10 +35,11 @@ from .base import Constraint
 POSITION_LIMITS, VELOCITY_LIMITS = "position", "velocity"
 
 
-@dataclass(slots=True, eq=False)
+@dataclass(frozen=True, slots=True, eq=False)
 class LimitDeclaration:
-    """What a built-in joint-limit constraint's rows read, as of the call that built it (a snapshot:
-    editing it changes nothing; the constraint's attributes are the source).
+    """What a built-in joint-limit constraint's rows read: its law and the arrays themselves (the
+    constraint's own objects, so an in-place edit of them is read; assigning one of the constraint's
+    declared attributes builds a new declaration, :class:`_Declared`).
 
     Attributes:
         kind: POSITION_LIMITS (:class:`JointLimits`) or VELOCITY_LIMITS (:class:`JointVelocityLimits`).
@@ -77,7 +79,38 @@ def _own_law(obj, cls) -> bool:
     return t.velocity_bounds is cls.velocity_bounds and t.acceleration_bounds is cls.acceleration_bounds
 
 
-class JointLimits(Constraint):
+_UNBUILT = object()  # (a declaration not built since the declared attributes last changed)
+#: the attributes a LimitDeclaration reads
+_DECLARED = frozenset({"idx", "vidx", "vmax", "lo", "hi", "gain", "a_max"})
+
+
+class _Declared(Constraint):
+    """A constraint whose :attr:`limit_declaration` is built once and again only after one of the
+    declared attributes is assigned (the kernel reads it every tick: a cached record costs one
+    attribute read, a new one 3 us)."""
+
+    _decl = _UNBUILT
+
+    def __setattr__(self, name: str, value) -> None:
+        object.__setattr__(self, name, value)
+        if name in _DECLARED:
+            object.__setattr__(self, "_decl", _UNBUILT)
+
+    @property
+    def limit_declaration(self) -> LimitDeclaration | None:
+        """Its rows' declaration (:class:`LimitDeclaration`), or None for a subclass that overrides
+        the bounds (its rows are its own methods')."""
+        d = self._decl
+        if d is _UNBUILT:
+            d = self._decl = self._declare()
+        return d
+
+    @abstractmethod
+    def _declare(self) -> LimitDeclaration | None:
+        """The declaration of the current attributes (None: the rows are the methods' own)."""
+
+
+class JointLimits(_Declared):
     """Joint position (and velocity) limits of the actuated joints with finite limits."""
 
     def __init__(self, robot: RobotModel, *, name: str = "joint_limits", gain: float = 0.5,
@@ -118,10 +151,8 @@ class JointLimits(Constraint):
         self.C = np.zeros((self.idx.size, robot.nv))
         self.C[np.arange(self.idx.size), robot.nb + self.vidx] = 1.0
 
-    @property
-    def limit_declaration(self) -> LimitDeclaration | None:
-        """Its rows' declaration (POSITION_LIMITS, read from the current attributes), or None for a
-        subclass that overrides the bounds (its rows are its own methods')."""
+    def _declare(self) -> LimitDeclaration | None:
+        """POSITION_LIMITS on its arrays (None: a subclass with its own bounds)."""
         if not _own_law(self, JointLimits):
             return None
         return LimitDeclaration(POSITION_LIMITS, self.idx, self.vidx, self.vmax, self.lo, self.hi, self.gain,
@@ -151,7 +182,7 @@ class JointLimits(Constraint):
         return self.C, np.minimum(lo, hi), np.maximum(hi, lo)
 
 
-class JointVelocityLimits(Constraint):
+class JointVelocityLimits(_Declared):
     """|qdot_j| <= v_max (velocity level) / |v + a dt| <= v_max (acceleration level)."""
 
     def __init__(self, robot: RobotModel, *, name: str = "joint_velocity_limits", v_max=None):
@@ -177,10 +208,8 @@ class JointVelocityLimits(Constraint):
         self.C[np.arange(self.idx.size), robot.nb + self.idx] = 1.0
         self.nb = robot.nb
 
-    @property
-    def limit_declaration(self) -> LimitDeclaration | None:
-        """Its rows' declaration (VELOCITY_LIMITS, read from the current attributes), or None for a
-        subclass that overrides the bounds."""
+    def _declare(self) -> LimitDeclaration | None:
+        """VELOCITY_LIMITS on its arrays (None: a subclass with its own bounds)."""
         if not _own_law(self, JointVelocityLimits):
             return None
         return LimitDeclaration(VELOCITY_LIMITS, self.idx, self.idx, self.vmax, None, None, 0.0, 0.0)
