@@ -234,6 +234,12 @@ def test_limits_declare_their_kind_and_arrays(monkeypatch):
     assert dv.kind == VELOCITY_LIMITS and dv.lo is None and len(dv.arrays) == 2
     assert np.array_equal(dv.vmax, m.velocityLimit[dv.idx])
     assert own.limit_declaration is None
+    assert jl.limit_declaration is d  # built once ...
+    jl.gain = 0.3  # ... and again when a declared attribute is assigned
+    assert jl.limit_declaration is not d and jl.limit_declaration.gain == 0.3
+    jl.lo = jl.lo - 0.1
+    assert jl.limit_declaration.arrays[2] is jl.lo and jl.limit_declaration.idx is d.idx
+    jl.gain, jl.lo = 0.4, d.lo
     monkeypatch.setenv("WBC_KERNEL", "0")
     robot.update(robot.q0, np.zeros(robot.nv))
     plan = compile_plan(robot, [LevelSpec("limits", hard=True, constraints=[jl, vl, own])], [],

@@ -23,6 +23,10 @@ structure of preallocated buffers and index arrays:
 * a built-in task is one that declares a feature (``task.feature``, wbc/tasks/features.py: a
   frame's pose / position / orientation, the CoM, joints): the feature says which feature rows its
   rows read, its orientation and pose entries and its row group's code; the plan reads no task class;
+* a contact declares its rows too (``contact.declaration``, wbc/tasks/contact.py: its motion
+  feature's rows, the anchor gain, point force or sole corners, nf, its friction rows), and a
+  joint-limit constraint its law and arrays (``limit_declaration``, wbc/tasks/limits.py, which the
+  kernel fills natively): the plan reads no contact or limit class either;
 * named entries (no positional tuples): the built-in tasks' :class:`~wbc.plan_records.TaskEntry`,
   a user's :class:`~wbc.plan_records.PyTaskEntry` / :class:`~wbc.plan_records.PyConstraintEntry`.
 
@@ -432,8 +436,9 @@ def _friction_blocks(G: np.ndarray, lo: np.ndarray, hi: np.ndarray, rows: _Rows,
     out = _FrictionBlocks()
     for ci, sl in rows.fr_rows:
         c = contacts[ci]
+        decl = c.declaration
         f0 = blocks[c.name].start
-        if c.declaration.force is POINT_FORCE:  # constant rows: the pyramid about the world normal
+        if decl.force is POINT_FORCE:  # constant rows: the pyramid about the world normal
             C, lo_c, hi_c = c.force_inequalities(np.eye(3))
             G[sl, f0:f0 + c.nf] = C
             lo[sl], hi[sl] = np.maximum(lo_c, -BIG), np.minimum(hi_c, BIG)
@@ -442,15 +447,15 @@ def _friction_blocks(G: np.ndarray, lo: np.ndarray, hi: np.ndarray, rows: _Rows,
             out.fmin.append(c.f_min)
             out.contact.append(ci)
             continue
-        m1 = c.n_faces + 1
+        p, m1 = decl.n_points, c.n_faces + 1  # the sole's corners, each [pyramid; normal]
         coef = pyramid_coefficients(c.mu, c.n_faces)  # each corner's rows: coef @ [t1; t2; n] (fill)
-        blocks6 = [G[sl.start + j * m1:sl.start + (j + 1) * m1, f0 + 3 * j:f0 + 3 * j + 3] for j in range(4)]
+        blocks6 = [G[sl.start + j * m1:sl.start + (j + 1) * m1, f0 + 3 * j:f0 + 3 * j + 3] for j in range(p)]
         lo[sl], hi[sl] = -BIG, 0.0
-        fidx = np.arange(len(out.normal), len(out.normal) + 4)
-        for j in range(4):  # the normal rows' bounds follow the ramp, like a point contact's
+        fidx = np.arange(len(out.normal), len(out.normal) + p)
+        for j in range(p):  # the normal rows' bounds follow the ramp, like a point contact's (a share)
             out.normal.append(sl.start + j * m1 + c.n_faces)
-            out.fmax.append(c.f_max / 4)
-            out.fmin.append(c.f_min / 4)
+            out.fmax.append(c.f_max / p)
+            out.fmin.append(c.f_min / p)
             out.contact.append(ci)
         out.fr6d.append(SoleFriction(c, rows.slots[c.frame_id], sl, f0, coef, np.zeros((3, 3)), np.zeros((m1, 3)),
                                      blocks6, fidx, math.cos(math.pi / c.n_faces)))

@@ -11,6 +11,14 @@ A contact contributes (docs/theory.md §5.2):
 * inequalities on F_c: each point force inside a friction pyramid with ``n_faces`` faces inscribed in
   the Coulomb cone of coefficient mu, and f_min <= n . f <= w f_max with the ramp weight w in [0, 1]
   (w ramps to 0 before lift-off and back up after touchdown so forces never jump).
+
+What a contact's rows are is declared once (:attr:`Contact.declaration`, a
+:class:`ContactDeclaration`: its motion feature, anchor gain, force map, nf, friction rows): the
+contact's own :meth:`~Contact.motion_rows` and :meth:`~Contact.force_jacobian` compute from it, and
+the compiled plan (wbc/plan.py) reads it, not the contact's class. The laws the plan vectorises are
+the functions here (:func:`sole_force_map`, :func:`pyramid_coefficients`); tests/test_plan.py
+``test_plan_rows_equal_python_rows`` holds the plan's rows to the methods, and
+tests/test_contact_declaration.py both to Pinocchio and hand derivations.
 """
 
 from __future__ import annotations
