@@ -68,7 +68,7 @@ import pinocchio as pin
 from .errors import InputError
 from .kernel import enabled as kernel_enabled
 from .model.robot import RobotModel
-from .tasks.contact import Contact, Contact6D
+from .tasks.contact import SOLE_CORNERS, Contact
 from .tasks.limits import JointLimits, JointVelocityLimits
 
 try:
@@ -237,14 +237,17 @@ class DynamicsCertifier:
         if joint_limits is not None and joint_limits.idx.size:
             codes += [JOINT_POS, JOINT_VEL]
         self.checks = tuple(check(c, required=forces_bounded or c not in (FRICTION, NORMAL)) for c in codes)
-        self.rows = [6 if isinstance(c, Contact6D) else 3 for c in self.contacts]
+        # (what each contact is, from its declaration: a sole's 6 motion rows and 4 corner forces, or
+        # a point's 3 rows and one force; the plan reads the same declaration, the checks below the model)
+        sole = [c.declaration.force is SOLE_CORNERS for c in self.contacts]
+        self.rows = [c.declaration.motion_dim for c in self.contacts]
         # constants of the compiled structure (a change of kd / kp recompiles the plan and this certifier)
         self._gains = [(float(c.kd), float(c.kp)) for c in self.contacts]
-        self._geometry = [c.corners.copy() if isinstance(c, Contact6D) else c.normal.copy() for c in self.contacts]
+        self._geometry = [c.corners.copy() if s else c.normal.copy() for c, s in zip(self.contacts, sole)]
         # a point contact's friction and force bounds are constants of its plan rows (its pyramid is
         # built with the contact); a sole's are read every tick, as its plan rows are
-        self._bounds = [None if isinstance(c, Contact6D) else (float(c.mu), float(c.f_min), float(c.f_max))
-                        for c in self.contacts]
+        self._bounds = [None if s else (float(c.mu), float(c.f_min), float(c.f_max)) for c, s in zip(self.contacts, sole)]
+        self._sole = sole
         self.nF = sum(6 if (self.sole_wrench and d == 6) else c.nf for c, d in zip(self.contacts, self.rows))
         # contact motion Jacobians, 6 rows per contact (a point contact uses its first 3; the kernel's
         # getFrameJacobian writes all 6 in place, the Python reference leaves the others 0), and the
@@ -262,7 +265,7 @@ class DynamicsCertifier:
         spec = dict(
             kind=0, nb=r.nb, codes=np.array([c.code for c in self.checks], dtype=np.int64),
             contacts=self.contacts, frame_ids=np.array([c.frame_id for c in self.contacts], dtype=np.int64),
-            sixd=np.array([isinstance(c, Contact6D) for c in self.contacts], dtype=np.int64),
+            sixd=np.array(self._sole, dtype=np.int64),
             M=r._M, nle=r._nle, q=r.q, v=r.v, Jc=self.Jc, Jf=self.Jf, ac=self.ac, out=self.out,
             atol=self.atol, rtol=self.rtol, qoff=7 if r.floating_base else 0,
             jl_q=np.asarray(jl.idx if jl is not None else [], dtype=np.int64),
