@@ -155,7 +155,9 @@ class MPCPlanner:
         self._com_in_base[:] = Tb.rotation.T @ (r.com - Tb.translation)
         contact = self.contact_schedule(t, stance)
         x_ref = self.reference(x0, self._lead(Tb, float(x0[2])))
-        levers = self.levers(t, x0, x_ref, contact, landing)
+        # the levers from the commanded path out of the measured state, not from the led reference:
+        # the prediction starts at x0 (module docstring, "Levers")
+        levers = self.levers(t, x0, self.reference(x0), contact, landing)
         steps = max(1, int(round((t - self.t_solve) / self.config.dt))) if self.solution is not None else 1
         sol = self.mpc.solve(MPCProblem(x0.copy(), x_ref, contact, levers, float(x0[2]), self.config.dt,
                                         self.force_scale(t, contact)), shift=steps)
@@ -256,9 +258,11 @@ class MPCPlanner:
         return X
 
     def levers(self, t: float, x0, x_ref, contact, landing) -> np.ndarray:
-        """(N x 4 x 3) foot - CoM at each step (module docstring); the CoM is the reference at the
+        """(N x 4 x 3) foot - CoM at each step (module docstring); the CoM is ``x_ref``'s at the
         step's midpoint (at its start, the held lever of a 25 ms step at 0.5 m/s put the prediction
-        0.6 rad/s off the nonlinear rigid body's after 0.25 s; tests/test_mpc.py)."""
+        0.6 rad/s off the nonlinear rigid body's after 0.25 s; tests/test_mpc.py). ``x_ref`` is the
+        commanded path from the measured state (:meth:`reference` without a lead): the prediction
+        starts at x0, so the led path put every lever off by the lead (0.1 m at the clip)."""
         N = self.config.horizon
         r = self.robot
         com = 0.5 * (np.vstack([x0[3:6], x_ref[:-1, 3:6]]) + x_ref[:, 3:6])  # the step's midpoint
