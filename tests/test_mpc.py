@@ -249,6 +249,65 @@ def test_warm_start_gives_the_same_optimum(go2):
     assert warm.iterations <= cold.iterations
 
 
+def _arc_by_hand(p0, yaw0, vx, vy, wz, times, h=1e-5):
+    """The CoM of a body moving at (vx, vy) in its own heading frame while it turns at wz, from p0 and
+    yaw0: dp/dt = R_z(yaw) (vx, vy), dyaw/dt = wz, integrated here by explicit Euler in h-s steps."""
+    out, p, yaw, t = [], np.array(p0[:2], dtype=float), float(yaw0), 0.0
+    for t_end in times:
+        while t < t_end - 1e-12:
+            d = min(h, t_end - t)
+            c, s = math.cos(yaw), math.sin(yaw)
+            p += d * np.array([c * vx - s * vy, s * vx + c * vy])
+            yaw += d * wz
+            t += d
+        out.append(p.copy())
+    return np.array(out)
+
+
+def test_levers_are_about_the_commanded_arc_not_the_led_reference(go2):
+    """The MPC's lever arms of the feet standing since step 0 are foot - CoM of the path the prediction
+    starts on: the measured CoM (Pinocchio here) carried along the commanded (1.0, 0.3) m/s turning at
+    0.5 rad/s from the measured yaw (integrated by hand, :func:`_arc_by_hand`), at each step's midpoint
+    (the mean of its two ends, as the planner takes it), whatever the lead of the integrated
+    reference (here 0.078 m and 0.1 rad, under the clips). Before the fix the levers were taken about
+    the led reference, off by 0.030-0.059 m here (the go2 combined turn, 10 s, pitched -0.055 rad with
+    the lead at its 0.1 m clip and overshot vy by 22 %). Measured now: at most 7e-7 m (the Euler
+    steps' error) over 28 foot-steps."""
+    from wbc.quadruped_control import LocomotionController
+
+    ctl = LocomotionController(go2, gait="trot", planner="mpc")  # go2 updated standing, at rest
+    mpc = ctl.mpc
+    ctl.command.reset(1.0, 0.3, 0.5)
+    ctl.reference.position[:2] += (0.06, -0.05)
+    ctl.reference.yaw += 0.1
+    seen = []
+    solve = mpc.mpc.solve
+    mpc.mpc.solve = lambda prob, shift=1: (seen.append(prob), solve(prob, shift))[1]
+    st = ctl.scheduler.update(0.0)
+    mpc.update(0.0, st.stance, [None] * 4)
+    (prob,) = seen
+    q = go2.q
+    com0 = pin.centerOfMass(go2.model, go2.model.createData(), q)
+    yaw0 = pin.rpy.matrixToRpy(pin.Quaternion(q[3:7]).toRotationMatrix())[2]
+    n, dt = mpc.config.horizon, mpc.config.dt
+    ends = _arc_by_hand(com0, yaw0, 1.0, 0.3, 0.5, np.arange(n + 1) * dt)
+    mid = 0.5 * (ends[:-1] + ends[1:])
+    data = go2.model.createData()
+    pin.framesForwardKinematics(go2.model, data, q)
+    checked = 0
+    for i, foot in enumerate(go2.profile.feet):
+        pf = data.oMf[go2.model.getFrameId(foot)].translation
+        for k in range(n):
+            if not prob.contact[: k + 1, i].all():
+                break
+            np.testing.assert_allclose(prob.levers[k, i, :2], pf[:2] - mid[k], atol=5e-6, err_msg=f"{foot} step {k}")
+            assert prob.levers[k, i, 2] == pytest.approx(pf[2] - com0[2], abs=1e-9)
+            checked += 1
+    assert checked >= 20  # all four feet stand at t = 0, FL and HR on to step 11 (measured 28 foot-steps)
+    # and the reference the MPC tracks does lead: its first position is 0.078 m from the arc's
+    assert np.linalg.norm(prob.x_ref[0, 3:5] - ends[1]) > 0.05
+
+
 def test_flight_steps_have_no_force_and_follow_gravity(go2):
     body = srb.RigidBody.from_robot(go2)
     p = _problem(go2)

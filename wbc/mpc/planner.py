@@ -24,7 +24,9 @@ horizon (world velocity turning with the commanded yaw rate), the standing CoM h
 pitch. The contact schedule: step 0 the scheduler's effective stance (early and late touchdown),
 then the gait's scheduled stance at each step's midpoint. Levers: a foot standing since step 0 at
 its measured position, a swinging foot at its planned touchdown, later steps at the Raibert point of
-the hip there.
+the hip there; all about the CoM of the commanded path from the measured state (the reference
+without the lead, where the prediction starts): about the led reference every lever was off by the
+lead, and at its 0.1 m clip the go2 combined turn pitched -0.055 rad and drifted +22 % in vy.
 """
 
 from __future__ import annotations
