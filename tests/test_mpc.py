@@ -479,11 +479,9 @@ def test_go2_mpc_pronk_flight_phases():
     ("go2", "trot", (1.5, 0.0, 0.0), 0.3, 0.5),
     ("go2", "trot", (0.0, 0.0, 1.5), None, None),
     ("go2", "trot", (0.0, 0.5, 0.0), None, None),
-    # with the QP tracking the MPC's forces (branch agile2) the combined turn's vy overshoots:
-    # measured 0.366 (+22 %; 0.324 before); flags 0.3 / 0.5 and 0.35 / 0.5: 0.371, 0.382; the trot
-    # preset 0.194 (benchmarks/RESULTS.md): a regression, marked as such until it is fixed
-    pytest.param("go2", "trot", (1.0, 0.3, 0.5), 0.4, 0.55,
-                 marks=pytest.mark.xfail(strict=True, reason="known regression since the whole-body QP tracks the MPC's forces (issue 22): vy 0.366 of 0.3 (+22 %), measured; benchmarks/RESULTS.md")),
+    # the combined turn: measured 1.002 / 0.299 / 0.500 (vy 0.366, +22 %, while the MPC's levers were
+    # taken about the led reference; test_levers_are_about_the_commanded_arc_not_the_led_reference)
+    ("go2", "trot", (1.0, 0.3, 0.5), 0.4, 0.55),
     ("go2", "flying_trot", (1.5, 0.0, 0.0), None, None),
     ("solo12", "trot", (0.8, 0.0, 0.0), None, None),
     ("a1", "pronk", (0.5, 0.0, 0.0), None, None),
