@@ -162,3 +162,45 @@ def test_go2_trot_survives_lateral_pushes():
     s = simulate(load_scenario("trot_push_lateral"), progress=False, write_files=False, gait={"planner": "mpc"})
     assert len(s["pushes"]) == 4 and not s["fell"] and s["solver_failures"] == 0
     assert abs(s["mean_speed"]["vx"] - 1.0) <= 0.1
+
+
+def _touchdowns(robot, log, t_min=1.0, quiet=20, window=30, f_on=2.0):
+    """Every touchdown in MuJoCo's measured forces (a foot's f_z rising through ``f_on`` N after
+    ``quiet`` ticks below it, after ``t_min`` s): the peak f_z over the ``window`` ticks from the one
+    before, and the foot's world velocity at that tick (Pinocchio, from the logged q and v)."""
+    import pinocchio as pin
+
+    m = robot.model
+    d = m.createData()
+    T, F, Q, V = (np.asarray(log[k]) for k in ("t", "forces", "q", "v"))
+    fids = [m.getFrameId(f) for f in robot.profile.feet]
+    out = []
+    for i, fid in enumerate(fids):
+        fz, below = F[:, i, 2], 0
+        for k in range(1, len(T) - window):
+            if fz[k - 1] < f_on:
+                below += 1
+                continue
+            if below >= quiet and T[k] > t_min:
+                pin.forwardKinematics(m, d, Q[k - 1], V[k - 1])
+                pin.updateFramePlacements(m, d)
+                v = pin.getFrameVelocity(m, d, fid, pin.LOCAL_WORLD_ALIGNED).linear
+                out.append((fz[k - 1:k + window].max(), v[2], math.hypot(v[0], v[1])))
+            below = 0
+    return np.array(out)
+
+
+@pytest.mark.slow
+def test_touchdowns_are_soft(go2):
+    """go2 lateral trot 0.5 m/s under the MPC, 3 s: the feet meet the ground without sliding in and
+    the landing foot's force does not spike. With the MPC the swing's touchdown point is frozen for
+    the last fifth of the swing (the last re-plan, 10-30 ms before touchdown, had the foot arrive
+    moving). Measured over 16 touchdowns, medians: |v_xy| at contact 0.30 m/s (0.67 before, with the
+    re-plan), peak f_z in the first 30 ms 74 N (90 N before; main 269 N; m g / 2 = 79 N)."""
+    s = _sim("go2", "trot", (0.0, 0.5, 0.0), 3.0, record=True)
+    assert not s["fell"] and s["solver_failures"] == 0
+    td = _touchdowns(go2, s["log"])
+    assert len(td) >= 12  # 4 feet x 2 s / 0.53 s period (measured 16)
+    peak, _, vxy = np.median(td, axis=0)
+    assert vxy < 0.45, vxy
+    assert peak < 85.0, peak

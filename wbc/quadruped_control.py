@@ -63,6 +63,16 @@ from .trajectories import MinimumJerkSegment
 #: or the convex MPC (wbc.mpc.planner)
 PLANNERS = ("raibert", "mpc")
 
+#: with the MPC planner the swing's touchdown point is not re-planned in the last ``MPC_SWING_FREEZE``
+#: of the swing's duration (the Raibert planner's: the last 10 ms): a re-plan 10-30 ms before
+#: touchdown asks the foot for speeds it does not track. go2 lateral trot 0.5 m/s, 5 s, 30
+#: touchdowns: the foot met the ground moving |v_xy| 0.73 m/s (median), 0.33 m/s with it; the peak
+#: realised f_z in the first 30 ms of a stance median 92 -> 74 N, max 124 -> 91 N (m g / 2 = 79 N).
+#: A fixed 40 ms (half the a1 pace's 80 ms swing) cost the pace 0.71 -> 0.62 m/s (5 s); aiming 2 mm
+#: below the ground instead of 5 mm also softened the vertical speed (0.67 -> 0.43 m/s) but the go2
+#: flying trot at 2.5 m/s fell at 3.28 s with it (benchmarks/RESULTS.md, "Agile quadrupeds")
+MPC_SWING_FREEZE = 0.2
+
 
 @dataclass
 class LocomotionGains:
@@ -112,7 +122,8 @@ class LocomotionController:
     velocity; the standing manoeuvres' shift and offset do not apply). ``terrain``: a
     :class:`wbc.gaits.touchdown.BlindTerrain` to walk ground that is not flat, blind (footholds at
     the heights the feet found, a faster and longer late descent, the base height and pitch after
-    the touchdowns; with the MPC only the footholds); None (default): flat ground."""
+    the touchdowns; with the MPC only the footholds); None (default): flat ground. With the MPC the
+    touchdown point is frozen for the last :data:`MPC_SWING_FREEZE` of a swing's duration."""
 
     def __init__(self, robot: RobotModel, *, gait: str = "trot", period: float | None = None,
                  duty: float | None = None, swing_height: float | None = None, mode: str = "priority",
@@ -626,6 +637,8 @@ class LocomotionController:
                 self.contact_switches += 1
                 traj.reset(r.frame_position(self.feet[i]), self._foothold(i, st.swing_duration),
                            self.swing_height, st.swing_duration)
+                if self.mpc is not None:  # the touchdown point frozen for the swing's last part
+                    traj.min_retarget_time = max(0.01, MPC_SWING_FREEZE * st.swing_duration)
                 self.stack.add(self.swing[i], self._lv_swing)
                 self.swing_t0[i] = t
             elif int(tin / 0.02) != int((tin - dt) / 0.02):  # re-plan the touchdown point every 20 ms
