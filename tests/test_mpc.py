@@ -462,7 +462,7 @@ def test_go2_mpc_trot_short():
     assert not s["fell"] and s["solver_failures"] == 0
     assert s["planner"] == "mpc" and s["gait"] == "trot"
     assert s["mpc"]["solves"] == 100 and s["mpc"]["failures"] == 0 and s["mpc"]["solve_ms_median"] > 0
-    # mean after 1 s: the command ramps at 1 m/s^2 (measured 0.80 over [1, 2] s)
+    # mean after 1 s: the command ramps at 1 m/s^2 (measured 0.894 over [1, 2] s; 0.80 before the lever fix)
     assert s["mean_speed"]["vx"] > 0.6
 
 
@@ -470,7 +470,7 @@ def test_go2_mpc_trot_short():
 def test_go2_mpc_pronk_flight_phases():
     s = _sim("go2", "mpc", "pronk", (0.3, 0.0, 0.0), 1.5)
     assert not s["fell"] and s["solver_failures"] == 0 and s["gait"] == "pronk"
-    # half of each 0.317 s period in the air: the base rises and falls (measured 0.23..0.35 m over 10 s)
+    # half of each 0.317 s period in the air: the base rises and falls (measured 0.29..0.35 m over 10 s)
     assert s["base_height"]["settled_max"] - s["base_height"]["settled_min"] > 0.03
 
 
@@ -486,7 +486,7 @@ def test_go2_mpc_pronk_flight_phases():
     ("solo12", "trot", (0.8, 0.0, 0.0), None, None),
     ("a1", "pronk", (0.5, 0.0, 0.0), None, None),
     # not run here (the suite's 20 minutes), measured in benchmarks/RESULTS.md: go2 trot 1.0 (vx
-    # 0.942; 10 s at 1.0 m/s run by test_mpc_gaits' lateral pushes), go2 flying trot 1.0 (0.996),
+    # 1.004; 10 s at 1.0 m/s run by test_mpc_gaits' lateral pushes), go2 flying trot 1.0 (1.007),
     # go2 pronk 0.3 (0.302; its flight phases: test_go2_mpc_pronk_flight_phases)
 ])
 def test_mpc_runs_10s(robot, gait, cmd, period, duty):

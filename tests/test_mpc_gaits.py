@@ -124,7 +124,8 @@ def _sim(robot, gait, cmd, duration, **kw):
 def test_realised_forces_follow_the_mpc():
     """MuJoCo's measured normal forces follow the MPC's step forces (the QP's force references) on a
     go2 trot at 1.0 m/s, 1.5 s: rms over the ticks where the MPC loads a foot (f_z > 1 N), measured
-    13.9 N (22.6 N with the force tracking's weight 0, 21.0 N on main: there the QP's force
+    7.5 N (13.9 N before the MPC's levers were fixed; 22.6 N with the force tracking's weight 0 and
+    21.0 N on the main of that time: there the QP's force
     regularisation toward the MPC's forces sat on the last level with weight 1e-4)."""
     s = _sim("go2", "trot", (1.0, 0.0, 0.0), 1.5, record=True)
     log = s["log"]
@@ -138,9 +139,9 @@ def test_realised_forces_follow_the_mpc():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("robot,gait,cmd", [
-    ("go2", "bound", (1.0, 0.0, 0.0)),   # measured vx 1.073
-    ("a1", "pace", (0.8, 0.0, 0.0)),     # measured vx 0.747
-    ("go2", "gallop", (2.0, 0.0, 0.0)),  # measured vx 1.896 (1.0 m/s: 1.011; main fell at 0.48 s at 1.0)
+    ("go2", "bound", (1.0, 0.0, 0.0)),   # measured vx 1.008
+    ("a1", "pace", (0.8, 0.0, 0.0)),     # measured vx 0.750
+    ("go2", "gallop", (2.0, 0.0, 0.0)),  # measured vx 1.951 (1.0 m/s: 1.008; main fell at 0.48 s at 1.0)
 ])
 def test_mpc_gaits_10s(robot, gait, cmd):
     """10 s of each dynamic gait (on 7128f3c the bound fell at 0.36 s, the pace at 0.66 s rolling,
@@ -155,7 +156,7 @@ def test_mpc_gaits_10s(robot, gait, cmd):
 def test_go2_trot_survives_lateral_pushes():
     """go2 trots at 1.0 m/s under the MPC through four lateral pushes of 1.0 m/s (tasks/
     trot_push_lateral.toml: +y at 2, 6 s, -y at 4, 8 s; issue 22's push target). Measured: no fall,
-    vx 1.023, 0 failures (main, with the scenario file: no fall, vx 1.009)."""
+    vx 1.011, 0 failures (main, with the scenario file: no fall, vx 1.009)."""
     from wbc.run import simulate
     from wbc.scenario import load_scenario
 
