@@ -21,11 +21,17 @@ def _smooth(x: float) -> float:
     return x * x * x * (10.0 + x * (6.0 * x - 15.0))
 
 
-def test_force_scale_is_the_contact_ramp(go2):
+@pytest.mark.parametrize("blind", [False, True])
+def test_force_scale_is_the_contact_ramp(go2, blind):
     """The MPC's normal-force bound of foot i in step k is the whole-body QP's ramp at the step's
     midpoint t_m, derived here from the gait table: phase ph = ((t_m - t0) / T - o_i) mod 1, in stance
-    for ph < d, seconds since touchdown ph T and to lift-off (d - ph) T, factor S(since / r) S(left / r)."""
-    ctl = LocomotionController(go2, gait="bound", planner="mpc")
+    for ph < d, seconds since touchdown ph T and to lift-off (d - ph) T, factor S(since / r) S(left / r).
+    Also walking blind (a BlindTerrain replaces the controller's scheduler): there the MPC kept the
+    replaced scheduler, never updated, and bounded every step-0 force to 0 (terrain_step with
+    ``--planner mpc`` fell at 0.18 s)."""
+    from wbc.gaits.touchdown import BlindTerrain
+
+    ctl = LocomotionController(go2, gait="bound", planner="mpc", terrain=BlindTerrain() if blind else None)
     mpc, sc = ctl.mpc, ctl.scheduler.schedule
     T, d, r = sc.period, sc.duty, ctl.ramp
     seen = []

@@ -209,6 +209,8 @@ class LocomotionController:
         if late_touchdown is None and sch.duty < 1.0:
             ext = terrain.max_extension if terrain.max_extension is not None else 0.5 * sch.stance_duration
             self.scheduler = GaitScheduler(sch, n_feet=4, max_extension=ext)
+            if self.mpc is not None:  # the MPC reads the scheduler's state: the one that is updated
+                self.mpc.scheduler = self.scheduler
         for traj in self.trajs:
             traj.descent_speed = terrain.descent_speed
             traj.apex_fraction = terrain.apex_fraction
