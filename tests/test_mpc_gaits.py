@@ -21,11 +21,17 @@ def _smooth(x: float) -> float:
     return x * x * x * (10.0 + x * (6.0 * x - 15.0))
 
 
-def test_force_scale_is_the_contact_ramp(go2):
+@pytest.mark.parametrize("blind", [False, True])
+def test_force_scale_is_the_contact_ramp(go2, blind):
     """The MPC's normal-force bound of foot i in step k is the whole-body QP's ramp at the step's
     midpoint t_m, derived here from the gait table: phase ph = ((t_m - t0) / T - o_i) mod 1, in stance
-    for ph < d, seconds since touchdown ph T and to lift-off (d - ph) T, factor S(since / r) S(left / r)."""
-    ctl = LocomotionController(go2, gait="bound", planner="mpc")
+    for ph < d, seconds since touchdown ph T and to lift-off (d - ph) T, factor S(since / r) S(left / r).
+    Also walking blind (a BlindTerrain replaces the controller's scheduler): there the MPC kept the
+    replaced scheduler, never updated, and bounded every step-0 force to 0 (terrain_step with
+    ``--planner mpc`` fell at 0.18 s)."""
+    from wbc.gaits.touchdown import BlindTerrain
+
+    ctl = LocomotionController(go2, gait="bound", planner="mpc", terrain=BlindTerrain() if blind else None)
     mpc, sc = ctl.mpc, ctl.scheduler.schedule
     T, d, r = sc.period, sc.duty, ctl.ramp
     seen = []
@@ -124,7 +130,8 @@ def _sim(robot, gait, cmd, duration, **kw):
 def test_realised_forces_follow_the_mpc():
     """MuJoCo's measured normal forces follow the MPC's step forces (the QP's force references) on a
     go2 trot at 1.0 m/s, 1.5 s: rms over the ticks where the MPC loads a foot (f_z > 1 N), measured
-    13.9 N (22.6 N with the force tracking's weight 0, 21.0 N on main: there the QP's force
+    7.5 N (13.9 N before the MPC's levers were fixed; 22.6 N with the force tracking's weight 0 and
+    21.0 N on the main of that time: there the QP's force
     regularisation toward the MPC's forces sat on the last level with weight 1e-4)."""
     s = _sim("go2", "trot", (1.0, 0.0, 0.0), 1.5, record=True)
     log = s["log"]
@@ -138,9 +145,9 @@ def test_realised_forces_follow_the_mpc():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("robot,gait,cmd", [
-    ("go2", "bound", (1.0, 0.0, 0.0)),   # measured vx 1.073
-    ("a1", "pace", (0.8, 0.0, 0.0)),     # measured vx 0.747
-    ("go2", "gallop", (2.0, 0.0, 0.0)),  # measured vx 1.896 (1.0 m/s: 1.011; main fell at 0.48 s at 1.0)
+    ("go2", "bound", (1.0, 0.0, 0.0)),   # measured vx 1.008
+    ("a1", "pace", (0.8, 0.0, 0.0)),     # measured vx 0.750
+    ("go2", "gallop", (2.0, 0.0, 0.0)),  # measured vx 1.951 (1.0 m/s: 1.008; main fell at 0.48 s at 1.0)
 ])
 def test_mpc_gaits_10s(robot, gait, cmd):
     """10 s of each dynamic gait (on 7128f3c the bound fell at 0.36 s, the pace at 0.66 s rolling,
@@ -155,10 +162,52 @@ def test_mpc_gaits_10s(robot, gait, cmd):
 def test_go2_trot_survives_lateral_pushes():
     """go2 trots at 1.0 m/s under the MPC through four lateral pushes of 1.0 m/s (tasks/
     trot_push_lateral.toml: +y at 2, 6 s, -y at 4, 8 s; issue 22's push target). Measured: no fall,
-    vx 1.023, 0 failures (main, with the scenario file: no fall, vx 1.009)."""
+    vx 1.011, 0 failures (main, with the scenario file: no fall, vx 1.009)."""
     from wbc.run import simulate
     from wbc.scenario import load_scenario
 
     s = simulate(load_scenario("trot_push_lateral"), progress=False, write_files=False, gait={"planner": "mpc"})
     assert len(s["pushes"]) == 4 and not s["fell"] and s["solver_failures"] == 0
     assert abs(s["mean_speed"]["vx"] - 1.0) <= 0.1
+
+
+def _touchdowns(robot, log, t_min=1.0, quiet=20, window=30, f_on=2.0):
+    """Every touchdown in MuJoCo's measured forces (a foot's f_z rising through ``f_on`` N after
+    ``quiet`` ticks below it, after ``t_min`` s): the peak f_z over the ``window`` ticks from the one
+    before, and the foot's world velocity at that tick (Pinocchio, from the logged q and v)."""
+    import pinocchio as pin
+
+    m = robot.model
+    d = m.createData()
+    T, F, Q, V = (np.asarray(log[k]) for k in ("t", "forces", "q", "v"))
+    fids = [m.getFrameId(f) for f in robot.profile.feet]
+    out = []
+    for i, fid in enumerate(fids):
+        fz, below = F[:, i, 2], 0
+        for k in range(1, len(T) - window):
+            if fz[k - 1] < f_on:
+                below += 1
+                continue
+            if below >= quiet and T[k] > t_min:
+                pin.forwardKinematics(m, d, Q[k - 1], V[k - 1])
+                pin.updateFramePlacements(m, d)
+                v = pin.getFrameVelocity(m, d, fid, pin.LOCAL_WORLD_ALIGNED).linear
+                out.append((fz[k - 1:k + window].max(), v[2], math.hypot(v[0], v[1])))
+            below = 0
+    return np.array(out)
+
+
+@pytest.mark.slow
+def test_touchdowns_are_soft(go2):
+    """go2 lateral trot 0.5 m/s under the MPC, 3 s: the feet meet the ground without sliding in and
+    the landing foot's force does not spike. With the MPC the swing's touchdown point is frozen for
+    the last fifth of the swing (the last re-plan, 10-30 ms before touchdown, had the foot arrive
+    moving). Measured over 16 touchdowns, medians: |v_xy| at contact 0.30 m/s (0.67 before, with the
+    re-plan), peak f_z in the first 30 ms 74 N (90 N before; main 269 N; m g / 2 = 79 N)."""
+    s = _sim("go2", "trot", (0.0, 0.5, 0.0), 3.0, record=True)
+    assert not s["fell"] and s["solver_failures"] == 0
+    td = _touchdowns(go2, s["log"])
+    assert len(td) >= 12  # 4 feet x 2 s / 0.53 s period (measured 16)
+    peak, _, vxy = np.median(td, axis=0)
+    assert vxy < 0.45, vxy
+    assert peak < 85.0, peak
