@@ -228,7 +228,10 @@ def test_a_switch_not_reached_is_superseded(go2):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["trot_bound_trot", "stand_trot_stand", "trot_pronk", "trot_pace", "trot_stop"])
+@pytest.mark.parametrize("name", ["trot_bound_trot", "trot_stop"])
+# not run here (the suite's 20 minutes; measured in benchmarks/RESULTS.md, "Gait transitions"):
+# stand_trot_stand (at rest within 0.005 m/s), trot_pronk (in place; the 2.5 s trot -> pronk test
+# above runs in the suite), trot_pace (a1: 0.730 / 0.753 m/s of 0.8)
 def test_transition_scenarios_10s(name):
     """The shipped transition scenarios, 10 s each (benchmarks/RESULTS.md, "Gait transitions"): no fall,
     0 solver failures, each gait's mean speed within 15 % of its mean command (measured: at most 9.8 %

@@ -477,17 +477,16 @@ def test_go2_mpc_pronk_flight_phases():
 @pytest.mark.slow
 @pytest.mark.parametrize("robot,gait,cmd,period,duty", [
     ("go2", "trot", (1.5, 0.0, 0.0), 0.3, 0.5),
-    ("go2", "trot", (0.0, 0.0, 1.5), None, None),
     ("go2", "trot", (0.0, 0.5, 0.0), None, None),
     # the combined turn: measured 1.002 / 0.299 / 0.500 (vy 0.366, +22 %, while the MPC's levers were
     # taken about the led reference; test_levers_are_about_the_commanded_arc_not_the_led_reference)
     ("go2", "trot", (1.0, 0.3, 0.5), 0.4, 0.55),
     ("go2", "flying_trot", (1.5, 0.0, 0.0), None, None),
     ("solo12", "trot", (0.8, 0.0, 0.0), None, None),
-    ("a1", "pronk", (0.5, 0.0, 0.0), None, None),
     # not run here (the suite's 20 minutes), measured in benchmarks/RESULTS.md: go2 trot 1.0 (vx
     # 1.004; 10 s at 1.0 m/s run by test_mpc_gaits' lateral pushes), go2 flying trot 1.0 (1.007),
-    # go2 pronk 0.3 (0.302; its flight phases: test_go2_mpc_pronk_flight_phases)
+    # go2 pronk 0.3 (0.302; its flight phases: test_go2_mpc_pronk_flight_phases), go2 yaw 1.5 rad/s
+    # (wz 1.500), a1 pronk 0.5 (0.504; the combined turn above turns at 0.5 rad/s)
 ])
 def test_mpc_runs_10s(robot, gait, cmd, period, duty):
     s = _sim(robot, "mpc", gait, cmd, 10.0, period, duty)

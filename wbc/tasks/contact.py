@@ -108,9 +108,9 @@ def sole_force_map(corners: np.ndarray, rotation: np.ndarray, out: np.ndarray | 
     """W (12 x 6): a sole's 4 corner forces against its frame's twist and wrench (docs/theory.md §5.2).
 
     Corner i at r_i = R c_i from the frame origin (world axes) moves at v + omega x r_i =
-    [I, -[r_i]x] [v; omega], so its point Jacobian is rows 3 i..3 i + 2 of W J_frame (J_frame the
-    LOCAL_WORLD_ALIGNED frame Jacobian, [linear; angular]) and the corner forces F (12,) exert the
-    frame wrench W^T F = [sum f_i; sum r_i x f_i] (N, N m; about the frame origin, world axes). The one
+    ``[I, -[r_i]x] [v; omega]``, so its point Jacobian is rows 3 i..3 i + 2 of W J_frame (J_frame the
+    LOCAL_WORLD_ALIGNED frame Jacobian, ``[linear; angular]``) and the corner forces F (12,) exert the
+    frame wrench ``W^T F = [sum f_i; sum r_i x f_i]`` (N, N m; about the frame origin, world axes). The one
     implementation of the map: :meth:`Contact.force_jacobian`, :meth:`Contact6D.wrench` and the
     compiled plan's fill (wbc/plan.py, ``out`` its preallocated W) call it.
 
