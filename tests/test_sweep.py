@@ -430,13 +430,14 @@ name = "resumable"
 scenario = "trot"
 time_limit = 300.0
 [axes.duration]
-values = [0.2, 0.2, 10.0, 10.0]
+values = [0.2, 0.2, 20.0, 20.0]
 """)
     out = tmp_path / "out"
     proc = _sweep_process(spec, out)
     try:
-        # the 10 s runs take several seconds of wall time (1.5 s runs could finish before the signal
-        # once the controller got faster), so the interrupt comes while they are in flight
+        # the 20 s runs take many seconds of wall time (1.5 s runs could finish before the signal once
+        # the controller got faster, and 10 s ones once the plant's calls did: the CI clone's run of
+        # 2026-12-18 ended with 0, not 130), so the interrupt comes while they are in flight
         first = _wait_rows(out, 2, proc)
         # a second sweep into the same folder while the first runs: refused, nothing touched
         second = subprocess.run([sys.executable, "-m", "wbc.sweep", str(spec), "--out", str(out), "--resume"],
@@ -463,5 +464,5 @@ values = [0.2, 0.2, 10.0, 10.0]
         else:
             assert r["session"] == 2 and r["status"] == "ok"
     # another spec into the folder: refused even with --resume
-    other = _spec(tmp_path, spec.read_text().replace("10.0, 10.0", "10.0, 1.0"), "other.toml")
+    other = _spec(tmp_path, spec.read_text().replace("20.0, 20.0", "20.0, 1.0"), "other.toml")
     assert _sweep_cli(other, "--out", out, "--resume", "--quiet") == 2
