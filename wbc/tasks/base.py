@@ -214,10 +214,7 @@ class Task(ABC):
 
         Raises:
             ConfigError: a task without a feature that does not implement it."""
-        f = self.feature
-        if f is None:
-            raise self._no_feature("compute_error")
-        return f.error(robot, self.target, self._e)
+        return self._declared("compute_error").error(robot, self.target, self._e)
 
     def compute_jacobian(self, robot: RobotModel) -> np.ndarray:
         """J (full_dim x nv) with e-dot = -J v + (reference rate): the feature's (LOCAL_WORLD_ALIGNED
@@ -225,25 +222,23 @@ class Task(ABC):
 
         Raises:
             ConfigError: a task without a feature that does not implement it."""
-        f = self.feature
-        if f is None:
-            raise self._no_feature("compute_jacobian")
-        return f.jacobian(robot)
+        return self._declared("compute_jacobian").jacobian(robot)
 
     def compute_drift(self, robot: RobotModel) -> np.ndarray:
         """J-dot v (full_dim): the feature's (the classical acceleration at zero u-dot for frames).
 
         Raises:
             ConfigError: a task without a feature that does not implement it."""
+        return self._declared("compute_drift").drift(robot)
+
+    def _declared(self, method: str):
+        """The task's feature, for its ``method``; a ConfigError naming both when it has none."""
         f = self.feature
         if f is None:
-            raise self._no_feature("compute_drift")
-        return f.drift(robot)
-
-    def _no_feature(self, method: str) -> ConfigError:
-        return ConfigError(f"task {self.name!r} ({type(self).__name__}) declares no feature and does not "
-                           f"implement {method}: a Task subclass without a feature (wbc/tasks/features.py) "
-                           "implements compute_error, compute_jacobian and compute_drift")
+            raise ConfigError(f"task {self.name!r} ({type(self).__name__}) declares no feature and does not "
+                              f"implement {method}: a Task subclass without a feature (wbc/tasks/features.py) "
+                              "implements compute_error, compute_jacobian and compute_drift")
+        return f
 
     # --------------------------------------------------------------- common
     def set_mask(self, mask) -> None:
